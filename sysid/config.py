@@ -1,0 +1,97 @@
+"""Strict reading of user-written TOML tables (project and muscle files).
+
+A typo must not be silently ignored (ARCHITECTURE.md, "Options"): every table is checked against
+its allowed keys and an unknown key is rejected by name, with a suggestion.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from sysid.errors import ProjectError
+
+
+def read_toml(path: str | Path, *, what: str = "project file") -> dict[str, Any]:
+    """Read a TOML file, turning every I/O or syntax problem into a ProjectError."""
+    path = Path(path)
+    if not path.exists():
+        raise ProjectError(f"{what} {path} does not exist; check the path")
+    if path.is_dir():
+        raise ProjectError(f"{what} {path} is a directory; give the path of a .toml file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ProjectError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ProjectError(f"{what} {path} is not UTF-8 text; save it as UTF-8 TOML") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ProjectError(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+def suggest(word: str, choices: Iterable[str]) -> str:
+    """"; did you mean 'x'?" when a close match exists, else ""."""
+    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {match[0]!r}?" if match else ""
+
+
+def check_keys(table: Mapping[str, Any], allowed: Iterable[str], *, where: str, file: Path | str
+               ) -> None:
+    """Reject keys of ``table`` not in ``allowed``; ``where`` is the key path, e.g. "[drive]"."""
+    allowed = list(allowed)
+    for key in table:
+        if key not in allowed:
+            raise ProjectError(f"{file}: unknown key {key!r} in {where}{suggest(key, allowed)} "
+                               f"(allowed: {', '.join(sorted(allowed))})")
+
+
+def get_number(table: Mapping[str, Any], key: str, *, where: str, file: Path | str,
+               default: float | None = None, positive: bool = False, minimum: float | None = None,
+               maximum: float | None = None) -> float | None:
+    """A finite float from ``table[key]`` (ints accepted), validated, or ``default``."""
+    if key not in table:
+        return default
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ProjectError(f"{file}: {where}.{key} must be a number, found {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ProjectError(f"{file}: {where}.{key} must be finite, found {value}")
+    if positive and value <= 0:
+        raise ProjectError(f"{file}: {where}.{key} must be > 0, found {value:g}")
+    if minimum is not None and value < minimum:
+        raise ProjectError(f"{file}: {where}.{key} must be >= {minimum:g}, found {value:g}")
+    if maximum is not None and value > maximum:
+        raise ProjectError(f"{file}: {where}.{key} must be <= {maximum:g}, found {value:g}")
+    return value
+
+
+def get_table(table: Mapping[str, Any], key: str, *, where: str, file: Path | str
+              ) -> dict[str, Any]:
+    """A sub-table (``{}`` when absent); anything else is an error naming the key."""
+    value = table.get(key, {})
+    if not isinstance(value, dict):
+        raise ProjectError(f"{file}: {where}.{key} must be a table, found {type(value).__name__}")
+    return value
+
+
+def get_str(table: Mapping[str, Any], key: str, *, where: str, file: Path | str,
+            default: str | None = None, choices: Iterable[str] | None = None) -> str | None:
+    """A string from ``table[key]``, optionally one of ``choices`` (with a suggestion)."""
+    if key not in table:
+        return default
+    value = table[key]
+    if not isinstance(value, str):
+        raise ProjectError(f"{file}: {where}.{key} must be a string, found {value!r}")
+    if choices is not None:
+        choices = list(choices)
+        if value not in choices:
+            raise ProjectError(f"{file}: {where}.{key} = {value!r} is not one of "
+                               f"{', '.join(choices)}{suggest(value, choices)}")
+    return value
