@@ -19,7 +19,7 @@ _UREG = pint.UnitRegistry()
 _UREG.define("fraction = [] = frac")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def parse(unit: str) -> pint.Unit:
     """Parse a unit string ("rpm", "mN*m", "deg", "ms", "mN·m") into a pint unit."""
     text = unit.strip().replace("·", "*").replace("⋅", "*").replace("²", "**2").replace("³", "**3")

@@ -1,0 +1,509 @@
+"""Log loading: canonical signals, column mapping, unit conversion and validation.
+
+A user's CSV log (optionally ``.csv.gz``) becomes a validated :class:`Log` with canonical column
+names in SI units (INTERFACE.md, "Canonical log signals"), or a :class:`~sysid.errors.DataError`
+whose message names the file, the column and the lines, and says how to fix it. The user's file is
+only ever read.
+
+Line numbers in messages are 1-based lines of the file as a text editor shows them (the header is
+line 1 when there is no comment block).
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import hashlib
+import io
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sysid.config import suggest
+from sysid.errors import DataError, UnitError
+from sysid.units import scale_to_si
+
+# name -> (rotary SI unit, linear SI unit, meaning)
+SIGNALS: dict[str, tuple[str, str, str]] = {
+    "t": ("s", "s", "time, strictly increasing"),
+    "theta_m": ("rad", "m", "motor shaft angle (motor side of the gearbox)"),
+    "omega_m": ("rad/s", "m/s", "motor shaft speed"),
+    "omega_m_ref": ("rad/s", "m/s", "motor speed reference"),
+    "tau_m": ("N*m", "N", "motor torque (k_t * current)"),
+    "i_m": ("A", "A", "motor current (needs drive.motor.k_t)"),
+    "u": ("1", "1", "duty-cycle command in [-1, 1]"),
+    "theta_g": ("rad", "m", "gearbox output angle"),
+    "theta_s": ("rad", "m", "elastomer torsion (gearbox output - load)"),
+    "theta_l": ("rad", "m", "load (output shaft) angle"),
+    "tau_l": ("N*m", "N", "torque at the output"),
+    "tau_des": ("N*m", "N", "torque reference"),
+}
+
+# kind -> (required signals, optional signals). "tau_m" may always be replaced by "i_m" + k_t.
+KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "friction_steps": (("t", "omega_m", "tau_m"), ("omega_m_ref",)),
+    "gearbox_clamp": (("t", "theta_m", "tau_l"), ("theta_g",)),
+    "elastomer": (("t", "theta_s", "tau_l"), ("theta_g", "theta_l")),
+    "graybox": (("t", "theta_m", "omega_m", "tau_m"), ("omega_m_ref", "theta_s", "theta_l")),
+    "idim": (("t", "theta_m", "tau_m"), ()),
+    "stiffness": (("t", "theta_s", "tau_l"), ()),
+}
+
+# Kinds whose fits are dynamic and so need uniform sampling; static fits accept irregular logs.
+UNIFORM_KINDS = frozenset({"friction_steps", "elastomer", "graybox", "idim"})
+
+NAN_POLICIES = ("raise", "drop", "interpolate")
+
+
+def si_unit(name: str, motion: str = "rotary") -> str:
+    """The canonical SI unit of signal ``name`` for a rotary or linear drive."""
+    rotary, linear, _ = SIGNALS[name]
+    return linear if motion == "linear" else rotary
+
+
+@dataclass(frozen=True)
+class Log:
+    """A validated log: canonical columns in SI units plus where they came from.
+
+    ``frame`` holds only canonical signal names. ``columns`` maps each canonical name to the file's
+    column, ``units`` to the unit it was given in. ``warnings`` lists what the loader changed
+    (dropped or interpolated rows, resampling) so that reports can show it.
+    """
+
+    frame: pd.DataFrame
+    source: str
+    kind: str | None = None
+    motion: str = "rotary"
+    sha256: str = ""
+    columns: Mapping[str, str] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self.frame.columns:
+            raise DataError(f"{self.source}: log has no signal {name!r}"
+                            f"{suggest(name, self.frame.columns)} (it has "
+                            f"{', '.join(self.frame.columns)})")
+        values = self.frame[name].to_numpy(dtype=float, copy=True)
+        values.flags.writeable = False
+        return values
+
+    def has(self, name: str) -> bool:
+        return name in self.frame.columns
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return tuple(self.frame.columns)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self["t"]
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.frame)
+
+    @property
+    def sample_time(self) -> float:
+        """Median sampling interval in s."""
+        return float(np.median(np.diff(self.frame["t"].to_numpy()))) if len(self.frame) > 1 else 0.0
+
+    @classmethod
+    def from_arrays(cls, *, t: Iterable[float], source: str = "<arrays>", kind: str | None = None,
+                    motion: str = "rotary", signals: Mapping[str, Iterable[float]]) -> Log:
+        """A Log from arrays already in SI units (simulation output, tests); validated the same."""
+        data = {"t": np.asarray(t, dtype=float)}
+        for name, values in signals.items():
+            if name not in SIGNALS:
+                raise DataError(f"{source}: {name!r} is not a canonical signal"
+                                f"{suggest(name, SIGNALS)}")
+            data[name] = np.asarray(values, dtype=float)
+        lengths = {name: len(v) for name, v in data.items()}
+        if len(set(lengths.values())) != 1:
+            raise DataError(f"{source}: signals have different lengths {lengths}")
+        frame = pd.DataFrame(data)
+        _check_finite(frame, source, line_of=lambda i: i + 1, what="sample")
+        _check_time(frame["t"].to_numpy(), source, line_of=lambda i: i + 1)
+        return cls(frame=frame, source=source, kind=kind, motion=motion,
+                   columns={n: n for n in data}, units={n: si_unit(n, motion) for n in data})
+
+    def provenance(self) -> dict:
+        """JSON-plain description for reports: file, hash, samples, units, warnings."""
+        return {
+            "file": self.source,
+            "sha256": self.sha256,
+            "kind": self.kind,
+            "n_samples": self.n_samples,
+            "sample_time_s": self.sample_time,
+            "duration_s": float(self.frame["t"].iloc[-1] - self.frame["t"].iloc[0])
+            if self.n_samples else 0.0,
+            "columns": dict(self.columns),
+            "units": dict(self.units),
+            "warnings": list(self.warnings),
+        }
+
+
+def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None = None,
+             units: Mapping[str, str] | None = None, k_t: float | None = None,
+             motion: str = "rotary", nan_policy: str = "raise",
+             sampling_tolerance: float = 0.05, resample: bool = False) -> Log:
+    """Load and validate one log for an experiment of ``kind``.
+
+    ``columns`` maps canonical names to the file's column names (a canonical name absent from it
+    is looked up under its own name); ``units`` gives the unit string of a signal in the file when
+    it is not the SI unit. ``k_t`` (N·m/A) converts a current ``i_m`` into ``tau_m`` when the log
+    has no torque column. ``sampling_tolerance`` is the allowed spread of the sampling interval,
+    (max − min)/median; ``resample`` puts a log whose spread exceeds it onto a uniform grid at the
+    median interval by linear interpolation (and says so in ``warnings``).
+    """
+    path = Path(path)
+    columns = dict(columns or {})
+    units = dict(units or {})
+    if kind not in KINDS:
+        raise DataError(f"unknown experiment kind {kind!r}{suggest(kind, KINDS)}; "
+                        f"known kinds: {', '.join(KINDS)}")
+    if nan_policy not in NAN_POLICIES:
+        raise DataError(f"nan_policy {nan_policy!r} is not one of {', '.join(NAN_POLICIES)}")
+    if motion not in ("rotary", "linear"):
+        raise DataError(f"motion {motion!r} is not 'rotary' or 'linear'")
+    for name in list(columns) + list(units):
+        if name not in SIGNALS:
+            raise DataError(f"{path}: {name!r} is not a canonical signal{suggest(name, SIGNALS)}; "
+                            f"canonical signals: {', '.join(SIGNALS)}")
+
+    raw = _read_bytes(path)
+    text = _decode(raw, path)
+    body, first_line = _strip_comments(text)
+    delimiter, decimal = _dialect(body, path)
+    header, rows = _split_rows(body, path, delimiter, first_line)
+
+    required, optional = KINDS[kind]
+    wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
+    frame = _numeric_frame(header, rows, wanted, path, decimal, first_line)
+
+    warnings: list[str] = []
+    line_of = _line_mapper(first_line)
+    frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)
+    frame = _convert_units(frame, wanted, units, motion, path, k_t)
+
+    t = frame["t"].to_numpy()
+    _check_time(t, f"log file {path}", line_of=line_of)
+    if kind in UNIFORM_KINDS:
+        frame = _check_uniform(frame, path, sampling_tolerance, resample, warnings)
+
+    return Log(frame=frame.reset_index(drop=True), source=str(path), kind=kind, motion=motion,
+               sha256=hashlib.sha256(raw).hexdigest(),
+               columns={name: col for name, col in wanted.items()},
+               units={name: units.get(name, si_unit(name, motion)) for name in wanted},
+               warnings=tuple(warnings))
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def _read_bytes(path: Path) -> bytes:
+    if not path.exists():
+        raise DataError(f"log file {path} does not exist; check the path (relative paths are "
+                        "relative to the project file)")
+    if path.is_dir():
+        raise DataError(f"log file {path} is a directory; give the path of a .csv or .csv.gz file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"log file {path} cannot be read: {exc.strerror}; check its permissions"
+                        ) from None
+    if path.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
+        try:
+            return gzip.decompress(raw) if raw else raw
+        except (OSError, EOFError, gzip.BadGzipFile) as exc:
+            raise DataError(f"log file {path} is not a valid gzip file ({exc}); "
+                            "re-compress it or give the plain .csv") from None
+    return raw
+
+
+def _decode(raw: bytes, path: Path) -> str:
+    if not raw.strip():
+        raise DataError(f"log file {path} is empty; it needs a header line and data rows")
+    if b"\x00" in raw[:65536]:
+        raise DataError(f"log file {path} is not a text CSV (it contains NUL bytes; binary "
+                        "file?); export the log as comma-separated text")
+    for encoding in ("utf-8-sig", "latin-1"):
+        try:
+            text = raw.decode(encoding)
+            break
+        except UnicodeDecodeError:
+            continue
+    printable = sum(ch.isprintable() or ch in "\r\n\t" for ch in text[:65536])
+    if printable < 0.95 * min(len(text), 65536):
+        raise DataError(f"log file {path} is not a text CSV (mostly non-printable bytes); "
+                        "export the log as comma-separated text")
+    return text
+
+
+def _strip_comments(text: str) -> tuple[str, int]:
+    """Drop leading blank and '#' comment lines; return the rest and its first line number."""
+    lines = text.splitlines(keepends=True)
+    skipped = 0
+    while skipped < len(lines) and (not lines[skipped].strip()
+                                    or lines[skipped].lstrip().startswith("#")):
+        skipped += 1
+    return "".join(lines[skipped:]), skipped + 1
+
+
+_COMMA_DECIMAL = re.compile(r"^\s*[-+]?\d+,\d+([eE][-+]?\d+)?\s*$")
+
+
+def _dialect(body: str, path: Path) -> tuple[str, str]:
+    """Delimiter and decimal mark from the header and a few rows."""
+    sample = body.splitlines()[:50]
+    header = sample[0] if sample else ""
+    counts = {d: header.count(d) for d in (",", ";", "\t")}
+    delimiter = max(counts, key=counts.get)
+    if counts[delimiter] == 0:
+        delimiter = ","  # a single column; validated later
+    decimal = "."
+    if delimiter in (";", "\t"):
+        cells = [c for line in sample[1:] for c in line.split(delimiter)]
+        if any(_COMMA_DECIMAL.match(c) for c in cells):
+            decimal = ","
+    return delimiter, decimal
+
+
+def _split_rows(body: str, path: Path, delimiter: str, first_line: int
+                ) -> tuple[list[str], list[list[str]]]:
+    reader = csv.reader(io.StringIO(body), delimiter=delimiter)
+    try:
+        rows = [row for row in reader]
+    except csv.Error as exc:
+        raise DataError(f"log file {path} is not a readable CSV: {exc}") from None
+    # blank lines come through as []: keep their line numbers but drop them from the data
+    numbered = [(first_line + i, row) for i, row in enumerate(rows) if row]
+    if not numbered:
+        raise DataError(f"log file {path} is empty; it needs a header line and data rows")
+    (_, header), data = numbered[0], numbered[1:]
+    header = [h.strip() for h in header]
+    if not data:
+        raise DataError(f"log file {path} has a header ({', '.join(header)}) but no data rows")
+    if any(not h for h in header):
+        raise DataError(f"log file {path}: the header (line {first_line}) has an empty column "
+                        "name; name every column")
+    dupes = sorted({h for h in header if header.count(h) > 1})
+    if dupes:
+        raise DataError(f"log file {path}: the header has duplicated column names "
+                        f"{', '.join(dupes)}; make them unique")
+    bad = [(line, len(row)) for line, row in data if len(row) != len(header)]
+    if bad:
+        shown = ", ".join(f"line {line} has {n}" for line, n in bad[:5])
+        more = f" and {len(bad) - 5} more lines" if len(bad) > 5 else ""
+        raise DataError(f"log file {path}: ragged rows: the header has {len(header)} fields but "
+                        f"{shown}{more}; fix or remove those rows")
+    return header, [row for _, row in data]
+
+
+def _line_mapper(first_line: int):
+    # data row i (0-based, after the header) is on file line first_line + 1 + i when the file has
+    # no blank lines inside; blank lines inside the data are rare enough to be ignored here.
+    return lambda i: first_line + 1 + int(i)
+
+
+def _select_signals(header: list[str], columns: dict[str, str], required: tuple[str, ...],
+                    optional: tuple[str, ...], path: Path, kind: str, k_t: float | None
+                    ) -> dict[str, str]:
+    """canonical name -> file column for every required and present optional signal."""
+    wanted: dict[str, str] = {}
+    missing: list[str] = []
+
+    def lookup(name: str) -> str | None:
+        col = columns.get(name, name)
+        return col if col in header else None
+
+    for name in required:
+        col = lookup(name)
+        if col is None and name == "tau_m" and lookup("i_m") is not None:
+            if k_t is None:
+                raise DataError(f"log file {path}: kind {kind!r} needs tau_m; the log has the "
+                                f"current i_m (column {columns.get('i_m', 'i_m')!r}) but no "
+                                "k_t to convert it; set drive.motor.k_t in the project file")
+            wanted["i_m"] = lookup("i_m")
+            continue
+        if col is None:
+            missing.append(name)
+        else:
+            wanted[name] = col
+    if missing:
+        details = []
+        for name in missing:
+            col = columns.get(name, name)
+            mapped = f" (mapped to file column {col!r})" if name in columns else ""
+            details.append(f"{name}{mapped}{suggest(col, header)}")
+        alt = " (or i_m with drive.motor.k_t)" if "tau_m" in required else ""
+        raise DataError(f"log file {path}: missing column {'; '.join(details)}; kind {kind!r} "
+                        f"requires {', '.join(required)}{alt}; the file has columns "
+                        f"{', '.join(header)}; map them with columns = {{ name = \"column\" }}")
+    for name in optional + ("i_m",):
+        if name in wanted:
+            continue
+        col = lookup(name)
+        if col is not None:
+            wanted[name] = col
+    for name, col in columns.items():
+        if name not in wanted:
+            if col not in header:
+                raise DataError(f"log file {path}: column {col!r} (mapped to {name}) not found"
+                                f"{suggest(col, header)}; the file has columns {', '.join(header)}")
+            wanted[name] = col
+    return wanted
+
+
+def _numeric_frame(header: list[str], rows: list[list[str]], wanted: Mapping[str, str],
+                   path: Path, decimal: str, first_line: int) -> pd.DataFrame:
+    line_of = _line_mapper(first_line)
+    data = {}
+    for name, col in wanted.items():
+        idx = header.index(col)
+        cells = pd.Series([row[idx].strip() for row in rows], dtype="string")
+        if decimal == ",":
+            cells = cells.str.replace(",", ".", regex=False)
+        values = pd.to_numeric(cells, errors="coerce").astype(float)
+        empty = cells.isna() | (cells == "") | cells.str.lower().isin(
+            ["nan", "na", "inf", "+inf", "-inf", "infinity", "-infinity"])
+        bad = np.flatnonzero(values.isna().to_numpy() & ~empty.to_numpy())
+        if bad.size:
+            examples = ", ".join(f"line {line_of(i)}: {rows[i][idx].strip()!r}" for i in bad[:3])
+            label = repr(col) if col == name else f"{col!r} ({name})"
+            raise DataError(f"log file {path}: column {label} has {bad.size} "
+                            f"non-numeric cell{'s' if bad.size > 1 else ''} ({examples}); "
+                            "fix them or remove those rows")
+        data[name] = values.to_numpy()
+    return pd.DataFrame(data)
+
+
+def _runs(indices: np.ndarray, line_of) -> str:
+    """'lines 812–814, 900' from sorted row indices."""
+    parts: list[str] = []
+    start = prev = None
+    for i in list(indices) + [None]:
+        if i is not None and prev is not None and i == prev + 1:
+            prev = i
+            continue
+        if start is not None:
+            a, b = line_of(start), line_of(prev)
+            parts.append(f"{a}" if a == b else f"{a}–{b}")
+        start = prev = i
+    shown = parts[:5]
+    more = f" and {len(parts) - 5} more runs" if len(parts) > 5 else ""
+    return ("line " if len(indices) == 1 else "lines ") + ", ".join(shown) + more
+
+
+def _check_finite(frame: pd.DataFrame, path, *, line_of, what: str = "value") -> None:
+    for name in frame.columns:
+        values = frame[name].to_numpy()
+        nan = np.flatnonzero(np.isnan(values))
+        inf = np.flatnonzero(np.isinf(values))
+        for idx, label in ((nan, "NaN/empty"), (inf, "infinite")):
+            if idx.size:
+                raise DataError(f"{path}: column {name!r} has {idx.size} {label} "
+                                f"{what}{'s' if idx.size > 1 else ''} ({_runs(idx, line_of)}); "
+                                "drop them or set nan_policy = 'drop' or 'interpolate'")
+
+
+def _apply_nan_policy(frame: pd.DataFrame, path: Path, policy: str, line_of, warnings: list[str]):
+    bad_rows = ~np.isfinite(frame.to_numpy()).all(axis=1)
+    if not bad_rows.any():
+        return frame, line_of
+    if policy == "raise":
+        _check_finite(frame, f"log file {path}", line_of=line_of)
+    t_ok = np.isfinite(frame["t"].to_numpy())
+    # A row without a valid time stamp cannot be placed, so it is dropped under either policy.
+    drop = bad_rows if policy == "drop" else ~t_ok
+    if drop.any():
+        warnings.append(f"dropped {int(drop.sum())} rows with NaN/inf values "
+                        f"({_runs(np.flatnonzero(drop), line_of)})")
+    keep = np.flatnonzero(~drop)
+    if keep.size == 0:
+        raise DataError(f"log file {path}: no rows left after dropping NaN/inf values")
+    frame = frame.iloc[keep].reset_index(drop=True)
+    line_of = lambda i, keep=keep, base=line_of: base(keep[int(i)])  # noqa: E731
+    if policy == "interpolate":
+        frame = frame.copy()
+        t = frame["t"].to_numpy()
+        for name in frame.columns:
+            values = frame[name].to_numpy().copy()
+            ok = np.isfinite(values)
+            if ok.all():
+                continue
+            if not ok.any():
+                raise DataError(f"log file {path}: column {name!r} has no finite value to "
+                                "interpolate from")
+            bad = np.flatnonzero(~ok)
+            # linear in time; values before the first / after the last finite one are held
+            values[~ok] = np.interp(t[~ok], t[ok], values[ok])
+            frame[name] = values
+            warnings.append(f"interpolated {bad.size} NaN/inf values of {name!r} "
+                            f"({_runs(bad, line_of)})")
+    return frame, line_of
+
+
+def _convert_units(frame: pd.DataFrame, wanted: Mapping[str, str], units: Mapping[str, str],
+                   motion: str, path: Path, k_t: float | None) -> pd.DataFrame:
+    frame = frame.copy()
+    for name in wanted:
+        unit = units.get(name)
+        if unit is None:
+            continue
+        try:
+            factor = scale_to_si(unit, si_unit(name, motion), what=f"signal {name}")
+        except UnitError as exc:
+            raise UnitError(f"log file {path}: column {wanted[name]!r}: {exc}") from None
+        frame[name] = frame[name] * factor
+    if "i_m" in frame.columns and "tau_m" not in frame.columns:
+        if k_t is None:
+            raise DataError(f"log file {path}: tau_m is computed from i_m, which needs "
+                            "drive.motor.k_t in the project file")
+        frame["tau_m"] = frame["i_m"] * k_t
+    return frame
+
+
+def _check_time(t: np.ndarray, path, *, line_of) -> None:
+    if t.size < 2:
+        raise DataError(f"{path}: needs at least 2 samples, found {t.size}")
+    dt = np.diff(t)
+    dup = np.flatnonzero(dt == 0)
+    if dup.size:
+        raise DataError(f"{path}: duplicated time stamps ({dup.size}) at "
+                        f"{_runs(dup + 1, line_of)}; remove the repeated rows")
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        raise DataError(f"{path}: time is not strictly increasing: it goes backwards at "
+                        f"{_runs(back + 1, line_of)}; sort the log by time or split it into "
+                        "separate files")
+
+
+def _check_uniform(frame: pd.DataFrame, path: Path, tolerance: float, resample: bool,
+                   warnings: list[str]) -> pd.DataFrame:
+    t = frame["t"].to_numpy()
+    dt = np.diff(t)
+    median = float(np.median(dt))
+    spread = float((dt.max() - dt.min()) / median)
+    if spread <= tolerance:
+        return frame
+    if not resample:
+        raise DataError(f"log file {path}: non-uniform sampling: the interval ranges from "
+                        f"{dt.min():.6g} s to {dt.max():.6g} s (median {median:.6g} s, spread "
+                        f"{100 * spread:.1f} % > {100 * tolerance:.1f} %); set resample = true in "
+                        "the experiment to interpolate onto a uniform grid, or raise "
+                        "sampling_tolerance")
+    n = int(np.floor((t[-1] - t[0]) / median)) + 1
+    grid = t[0] + median * np.arange(n)
+    out = {"t": grid}
+    for name in frame.columns:
+        if name != "t":
+            out[name] = np.interp(grid, t, frame[name].to_numpy())
+    warnings.append(f"resampled from non-uniform sampling (spread {100 * spread:.1f} %) onto a "
+                    f"uniform grid of {median:.6g} s by linear interpolation ({n} samples)")
+    return pd.DataFrame(out)

@@ -1,0 +1,204 @@
+"""Fit-result objects shared by every fitter (ARCHITECTURE.md, "Result objects").
+
+A fitted parameter is a :class:`Param` (name, value, stderr, unit, bounds, at_bound), modelled on
+lmfit's ``Parameter`` except that bad bounds raise instead of being swapped or clipped. A fit is a
+:class:`FitResult`: parameters, covariance and correlation, cost, fit percent per output, residual
+statistics, solver status and the identifiability diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sysid.errors import WorkbenchError
+
+#: |correlation| above which two parameters are reported as practically not separable
+CORRELATION_LIMIT = 0.95
+#: relative standard error above which a parameter is reported as poorly determined
+RELATIVE_STDERR_LIMIT = 0.5
+
+
+def plain(value):
+    """JSON-plain copy of ``value``: numpy scalars/arrays to floats/lists, NaN/inf to None."""
+    if isinstance(value, Mapping):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, complex | np.complexfloating):
+        return [plain(value.real), plain(value.imag)]
+    return value
+
+
+def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """NRMSE fit ``100·(1 − ‖y − ŷ‖/‖y − mean(y)‖)``, as MATLAB's ``compare`` reports it."""
+    y = np.asarray(y, dtype=float)
+    y_hat = np.asarray(y_hat, dtype=float)
+    denom = np.linalg.norm(y - y.mean())
+    if denom == 0.0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / denom))
+
+
+@dataclass(frozen=True)
+class Param:
+    """One fitted parameter. ``stderr`` is None when it could not be estimated."""
+
+    name: str
+    value: float
+    unit: str
+    stderr: float | None = None
+    lower: float = -math.inf
+    upper: float = math.inf
+    at_bound: bool = False
+
+    def __post_init__(self):
+        if not (self.lower < self.upper) and not (self.lower == self.upper == self.value):
+            raise WorkbenchError(f"parameter {self.name}: lower bound {self.lower} is not below "
+                                 f"upper bound {self.upper}")
+        if not (self.lower <= self.value <= self.upper):
+            raise WorkbenchError(f"parameter {self.name}: value {self.value} outside its bounds "
+                                 f"[{self.lower}, {self.upper}]")
+
+    @property
+    def relative_stderr(self) -> float | None:
+        if self.stderr is None or self.value == 0:
+            return None
+        return abs(self.stderr / self.value)
+
+    def to_dict(self) -> dict:
+        return plain({"value": self.value, "stderr": self.stderr, "unit": self.unit,
+                      "lower": self.lower, "upper": self.upper, "at_bound": self.at_bound})
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of one model fit.
+
+    ``fit_percent`` maps output names to the NRMSE fit on the estimation data; ``validation`` is a
+    list of ``{"file", "fit_percent": {output: %}}`` for validation records. ``diagnostics`` holds
+    named identifiability findings (see :func:`identifiability`), ``extra`` model-specific data
+    for reports (plateaus, loops, curves), already JSON-plain.
+    """
+
+    model: str
+    params: tuple[Param, ...]
+    cost: float
+    n_samples: int
+    covariance: tuple[tuple[float, ...], ...] | None = None
+    fit_percent: Mapping[str, float] = field(default_factory=dict)
+    residual_rms: Mapping[str, float] = field(default_factory=dict)
+    status: str = "converged"
+    success: bool = True
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    diagnostics: tuple[str, ...] = ()
+    validation: tuple[Mapping, ...] = ()
+    extra: Mapping = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> Param:
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise KeyError(f"{self.model} has no parameter {name!r} "
+                       f"(it has {', '.join(p.name for p in self.params)})")
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {p.name: p.value for p in self.params}
+
+    @property
+    def correlation(self) -> np.ndarray | None:
+        if self.covariance is None:
+            return None
+        cov = np.asarray(self.covariance, dtype=float)
+        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = cov / np.outer(sd, sd)
+        return corr
+
+    def to_dict(self) -> dict:
+        corr = self.correlation
+        return plain({
+            "model": self.model,
+            "params": {p.name: p.to_dict() for p in self.params},
+            "cost": self.cost,
+            "n_samples": self.n_samples,
+            "covariance": self.covariance,
+            "correlation": corr,
+            "fit_percent": dict(self.fit_percent),
+            "residual_rms": dict(self.residual_rms),
+            "status": self.status,
+            "success": self.success,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time_s,
+            "diagnostics": list(self.diagnostics),
+            "validation": list(self.validation),
+            "extra": dict(self.extra),
+        })
+
+
+def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray, *, n_params: int | None = None
+                             ) -> np.ndarray:
+    """Gauss–Newton covariance ``s²·(JᵀJ)⁻¹`` with ``s² = ‖r‖²/(n − p)``.
+
+    Uses the pseudo-inverse from an SVD so that a rank-deficient Jacobian (a non-identifiable
+    parameter) gives very large variances instead of an exception.
+    """
+    jac = np.asarray(jac, dtype=float)
+    n, p = jac.shape
+    p = n_params or p
+    dof = max(n - p, 1)
+    s2 = float(np.dot(residuals, residuals)) / dof
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv.max() * max(jac.shape) * np.finfo(float).eps if sv.size else 0.0
+    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    with np.errstate(invalid="ignore"):
+        cov = (vt.T * inv) @ vt
+    cov = np.where(np.isnan(cov), np.inf, cov)
+    return s2 * cov
+
+
+def identifiability(params: Sequence[Param], covariance: np.ndarray | None, *,
+                    sensitivity: Mapping[str, float] | None = None) -> tuple[str, ...]:
+    """Named findings: large relative stderr, |correlation| near 1, negligible sensitivity.
+
+    ``sensitivity`` maps a parameter to its normalised output sensitivity
+    (‖∂ŷ/∂ln p‖/‖ŷ‖); a value below 1e-3 means the outputs barely see the parameter.
+    """
+    findings: list[str] = []
+    names = [p.name for p in params]
+    for p in params:
+        rel = p.relative_stderr
+        if p.stderr is None or (rel is not None and rel > RELATIVE_STDERR_LIMIT):
+            shown = "unknown" if rel is None else f"{100 * rel:.3g} %"
+            findings.append(f"{p.name}: relative standard error {shown} — not identifiable "
+                            "from these data")
+        if sensitivity and p.name in sensitivity and sensitivity[p.name] < 1e-3:
+            findings.append(f"{p.name}: output sensitivity {sensitivity[p.name]:.3g} "
+                            "(relative) — the outputs barely depend on it")
+        if p.at_bound:
+            findings.append(f"{p.name}: at its bound — the estimate is limited by the bounds")
+    if covariance is not None:
+        cov = np.asarray(covariance, dtype=float)
+        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if np.isfinite(sd[i]) and np.isfinite(sd[j]) and sd[i] > 0 and sd[j] > 0:
+                    r = cov[i, j] / (sd[i] * sd[j])
+                    if abs(r) > CORRELATION_LIMIT:
+                        findings.append(f"{names[i]} and {names[j]}: correlation {r:+.3f} — "
+                                        "only a combination of them is determined")
+    return tuple(findings)
