@@ -41,6 +41,7 @@ SIGNALS: dict[str, tuple[str, str, str]] = {
     "theta_l": ("rad", "m", "load (output shaft) angle"),
     "tau_l": ("N*m", "N", "torque at the output"),
     "tau_des": ("N*m", "N", "torque reference"),
+    "theta_ref": ("rad", "m", "position reference of the outer loop (closed-loop logs)"),
 }
 
 # kind -> (required signals, optional signals). "tau_m" may always be replaced by "i_m" + k_t.
@@ -49,7 +50,7 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "gearbox_clamp": (("t", "theta_m", "tau_l"), ("theta_g",)),
     "elastomer": (("t", "theta_s", "tau_l"), ("theta_g", "theta_l")),
     "graybox": (("t", "theta_m", "omega_m", "tau_m"), ("omega_m_ref", "theta_s", "theta_l")),
-    "idim": (("t", "theta_m", "tau_m"), ()),
+    "idim": (("t", "theta_m", "tau_m"), ("theta_ref", "u")),
     "stiffness": (("t", "theta_s", "tau_l"), ()),
 }
 

@@ -1,0 +1,183 @@
+"""The ``jointlab`` command line (INTERFACE.md, "Command line").
+
+Exit status: 0 all good, 1 a spec check failed, 2 bad input or a failed solver — reported as one
+``error: ...`` line on stderr with no traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from sysid.errors import WorkbenchError
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class CheckFailed(Exception):
+    """Raised by a verb whose spec checks failed (exit status 1); the message is printed."""
+
+
+def _progress(message: str) -> None:
+    """Progress lines on stderr (always short; a terminal sees them as the steps run)."""
+    click.echo(f"  {message}", err=True)
+
+
+def _out_dir(out: str | None, project) -> Path:
+    return Path(out) if out else Path("out") / project.name
+
+
+def _project(path: str | None):
+    from jointlab import pipeline
+
+    return pipeline.load(path)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="jointlab")
+def cli() -> None:
+    """jointlab: identification and control design for elastic joint drives.
+
+    \b
+    A typical session:
+      jointlab run                      the bundled thesis drive, end to end
+      jointlab run my_drive/project.toml
+      jointlab check my_drive/project.toml --junit checks.xml
+    """
+
+
+@cli.command()
+@click.argument("project", required=False, type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder "
+              "[default: out/<project name>].")
+def run(project: str | None, out: str | None) -> None:
+    """Identify → design → check → report, on the default project when PROJECT is omitted."""
+    from jointlab import pipeline
+
+    proj = _project(project)
+    status = pipeline.run(proj, out=_out_dir(out, proj), progress=_progress)
+    if not status.passed:
+        raise CheckFailed(status.summary)
+    click.echo(status.summary)
+
+
+@cli.command()
+@click.argument("project", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
+def identify(project: str, out: str | None) -> None:
+    """Fit every experiment of PROJECT; writes OUT/identified.json."""
+    from jointlab import pipeline
+
+    proj = _project(project)
+    path = pipeline.identify(proj, out=_out_dir(out, proj), progress=_progress)
+    click.echo(f"wrote {path}")
+
+
+@cli.command()
+@click.argument("project", type=click.Path(dir_okay=False))
+@click.option("--identified", type=click.Path(dir_okay=False),
+              help="identified.json to design on [default: thesis parameters or OUT's].")
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
+def design(project: str, identified: str | None, out: str | None) -> None:
+    """Design the speed, torque and position loops; writes OUT/design.json."""
+    from jointlab import pipeline
+
+    proj = _project(project)
+    path = pipeline.design(proj, out=_out_dir(out, proj), identified=identified,
+                           progress=_progress)
+    click.echo(f"wrote {path}")
+
+
+@cli.command()
+@click.argument("project", type=click.Path(dir_okay=False))
+@click.option("--identified", type=click.Path(dir_okay=False), help="identified.json to use.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the checks "
+              "as JSON here.")
+@click.option("--junit", type=click.Path(dir_okay=False), help="Write JUnit XML here.")
+def check(project: str, identified: str | None, json_path: str | None, junit: str | None) -> None:
+    """Check the firmware gains written in PROJECT against every spec (exit 1 on a failure)."""
+    from jointlab import pipeline
+
+    proj = _project(project)
+    status = pipeline.check(proj, identified=identified, json_path=json_path, junit=junit,
+                            progress=_progress)
+    click.echo(status.table)
+    if not status.passed:
+        raise CheckFailed(status.summary)
+
+
+@cli.command()
+@click.argument("project", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Folder with the JSON artifacts.")
+def report(project: str, out: str | None) -> None:
+    """Re-render OUT/report.html from the JSON artifacts in OUT."""
+    from jointlab import pipeline
+
+    proj = _project(project)
+    path = pipeline.report(proj, out=_out_dir(out, proj), progress=_progress)
+    click.echo(f"wrote {path}")
+
+
+@cli.command()
+@click.argument("muscle_file", required=False, type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Output folder [default: out/muscle].")
+def muscle(muscle_file: str | None, out: str | None) -> None:
+    """Muscle analyses and the four-muscle NLP; writes OUT/muscle.json."""
+    from jointlab import pipeline
+
+    path = pipeline.muscle(muscle_file, out=Path(out) if out else Path("out") / "muscle",
+                           progress=_progress)
+    click.echo(f"wrote {path}")
+
+
+@cli.group()
+def datasets() -> None:
+    """The bundled synthetic data sets."""
+
+
+@datasets.command("generate")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Folder to write into [default: the bundled datasets/thesis_drive].")
+def datasets_generate(out: str | None) -> None:
+    """Regenerate the bundled synthetic logs from the drive twin, deterministically."""
+    from jointlab import synthetic
+
+    written = synthetic.generate(Path(out) if out else None, progress=_progress)
+    click.echo(f"wrote {len(written)} files to {written[0].parent if written else out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: maps errors to exit codes and one ``error:`` line."""
+    try:
+        cli.main(args=argv, prog_name="jointlab", standalone_mode=False)
+    except CheckFailed as exc:
+        click.echo(f"error: check failed: {exc}", err=True)
+        return EXIT_CHECK_FAILED
+    except WorkbenchError as exc:
+        click.echo(f"error: {exc}", err=True)
+        return EXIT_BAD_INPUT
+    except click.exceptions.Abort:
+        click.echo("error: aborted", err=True)
+        return EXIT_BAD_INPUT
+    except click.exceptions.ClickException as exc:
+        click.echo(f"error: {exc.format_message()} (see jointlab --help)", err=True)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        click.echo("error: interrupted", err=True)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug: still one line, the traceback on request
+        if os.environ.get("JOINTLAB_DEBUG"):
+            raise
+        click.echo(f"error: internal error ({type(exc).__name__}: {exc}); this is a bug in "
+                   "jointlab — rerun with JOINTLAB_DEBUG=1 for the traceback and report it",
+                   err=True)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,252 @@
+"""Project files: TOML → validated frozen dataclasses (INTERFACE.md, "Project file").
+
+Every key is checked: an unknown key is rejected by name with a suggestion, an unknown experiment
+kind lists the known ones, and every error names the file and the key path. Paths inside the
+project are relative to the project file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sysid.config import check_keys, get_number, get_str, get_table, read_toml, suggest
+from sysid.data import KINDS, NAN_POLICIES, SIGNALS, Log, load_log
+from sysid.errors import ProjectError
+
+TOP_KEYS = ("name", "description", "drive", "experiments", "design", "muscle", "report")
+DRIVE_KEYS = ("motion", "model", "gear_ratio", "motor", "params")
+MOTOR_KEYS = ("k_t", "R", "L", "V_supply", "i_max", "omega_max")
+DRIVE_MODELS = ("rigid", "two_mass", "three_mass")
+
+COMMON_EXPERIMENT_KEYS = ("kind", "file", "validation", "columns", "units", "nan_policy",
+                          "sampling_tolerance", "resample", "description")
+# Kind-specific settings; their meaning is documented with each fitter.
+KIND_KEYS: dict[str, tuple[str, ...]] = {
+    "friction_steps": ("models", "criterion", "robust", "format", "select"),
+    "gearbox_clamp": ("models", "select", "gear_ratio"),
+    "stiffness": ("models", "select", "offset"),
+    "elastomer": ("start", "validation_band_rad_s"),
+    "graybox": ("start", "relative_bounds", "outputs"),
+    "idim": ("model", "cutoff_hz", "decimation", "controller"),
+}
+assert set(KIND_KEYS) == set(KINDS)
+
+#: design loop -> allowed keys (specs, sample time, and the firmware's gains)
+DESIGN_KEYS: dict[str, tuple[str, ...]] = {
+    "speed": ("phase_margin_deg", "overshoot_max", "settling_time_max_s", "bandwidth_max_rad_s",
+              "zero_rad_s", "sample_time_s", "max_speed_rad_s", "speed_step_rad_s", "gains"),
+    "torque": ("bandwidth_rad_s", "bandwidth_tolerance", "settling_time_max_s", "overshoot_max",
+               "phase_margin_deg", "sample_time_s", "load", "gains"),
+    "position": ("k_p_range", "d_p_range", "sample_time_s", "gains"),
+    "impedance": ("omega_min_rad_s", "omega_max_rad_s", "n_points"),
+}
+GAIN_KEYS = {"speed": ("k", "i"), "torque": ("k", "i"), "position": ("k_p", "d_p")}
+
+
+@dataclass(frozen=True)
+class Motor:
+    """Motor constants the loader and the design need (N·m/A, Ω, H, V, A, rad/s)."""
+
+    k_t: float | None = None
+    R: float | None = None
+    L: float | None = None
+    V_supply: float | None = None
+    i_max: float | None = None
+    omega_max: float | None = None
+
+
+@dataclass(frozen=True)
+class Drive:
+    motion: str = "rotary"
+    model: str = "two_mass"
+    gear_ratio: float = 100.0
+    motor: Motor = field(default_factory=Motor)
+    #: catalogue/CAD values used as starting values and for the design (e.g. J_m, k1, ...)
+    params: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    kind: str
+    files: tuple[Path, ...]
+    validation: tuple[Path, ...] = ()
+    columns: Mapping[str, str] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict)
+    nan_policy: str = "raise"
+    sampling_tolerance: float = 0.05
+    resample: bool = False
+    #: kind-specific settings (KIND_KEYS), as written in the file
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Project:
+    name: str
+    path: Path
+    drive: Drive
+    experiments: Mapping[str, Experiment]
+    design: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    muscle: Path | None = None
+    report: Mapping[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+    @property
+    def root(self) -> Path:
+        return self.path.parent
+
+    def load(self, experiment: Experiment, path: Path) -> Log:
+        """Load one log of ``experiment`` through the validating loader."""
+        return load_log(path, kind=experiment.kind, columns=experiment.columns,
+                        units=experiment.units, k_t=self.drive.motor.k_t,
+                        motion=self.drive.motion, nan_policy=experiment.nan_policy,
+                        sampling_tolerance=experiment.sampling_tolerance,
+                        resample=experiment.resample)
+
+    def gains(self, loop: str) -> dict[str, float] | None:
+        """The firmware gains written in ``[design.<loop>] gains = {...}``, if any."""
+        table = self.design.get(loop, {})
+        return dict(table["gains"]) if "gains" in table else None
+
+
+def load_project(path: str | Path) -> Project:
+    """Read and validate a project file."""
+    path = Path(path).resolve()
+    data = read_toml(path, what="project file")
+    check_keys(data, TOP_KEYS, where="the top level", file=path)
+    name = get_str(data, "name", where="", file=path)
+    if not name:
+        raise ProjectError(f"{path}: the project needs a name = \"...\" at the top level")
+    if any(ch in name for ch in "/\\") or name in (".", ".."):
+        raise ProjectError(f"{path}: name {name!r} is used as a folder name; avoid / and \\")
+    drive = _drive(get_table(data, "drive", where="", file=path), path)
+    experiments = {
+        exp_name: _experiment(exp_name, table, path)
+        for exp_name, table in get_table(data, "experiments", where="", file=path).items()
+    }
+    design = _design(get_table(data, "design", where="", file=path), path)
+    muscle_table = get_table(data, "muscle", where="", file=path)
+    check_keys(muscle_table, ("file",), where="[muscle]", file=path)
+    muscle = None
+    if "file" in muscle_table:
+        muscle = _path(muscle_table["file"], path, "[muscle].file")
+    report = get_table(data, "report", where="", file=path)
+    check_keys(report, ("title", "author"), where="[report]", file=path)
+    return Project(name=name, path=path, drive=drive, experiments=experiments, design=design,
+                   muscle=muscle, report=report,
+                   description=get_str(data, "description", where="", file=path, default=""))
+
+
+def _drive(table: dict, file: Path) -> Drive:
+    where = "[drive]"
+    check_keys(table, DRIVE_KEYS, where=where, file=file)
+    motor_table = get_table(table, "motor", where=where, file=file)
+    check_keys(motor_table, MOTOR_KEYS, where="[drive.motor]", file=file)
+    motor = Motor(**{k: get_number(motor_table, k, where="[drive.motor]", file=file,
+                                   positive=True) for k in MOTOR_KEYS})
+    params_table = get_table(table, "params", where=where, file=file)
+    params = {k: get_number(params_table, k, where="[drive.params]", file=file)
+              for k in params_table}
+    return Drive(
+        motion=get_str(table, "motion", where=where, file=file, default="rotary",
+                       choices=("rotary", "linear")),
+        model=get_str(table, "model", where=where, file=file, default="two_mass",
+                      choices=DRIVE_MODELS),
+        gear_ratio=get_number(table, "gear_ratio", where=where, file=file, default=100.0,
+                              positive=True),
+        motor=motor, params=params)
+
+
+def _path(value: Any, file: Path, where: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise ProjectError(f"{file}: {where} must be a file path string, found {value!r}")
+    return (file.parent / value).resolve()
+
+
+def _paths(value: Any, file: Path, where: str) -> tuple[Path, ...]:
+    values = value if isinstance(value, list) else [value]
+    if not values:
+        raise ProjectError(f"{file}: {where} is an empty list; give at least one log file")
+    return tuple(_path(v, file, where) for v in values)
+
+
+def _str_map(table: dict, key: str, where: str, file: Path, *, values: str) -> dict[str, str]:
+    mapping = get_table(table, key, where=where, file=file)
+    for name, col in mapping.items():
+        if name not in SIGNALS:
+            raise ProjectError(f"{file}: {where}.{key} has {name!r}, which is not a canonical "
+                               f"signal{suggest(name, SIGNALS)}; canonical signals: "
+                               f"{', '.join(SIGNALS)}")
+        if not isinstance(col, str) or not col:
+            raise ProjectError(f"{file}: {where}.{key}.{name} must be a {values} string, "
+                               f"found {col!r}")
+    return dict(mapping)
+
+
+def _experiment(name: str, table: Any, file: Path) -> Experiment:
+    where = f"[experiments.{name}]"
+    if not isinstance(table, dict):
+        raise ProjectError(f"{file}: {where} must be a table")
+    kind = table.get("kind")
+    if kind is None:
+        raise ProjectError(f"{file}: {where} needs kind = one of {', '.join(KINDS)}")
+    if kind not in KINDS:
+        raise ProjectError(f"{file}: {where}.kind = {kind!r} is not a known experiment kind"
+                           f"{suggest(str(kind), KINDS)}; known kinds: {', '.join(KINDS)}")
+    check_keys(table, COMMON_EXPERIMENT_KEYS + KIND_KEYS[kind], where=where, file=file)
+    if "file" not in table:
+        raise ProjectError(f"{file}: {where} needs file = \"log.csv\" (or a list of logs)")
+    resample = table.get("resample", False)
+    if not isinstance(resample, bool):
+        raise ProjectError(f"{file}: {where}.resample must be true or false, found {resample!r}")
+    options = {k: table[k] for k in KIND_KEYS[kind] if k in table}
+    for key in ("start", "controller"):
+        if key in options:
+            sub = get_table(table, key, where=where, file=file)
+            options[key] = {k: get_number(sub, k, where=f"{where}.{key}", file=file) for k in sub}
+    return Experiment(
+        name=name, kind=kind,
+        files=_paths(table["file"], file, f"{where}.file"),
+        validation=_paths(table["validation"], file, f"{where}.validation")
+        if "validation" in table else (),
+        columns=_str_map(table, "columns", where, file, values="column name"),
+        units=_str_map(table, "units", where, file, values="unit"),
+        nan_policy=get_str(table, "nan_policy", where=where, file=file, default="raise",
+                           choices=NAN_POLICIES),
+        sampling_tolerance=get_number(table, "sampling_tolerance", where=where, file=file,
+                                      default=0.05, positive=True),
+        resample=resample, options=options)
+
+
+def _design(table: dict, file: Path) -> dict[str, dict[str, Any]]:
+    check_keys(table, DESIGN_KEYS, where="[design]", file=file)
+    design: dict[str, dict[str, Any]] = {}
+    for loop, sub in table.items():
+        where = f"[design.{loop}]"
+        if not isinstance(sub, dict):
+            raise ProjectError(f"{file}: {where} must be a table")
+        check_keys(sub, DESIGN_KEYS[loop], where=where, file=file)
+        values: dict[str, Any] = {}
+        for key, value in sub.items():
+            if key == "gains":
+                gains = get_table(sub, "gains", where=where, file=file)
+                check_keys(gains, GAIN_KEYS.get(loop, ()), where=f"{where}.gains", file=file)
+                values["gains"] = {k: get_number(gains, k, where=f"{where}.gains", file=file,
+                                                 minimum=0.0) for k in gains}
+            elif key.endswith("_range"):
+                if (not isinstance(value, list) or len(value) != 2
+                        or not all(isinstance(v, int | float) for v in value)
+                        or not value[0] < value[1]):
+                    raise ProjectError(f"{file}: {where}.{key} must be [low, high] with "
+                                       f"low < high, found {value!r}")
+                values[key] = [float(v) for v in value]
+            elif key == "load":
+                values[key] = get_str(sub, key, where=where, file=file,
+                                      choices=("free", "clamped"))
+            else:
+                values[key] = get_number(sub, key, where=where, file=file, minimum=0.0)
+        design[loop] = values
+    return design

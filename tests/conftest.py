@@ -1,0 +1,29 @@
+"""Shared test setup: the Agg backend, paths to the bundled and shared data sets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+REPO = Path(__file__).resolve().parents[1]
+REAL = REPO / "datasets" / "real"
+SHARED = REPO.parent / "shared" / "datasets"
+
+
+def real_dataset(name: str) -> Path:
+    """A real data set: the bundled copy in datasets/real, else ../shared/datasets."""
+    for root in (REAL, SHARED):
+        if (root / name).is_dir():
+            return root / name
+    pytest.skip(f"data set {name} not found in {REAL} or {SHARED}")
+
+
+@pytest.fixture
+def rng():
+    import numpy as np
+
+    return np.random.default_rng(20261213)
