@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from jointlab.project import Experiment, Project
+from jointlab.project import Project
 
-Step = Callable[[Project, Experiment, Callable[[str], None]], dict]
+# (project, LoadedExperiment, progress) -> identified.json entry
+Step = Callable[[Project, object, Callable[[str], None]], dict]
 
 STEPS: dict[str, Step] = {}

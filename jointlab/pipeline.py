@@ -6,6 +6,7 @@ Every step reads what it needs through validated loaders and writes atomically
 
 from __future__ import annotations
 
+import hashlib
 import platform
 import time
 from collections.abc import Callable
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from jointlab.artifacts import read_json, write_json
 from jointlab.project import Experiment, Project, load_project
+from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
 
 Progress = Callable[[str], None]
@@ -55,19 +57,48 @@ def versions() -> dict[str, str]:
     return out
 
 
-def provenance(project: Project) -> dict:
-    """Load every log of the project (validating it) and describe it for the report."""
-    logs = []
+@dataclass(frozen=True)
+class LoadedExperiment:
+    """An experiment with its validated logs (plateau tables are read by their step)."""
+
+    experiment: Experiment
+    logs: tuple[Log, ...]
+    validation: tuple[Log, ...]
+
+
+def load_logs(project: Project) -> dict[str, LoadedExperiment]:
+    """Load and validate every log of the project before anything is fitted."""
+    loaded = {}
     for exp in project.experiments.values():
-        for role, paths in (("estimation", exp.files), ("validation", exp.validation)):
-            for path in paths:
-                entry = project.load(exp, path).provenance()
+        if exp.options.get("format") == "plateaus":
+            loaded[exp.name] = LoadedExperiment(exp, (), ())
+            continue
+        loaded[exp.name] = LoadedExperiment(
+            exp, tuple(project.load(exp, p) for p in exp.files),
+            tuple(project.load(exp, p) for p in exp.validation))
+    return loaded
+
+
+def provenance(project: Project, loaded: dict[str, LoadedExperiment]) -> dict:
+    """Files, hashes, samples, units and loader warnings, for the report."""
+    logs = []
+    for item in loaded.values():
+        exp = item.experiment
+        if not item.logs:  # a plateau table: name and hash it
+            for path in exp.files:
+                logs.append({"experiment": exp.name, "role": "estimation",
+                             "file": _rel(path, project.root), "kind": exp.kind,
+                             "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+                             "format": "plateau table", "warnings": []})
+        for role, group in (("estimation", item.logs), ("validation", item.validation)):
+            for log in group:
+                entry = log.provenance()
                 entry.update(experiment=exp.name, role=role,
-                             file=_rel(path, project.root))
+                             file=_rel(Path(log.source), project.root))
                 logs.append(entry)
-    return {"project": _rel(project.path, Path.cwd()), "project_text":
-            project.path.read_text(encoding="utf-8"), "logs": logs,
-            "versions": versions(), "date": datetime.now(UTC).isoformat(timespec="seconds")}
+    return {"project": str(project.path), "project_text": project.path.read_text(
+        encoding="utf-8"), "logs": logs, "versions": versions(),
+        "date": datetime.now(UTC).isoformat(timespec="seconds")}
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -81,24 +112,23 @@ def _rel(path: Path, root: Path) -> str:
 # identify
 
 
-def _identify_experiment(project: Project, exp: Experiment, progress: Progress) -> dict:
+def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
+    """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``)."""
     from jointlab import identify_steps
 
-    step = identify_steps.STEPS.get(exp.kind)
-    if step is None:
-        raise NotAvailable(f"experiment {exp.name!r}: fitting kind {exp.kind!r} is not "
-                           "available in this version of jointlab")
-    return step(project, exp, progress)
-
-
-def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Fit every experiment; writes ``out/identified.json``."""
     progress(f"identify: {project.name} ({len(project.experiments)} experiments)")
+    loaded = load_logs(project)
+    missing = [f"{item.experiment.name} ({item.experiment.kind})" for item in loaded.values()
+               if item.experiment.kind not in identify_steps.STEPS]
+    if missing:
+        raise NotAvailable(f"fitting {', '.join(missing)} is not available in this version of "
+                           "jointlab (it lands with the identification issue)")
     results = {}
-    for exp in project.experiments.values():
+    for name, item in loaded.items():
         t0 = time.perf_counter()
-        results[exp.name] = _identify_experiment(project, exp, progress)
-        progress(f"  {exp.name} ({exp.kind}): {time.perf_counter() - t0:.1f} s")
+        results[name] = identify_steps.STEPS[item.experiment.kind](project, item, progress)
+        progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
+    write_json(out / "provenance.json", provenance(project, loaded))
     return write_json(out / "identified.json", results)
 
 
