@@ -1,0 +1,780 @@
+"""The drive twin: nonlinear elastic joint drive, sensors and the discrete cascade (Section 5.3).
+
+Plant. The linear part of the drive (:meth:`sysid.models.DriveModel.linear_plant`: inertias,
+viscous friction, ECM states, gearbox spring, environment spring, optionally the motor R-L
+circuit) is discretised *exactly* at the base step ``dt`` (zero-order hold, matrix exponential
+of the augmented matrix). Everything non-linear is an input held over one step:
+
+* the non-viscous motor friction (Coulomb / Stribeck / asymmetric part), with a stick-slip rule
+  that makes the motor stop exactly instead of chattering (see :func:`_friction_step`);
+* the cubic part of a cubic gearbox (tangent linearisation: the discretisation is recomputed,
+  and cached, for the tangent stiffness on a 0.1 % grid, and the remainder is held);
+* gravity of a lever with a mass, ``m g l sin(theta_l)``, and the user's external torque.
+
+The stiff load-side elastomer mode (k3 against J_tot,L,drive, ≈ 4.4e3 rad/s, nearly undamped)
+and the three-mass gearbox mode (≈ 3.6e4 rad/s) are far above the 1 kHz Nyquist frequency; the
+exact discretisation is stable and exact at the samples for them, where an explicit integrator at
+1 ms would diverge (docs/drive_model.md, "Discretisation").
+
+Sensors (Section 5.1.1): 12-bit absolute encoders (quantum 2π/4096) on the motor (theta_m), the
+elastomer torsion (theta_s) and the output (theta_l); motor speed by backward difference of the
+quantised motor angle at the speed-loop rate; motor current with optional Gaussian noise from a
+``numpy.random.Generator`` passed in.
+
+Cascade (Section 5.3, Table 5.8): position PD (eq. 5.12) or any outer law every 6 ms ->
+``tau_des`` saturated to ±8 N·m -> torque PI (eq. 5.11) every 4 ms on the discrete (Tustin) ECM
+estimate of the measured torsion -> motor speed reference saturated to ±700 rad/s -> speed PI
+(eq. 5.10) every 1 ms plus friction feed-forward ``F_vd ω + F_vs sign(ω)`` -> motor torque
+command saturated to ``k_t i_max`` -> applied as torque (ideal current loop) or as a duty cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import scipy.linalg
+import scipy.signal
+
+from sysid.errors import DataError, ProjectError
+from sysid.models import ECM, CoulombViscousFriction, CubicGearbox, DriveModel, _Friction
+
+__all__ = [
+    "Sensors",
+    "Environment",
+    "Cascade",
+    "Measurements",
+    "DiscretePI",
+    "DiscreteECM",
+    "PDPositionLaw",
+    "SimResult",
+    "DiscretePlant",
+    "simulate",
+    "simulate_cascade",
+    "step_sequence",
+    "CANONICAL_SIGNALS",
+]
+
+CANONICAL_SIGNALS = ("t", "theta_m", "omega_m", "omega_m_ref", "tau_m", "i_m", "u", "theta_g",
+                     "theta_s", "theta_l", "tau_l", "tau_des")
+EXTRA_SIGNALS = ("omega_l", "tau_hat", "tau_ext", "theta_l_ref", "theta_m_true", "omega_m_true",
+                 "theta_s_true", "theta_l_true", "i_m_true", "tau_m_true")
+
+Profile = float | Sequence[float] | np.ndarray | Callable[[Any], Any] | None
+
+
+# ---------------------------------------------------------------------------------------------
+# configuration objects
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Sensors:
+    """Sensor model (Section 5.1.1).
+
+    ``encoder_bits``: resolution of the three absolute encoders (12 bit: quantum 2π/4096 rad);
+    ``0`` disables quantisation. ``current_noise_std``: standard deviation (A) of white noise on
+    the measured current; needs ``rng`` in the simulate call when positive.
+    """
+
+    encoder_bits: int = 12
+    current_noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.encoder_bits, int) or self.encoder_bits < 0:
+            raise ProjectError(f"Sensors: encoder_bits must be a non-negative integer, got "
+                               f"{self.encoder_bits!r}")
+        if not (math.isfinite(self.current_noise_std) and self.current_noise_std >= 0):
+            raise ProjectError(f"Sensors: current_noise_std must be >= 0, got "
+                               f"{self.current_noise_std!r}")
+
+    @property
+    def quantum(self) -> float:
+        """Encoder quantum in rad (0 when quantisation is off)."""
+        return 0.0 if self.encoder_bits == 0 else 2.0 * math.pi / 2 ** self.encoder_bits
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"encoder_bits": self.encoder_bits,
+                "current_noise_std": float(self.current_noise_std)}
+
+
+@dataclass(frozen=True)
+class Environment:
+    """What the drive output is attached to.
+
+    ``clamp``: ``None`` (free output), ``"load"`` (theta_l held at 0, torque through the
+    elastomer) or ``"gearbox"`` (gearbox output held at 0, no elastomer: the clamp test of
+    Section 5.2.1, ``tau_l`` is then the gearbox torque). ``inertia``: extra load inertia
+    (kg·m²). ``lever_mass`` at ``lever_length``: a lever with a point mass (adds m l² and the
+    gravity torque ``m g l sin(theta_l)``, theta_l = 0 hanging down, Section 5.1.2 experiment).
+    ``stiffness``/``damping``/``theta0``: an environment spring-damper
+    ``k (theta_l - theta0) + d omega_l`` (kept in the exact linear part).
+    """
+
+    clamp: str | None = None
+    inertia: float = 0.0
+    lever_mass: float = 0.0
+    lever_length: float = 0.0
+    gravity: float = 9.81
+    stiffness: float = 0.0
+    damping: float = 0.0
+    theta0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.clamp not in (None, "load", "gearbox"):
+            raise ProjectError(f"Environment: clamp must be None, 'load' or 'gearbox', got "
+                               f"{self.clamp!r}")
+        for f in fields(self):
+            if f.name in ("clamp", "theta0"):
+                continue
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ProjectError(f"Environment: {f.name!r} must be finite and >= 0, got {v!r}")
+        if self.clamp is not None and (self.inertia or self.lever_mass or self.stiffness
+                                       or self.damping):
+            raise ProjectError("Environment: a clamped output cannot also carry a load; set "
+                               "clamp=None or remove inertia/lever/spring")
+
+    @classmethod
+    def clamped(cls, *, at: str = "load") -> Environment:
+        return cls(clamp=at)
+
+    @classmethod
+    def lever(cls, *, mass: float, length: float, inertia: float = 0.0) -> Environment:
+        return cls(lever_mass=mass, lever_length=length, inertia=inertia)
+
+    @classmethod
+    def spring(cls, *, stiffness: float, damping: float = 0.0, theta0: float = 0.0
+               ) -> Environment:
+        return cls(stiffness=stiffness, damping=damping, theta0=theta0)
+
+    @property
+    def J_extra(self) -> float:
+        return self.inertia + self.lever_mass * self.lever_length ** 2
+
+    def gravity_torque(self, theta_l: Any) -> Any:
+        """``m g l sin(theta_l)`` (N·m), opposing positive load motion."""
+        return self.lever_mass * self.gravity * self.lever_length * np.sin(theta_l)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (getattr(self, f.name) if f.name == "clamp"
+                         else float(getattr(self, f.name))) for f in fields(self)}
+
+
+def _table_5_6_friction() -> CoulombViscousFriction:
+    return CoulombViscousFriction.table_5_6()
+
+
+@dataclass(frozen=True)
+class Cascade:
+    """Cascade controller settings (Section 5.3, Table 5.8).
+
+    Speed PI ``C_ω = k_omega + i_omega/s`` (eq. 5.10) outputs a motor torque (N·m per rad/s);
+    torque PI ``C_τ = k_tau + i_tau/s`` (eq. 5.11) outputs the motor speed reference (rad/s per
+    N·m); position PD ``tau_des = k_p e_p - d_p omega_l`` (eq. 5.12; k_p = 10, d_p = 0.1 as in
+    Section 5.4.1). Loop periods 1/4/6 ms; ``tau_des_max`` = 8 N·m; ``omega_ref_max`` = the
+    catalogue's 700 rad/s; ``tau_m_max`` defaults to the motor's ``k_t i_max``.
+    ``friction_ff`` is the controller's friction model for the feed-forward (Section 5.3.1 uses
+    the Section 5.2.2 fit, Table 5.6); ``None`` switches the feed-forward off. ``ecm`` is the
+    controller's coupling model (default: the plant's).
+    """
+
+    k_omega: float = 0.00312
+    i_omega: float = 0.312
+    k_tau: float = 10.0
+    i_tau: float = 300.0
+    k_p: float = 10.0
+    d_p: float = 0.1
+    dt_speed: float = 1e-3
+    dt_torque: float = 4e-3
+    dt_position: float = 6e-3
+    tau_des_max: float = 8.0
+    omega_ref_max: float = 700.0
+    tau_m_max: float | None = None
+    friction_ff: _Friction | None = field(default_factory=_table_5_6_friction)
+    ecm: ECM | None = None
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("friction_ff", "ecm") or v is None:
+                continue
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ProjectError(f"Cascade: {f.name!r} must be finite and >= 0, got {v!r}")
+        for name in ("dt_speed", "dt_torque", "dt_position"):
+            if getattr(self, name) <= 0:
+                raise ProjectError(f"Cascade: {name!r} must be positive")
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v.to_dict() if hasattr(v, "to_dict") else (None if v is None
+                                                                     else float(v))
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Measurements:
+    """What an outer law sees at its sample instant (all from sensors, SI units).
+
+    ``omega_l`` is the backward difference of the output encoder over the outer-loop period;
+    ``tau_hat`` the latest ECM torque estimate (torque loop).
+    """
+
+    t: float
+    theta_m: float
+    omega_m: float
+    theta_s: float
+    theta_l: float
+    omega_l: float
+    tau_hat: float
+
+
+# ---------------------------------------------------------------------------------------------
+# small reusable controller pieces
+# ---------------------------------------------------------------------------------------------
+
+class DiscretePI:
+    """Discrete PI with clamping anti-windup: ``C(z) = kp + ki T z/(z - 1)`` (backward Euler).
+
+    ``u_k = kp e_k + I_k + ff_k`` with ``I_k = I_{k-1} + ki T e_k``; when ``u_k`` exceeds
+    ``±limit`` the output is clipped and the integrator keeps its previous value if the error
+    would drive it further into saturation (conditional integration).
+    """
+
+    def __init__(self, *, kp: float, ki: float, dt: float, limit: float = math.inf) -> None:
+        self.kp, self.ki, self.dt, self.limit = float(kp), float(ki), float(dt), float(limit)
+        self.integral = 0.0
+        self.saturated = False
+
+    def reset(self, integral: float = 0.0) -> None:
+        self.integral = float(integral)
+        self.saturated = False
+
+    def step(self, error: float, feedforward: float = 0.0) -> float:
+        i_new = self.integral + self.ki * self.dt * error
+        v = self.kp * error + i_new + feedforward
+        self.saturated = False
+        if v > self.limit:
+            v, self.saturated = self.limit, True
+            if error > 0:
+                i_new = self.integral
+        elif v < -self.limit:
+            v, self.saturated = -self.limit, True
+            if error < 0:
+                i_new = self.integral
+        self.integral = i_new
+        return v
+
+    def tf(self):
+        """The unsaturated controller as a python-control discrete TransferFunction."""
+        import control
+        T = self.dt
+        return control.tf([self.kp + self.ki * T, -self.kp], [1.0, -1.0], T)
+
+
+class DiscreteECM:
+    """The ECM torque estimator of the microcontroller: ``ECM(s)`` discretised (Tustin default).
+
+    ``step(theta_s)`` returns ``tau_hat`` for the torsion sample and advances the state.
+    """
+
+    def __init__(self, ecm: ECM, *, dt: float, method: str = "bilinear") -> None:
+        A, B, C, D = ecm.matrices()
+        Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method=method)
+        self.ecm, self.dt, self.method = ecm, float(dt), method
+        self.Ad, self.Bd, self.Cd, self.Dd = Ad, Bd[:, 0], Cd[0], float(Dd[0, 0])
+        self.x = np.zeros(2)
+
+    def reset(self, theta_s: float = 0.0) -> None:
+        """Start at rest under a constant torsion (the estimate then equals ECM(0)*theta_s)."""
+        self.x = np.linalg.solve(np.eye(2) - self.Ad, self.Bd * theta_s)
+
+    def step(self, theta_s: float) -> float:
+        y = float(self.Cd @ self.x) + self.Dd * theta_s
+        self.x = self.Ad @ self.x + self.Bd * theta_s
+        return y
+
+    def tf(self):
+        import control
+        return control.sample_system(self.ecm.tf(), self.dt, method="tustin"
+                                     if self.method == "bilinear" else self.method)
+
+
+class PDPositionLaw:
+    """Position PD of eq. (5.12): ``tau_des = k_p (theta_ref(t) - theta_l) - d_p omega_l``."""
+
+    def __init__(self, *, k_p: float, d_p: float, theta_ref: Callable[[float], float]) -> None:
+        self.k_p, self.d_p, self.theta_ref = float(k_p), float(d_p), theta_ref
+
+    def __call__(self, t: float, meas: Measurements) -> float:
+        return self.k_p * (self.theta_ref(t) - meas.theta_l) - self.d_p * meas.omega_l
+
+
+def step_sequence(levels: Sequence[float], *, step_duration: float) -> Callable[[Any], Any]:
+    """Piecewise constant profile: ``levels[j]`` on ``[j T, (j+1) T)``, last level held.
+
+    E.g. the friction experiment of Section 5.2.2: speed steps of 2.5 s from -30 to 30 rad/s.
+    """
+    lv = np.asarray(levels, dtype=float)
+    if lv.ndim != 1 or lv.size == 0 or not step_duration > 0:
+        raise ProjectError("step_sequence: need a non-empty 1-D list of levels and "
+                           "step_duration > 0")
+
+    def profile(t: Any) -> Any:
+        j = np.clip(np.floor(np.asarray(t, dtype=float) / step_duration).astype(int), 0,
+                    lv.size - 1)
+        return lv[j]
+
+    return profile
+
+
+# ---------------------------------------------------------------------------------------------
+# result
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated record sampled at the base step.
+
+    Canonical signals (INTERFACE.md) are what the drive's sensors and controller would log:
+    ``theta_m``, ``theta_s``, ``theta_l`` quantised encoder readings; ``theta_g`` =
+    ``theta_s + theta_l`` from the two encoders (0 with a gearbox clamp); ``omega_m`` backward
+    difference of the motor encoder; ``i_m`` measured current (noise), ``tau_m = k_t i_m``;
+    ``u`` duty cycle; ``omega_m_ref`` speed reference; ``tau_des`` torque reference; ``tau_l``
+    the true torque transmitted at the output (elastomer torque, or gearbox torque at a gearbox
+    clamp) -- an ideal output torque sensor. Extras: ``omega_l`` (true), ``tau_hat`` (ECM
+    estimate), ``tau_ext`` (external load torque, gravity/spring/user), ``theta_l_ref`` and the
+    true ``*_true`` values. A signal that does not exist in a run (``u`` under torque actuation,
+    ``omega_m_ref`` open loop, ...) is NaN and missing from ``available``.
+    """
+
+    t: np.ndarray
+    theta_m: np.ndarray
+    omega_m: np.ndarray
+    omega_m_ref: np.ndarray
+    tau_m: np.ndarray
+    i_m: np.ndarray
+    u: np.ndarray
+    theta_g: np.ndarray
+    theta_s: np.ndarray
+    theta_l: np.ndarray
+    tau_l: np.ndarray
+    tau_des: np.ndarray
+    omega_l: np.ndarray
+    tau_hat: np.ndarray
+    tau_ext: np.ndarray
+    theta_l_ref: np.ndarray
+    theta_m_true: np.ndarray
+    omega_m_true: np.ndarray
+    theta_s_true: np.ndarray
+    theta_l_true: np.ndarray
+    i_m_true: np.ndarray
+    tau_m_true: np.ndarray
+    dt: float
+    mode: str
+    actuation: str
+    available: tuple[str, ...]
+    model: dict[str, Any]
+
+    def to_frame(self, *, extras: bool = False, available_only: bool = False) -> pd.DataFrame:
+        """DataFrame with the canonical columns (and the extras when asked)."""
+        cols = list(CANONICAL_SIGNALS) + (list(EXTRA_SIGNALS) if extras else [])
+        if available_only:
+            cols = [c for c in cols if c in self.available]
+        return pd.DataFrame({c: getattr(self, c) for c in cols})
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-plain: signals as lists (NaN -> None, listed in ``available``), plus metadata."""
+        out: dict[str, Any] = {"dt": float(self.dt), "mode": self.mode,
+                               "actuation": self.actuation, "available": list(self.available),
+                               "model": self.model}
+        for c in CANONICAL_SIGNALS + EXTRA_SIGNALS:
+            a = getattr(self, c)
+            out[c] = [None if not math.isfinite(v) else v for v in a.tolist()]
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the discretised plant
+# ---------------------------------------------------------------------------------------------
+
+def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Φ, Γ], [0, I]]."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = scipy.linalg.expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+class DiscretePlant:
+    """The drive's linear part discretised exactly at ``dt``, with the held non-linear inputs.
+
+    Inputs per step: column 0 the actuation (torque ``tau_m`` or voltage ``v``), 1 the external
+    load torque, 2 the non-viscous motor friction, 3 the gearbox spring remainder.
+    """
+
+    _KGRID = 1e-3  # relative grid of the tangent-stiffness cache (cubic gearbox)
+
+    def __init__(self, model: DriveModel, *, dt: float, environment: Environment,
+                 electrics: bool) -> None:
+        self.model, self.dt, self.env, self.electrics = model, float(dt), environment, electrics
+        kind = model.model
+        if environment.clamp == "gearbox" and kind == "rigid":
+            kind = "two_mass"  # the clamp test needs the gearbox spring, rigid has none
+        self.kind = kind
+        self._kw = dict(model=kind, clamp=environment.clamp, electrics=electrics,
+                        J_extra=environment.J_extra, k_env=environment.stiffness,
+                        d_env=environment.damping)
+        self.lin = model.linear_plant(**self._kw)
+        self.Phi, self.Gamma = _zoh(self.lin.A, self.lin.B, self.dt)
+        self.nonlinear_gear = (isinstance(model.gearbox, CubicGearbox)
+                               and (kind == "three_mass" or environment.clamp == "gearbox"))
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.states = self.lin.states
+
+    def matrices_for(self, torsion: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """(Φ, Γ, held remainder) for the current gearbox torsion (cubic gearbox only)."""
+        gb = self.model.gearbox
+        k_tan = float(gb.tangent_stiffness(torsion))
+        key = int(round(math.log(k_tan / gb.stiffness) / math.log1p(self._KGRID)))
+        if key not in self._cache:
+            k_q = gb.stiffness * (1.0 + self._KGRID) ** key
+            lin = self.model.linear_plant(**self._kw, gearbox_stiffness=k_q)
+            self._cache[key] = (*_zoh(lin.A, lin.B, self.dt), k_q)
+        Phi, Gamma, k_q = self._cache[key]
+        remainder = float(gb.torque(torsion)) - k_q * torsion
+        return Phi, Gamma, remainder
+
+
+def _friction_step(friction: _Friction, omega: float, a: float, b: float
+                   ) -> tuple[float, bool]:
+    """Non-viscous motor friction to hold over the next step (stick-slip without chatter).
+
+    ``a`` is the motor speed at the end of the step with zero friction input and ``b < 0`` its
+    sensitivity to the friction input. If the motor slides and keeps its direction with kinetic
+    friction, that friction is used; otherwise the friction that stops the motor exactly at the
+    end of the step is used if static friction can supply it (stick), else the motor breaks away
+    in the direction it is pushed, with the kinetic friction of that direction. Returns the
+    friction and whether the motor sticks (ends the step at rest).
+    """
+    if omega != 0.0:
+        f = float(friction.sliding(omega))
+        if (a + b * f) * omega > 0.0:
+            return f, False
+    f_stick = -a / b
+    lo, hi = friction.stick_band()
+    if lo <= f_stick <= hi and hi > lo:
+        return f_stick, True
+    direction = 1.0 if f_stick > hi else -1.0
+    return float(friction.sliding(direction * 1e-300)), False
+
+
+def _profile(value: Profile, t: np.ndarray, name: str) -> np.ndarray | None:
+    """Evaluate an input profile (constant, array of len(t) or callable of t) on the grid."""
+    if value is None:
+        return None
+    if callable(value):
+        try:
+            out = np.asarray(value(t), dtype=float)
+        except Exception:  # noqa: BLE001 - scalar-only callables are allowed
+            out = None
+        if out is None or out.shape != t.shape:
+            out = np.array([float(value(float(ti))) for ti in t])
+    else:
+        out = np.asarray(value, dtype=float)
+        if out.ndim == 0:
+            out = np.full(t.shape, float(out))
+        elif out.shape != t.shape:
+            raise DataError(f"input {name!r}: expected {t.size} samples (one per step of the "
+                            f"run), got shape {out.shape}; pass a constant, a callable of t or "
+                            f"an array of that length")
+    if not np.all(np.isfinite(out)):
+        bad = np.flatnonzero(~np.isfinite(out))
+        raise DataError(f"input {name!r} has {bad.size} non-finite values (first at step "
+                        f"{bad[0]}); fix the profile")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the simulation loop
+# ---------------------------------------------------------------------------------------------
+
+def _time_grid(duration: float, dt: float) -> np.ndarray:
+    if not (isinstance(duration, int | float) and duration > 0 and math.isfinite(duration)):
+        raise ProjectError(f"simulate: duration must be positive, got {duration!r}")
+    if not (isinstance(dt, int | float) and dt > 0):
+        raise ProjectError(f"simulate: dt must be positive, got {dt!r}")
+    n = int(round(duration / dt))
+    return np.arange(n) * dt
+
+
+def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environment,
+         sensors: Sensors, rng: np.random.Generator | None, electrics: bool,
+         controller: Callable, tau_user: np.ndarray | None, x0: Mapping[str, float] | None,
+         mode: str) -> SimResult:
+    if sensors.current_noise_std > 0 and rng is None:
+        raise ProjectError("simulate: Sensors.current_noise_std > 0 needs a seeded rng, e.g. "
+                           "rng=numpy.random.default_rng(1)")
+    plant = DiscretePlant(model, dt=dt, environment=environment, electrics=electrics)
+    lin = plant.lin
+    states = lin.states
+    n = t.size
+    x = np.zeros(len(states))
+    for key, val in (x0 or {}).items():
+        if key not in states:
+            raise ProjectError(f"simulate: x0 key {key!r} is not a state of this model; "
+                               f"states are {list(states)}")
+        x[states.index(key)] = float(val)
+    Phi, Gamma = plant.Phi, plant.Gamma
+    g_f = Gamma[:, 2].copy()
+    iw = states.index("omega_m")
+    # output rows (C has no feed-through into the angles)
+    oi = {s: i for i, s in enumerate(lin.outputs)}
+    C_ang = lin.C[[oi["theta_m"], oi["theta_s"], oi["theta_l"], oi["omega_l"]]]
+    c_tau, d_tau = lin.C[oi["tau_s"]], lin.D[oi["tau_s"]]
+    i_i = states.index("i_m") if electrics else None
+    gear_row = None
+    if plant.nonlinear_gear:
+        gear_row = np.zeros(len(states))
+        gear_row[states.index("theta_m")] = 1.0 / model.N
+        if "theta_g" in states:
+            gear_row[states.index("theta_g")] = -1.0
+    friction, motor, env = model.friction, model.motor, environment
+    q = sensors.quantum
+    free_load = "theta_l" in states
+    lever = env.lever_mass > 0 and env.lever_length > 0
+    k_env_theta0 = env.stiffness * env.theta0
+
+    rec = {name: np.full(n, np.nan) for name in CANONICAL_SIGNALS + EXTRA_SIGNALS
+           if name != "t"}
+    noise = (rng.standard_normal(n) * sensors.current_noise_std
+             if sensors.current_noise_std > 0 else np.zeros(n))
+    w = np.zeros(4)
+
+    def quant(v: float) -> float:
+        return q * round(v / q) if q > 0 else v
+
+    th_m_prev = None
+    for k in range(n):
+        ang = C_ang @ x
+        th_m, th_s, th_l = quant(ang[0]), quant(ang[1]), quant(ang[2])
+        if th_m_prev is None:
+            th_m_prev = th_m
+        om_m = (th_m - th_m_prev) / dt
+        th_m_prev = th_m
+        meas = (th_m, om_m, th_s, th_l)
+        # controller: actuation (torque or voltage) and what it wants recorded
+        act, u, rec_k = controller(k, t[k], meas, x)
+        # external load torque held over the step
+        tau_ext = 0.0 if tau_user is None else tau_user[k]
+        if free_load:
+            th_l_true = ang[2]
+            if lever:
+                tau_ext += float(env.gravity_torque(th_l_true))
+            w[1] = tau_ext - k_env_theta0
+            tau_ext_total = tau_ext + env.stiffness * th_l_true + env.damping * ang[3]
+        elif model.model == "rigid" and env.clamp is None:
+            th_l_true = ang[2]
+            if lever:
+                tau_ext += float(env.gravity_torque(th_l_true))
+            w[1] = tau_ext - k_env_theta0
+            tau_ext_total = tau_ext + env.stiffness * th_l_true + env.damping * ang[3]
+        else:
+            w[1] = 0.0
+            tau_ext_total = np.nan
+        w[0] = act
+        if gear_row is not None:
+            Phi, Gamma, w[3] = plant.matrices_for(float(gear_row @ x))
+            g_f = Gamma[:, 2]
+        w[2] = 0.0
+        x_pred = Phi @ x + Gamma @ w
+        f, stuck = _friction_step(friction, float(x[iw]), float(x_pred[iw]), float(g_f[iw]))
+        w[2] = f
+        # record (true values at t_k, inputs held over [t_k, t_k + dt))
+        i_true = float(x[i_i]) if electrics else act / motor.k_t
+        i_meas = i_true + noise[k]
+        rec["theta_m"][k], rec["omega_m"][k] = th_m, om_m
+        rec["theta_s"][k], rec["theta_l"][k] = th_s, th_l
+        rec["theta_g"][k] = 0.0 if env.clamp == "gearbox" else th_s + th_l
+        rec["i_m"][k], rec["tau_m"][k] = i_meas, motor.k_t * i_meas
+        rec["i_m_true"][k], rec["tau_m_true"][k] = i_true, motor.k_t * i_true
+        rec["u"][k] = u
+        rec["tau_l"][k] = float(c_tau @ x + d_tau @ w)
+        rec["tau_ext"][k] = tau_ext_total
+        rec["theta_m_true"][k], rec["omega_m_true"][k] = ang[0], x[iw]
+        rec["theta_s_true"][k], rec["theta_l_true"][k] = ang[1], ang[2]
+        rec["omega_l"][k] = ang[3]
+        for key, val in rec_k.items():
+            rec[key][k] = val
+        x = x_pred + g_f * f
+        if stuck:
+            x[iw] = 0.0
+    available = tuple(["t"] + [c for c in CANONICAL_SIGNALS[1:] + EXTRA_SIGNALS
+                               if np.all(np.isfinite(rec[c]))])
+    return SimResult(t=t.copy(), dt=float(dt), mode=mode,
+                     actuation="duty" if electrics else "torque", available=available,
+                     model=model.to_dict(), **rec)
+
+
+def simulate(model: DriveModel, *, duration: float, dt: float = 1e-3, tau_m: Profile = None,
+             u: Profile = None, tau_l: Profile = None,
+             environment: Environment | None = None, sensors: Sensors | None = None,
+             rng: np.random.Generator | None = None,
+             x0: Mapping[str, float] | None = None) -> SimResult:
+    """Open-loop run: a motor torque profile ``tau_m`` (N·m, ideal current control) or a
+    duty-cycle profile ``u`` (in [-1, 1], clipped; motor electrics simulated).
+
+    Profiles are constants, arrays with one value per step, or callables of t (vectorised or
+    scalar); each is held over its step. ``tau_l`` is an external load torque (N·m, opposing
+    load motion). ``x0`` sets initial states by name (``model.linear_plant().states``).
+    """
+    if (tau_m is None) == (u is None):
+        raise ProjectError("simulate: give exactly one of tau_m (torque actuation) or u "
+                           "(duty-cycle actuation)")
+    environment = environment or Environment()
+    sensors = sensors or Sensors()
+    _check_load(environment, tau_l)
+    t = _time_grid(duration, dt)
+    electrics = u is not None
+    if electrics:
+        prof = np.clip(_profile(u, t, "u"), -1.0, 1.0)
+        V = model.motor.V_supply
+
+        def controller(k, tk, meas, x):
+            return V * prof[k], prof[k], {}
+    else:
+        prof = _profile(tau_m, t, "tau_m")
+
+        def controller(k, tk, meas, x):
+            return prof[k], math.nan, {}
+
+    return _run(model, t, dt, environment=environment, sensors=sensors, rng=rng,
+                electrics=electrics, controller=controller,
+                tau_user=_profile(tau_l, t, "tau_l"), x0=x0, mode="open_loop")
+
+
+def _check_load(environment: Environment, tau_l: Profile) -> None:
+    if environment.clamp is not None and tau_l is not None:
+        raise ProjectError(f"simulate: an external load torque tau_l cannot act on a clamped "
+                           f"output (clamp={environment.clamp!r}); remove tau_l or the clamp")
+
+
+def _every(period: float, dt: float, name: str) -> int:
+    m = period / dt
+    if abs(m - round(m)) > 1e-9 * max(1.0, m) or round(m) < 1:
+        raise ProjectError(f"simulate_cascade: {name} = {period} s is not an integer multiple "
+                           f"of the base step dt = {dt} s")
+    return int(round(m))
+
+
+def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile = None,
+                     tau_des: Profile = None, theta_ref: Profile = None,
+                     law: Callable[[float, Measurements], float] | None = None,
+                     cascade: Cascade | None = None, dt: float | None = None,
+                     actuation: str = "torque", tau_l: Profile = None,
+                     environment: Environment | None = None, sensors: Sensors | None = None,
+                     rng: np.random.Generator | None = None,
+                     x0: Mapping[str, float] | None = None) -> SimResult:
+    """Closed-loop run of the discrete cascade of Section 5.3, entered at one level.
+
+    Give exactly one of ``omega_ref`` (motor speed reference, rad/s: speed loop only),
+    ``tau_des`` (output torque reference, N·m: torque + speed loops), ``theta_ref`` (load angle
+    reference, rad: PD position law of eq. 5.12 with ``cascade.k_p``, ``cascade.d_p``) or
+    ``law`` (any outer law ``tau_des = law(t, measurements)`` called every
+    ``cascade.dt_position``, e.g. the bio-inspired controller). ``actuation`` is ``"torque"``
+    (the torque command is applied directly: an ideal current loop) or ``"duty"`` (duty
+    ``u = (R tau/k_t + k_e omega_hat)/V`` clipped to [-1, 1], motor electrics simulated).
+    The base step ``dt`` defaults to ``cascade.dt_speed``.
+    """
+    given = [n for n, v in (("omega_ref", omega_ref), ("tau_des", tau_des),
+                            ("theta_ref", theta_ref), ("law", law)) if v is not None]
+    if len(given) != 1:
+        raise ProjectError(f"simulate_cascade: give exactly one of omega_ref, tau_des, "
+                           f"theta_ref or law (got {given or 'none'})")
+    if actuation not in ("torque", "duty"):
+        raise ProjectError(f"simulate_cascade: actuation must be 'torque' or 'duty', got "
+                           f"{actuation!r}")
+    cascade = cascade or Cascade()
+    environment = environment or Environment()
+    sensors = sensors or Sensors()
+    _check_load(environment, tau_l)
+    dt = cascade.dt_speed if dt is None else float(dt)
+    t = _time_grid(duration, dt)
+    n_speed = _every(cascade.dt_speed, dt, "dt_speed")
+    n_torque = _every(cascade.dt_torque, dt, "dt_torque")
+    n_pos = _every(cascade.dt_position, dt, "dt_position")
+    motor = model.motor
+    tau_m_max = motor.tau_max if cascade.tau_m_max is None else cascade.tau_m_max
+    speed_pi = DiscretePI(kp=cascade.k_omega, ki=cascade.i_omega, dt=cascade.dt_speed,
+                          limit=tau_m_max)
+    torque_pi = DiscretePI(kp=cascade.k_tau, ki=cascade.i_tau, dt=cascade.dt_torque,
+                           limit=cascade.omega_ref_max)
+    ecm_hat = DiscreteECM(cascade.ecm or model.ecm, dt=cascade.dt_torque)
+    ff = cascade.friction_ff
+    mode = given[0]
+    w_ref = _profile(omega_ref, t, "omega_ref")
+    tau_ref = _profile(tau_des, t, "tau_des")
+    th_ref = _profile(theta_ref, t, "theta_ref")
+    if th_ref is not None:
+        law = PDPositionLaw(k_p=cascade.k_p, d_p=cascade.d_p,
+                            theta_ref=lambda tk: float(th_ref[min(int(round(tk / dt)),
+                                                                  th_ref.size - 1)]))
+    electrics = actuation == "duty"
+    V = motor.V_supply
+    tmax = cascade.tau_des_max
+    st = {"tau_hat": 0.0, "tau_des": 0.0, "omega_ref": 0.0, "tau_cmd": 0.0, "u": 0.0,
+          "th_l_prev": None, "om_l": 0.0, "th_m_prev": None, "om_m": 0.0}
+    ecm_started = [False]
+
+    def controller(k, tk, meas, x):
+        th_m, om_m, th_s, th_l = meas
+        rec: dict[str, float] = {}
+        if mode != "omega_ref":
+            if k % n_torque == 0:
+                if not ecm_started[0]:
+                    ecm_hat.reset(th_s)
+                    ecm_started[0] = True
+                st["tau_hat"] = ecm_hat.step(th_s)
+            if law is not None and k % n_pos == 0:
+                prev = st["th_l_prev"]
+                st["om_l"] = 0.0 if prev is None else (th_l - prev) / (n_pos * dt)
+                st["th_l_prev"] = th_l
+                m = Measurements(t=float(tk), theta_m=th_m, omega_m=om_m, theta_s=th_s,
+                                 theta_l=th_l, omega_l=st["om_l"], tau_hat=st["tau_hat"])
+                st["tau_des"] = min(max(float(law(float(tk), m)), -tmax), tmax)
+            elif tau_ref is not None and k % n_torque == 0:
+                st["tau_des"] = min(max(float(tau_ref[k]), -tmax), tmax)
+            if k % n_torque == 0:
+                st["omega_ref"] = torque_pi.step(st["tau_des"] - st["tau_hat"])
+            rec["tau_des"] = st["tau_des"]
+            rec["tau_hat"] = st["tau_hat"]
+        elif k % n_speed == 0:
+            st["omega_ref"] = min(max(float(w_ref[k]), -cascade.omega_ref_max),
+                                  cascade.omega_ref_max)
+        if k % n_speed == 0:
+            # speed estimate: backward difference of the motor encoder over the speed period
+            prev = st["th_m_prev"]
+            st["om_m"] = 0.0 if prev is None else (th_m - prev) / (n_speed * dt)
+            st["th_m_prev"] = th_m
+            om_hat = st["om_m"]
+            fff = 0.0 if ff is None else float(ff.torque(om_hat))
+            st["tau_cmd"] = speed_pi.step(st["omega_ref"] - om_hat, fff)
+            if electrics:
+                st["u"] = min(max(float(motor.duty_for_torque(st["tau_cmd"], om_hat)), -1.0),
+                              1.0)
+        rec["omega_m_ref"] = st["omega_ref"]
+        if th_ref is not None:
+            rec["theta_l_ref"] = th_ref[k]
+        if electrics:
+            return V * st["u"], st["u"], rec
+        return st["tau_cmd"], math.nan, rec
+
+    return _run(model, t, dt, environment=environment, sensors=sensors, rng=rng,
+                electrics=electrics, controller=controller,
+                tau_user=_profile(tau_l, t, "tau_l"), x0=x0, mode=mode)
