@@ -1,0 +1,395 @@
+"""Routh-Hurwitz tables and two-gain stability regions (thesis Section 5.3.2).
+
+The thesis checks the seventh-order denominator of the torque loop ``W_tau(s)`` with the
+Routh-Hurwitz criterion and finds that, for a given ``k_tau``, stability limits the integral gain
+``i_tau`` (Section 5.3.2, Fig. 5.13, Table 5.8). :func:`routh_table` builds the table for any
+real polynomial; :func:`stability_region` returns, for each proportional gain ``k``, the largest
+integral gain ``i`` for which the closed loop is stable, cross-checked against ``np.roots``.
+
+Numerics (see ``docs/stability.md``):
+
+* the polynomial is scaled to ``max|c| = 1`` (positive leading coefficient), and every new row
+  is scaled to ``max|row| = 1``: a positive factor per row leaves the signs of the first column
+  unchanged and keeps the entries of order one;
+* an entry is zero when it is below ``zero_tol`` times the magnitude of the two products it is
+  computed from (a relative cancellation test, not an absolute threshold);
+* a zero first-column element in a non-zero row is replaced by ``epsilon * max|row|`` (the
+  epsilon method, ``epsilon = 1e-6`` by default); the table is rebuilt with ``epsilon * 1e-3``
+  and the sign count must agree (``epsilon_consistent``); if it does not, the larger RHP count
+  is reported;
+* a row of zeros is replaced by the derivative of the auxiliary polynomial formed from the row
+  above; the auxiliary polynomial's roots (computed in ``u = s^2``) give the roots symmetric
+  about the origin, and those on the imaginary axis are reported.
+
+``stable`` is True only for a table without special cases and without sign changes: a zero in
+the first column always means a root on or right of the imaginary axis.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import control as ct
+import numpy as np
+
+from design.stability import json_plain
+from sysid.errors import DataError
+
+__all__ = [
+    "RouthSpecialCase",
+    "RouthTable",
+    "StabilityRegion",
+    "pi_characteristic_polynomial",
+    "routh_table",
+    "stability_region",
+]
+
+
+@dataclass(frozen=True)
+class RouthSpecialCase:
+    """A special case met while building the table.
+
+    ``kind`` is ``"epsilon"`` (zero first element of the row of power ``power``, replaced by
+    epsilon) or ``"zero_row"`` (the row of power ``power`` was all zeros and was replaced by the
+    derivative of the auxiliary polynomial ``auxiliary`` (coefficients, highest power first) built
+    from the row of power ``power + 1``).
+    """
+
+    kind: Literal["epsilon", "zero_row"]
+    power: int
+    auxiliary: tuple[float, ...] | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "power": self.power, "auxiliary": json_plain(self.auxiliary)}
+
+
+@dataclass(frozen=True)
+class RouthTable:
+    """The Routh array of a polynomial and its verdict.
+
+    ``coefficients`` are the input coefficients (highest power first, leading zeros removed);
+    ``rows[j]`` is the row of power ``powers[j]`` (each row scaled to ``max|entry| = 1``, signs
+    and ratios as in the textbook table, with epsilon substituted where it occurred);
+    ``first_column`` the first entries; ``sign_changes`` their sign changes, equal to
+    ``rhp_roots``, the number of roots with positive real part; ``imaginary_axis_roots`` the
+    roots on the imaginary axis found from auxiliary polynomials; ``status`` is ``"stable"``
+    (all roots in the open left half-plane), ``"marginal"`` (no RHP root, simple imaginary-axis
+    roots) or ``"unstable"``.
+    """
+
+    coefficients: tuple[float, ...]
+    degree: int
+    powers: tuple[int, ...]
+    rows: tuple[tuple[float, ...], ...]
+    first_column: tuple[float, ...]
+    sign_changes: int
+    rhp_roots: int
+    imaginary_axis_roots: tuple[complex, ...]
+    status: Literal["stable", "marginal", "unstable"]
+    special_cases: tuple[RouthSpecialCase, ...]
+    epsilon: float
+    epsilon_consistent: bool
+
+    @property
+    def stable(self) -> bool:
+        return self.status == "stable"
+
+    @property
+    def marginal(self) -> bool:
+        return self.status == "marginal"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "coefficients": json_plain(self.coefficients), "degree": self.degree,
+            "powers": list(self.powers), "rows": json_plain(self.rows),
+            "first_column": json_plain(self.first_column), "sign_changes": self.sign_changes,
+            "rhp_roots": self.rhp_roots,
+            "imaginary_axis_roots": json_plain(self.imaginary_axis_roots),
+            "status": self.status, "stable": self.stable, "marginal": self.marginal,
+            "special_cases": [c.to_dict() for c in self.special_cases],
+            "epsilon": self.epsilon, "epsilon_consistent": self.epsilon_consistent,
+        }
+
+
+def _clean_coeffs(coeffs: Sequence[float], what: str) -> np.ndarray:
+    try:
+        c = np.asarray(coeffs, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be a sequence of real numbers (highest power first), "
+                        f"got {coeffs!r}") from None
+    if c.ndim != 1 or c.size == 0:
+        raise DataError(f"{what} must be a 1-D sequence of coefficients, got shape {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise DataError(f"{what} has non-finite coefficients: {c.tolist()}")
+    nz = np.flatnonzero(c)
+    if nz.size == 0:
+        raise DataError(f"{what} is the zero polynomial; it has no defined roots")
+    return c[nz[0]:]
+
+
+def _axis_roots_of_aux(aux: np.ndarray, power: int) -> tuple[list[complex], bool]:
+    """Imaginary-axis roots of the even/odd auxiliary polynomial and whether any is repeated."""
+    # aux[j] multiplies s^(power - 2j)
+    roots: list[complex] = []
+    repeated = False
+    if power % 2 == 1:
+        roots.append(0j)  # A(s) = s * q(s^2), q of degree (power-1)/2
+    q = np.trim_zeros(np.asarray(aux, dtype=float), "f")
+    if q.size > 1:
+        u = np.roots(q)
+        # polish each u with Newton steps on q
+        dq = np.polyder(q)
+        for _ in range(3):
+            d = np.polyval(dq, u)
+            ok = d != 0
+            u = np.where(ok, u - np.polyval(q, u) / np.where(ok, d, 1.0), u)
+        scale = max(1.0, float(np.max(np.abs(u))))
+        axis = [x for x in u if abs(x.imag) <= 1e-7 * scale and x.real <= 1e-9 * scale]
+        reals = sorted(float(x.real) for x in axis)
+        for a, b in zip(reals, reals[1:], strict=False):
+            if abs(a - b) <= 1e-6 * scale:
+                repeated = True
+        for x in axis:
+            if abs(x.real) <= 1e-9 * scale:       # u = 0 -> s^2 factor: double root at 0
+                repeated = True
+                roots.append(0j)
+            else:
+                w = math.sqrt(-x.real)
+                roots.extend([complex(0, w), complex(0, -w)])
+    if sum(1 for r in roots if r == 0) > 1:
+        repeated = True
+    return roots, repeated
+
+
+def _build(c: np.ndarray, epsilon: float, zero_tol: float):
+    n = c.size - 1
+    width = n // 2 + 1
+    r0 = np.zeros(width)
+    r1 = np.zeros(width)
+    r0[: len(c[0::2])] = c[0::2]
+    r1[: len(c[1::2])] = c[1::2]
+    rows = [r0, r1]
+    specials: list[RouthSpecialCase] = []
+    axis_roots: list[complex] = []
+    repeated_axis = False
+    for i in range(1, n + 1):
+        row = rows[i]
+        power = n - i
+        if not np.any(row):
+            prev = rows[i - 1]
+            p_prev = power + 1
+            aux = prev.copy()
+            deriv = np.array([aux[j] * (p_prev - 2 * j) for j in range(width)], dtype=float)
+            deriv = np.where(np.arange(width) * 2 <= p_prev, deriv, 0.0)
+            aux_coeffs = aux[: p_prev // 2 + 1]
+            specials.append(RouthSpecialCase(kind="zero_row", power=power,
+                                             auxiliary=tuple(float(a) for a in aux_coeffs)))
+            if any(sc.kind == "zero_row" for sc in specials[:-1]):
+                # a nested zero row: the first auxiliary polynomial has repeated roots, which
+                # are already listed from it
+                repeated_axis = True
+            else:
+                roots, rep = _axis_roots_of_aux(aux_coeffs, p_prev)
+                axis_roots.extend(roots)
+                repeated_axis = repeated_axis or rep
+            m = np.max(np.abs(deriv))
+            row = deriv / m if m > 0 else deriv
+            rows[i] = row
+        if row[0] == 0.0:
+            row = row.copy()
+            row[0] = epsilon * float(np.max(np.abs(row)))
+            rows[i] = row
+            specials.append(RouthSpecialCase(kind="epsilon", power=power, auxiliary=None))
+        if i == n:
+            break
+        a, b = rows[i - 1], rows[i]
+        new = np.zeros(width)
+        for j in range(width - 1):
+            p1 = b[0] * a[j + 1]
+            p2 = a[0] * b[j + 1]
+            val = p1 - p2
+            if abs(val) <= zero_tol * (abs(p1) + abs(p2)):
+                val = 0.0
+            new[j] = val / b[0]
+        m = np.max(np.abs(new))
+        rows.append(new / m if m > 0 else new)
+    first = np.array([r[0] for r in rows[: n + 1]])
+    signs = np.sign(first)
+    changes = int(np.sum(signs[1:] != signs[:-1]))
+    return rows[: n + 1], first, changes, specials, axis_roots, repeated_axis
+
+
+def routh_table(coeffs: Sequence[float], *, epsilon: float = 1e-6,
+                zero_tol: float = 1e-10) -> RouthTable:
+    """Routh array of the real polynomial ``coeffs`` (highest power first).
+
+    ``epsilon`` (relative to the row's largest entry) replaces a zero first-column element;
+    ``zero_tol`` is the relative cancellation threshold below which an entry counts as zero.
+    The number of sign changes in the first column equals the number of roots in the open right
+    half-plane; see the module docstring for the special cases.
+    """
+    if not (0.0 < epsilon < 1e-2):
+        raise DataError(f"epsilon must be in (0, 1e-2), got {epsilon!r}")
+    if not (0.0 <= zero_tol < 1e-3):
+        raise DataError(f"zero_tol must be in [0, 1e-3), got {zero_tol!r}")
+    c_in = _clean_coeffs(coeffs, "polynomial")
+    n = c_in.size - 1
+    if n == 0:
+        return RouthTable(coefficients=(float(c_in[0]),), degree=0, powers=(0,),
+                          rows=((1.0,),), first_column=(1.0,), sign_changes=0, rhp_roots=0,
+                          imaginary_axis_roots=(), status="stable", special_cases=(),
+                          epsilon=epsilon, epsilon_consistent=True)
+    c = c_in / np.max(np.abs(c_in))
+    if c[0] < 0:
+        c = -c
+    rows, first, changes, specials, axis, repeated = _build(c, epsilon, zero_tol)
+    consistent = True
+    if any(sc.kind == "epsilon" for sc in specials):
+        _, _, changes2, _, _, _ = _build(c, epsilon * 1e-3, zero_tol)
+        if changes2 != changes:
+            consistent = False
+            changes = max(changes, changes2)
+    if changes > 0:
+        status: Literal["stable", "marginal", "unstable"] = "unstable"
+    elif specials:
+        # no RHP root; a zero in the first column means roots on the imaginary axis
+        has_zero_row = any(sc.kind == "zero_row" for sc in specials)
+        status = "marginal" if (has_zero_row and axis and not repeated and consistent) \
+            else "unstable"
+    else:
+        status = "stable"
+    return RouthTable(coefficients=tuple(float(x) for x in c_in), degree=n,
+                      powers=tuple(range(n, -1, -1)),
+                      rows=tuple(tuple(float(x) for x in r) for r in rows),
+                      first_column=tuple(float(x) for x in first), sign_changes=changes,
+                      rhp_roots=changes, imaginary_axis_roots=tuple(axis), status=status,
+                      special_cases=tuple(specials), epsilon=epsilon,
+                      epsilon_consistent=consistent)
+
+
+# ---------------------------------------------------------------------------------------------
+# stability region in (k, i)
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StabilityRegion:
+    """For each ``k[j]`` the largest stable integral gain ``i_upper[j]`` in ``(i_min, i_max]``.
+
+    ``status[j]``: ``"bounded"`` (a boundary was found by bisection on the Routh verdict),
+    ``"at_i_max"`` (stable up to ``i_max``; ``i_upper = i_max``), ``"none"`` (no stable ``i`` on
+    the scan grid; ``i_upper`` is NaN, ``None`` in JSON). ``contiguous[j]`` is False when the
+    scan found stable points separated by unstable ones (``i_upper`` is then the top of the
+    highest stable interval). ``cross_check[j]``: at the boundary ``np.roots`` puts the
+    right-most root on the imaginary axis (``|max Re| <= 1e-6 * max(1, |root|)``), all roots are
+    in the LHP just below it and one is in the RHP just above it (relative step 1e-4); True for
+    rows without a boundary. ``max_real_part_at_boundary[j]`` is that right-most real part
+    (NaN where there is no boundary).
+    """
+
+    k: np.ndarray
+    i_upper: np.ndarray
+    status: tuple[str, ...]
+    contiguous: np.ndarray
+    cross_check: np.ndarray
+    max_real_part_at_boundary: np.ndarray
+    i_min: float
+    i_max: float
+
+    @property
+    def all_cross_checks_pass(self) -> bool:
+        return bool(np.all(self.cross_check))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"k": json_plain(self.k), "i_upper": json_plain(self.i_upper),
+                "status": list(self.status), "contiguous": json_plain(self.contiguous),
+                "cross_check": json_plain(self.cross_check),
+                "max_real_part_at_boundary": json_plain(self.max_real_part_at_boundary),
+                "i_min": self.i_min, "i_max": self.i_max,
+                "all_cross_checks_pass": self.all_cross_checks_pass}
+
+
+def _stable(fn: Callable[[float, float], Sequence[float]], k: float, i: float) -> bool:
+    return routh_table(fn(k, i)).stable
+
+
+def _max_re(coeffs: Sequence[float]) -> tuple[float, float]:
+    r = np.roots(np.asarray(coeffs, dtype=float))
+    j = int(np.argmax(r.real))
+    return float(r.real[j]), float(abs(r[j]))
+
+
+def stability_region(char_poly_fn: Callable[[float, float], Sequence[float]],
+                     k_values: Sequence[float], *, i_max: float, i_min: float = 0.0,
+                     n_scan: int = 64, rtol: float = 1e-10) -> StabilityRegion:
+    """Largest stable ``i`` for each ``k`` of a characteristic polynomial ``char_poly_fn(k, i)``.
+
+    ``i`` is scanned on ``n_scan`` equally spaced points in ``(i_min, i_max]``; the boundary
+    after the highest stable scan point is located by bisection on the Routh verdict to a
+    relative width ``rtol`` and cross-checked with ``np.roots`` (see :class:`StabilityRegion`).
+    """
+    if not (math.isfinite(i_max) and math.isfinite(i_min) and i_max > i_min):
+        raise DataError(f"need finite i_min < i_max, got i_min={i_min!r}, i_max={i_max!r}")
+    if n_scan < 2:
+        raise DataError(f"n_scan must be at least 2, got {n_scan!r}")
+    ks = np.asarray(k_values, dtype=float).reshape(-1)
+    if ks.size == 0 or not np.all(np.isfinite(ks)):
+        raise DataError(f"k_values must be finite numbers, got {k_values!r}")
+    grid = i_min + (i_max - i_min) * np.arange(1, n_scan + 1) / n_scan
+    i_up = np.full(ks.size, np.nan)
+    status: list[str] = []
+    contiguous = np.ones(ks.size, dtype=bool)
+    check = np.ones(ks.size, dtype=bool)
+    max_re = np.full(ks.size, np.nan)
+    for j, k in enumerate(ks):
+        st = np.array([_stable(char_poly_fn, float(k), float(i)) for i in grid])
+        idx = np.flatnonzero(st)
+        if idx.size == 0:
+            status.append("none")
+            continue
+        contiguous[j] = bool(np.all(np.diff(idx) == 1))
+        top = int(idx[-1])
+        if top == n_scan - 1:
+            status.append("at_i_max")
+            i_up[j] = i_max
+            continue
+        lo, hi = float(grid[top]), float(grid[top + 1])
+        while hi - lo > rtol * max(abs(hi), 1e-300):
+            mid = 0.5 * (lo + hi)
+            if _stable(char_poly_fn, float(k), mid):
+                lo = mid
+            else:
+                hi = mid
+        i_b = 0.5 * (lo + hi)
+        i_up[j] = lo
+        status.append("bounded")
+        re_b, mag_b = _max_re(char_poly_fn(float(k), i_b))
+        re_lo, _ = _max_re(char_poly_fn(float(k), i_b * (1 - 1e-4)))
+        re_hi, _ = _max_re(char_poly_fn(float(k), i_b * (1 + 1e-4)))
+        max_re[j] = re_b
+        check[j] = bool(abs(re_b) <= 1e-6 * max(1.0, mag_b) and re_lo < 0 and re_hi > 0)
+    return StabilityRegion(k=ks, i_upper=i_up, status=tuple(status), contiguous=contiguous,
+                           cross_check=check, max_real_part_at_boundary=max_re,
+                           i_min=float(i_min), i_max=float(i_max))
+
+
+def pi_characteristic_polynomial(G: Any) -> Callable[[float, float], np.ndarray]:
+    """``char(k, i)`` of the unity feedback loop of a continuous plant ``G = num/den`` with the
+    PI controller ``C = k + i/s`` (thesis (5.10)/(5.11)): ``den*s + (k*s + i)*num``.
+    """
+    if not isinstance(G, (ct.TransferFunction, ct.StateSpace)):
+        raise DataError(f"G must be a control.TransferFunction, got {type(G).__name__}")
+    if G.ninputs != 1 or G.noutputs != 1:
+        raise DataError("G must be SISO")
+    if G.dt not in (None, 0):
+        raise DataError(f"G must be continuous for the s-domain PI polynomial, got dt={G.dt}; "
+                        f"use design.stability.analyse_loop for discrete loops")
+    tf = ct.tf(G) if isinstance(G, ct.StateSpace) else G
+    num = np.asarray(tf.num[0][0], dtype=float)
+    den = np.asarray(tf.den[0][0], dtype=float)
+
+    def char(k: float, i: float) -> np.ndarray:
+        return np.polyadd(np.polymul(den, [1.0, 0.0]), np.polymul([float(k), float(i)], num))
+
+    return char

@@ -1,0 +1,929 @@
+"""Loop verdicts: closed-loop stability first, then every crossing, margins and step metrics.
+
+A verdict is what a user gates firmware on, so it must never be wrong in the reassuring
+direction (ARCHITECTURE.md, "Result objects"). :func:`analyse_loop` therefore starts from the
+closed-loop poles of the negative unity feedback loop ``T = L/(1+L)`` (the eigenvalues of the
+closed-loop state matrix, or the roots of the characteristic polynomial ``den_L + num_L``) and
+only then lists margins. python-control's ``margin``/``stability_margins`` return margins for
+unstable loops without saying so: for ``L = 10(s+0.5)/((s-2)(s+5))`` they report a phase margin
+of 79.9 deg and a gain margin of 2, yet ``1+L`` has the root ``(-13+sqrt(189))/2 = +0.374``.
+See ``docs/stability.md``.
+
+Frequency-domain quantities are computed from the factored loop
+``L = g * prod(x - z_i) / prod(x - p_i)`` with ``x = j*omega`` (continuous) or
+``x = exp(j*omega*dt)`` (discrete, ``0 < omega <= pi/dt``). Each factor's angle is evaluated on a
+branch that is continuous along the contour, so the loop phase is unwrapped analytically
+(no ``np.unwrap`` of a sampled curve). Crossings are bracketed on a dense logarithmic grid (with
+extra points around lightly damped roots and, for discrete loops, a linear grid up to Nyquist)
+and refined with :func:`scipy.optimize.brentq`; crossings at the ends (``omega = 0``,
+``omega = pi/dt``, ``omega = inf`` for biproper loops) are evaluated exactly.
+
+Gain margins are labelled by checking the closed loop of ``k*L`` on both sides of each critical
+gain ``k* = 1/|L(j omega_pc)|`` (eigenvalues, not heuristics): ``upper`` when raising the gain
+through ``k*`` destabilises the loop, ``lower`` when lowering it through ``k*`` does.
+
+The settling time follows footnote 6 of Section 5.3.1 of the thesis: the time after which the
+response stays within 5 % of its steady-state value.
+
+JSON encoding (``to_dict``): complex numbers become ``[re, im]`` pairs; infinite floats become the
+strings ``"inf"``/``"-inf"`` (``float("inf")`` parses them back); undefined quantities are
+``None`` and are documented per field. NaN never appears.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import control as ct
+import numpy as np
+from scipy.optimize import brentq
+
+from sysid.errors import DataError, SolverError
+
+__all__ = [
+    "GainCrossover",
+    "LoopVerdict",
+    "PhaseCrossover",
+    "SpecCheck",
+    "StepMetrics",
+    "analyse_loop",
+    "check_loop_specs",
+    "check_spec",
+    "classify_poles",
+    "closed_loop_poles",
+    "json_plain",
+    "step_metrics",
+]
+
+#: A pole is "on the boundary" when ``|Re p| <= POLE_TOL * max(|p|, 1)`` (continuous) or
+#: ``| |z| - 1 | <= POLE_TOL`` (discrete); such a pole makes the verdict "marginal", never stable.
+POLE_TOL = 1e-9
+_POINTS_PER_DECADE = 200
+_AXIS_SNAP = 1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON-plain conversion
+# ---------------------------------------------------------------------------------------------
+def json_plain(value: Any) -> Any:
+    """Convert ``value`` to JSON-plain python values.
+
+    Complex numbers become ``[re, im]``; ``inf``/``-inf`` become the strings ``"inf"``/``"-inf"``;
+    NaN becomes ``None``; numpy scalars and arrays become python numbers and lists; objects with a
+    ``to_dict`` method are converted with it.
+    """
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    if isinstance(value, (complex, np.complexfloating)):
+        return [json_plain(float(value.real)), json_plain(float(value.imag))]
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if isinstance(value, dict):
+        return {str(k): json_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [json_plain(v) for v in value]
+    raise TypeError(f"cannot convert {type(value).__name__} to JSON")
+
+
+def _dataclass_dict(obj: Any) -> dict[str, Any]:
+    return {f.name: json_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+# ---------------------------------------------------------------------------------------------
+# SISO system in factored form
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Siso:
+    num: np.ndarray          # highest power first, same length as den (zero padded)
+    den: np.ndarray          # highest power first, den[0] != 0
+    dt: float | None         # None: continuous
+    ss: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None
+    zeros: np.ndarray
+    poles: np.ndarray
+    gain: float              # num_lead / den[0] (0 for L = 0)
+
+    @property
+    def discrete(self) -> bool:
+        return self.dt is not None
+
+    @property
+    def nyquist(self) -> float:
+        return math.pi / self.dt if self.dt is not None else math.inf
+
+
+def _trim(c: np.ndarray, rtol: float) -> np.ndarray:
+    scale = np.max(np.abs(c)) if c.size else 0.0
+    if scale == 0.0:
+        return np.zeros(1)
+    idx = np.flatnonzero(np.abs(c) > rtol * scale)
+    return c[idx[0]:]
+
+
+def _as_siso(sys: Any, *, what: str) -> _Siso:
+    """Validate a python-control SISO system and put it into polynomial and factored form."""
+    if not isinstance(sys, (ct.TransferFunction, ct.StateSpace)):
+        raise DataError(f"{what} must be a control.TransferFunction or control.StateSpace, "
+                        f"got {type(sys).__name__}; build it with control.tf(num, den[, dt])")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise DataError(f"{what} must be SISO, got {sys.noutputs} outputs x {sys.ninputs} "
+                        f"inputs; analyse one loop at a time")
+    dt = sys.dt
+    if dt is True:
+        raise DataError(f"{what} is discrete with an unspecified sample time (dt=True); "
+                        f"give the sample time in seconds, e.g. control.tf(num, den, 0.001)")
+    dt_f: float | None = None if (dt is None or dt == 0) else float(dt)
+    ss_data = None
+    if isinstance(sys, ct.StateSpace):
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
+            raise DataError(f"{what} has non-finite state-space matrices")
+        ss_data = (A, B, C, float(D[0, 0]))
+        tf = ct.ss2tf(sys)
+        num = _trim(np.atleast_1d(np.asarray(tf.num[0][0], dtype=float)), 1e-12)
+        den = _trim(np.atleast_1d(np.asarray(tf.den[0][0], dtype=float)), 1e-12)
+    else:
+        num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+        den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise DataError(f"{what} has non-finite coefficients: num={num.tolist()}, "
+                            f"den={den.tolist()}")
+        num = _trim(num, 0.0)
+        den = _trim(den, 0.0)
+    if not np.any(den):
+        raise DataError(f"{what} has a zero denominator")
+    if num.size > den.size and np.any(num):
+        raise DataError(f"{what} is improper (numerator degree {num.size - 1} > denominator "
+                        f"degree {den.size - 1}); add the controller's roll-off filter")
+    num_p = np.concatenate([np.zeros(den.size - num.size), num])
+    zeros = np.roots(num) if np.any(num) else np.zeros(0, dtype=complex)
+    poles = np.roots(den)
+    gain = float(num[0] / den[0]) if np.any(num) else 0.0
+    return _Siso(num=num_p, den=den, dt=dt_f, ss=ss_data, zeros=np.asarray(zeros, complex),
+                 poles=np.asarray(poles, complex), gain=gain)
+
+
+def _contour(w: np.ndarray, dt: float | None) -> np.ndarray:
+    return 1j * w if dt is None else np.exp(1j * w * dt)
+
+
+def _factor_angles(roots: np.ndarray, w: np.ndarray, dt: float | None) -> np.ndarray:
+    """Sum over roots r of angle(x - r), each on a branch continuous along the contour.
+
+    Continuous: a root with Re r <= 0 (roots on the axis snapped to it, i.e. the Nyquist
+    contour indents to the right of imaginary-axis poles) gives atan2(w - Im r, -Re r); a root
+    with Re r > 0 gives pi + atan2(Im r - w, Re r). Discrete: |r| <= 1 gives
+    theta + angle(1 - r e^{-j theta}); |r| > 1 gives angle(-r) + angle(1 - e^{j theta}/r).
+    """
+    total = np.zeros_like(w, dtype=float)
+    for r in roots:
+        if dt is None:
+            re = float(r.real)
+            if re <= _AXIS_SNAP * max(abs(r), 1e-300):
+                total += np.arctan2(w - r.imag, max(-re, 0.0))
+            else:
+                total += math.pi + np.arctan2(r.imag - w, re)
+        else:
+            theta = w * dt
+            if abs(r) <= 1.0 + _AXIS_SNAP:
+                total += theta + np.angle(1.0 - r * np.exp(-1j * theta))
+            else:
+                total += np.angle(-r) + np.angle(1.0 - np.exp(1j * theta) / r)
+    return total
+
+
+def _log_abs(sys: _Siso, w: np.ndarray, zeros=None, poles=None, gain=None) -> np.ndarray:
+    """ln |L(x(w))| from the factored form (robust for high orders)."""
+    zeros = sys.zeros if zeros is None else zeros
+    poles = sys.poles if poles is None else poles
+    gain = sys.gain if gain is None else gain
+    x = _contour(np.asarray(w, dtype=float), sys.dt)
+    with np.errstate(divide="ignore"):
+        out = np.full(x.shape, math.log(abs(gain)) if gain != 0 else -math.inf)
+        for z in zeros:
+            out = out + np.log(np.abs(x - z))
+        for p in poles:
+            out = out - np.log(np.abs(x - p))
+    return out
+
+
+def _phase(sys: _Siso, w: np.ndarray) -> np.ndarray:
+    """Unwrapped phase of L in radians (continuous branch, see _factor_angles)."""
+    w = np.asarray(w, dtype=float)
+    base = -math.pi if sys.gain < 0 else 0.0
+    return base + _factor_angles(sys.zeros, w, sys.dt) - _factor_angles(sys.poles, w, sys.dt)
+
+
+def _eval_exact(num: np.ndarray, den: np.ndarray, x: complex) -> complex | None:
+    d = np.polyval(den, x)
+    if d == 0:
+        return None
+    return complex(np.polyval(num, x) / d)
+
+
+# ---------------------------------------------------------------------------------------------
+# closed-loop poles and their classification
+# ---------------------------------------------------------------------------------------------
+def _cl_poles(sys: _Siso, k: float) -> np.ndarray | None:
+    """Closed-loop poles of 1 + k L = 0; None when the loop is ill-posed (1 + k D = 0)."""
+    if sys.ss is not None:
+        A, B, C, D = sys.ss
+        denom = 1.0 + k * D
+        if abs(denom) <= 1e-12 * max(1.0, abs(k * D)):
+            return None
+        if A.size == 0:
+            return np.zeros(0, dtype=complex)
+        return np.linalg.eigvals(A - (k / denom) * (B @ C)).astype(complex)
+    char = sys.den + k * sys.num
+    if abs(char[0]) <= 1e-12 * max(abs(sys.den[0]), abs(k * sys.num[0])):
+        return None
+    return np.roots(char).astype(complex)
+
+
+def classify_poles(poles: Sequence[complex], *, dt: float | None
+                   ) -> Literal["stable", "marginal", "unstable"]:
+    """'stable' only if every pole is strictly inside the stability region by POLE_TOL.
+
+    Continuous: ``Re p < -POLE_TOL*max(|p|,1)``; discrete: ``|z| < 1 - POLE_TOL``. A pole within
+    the tolerance band makes the set 'marginal' (not stable); beyond it 'unstable'.
+    """
+    p = np.asarray(poles, dtype=complex)
+    if p.size == 0:
+        return "stable"
+    if dt is None:
+        tol = POLE_TOL * np.maximum(np.abs(p), 1.0)
+        if np.any(p.real > tol):
+            return "unstable"
+        if np.any(p.real >= -tol):
+            return "marginal"
+        return "stable"
+    mag = np.abs(p)
+    if np.any(mag > 1.0 + POLE_TOL):
+        return "unstable"
+    if np.any(mag >= 1.0 - POLE_TOL):
+        return "marginal"
+    return "stable"
+
+
+def _is_stable_at(sys: _Siso, k: float) -> bool:
+    p = _cl_poles(sys, k)
+    return p is not None and classify_poles(p, dt=sys.dt) == "stable"
+
+
+def closed_loop_poles(L: Any) -> np.ndarray:
+    """Poles of the negative unity feedback loop ``L/(1+L)`` (eigenvalues or roots of 1+L)."""
+    sys = _as_siso(L, what="open loop L")
+    p = _cl_poles(sys, 1.0)
+    if p is None:
+        raise DataError("the loop is ill-posed: 1 + L(inf) = 0 (direct feedthrough D = -1)")
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+# frequency grid and crossings
+# ---------------------------------------------------------------------------------------------
+def _equiv_s(r: complex, dt: float | None) -> complex | None:
+    if dt is None:
+        return r
+    if abs(r) < 1e-300:
+        return None
+    return complex(np.log(r) / dt)
+
+
+def _grid(roots: np.ndarray, dt: float | None) -> np.ndarray:
+    s_roots = [s for s in (_equiv_s(r, dt) for r in roots) if s is not None]
+    mags = [abs(s) for s in s_roots if abs(s) > 1e-300]
+    top = math.pi / dt if dt is not None else None
+    if mags:
+        w_lo, w_hi = min(mags) / 1e3, max(mags) * 1e3
+    else:
+        w_lo, w_hi = 1e-3, 1e3
+    if top is not None:
+        w_lo = min(w_lo, top * 1e-5)
+        w_hi = top
+    w_lo = min(w_lo, w_hi * 1e-6)
+    decades = math.log10(w_hi / w_lo)
+    parts = [np.logspace(math.log10(w_lo), math.log10(w_hi), int(decades * _POINTS_PER_DECADE) + 2)]
+    if top is not None:
+        parts.append(np.linspace(top / 4000.0, top, 4000))
+    offsets = np.concatenate([-np.geomspace(1e-3, 30.0, 40)[::-1], np.geomspace(1e-3, 30.0, 40)])
+    for s in s_roots:
+        w0 = abs(s.imag)
+        if w0 == 0.0 or abs(s.real) > 0.5 * abs(s):
+            continue
+        width = max(abs(s.real), 1e-9 * w0)
+        parts.append(w0 + width * offsets)
+    w = np.concatenate(parts)
+    w = w[(w >= w_lo) & (w <= w_hi)]
+    w = np.unique(w)
+    return w
+
+
+def _merge(values: list[float], rtol: float = 1e-9) -> list[float]:
+    out: list[float] = []
+    for v in sorted(values):
+        if out and abs(v - out[-1]) <= rtol * max(abs(v), 1e-300):
+            continue
+        out.append(v)
+    return out
+
+
+def _refine(f, a: float, b: float) -> float:
+    return float(brentq(f, a, b, xtol=1e-15 * max(abs(a), abs(b)), rtol=1e-15, maxiter=300))
+
+
+def _gain_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
+    if sys.gain == 0:
+        return []
+    f = _log_abs(sys, w)
+    roots: list[float] = []
+
+    def fun(x: float) -> float:
+        return float(_log_abs(sys, np.array([x]))[0])
+
+    for i in range(len(w) - 1):
+        fa, fb = f[i], f[i + 1]
+        if not (np.isfinite(fa) and np.isfinite(fb)):
+            continue
+        if fa == 0.0:
+            roots.append(float(w[i]))
+        elif fa * fb < 0:
+            r = _refine(fun, float(w[i]), float(w[i + 1]))
+            if abs(fun(r)) < 1e-8:
+                roots.append(r)
+    if np.isfinite(f[-1]) and f[-1] == 0.0:
+        roots.append(float(w[-1]))
+    return _merge(roots)
+
+
+def _phase_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
+    """Frequencies in (0, top] where the unwrapped phase meets -180 + 360 n (deg)."""
+    if sys.gain == 0:
+        return []
+    m = (np.degrees(_phase(sys, w)) + 180.0) / 360.0
+    roots: list[float] = []
+    for i in range(len(w) - 1):
+        lo, hi = min(m[i], m[i + 1]), max(m[i], m[i + 1])
+        for n in range(math.ceil(lo), math.floor(hi) + 1):
+            def fun(x: float, n: int = n) -> float:
+                return float(np.degrees(_phase(sys, np.array([x]))[0]) + 180.0 - 360.0 * n)
+
+            fa, fb = fun(float(w[i])), fun(float(w[i + 1]))
+            if fa == 0.0:
+                r = float(w[i])
+            elif fb == 0.0:
+                r = float(w[i + 1])
+            elif fa * fb < 0:
+                r = _refine(fun, float(w[i]), float(w[i + 1]))
+            else:
+                continue
+            # a phase jump (root on the contour) is not a crossing: require continuity
+            if abs(fun(r)) < 1e-6:
+                roots.append(r)
+    return _merge(roots)
+
+
+# ---------------------------------------------------------------------------------------------
+# result objects
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GainCrossover:
+    """One gain crossover |L| = 1.
+
+    ``phase_deg`` is the unwrapped loop phase; ``phase_margin_deg`` is signed and measured from
+    the nearest -180 + k*360 deg line (in [-180, 180]); ``delay_margin_s`` is the smallest extra
+    delay that puts this crossing on -1: ``((PM mod 360) in rad) / omega`` (= PM_rad/omega for
+    PM >= 0); ``delay_margin_samples`` is ``delay_margin_s/dt`` for discrete loops, else None.
+    """
+
+    omega_rad_s: float
+    phase_deg: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    delay_margin_samples: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return _dataclass_dict(self)
+
+
+@dataclass(frozen=True)
+class PhaseCrossover:
+    """One phase crossover arg L = -180 + k*360 deg (including the exact ends of the contour).
+
+    ``critical_gain`` is ``k* = 1/|L|``: the closed loop of ``k* L`` has a pole on the stability
+    boundary. ``stable_below``/``stable_above`` are the closed-loop verdicts (eigenvalues) for
+    ``k*(1-delta)`` and ``k*(1+delta)``. ``kind`` is ``"upper"`` when raising the gain through
+    ``k*`` destabilises (stable below, unstable above), ``"lower"`` when lowering it through
+    ``k*`` destabilises (stable above, unstable below), ``"none"`` when stability does not change.
+    ``margin`` is the factor between the nominal gain and ``k*`` (``k*`` if ``k* >= 1``, else
+    ``1/k*``), ``margin_db`` its value in dB (>= 0).
+    """
+
+    omega_rad_s: float
+    magnitude: float
+    critical_gain: float
+    kind: Literal["upper", "lower", "none"]
+    margin: float
+    margin_db: float
+    stable_below: bool
+    stable_above: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return _dataclass_dict(self)
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Unit-step metrics of a stable closed loop.
+
+    ``overshoot`` is the fraction ``max(y)/y_ss - 1`` (0 when there is none); ``undershoot`` the
+    fraction ``-min(y)/y_ss`` (non-minimum-phase dip, 0 when none); ``settling_time_s`` is the
+    time after which ``|y - y_ss| <= settling_band*|y_ss|`` holds for good (thesis Section 5.3.1,
+    footnote 6, with the default band 0.05); ``rise_time_s`` is the 10 % -> 90 % rise time;
+    ``steady_state`` is the exact DC gain; ``peak``/``peak_time_s`` the extreme value in the
+    direction of ``y_ss``. ``horizon_s`` and ``n_samples`` describe the simulation (chosen from
+    the slowest pole and extended until the tail has settled); ``dt`` is the sample time of a
+    discrete system (None if continuous). Continuous crossing instants are interpolated
+    linearly between samples; discrete ones are sample instants.
+    """
+
+    steady_state: float
+    peak: float
+    peak_time_s: float
+    overshoot: float
+    undershoot: float
+    rise_time_s: float
+    settling_time_s: float
+    settling_band: float
+    horizon_s: float
+    n_samples: int
+    dt: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return _dataclass_dict(self)
+
+
+@dataclass(frozen=True)
+class LoopVerdict:
+    """The verdict on one negative unity feedback loop with open loop L.
+
+    Stability is decided by the closed-loop poles only (``status``: ``"stable"``, ``"marginal"``
+    or ``"unstable"``; ``stable`` is ``status == "stable"``; an ill-posed loop is unstable).
+    ``critical_pole`` is the closed-loop pole with the largest real part (continuous) or modulus
+    (discrete). ``stability_degree`` is ``-max Re p`` in 1/s (continuous) or ``1 - max |z|``
+    (discrete, dimensionless); ``decay_rate_1_s`` is ``-max Re p`` resp. ``-ln(max|z|)/dt``.
+
+    Margins are listed for every loop, but only mean something when ``margins_meaningful``
+    (the nominal closed loop is stable). ``phase_margin_deg`` is the smallest signed phase
+    margin over all gain crossovers (inf if there is none) at ``phase_margin_omega_rad_s``.
+    ``gain_margin_upper`` is the factor by which the gain can be raised before the closed loop
+    becomes unstable (inf if never), ``gain_margin_lower`` the factor by which it can be lowered
+    (inf if never); both come from the labelled phase crossovers. ``delay_margin_s`` is the
+    smallest delay margin over the gain crossovers (inf if none); ``delay_margin_samples`` its
+    value in samples for discrete loops. ``conditionally_stable``: stable, but unstable for some
+    smaller gain (a finite lower gain margin exists). ``crossover_frequency_rad_s`` is the
+    highest gain-crossover frequency (None if |L| never crosses 1). ``bandwidth_rad_s`` is the
+    lowest frequency at which |T| falls 3 dB below |T(0)| (inf if it never does up to inf or
+    Nyquist; None if T(0) is 0 or infinite, or the loop is not stable). ``step`` holds the
+    closed-loop step metrics (None unless stable). ``notes`` explains anything unusual.
+    """
+
+    name: str
+    dt: float | None
+    status: Literal["stable", "marginal", "unstable"]
+    stable: bool
+    closed_loop_poles: tuple[complex, ...]
+    critical_pole: complex | None
+    stability_degree: float
+    decay_rate_1_s: float
+    margins_meaningful: bool
+    gain_crossovers: tuple[GainCrossover, ...]
+    phase_crossovers: tuple[PhaseCrossover, ...]
+    phase_margin_deg: float
+    phase_margin_omega_rad_s: float | None
+    gain_margin_upper: float
+    gain_margin_upper_db: float
+    gain_margin_upper_omega_rad_s: float | None
+    gain_margin_lower: float
+    gain_margin_lower_db: float
+    gain_margin_lower_omega_rad_s: float | None
+    delay_margin_s: float
+    delay_margin_samples: float | None
+    conditionally_stable: bool
+    crossover_frequency_rad_s: float | None
+    bandwidth_rad_s: float | None
+    step: StepMetrics | None
+    notes: tuple[str, ...]
+
+    @property
+    def discrete(self) -> bool:
+        return self.dt is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = _dataclass_dict(self)
+        d["discrete"] = self.discrete
+        return d
+
+
+@dataclass(frozen=True)
+class SpecCheck:
+    """One specification check: ``passed`` (``"pass"`` in JSON) and why (``note``)."""
+
+    name: str
+    kind: Literal["max", "min", "range", "equal"]
+    required: Any
+    achieved: Any
+    passed: bool
+    unit: str
+    note: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": self.kind, "required": json_plain(self.required),
+                "achieved": json_plain(self.achieved), "pass": bool(self.passed),
+                "unit": self.unit, "note": self.note}
+
+
+# ---------------------------------------------------------------------------------------------
+# step metrics
+# ---------------------------------------------------------------------------------------------
+def _system_poles(sys: _Siso) -> np.ndarray:
+    if sys.ss is not None:
+        A = sys.ss[0]
+        return np.linalg.eigvals(A).astype(complex) if A.size else np.zeros(0, complex)
+    return sys.poles
+
+
+def _first_crossing(t: np.ndarray, y: np.ndarray, level: float, interpolate: bool) -> float:
+    idx = np.flatnonzero(y >= level)
+    if idx.size == 0:
+        return math.inf
+    i = int(idx[0])
+    if i == 0 or not interpolate:
+        return float(t[i])
+    return float(t[i - 1] + (t[i] - t[i - 1]) * (level - y[i - 1]) / (y[i] - y[i - 1]))
+
+
+def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
+    """Unit-step metrics of a stable SISO system ``T`` (continuous or discrete).
+
+    The horizon is ``10/sigma`` with ``sigma`` the decay rate of the slowest pole (``-Re p``, or
+    ``-ln|z|/dt``), tripled until the last 10 % of the response stays within a quarter of the
+    settling band. Raises :class:`DataError` for an unstable or marginal ``T`` (metrics of a
+    response that does not converge would be misleading) or a zero steady-state value.
+    """
+    if not (0.0 < settling_band < 1.0):
+        raise DataError(f"settling_band must be in (0, 1), got {settling_band!r}; the thesis "
+                        f"uses 0.05 (Section 5.3.1, footnote 6)")
+    sys = _as_siso(T, what="closed loop T")
+    poles = _system_poles(sys)
+    status = classify_poles(poles, dt=sys.dt)
+    if status != "stable":
+        raise DataError(f"step metrics need a stable system; T is {status} (poles "
+                        f"{np.round(poles, 6).tolist()})")
+    yss = ct.dcgain(T)
+    yss = float(np.real(np.asarray(yss).reshape(-1)[0]))
+    if sys.dt is None:
+        if poles.size == 0:
+            sigma, fastest = 1.0, 1.0
+        else:
+            sigma = float(np.min(-poles.real))
+            fastest = float(np.max(np.abs(poles)))
+        horizon = 10.0 / sigma
+    else:
+        rmax = float(np.max(np.abs(poles))) if poles.size else 0.0
+        n_min = poles.size + 2
+        horizon = (10.0 / (-math.log(rmax) / sys.dt)) if rmax > 0 else n_min * sys.dt
+        horizon = max(horizon, n_min * sys.dt)
+    for _ in range(6):
+        if sys.dt is None:
+            n = int(np.clip(max(4000, 50.0 * fastest * horizon), 4000, 200_000))
+            t = np.linspace(0.0, horizon, n)
+        else:
+            n = int(math.ceil(horizon / sys.dt)) + 1
+            if n > 2_000_000:
+                raise SolverError(f"step response of T needs {n} samples (slowest pole "
+                                  f"|z| = {rmax:.12g}); the loop is too slow to simulate")
+            t = np.arange(n) * sys.dt
+        resp = ct.step_response(T, timepts=t)
+        y = np.asarray(resp.outputs, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(y)):
+            raise SolverError("step response of T contains non-finite values")
+        if abs(yss) <= 1e-12 * max(float(np.max(np.abs(y))), 1e-300):
+            raise DataError("T has zero steady-state gain: overshoot and settling are "
+                            "undefined for a step")
+        yn = y / yss
+        tail = yn[int(0.9 * len(yn)):]
+        if np.all(np.abs(tail - 1.0) <= settling_band / 4.0):
+            break
+        horizon *= 3.0
+    else:
+        raise SolverError(f"step response of T did not settle within {horizon:.6g} s")
+    interp = sys.dt is None
+    ipk = int(np.argmax(yn))
+    outside = np.flatnonzero(np.abs(yn - 1.0) > settling_band)
+    if outside.size == 0:
+        ts = 0.0
+    else:
+        i = int(outside[-1])
+        if interp:
+            e0 = abs(yn[i] - 1.0) - settling_band
+            e1 = abs(yn[i + 1] - 1.0) - settling_band
+            ts = float(t[i] + (t[i + 1] - t[i]) * e0 / (e0 - e1))
+        else:
+            ts = float(t[i + 1])
+    t10 = _first_crossing(t, yn, 0.1, interp)
+    t90 = _first_crossing(t, yn, 0.9, interp)
+    return StepMetrics(steady_state=yss, peak=float(y[ipk]), peak_time_s=float(t[ipk]),
+                       overshoot=max(0.0, float(yn[ipk]) - 1.0),
+                       undershoot=max(0.0, -float(np.min(yn))),
+                       rise_time_s=float(t90 - t10), settling_time_s=ts,
+                       settling_band=float(settling_band), horizon_s=float(t[-1]),
+                       n_samples=int(len(t)), dt=sys.dt)
+
+
+# ---------------------------------------------------------------------------------------------
+# the verdict
+# ---------------------------------------------------------------------------------------------
+def _critical_gains(sys: _Siso, w: np.ndarray) -> list[tuple[float, float, float]]:
+    """(omega, |L|, k*) of every phase crossover, including the exact contour ends."""
+    out: list[tuple[float, float, float]] = []
+    ws = _phase_crossings(sys, w)
+    for om in ws:
+        mag = float(np.exp(_log_abs(sys, np.array([om]))[0]))
+        if 0.0 < mag < math.inf:
+            out.append((om, mag, 1.0 / mag))
+    # omega = 0: L(0) (z = 1) real; a negative value is a crossing at DC
+    x0 = 0.0 if sys.dt is None else 1.0
+    v0 = _eval_exact(sys.num, sys.den, x0)
+    if v0 is not None and v0.real < 0 and abs(v0) > 0:
+        out.append((0.0, abs(v0.real), 1.0 / abs(v0.real)))
+    if sys.dt is not None:
+        # Nyquist end z = -1 (omega = pi/dt), evaluated exactly
+        vn = _eval_exact(sys.num, sys.den, -1.0)
+        if vn is not None and vn.real < 0 and abs(vn) > 0:
+            out.append((sys.nyquist, abs(vn.real), 1.0 / abs(vn.real)))
+    elif sys.gain < 0 and sys.num[0] != 0:
+        # biproper continuous loop: L(inf) = gain < 0 -> poles through infinity at k* = 1/|g|
+        out.append((math.inf, abs(sys.gain), 1.0 / abs(sys.gain)))
+    out.sort(key=lambda item: item[0])
+    merged: list[tuple[float, float, float]] = []
+    for item in out:
+        if merged and (item[0] == merged[-1][0] or (math.isfinite(item[0]) and abs(
+                item[0] - merged[-1][0]) <= 1e-9 * max(item[0], 1e-300))):
+            continue
+        merged.append(item)
+    return merged
+
+
+def _label_crossings(sys: _Siso, crit: list[tuple[float, float, float]]) -> list[PhaseCrossover]:
+    ks = sorted({c[2] for c in crit})
+    result = []
+    for om, mag, k in crit:
+        others = [kk for kk in ks if kk != k]
+        gaps = [abs(math.log(kk / k)) for kk in others]
+        delta = min([1e-3] + [0.3 * g for g in gaps if g > 0])
+        below = _is_stable_at(sys, k * math.exp(-delta))
+        above = _is_stable_at(sys, k * math.exp(delta))
+        kind: Literal["upper", "lower", "none"]
+        if below and not above:
+            kind = "upper"
+        elif above and not below:
+            kind = "lower"
+        else:
+            kind = "none"
+        margin = k if k >= 1.0 else 1.0 / k
+        result.append(PhaseCrossover(omega_rad_s=om, magnitude=mag, critical_gain=k, kind=kind,
+                                     margin=margin, margin_db=20.0 * math.log10(margin),
+                                     stable_below=below, stable_above=above))
+    return result
+
+
+def _db(x: float) -> float:
+    return 20.0 * math.log10(x) if math.isfinite(x) else math.inf
+
+
+def _bandwidth(sys: _Siso, cl: np.ndarray, w: np.ndarray) -> float | None:
+    den_t = sys.den + sys.num
+    if sys.gain == 0 or den_t[0] == 0:
+        return None
+    x0 = 0.0 if sys.dt is None else 1.0
+    t0 = _eval_exact(sys.num, den_t, x0)
+    if t0 is None or abs(t0) == 0 or not np.isfinite(abs(t0)):
+        return None
+    gain_t = float(sys.num[np.flatnonzero(sys.num)[0]] / den_t[0])
+    zeros_t = sys.zeros
+    poles_t = np.roots(den_t)
+    target = math.log(abs(t0)) - 0.5 * math.log(2.0)
+
+    def f(x):
+        return _log_abs(sys, np.atleast_1d(x), zeros=zeros_t, poles=poles_t, gain=gain_t) - target
+
+    vals = f(w)
+    below = np.flatnonzero(vals < 0)
+    if below.size == 0:
+        return math.inf
+    i = int(below[0])
+    if i == 0:
+        return float(w[0])
+    return _refine(lambda x: float(f(x)[0]), float(w[i - 1]), float(w[i]))
+
+
+def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> LoopVerdict:
+    """Verdict on the negative unity feedback loop with open loop ``L`` (SISO, cont. or discrete).
+
+    Decides stability from the closed-loop poles, then finds every gain and phase crossover,
+    labels the gain margins by closed-loop eigenvalue checks, computes phase and delay margins,
+    bandwidth, crossover frequency and (for a stable loop) the step metrics of ``T = L/(1+L)``.
+    See :class:`LoopVerdict` for the meaning of each field.
+    """
+    sys = _as_siso(L, what=f"open loop L of {name!r}")
+    notes: list[str] = []
+    cl = _cl_poles(sys, 1.0)
+    if cl is None:
+        status: Literal["stable", "marginal", "unstable"] = "unstable"
+        cl = np.zeros(0, dtype=complex)
+        notes.append("ill-posed loop: 1 + L(inf) = 0; treated as unstable")
+    else:
+        status = classify_poles(cl, dt=sys.dt)
+    stable = status == "stable"
+    # critical pole and stability degree
+    if cl.size:
+        if sys.dt is None:
+            crit_pole = complex(cl[int(np.argmax(cl.real))])
+            degree = -crit_pole.real
+            decay = degree
+        else:
+            crit_pole = complex(cl[int(np.argmax(np.abs(cl)))])
+            degree = 1.0 - abs(crit_pole)
+            decay = -math.log(abs(crit_pole)) / sys.dt if abs(crit_pole) > 0 else math.inf
+    else:
+        crit_pole, degree, decay = None, math.inf, math.inf
+    if status != "stable":
+        n_bad = int(np.sum(cl.real > -POLE_TOL * np.maximum(np.abs(cl), 1.0))) if sys.dt is None \
+            else int(np.sum(np.abs(cl) > 1.0 - POLE_TOL))
+        notes.append(f"closed loop {status}: {n_bad} pole(s) on or outside the stability "
+                     f"boundary (critical pole {crit_pole}); margins are not meaningful")
+
+    roots_all = np.concatenate([sys.zeros, sys.poles, cl])
+    w = _grid(roots_all, sys.dt)
+
+    # gain crossovers
+    gcs: list[GainCrossover] = []
+    for om in _gain_crossings(sys, w):
+        ph = math.degrees(float(_phase(sys, np.array([om]))[0]))
+        pm = ph + 180.0 - 360.0 * round((ph + 180.0) / 360.0)
+        dm = math.radians(pm % 360.0) / om if om > 0 else math.inf
+        gcs.append(GainCrossover(omega_rad_s=om, phase_deg=ph, phase_margin_deg=pm,
+                                 delay_margin_s=dm,
+                                 delay_margin_samples=(dm / sys.dt if sys.dt else None)))
+    if gcs:
+        g_min = min(gcs, key=lambda g: g.phase_margin_deg)
+        pm_min, pm_om = g_min.phase_margin_deg, g_min.omega_rad_s
+        dm_min = min(g.delay_margin_s for g in gcs)
+        crossover = max(g.omega_rad_s for g in gcs)
+    else:
+        pm_min, pm_om, dm_min, crossover = math.inf, None, math.inf, None
+        notes.append("|L| never crosses 1: phase margin and delay margin are infinite")
+
+    # phase crossovers, labelled by closed-loop eigenvalue checks on both sides
+    pcs = _label_crossings(sys, _critical_gains(sys, w))
+    ups = [p for p in pcs if p.kind == "upper" and p.critical_gain > 1.0]
+    lows = [p for p in pcs if p.kind == "lower" and p.critical_gain < 1.0]
+    if ups:
+        u = min(ups, key=lambda p: p.critical_gain)
+        gm_up, gm_up_om = u.critical_gain, u.omega_rad_s
+    else:
+        gm_up, gm_up_om = math.inf, None
+    if lows:
+        lo = max(lows, key=lambda p: p.critical_gain)
+        gm_lo, gm_lo_om = 1.0 / lo.critical_gain, lo.omega_rad_s
+    else:
+        gm_lo, gm_lo_om = math.inf, None
+    conditionally = stable and math.isfinite(gm_lo)
+    if conditionally:
+        notes.append(f"conditionally stable: the loop becomes unstable if the gain is lowered "
+                     f"by a factor {gm_lo:.6g}")
+
+    bandwidth = _bandwidth(sys, cl, w) if stable else None
+    if stable:
+        T = ct.feedback(L, 1)
+        step = step_metrics(T, settling_band=settling_band)
+    else:
+        step = None
+    return LoopVerdict(
+        name=name, dt=sys.dt, status=status, stable=stable,
+        closed_loop_poles=tuple(complex(p) for p in cl), critical_pole=crit_pole,
+        stability_degree=float(degree), decay_rate_1_s=float(decay), margins_meaningful=stable,
+        gain_crossovers=tuple(gcs), phase_crossovers=tuple(pcs),
+        phase_margin_deg=float(pm_min), phase_margin_omega_rad_s=pm_om,
+        gain_margin_upper=float(gm_up), gain_margin_upper_db=_db(gm_up),
+        gain_margin_upper_omega_rad_s=gm_up_om,
+        gain_margin_lower=float(gm_lo), gain_margin_lower_db=_db(gm_lo),
+        gain_margin_lower_omega_rad_s=gm_lo_om,
+        delay_margin_s=float(dm_min),
+        delay_margin_samples=(float(dm_min / sys.dt) if sys.dt else None),
+        conditionally_stable=conditionally, crossover_frequency_rad_s=crossover,
+        bandwidth_rad_s=bandwidth, step=step, notes=tuple(notes))
+
+
+# ---------------------------------------------------------------------------------------------
+# specs
+# ---------------------------------------------------------------------------------------------
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+def check_spec(name: str, *, required: Any, achieved: Any,
+               kind: Literal["max", "min", "range", "equal"] = "max", unit: str = "",
+               note: str = "") -> SpecCheck:
+    """Check one spec: ``max`` (achieved <= required), ``min`` (achieved >= required),
+    ``range`` (required = (lo, hi), lo <= achieved <= hi) or ``equal`` (e.g. ``stable``).
+
+    An undefined achieved value (None or NaN) fails: a spec that cannot be evaluated is never
+    reported as passed.
+    """
+    if kind not in ("max", "min", "range", "equal"):
+        raise DataError(f"spec {name!r}: kind must be 'max', 'min', 'range' or 'equal', "
+                        f"got {kind!r}")
+    if kind == "range":
+        if (not isinstance(required, (tuple, list)) or len(required) != 2
+                or not all(_is_number(r) for r in required) or required[0] > required[1]):
+            raise DataError(f"spec {name!r}: a range needs required = (lo, hi) with lo <= hi, "
+                            f"got {required!r}")
+        required = (float(required[0]), float(required[1]))
+    elif kind in ("max", "min") and not _is_number(required):
+        raise DataError(f"spec {name!r}: required must be a number for kind {kind!r}, "
+                        f"got {required!r}")
+    undefined = achieved is None or (_is_number(achieved) and math.isnan(float(achieved)))
+    if undefined:
+        passed = False
+        note = note or "achieved value is undefined"
+    elif kind == "equal":
+        passed = bool(achieved == required)
+    elif not _is_number(achieved):
+        raise DataError(f"spec {name!r}: achieved must be a number, got {achieved!r}")
+    elif kind == "max":
+        passed = float(achieved) <= float(required)
+    elif kind == "min":
+        passed = float(achieved) >= float(required)
+    else:
+        passed = required[0] <= float(achieved) <= required[1]
+    if _is_number(achieved):
+        achieved = float(achieved)
+    if _is_number(required):
+        required = float(required)
+    return SpecCheck(name=name, kind=kind, required=required, achieved=achieved,
+                     passed=bool(passed), unit=unit, note=note)
+
+
+def check_loop_specs(verdict: LoopVerdict, *, phase_margin_min_deg: float | None = None,
+                     gain_margin_min_db: float | None = None,
+                     overshoot_max: float | None = None,
+                     settling_time_max_s: float | None = None,
+                     bandwidth_range_rad_s: tuple[float, float] | None = None,
+                     delay_margin_min_s: float | None = None) -> tuple[SpecCheck, ...]:
+    """The design-stage specs of one loop; ``stable`` is always checked first.
+
+    For a loop that is not stable every spec fails (note "closed loop not stable"), whatever its
+    margin numbers say.
+    """
+    checks = [check_spec("stable", required=True, achieved=verdict.stable, kind="equal",
+                         note="" if verdict.stable else f"closed loop {verdict.status}")]
+    bad = "" if verdict.stable else "closed loop not stable"
+
+    def add(spec_name, required, achieved, kind, unit):
+        c = check_spec(spec_name, required=required, achieved=achieved, kind=kind, unit=unit)
+        if bad:
+            c = dataclasses.replace(c, passed=False, note=bad)
+        checks.append(c)
+
+    step = verdict.step
+    if phase_margin_min_deg is not None:
+        add("phase_margin", phase_margin_min_deg, verdict.phase_margin_deg, "min", "deg")
+    if gain_margin_min_db is not None:
+        gm = min(verdict.gain_margin_upper_db, verdict.gain_margin_lower_db)
+        add("gain_margin", gain_margin_min_db, gm, "min", "dB")
+    if delay_margin_min_s is not None:
+        add("delay_margin", delay_margin_min_s, verdict.delay_margin_s, "min", "s")
+    if overshoot_max is not None:
+        add("overshoot", overshoot_max, step.overshoot if step else None, "max", "1")
+    if settling_time_max_s is not None:
+        add("settling_time", settling_time_max_s, step.settling_time_s if step else None,
+            "max", "s")
+    if bandwidth_range_rad_s is not None:
+        add("bandwidth", tuple(bandwidth_range_rad_s), verdict.bandwidth_rad_s, "range", "rad/s")
+    return tuple(checks)
