@@ -435,21 +435,26 @@ class DiscretePlant:
         self.Phi, self.Gamma = _zoh(self.lin.A, self.lin.B, self.dt)
         self.nonlinear_gear = (isinstance(model.gearbox, CubicGearbox)
                                and (kind == "three_mass" or environment.clamp == "gearbox"))
-        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]] = {}
+        i_tau = self.lin.outputs.index("tau_s")
+        self.c_tau, self.d_tau = self.lin.C[i_tau], self.lin.D[i_tau]
         self.states = self.lin.states
 
-    def matrices_for(self, torsion: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """(Φ, Γ, held remainder) for the current gearbox torsion (cubic gearbox only)."""
+    def matrices_for(self, torsion: float
+                     ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        """(Φ, Γ, held remainder, tau_s output row C, D) for the current gearbox torsion
+        (cubic gearbox only)."""
         gb = self.model.gearbox
         k_tan = float(gb.tangent_stiffness(torsion))
         key = int(round(math.log(k_tan / gb.stiffness) / math.log1p(self._KGRID)))
         if key not in self._cache:
             k_q = gb.stiffness * (1.0 + self._KGRID) ** key
             lin = self.model.linear_plant(**self._kw, gearbox_stiffness=k_q)
-            self._cache[key] = (*_zoh(lin.A, lin.B, self.dt), k_q)
-        Phi, Gamma, k_q = self._cache[key]
+            i_tau = lin.outputs.index("tau_s")
+            self._cache[key] = (*_zoh(lin.A, lin.B, self.dt), k_q, lin.C[i_tau], lin.D[i_tau])
+        Phi, Gamma, k_q, c_tau, d_tau = self._cache[key]
         remainder = float(gb.torque(torsion)) - k_q * torsion
-        return Phi, Gamma, remainder
+        return Phi, Gamma, remainder, c_tau, d_tau
 
 
 def _friction_step(friction: _Friction, omega: float, a: float, b: float
@@ -537,7 +542,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
     # output rows (C has no feed-through into the angles)
     oi = {s: i for i, s in enumerate(lin.outputs)}
     C_ang = lin.C[[oi["theta_m"], oi["theta_s"], oi["theta_l"], oi["omega_l"]]]
-    c_tau, d_tau = lin.C[oi["tau_s"]], lin.D[oi["tau_s"]]
+    c_tau, d_tau = plant.c_tau, plant.d_tau
     i_i = states.index("i_m") if electrics else None
     gear_row = None
     if plant.nonlinear_gear:
@@ -590,7 +595,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
             tau_ext_total = np.nan
         w[0] = act
         if gear_row is not None:
-            Phi, Gamma, w[3] = plant.matrices_for(float(gear_row @ x))
+            Phi, Gamma, w[3], c_tau, d_tau = plant.matrices_for(float(gear_row @ x))
             g_f = Gamma[:, 2]
         w[2] = 0.0
         x_pred = Phi @ x + Gamma @ w
