@@ -65,4 +65,68 @@ def idim(project: Project, item, progress: Progress) -> dict:
     return _entry(exp.kind, results, selected, reason, **more)
 
 
-STEPS: dict[str, Callable] = {"idim": idim}
+def _one_source(item) -> object:
+    exp = item.experiment
+    n = len(exp.files)
+    if n != 1:
+        raise ProjectError(f"[experiments.{exp.name}]: a {exp.kind} experiment takes one log "
+                           f"(or one plateau table), found {n}; split it into experiments")
+    return item.logs[0] if item.logs else exp.files[0]
+
+
+def friction_steps(project: Project, item, progress: Progress) -> dict:
+    """Friction models from constant-speed plateaus (sysid.friction, Section 5.2.2)."""
+    from sysid.friction import MODELS, FrictionFit, plateaus_from_table
+
+    exp = item.experiment
+    source = _one_source(item)
+    if exp.options.get("format", "log") == "plateaus":
+        # canonical names of the project map onto the table's omega/tau columns
+        rename = {"omega_m": "omega", "tau_m": "tau"}
+        source = plateaus_from_table(
+            source, motion=project.drive.motion,
+            columns={rename[k]: v for k, v in exp.columns.items() if k in rename} or None,
+            units={rename[k]: v for k, v in exp.units.items() if k in rename} or None)
+    models = tuple(_option(exp, "models", list(MODELS)))
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        raise ProjectError(f"[experiments.{exp.name}].models: unknown model(s) "
+                           f"{', '.join(unknown)}; known: {', '.join(MODELS)}")
+    fit = FrictionFit(models=models, robust=bool(_option(exp, "robust", True)),
+                      criterion=_option(exp, "criterion", "bic", ("bic", "aic", "aicc")))
+    fit.fit(source)
+    entry = fit.to_dict()
+    return _select(exp, entry)
+
+
+def _select(exp, entry: dict) -> dict:
+    """Apply a forced ``select = "model"`` from the project, keeping the automatic reason."""
+    forced = exp.options.get("select")
+    if forced is not None:
+        if forced not in entry["models"]:
+            raise ProjectError(f"[experiments.{exp.name}].select = {forced!r} is not one of "
+                               f"the fitted models {', '.join(entry['models'])}")
+        auto = entry["selected"]
+        entry["selected"] = {"model": forced, "reason": f"chosen in the project file "
+                             f"(automatic choice: {auto['model']}: {auto['reason']})"}
+    return entry
+
+
+def stiffness(project: Project, item, progress: Progress) -> dict:
+    """Gearbox (clamp test, Section 5.2.1) or spring stiffness (sysid.gearbox)."""
+    from sysid.gearbox import StiffnessFit
+
+    exp = item.experiment
+    log = _one_source(item)
+    models = tuple(_option(exp, "models", ["linear", "cubic"]))
+    gear_ratio = exp.options.get("gear_ratio", project.drive.gear_ratio)
+    fit = StiffnessFit(models=models, gear_ratio=gear_ratio if exp.kind == "gearbox_clamp"
+                       else None, offset=bool(exp.options.get("offset", False)))
+    fit.fit(log)
+    entry = fit.to_dict()
+    entry["kind"] = exp.kind
+    return _select(exp, entry)
+
+
+STEPS: dict[str, Callable] = {"idim": idim, "friction_steps": friction_steps,
+                              "gearbox_clamp": stiffness, "stiffness": stiffness}

@@ -30,3 +30,26 @@ def test_emps_identify_reproduces_published_idim(tmp_path):
     assert entry["validation"][0]["relative_error_percent"] == pytest.approx(5.9824, rel=1e-3)
     sim = entry["simulation"]["relative_errors_percent"]
     assert sim["position"] < 0.02 and sim["velocity"] < 0.3 and sim["force"] < 7.0
+
+
+def test_sea_spring_identify_matches_reproduced_stiffness(tmp_path):
+    """Tregear (2023): per-test k = linregress slope; stiffness_results_reproduced.csv."""
+    import csv
+
+    entries = identify("sea_spring", tmp_path)
+    rows = list(csv.DictReader((REAL / "sea_spring" / "stiffness_results_reproduced.csv").open()))
+    assert len(entries) == len(rows) == 27
+    for row in rows:
+        name = (f"spring{row['spring_id']}_{row['torque_amplitude_Nm']}Nm_"
+                f"test{row['test_number']}")
+        k = entries[name]["models"]["linear"]["params"]["k_fs"]["value"]
+        assert k == pytest.approx(float(row["k_linregress_Nm_per_rad"]), rel=1e-6), name
+
+
+def test_rvim_friction_identify_from_plateau_tables(tmp_path):
+    """Screw-drive friction maps: the asymmetric model, README's per-direction numbers."""
+    entries = identify("rvim_friction", tmp_path)
+    drive1 = entries["drive1"]["models"]["coulomb_viscous_asym"]["params"]
+    assert drive1["F_vs_pos"]["value"] == pytest.approx(2.554e-3, rel=0.05)
+    assert drive1["F_vs_neg"]["value"] == pytest.approx(3.230e-3, rel=0.05)
+    assert entries["drive2"]["selected"]["model"] == "coulomb_viscous_asym"
