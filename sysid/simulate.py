@@ -350,7 +350,9 @@ class SimResult:
     clamp) -- an ideal output torque sensor. Extras: ``omega_l`` (true), ``tau_hat`` (ECM
     estimate), ``tau_ext`` (external load torque, gravity/spring/user), ``theta_l_ref`` and the
     true ``*_true`` values. A signal that does not exist in a run (``u`` under torque actuation,
-    ``omega_m_ref`` open loop, ...) is NaN and missing from ``available``.
+    ``omega_m_ref`` open loop, ...) is NaN and missing from ``available``. ``x`` is the plant
+    state at every sample (rows) with column names ``states``
+    (:meth:`sysid.models.DriveModel.linear_plant`).
     """
 
     t: np.ndarray
@@ -375,6 +377,8 @@ class SimResult:
     theta_l_true: np.ndarray
     i_m_true: np.ndarray
     tau_m_true: np.ndarray
+    x: np.ndarray
+    states: tuple[str, ...]
     dt: float
     mode: str
     actuation: str
@@ -392,7 +396,8 @@ class SimResult:
         """JSON-plain: signals as lists (NaN -> None, listed in ``available``), plus metadata."""
         out: dict[str, Any] = {"dt": float(self.dt), "mode": self.mode,
                                "actuation": self.actuation, "available": list(self.available),
-                               "model": self.model}
+                               "model": self.model, "states": list(self.states),
+                               "x": self.x.tolist()}
         for c in CANONICAL_SIGNALS + EXTRA_SIGNALS:
             a = getattr(self, c)
             out[c] = [None if not math.isfinite(v) else v for v in a.tolist()]
@@ -561,6 +566,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
     noise = (rng.standard_normal(n) * sensors.current_noise_std
              if sensors.current_noise_std > 0 else np.zeros(n))
     w = np.zeros(4)
+    X = np.empty((n, len(states)))
 
     def quant(v: float) -> float:
         return q * round(v / q) if q > 0 else v
@@ -573,6 +579,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
             th_m_prev = th_m
         om_m = (th_m - th_m_prev) / dt
         th_m_prev = th_m
+        X[k] = x
         meas = (th_m, om_m, th_s, th_l)
         # controller: actuation (torque or voltage) and what it wants recorded
         act, u, rec_k = controller(k, t[k], meas, x)
@@ -622,7 +629,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
             x[iw] = 0.0
     available = tuple(["t"] + [c for c in CANONICAL_SIGNALS[1:] + EXTRA_SIGNALS
                                if np.all(np.isfinite(rec[c]))])
-    return SimResult(t=t.copy(), dt=float(dt), mode=mode,
+    return SimResult(t=t.copy(), x=X, states=tuple(states), dt=float(dt), mode=mode,
                      actuation="duty" if electrics else "torque", available=available,
                      model=model.to_dict(), **rec)
 

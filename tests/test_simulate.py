@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import math
 
 import control
 import numpy as np
@@ -180,8 +179,8 @@ def test_stick_below_static_friction_no_chatter():
 
 def test_stick_slip_reversal_converges_with_step():
     """Stick-slip under a slow sinusoid (amplitude 2 F_vs): the 1 ms twin and a 0.1 ms twin
-    agree on the motor angle within 2 % of its range, and the motor dwells at rest near
-    each reversal."""
+    agree on the motor angle within 1 % of its range (observed 0.2 %: friction is averaged
+    within a step), and the motor dwells at rest near each reversal."""
     model = DriveModel.thesis()
     amp = 2 * model.friction.F_vs
 
@@ -192,7 +191,7 @@ def test_stick_slip_reversal_converges_with_step():
     fine = simulate(model, duration=2.0, dt=1e-4, tau_m=torque, sensors=EXACT)
     th_c = coarse.theta_m_true
     th_f = fine.theta_m_true[::10]
-    assert np.max(np.abs(th_c - th_f)) < 0.02 * np.ptp(th_f)
+    assert np.max(np.abs(th_c - th_f)) < 0.01 * np.ptp(th_f)
     stuck = coarse.omega_m_true == 0.0
     assert 0.1 < stuck.mean() < 0.6   # |sin| < 1/2 for 1/3 of the time, plus the stopping
 
@@ -212,25 +211,15 @@ def test_free_response_decays():
     res = simulate(model, duration=5.0, tau_m=0.0, sensors=EXACT,
                    x0={"omega_m": 40.0, "theta_l": -0.02, "x1": 0.01, "x2": -0.01})
     lin = model.linear_plant()
-    # x1, x2 are not logged; recompute them with the same (exact) simulation from the frame
-    assert lin.states == ("theta_m", "omega_m", "x1", "x2", "theta_l", "omega_l")
-    # reconstruct the state sequence by the exact ZOH map from x0 with the held friction
-    from sysid.simulate import DiscretePlant
-    plant = DiscretePlant(model, dt=1e-3, environment=Environment(), electrics=False)
-    x = np.array([0.0, 40.0, 0.01, -0.01, -0.02, 0.0])
-    energy = []
-    for k in range(res.t.size):
-        tau_s = float(lin.C[6] @ x)
-        energy.append(0.5 * model.J_eff * x[1] ** 2 + 0.5 * model.J_l * x[5] ** 2
-                      + float(model.ecm.energy(x[2], x[3], tau_s)))
-        assert x[1] == pytest.approx(res.omega_m_true[k], abs=1e-9)
-        f = 0.0 if x[1] == 0 else math.copysign(model.friction.F_vs, x[1])
-        if k + 1 < res.t.size:
-            x = plant.Phi @ x + plant.Gamma[:, 2] * f
-            if res.omega_m_true[k + 1] == 0.0:
-                break
+    assert res.states == lin.states == ("theta_m", "omega_m", "x1", "x2", "theta_l", "omega_l")
+    X = res.x
+    np.testing.assert_allclose(X[:, 1], res.omega_m_true)
+    tau_s = X @ lin.C[6]
+    np.testing.assert_allclose(tau_s, res.tau_l, rtol=1e-12, atol=1e-15)
+    energy = (0.5 * model.J_eff * X[:, 1] ** 2 + 0.5 * model.J_l * X[:, 5] ** 2
+              + model.ecm.energy(X[:, 2], X[:, 3], tau_s))
     energy = np.array(energy)
-    assert np.all(np.diff(energy) <= 1e-12 * energy[0])
+    assert np.all(np.diff(energy) <= 1e-12 * energy[0])   # round-off only
     assert energy[-1] < 0.5 * energy[0]
     assert res.omega_m_true[-1] == 0.0      # Coulomb friction stops the motor in finite time
 
@@ -328,6 +317,15 @@ def test_cascade_position_pd_holds_lever_against_gravity():
     th = res.theta_l_true[-1]
     assert 10.0 * (0.3 - th) == pytest.approx(float(env.gravity_torque(th)), rel=0.02)
     assert res.theta_l_ref[-1] == 0.3
+
+
+def test_cascade_torque_control_against_environment_spring():
+    """Torque control against an environment spring k_env = 50 N·m/rad: at rest
+    τ_S = k_env θ_L = τ_des, so θ_L = 0.04 rad (observed within 0.1 % after 3 s)."""
+    res = simulate_cascade(DriveModel.thesis(), duration=3.0, tau_des=2.0, sensors=EXACT,
+                           environment=Environment.spring(stiffness=50.0))
+    assert res.theta_l_true[-1] == pytest.approx(2.0 / 50.0, rel=5e-3)
+    assert res.tau_ext[-1] == pytest.approx(res.tau_l[-1], rel=1e-3)
 
 
 def test_cascade_custom_law_is_called_at_6_ms():
