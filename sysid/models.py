@@ -712,7 +712,8 @@ class DriveModel:
         D = np.zeros((len(_OUTPUTS), 4))
         oi = {s: i for i, s in enumerate(_OUTPUTS)}
 
-        def add(eq_row: str, coeffs: dict[str, float], row: np.ndarray, scale: float) -> None:
+        def add(coeffs: dict[str, float], row: np.ndarray, scale: float) -> None:
+            """row += scale * coeffs (coefficients keyed by state name; absent states skipped)."""
             for name, c in coeffs.items():
                 if name in ix:
                     row[ix[name]] += scale * c
@@ -756,7 +757,7 @@ class DriveModel:
             tau_s = {k: k3 * v for k, v in tau_s.items()}
             if model == "two_mass":
                 J = self.J_eff
-                add("omega_m", tau_s, A[im], -1.0 / (N * J))
+                add(tau_s, A[im], -1.0 / (N * J))
                 A[im, im] += -Fv / J
                 B[im, 0] = 1.0 / J
                 B[im, 2] = -1.0 / J
@@ -766,23 +767,23 @@ class DriveModel:
                 A[ix["theta_g"], ig] = 1.0
                 # tau_GL = k_fs (theta_m/N - theta_g) + d_fs (omega_m/N - omega_g) + tau_gnl
                 gl = {"theta_m": kfs / N, "theta_g": -kfs, "omega_m": dfs / N, "omega_g": -dfs}
-                add("omega_m", gl, A[im], -1.0 / (N * J))
+                add(gl, A[im], -1.0 / (N * J))
                 A[im, im] += -Fv / J
                 B[im, 0] = 1.0 / J
                 B[im, 2] = -1.0 / J
                 B[im, 3] = -1.0 / (N * J)
-                add("omega_g", gl, A[ig], 1.0 / Jg)
-                add("omega_g", tau_s, A[ig], -1.0 / Jg)
+                add(gl, A[ig], 1.0 / Jg)
+                add(tau_s, A[ig], -1.0 / Jg)
                 B[ig, 3] = 1.0 / Jg
             # Kelvin-Voigt elements: d_i x_i' = tau_s - k_i x_i
-            add("x1", tau_s, A[ix["x1"]], 1.0 / d1)
+            add(tau_s, A[ix["x1"]], 1.0 / d1)
             A[ix["x1"], ix["x1"]] += -k1 / d1
-            add("x2", tau_s, A[ix["x2"]], 1.0 / d2)
+            add(tau_s, A[ix["x2"]], 1.0 / d2)
             A[ix["x2"], ix["x2"]] += -k2 / d2
             if "theta_l" in ix:
                 il = ix["omega_l"]
                 A[ix["theta_l"], il] = 1.0
-                add("omega_l", tau_s, A[il], 1.0 / Jl)
+                add(tau_s, A[il], 1.0 / Jl)
                 A[il, il] += -dl / Jl
                 A[il, ix["theta_l"]] += -k_env / Jl
                 B[il, 1] = -1.0 / Jl
@@ -798,7 +799,7 @@ class DriveModel:
                 C[oi["theta_l"], ix["theta_l"]] = 1.0
                 C[oi["omega_l"], ix["omega_l"]] = 1.0
                 C[oi["theta_s"], ix["theta_l"]] = -1.0
-            add("tau_s", tau_s, C[oi["tau_s"]], 1.0)
+            add(tau_s, C[oi["tau_s"]], 1.0)
 
         if clamp == "gearbox":
             C[oi["theta_s"]] = 0.0

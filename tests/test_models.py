@@ -265,6 +265,17 @@ def test_two_mass_clamped_load_dc_gain_is_gear_ratio():
     assert g[out.index("theta_m"), 0] == pytest.approx(1e4 / m.ecm.static_stiffness, rel=1e-9)
 
 
+@pytest.mark.parametrize("kind", ["two_mass", "three_mass"])
+def test_gearbox_clamp_dc_gain(kind):
+    """Clamp test of Section 5.2.1 (output of the gearbox held): at rest τ_GL = N τ_M and
+    θ_M = N² τ_M / k_FS (Table 5.5 linear model)."""
+    sys = DriveModel.thesis(model=kind).state_space(clamp="gearbox")
+    assert sys.state_labels == ["theta_m", "omega_m"]
+    g = control.dcgain(sys)
+    assert g[6, 0] == pytest.approx(100.0, rel=1e-12)
+    assert g[0, 0] == pytest.approx(1e4 / 5718.0, rel=1e-12)
+
+
 def test_three_mass_approaches_two_mass_as_kfs_grows():
     """Eqs. (5.2)-(5.4) -> (5.5) as k_FS -> ∞: the frequency response tau_m -> omega_m and
     tau_m -> tau_s (0.1..2000 rad/s) converges like 1/k_FS, and the slow poles coincide."""

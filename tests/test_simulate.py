@@ -8,6 +8,8 @@ import json
 import control
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from sysid.errors import DataError, ProjectError
@@ -398,6 +400,23 @@ def test_input_validation():
                          cascade=Cascade(dt_torque=4.5e-3))
     with pytest.raises(ProjectError, match="x0"):
         simulate(model, duration=0.1, tau_m=0.0, x0={"omega_q": 1.0})
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(0.0, 0.99), st.floats(0.5, 20.0), st.floats(0.0, 6.28))
+def test_stick_holds_for_any_torque_inside_the_band(frac, freq, phase):
+    """Property: from rest, any torque with |τ_M| <= frac·F_vs < F_vs never moves the motor."""
+    model = DriveModel.thesis()
+    amp = frac * model.friction.F_vs
+    res = simulate(model, duration=0.3,
+                   tau_m=lambda t: amp * np.sin(2 * np.pi * freq * np.asarray(t) + phase))
+    assert np.all(res.omega_m_true == 0.0)
+
+
+def test_configuration_objects_are_json_plain():
+    for obj in (Cascade(), Cascade(friction_ff=None, ecm=ECM()), Sensors(),
+                Environment.lever(mass=0.5, length=0.1), Environment.clamped(at="gearbox")):
+        json.dumps(obj.to_dict())
 
 
 def test_coulomb_friction_default_is_table_5_7():
