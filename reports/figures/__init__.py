@@ -1,0 +1,157 @@
+"""Figures for the design report: ``draw_<thing>(ax, data)`` functions and an inline-SVG helper.
+
+Every drawing function draws on axes it is given, from a JSON-plain dict (a piece of an
+artifact), and never creates a figure (ARCHITECTURE.md, "Figures and reports"). A drawer that
+finds none of the data it needs raises :class:`NoData`; the report then says "not available" for
+that figure instead of failing.
+
+:func:`render_svg` makes a figure with :class:`matplotlib.figure.Figure` (no pyplot, no global
+state), lets a callback draw on its axes and returns an inline ``<svg>`` string: deterministic
+(fixed ``svg.hashsalt``, ``Date`` metadata removed), text kept as text (``svg.fonttype = 'none'``,
+small and selectable), element ids prefixed per figure so that several SVGs in one HTML page do
+not share ids.
+
+Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM, gray-box
+validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
+impedance), :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations) and
+:mod:`reports.figures.generic` (the producer-defined plot specification).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from collections.abc import Callable, Sequence
+
+import matplotlib
+from matplotlib.backends.backend_svg import FigureCanvasSVG
+from matplotlib.figure import Figure
+
+#: rcParams applied while a report figure is drawn and saved
+RC = {
+    "svg.fonttype": "none",
+    "svg.hashsalt": "jointlab-report",
+    "font.family": "DejaVu Sans",
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "legend.fontsize": 8.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "axes.grid": True,
+    "grid.alpha": 0.35,
+    "grid.linewidth": 0.6,
+    "lines.linewidth": 1.4,
+    "axes.prop_cycle": matplotlib.cycler(color=["#1f4e79", "#c0392b", "#2e8b57", "#8e44ad",
+                                                "#d68910", "#555555", "#17a2b8", "#7f6000"]),
+}
+
+
+class NoData(Exception):
+    """A drawer found none of the data it needs (the report shows "not available")."""
+
+
+_ID = re.compile(r'\bid="([^"]+)"')
+
+
+def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int = 1,
+               size: tuple[float, float] = (6.4, 3.6), prefix: str = "fig",
+               sharex: bool = False) -> str:
+    """Draw with ``draw(axes)`` on a new ``nrows × ncols`` figure; return inline SVG markup.
+
+    ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
+    (and to the references to it) so that ids stay unique within one HTML page.
+    """
+    with matplotlib.rc_context(RC):
+        fig = Figure(figsize=size, layout="constrained")
+        FigureCanvasSVG(fig)
+        axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+        draw([a for row in axs for a in row])
+        buf = io.StringIO()
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+    return _inline(buf.getvalue(), prefix)
+
+
+def _inline(svg: str, prefix: str) -> str:
+    start = svg.find("<svg")
+    if start < 0:  # pragma: no cover - matplotlib always writes an <svg> element
+        raise ValueError("matplotlib produced no <svg> element")
+    svg = svg[start:]
+    ids = sorted(set(_ID.findall(svg)), key=len, reverse=True)
+    for old in ids:
+        new = f"{prefix}-{old}"
+        svg = svg.replace(f'id="{old}"', f'id="{new}"')
+        svg = svg.replace(f"url(#{old})", f"url(#{new})")
+        svg = svg.replace(f'href="#{old}"', f'href="#{new}"')
+    # let CSS size the figure: keep the viewBox, turn the fixed width into a max-width so a
+    # figure is never drawn larger than made (and shrinks on narrow screens)
+    m = re.match(r'<svg([^>]*?) width="([0-9.]+)pt" height="[^"]*"', svg)
+    if m:
+        svg = (f'<svg{m.group(1)} style="max-width: {m.group(2)}pt"' + svg[m.end():])
+    return svg.replace("<svg", '<svg role="img" preserveAspectRatio="xMidYMid meet"', 1)
+
+
+# ---- helpers shared by the drawers ---------------------------------------------------------
+
+
+def text(value) -> str:
+    """A string safe for matplotlib: ``$`` escaped so user text never turns into mathtext."""
+    return str(value).replace("$", r"\$")
+
+
+def num(value) -> float | None:
+    """A float, or None for missing/non-numeric values (``"inf"`` strings become inf)."""
+    if isinstance(value, bool) or value is None:
+        return None
+    if isinstance(value, int | float):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None
+
+
+def array(value) -> list[float] | None:
+    """A list of floats (None entries become NaN), or None when ``value`` is not a number list."""
+    if not isinstance(value, list | tuple) or not value:
+        return None
+    out = []
+    for v in value:
+        x = num(v)
+        if x is None and v is not None:
+            return None
+        out.append(math.nan if x is None else x)
+    return out
+
+
+def first(data, *keys):
+    """The value of the first key of ``keys`` present (and not None) in dict ``data``."""
+    if not isinstance(data, dict):
+        return None
+    for k in keys:
+        if data.get(k) is not None:
+            return data[k]
+    return None
+
+
+def complex_list(value) -> list[complex] | None:
+    """``[[re, im], ...]`` (stability.py's encoding) or plain reals as complex numbers."""
+    if not isinstance(value, list | tuple):
+        return None
+    out = []
+    for v in value:
+        if isinstance(v, list | tuple) and len(v) == 2:
+            re_, im = num(v[0]), num(v[1])
+            if re_ is None or im is None:
+                return None
+            out.append(complex(re_, im))
+        elif num(v) is not None:
+            out.append(complex(num(v), 0.0))
+        elif isinstance(v, dict) and num(v.get("re")) is not None:
+            out.append(complex(num(v["re"]), num(v.get("im")) or 0.0))
+        else:
+            return None
+    return out

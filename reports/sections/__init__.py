@@ -1,0 +1,171 @@
+"""Report sections: each module turns one artifact into a :class:`Section` of blocks.
+
+A block is a small dict that the template renders generically:
+
+* ``{"type": "figure", "svg": Markup, "caption": str, "figure": "Fig. 5.6" | None}``
+* ``{"type": "missing", "text": str}``      — a figure or table that is not available
+* ``{"type": "table", "caption": str, "columns": [str], "rows": [[cell]]}`` where a cell is a
+  string or ``{"text": str, "class": str}``
+* ``{"type": "note", "text": str, "level": "info" | "warning"}``
+* ``{"type": "list", "caption": str, "items": [str], "level": ...}``
+* ``{"type": "pre", "caption": str, "text": str}``
+* ``{"type": "heading", "text": str, "id": str}``
+
+Only ``svg`` is :class:`markupsafe.Markup` (made by :func:`reports.figures.render_svg` from our
+own drawing code); every other string — names, file names, columns, project text — is plain
+text and autoescaped by Jinja2.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from markupsafe import Markup
+
+from reports.figures import NoData, num, render_svg
+
+
+@dataclass
+class Section:
+    """One top-level report section (``<section id=...>``)."""
+
+    id: str
+    title: str
+    blocks: list[dict] = field(default_factory=list)
+    available: bool = True
+    figure_numbers: list[str] = field(default_factory=list)
+
+
+class Builder:
+    """Makes blocks; numbers figures so that SVG element ids stay unique on the page."""
+
+    def __init__(self):
+        self.n_figures = 0
+        self.problems: list[str] = []
+
+    def figure(self, draw: Callable, data, *, caption: str, figure: str | None = None,
+               nrows: int = 1, ncols: int = 1, size=(6.4, 3.4), sharex=False) -> dict:
+        """A figure block, or a ``missing`` block saying why it is not available."""
+        self.n_figures += 1
+        label = f"{figure}: " if figure else ""
+        try:
+            svg = render_svg(lambda axes: draw(axes if nrows * ncols > 1 else axes[0], data),
+                             nrows=nrows, ncols=ncols, size=size, sharex=sharex,
+                             prefix=f"f{self.n_figures}")
+        except NoData as exc:
+            return missing(f"{label}{caption} — not available ({exc}).")
+        except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError) as exc:
+            self.problems.append(f"{caption}: {type(exc).__name__}: {exc}")
+            return missing(f"{label}{caption} — could not be drawn from the artifact "
+                           f"({type(exc).__name__}: {exc}).")
+        return {"type": "figure", "svg": Markup(svg), "caption": caption, "figure": figure}
+
+
+def missing(text: str) -> dict:
+    return {"type": "missing", "text": text}
+
+
+def note(text: str, level: str = "info") -> dict:
+    return {"type": "note", "text": text, "level": level}
+
+
+def heading(text: str) -> dict:
+    return {"type": "heading", "text": text, "id": slug(text)}
+
+
+def table(columns, rows, caption: str = "") -> dict:
+    return {"type": "table", "columns": [str(c) for c in columns], "rows": rows,
+            "caption": caption}
+
+
+def items(values, caption: str = "", level: str = "info") -> dict:
+    return {"type": "list", "items": [str(v) for v in values], "caption": caption,
+            "level": level}
+
+
+def slug(text: str) -> str:
+    s = re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-")
+    return s or "x"
+
+
+def fmt(value, digits: int = 4) -> str:
+    """A value for a table cell: numbers to ``digits`` significant digits, ``"inf"`` to ∞,
+    lists joined, None to an em dash."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, str):
+        if value in ("inf", "-inf"):
+            return "∞" if value == "inf" else "−∞"
+        return value
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "NaN"
+        if math.isinf(value):
+            return "∞" if value > 0 else "−∞"
+        return f"{value:.{digits}g}"
+    if isinstance(value, list | tuple):
+        return ", ".join(fmt(v, digits) for v in value)
+    if isinstance(value, dict):
+        if {"min", "max"} <= value.keys():
+            return f"{fmt(value['min'], digits)} … {fmt(value['max'], digits)}"
+        return "; ".join(f"{k} = {fmt(v, digits)}" for k, v in value.items())
+    return str(value)
+
+
+def fmt_complex(value) -> str:
+    """A pole given as ``[re, im]`` (stability.py's encoding) or a real number."""
+    if isinstance(value, list | tuple) and len(value) == 2 and all(
+            num(v) is not None for v in value):
+        re_, im = num(value[0]), num(value[1])
+        if im == 0:
+            return fmt(re_)
+        return f"{fmt(re_)} {'+' if im > 0 else '−'} {fmt(abs(im))}j"
+    return fmt(value)
+
+
+def cell(text: str, cls: str) -> dict:
+    return {"text": text, "class": cls}
+
+
+def status_cell(passed) -> dict:
+    """Pass/fail with colour (class) AND a text label, never colour alone."""
+    if passed is True:
+        return cell("PASS", "pass")
+    if passed is False:
+        return cell("FAIL", "fail")
+    return cell("n/a", "na")
+
+
+def kv_table(data: dict, caption: str = "", *, skip=()) -> dict | None:
+    """A two-column table of a dict's scalar (or short list) entries."""
+    rows = []
+    for k, v in data.items():
+        if k in skip or isinstance(v, dict) and not ({"min", "max"} <= v.keys()):
+            continue
+        if isinstance(v, list) and (len(v) > 12 or any(isinstance(x, dict | list) for x in v)):
+            continue
+        rows.append([str(k), fmt(v)])
+    return table(["quantity", "value"], rows, caption) if rows else None
+
+
+def records_table(records: list, caption: str = "", *, max_rows: int = 200) -> dict | None:
+    """A table of a list of flat dicts (columns: the union of keys, in first-seen order)."""
+    recs = [r for r in records if isinstance(r, dict)]
+    if not recs:
+        return None
+    cols: list[str] = []
+    for r in recs:
+        for k, v in r.items():
+            if k not in cols and not (isinstance(v, list) and len(v) > 12):
+                cols.append(k)
+    rows = [[fmt(r.get(c)) for c in cols] for r in recs[:max_rows]]
+    if len(recs) > max_rows:
+        caption += f" (first {max_rows} of {len(recs)} rows)"
+    return table(cols, rows, caption)

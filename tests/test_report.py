@@ -1,0 +1,444 @@
+"""The HTML design report (reports/, jointlab/report_steps.py).
+
+The fixture artifacts are built the way the pipeline builds them where the producers exist:
+friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus, loop verdicts and specs by
+:func:`design.stability.analyse_loop` / :func:`check_loop_specs` on python-control loops with
+the Table 5.8 gains; the pieces whose producers are still being written (ECM loops, gray-box
+validation records, impedance, muscles) are small analytic dicts in the documented shapes
+(docs/report.md).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from reports.figures import NoData, render_svg
+from reports.figures import control as cfig
+from reports.figures import identification as ifig
+from reports.html import render_report
+
+EVIL = "<script>alert(1)</script>"
+
+# Table 5.8 speed-loop gains and a first-order motor side G_w = 1/(J s + F_vd) with the
+# Table 5.7 inertia/viscous friction (eq. (5.10) shape)
+J_M, F_VD, K_W, I_W = 18.64e-6, 1.49e-4, 0.00312, 0.312
+# torque loop: PI (eq. (5.11)) with k_tau = 10, i_tau = 300 (Table 5.8) on P = 40/((s+10)(s+20)).
+# Closed-loop denominator s^3 + 30 s^2 + (200 + 40 k) s + 40 i: Routh-Hurwitz stable iff
+# i < 30 (5 + k), i.e. i_max(10) = 450, so the doubled integral gain 600 is unstable (Fig. 5.13).
+K_T, I_T = 10.0, 300.0
+
+
+def _tf_dict(sys) -> dict:
+    num, den = control.tfdata(sys)
+    out = {"num": [float(x) for x in np.atleast_1d(num[0][0])],
+           "den": [float(x) for x in np.atleast_1d(den[0][0])]}
+    if sys.dt:
+        out["dt"] = float(sys.dt)
+    return out
+
+
+def _loop(L, Ld, *, name, specs, gains, cases=()):
+    from design.stability import analyse_loop, check_loop_specs
+
+    v = analyse_loop(L, name=name)
+    vd = analyse_loop(Ld, name=f"{name} (discrete)")
+    T = control.feedback(L, 1)
+    Td = control.feedback(Ld, 1)
+    tmax = 5 * (v.step.settling_time_s if v.step else 1.0)
+    t = np.linspace(0, tmax, 400)
+    _, y = control.step_response(T, t)
+    td = np.arange(0, tmax, Ld.dt)
+    _, yd = control.step_response(Td, td)
+    checks = check_loop_specs(v, **specs)
+    return {
+        "gains": gains, "open_loop": _tf_dict(L), "open_loop_discrete": _tf_dict(Ld),
+        "closed_loop_poles": [[float(p.real), float(p.imag)] for p in v.closed_loop_poles],
+        "verdict": v.to_dict(), "verdict_discrete": vd.to_dict(),
+        "specs": [c.to_dict() for c in checks],
+        "step": {"t": t.tolist(), "y": np.ravel(y).tolist()},
+        "step_discrete": {"t": td.tolist(), "y": np.ravel(yd).tolist(), "dt": Ld.dt},
+        "cases": list(cases),
+    }
+
+
+def make_artifacts(rng) -> dict:
+    """A full artifact set (all five JSON files) with an evil experiment and column name."""
+    from sysid.friction import FrictionFit, PlateauTable
+
+    s = control.tf("s")
+    # ---- friction: synthetic plateaus around the Table 5.7 Coulomb/viscous values ---------
+    w = np.array([-30, -25, -20, -15, -10, -7, -5, -3, 3, 5, 7, 10, 15, 20, 25, 30], float)
+    tau = F_VD * w + 4.3e-3 * np.sign(w) + rng.normal(0, 1e-4, w.size)
+    table = PlateauTable(t_start=(None,) * w.size, t_end=(None,) * w.size, omega=tuple(w),
+                         tau=tuple(tau), omega_se=(0.01,) * w.size, tau_se=(1e-4,) * w.size,
+                         n_samples=(500,) * w.size, source="friction_steps.csv")
+    friction = FrictionFit().fit(table).to_dict()
+    # ---- ECM (eq. (5.1)-like spring-damper) loops and frequency response ------------------
+    t = np.linspace(0, 2 * np.pi, 200)
+    k1, d1 = 4.0, 0.02
+    loops = []
+    for label, f in (("low frequency", 1.0), ("high frequency", 10.0)):
+        th = 0.05 * np.sin(t)
+        thd = 0.05 * f * np.cos(t)
+        loops.append({"theta_s": th.tolist(),
+                      "tau": (k1 * th + d1 * thd + rng.normal(0, 0.004, t.size)).tolist(),
+                      "tau_hat": (k1 * th + d1 * thd).tolist(), "label": label})
+    om = np.logspace(-1, 3, 60)
+    mag = np.abs(k1 + 1j * d1 * om)
+    ecm = {"kind": "elastomer", "selected": {"model": "ecm", "reason": "only model"},
+           "models": {"ecm": {"model": "ecm", "params": {
+               "k1": {"value": k1, "stderr": 0.05, "unit": "N*m/rad", "lower": 0, "upper": 1e3,
+                      "at_bound": False},
+               "d1": {"value": d1, "stderr": 0.015, "unit": "N*m*s/rad", "lower": 0,
+                      "upper": 10, "at_bound": False}},
+               "correlation": [[1.0, 0.97], [0.97, 1.0]], "fit_percent": {"tau_l": 93.2},
+               "residual_rms": {"tau_l": 0.004}, "status": "converged", "n_samples": 400,
+               "diagnostics": ["k1 and d1: correlation +0.970 — only a combination of them is "
+                               "determined"],
+               "extra": {"loops": loops, "frequency_response": {
+                   "omega": om.tolist(), "magnitude": mag.tolist(),
+                   "magnitude_lower": (mag * 0.9).tolist(),
+                   "magnitude_upper": (mag * 1.1).tolist(),
+                   "phase_deg": np.degrees(np.angle(k1 + 1j * d1 * om)).tolist()}}}}}
+    # ---- gray-box validation records (Fig. 5.7) ------------------------------------------
+    tv = np.linspace(0, 2, 300)
+    val = []
+    for i in (1, 2):
+        th = np.sin(2 * np.pi * i * tv)
+        val.append({"file": f"validation_{i}.csv", "fit_percent": {"theta_m": 95.0 + i,
+                                                                     "omega_m": 90.0 + i},
+                    "t": tv.tolist(), "signals": {
+                        "theta_m": {"measured": (th + rng.normal(0, 0.02, tv.size)).tolist(),
+                                    "simulated": th.tolist()},
+                        "omega_m": {"measured": np.gradient(th, tv).tolist(),
+                                    "simulated": (0.97 * np.gradient(th, tv)).tolist()}}})
+    graybox = {"kind": "graybox", "selected": {"model": "two_mass", "reason": "configured"},
+               "models": {"two_mass": {"model": "two_mass", "params": {
+                   "J_m": {"value": 18.64e-6, "stderr": 2e-7, "unit": "kg*m^2",
+                           "lower": 12e-6, "upper": 19e-6, "at_bound": True}},
+                   "fit_percent": {"theta_m": 97.0}, "status": "converged"}},
+               "validation": val}
+    identified = {"friction": friction, EVIL: ecm, "graybox": graybox}
+    # ---- loops ----------------------------------------------------------------------------
+    Lw = (K_W * s + I_W) / (s * (J_M * s + F_VD))
+    speed = _loop(Lw, control.c2d(Lw, 0.001, "tustin"), name="speed",
+                  specs={"phase_margin_min_deg": 45, "overshoot_max": 0.2,
+                         "settling_time_max_s": 0.1},
+                  gains={"k_w": K_W, "i_w": I_W})
+    P = 40 / ((s + 10) * (s + 20))
+    Lt = (K_T * s + I_T) / s * P
+    L2 = (K_T * s + 2 * I_T) / s * P
+    from design.stability import analyse_loop
+    v2 = analyse_loop(L2, name="doubled")
+    torque = _loop(Lt, control.c2d(Lt, 0.004, "tustin"), name="torque",
+                   specs={"settling_time_max_s": 0.5, "overshoot_max": 0.0},
+                   gains={"k_tau": K_T, "i_tau": I_T},
+                   cases=[{"label": "doubled i_tau (unstable)", "open_loop": _tf_dict(L2),
+                           "verdict": v2.to_dict(), "closed_loop_poles": [
+                               [float(p.real), float(p.imag)] for p in v2.closed_loop_poles]}])
+    torque["routh"] = {"powers": [3, 2, 1, 0],
+                       "rows": [[1.0, 200 + 40 * K_T], [30.0, 40 * I_T],
+                                [(30 * (200 + 40 * K_T) - 40 * I_T) / 30, 0.0], [40 * I_T]],
+                       "sign_changes": 0, "stable": True}
+    kk = np.linspace(0, 20, 41)
+    torque["stability_region"] = {"k": kk.tolist(), "i_max": (30 * (5 + kk)).tolist(),
+                                  "design": {"k": K_T, "i": I_T, "stable": True},
+                                  "points": [{"k": K_T, "i": 2 * I_T, "stable": False,
+                                              "label": "doubled i_tau"}]}
+    wz = np.logspace(-1, 3, 80)
+    z_int = np.abs(4.3e-6 * 1j * wz + 1e-3 + 4.0 / (1j * wz))   # eq. (5.16)
+    design = {"speed": speed, "torque": torque, "impedance": {
+        "omega": wz.tolist(),
+        "envelopes": [{"label": "PD position control", "lower": (0.5 * z_int).tolist(),
+                       "upper": (20 * z_int).tolist()}],
+        "lines": [{"label": "output inertia", "y": (4.3e-6 * wz).tolist()}],
+        "passivity_bound": {"value": 1e-3, "label": "passivity bound (friction)"}}}
+    checks = [dict(c, loop=loop) for loop in ("speed", "torque")
+              for c in design[loop]["specs"]]
+    checks.append({"loop": "position", "name": f"k_p range {EVIL}", "required": [0.001, 200],
+                   "achieved": 250.0, "pass": False, "unit": "N*m/rad", "kind": "range"})
+    n_failed = sum(1 for c in checks if not c["pass"])
+    # ---- muscles ---------------------------------------------------------------------------
+    alpha = np.linspace(-1.5, 1.5, 121)
+    muscle = {
+        "curves": {"stiffness": {"figure": "Fig. 2.7", "title": "joint stiffness, a1 = a2",
+                                 "xlabel": "α [rad]", "ylabel": "K [N·m/rad]",
+                                 "series": [{"x": alpha.tolist(),
+                                             "y": (a * 35 * (1 - alpha ** 2 / 2.25)).tolist(),
+                                             "label": f"a = {a}"} for a in (0.25, 0.5, 1.0)],
+                                 "nodes": [0.0]}},
+        "spline_knots": [{"m": 4, "rms": 0.0414, "rms_table_2_5": 0.0414},
+                         {"m": 8, "rms": 0.00205, "rms_table_2_5": 0.00205}],
+        "node_prediction": {"combinations": 1000, "ratio": 12.5,
+                            "per_node_quadratic": [{"node": "1", "mean_error": 0.12},
+                                                   {"node": "2", "mean_error": 0.05}],
+                            "per_node_spline": [{"node": "1", "mean_error": 0.01},
+                                                {"node": "2", "mean_error": None}]},
+        "optimal_setup": {"status": "Solve_Succeeded", "iterations": 41, "objective": 0.731,
+                          "L_off": [0.01, -0.01, 0.02, -0.02]},
+        "surfaces": {"max_stiffness": {"figure": "Fig. 3.11(b)", "x": alpha[::10].tolist(),
+                                       "y": [-1.0, 0.0, 1.0], "xlabel": "α [rad]",
+                                       "ylabel": "τ [N·m]", "zlabel": "K_max",
+                                       "z": [(10 + a + 3 * np.cos(alpha[::10])).tolist()
+                                             for a in (-1, 0, 1)]}},
+    }
+    provenance = {
+        "project": "/data/thesis-drive/project.toml",
+        "project_text": f'name = "thesis-drive"\n# {EVIL}\n[drive]\ngear_ratio = 100\n',
+        "logs": [{"experiment": "friction", "role": "estimation", "file": "friction_steps.csv",
+                  "sha256": "ab" * 32, "kind": "friction_steps", "n_samples": 40000,
+                  "sample_time_s": 0.001, "duration_s": 40.0,
+                  "columns": {"omega_m": "speed_rpm", "tau_m": EVIL},
+                  "units": {"omega_m": "rpm"}, "warnings": ["resampled to 1 ms grid"]},
+                 {"experiment": EVIL, "role": "validation", "file": f"{EVIL}.csv",
+                  "sha256": "cd" * 32, "kind": "elastomer", "n_samples": 400,
+                  "sample_time_s": 0.01, "duration_s": 4.0, "columns": {}, "units": {},
+                  "warnings": []}],
+        "versions": {"jointlab": "0.1.0", "numpy": np.__version__},
+        "date": "2026-01-02T03:04:05+00:00",
+    }
+    return {"provenance": provenance, "identified": identified, "design": design,
+            "checks": {"project": f"thesis-drive {EVIL}", "passed": n_failed == 0,
+                       "n_failed": n_failed, "checks": checks},
+            "muscle": muscle}
+
+
+@pytest.fixture(scope="module")
+def artifacts():
+    return make_artifacts(np.random.default_rng(20261213))
+
+
+@pytest.fixture(scope="module")
+def html(artifacts):
+    return render_report(artifacts, command="jointlab report project.toml --out out",
+                         rendered_at="2026-01-02T03:04:05+00:00")
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tags: list[str] = []
+        self.text: list[str] = []
+        self.ids: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        self.ids += [v for k, v in attrs if k == "id"]
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def _parse(html: str) -> _Collect:
+    p = _Collect()
+    p.feed(html)
+    return p
+
+
+# ---- the page as a whole -------------------------------------------------------------------
+
+
+def test_report_is_self_contained_and_prints_well(html):
+    """One file, no network: no external URLs, scripts, links or imports; print stylesheet."""
+    assert not re.search(r'(src|href)\s*=\s*"(https?:)?//', html)
+    assert "<script" not in html.lower() and "<link" not in html.lower()
+    assert "@import" not in html and "url(http" not in html
+    assert "@media print" in html and "break-before: page" in html
+    assert "break-inside: avoid" in html
+    assert len(html.encode()) < 3_000_000  # "under a few MB"
+
+
+def test_verdict_table_is_on_top_with_counts_and_text_labels(html, artifacts):
+    checks = artifacts["checks"]["checks"]
+    n_pass = sum(c["pass"] for c in checks)
+    assert html.index('id="verdict-table"') < html.index('id="provenance"')
+    assert f"{n_pass} of {len(checks)} checks passed, {len(checks) - n_pass} FAILED" in html
+    table = html[html.index('id="verdict-table"'):html.index("</table>",
+                                                             html.index('id="verdict-table"'))]
+    # colour AND a text label for every row
+    assert table.count('class="pass">PASS<') == n_pass
+    assert table.count('class="fail">FAIL<') == len(checks) - n_pass
+    # required and achieved with units: the speed phase margin spec (>= 45 deg)
+    pm = next(c for c in checks if c["loop"] == "speed" and c["name"] == "phase_margin")
+    assert "≥ 45 deg" in table and f"{pm['achieved']:.4g} deg" in table
+
+
+def test_user_strings_appear_as_text_never_as_markup(html):
+    """Experiment, column, file and project names containing <script> are escaped."""
+    assert EVIL not in html
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    parsed = _parse(html)
+    assert "script" not in parsed.tags
+    text = "".join(parsed.text)
+    assert f"{EVIL} — elastomer coupling model" in text       # experiment heading
+    assert f"{EVIL}.csv" in text                              # file name
+    assert f"thesis-drive {EVIL}" in text                     # project name (title, h1)
+
+
+def test_element_ids_are_unique_across_inline_svgs(html):
+    ids = _parse(html).ids
+    assert len(ids) == len(set(ids))
+    # every url(#id) / href="#id" inside the SVGs points at an existing id
+    refs = set(re.findall(r'url\(#([^)]+)\)', html)) | set(re.findall(r'href="#([^"]+)"', html))
+    assert refs <= set(ids)
+
+
+def test_thesis_figure_numbers_label_the_reproduced_figures(html):
+    for label in ("Fig. 5.6(b)", "Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.7(a)", "Fig. 5.7(b)",
+                  "Fig. 5.11", "Fig. 5.12(b)", "Fig. 5.13 (left)", "Fig. 5.13 (right)",
+                  "Fig. 5.14", "Fig. 2.7", "Fig. 2.14", "Fig. 3.11(b)"):
+        assert f'<span class="fignum">{label}</span>' in html, label
+    assert 'class="missing"' not in html  # every fixture piece was drawable
+
+
+def test_rendering_is_deterministic(artifacts, html):
+    again = render_report(copy.deepcopy(artifacts), command="jointlab report project.toml "
+                          "--out out", rendered_at="2026-01-02T03:04:05+00:00")
+    assert again == html
+
+
+def test_routh_table_shows_the_analytic_rows(html):
+    """s^3 + 30 s^2 + 600 s + 12000 (k_tau = 10, i_tau = 300): first column 1, 30, 200, 12000."""
+    routh = html[html.index("Routh table of the torque"):]
+    routh = routh[:routh.index("</table>")]
+    cells = re.findall(r'<td class="num[^"]*">([^<]*)</td>', routh)
+    assert cells[:2] == ["1", "600"] and cells[2:4] == ["30", "1.2e+04"]
+    assert cells[4] == "200" and "stable" in routh
+
+
+def test_sections_say_plainly_what_was_not_run(artifacts):
+    only = {"identified": {"friction": artifacts["identified"]["friction"]}}
+    html = render_report(only, command="jointlab report p.toml", rendered_at="x")
+    for text in ("design.json was not found", "provenance.json was not found",
+                 "muscle.json was not found", "No spec checks are available"):
+        assert text in html
+    assert "Fig. 5.6(b)" in html
+
+
+def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
+    """Producers' keys are not settled: wrong types and missing keys must not crash."""
+    broken = {
+        "identified": {"friction": {"kind": "friction_steps", "models": {"viscous": {
+            "params": {"F_vl": {"value": "x"}}, "extra": {"plateau_omega": [1, "a"]}}},
+            "plateaus": {"omega": [1, 2], "tau": [1]}},
+            "g": {"kind": "graybox", "validation": [{"t": [0, 1], "signals": {"a": 3}}]},
+            "e": {"kind": "elastomer", "models": {"ecm": {"extra": {"loops": "nope"}}}},
+            "z": [1, 2]},
+        "design": {"speed": {"open_loop": {"num": [1], "den": [0]}, "verdict": [],
+                             "specs": [1, {"name": "x"}], "step": {"t": [0, 1], "y": [0]}},
+                   "impedance": {"omega": [1, 2], "envelopes": [{"lower": [1]}]}},
+        "checks": {"checks": [{"name": "odd", "pass": None}]},
+        "muscle": {"surfaces": {"s": {"x": [1], "y": [1], "z": [[None]]}}, "n": 3},
+        "provenance": {"logs": [{"columns": [1]}, 5]},
+    }
+    html = render_report(broken, command="c", rendered_at="x")
+    assert html.count('class="missing"') >= 6
+    assert "0 of 1 checks passed, 1 without a verdict" in html
+
+
+def test_unknown_artifact_name_is_rejected():
+    with pytest.raises(ValueError, match="unknown artifact names"):
+        render_report({"identifed": {}}, command="c")
+
+
+# ---- figures -------------------------------------------------------------------------------
+
+
+def test_svg_text_from_user_strings_is_escaped_by_matplotlib():
+    svg = render_svg(lambda axes: axes[0].set_title(cfig.text(EVIL + " $x$")), prefix="t")
+    assert "<script" not in svg and "&lt;script&gt;alert(1)&lt;/script&gt;" in svg
+    assert "$x$" in svg  # '$' escaped: no mathtext from user text
+    assert svg.startswith("<svg") and 'id="t-' in svg and "<?xml" not in svg
+
+
+def test_frequency_response_of_stored_tf_matches_the_analytic_one():
+    """|L(jω)| of L = (k s + i)/(s (J s + F)) (speed loop, Table 5.8 gains) in closed form;
+    the discrete curve stops short of Nyquist."""
+    w = np.logspace(0, 4, 50)
+    _, db, ph = cfig.freq_response({"num": [K_W, I_W], "den": [J_M, F_VD, 0.0], "dt": None}, w)
+    exact = np.abs((K_W * 1j * w + I_W) / (1j * w * (J_M * 1j * w + F_VD)))
+    np.testing.assert_allclose(db, 20 * np.log10(exact), rtol=1e-12)  # same formula, fp only
+    np.testing.assert_allclose(ph[-1], -90.0, atol=1.0)  # PI zero and motor pole: -90 at HF
+    wd, _, _ = cfig.freq_response({"num": [1.0, 1.0], "den": [1.0, -0.5], "dt": 0.01})
+    assert wd.max() <= 0.9 * math.pi / 0.01 + 1e-9
+
+
+def test_bode_marks_the_verdicts_phase_margin(artifacts):
+    """The marked φ_M is the design step's number, which agrees with python-control's margin
+    for this stable loop (tolerance 0.05 deg: the annotation is rounded to 0.1 deg)."""
+    loop = artifacts["design"]["speed"]
+    pm = loop["verdict"]["phase_margin_deg"]
+    L = control.tf(loop["open_loop"]["num"], loop["open_loop"]["den"])
+    _, pm_ctrl, _, _ = control.margin(L)
+    assert abs(pm - pm_ctrl) < 0.05
+    svg = render_svg(lambda axes: cfig.draw_bode(axes, loop), nrows=2, prefix="b")
+    assert f"φ_M = {pm:.1f}°" in svg
+
+
+def test_friction_figure_draws_the_real_fit(artifacts):
+    """The FrictionFit on Table 5.7-like plateaus selects coulomb_viscous (eq. (5.9)) and the
+    figure marks it as selected."""
+    entry = artifacts["identified"]["friction"]
+    assert entry["selected"]["model"] == "coulomb_viscous"
+    svg = render_svg(lambda axes: ifig.draw_friction(axes[0], entry), prefix="fr")
+    assert "coulomb_viscous (selected)" in svg and "plateau means (5.7)" in svg
+
+
+@pytest.mark.parametrize("draw, nrows", [
+    (ifig.draw_friction, 1), (ifig.draw_stiffness, 1), (ifig.draw_hysteresis, 1),
+    (ifig.draw_frequency_response, 2), (ifig.draw_validation, 2), (cfig.draw_bode, 2),
+    (cfig.draw_root_locus, 1), (cfig.draw_step, 1), (cfig.draw_stability_region, 1),
+    (cfig.draw_impedance, 1)])
+def test_drawers_raise_nodata_on_empty_input(draw, nrows):
+    with pytest.raises(NoData):
+        render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
+
+
+# ---- the report step -----------------------------------------------------------------------
+
+
+class _Project:
+    name = "thesis-drive"
+
+
+def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
+    from jointlab.report_steps import render
+
+    (tmp_path / "identified.json").write_text(json.dumps(artifacts["identified"]))
+    (tmp_path / "checks.json").write_text(json.dumps(artifacts["checks"]))
+    messages = []
+    path = render(_Project(), out=tmp_path, progress=messages.append)
+    assert path == tmp_path / "report.html" and path.is_file()
+    text = path.read_text(encoding="utf-8")
+    assert "<title>Design report — thesis-drive</title>" in text
+    assert "design.json was not found" in text
+    assert messages and "identified" in messages[0]
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_render_step_without_artifacts_raises_artifact_error(tmp_path):
+    from jointlab.report_steps import render
+    from sysid.errors import ArtifactError
+
+    with pytest.raises(ArtifactError, match="run jointlab identify/design first"):
+        render(_Project(), out=tmp_path, progress=lambda _: None)
+    (tmp_path / "design.json").write_text("{not json")
+    with pytest.raises(ArtifactError, match="not readable JSON"):
+        render(_Project(), out=tmp_path, progress=lambda _: None)
+    assert not (tmp_path / "report.html").exists()
+
+
+def write_report(folder: Path, html: str) -> Path:
+    """Write ``html`` as ``folder/report.html`` (used by the browser test)."""
+    path = Path(folder) / "report.html"
+    path.write_text(html, encoding="utf-8")
+    return path
