@@ -1,10 +1,219 @@
-"""Bundled synthetic data sets, generated deterministically from the drive twin."""
+"""The bundled synthetic data sets, generated deterministically from the drive twin.
+
+``jointlab datasets generate [--out DIR]`` writes every log of the default project
+(``datasets/thesis_drive/``) with a sidecar JSON of the true parameters and the generating
+settings. The truth is the thesis drive (Tables 5.2, 5.4–5.7) and each record follows the
+experiment the thesis describes; ``datasets/README.md`` is the datasheet. Every random number
+comes from one seeded generator per record, and numbers are written with a fixed format, so a
+rerun reproduces the files byte for byte (on the same numpy/scipy build).
+"""
 
 from __future__ import annotations
 
-from jointlab.pipeline import NotAvailable
+import gzip
+import hashlib
+import io
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from jointlab.artifacts import write_text
+from sysid.models import CubicGearbox, DriveModel
+from sysid.simulate import (
+    Cascade,
+    Environment,
+    Sensors,
+    simulate,
+    simulate_cascade,
+    step_sequence,
+)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = REPO_ROOT / "datasets" / "thesis_drive"
+FLOAT_FORMAT = "%.9g"
+SEED = 5_2_2013  # Section 5.2, the drive of Paskarbeit et al. (2013)
+
+#: output torque sensor noise (N·m) of the elastomer and clamp tests; motor current noise (A)
+TORQUE_NOISE = 0.01
+CURRENT_NOISE = 0.01
 
 
-def generate(out, *, progress):
-    raise NotAvailable("jointlab datasets generate is not available yet: it needs the drive "
-                       "twin (sysid.simulate)")
+@dataclass(frozen=True)
+class Record:
+    """One bundled log: file name, what it is for, and how it is made."""
+
+    name: str
+    purpose: str
+    make: Callable[[np.random.Generator], tuple[pd.DataFrame, dict]]
+
+
+def truth() -> DriveModel:
+    """The drive that generates every record: Table 5.7 inertias and friction, Table 5.2 ECM,
+    Table 5.5 cubic gearbox."""
+    return DriveModel(gearbox=CubicGearbox())
+
+
+def _frame(sim, columns: list[str]) -> pd.DataFrame:
+    frame = sim.to_frame(extras=True)
+    return frame[columns].copy()
+
+
+def _friction_steps(rng):
+    """Section 5.2.2, Fig. 5.6: 2.5 s constant-speed steps from −30 to 30 rad/s, speed loop."""
+    levels = [-30, -25, -20, -15, -10, -7.5, -5, -2.5, 2.5, 5, 7.5, 10, 15, 20, 25, 30]
+    model = truth()
+    sim = simulate_cascade(model, duration=2.5 * len(levels),
+                           omega_ref=step_sequence(levels, step_duration=2.5),
+                           sensors=Sensors(current_noise_std=CURRENT_NOISE), rng=rng)
+    frame = _frame(sim, ["t", "omega_m_ref", "omega_m", "tau_m"])
+    return frame, {"levels_rad_s": levels, "step_duration_s": 2.5, "loop": "speed PI at 1 ms "
+                   "(Table 5.8) with friction feed-forward", "current_noise_A": CURRENT_NOISE}
+
+
+def _gearbox_clamp(rng):
+    """Section 5.2.1: motor and gearbox with the gearbox output clamped, torques in ±8 N·m."""
+    model = truth()
+    duration, f = 20.0, 0.1
+    amp = 8.0 / model.N  # motor torque for ±8 N·m at the output (friction makes it a bit less)
+    sim = simulate(model, duration=duration, tau_m=lambda t: amp * 1.05 * np.sin(
+        2 * np.pi * f * t), environment=Environment.clamped(at="gearbox"),
+                   sensors=Sensors(current_noise_std=CURRENT_NOISE), rng=rng)
+    frame = _frame(sim, ["t", "theta_m", "theta_g", "tau_l"])
+    frame["tau_l"] += rng.normal(0.0, TORQUE_NOISE, len(frame))
+    return frame, {"input": f"motor torque {1.05 * amp:.4g} N·m · sin(2π·{f} Hz·t)",
+                   "clamp": "gearbox output", "torque_sensor_noise_Nm": TORQUE_NOISE}
+
+
+def _elastomer(frequency_hz: float, cycles: int):
+    def make(rng):
+        """Section 5.1.2, Fig. 5.3: a lever with a mass swung at low or high frequency; the
+        output torque is the torque computed about the pivot (an ideal sensor plus noise)."""
+        model = truth()
+        lever = Environment.lever(mass=2.0, length=0.5)
+        duration = cycles / frequency_hz
+        amp = 8.0 / model.N
+        ramp = 1.0 / frequency_hz  # fade in over one cycle: no start-up transient
+        sim = simulate(model, duration=duration,
+                       tau_m=lambda t: amp * np.minimum(t / ramp, 1.0) * np.sin(
+                           2 * np.pi * frequency_hz * t), environment=lever)
+        frame = _frame(sim, ["t", "theta_g", "theta_l", "theta_s", "tau_l"])
+        frame["tau_l"] += rng.normal(0.0, TORQUE_NOISE, len(frame))
+        return frame, {"frequency_hz": frequency_hz, "cycles": cycles,
+                       "lever": lever.to_dict(), "input": f"motor torque {amp:.3g} N·m sine",
+                       "torque_sensor_noise_Nm": TORQUE_NOISE}
+    return make
+
+
+def _speed_profile(kind: str):
+    """Periodic speed references of the gray-box records (Section 5.2.3)."""
+    def square(t):
+        return 20.0 * np.sign(np.sin(2 * np.pi * 0.5 * t)) + 5.0 * np.sin(2 * np.pi * 3.0 * t)
+
+    def sines(t):
+        return 15.0 * np.sin(2 * np.pi * 0.8 * t) + 8.0 * np.sin(2 * np.pi * 4.1 * t)
+
+    def chirp(t):
+        return 25.0 * np.sin(2 * np.pi * (0.2 + 0.15 * t) * t)
+
+    return {"square": square, "sines": sines, "chirp": chirp}[kind]
+
+
+def _graybox(kind: str, duration: float):
+    def make(rng):
+        model = truth()
+        sim = simulate_cascade(model, duration=duration, omega_ref=_speed_profile(kind),
+                               sensors=Sensors(current_noise_std=CURRENT_NOISE), rng=rng)
+        # the free load side barely twists the elastomer (below one encoder count), so the
+        # torsion is not logged; the output encoder is
+        frame = _frame(sim, ["t", "omega_m_ref", "theta_m", "omega_m", "tau_m", "theta_l"])
+        return frame, {"reference": kind, "duration_s": duration, "loop": "speed PI at 1 ms",
+                       "current_noise_A": CURRENT_NOISE}
+    return make
+
+
+def _cascade(rng):
+    """Section 5.4.1, Fig. 5.16: PD position control of the lever tracking ±0.4 rad steps."""
+    model = truth()
+    lever = Environment.lever(mass=1.0, length=0.3)
+    ref = step_sequence([0.4, -0.4, 0.4, -0.4, 0.4, -0.4, 0.4, -0.4], step_duration=1.25)
+    cascade = Cascade(k_p=10.0, d_p=0.5)  # d_p = 0.1 (Section 5.4.1) rings for > 10 s here
+    sim = simulate_cascade(model, duration=10.0, theta_ref=ref, cascade=cascade,
+                           environment=lever,
+                           sensors=Sensors(current_noise_std=CURRENT_NOISE), rng=rng)
+    frame = _frame(sim, ["t", "theta_l_ref", "tau_des", "omega_m_ref", "theta_m", "omega_m",
+                         "tau_m", "theta_s", "theta_l"])
+    frame = frame.rename(columns={"theta_l_ref": "theta_ref"})
+    return frame, {"cascade": cascade.to_dict(), "reference": "±0.4 rad steps of 1.25 s",
+                   "lever": lever.to_dict()}
+
+
+RECORDS: tuple[Record, ...] = (
+    Record("friction_steps.csv.gz", "friction identification (Section 5.2.2, Fig. 5.6)",
+           _friction_steps),
+    Record("gearbox_clamp.csv.gz", "gearbox torsional stiffness (Section 5.2.1, Table 5.5)",
+           _gearbox_clamp),
+    Record("elastomer_low.csv.gz", "ECM hysteresis, low frequency (Section 5.1.2, Fig. 5.3a)",
+           _elastomer(0.2, 10)),
+    Record("elastomer_high.csv.gz", "ECM hysteresis, high frequency (Fig. 5.3b)",
+           _elastomer(2.0, 10)),
+    Record("graybox_estimation.csv.gz", "gray-box estimation (Section 5.2.3)",
+           _graybox("square", 20.0)),
+    Record("graybox_validation_1.csv.gz", "gray-box validation data 1 (Fig. 5.7a)",
+           _graybox("sines", 15.0)),
+    Record("graybox_validation_2.csv.gz", "gray-box validation data 2 (Fig. 5.7b)",
+           _graybox("chirp", 15.0)),
+    Record("cascade_pd.csv.gz", "closed-loop cascade with PD position control (Fig. 5.16)",
+           _cascade),
+)
+
+
+def _csv_bytes(frame: pd.DataFrame, gz: bool) -> bytes:
+    text = frame.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    data = text.encode("utf-8")
+    if gz:
+        buf = io.BytesIO()
+        # mtime=0 and no file name: the archive bytes depend only on the content
+        with gzip.GzipFile(fileobj=buf, mode="wb", mtime=0, filename="") as fh:
+            fh.write(data)
+        data = buf.getvalue()
+    return data
+
+
+def generate(out: Path | None, *, progress: Callable[[str], None] = lambda _: None
+             ) -> list[Path]:
+    """Write every record and its sidecar JSON into ``out`` (default: the bundled folder)."""
+    out = Path(out) if out is not None else DEFAULT_OUT
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for i, record in enumerate(RECORDS):
+        progress(f"generating {record.name}")
+        rng = np.random.default_rng([SEED, i])
+        frame, settings = record.make(rng)
+        data = _csv_bytes(frame, record.name.endswith(".gz"))
+        path = out / record.name
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+        sidecar = {
+            "file": record.name, "purpose": record.purpose,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "n_samples": len(frame),
+            "sample_time_s": float(frame["t"].iloc[1] - frame["t"].iloc[0]),
+            "columns": {c: _unit(c) for c in frame.columns},
+            "truth": truth().to_dict(), "settings": settings,
+            "seed": [SEED, i], "generator": "jointlab.synthetic (jointlab datasets generate)",
+        }
+        side = out / (record.name.split(".csv")[0] + ".json")
+        write_text(side, json.dumps(sidecar, indent=2, sort_keys=False) + "\n")
+        written += [path, side]
+    return written
+
+
+def _unit(name: str) -> str:
+    from sysid.data import si_unit
+
+    return si_unit(name)
