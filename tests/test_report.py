@@ -145,15 +145,16 @@ def make_artifacts(rng) -> dict:
                    cases=[{"label": "doubled i_tau (unstable)", "open_loop": _tf_dict(L2),
                            "verdict": v2.to_dict(), "closed_loop_poles": [
                                [float(p.real), float(p.imag)] for p in v2.closed_loop_poles]}])
-    torque["routh"] = {"powers": [3, 2, 1, 0],
-                       "rows": [[1.0, 200 + 40 * K_T], [30.0, 40 * I_T],
-                                [(30 * (200 + 40 * K_T) - 40 * I_T) / 30, 0.0], [40 * I_T]],
-                       "sign_changes": 0, "stable": True}
-    kk = np.linspace(0, 20, 41)
-    torque["stability_region"] = {"k": kk.tolist(), "i_max": (30 * (5 + kk)).tolist(),
-                                  "design": {"k": K_T, "i": I_T, "stable": True},
-                                  "points": [{"k": K_T, "i": 2 * I_T, "stable": False,
-                                              "label": "doubled i_tau"}]}
+    from design.routh import routh_table, stability_region
+
+    def char_poly(k, i):  # closed-loop denominator of the torque fixture loop
+        return [1.0, 30.0, 200.0 + 40.0 * k, 40.0 * i]
+
+    torque["routh"] = routh_table(char_poly(K_T, I_T)).to_dict()
+    region = stability_region(char_poly, np.linspace(0.5, 20, 40), i_max=1000.0).to_dict()
+    region.update(design={"k": K_T, "i": I_T, "stable": True},
+                  points=[{"k": K_T, "i": 2 * I_T, "stable": False, "label": "doubled i_tau"}])
+    torque["stability_region"] = region
     wz = np.logspace(-1, 3, 80)
     z_int = np.abs(4.3e-6 * 1j * wz + 1e-3 + 4.0 / (1j * wz))   # eq. (5.16)
     design = {"speed": speed, "torque": torque, "impedance": {
@@ -306,13 +307,18 @@ def test_rendering_is_deterministic(artifacts, html):
     assert again == html
 
 
-def test_routh_table_shows_the_analytic_rows(html):
-    """s^3 + 30 s^2 + 600 s + 12000 (k_tau = 10, i_tau = 300): first column 1, 30, 200, 12000."""
+def test_routh_table_and_region_come_from_design_routh(html, artifacts):
+    """s^3 + 30 s^2 + 600 s + 12000 (k_tau = 10, i_tau = 300): no sign change, stable; the
+    region's boundary is the analytic i_max(k) = 30 (5 + k) (rtol 1e-6: bisection to 1e-10)."""
     routh = html[html.index("Routh table of the torque"):]
     routh = routh[:routh.index("</table>")]
+    assert "0 sign change(s) in the first column — stable" in routh
+    rows = artifacts["design"]["torque"]["routh"]["rows"]
     cells = re.findall(r'<td class="num[^"]*">([^<]*)</td>', routh)
-    assert cells[:2] == ["1", "600"] and cells[2:4] == ["30", "1.2e+04"]
-    assert cells[4] == "200" and "stable" in routh
+    assert cells[0] == f"{rows[0][0]:.4g}" and cells[2] == f"{rows[1][0]:.4g}"
+    region = artifacts["design"]["torque"]["stability_region"]
+    k = np.asarray(region["k"])
+    np.testing.assert_allclose(region["i_upper"], 30 * (5 + k), rtol=1e-6)
 
 
 def test_sections_say_plainly_what_was_not_run(artifacts):

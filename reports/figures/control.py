@@ -350,12 +350,21 @@ def draw_stability_region(ax, data: dict) -> None:
     """Stable set of PI gains from the Routh–Hurwitz conditions: for each ``k`` the stable
     ``i`` interval ``[i_min, i_max]``; the design's gains and any compared points marked."""
     k = array(first(data, "k", "k_tau", "kp"))
-    imax = array(first(data, "i_max", "i_tau_max", "ki_max"))
+    # design.routh.StabilityRegion: i_upper per k (None where no stable i), i_min/i_max the
+    # scan bounds (scalars); older shapes: i_max per k
+    imax = array(first(data, "i_upper", "i_tau_max", "ki_max"))
+    if imax is None and isinstance(data.get("i_max"), list):
+        imax = array(data["i_max"])
     if not k or not imax or len(k) != len(imax):
-        raise NoData("no k / i_max arrays")
-    imin = array(first(data, "i_min", "i_tau_min")) or [0.0] * len(k)
+        raise NoData("no k / i_upper arrays")
+    lo = data.get("i_min")
+    imin = array(lo) if isinstance(lo, list) else [num(lo) or 0.0] * len(k)
+    if len(imin) != len(k):
+        imin = [0.0] * len(k)
     ax.fill_between(k, imin, imax, color="#2e8b57", alpha=0.25, lw=0, label="stable")
     ax.plot(k, imax, color="#2e8b57", lw=1.2)
+    if num(data.get("i_max")) is not None:
+        ax.axhline(num(data["i_max"]), color="0.5", ls=":", lw=0.8, label="scan limit")
     points = data.get("points") or []
     if isinstance(data.get("design"), dict):
         points = [dict(data["design"], label=data["design"].get("label", "design"))] + \
@@ -392,6 +401,15 @@ def draw_impedance(ax, data: dict) -> None:
             ax.fill_between(ew, lo, hi, color=colours[i % 4], alpha=0.35, lw=0,
                             label=text(env.get("label", "")))
             drawn = True
+    for resp in data.get("responses") or []:  # design.passivity.ImpedanceResponse dicts
+        if isinstance(resp, dict) and array(resp.get("magnitude")):
+            rw = array(resp.get("omega")) or w
+            if len(rw) == len(resp["magnitude"]):
+                ax.plot(rw, resp["magnitude"], "-", label=text(resp.get("label", "|Z|")))
+                drawn = True
+    if array(data.get("magnitude")) and len(data["magnitude"]) == len(w):
+        ax.plot(w, data["magnitude"], "-", color="black", label=text(data.get("label", "|Z|")))
+        drawn = True
     for line in data.get("lines") or []:
         if isinstance(line, dict) and array(line.get("y")):
             lw = array(line.get("omega")) or w

@@ -135,6 +135,12 @@ def piece_blocks(name: str, data: dict, b: Builder) -> list[dict]:
                                 caption=f"Output impedance |Z_L(jω)| (eq. (5.14)): "
                                         f"{c.get('label', 'envelopes')} and the passivity "
                                         "bound"))
+    pas = data.get("passivity")
+    if isinstance(pas, dict) and "passive" in pas:
+        why = "; ".join(str(r) for r in pas.get("reasons") or [])
+        out.append(note(f"Passivity ({name}): " + ("PASSIVE" if pas["passive"] else
+                                                    "NOT PASSIVE") + (f" — {why}" if why else ""),
+                        "info" if pas["passive"] else "warning"))
     plots = data.get("plots")
     if isinstance(plots, dict):
         for pname, spec in plots.items():
@@ -197,6 +203,10 @@ def routh_table(name: str, routh: dict) -> dict:
     cap = f"Routh table of the {name} closed-loop denominator"
     if sc is not None:
         cap += f": {fmt(sc)} sign change(s) in the first column"
-    if routh.get("stable") is not None:
-        cap += " — " + ("stable" if routh["stable"] else "UNSTABLE")
+    if routh.get("status") or routh.get("stable") is not None:
+        cap += " — " + str(routh.get("status") or ("stable" if routh["stable"] else "unstable"))
+    special = [c for c in routh.get("special_cases") or [] if isinstance(c, dict)]
+    if special:
+        cap += " (special cases: " + ", ".join(f"{c.get('kind')} at s^{c.get('power')}"
+                                               for c in special) + ")"
     return table(["power"] + [f"col {j + 1}" for j in range(width)], rows, cap)
