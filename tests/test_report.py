@@ -448,3 +448,23 @@ def write_report(folder: Path, html: str) -> Path:
     path = Path(folder) / "report.html"
     path.write_text(html, encoding="utf-8")
     return path
+
+
+def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
+    """sysid.gearbox stores no points: the figure draws τ = k_fs1·θ + k_fs3·θ³ from the
+    parameters; at θ = 0.01 rad that is 1800·0.01 + 3e6·1e-6 = 21 N·m (analytic, exact)."""
+    entry = {"kind": "gearbox_clamp", "selected": {"model": "cubic"}, "models": {
+        "linear": {"params": {"k_fs": {"value": 2000.0}},
+                   "extra": {"torsion": "theta_m/N", "torsion_range_rad": [-0.01, 0.01]}},
+        "cubic": {"params": {"k_fs1": {"value": 1800.0}, "k_fs3": {"value": 3e6}},
+                  "extra": {"torsion_range_rad": [-0.01, 0.01]}}}}
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        ax = Figure().subplots()
+        ifig.draw_stiffness(ax, entry)
+    cubic = next(ln for ln in ax.get_lines() if ln.get_label() == "cubic (selected)")
+    assert cubic.get_ydata()[-1] == pytest.approx(21.0, rel=1e-12)
+    svg = render_svg(lambda axes: ifig.draw_stiffness(axes[0], entry))
+    assert "linear" in svg

@@ -160,10 +160,30 @@ def draw_stiffness(ax, entry: dict, *, xlabel: str = "torsion [rad]",
                     color="black" if sel else None, lw=1.6 if sel else 1.0,
                     label=f"{text(name)}{' (selected)' if sel else ''}")
     if not drawn:
-        raise NoData("no x/y data in any model's extra")
+        drawn = _stiffness_curves(ax, entry, selected)
+    if not drawn:
+        raise NoData("no x/y data and no torsion range with k_fs/k_fs1 in any model")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.legend(loc="upper left", frameon=False)
+
+
+def _stiffness_curves(ax, entry: dict, selected) -> bool:
+    """sysid.gearbox stores no points: draw τ = k_fs·θ and τ = k_fs1·θ + k_fs3·θ³ over the
+    fitted torsion range (``extra["torsion_range_rad"]``) from the fitted parameters."""
+    drawn = False
+    for name, model in _models(entry).items():
+        v = _values(model)
+        rng = array(((model or {}).get("extra") or {}).get("torsion_range_rad"))
+        if not rng or len(rng) != 2 or not ({"k_fs"} <= v.keys() or {"k_fs1"} <= v.keys()):
+            continue
+        th = np.linspace(rng[0], rng[1], 200)
+        tau = v["k_fs"] * th if "k_fs" in v else v["k_fs1"] * th + v.get("k_fs3", 0.0) * th ** 3
+        sel = name == selected
+        ax.plot(th, tau, color="black" if sel else None, lw=1.6 if sel else 1.0,
+                label=f"{text(name)}{' (selected)' if sel else ''}")
+        drawn = True
+    return drawn
 
 
 # ---- ECM hysteresis (Fig. 5.3) and frequency response ------------------------------------

@@ -146,7 +146,8 @@ def fit_table(models: dict, selected) -> dict:
         rr = r.get("residual_rms") if isinstance(r.get("residual_rms"), dict) else {}
         extra = r.get("extra") if isinstance(r.get("extra"), dict) else {}
         crit = (f"{str(extra['criterion']).upper()} {fmt(extra.get('criterion_value'))}"
-                if extra.get("criterion") else "—")
+                if extra.get("criterion") else
+                f"BIC {fmt(extra['bic'])}" if extra.get("bic") is not None else "—")
         rows.append([cell(f"{m} ✔ selected" if m == selected else m,
                           "selected" if m == selected else ""),
                      "; ".join(f"{k}: {fmt(v, 3)} %" for k, v in fp.items()) or "—",
