@@ -1,0 +1,347 @@
+"""Regions and stiffness nodes (thesis Sections 2.3.1, 2.3.2, 2.3.4 and 3.2.1).
+
+A stiffness node is a joint angle where scaling an activation pattern does not change the
+stiffness, ``dK = Σ ∂K/∂a_i da_i = 0`` with ``da_i ∝ a_i`` (eq. 2.17 with ``da1/da2 = a1/a2``).
+At ω = 0 the stiffness is linear in the activations, so the nodes of the pattern ``p`` are the roots
+of ``g(α) = Σ p_i ∂K/∂a_i(α)`` (the passive stiffness does not depend on activation).
+
+Regions (fig. 2.10, 3.4(b)) are taken from the quadratic curve for every curve (footnote 4 of
+Section 2.3.1): muscle i is *active* where ``|ΔL_eff,i| < w_L0,i``. For two muscles region 1 is
+where both are active, region 2 where only muscle 1 is, region 3 where only muscle 2 is.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from design.muscle.curves import GaussianCurve, QuadraticCurve, SplineCurve
+from design.muscle.model import MuscleSet
+from sysid.errors import WorkbenchError
+
+# --- regions -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Segment:
+    """An angular interval and the muscles (0-based indices) active in it."""
+
+    lo: float
+    hi: float
+    active: tuple[int, ...]
+
+    def to_dict(self) -> dict:
+        return {"lo": self.lo, "hi": self.hi, "active": list(self.active)}
+
+
+@dataclass(frozen=True)
+class Regions:
+    """Region borders of fig. 2.10 / 3.4(b): every muscle's active range, the segments between
+    consecutive borders labelled by their active muscles, and region 1 (all muscles active)."""
+
+    active_ranges: tuple[tuple[float, float], ...]
+    segments: tuple[Segment, ...]
+    region_1: tuple[float, float] | None
+
+    def to_dict(self) -> dict:
+        return {"active_ranges": [list(r) for r in self.active_ranges],
+                "segments": [s.to_dict() for s in self.segments],
+                "region_1": list(self.region_1) if self.region_1 else None}
+
+
+def regions(setup: MuscleSet) -> Regions:
+    """Borders ``α = (±w_L0 - L_off) / (side r)`` of every active range and the segments."""
+    ranges = tuple(setup.active_ranges())
+    borders = sorted({b for rng in ranges for b in rng})
+    segs = []
+    for lo, hi in itertools.pairwise(borders):
+        mid = 0.5 * (lo + hi)
+        act = tuple(i for i, (a, b) in enumerate(ranges) if a < mid < b)
+        if act:
+            segs.append(Segment(lo=float(lo), hi=float(hi), active=act))
+    return Regions(active_ranges=tuple((float(a), float(b)) for a, b in ranges),
+                   segments=tuple(segs), region_1=setup.region_1())
+
+
+# --- analytic nodes, quadratic curve -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Node:
+    """A stiffness node: region number (1, 2, 3 as in Section 2.3.2), angle, existence."""
+
+    region: int
+    alpha: float
+    exists: bool
+
+    def to_dict(self) -> dict:
+        return {"region": self.region, "alpha": self.alpha, "exists": self.exists}
+
+
+def _two(setup: MuscleSet):
+    if setup.n != 2 or tuple(m.side for m in setup.muscles) != (1, -1):
+        raise WorkbenchError("two-muscle node formulas need muscles with sides (+1, -1)")
+    return setup.muscles
+
+
+def two_muscle_nodes_quadratic(setup: MuscleSet, ratio: float) -> tuple[Node, Node, Node]:
+    """Nodes of eqs. (2.19), (2.20), (2.21) for ``a1/a2 = ratio`` and their existence.
+
+    Existence is checked by inserting each angle into its region condition (what eqs. 2.22-2.24
+    express); see :func:`node_1_exists_eq_2_22` for the printed condition.
+    """
+    m1, m2 = _two(setup)
+    r = setup.r
+    q = ratio * m1.F_max * m2.w_L0**2 / (m2.F_max * m1.w_L0**2)
+    if q == 1.0:
+        a_1, ok1 = math.nan, False
+    else:
+        a_1 = (m2.L_off + m1.L_off * q) / (r * (1.0 - q))       # eq. (2.21)
+        ok1 = m1.w_L0 > abs(m1.L_off + r * a_1) and m2.w_L0 > abs(m2.L_off - r * a_1)
+    a_2 = -m1.L_off / r                                          # eq. (2.19)
+    ok2 = m1.w_L0 > 0 and m2.w_L0 <= abs(m1.L_off + m2.L_off)    # eq. (2.23)
+    a_3 = m2.L_off / r                                           # eq. (2.20)
+    ok3 = m2.w_L0 > 0 and m1.w_L0 <= abs(m1.L_off + m2.L_off)    # eq. (2.24)
+    return (Node(1, float(a_1), bool(ok1)), Node(2, float(a_2), bool(ok2)),
+            Node(3, float(a_3), bool(ok3)))
+
+
+def node_1_exists_eq_2_22(setup: MuscleSet, ratio: float) -> bool:
+    """Eq. (2.22) as printed, with its "∧" between the two mutually exclusive brackets read as
+    "∨". It states only one of the two region inequalities per case, so it is necessary but not
+    sufficient; :func:`two_muscle_nodes_quadratic` checks both (docs/muscles.md)."""
+    m1, m2 = _two(setup)
+    rho = ratio * m1.F_max / m2.F_max
+    s = abs(m1.L_off + m2.L_off)
+    w1, w2 = m1.w_L0, m2.w_L0
+    c_a = rho < w1**2 / w2**2 and s < abs((w1**2 / rho - w2**2) / w2)
+    c_b = rho > w1**2 / w2**2 and s < abs((rho * w2**2 - w1**2) / w1)
+    return bool(c_a or c_b)
+
+
+def all_active_node_quadratic(setup: MuscleSet, activations) -> Node:
+    """The node where every muscle is active, eq. (3.1) (four muscles; eq. 2.21 for two):
+    ``α = -Σ a_i F_i L_off,i / w_i^2 / (r Σ side_i a_i F_i / w_i^2)``, existence eq. (3.2)."""
+    a = np.asarray(activations, dtype=float)
+    num = sum(ai * m.F_max * m.L_off / m.w_L0**2 for ai, m in zip(a, setup.muscles, strict=True))
+    den = setup.r * sum(m.side * ai * m.F_max / m.w_L0**2
+                        for ai, m in zip(a, setup.muscles, strict=True))
+    if den == 0:
+        return Node(1, math.nan, False)
+    alpha = -num / den
+    ok = all(m.w_L0 > abs(m.L_off + m.side * setup.r * alpha) for m in setup.muscles)
+    return Node(1, float(alpha), bool(ok))
+
+
+def node_eq_3_1(setup: MuscleSet, a1, a2, a3, a4) -> float:
+    """Eq. (3.1) transcribed as printed (four muscles, sides +, -, +, -)."""
+    r = setup.r
+    m = setup.muscles
+    a = (a1, a2, a3, a4)
+    num = sum(a[i] * m[i].F_max * m[i].L_off * r**2 / m[i].w_L0**2 for i in range(4))
+    den = (-a1 * m[0].F_max * r**3 / m[0].w_L0**2 + a2 * m[1].F_max * r**3 / m[1].w_L0**2
+           - a3 * m[2].F_max * r**3 / m[2].w_L0**2 + a4 * m[3].F_max * r**3 / m[3].w_L0**2)
+    return num / den
+
+
+# --- numeric node finder -------------------------------------------------------------------
+
+
+def _g_two(curve, alpha, c1, w1, w2, l1, l2):
+    """g(α) = c1 F_La'(L_off1 + α; w1) + F_La'(L_off2 - α; w2) for r = 1, F_max = 1."""
+    return c1 * curve.slope(alpha + l1, w1) + curve.slope(l2 - alpha, w2)
+
+
+def find_roots(fun, lo, hi, *, n_grid: int = 4001, n_bisect: int = 50, rel_tol: float = 1e-6):
+    """All sign changes of a vectorised ``fun(alpha)`` on ``[lo, hi]``, refined by bisection.
+
+    ``lo``/``hi`` may be arrays (one problem per row); returns a list (per row) of root arrays.
+    A sign change across a jump (the quadratic curve at a region border) is rejected when
+    ``|fun|`` at the refined point exceeds ``rel_tol`` times the function's scale.
+    """
+    lo = np.atleast_1d(np.asarray(lo, dtype=float))
+    hi = np.atleast_1d(np.asarray(hi, dtype=float))
+    t = np.linspace(0.0, 1.0, n_grid)
+    grid = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+    g = fun(grid, np.arange(lo.size)[:, None])
+    scale = np.max(np.abs(g), axis=1) + 1e-300
+    sg = np.sign(g)
+    rows, cols = np.nonzero(sg[:, :-1] * sg[:, 1:] < 0)
+    exact_r, exact_c = np.nonzero(sg[:, 1:-1] == 0)
+    a = grid[rows, cols]
+    b = grid[rows, cols + 1]
+    ga = g[rows, cols]
+    for _ in range(n_bisect):
+        mid = 0.5 * (a + b)
+        gm = fun(mid, rows)
+        left = np.sign(gm) == np.sign(ga)
+        a = np.where(left, mid, a)
+        ga = np.where(left, gm, ga)
+        b = np.where(left, b, mid)
+    root = 0.5 * (a + b)
+    ok = np.abs(fun(root, rows)) <= rel_tol * scale[rows]
+    out = [[] for _ in range(lo.size)]
+    for rr, x in zip(rows[ok], root[ok], strict=True):
+        out[rr].append(float(x))
+    for rr, cc in zip(exact_r, exact_c, strict=True):
+        # an exact zero on the grid (not the result of underflow in both terms)
+        if scale[rr] > 1e-200 and np.abs(g[rr, cc]) == 0 and sg[rr, cc] * sg[rr, cc + 2] < 0:
+            out[rr].append(float(grid[rr, cc + 1]))
+    return [np.array(sorted(x)) for x in out]
+
+
+def find_nodes(setup: MuscleSet, pattern, *, n_grid: int = 4001) -> tuple[Node, ...]:
+    """Numeric node finder for any curve (Gaussian, spline, quadratic) at ω = 0.
+
+    Roots of ``g(α) = Σ p_i ∂K/∂a_i`` inside the union of the (quadratic) active ranges, each
+    labelled by its region: for two muscles 1 (both active), 2 (muscle 1 only), 3 (muscle 2
+    only); for more muscles 1 when all are active and 0 otherwise.
+    """
+    p = np.asarray(pattern, dtype=float)
+    if p.size != setup.n:
+        raise WorkbenchError(f"pattern needs {setup.n} activations, found {p.size}")
+    ranges = setup.active_ranges()
+    lo, hi = min(a for a, _ in ranges), max(b for _, b in ranges)
+
+    def fun(alpha, _rows):
+        return np.tensordot(p, setup.stiffness_gradient(alpha), axes=1)
+
+    roots = find_roots(fun, lo, hi, n_grid=n_grid)[0]
+    nodes = []
+    for x in roots:
+        act = tuple(i for i, (a, b) in enumerate(ranges) if a < x < b)
+        nodes.append(Node(_region_label(act, setup.n), float(x), True))
+    return tuple(nodes)
+
+
+def _region_label(active: tuple[int, ...], n: int) -> int:
+    if len(active) == n:
+        return 1
+    if n == 2 and active == (0,):
+        return 2
+    if n == 2 and active == (1,):
+        return 3
+    return 0
+
+
+# --- node prediction study (Section 2.3.4, Table 2.7, fig. 2.14) ------------------------------
+
+#: Table 2.7 ranges: c1 = a1/a2, w_L0,1, w_L0,2, L_off,1, L_off,2.
+TABLE_2_7 = {"c1": (0.1, 1.5), "w1": (0.3, 1.0), "w2": (0.3, 1.0), "l1": (-1.5, 1.5),
+             "l2": (-1.5, 1.5)}
+
+
+@dataclass(frozen=True)
+class NodePrediction:
+    """Node prediction errors of the quadratic and spline curves against the Gaussian nodes.
+
+    ``mean_error_*`` is the mean |α_pred - α_Gauss| (rad) over all predicted nodes that have a
+    Gaussian node in the same region (the nearest one when there are several);
+    ``per_node_*`` gives the mean per region (node 1, 2, 3) and how many pairs it averages.
+    """
+
+    combinations: int
+    grid_sizes: dict
+    mean_error_quadratic: float
+    mean_error_spline: float
+    ratio: float
+    pairs_quadratic: int
+    pairs_spline: int
+    per_node_quadratic: list
+    per_node_spline: list
+    fraction_spline_below_0_1: float
+    spline: str
+
+    def to_dict(self) -> dict:
+        return {"combinations": self.combinations, "grid_sizes": dict(self.grid_sizes),
+                "mean_error_quadratic": self.mean_error_quadratic,
+                "mean_error_spline": self.mean_error_spline, "ratio": self.ratio,
+                "pairs_quadratic": self.pairs_quadratic, "pairs_spline": self.pairs_spline,
+                "per_node_quadratic": list(self.per_node_quadratic),
+                "per_node_spline": list(self.per_node_spline),
+                "fraction_spline_below_0_1": self.fraction_spline_below_0_1,
+                "spline": self.spline}
+
+
+def _label_two(x, w1, w2, l1, l2):
+    """Region label (1, 2, 3; 0 outside) of angles x for r = 1 (quadratic borders)."""
+    act1 = np.abs(l1 + x) < w1
+    act2 = np.abs(l2 - x) < w2
+    return np.where(act1 & act2, 1, np.where(act1, 2, np.where(act2, 3, 0)))
+
+
+def node_prediction_study(spline: SplineCurve, *, n_c1: int = 4, n_w: int = 3, n_loff: int = 11,
+                          n_grid: int = 3001, spline_label: str = "spline") -> NodePrediction:
+    """Section 2.3.4 over Table 2.7's ranges: ``n_c1 * n_w^2 * n_loff^2`` combinations
+    (4 * 3^2 * 11^2 = 4356, the thesis's count), r = 1 and F_max = 1 (Table 2.4 units).
+
+    Quadratic nodes from eqs. (2.19)-(2.21) with their existence; spline and Gaussian nodes from
+    the numeric root finder; each predicted node is paired with the Gaussian node(s) of the same
+    region (nearest when several).
+    """
+    c1v = np.linspace(*TABLE_2_7["c1"], n_c1)
+    wv = np.linspace(*TABLE_2_7["w1"], n_w)
+    lv = np.linspace(*TABLE_2_7["l1"], n_loff)
+    grid = np.array(list(itertools.product(c1v, wv, wv, lv, lv)))
+    c1, w1, w2, l1, l2 = (grid[:, i] for i in range(5))
+    n = grid.shape[0]
+    lo = np.minimum(-w1 - l1, l2 - w2)
+    hi = np.maximum(w1 - l1, l2 + w2)
+
+    def numeric(curve):
+        def fun(alpha, rows):
+            return _g_two(curve, alpha, c1[rows], w1[rows], w2[rows], l1[rows], l2[rows])
+        return find_roots(fun, lo, hi, n_grid=n_grid)
+
+    gauss = numeric(GaussianCurve())
+    spl = numeric(spline)
+
+    # quadratic, analytic (eqs. 2.19-2.21, q = c1 w2^2 / w1^2 for F_max = 1)
+    q = c1 * w2**2 / w1**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a1 = np.where(q != 1, (l2 + l1 * q) / (1 - q), np.nan)
+    ok1 = (w1 > np.abs(l1 + a1)) & (w2 > np.abs(l2 - a1))
+    ok2 = w2 <= np.abs(l1 + l2)
+    ok3 = w1 <= np.abs(l1 + l2)
+    quad = [np.array([x for x, ok in ((a1[i], ok1[i]), (-l1[i], ok2[i]), (l2[i], ok3[i])) if ok])
+            for i in range(n)]
+
+    def errors(pred):
+        per = {1: [], 2: [], 3: []}
+        for i in range(n):
+            g = gauss[i]
+            if g.size == 0 or pred[i].size == 0:
+                continue
+            gl = _label_two(g, w1[i], w2[i], l1[i], l2[i])
+            pl = _label_two(pred[i], w1[i], w2[i], l1[i], l2[i])
+            for x, lab in zip(pred[i], pl, strict=True):
+                if lab == 0:
+                    continue
+                same = g[gl == lab]
+                if same.size:
+                    per[int(lab)].append(float(np.min(np.abs(same - x))))
+        return per
+
+    eq, es = errors(quad), errors(spl)
+    allq = np.concatenate([np.asarray(v) for v in eq.values()])
+    alls = np.concatenate([np.asarray(v) for v in es.values()])
+    mq, ms = float(np.mean(allq)), float(np.mean(alls))
+
+    def per_node(per):
+        return [{"node": k, "pairs": len(v), "mean_error": float(np.mean(v)) if v else None}
+                for k, v in per.items()]
+
+    return NodePrediction(
+        combinations=int(n), grid_sizes={"c1": n_c1, "w_L0": n_w, "L_off": n_loff},
+        mean_error_quadratic=mq, mean_error_spline=ms, ratio=mq / ms,
+        pairs_quadratic=int(allq.size), pairs_spline=int(alls.size),
+        per_node_quadratic=per_node(eq), per_node_spline=per_node(es),
+        fraction_spline_below_0_1=float(np.mean(alls < 0.1)), spline=spline_label)
+
+
+__all__ = ["Node", "NodePrediction", "Regions", "Segment", "all_active_node_quadratic",
+           "find_nodes", "find_roots", "node_1_exists_eq_2_22", "node_eq_3_1",
+           "node_prediction_study", "regions", "two_muscle_nodes_quadratic", "QuadraticCurve"]

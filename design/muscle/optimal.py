@@ -1,0 +1,467 @@
+"""The four-muscle optimal setup (thesis Section 3.3, Tables 3.4 and 3.5, fig. 3.11).
+
+Setup: four muscles on a pulley of radius r = 1, sides +1, -1, +1, -1 (eqs. 3.1, 3.4), F_max = 1,
+the quadratic curve (eq. 3.4/3.5), ω = 0. The 12 parameters are ``L_off``, ``w_L0`` and ``K_p`` per
+muscle within Table 3.4's bounds. For every joint angle α_j of region 1 = [-π/2, π/2] and every
+torque bin k of width 0.1 in [-2, 2]:
+
+* ``S_max,jk`` / ``S_min,jk``: the largest / smallest stiffness of any activation pattern
+  a ∈ [0, 1]^4 whose net torque lies in bin k;
+* ``E = Σ_jk over reachable bins [ |clip(S_max) - 1| + clip(S_min) ]``, ``clip`` to [0, 1]
+  (the objective of Section 3.3; bins no activation can reach drop out).
+
+At ω = 0 torque and stiffness are *linear* in the activations, so for fixed parameters S_max and
+S_min are small linear programs: their optimum is a vertex of the box cut by the bin's two
+hyperplanes. :func:`exact_surfaces` enumerates those vertices (16 corners and the edge points where
+torque equals a bin edge), which gives the exact E for continuous activations.
+:func:`grid_surfaces` is the thesis's brute force (activations in steps of 0.1, 11^4 patterns).
+
+:func:`solve_optimal_setup` is the casadi/IPOPT NLP over the 12 parameters *and* the max/min
+activation patterns of every (angle, bin); see docs/muscles.md for the formulation and smoothing.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from design.muscle.ops import CA, smooth_pos
+from sysid.errors import SolverError, WorkbenchError
+
+SIDES = np.array([1.0, -1.0, 1.0, -1.0])
+#: Table 3.4: bounds (low, upp) and the starting value of each parameter kind.
+TABLE_3_4 = {"L_off": (-math.pi, math.pi, 0.0), "w_L0": (0.5, 2 * math.pi, 1.0),
+             "K_p": (0.0, 2.0, 1.0)}
+LOWER = np.array([TABLE_3_4["L_off"][0]] * 4 + [TABLE_3_4["w_L0"][0]] * 4
+                 + [TABLE_3_4["K_p"][0]] * 4)
+UPPER = np.array([TABLE_3_4["L_off"][1]] * 4 + [TABLE_3_4["w_L0"][1]] * 4
+                 + [TABLE_3_4["K_p"][1]] * 4)
+START_TABLE_3_4 = np.array([TABLE_3_4["L_off"][2]] * 4 + [TABLE_3_4["w_L0"][2]] * 4
+                           + [TABLE_3_4["K_p"][2]] * 4)
+#: Table 3.5: the thesis's optimal setup.
+TABLE_3_5 = np.array([-math.pi / 2] * 4 + [math.pi, math.pi, 2 * math.pi, 2 * math.pi]
+                     + [0.0] * 4)
+REGION_1 = (-math.pi / 2, math.pi / 2)
+
+
+def torque_edges(*, width: float = 0.1, lo: float = -2.0, hi: float = 2.0) -> np.ndarray:
+    """Bin edges of the Section 3.3 torque bins (40 bins of 0.1 in [-2, 2])."""
+    n = int(round((hi - lo) / width))
+    return lo + width * np.arange(n + 1)
+
+
+def region_angles(n: int) -> np.ndarray:
+    """``n`` joint angles spanning region 1 = [-π/2, π/2] (end points included)."""
+    return np.linspace(*REGION_1, n)
+
+
+def split(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    return {"L_off": x[0:4].tolist(), "w_L0": x[4:8].tolist(), "K_p": x[8:12].tolist()}
+
+
+# --- per-muscle tables (exact model, numpy) --------------------------------------------------
+
+def muscle_tables(x, angles):
+    """Per angle (rows) and muscle (columns) the full-activation active torque ``t`` and
+    stiffness ``k``, plus the passive torque ``tp`` and stiffness ``kp`` (r = 1, F_max = 1)."""
+    x = np.asarray(x, dtype=float)
+    loff, w, kp = x[0:4], x[4:8], x[8:12]
+    dl = SIDES[None, :] * np.asarray(angles)[:, None] + loff[None, :]
+    u = dl / w
+    inside = np.abs(u) < 1.0
+    t = -SIDES * np.where(inside, 1.0 - u * u, 0.0)
+    k = np.where(inside, -2.0 * u / w, 0.0)
+    pos = np.maximum(dl, 0.0)
+    tp = np.sum(-SIDES * kp * pos**2, axis=1)
+    kpas = np.sum(2.0 * kp * pos, axis=1)
+    return t, k, tp, kpas
+
+
+_CORNERS = np.array(list(itertools.product((0.0, 1.0), repeat=4)))
+
+
+@dataclass(frozen=True)
+class Surfaces:
+    """Max/min stiffness per (angle, torque bin); ``reachable`` marks bins some pattern reaches.
+    ``a_max``/``a_min`` (angles x bins x 4) are the activation patterns attaining them."""
+
+    angles: np.ndarray
+    edges: np.ndarray
+    s_max: np.ndarray
+    s_min: np.ndarray
+    reachable: np.ndarray
+    a_max: np.ndarray | None = None
+    a_min: np.ndarray | None = None
+
+    @property
+    def objective(self) -> float:
+        return objective_value(self.s_max, self.s_min, self.reachable)
+
+    def objective_with(self, unreachable_penalty: float = 0.0) -> float:
+        """E with every unreachable bin charged ``unreachable_penalty`` (0: the thesis's E)."""
+        return self.objective + unreachable_penalty * float(np.sum(~self.reachable))
+
+    def to_dict(self) -> dict:
+        def grid(v):
+            return [[float(v[j, b]) if self.reachable[j, b] else None
+                     for b in range(v.shape[1])] for j in range(v.shape[0])]
+        return {"angles": self.angles.tolist(),
+                "torque_centres": (0.5 * (self.edges[1:] + self.edges[:-1])).round(10).tolist(),
+                "s_max": grid(self.s_max), "s_min": grid(self.s_min),
+                "reachable_bins": int(self.reachable.sum()), "objective": self.objective}
+
+
+def objective_value(s_max, s_min, reachable) -> float:
+    """E of Section 3.3 over reachable bins, S clipped to [0, 1]."""
+    smax = np.clip(s_max, 0.0, 1.0)
+    smin = np.clip(s_min, 0.0, 1.0)
+    return float(np.sum(np.where(reachable, (1.0 - smax) + smin, 0.0)))
+
+
+def exact_surfaces(x, angles, edges, *, patterns: bool = False) -> Surfaces:
+    """Exact S_max/S_min for continuous activations by LP-vertex enumeration."""
+    t, k, tp, kp = muscle_tables(x, angles)
+    nj, nb = len(angles), len(edges) - 1
+    lo_e, hi_e = edges[:-1], edges[1:]
+    # corners: (J, 16)
+    tau_c = t @ _CORNERS.T + tp[:, None]
+    k_c = k @ _CORNERS.T + kp[:, None]
+    cand_tau_ok = [(tau_c[:, :, None] >= lo_e[None, None, :])
+                   & (tau_c[:, :, None] <= hi_e[None, None, :])]       # (J, 16, B)
+    cand_k = [np.broadcast_to(k_c[:, :, None], (nj, 16, nb))]
+    cand_a = [np.broadcast_to(_CORNERS[None, :, None, :], (nj, 16, nb, 4))]
+    # edges of the box: coordinate i free, the others at a corner, torque at a bin edge
+    for i in range(4):
+        others = _CORNERS[_CORNERS[:, i] == 0]                               # (8, 4)
+        base_tau = others @ t.T + tp[None, :]                                 # (8, J)
+        base_k = others @ k.T + kp[None, :]
+        ti = t[:, i]                                                          # (J,)
+        for bound in (lo_e, hi_e):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ai = (bound[None, None, :] - base_tau[:, :, None]) / ti[None, :, None]
+            ok = (ai >= 0.0) & (ai <= 1.0) & (ti[None, :, None] != 0.0)       # (8, J, B)
+            ai = np.where(ok, ai, 0.0)
+            kk = base_k[:, :, None] + ai * k[None, :, i, None]
+            cand_tau_ok.append(np.transpose(ok, (1, 0, 2)))
+            cand_k.append(np.transpose(kk, (1, 0, 2)))
+            if patterns:
+                a = np.broadcast_to(others[:, None, None, :], (8, nj, nb, 4)).copy()
+                a[..., i] = ai
+                cand_a.append(np.transpose(a, (1, 0, 2, 3)))
+    ok = np.concatenate(cand_tau_ok, axis=1)                                  # (J, C, B)
+    kk = np.concatenate(cand_k, axis=1)
+    reach = ok.any(axis=1)
+    kmax = np.where(ok, kk, -np.inf)
+    kmin = np.where(ok, kk, np.inf)
+    s_max = kmax.max(axis=1)
+    s_min = kmin.min(axis=1)
+    a_max = a_min = None
+    if patterns:
+        aa = np.concatenate(cand_a, axis=1)                                   # (J, C, B, 4)
+        imax = kmax.argmax(axis=1)
+        imin = kmin.argmin(axis=1)
+        jj, bb = np.meshgrid(np.arange(nj), np.arange(nb), indexing="ij")
+        a_max = aa[jj, imax, bb]
+        a_min = aa[jj, imin, bb]
+    s_max = np.where(reach, s_max, 0.0)
+    s_min = np.where(reach, s_min, 0.0)
+    return Surfaces(angles=np.asarray(angles), edges=edges, s_max=s_max, s_min=s_min,
+                    reachable=reach, a_max=a_max, a_min=a_min)
+
+
+def max_stiffness_at_torque(x, alpha: float, torque: float) -> float:
+    """Largest stiffness of any a ∈ [0, 1]^4 with net torque exactly ``torque`` at ``alpha``
+    (for Table 3.5 at α = 0, τ = 0 this is 2/π + 2/(4π) = 2.5/π, fig. 3.11)."""
+    s = exact_surfaces(x, np.array([alpha]), np.array([torque, torque]))
+    if not s.reachable[0, 0]:
+        raise WorkbenchError(f"torque {torque} is not reachable at alpha = {alpha}")
+    return float(s.s_max[0, 0])
+
+
+class GridEvaluator:
+    """The thesis's brute force: all 11^4 activation patterns (step 0.1) at every angle."""
+
+    def __init__(self, angles, edges, *, step: float = 0.1):
+        levels = np.round(np.arange(0.0, 1.0 + 1e-9, step), 12)
+        self.patterns = np.array(list(itertools.product(levels, repeat=4)))
+        self.angles = np.asarray(angles, dtype=float)
+        self.edges = np.asarray(edges, dtype=float)
+        self.step = step
+
+    def surfaces(self, x) -> Surfaces:
+        t, k, tp, kp = muscle_tables(x, self.angles)
+        tau = self.patterns @ t.T + tp[None, :]                # (N, J)
+        kk = self.patterns @ k.T + kp[None, :]
+        nb = len(self.edges) - 1
+        width = self.edges[1] - self.edges[0]
+        b = np.floor((tau - self.edges[0]) / width + 1e-9).astype(int)
+        inside = (b >= 0) & (b < nb)
+        j = np.broadcast_to(np.arange(len(self.angles))[None, :], tau.shape)
+        idx = (j * nb + b)[inside]
+        kv = kk[inside]
+        s_max = np.full(len(self.angles) * nb, -np.inf)
+        s_min = np.full(len(self.angles) * nb, np.inf)
+        np.maximum.at(s_max, idx, kv)
+        np.minimum.at(s_min, idx, kv)
+        reach = np.isfinite(s_max)
+        shape = (len(self.angles), nb)
+        return Surfaces(angles=self.angles, edges=self.edges,
+                        s_max=np.where(reach, s_max, 0.0).reshape(shape),
+                        s_min=np.where(reach, s_min, 0.0).reshape(shape),
+                        reachable=reach.reshape(shape))
+
+    def objective(self, x) -> float:
+        return self.surfaces(x).objective
+
+
+# --- the NLP -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StartResult:
+    """One IPOPT start: its origin, status, iterations, time and objectives."""
+
+    label: str
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    nlp_objective: float
+    exact_objective: float
+    params: list
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "status": self.status, "success": self.success,
+                "iterations": self.iterations, "solve_time_s": self.solve_time_s,
+                "nlp_objective": self.nlp_objective, "exact_objective": self.exact_objective,
+                "params": split(self.params)}
+
+
+@dataclass(frozen=True)
+class OptimalSetup:
+    """Result of :func:`solve_optimal_setup` (best start by exact objective)."""
+
+    params: list
+    objective: float
+    nlp_objective: float
+    status: str
+    iterations: int
+    solve_time_s: float
+    smoothing: float
+    n_angles: int
+    n_bins: int
+    starts: tuple[StartResult, ...] = field(default_factory=tuple)
+    best_start: str = ""
+    smoothing_study: tuple[StartResult, ...] = field(default_factory=tuple)
+    unreachable_penalty: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {**split(self.params), "objective": self.objective,
+                "nlp_objective": self.nlp_objective, "status": self.status,
+                "iterations": self.iterations, "solve_time_s": self.solve_time_s,
+                "smoothing": self.smoothing, "n_angles": self.n_angles, "n_bins": self.n_bins,
+                "best_start": self.best_start, "unreachable_penalty": self.unreachable_penalty,
+                "starts": [s.to_dict() for s in self.starts],
+                "smoothing_study": [dict(s.to_dict(), smoothing=float(s.label.split("=")[1]))
+                                    for s in self.smoothing_study]}
+
+
+def _pos_upper(z, eps):
+    """Smooth upper bound of max(0, z): (z + sqrt(z^2 + eps^2)) / 2."""
+    return 0.5 * (z + ca.sqrt(z * z + eps * eps))
+
+
+def _step(z, eps):
+    """Smooth step 0 -> 1 around z = 0 of width ~eps (derivative of smooth_pos)."""
+    return 0.5 * (1.0 + z / ca.sqrt(z * z + eps * eps))
+
+
+class OptimalSetupNLP:
+    """casadi/IPOPT formulation of Section 3.3 (built once, solved from several starts).
+
+    Smoothing with one parameter ``eps`` (:func:`design.muscle.ops.smooth_pos`):
+    the quadratic curve ``max(0, 1 - u^2)``, the passive ``max(0, ΔL)^2``, the clip of S to [0, 1],
+    the reachability of each bin and the bin bounds clamped to the reachable torque range.
+    """
+
+    def __init__(self, angles, edges, *, eps: float = 0.01, max_iter: int = 500,
+                 tol: float = 1e-8, hessian: str = "exact", expand: bool = False,
+                 symbolic: str = "SX"):
+        self.angles = np.asarray(angles, dtype=float)
+        self.edges = np.asarray(edges, dtype=float)
+        self.eps = float(eps)
+        nj, nb = len(self.angles), len(self.edges) - 1
+        self.nj, self.nb = nj, nb
+
+        # one (angle, bin) cell as a small SX function, mapped over all cells
+        zc = ca.SX.sym("z", 12)
+        ah = ca.SX.sym("a_max", 4)
+        al = ca.SX.sym("a_min", 4)
+        cell = ca.SX.sym("cell", 3)                   # alpha, lower and upper bin edge
+        alpha, lo, hi = cell[0], cell[1], cell[2]
+        eps = ca.SX.sym("eps")                        # smoothing parameter (NLP parameter)
+        upen = ca.SX.sym("upen")                      # penalty of an unreachable bin (0: thesis)
+        sides = ca.DM(SIDES)
+        p = ca.DM(LOWER) + ca.DM(UPPER - LOWER) * zc  # parameters scaled to [0, 1]
+        loff, w, kp = p[0:4], p[4:8], p[8:12]
+        # model (smoothed quadratic curve, eqs. 3.4, 3.5; passive eq. 2.10)
+        dl = sides * alpha + loff
+        u = dl / w
+        t = -sides * smooth_pos(1.0 - u * u, eps, CA)      # full-activation torques
+        k = _step(1.0 - u * u, eps) * (-2.0 * u / w)        # their stiffness (= -dt/dalpha)
+        pos = smooth_pos(dl, eps, CA)
+        tp = ca.sum1(-sides * kp * pos * pos)
+        kpas = ca.sum1(2.0 * kp * pos * _step(dl, eps))
+        tau_max = tp + ca.sum1(smooth_pos(t, eps, CA))       # <= true max torque
+        tau_min = tp - ca.sum1(smooth_pos(-t, eps, CA))      # >= true min torque
+        # bin bounds clamped to the reachable range (unreachable bins stay feasible)
+        lo_c = tau_max - _pos_upper(tau_max - lo, eps)       # <= min(lo, tau_max)
+        hi_c = tau_min + _pos_upper(hi - tau_min, eps)       # >= max(hi, tau_min)
+        reach = _step(tau_max - lo, eps) * _step(hi - tau_min, eps)
+        tau_h = ca.dot(t, ah) + tp
+        tau_l = ca.dot(t, al) + tp
+        s_hi = ca.dot(k, ah) + kpas
+        s_lo = ca.dot(k, al) + kpas
+        clip_hi = smooth_pos(s_hi, eps, CA) - smooth_pos(s_hi - 1.0, eps, CA)
+        clip_lo = smooth_pos(s_lo, eps, CA) - smooth_pos(s_lo - 1.0, eps, CA)
+        f_cell = reach * ((1.0 - clip_hi) + clip_lo) + (1.0 - reach) * upen
+        g_cell = ca.vertcat(tau_h - lo_c, hi_c - tau_h, tau_l - lo_c, hi_c - tau_l)
+        fun = ca.Function("cell", [zc, ah, al, cell, eps, upen], [f_cell, g_cell])
+        n_cells = nj * nb
+        cells = np.array([[a_, self.edges[b_], self.edges[b_ + 1]]
+                          for a_ in self.angles for b_ in range(nb)]).T
+
+        # decision variables
+        sym = ca.SX if symbolic == "SX" else ca.MX
+        z = sym.sym("z", 12)
+        a_hi = sym.sym("a_max", 4, n_cells)            # maximal-stiffness patterns
+        a_lo = sym.sym("a_min", 4, n_cells)            # minimal-stiffness patterns
+        par = sym.sym("par", 2)                        # eps, unreachable-bin penalty
+        f_all, g_all = fun.map(n_cells)(ca.repmat(z, 1, n_cells), a_hi, a_lo, ca.DM(cells),
+                                        par[0], par[1])
+        # objective
+        obj = ca.sum2(f_all)
+        # constraints: both patterns' torques inside their (clamped) bin
+        g = [ca.vec(g_all)]
+        lbg = [0.0] * (4 * n_cells)
+        ubg = [ca.inf] * (4 * n_cells)
+
+        xvar = ca.vertcat(z, ca.vec(a_hi), ca.vec(a_lo))
+        self.n_act = 4 * nj * nb
+        nlp = {"x": xvar, "p": par, "f": obj, "g": ca.vertcat(*g)}
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
+                "ipopt.tol": tol, "ipopt.sb": "yes",
+                "ipopt.hessian_approximation": hessian, "expand": expand}
+        self.solver = ca.nlpsol("optimal_setup", "ipopt", nlp, opts)
+        self.lbg, self.ubg = lbg, ubg
+        self.lbx = np.zeros(xvar.shape[0])
+        self.ubx = np.ones(xvar.shape[0])
+
+    def initial_guess(self, x_params) -> np.ndarray:
+        """Scaled parameters and the exact LP activation patterns of those parameters."""
+        zp = (np.asarray(x_params, float) - LOWER) / (UPPER - LOWER)
+        s = exact_surfaces(x_params, self.angles, self.edges, patterns=True)
+        a_hi = s.a_max.reshape(self.nj * self.nb, 4).T
+        a_lo = s.a_min.reshape(self.nj * self.nb, 4).T
+        # unreachable bins: the pattern that comes closest (max or min torque corner)
+        t, _k, _tp, _kp = muscle_tables(x_params, self.angles)
+        for j in range(self.nj):
+            for b in range(self.nb):
+                if not s.reachable[j, b]:
+                    col = j * self.nb + b
+                    up = self.edges[b] > 0
+                    corner = (t[j] > 0) if up else (t[j] < 0)
+                    a_hi[:, col] = a_lo[:, col] = corner.astype(float)
+        return np.concatenate([zp, a_hi.T.ravel(), a_lo.T.ravel()])
+
+    def solve(self, x_params, *, label: str = "", eps: float | None = None,
+              x0: np.ndarray | None = None, unreachable_penalty: float = 0.0
+              ) -> tuple[StartResult, np.ndarray]:
+        """Solve from parameters ``x_params`` (activations from their exact LP patterns) or from a
+        full primal vector ``x0`` (warm start); ``eps`` overrides the smoothing parameter."""
+        # initial guess
+        if x0 is None:
+            x0 = self.initial_guess(x_params)
+        eps = self.eps if eps is None else float(eps)
+        # solve
+        t0 = time.perf_counter()
+        try:
+            sol = self.solver(x0=x0, p=[eps, unreachable_penalty], lbx=self.lbx, ubx=self.ubx,
+                              lbg=self.lbg, ubg=self.ubg)
+        except RuntimeError as exc:
+            raise SolverError(f"IPOPT failed on the Section 3.3 NLP ({label}): {exc}") from None
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        xs = np.asarray(sol["x"]).ravel()
+        params = LOWER + (UPPER - LOWER) * np.clip(xs[:12], 0.0, 1.0)
+        exact = exact_surfaces(params, self.angles, self.edges).objective_with(
+            unreachable_penalty)
+        res = StartResult(label=label, status=str(stats.get("return_status", "")),
+                          success=bool(stats.get("success", False)),
+                          iterations=int(stats.get("iter_count", -1)),
+                          solve_time_s=float(elapsed), nlp_objective=float(sol["f"]),
+                          exact_objective=float(exact), params=params.tolist())
+        return res, xs
+
+
+ACCEPTABLE = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+
+def solve_optimal_setup(*, n_angles: int = 13, eps: float = 0.01, n_random: int = 3,
+                        seed: int = 0, include_table_3_5_start: bool = True,
+                        max_iter: int = 500, smoothing_study=(), unreachable_penalty: float = 0.0,
+                        progress=None) -> OptimalSetup:
+    """Multi-start NLP of Section 3.3; the best start by *exact* objective wins.
+
+    Starts: Table 3.4's starting values, ``n_random`` seeded uniform draws inside Table 3.4's
+    bounds and (optionally) Table 3.5 itself, so that the NLP can only improve on it.
+    ``smoothing_study``: further smoothing parameters, each solved warm from the best start's
+    solution, to show how the answer depends on eps. ``unreachable_penalty`` > 0 charges every
+    unreachable bin (a variant of E that does not reward shrinking the torque range).
+    """
+    angles = region_angles(n_angles)
+    edges = torque_edges()
+    nlp = OptimalSetupNLP(angles, edges, eps=eps, max_iter=max_iter)
+    rng = np.random.default_rng(seed)
+    starts = [("table_3_4_start", START_TABLE_3_4)]
+    starts += [(f"random_{i}", LOWER + (UPPER - LOWER) * rng.uniform(size=12))
+               for i in range(n_random)]
+    if include_table_3_5_start:
+        starts.append(("table_3_5", TABLE_3_5))
+    results, primal = [], []
+    for label, x0 in starts:
+        if progress:
+            progress(f"muscle NLP: start {label}")
+        res, xs = nlp.solve(x0, label=label, unreachable_penalty=unreachable_penalty)
+        results.append(res)
+        primal.append(xs)
+    ok = [r for r in results if r.status in ACCEPTABLE or r.status == "Maximum_Iterations_Exceeded"]
+    if not ok:
+        raise SolverError("no start of the Section 3.3 NLP converged: "
+                          + ", ".join(f"{r.label}: {r.status}" for r in results))
+    best = min(ok, key=lambda r: r.exact_objective)
+    x_best = primal[results.index(best)]
+    study = []
+    for e in smoothing_study:
+        if progress:
+            progress(f"muscle NLP: smoothing eps = {e:g}")
+        res, _ = nlp.solve(None, label=f"eps={float(e)!r}", eps=e, x0=x_best,
+                           unreachable_penalty=unreachable_penalty)
+        study.append(res)
+    # the answer is the best exact objective over every solve (starts and smoothing study)
+    final = min([best, *[r for r in study if r.status in ACCEPTABLE
+                         or r.status == "Maximum_Iterations_Exceeded"]],
+                key=lambda r: r.exact_objective)
+    final_eps = eps if final is best else float(final.label.split("=")[1])
+    return OptimalSetup(params=final.params, objective=final.exact_objective,
+                        nlp_objective=final.nlp_objective, status=final.status,
+                        iterations=final.iterations, solve_time_s=final.solve_time_s,
+                        smoothing=final_eps, n_angles=n_angles, n_bins=len(edges) - 1,
+                        starts=tuple(results), best_start=best.label,
+                        smoothing_study=tuple(study), unreachable_penalty=unreachable_penalty)

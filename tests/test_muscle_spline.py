@@ -1,0 +1,60 @@
+"""Cubic spline of the Gaussian and its knot optimisation (Section 2.3.3, Tables 2.5 and 2.6)."""
+
+import numpy as np
+import pytest
+
+from design.muscle.curves import TABLE_2_5, TABLE_2_6, SplineCurve, gaussian_x
+from design.muscle.spline_fit import clamped_spline_values, fit_knots
+from sysid.errors import WorkbenchError
+
+# RMS over 1000 points with Table 2.5's own knots (the issue's reference values, 3 digits)
+TABLE_KNOT_RMS = {4: 0.0414, 6: 0.00564, 8: 0.00367, 10: 0.00205}
+
+
+@pytest.mark.parametrize("m", [4, 6, 8, 10])
+def test_rms_of_table_2_5_knots(m):
+    rms = SplineCurve.clamped(TABLE_2_5[m][0]).rms_error(n_points=1000)
+    # the reference is rounded to 3 significant digits: half a unit of the last digit
+    assert rms == pytest.approx(TABLE_KNOT_RMS[m], rel=1.3e-3)
+
+
+def test_spline_is_clamped_and_interpolates():
+    s = SplineCurve.clamped(TABLE_2_5[6][0])
+    xs = np.array(s.breaks)
+    assert np.allclose(s.value_x(xs), gaussian_x(xs), atol=1e-14)
+    assert abs(s.slope_x(np.array([0.25]))[0]) < 1e-13
+    assert abs(s.slope_x(np.array([1.75]))[0]) < 1e-13
+    assert s.value_x(np.array([0.2, 1.8])).tolist() == [0.0, 0.0]
+    # the fast solver used by the knot search is the same spline as scipy's
+    x = np.linspace(0.25, 1.75, 997)
+    assert np.max(np.abs(clamped_spline_values(xs, x) - s.value_x(x))) < 1e-13
+
+
+def test_table_2_6_coefficients_from_table_2_5_knots():
+    """Table 2.6 is the m = 6 spline in the power basis of x = L/L0. Its knots are printed with
+    3 decimals, so coefficients agree to ~0.3 absolute (they are ill conditioned, up to 152) and
+    the curves to 0.03."""
+    mine = np.array(SplineCurve.clamped(TABLE_2_5[6][0]).power_coefficients())
+    printed = np.array(TABLE_2_6)
+    assert np.max(np.abs(mine - printed)) < 0.3
+    x = np.linspace(0.25, 1.75, 1000)
+    diff = SplineCurve.table_2_6().value_x(x) - SplineCurve.clamped(TABLE_2_5[6][0]).value_x(x)
+    assert np.max(np.abs(diff)) < 0.03
+
+
+@pytest.mark.parametrize("m", [4, 6, 8, 10])
+def test_knot_optimiser_matches_or_beats_table_2_5(m):
+    fit = fit_knots(m, n_random=6, seed=[4, 6, 8, 10].index(m))
+    assert fit.rms <= fit.rms_table_2_5
+    assert 1.0 in fit.knots and len(fit.knots) == m - 1
+    assert all(0.25 < k < 1.75 for k in fit.knots)
+    assert np.all(np.diff(fit.knots) > 0)
+    # the reported RMS is the RMS of the returned knots
+    assert SplineCurve.clamped(fit.knots).rms_error() == pytest.approx(fit.rms, rel=1e-10)
+
+
+def test_bad_knots_raise():
+    with pytest.raises(WorkbenchError, match="increasing"):
+        SplineCurve.clamped([1.0, 0.8])
+    with pytest.raises(WorkbenchError, match="even"):
+        fit_knots(5)
