@@ -1,0 +1,76 @@
+"""Root-locus data and the settling-time forbidden region (thesis Section 5.3.2, Fig. 5.13).
+
+Compute only (figures are drawn in ``reports/``): :func:`root_locus` returns the closed-loop
+poles of ``g L`` for a sweep of the loop-gain multiplier ``g`` as branches ordered by
+continuity; :func:`forbidden_real_part` the real-part bound of the forbidden area.
+
+Forbidden region. A closed-loop pole ``p`` contributes ``e^{Re(p) t}`` to the step response;
+the 5 % settling time of footnote 6 needs the slowest such term below 5 % at ``t_s``:
+``e^{σ t_s} <= 0.05``, i.e. ``σ <= ln(0.05)/t_s = -ln(20)/t_s ≈ -3.0/t_s``. Poles right of that
+line (the "light gray area" of Fig. 5.13) make the settling-time spec unreachable unless their
+residue is small; the bound is the classical dominant-pole estimate ``t_s ≈ 3/(ζ ω_n)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import control as ct
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from design.stability import json_plain
+from sysid.errors import DataError
+
+__all__ = ["RootLocus", "root_locus", "forbidden_real_part"]
+
+
+def forbidden_real_part(settling_time_s: float, *, band: float = 0.05) -> float:
+    """``σ_max = ln(band)/t_s``: poles with ``Re p > σ_max`` are in the forbidden region."""
+    if not (settling_time_s > 0 and 0 < band < 1):
+        raise DataError("settling time must be > 0 and band in (0, 1)")
+    return math.log(band) / settling_time_s
+
+
+@dataclass(frozen=True)
+class RootLocus:
+    """``branches[j][m]`` is the ``j``-th closed-loop pole at gain multiplier ``gains[m]``
+    (branches matched by nearest continuation); ``open_loop_poles``/``zeros`` of ``L``."""
+
+    gains: np.ndarray
+    branches: np.ndarray
+    open_loop_poles: np.ndarray
+    open_loop_zeros: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"gains": json_plain(self.gains),
+                "branches_real": json_plain(self.branches.real),
+                "branches_imag": json_plain(self.branches.imag),
+                "open_loop_poles": json_plain(self.open_loop_poles),
+                "open_loop_zeros": json_plain(self.open_loop_zeros)}
+
+
+def root_locus(L: Any, *, gains: Any) -> RootLocus:
+    """Closed-loop poles of ``1 + g L = 0`` (eigenvalues of ``A - g B C/(1 + g D)``)."""
+    sys = ct.ss(L)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise DataError("root_locus needs a SISO open loop")
+    g = np.asarray(gains, float).reshape(-1)
+    if g.size == 0 or np.any(g <= 0):
+        raise DataError("gains must be positive")
+    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    rows = []
+    prev = None
+    for gk in g:
+        Acl = A - gk * B @ C / (1.0 + gk * D[0, 0])
+        p = np.linalg.eigvals(Acl)
+        if prev is not None:
+            cost = np.abs(prev[:, None] - p[None, :])
+            _, col = linear_sum_assignment(cost)
+            p = p[col]
+        rows.append(p)
+        prev = p
+    return RootLocus(gains=g, branches=np.array(rows).T, open_loop_poles=ct.poles(sys),
+                     open_loop_zeros=ct.zeros(sys))
