@@ -238,9 +238,11 @@ TABLE_2_7 = {"c1": (0.1, 1.5), "w1": (0.3, 1.0), "w2": (0.3, 1.0), "l1": (-1.5, 
 class NodePrediction:
     """Node prediction errors of the quadratic and spline curves against the Gaussian nodes.
 
-    ``mean_error_*`` is the mean |α_pred - α_Gauss| (rad) over all predicted nodes that have a
-    Gaussian node in the same region (the nearest one when there are several);
-    ``per_node_*`` gives the mean per region (node 1, 2, 3) and how many pairs it averages.
+    ``mean_error_*`` is the mean |α_pred - α_Gauss| (rad) over the ``pairs_common`` (combination,
+    region) cells where the Gaussian, the quadratic and the spline all have a node (nearest
+    pair when a region holds several), so both predictors are judged on the same Gaussian nodes;
+    ``per_node_*`` splits it by region (node 1, 2, 3). ``own_pairs`` repeats the means over every
+    node each predictor has (so the spline is also judged on nodes the quadratic misses).
     """
 
     combinations: int
@@ -248,10 +250,10 @@ class NodePrediction:
     mean_error_quadratic: float
     mean_error_spline: float
     ratio: float
-    pairs_quadratic: int
-    pairs_spline: int
+    pairs_common: int
     per_node_quadratic: list
     per_node_spline: list
+    own_pairs: dict
     fraction_spline_below_0_1: float
     spline: str
 
@@ -259,7 +261,7 @@ class NodePrediction:
         return {"combinations": self.combinations, "grid_sizes": dict(self.grid_sizes),
                 "mean_error_quadratic": self.mean_error_quadratic,
                 "mean_error_spline": self.mean_error_spline, "ratio": self.ratio,
-                "pairs_quadratic": self.pairs_quadratic, "pairs_spline": self.pairs_spline,
+                "pairs_common": self.pairs_common, "own_pairs": dict(self.own_pairs),
                 "per_node_quadratic": list(self.per_node_quadratic),
                 "per_node_spline": list(self.per_node_spline),
                 "fraction_spline_below_0_1": self.fraction_spline_below_0_1,
@@ -325,10 +327,31 @@ def node_prediction_study(spline: SplineCurve, *, n_c1: int = 4, n_w: int = 3, n
                     per[int(lab)].append(float(np.min(np.abs(same - x))))
         return per
 
+    def common():
+        """Errors over the (combination, region) cells where the Gaussian, the quadratic and
+        the spline all have a node: both predictors judged on the same Gaussian nodes."""
+        eq_, es_ = {1: [], 2: [], 3: []}, {1: [], 2: [], 3: []}
+        for i in range(n):
+            g, qn, sn = gauss[i], quad[i], spl[i]
+            if not (g.size and qn.size and sn.size):
+                continue
+            gl = _label_two(g, w1[i], w2[i], l1[i], l2[i])
+            ql = _label_two(qn, w1[i], w2[i], l1[i], l2[i])
+            sl = _label_two(sn, w1[i], w2[i], l1[i], l2[i])
+            for lab in (1, 2, 3):
+                gg, qq, ss = g[gl == lab], qn[ql == lab], sn[sl == lab]
+                if gg.size and qq.size and ss.size:
+                    eq_[lab].append(float(np.min(np.abs(gg[:, None] - qq[None, :]))))
+                    es_[lab].append(float(np.min(np.abs(gg[:, None] - ss[None, :]))))
+        return eq_, es_
+
+    cq, cs = common()
+    allcq = np.concatenate([np.asarray(v) for v in cq.values()])
+    allcs = np.concatenate([np.asarray(v) for v in cs.values()])
     eq, es = errors(quad), errors(spl)
     allq = np.concatenate([np.asarray(v) for v in eq.values()])
     alls = np.concatenate([np.asarray(v) for v in es.values()])
-    mq, ms = float(np.mean(allq)), float(np.mean(alls))
+    mq, ms = float(np.mean(allcq)), float(np.mean(allcs))
 
     def per_node(per):
         return [{"node": k, "pairs": len(v), "mean_error": float(np.mean(v)) if v else None}
@@ -337,8 +360,12 @@ def node_prediction_study(spline: SplineCurve, *, n_c1: int = 4, n_w: int = 3, n
     return NodePrediction(
         combinations=int(n), grid_sizes={"c1": n_c1, "w_L0": n_w, "L_off": n_loff},
         mean_error_quadratic=mq, mean_error_spline=ms, ratio=mq / ms,
-        pairs_quadratic=int(allq.size), pairs_spline=int(alls.size),
-        per_node_quadratic=per_node(eq), per_node_spline=per_node(es),
+        pairs_common=int(allcq.size),
+        per_node_quadratic=per_node(cq), per_node_spline=per_node(cs),
+        own_pairs={"mean_error_quadratic": float(np.mean(allq)),
+                   "mean_error_spline": float(np.mean(alls)),
+                   "pairs_quadratic": int(allq.size), "pairs_spline": int(alls.size),
+                   "per_node_quadratic": per_node(eq), "per_node_spline": per_node(es)},
         fraction_spline_below_0_1=float(np.mean(alls < 0.1)), spline=spline_label)
 
 
