@@ -1,0 +1,202 @@
+"""The bio-inspired position/stiffness controller (thesis Sections 4.2-4.3, Figs. 4.5-4.7).
+
+Per sample (period ``dt``), with the joint angle α, speed ω and the GTO load signal τ_L:
+
+* adaptive stiffness (eq. 4.8): ``K_S = c_S ∫_{t-T}^{t} |e_α| dt`` while ``|τ_L| > τ_L,min``, else 0
+  (a moving window of length T over the past samples); ``K_des = K_CNS + K_S`` (eq. 4.7);
+* compliant set point (eq. 4.3): ``Δα = τ_L / K_des``;
+* position error (eq. 4.4): ``e_α = α_des + Δα - α``;
+* muscle spindle PD (eq. 4.5): ``a_ms = c_p e_α + c_d de_α/dt`` (backward difference);
+* α-motor neurons (eq. 4.6): ``a_α,1 = |c_ff α_des| + |c_p,α a_ms| I``,
+  ``a_α,2 = |c_ff α_des| + |c_p,α a_ms| (1 - I)``, the I_a-interneuron's inhibition ``I``;
+* Renshaw cell: ``a_i = sat_[0,1](a_α,i + a_k)``;
+* stiffness PI (eqs. 4.9, 4.10): ``a_k = c_p,K e_k + c_i,K ∫ e_k``, ``e_k = K_des - K_comp`` with
+  K_comp the stiffness of eq. (2.14) at (α, ω) for the activations being sent;
+* output: the net torque of eq. (2.13)/(5.13) for those activations.
+
+Choices where the thesis is open (docs/bio_control.md, "Section 4.2"):
+
+1. ``I`` follows the sign of the spindle output ``a_ms`` (``I = 1`` when ``a_ms < 0``). Printed,
+   it follows the sign of e_α; with |a_ms| that makes the derivative term push the lever *towards*
+   the target when it approaches fast (anti-damping). ``inhibition="error"`` keeps the printed
+   rule.
+2. τ_L is the torque the environment applies to the lever in the positive direction, so that
+   Δα = τ_L / K_des moves the set point along the load (the spring-like yielding of Fig. 4.5).
+3. "τ_L ≠ 0" is read as ``|τ_L| > tau_load_min`` (default 1e-6 N·m in simulation with exact
+   loads; the drive uses a threshold above its torque-estimate noise).
+4. The stiffness loop is an algebraic loop (K_comp depends on the a_k it feeds). It is solved
+   exactly: K_comp is piecewise linear in a_k through the Renshaw saturation, so the loop
+   equation is solved segment by segment, as Simulink's algebraic-loop solver would.
+5. The window integral of eq. (4.8) is taken with time in milliseconds (Table 4.2 gives
+   T = 500 ms): with c_S = 0.25 and time in seconds K_S stays below 0.1 N·m/rad in every phase
+   of Fig. 4.9 and the adaptation would be invisible. ``window_time_unit_s`` sets the unit.
+6. The stiffness integrator is clamped so that ``c_i,K ∫ e_k`` stays in [-1, 1] (activations
+   live in [0, 1]; without it the integrator winds up when K_des is unreachable).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from design.bio.common import plain
+from design.bio.fastmuscle import LinearisedJoint
+from design.muscle.model import MuscleSet, elbow
+from sysid.errors import WorkbenchError
+
+Profile = float | Callable[[float], float]
+
+
+@dataclass(frozen=True)
+class BioGains:
+    """Table 4.2 (and K_CNS = 3 N·m/rad of Section 4.3)."""
+
+    c_p: float = 0.05
+    c_d: float = 0.001
+    c_p_alpha: float = 50.0
+    c_ff_alpha: float = 0.005
+    c_p_k: float = 0.05
+    c_i_k: float = 6.0
+    c_s: float = 0.25
+    window_s: float = 0.5
+    tau_load_min: float = 1e-6
+    inhibition: str = "spindle"  # "spindle" (sign of a_ms) or "error" (sign of e_alpha, printed)
+    integrator_limit: float = 1.0
+    window_time_unit_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("c_p", "c_d", "c_p_alpha", "c_ff_alpha", "c_p_k", "c_i_k", "c_s",
+                     "window_s", "tau_load_min", "integrator_limit", "window_time_unit_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise WorkbenchError(f"BioGains: {name!r} must be a finite number >= 0, got "
+                                     f"{v!r}")
+        if self.inhibition not in ("spindle", "error"):
+            raise WorkbenchError(f"BioGains: inhibition must be 'spindle' or 'error', got "
+                                 f"{self.inhibition!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return plain(dict(self.__dict__))
+
+
+@dataclass(frozen=True, slots=True)
+class BioOutput:
+    """One controller sample."""
+
+    t: float
+    a1: float
+    a2: float
+    a_k: float
+    tau_net: float
+    k_comp: float
+    k_des: float
+    k_s: float
+    e_alpha: float
+    delta_alpha: float
+    alpha_des: float
+
+
+def _value(p: Profile, t: float) -> float:
+    return float(p(t)) if callable(p) else float(p)
+
+
+def _clip01(x: float) -> float:
+    return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
+
+
+def solve_coactivation(p1: float, p2: float, k1: float, k2: float, k0: float, *, c_p: float,
+                       rhs: float, k_des: float) -> float:
+    """Solve ``x = c_p (K_des - K(x)) + rhs`` with ``K(x) = k0 + k1 sat(p1 + x) + k2 sat(p2 + x)``
+    (the stiffness PI closed on the stiffness it produces). ``K`` is piecewise linear in x with
+    breakpoints at ``-p_i`` and ``1 - p_i``; ``h(x) = x - c_p (K_des - K(x)) - rhs`` is solved on
+    the segment where it changes sign (h has slope 1 outside the breakpoints)."""
+
+    def h(x: float) -> float:
+        kk = k0 + k1 * _clip01(p1 + x) + k2 * _clip01(p2 + x)
+        return x - c_p * (k_des - kk) - rhs
+
+    pts = sorted({-p1, 1.0 - p1, -p2, 1.0 - p2})
+    hv = [h(x) for x in pts]
+    if hv[0] >= 0.0:  # root left of every breakpoint: both muscles at 0 there, slope 1
+        return pts[0] - hv[0]
+    for i in range(len(pts) - 1):
+        if hv[i] < 0.0 <= hv[i + 1]:
+            x0, x1, h0, h1 = pts[i], pts[i + 1], hv[i], hv[i + 1]
+            return x0 if h1 == h0 else x0 - h0 * (x1 - x0) / (h1 - h0)
+    return pts[-1] - hv[-1]  # right of every breakpoint: both saturated, slope 1
+
+
+class BioController:
+    """Stateful discrete bio-inspired controller (call :meth:`step` every ``dt`` seconds).
+
+    ``alpha_ref`` (rad) and ``k_ref`` (K_CNS,des, N·m/rad) are constants or functions of t.
+    """
+
+    def __init__(self, setup: MuscleSet | None = None, *, dt: float, alpha_ref: Profile,
+                 k_ref: Profile = 3.0, gains: BioGains | None = None) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise WorkbenchError(f"BioController: dt must be > 0, got {dt!r}")
+        self.setup = setup or elbow()
+        if self.setup.n != 2:
+            raise WorkbenchError("BioController drives an antagonistic pair (two muscles)")
+        self.lin = LinearisedJoint(self.setup)
+        self.dt = float(dt)
+        self.alpha_ref = alpha_ref
+        self.k_ref = k_ref
+        self.g = gains or BioGains()
+        self.reset()
+
+    def reset(self) -> None:
+        n = max(1, int(round(self.g.window_s / self.dt)))
+        self._win: deque[float] = deque(maxlen=n)
+        self._win_sum = 0.0
+        self._e_prev: float | None = None
+        self._z = 0.0
+        self.last: BioOutput | None = None
+
+    def step(self, t: float, alpha: float, omega: float, tau_load: float) -> BioOutput:
+        g = self.g
+        a_des = _value(self.alpha_ref, t)
+        k_cns = _value(self.k_ref, t)
+        if k_cns <= 0:
+            raise WorkbenchError(f"BioController: K_CNS,des must be > 0, got {k_cns} at t={t}")
+        # eq. (4.8): adaptive stiffness from the window of past |e_alpha|
+        k_s = (g.c_s * self._win_sum * self.dt / g.window_time_unit_s
+               if abs(tau_load) > g.tau_load_min else 0.0)
+        k_des = k_cns + k_s                                    # eq. (4.7)
+        d_alpha = tau_load / k_des                             # eq. (4.3)
+        e = a_des + d_alpha - alpha                            # eq. (4.4)
+        de = 0.0 if self._e_prev is None else (e - self._e_prev) / self.dt
+        self._e_prev = e
+        a_ms = g.c_p * e + g.c_d * de                          # eq. (4.5)
+        sign_src = a_ms if g.inhibition == "spindle" else e
+        inhibit = 1.0 if sign_src < 0.0 else 0.0               # I_a-IN
+        ff = abs(g.c_ff_alpha * a_des)
+        drive = abs(g.c_p_alpha * a_ms)
+        p1 = ff + drive * inhibit                              # eq. (4.6)
+        p2 = ff + drive * (1.0 - inhibit)
+        c = self.lin.coefficients(alpha, omega)
+        # Renshaw sum + saturation, stiffness PI (eqs. 4.9, 4.10) solved with its own output
+        a_k = solve_coactivation(p1, p2, c.k[0], c.k[1], c.k_p, c_p=g.c_p_k,
+                                 rhs=g.c_i_k * self._z, k_des=k_des)
+        a1, a2 = _clip01(p1 + a_k), _clip01(p2 + a_k)
+        k_comp = c.k[0] * a1 + c.k[1] * a2 + c.k_p
+        if g.c_i_k > 0:
+            lim = g.integrator_limit / g.c_i_k
+            self._z = min(max(self._z + (k_des - k_comp) * self.dt, -lim), lim)
+        tau = c.t[0] * a1 + c.t[1] * a2 + c.t_p                # eq. (2.13) / (5.13)
+        # window update after use: K_S at t integrates |e| up to the previous sample
+        if len(self._win) == self._win.maxlen:
+            self._win_sum -= self._win[0]
+        self._win.append(abs(e))
+        self._win_sum += abs(e)
+        out = BioOutput(t=float(t), a1=a1, a2=a2, a_k=a_k, tau_net=tau, k_comp=k_comp,
+                        k_des=k_des, k_s=k_s, e_alpha=e, delta_alpha=d_alpha, alpha_des=a_des)
+        self.last = out
+        return out
+
+
+__all__ = ["BioGains", "BioOutput", "BioController", "solve_coactivation"]

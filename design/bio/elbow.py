@@ -1,0 +1,191 @@
+"""The Fig. 4.9 scenario: the bio-inspired controller on the elbow model (thesis Section 4.3).
+
+Plant: the elbow of Tables 2.2/2.3, eq. (2.11) ``J ω' = τ_net + τ_ext`` with τ_ext the
+disturbance acting on the lever (positive direction), integrated by classical RK4 with a fixed
+step of 1 ms; the controller (Table 4.2) runs every 1 ms and holds its activations over the step
+(the muscle torque itself is re-evaluated inside every RK4 stage).
+
+Scenario (Section 4.3, Fig. 4.8), with the choices the text leaves open (docs/bio_control.md):
+
+* α_des: a raised-cosine "sinusoid" ``-0.3 + A (1 - cos(π t / 3))``, A = 0.25 rad, for t < 6 s
+  (continuous and smooth into the hold), then α_des = -0.3 rad; K_CNS,des = 3 N·m/rad;
+* collision, 2-4 s: a stiff spring K_x = 10⁴ N/m at the lever tip (l = 0.35 m, i.e.
+  K_x l² = 1225 N·m/rad) acting as an obstacle at α = -0.1 rad (force only while α > -0.1);
+* 8-12 s: τ_L = 2 sin(4 (t - 8)) N·m; 12-16 s: τ_L = 2 sin(40 (t - 12)) N·m;
+* 16-20 s: two pulses of -5 N·m, 20 ms, at 17 s and 19 s.
+
+Gravity is left out (the forearm moves in a horizontal plane), so that the GTO signal τ_L of
+eqs. (4.3)/(4.8) is the disturbance alone; the GTO measures every external torque on the lever,
+including the obstacle's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from design.bio.common import Claim, Integrator, Series, plain
+from design.bio.controller import BioController, BioGains
+from design.bio.fastmuscle import LinearisedJoint
+from design.muscle.model import MuscleSet, elbow
+
+
+@dataclass(frozen=True)
+class Fig49Config:
+    """Scenario settings (module docstring); every value has the thesis's or a stated choice."""
+
+    duration: float = 20.0
+    dt: float = 1e-3
+    k_ref: float = 3.0
+    alpha_hold: float = -0.3
+    amplitude: float = 0.25
+    t_sinusoid_end: float = 6.0
+    obstacle_alpha: float = -0.1
+    obstacle_k_x: float = 1.0e4
+    obstacle_window: tuple[float, float] = (2.0, 4.0)
+    slow_load: tuple[float, float, float, float] = (8.0, 12.0, 2.0, 4.0)   # start, end, amp, w
+    fast_load: tuple[float, float, float, float] = (12.0, 16.0, 2.0, 40.0)
+    pulses_at: tuple[float, ...] = (17.0, 19.0)
+    pulse_amplitude: float = -5.0
+    pulse_duration: float = 0.020
+    alpha0: float = -0.3
+
+    def alpha_des(self, t: float) -> float:
+        if t < self.t_sinusoid_end:
+            return self.alpha_hold + self.amplitude * (1.0 - math.cos(math.pi * t / 3.0))
+        return self.alpha_hold
+
+    def load(self, t: float) -> float:
+        tau = 0.0
+        for start, end, amp, w in (self.slow_load, self.fast_load):
+            if start <= t < end:
+                tau += amp * math.sin(w * (t - start))
+        for tp in self.pulses_at:
+            if tp <= t < tp + self.pulse_duration:
+                tau += self.pulse_amplitude
+        return tau
+
+    def obstacle(self, t: float, alpha: float, lever: float) -> float:
+        lo, hi = self.obstacle_window
+        if lo <= t < hi and alpha > self.obstacle_alpha:
+            return -self.obstacle_k_x * lever * lever * (alpha - self.obstacle_alpha)
+        return 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return plain(dict(self.__dict__))
+
+
+@dataclass(frozen=True)
+class Fig49Result:
+    """Fig. 4.9: series, phase means and claims."""
+
+    config: Fig49Config
+    gains: BioGains
+    series: tuple[Series, ...]
+    phase_means: dict
+    claims: tuple[Claim, ...]
+    integrator: Integrator
+    figure: str = "Fig. 4.9"
+
+    def fig_4_9(self) -> dict[str, float]:
+        return {"stiffness_slow_load_mean": self.phase_means["slow_load"]["k_comp"],
+                "stiffness_fast_load_mean": self.phase_means["fast_load"]["k_comp"],
+                "stiffness_reference": self.config.k_ref,
+                "stiffness_collision_mean": self.phase_means["collision"]["k_comp"],
+                "stiffness_pulses_max": self.phase_means["pulses"]["k_comp_max"],
+                "desired_stiffness_slow_load_mean": self.phase_means["slow_load"]["k_des"],
+                "desired_stiffness_fast_load_mean": self.phase_means["fast_load"]["k_des"]}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"figure": self.figure, "config": self.config.to_dict(),
+                "gains": self.gains.to_dict(), "series": [s.to_dict() for s in self.series],
+                "phase_means": plain(self.phase_means), "summary": self.fig_4_9(),
+                "claims": [c.to_dict() for c in self.claims],
+                "integrator": self.integrator.to_dict()}
+
+
+def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | None = None,
+                     setup: MuscleSet | None = None) -> Fig49Result:
+    """Run the Fig. 4.9 scenario (RK4, 1 ms; controller at 1 ms)."""
+    cfg = config or Fig49Config()
+    setup = setup or elbow()
+    g = gains or BioGains()
+    lin = LinearisedJoint(setup)
+    ctrl = BioController(setup, dt=cfg.dt, alpha_ref=cfg.alpha_des, k_ref=cfg.k_ref, gains=g)
+    J, lever = setup.J, setup.l
+    n = int(round(cfg.duration / cfg.dt))
+    h = cfg.dt
+    names = ("alpha", "omega", "alpha_des", "tau_ext", "k_comp", "k_des", "a1", "a2",
+             "tau_net", "e_alpha")
+    rec = {k: np.empty(n) for k in names}
+    t_arr = np.arange(n) * h
+    x, v = cfg.alpha0, 0.0
+
+    def acc(tt, xx, vv, a):
+        return (lin.torque(xx, vv, a) + cfg.load(tt) + cfg.obstacle(tt, xx, lever)) / J
+
+    for i in range(n):
+        t = t_arr[i]
+        tau_ext = cfg.load(t) + cfg.obstacle(t, x, lever)      # the GTO signal
+        out = ctrl.step(t, x, v, tau_ext)
+        a = (out.a1, out.a2)
+        for key, val in (("alpha", x), ("omega", v), ("alpha_des", out.alpha_des),
+                         ("tau_ext", tau_ext), ("k_comp", out.k_comp), ("k_des", out.k_des),
+                         ("a1", out.a1), ("a2", out.a2), ("tau_net", out.tau_net),
+                         ("e_alpha", out.e_alpha)):
+            rec[key][i] = val
+        k1x, k1v = v, acc(t, x, v, a)
+        k2x, k2v = v + 0.5 * h * k1v, acc(t + 0.5 * h, x + 0.5 * h * k1x, v + 0.5 * h * k1v, a)
+        k3x, k3v = v + 0.5 * h * k2v, acc(t + 0.5 * h, x + 0.5 * h * k2x, v + 0.5 * h * k2v, a)
+        k4x, k4v = v + h * k3v, acc(t + h, x + h * k3x, v + h * k3v, a)
+        x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+    def window(lo, hi):
+        return (t_arr >= lo) & (t_arr < hi)
+
+    phases = {"free_tracking": (0.0, 2.0), "collision": cfg.obstacle_window,
+              "hold": (6.0, 8.0), "slow_load": cfg.slow_load[:2],
+              "fast_load": cfg.fast_load[:2], "pulses": (16.0, 20.0)}
+    means = {}
+    for name, (lo, hi) in phases.items():
+        m = window(lo, hi)
+        means[name] = {"t": [lo, hi], "k_comp": float(rec["k_comp"][m].mean()),
+                       "k_comp_max": float(rec["k_comp"][m].max()),
+                       "k_des": float(rec["k_des"][m].mean()),
+                       "abs_e_alpha_mean": float(np.abs(rec["e_alpha"][m]).mean())}
+    # position error against the set point without the compliant offset (tracking)
+    pre = window(1.0, 2.0)
+    hold = window(7.0, 8.0)
+    k_ref = cfg.k_ref
+    slow, fast = means["slow_load"]["k_comp"], means["fast_load"]["k_comp"]
+    claims = (
+        Claim("Fig. 4.9: under the slow load (4 rad/s) the stiffness stays low: mean K / K_ref "
+              "(the steady position offset at -0.3 rad alone feeds K_S about 1.8 N·m/rad)",
+              slow / k_ref, 2.5, "<"),
+        Claim("Fig. 4.9: the fast load (40 rad/s) raises the stiffness: mean K fast / slow",
+              fast / slow, 2.0, ">"),
+        Claim("Fig. 4.9: the collision raises the stiffness: mean K (2-4 s) / K_ref",
+              means["collision"]["k_comp"] / k_ref, 1.2, ">"),
+        Claim("Fig. 4.9: the pulses raise the stiffness: max K (16-20 s) / K_ref",
+              means["pulses"]["k_comp_max"] / k_ref, 1.5, ">"),
+        Claim("Fig. 4.9: the obstacle holds the lever near -0.1 rad (max alpha in 2.2-4 s, rad)",
+              float(rec["alpha"][window(2.2, 4.0)].max()), cfg.obstacle_alpha + 0.05, "<"),
+        Claim("Fig. 4.9: position held at -0.3 rad before the loads (max |alpha + 0.3|, 7-8 s)",
+              float(np.abs(rec["alpha"][hold] - cfg.alpha_hold).max()), 0.05, "<"),
+        Claim("Fig. 4.9: the lever follows the sinusoid before the collision "
+              "(max |alpha - alpha_des|, 1-2 s, rad)",
+              float(np.abs(rec["alpha"][pre] - rec["alpha_des"][pre]).max()), 0.1, "<"),
+    )
+    units = {"alpha": "rad", "omega": "rad/s", "alpha_des": "rad", "tau_ext": "N·m",
+             "k_comp": "N·m/rad", "k_des": "N·m/rad", "a1": "1", "a2": "1", "tau_net": "N·m",
+             "e_alpha": "rad"}
+    series = tuple(Series.of(k, units[k], t_arr, rec[k]) for k in names)
+    return Fig49Result(config=cfg, gains=g, series=series, phase_means=means, claims=claims,
+                       integrator=Integrator("RK4 (fixed step), controller ZOH", cfg.dt, cfg.dt))
+
+
+__all__ = ["Fig49Config", "Fig49Result", "simulate_fig_4_9"]

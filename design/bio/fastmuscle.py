@@ -1,0 +1,123 @@
+"""Activation-linear form of a pulley joint with quadratic-curve muscles, for simulation loops.
+
+At a fixed joint state ``(α, ω)`` the net torque, the stiffness and the viscosity of
+:class:`design.muscle.model.MuscleSet` are *affine in the activations* (eqs. 2.1, 2.12-2.16, 3.4,
+3.5):
+
+    τ_net = Σ t_i a_i + t_p,   K = Σ k_i a_i + k_p,   B = Σ b_i a_i
+
+with per-muscle coefficients ``t_i = -side_i r F_max F_La F_V``, ``k_i = r² F_max F_V F_La'``,
+``b_i = -r² F_max F_La F_V'`` and the passive parts ``t_p``, ``k_p``. The controllers of
+Chapters 3 and 4 close their proportional parts on the torque and stiffness *computed from the
+activations they are about to send* (an algebraic loop in the thesis's Simulink models); the
+affine form lets every study solve that loop exactly instead of inserting a one-sample delay.
+
+:class:`LinearisedJoint` evaluates the coefficients with plain ``math`` for scalars (per-step
+loops) and with numpy for arrays (batches of clamped-lever runs). It is checked against
+:class:`~design.muscle.model.MuscleSet` in ``tests/test_bio_fastmuscle.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from design.muscle.curves import QuadraticCurve
+from design.muscle.model import MuscleSet
+from sysid.errors import WorkbenchError
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """Affine coefficients at one joint state (lists per muscle, or arrays for a batch)."""
+
+    t: list
+    k: list
+    b: list
+    t_p: float
+    k_p: float
+
+    def torque(self, a) -> float:
+        return sum(ti * ai for ti, ai in zip(self.t, a, strict=True)) + self.t_p
+
+    def stiffness(self, a) -> float:
+        return sum(ki * ai for ki, ai in zip(self.k, a, strict=True)) + self.k_p
+
+    def viscosity(self, a) -> float:
+        return sum(bi * ai for bi, ai in zip(self.b, a, strict=True))
+
+
+class LinearisedJoint:
+    """Coefficients of τ_net, K, B in the activations for a quadratic-curve :class:`MuscleSet`."""
+
+    def __init__(self, setup: MuscleSet) -> None:
+        for m in setup.muscles:
+            if not isinstance(m.curve, QuadraticCurve):
+                raise WorkbenchError(
+                    f"LinearisedJoint needs the quadratic force-length curve (eq. 2.3); muscle "
+                    f"{m.name!r} uses {m.curve.name!r}")
+        self.setup = setup
+        self.r = float(setup.r)
+        self.n = setup.n
+        self._p = [(float(m.side), float(m.L_off), float(m.w_L0), float(m.F_max), float(m.K_p),
+                    float(m.V_max), float(m.N_n), float(m.K_v)) for m in setup.muscles]
+
+    # scalar --------------------------------------------------------------------------------
+    def coefficients(self, alpha: float, omega: float) -> Coefficients:
+        r = self.r
+        t, k, b = [], [], []
+        t_p = k_p = 0.0
+        for side, loff, w, fmax, kp, vm, nn, kv in self._p:
+            dl = side * r * alpha + loff
+            v = -side * r * omega
+            u = dl / w
+            if abs(u) < 1.0:
+                fla, dfla = 1.0 - u * u, -2.0 * u / w
+            else:
+                fla = dfla = 0.0
+            if v > 0.0:
+                fv = (vm - v) / (vm + kv * v)
+                dfv = -(vm + kv * v + kv * (vm - v)) / (vm + kv * v) ** 2
+            else:
+                d = 7.56 * kv * v - vm
+                fv = nn + (nn - 1.0) * (vm + v) / d
+                dfv = (nn - 1.0) * (d - 7.56 * kv * (vm + v)) / (d * d)
+            t.append(-side * r * fmax * fla * fv)
+            k.append(r * r * fmax * fv * dfla)
+            b.append(-r * r * fmax * fla * dfv)
+            if dl >= 0.0:
+                t_p += -side * r * fmax * kp * dl * dl
+                k_p += r * r * fmax * 2.0 * kp * dl
+        return Coefficients(t=t, k=k, b=b, t_p=t_p, k_p=k_p)
+
+    def torque(self, alpha: float, omega: float, a) -> float:
+        return self.coefficients(alpha, omega).torque(a)
+
+    # batch (numpy, ω = 0: the clamped lever of Chapter 3) ------------------------------------
+    def static_coefficients(self, alpha) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """At ω = 0 (F_V = 1): arrays ``t`` and ``k`` of shape ``alpha.shape + (n,)`` and the
+        passive ``t_p``, ``k_p`` of shape ``alpha.shape``."""
+        alpha = np.asarray(alpha, float)
+        r = self.r
+        ts, ks = [], []
+        t_p = np.zeros_like(alpha)
+        k_p = np.zeros_like(alpha)
+        for side, loff, w, fmax, kp, *_ in self._p:
+            dl = side * r * alpha + loff
+            u = dl / w
+            inside = np.abs(u) < 1.0
+            ts.append(-side * r * fmax * np.where(inside, 1.0 - u * u, 0.0))
+            ks.append(r * r * fmax * np.where(inside, -2.0 * u / w, 0.0))
+            pos = dl >= 0.0
+            t_p = t_p + np.where(pos, -side * r * fmax * kp * dl * dl, 0.0)
+            k_p = k_p + np.where(pos, r * r * fmax * 2.0 * kp * dl, 0.0)
+        return np.stack(ts, axis=-1), np.stack(ks, axis=-1), t_p, k_p
+
+
+def quadratic_setup_check(setup: MuscleSet) -> None:
+    """Raise unless every muscle uses the quadratic curve (the closed forms of eqs. 2.14/3.5)."""
+    LinearisedJoint(setup)
+
+
+__all__ = ["Coefficients", "LinearisedJoint", "quadratic_setup_check"]
