@@ -635,7 +635,12 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
                              note=f"largest stable i at k = {gains.k:g}: {i_up:.6g}"))
     bw = spec.bandwidth_rad_s
     rng = (bw * (1 - spec.bandwidth_tolerance), bw * (1 + spec.bandwidth_tolerance))
-    _spec_both(checks, "bandwidth", vc=vc, vd=vd, get=lambda v: v.bandwidth_rad_s,
+    # -3 dB bandwidth of T = L/(1+L) on a dense grid from 0.01 rad/s: for the lifted discrete
+    # loop (poles of L at and near z = 1) LoopVerdict.bandwidth_rad_s returned 1.1e-5 rad/s
+    # although |T| = 1.00 up to 1 rad/s (docs/design.md); both verdict values are in the report
+    wg = np.logspace(-2, math.log10(math.pi / spec.sample_time_s) - 1e-3, 4000)
+    bws = {id(vc): _bandwidth_cheap(Lc, wg), id(vd): _bandwidth_cheap(Ld, wg)}
+    _spec_both(checks, "bandwidth", vc=vc, vd=vd, get=lambda v: bws[id(v)],
                required=rng, kind="range", unit="rad/s")
     _spec_both(checks, "settling_time", vc=vc, vd=vd, get=lambda v: v.step.settling_time_s,
                required=spec.settling_time_max_s, kind="max", unit="s")
@@ -644,7 +649,11 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
     if spec.phase_margin_deg is not None:
         _spec_both(checks, "phase_margin", vc=vc, vd=vd, get=lambda v: v.phase_margin_deg,
                    required=spec.phase_margin_deg, kind="min", unit="deg")
-    report: dict[str, Any] = {"routh": routh, "spec": spec.to_dict()}
+    report: dict[str, Any] = {"routh": routh, "spec": spec.to_dict(),
+                              "bandwidth_3db_rad_s": {"continuous": bws[id(vc)],
+                                                      "discrete": bws[id(vd)]},
+                              "verdict_bandwidth_rad_s": {"continuous": vc.bandwidth_rad_s,
+                                                          "discrete": vd.bandwidth_rad_s}}
     if with_report:
         w = np.logspace(-1, math.log10(math.pi / spec.sample_time_s) + 0.3, 300)
         report["bode"] = {"continuous": _bode(Lc, w), "discrete": _bode(Ld, w)}

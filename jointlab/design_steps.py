@@ -1,16 +1,219 @@
-"""Design and check steps: the loops of the project designed and verified (design.json)."""
+"""Design and check steps: the loops of the project designed and verified (design.json,
+checks.json, checks.xml). The analyses live in :mod:`design.loops`, :mod:`design.impedance`;
+this module maps the project file and identified.json onto them (docs/design.md, docs/ci.md).
+"""
 
 from __future__ import annotations
 
-from jointlab.pipeline import NotAvailable
+import dataclasses
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+from design.impedance import impedance_analysis
+from design.loops import (
+    PositionSpec,
+    SpeedSpec,
+    TorqueSpec,
+    design_speed,
+    design_torque,
+    evaluate_position,
+    evaluate_speed,
+    evaluate_torque,
+)
+from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
+from jointlab.artifacts import write_json, write_text
+from jointlab.pipeline import CheckStatus
+from sysid.errors import ArtifactError
+from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
+
+_ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
+_DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
+_FRICTION_KEYS = ("F_vd", "F_vs")
 
 
-def design(project, *, identified, progress):
-    raise NotAvailable("jointlab design is not available yet: the control-design capability "
-                       "(speed/torque PI, position loop, verdicts) lands with the control "
-                       "design issue")
+def _quiet(_: str) -> None:
+    pass
 
 
-def check(project, *, identified, json_path, junit, progress):
-    raise NotAvailable("jointlab check is not available yet: it lands with the control design "
-                       "issue")
+def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel, dict]:
+    """The DriveModel the design uses and where each parameter came from.
+
+    Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
+    ``[drive.params]`` <- the ``selected`` model of each experiment in identified.json (graybox
+    J_m/J_g/J_l/F_vd/F_vs, elastomer k1..d2, friction F_vd/F_vs, gearbox k_fs). Later sources
+    win; ``sources[name]`` is ``"thesis"``, ``"project"`` or ``"identified:<experiment>"``.
+    """
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+    base = DriveModel.thesis(model=project.drive.model)
+    for k in _DRIVE_KEYS:
+        values[k], sources[k] = getattr(base, k), "thesis"
+    for k in _ECM_KEYS:
+        values[k], sources[k] = getattr(base.ecm, k), "thesis"
+    for k in _FRICTION_KEYS:
+        values[k], sources[k] = getattr(base.friction, k), "thesis"
+    values["k_fs"], sources["k_fs"] = base.gearbox.stiffness, "thesis"
+    values["N"], sources["N"] = float(project.drive.gear_ratio), "project"
+    motor_kw = {}
+    for f in dataclasses.fields(Motor):
+        v = getattr(project.drive.motor, f.name, None)
+        if v is not None:
+            motor_kw[f.name] = float(v)
+            sources[f"motor.{f.name}"] = "project"
+        else:
+            sources[f"motor.{f.name}"] = "thesis"
+    for k, v in project.drive.params.items():
+        if k in values:
+            values[k], sources[k] = float(v), "project"
+    for exp_name, entry in (identified or {}).items():
+        if not isinstance(entry, dict) or "selected" not in entry:
+            continue
+        sel = entry["selected"]
+        name = sel.get("model") if isinstance(sel, dict) else sel
+        model_entry = entry.get("models", {}).get(name)
+        if not isinstance(model_entry, dict):
+            raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
+                                f"{name!r}, which is not among its models")
+        params = model_entry.get("params", {})
+        for k, p in params.items():
+            key = "k_fs" if k in ("k_fs", "k_fs1") else k
+            if key in values:
+                v = p.get("value") if isinstance(p, dict) else p
+                if v is None:
+                    continue
+                values[key], sources[key] = float(v), f"identified:{exp_name}"
+    model = DriveModel(
+        N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
+        d_l=values["d_l"],
+        friction=CoulombViscousFriction(F_vd=values["F_vd"], F_vs=values["F_vs"]),
+        ecm=ECM(**{k: values[k] for k in _ECM_KEYS}),
+        gearbox=LinearGearbox(k_fs=values["k_fs"]), motor=Motor(**motor_kw),
+        model=project.drive.model)
+    return model, sources
+
+
+def _specs(project):
+    d = project.design
+    return (SpeedSpec.from_table(d.get("speed", {})), TorqueSpec.from_table(d.get("torque", {})),
+            PositionSpec.from_table(d.get("position", {})))
+
+
+def _pi(gains: dict | None, default: PIGains) -> PIGains:
+    if not gains:
+        return default
+    return PIGains(float(gains.get("k", default.k)), float(gains.get("i", default.i)))
+
+
+def design(project, *, identified, progress=_quiet) -> dict:
+    """Design the speed and torque PI, check the PD ranges and the impedance; the firmware
+    gains of the project (if any) are evaluated too. Returns the design.json content."""
+    t0 = time.perf_counter()
+    model, sources = drive_model_for_design(project, identified)
+    sspec, tspec, pspec = _specs(project)
+    progress("design: speed loop (Section 5.3.1)")
+    sp = design_speed(model, spec=sspec)
+    speed = evaluate_speed(model, sp, spec=sspec)
+    fw_s = project.gains("speed")
+    speed_fw = (evaluate_speed(model, _pi(fw_s, sp), spec=sspec, source="firmware")
+                if fw_s else None)
+    # the outer loops are designed on the inner loop that the firmware runs, if it is given
+    sp_used = _pi(fw_s, sp)
+    progress("design: torque loop (Section 5.3.2)")
+    tq = design_torque(model, sp_used, spec=tspec)
+    torque = evaluate_torque(model, sp_used, tq, spec=tspec, speed_spec=sspec)
+    fw_t = project.gains("torque")
+    torque_fw = (evaluate_torque(model, sp_used, _pi(fw_t, tq), spec=tspec, speed_spec=sspec,
+                                 source="firmware", with_report=False) if fw_t else None)
+    tq_used = _pi(fw_t, tq)
+    progress("design: position loop and impedance (Sections 5.3.3, 5.3.4)")
+    fw_p = project.gains("position")
+    pd = PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
+    position = evaluate_position(model, sp_used, tq_used, spec=pspec, gains=pd,
+                                 source="firmware" if pd else "designed")
+    imp_t = project.design.get("impedance", {})
+    imp = impedance_analysis(model, sp_used, tq_used, k_p_range=pspec.k_p_range,
+                             d_p_range=pspec.d_p_range,
+                             omega_min=float(imp_t.get("omega_min_rad_s", 0.1)),
+                             omega_max=float(imp_t.get("omega_max_rad_s", 1e4)),
+                             n_points=int(imp_t.get("n_points", 200)))
+    out: dict[str, Any] = {
+        "project": project.name, "drive": model.to_dict(), "parameter_sources": sources,
+        "identified": identified is not None, "plant_options": DEFAULT_OPTIONS.to_dict(),
+        "speed": {**speed.to_dict(), "firmware": speed_fw.to_dict() if speed_fw else None},
+        "torque": {**torque.to_dict(), "firmware": torque_fw.to_dict() if torque_fw else None},
+        "position": position.to_dict(), "impedance": imp.to_dict(),
+    }
+    progress(f"design: done in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def _rows(loop: str, result, source: str) -> list[dict]:
+    return [{"loop": loop, "name": s.name, "required": s.to_dict()["required"],
+             "achieved": s.to_dict()["achieved"], "pass": bool(s.passed), "unit": s.unit,
+             "kind": s.kind, "source": source, "note": s.note} for s in result.specs]
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def check(project, *, identified, json_path=None, junit=None, progress=_quiet) -> CheckStatus:
+    """Evaluate the project's gains (firmware, else the designed ones) against every spec;
+    write checks.json / JUnit XML when asked. Fails when any spec fails."""
+    model, _ = drive_model_for_design(project, identified)
+    sspec, tspec, pspec = _specs(project)
+    rows: list[dict] = []
+    fw_s = project.gains("speed")
+    progress("check: speed loop")
+    sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
+    rows += _rows("speed", evaluate_speed(model, sp, spec=sspec), "firmware" if fw_s else
+                  "designed")
+    fw_t = project.gains("torque")
+    progress("check: torque loop")
+    tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
+    rows += _rows("torque", evaluate_torque(model, sp, tq, spec=tspec, speed_spec=sspec,
+                                            with_report=False),
+                  "firmware" if fw_t else "designed")
+    fw_p = project.gains("position")
+    progress("check: position loop")
+    pd = PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
+    rows += _rows("position", evaluate_position(model, sp, tq, spec=pspec, gains=pd),
+                  "firmware" if pd else "designed")
+    failed = [r for r in rows if not r["pass"]]
+    data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
+            "checks": rows}
+    if json_path:
+        write_json(Path(json_path), data)
+    if junit:
+        write_text(Path(junit), _junit(rows))
+    header = f"{'loop':<9} {'spec':<34} {'required':>18} {'achieved':>12} {'unit':<10} result"
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        lines.append(f"{r['loop']:<9} {r['name']:<34} {_fmt(r['required']):>18} "
+                     f"{_fmt(r['achieved']):>12} {r['unit']:<10} "
+                     f"{'PASS' if r['pass'] else 'FAIL'}")
+    if failed:
+        names = ", ".join(f"{r['loop']}.{r['name']}" for r in failed)
+        summary = f"{len(failed)} of {len(rows)} specs failed: {names}"
+    else:
+        summary = f"all {len(rows)} specs passed"
+    return CheckStatus(passed=not failed, summary=summary, table="\n".join(lines))
+
+
+def _junit(rows: list[dict]) -> str:
+    suite = ET.Element("testsuite", name="jointlab check", tests=str(len(rows)),
+                       failures=str(sum(not r["pass"] for r in rows)), errors="0")
+    for r in rows:
+        case = ET.SubElement(suite, "testcase", classname=r["loop"], name=r["name"])
+        if not r["pass"]:
+            f = ET.SubElement(case, "failure", message=(
+                f"{r['loop']}.{r['name']}: required {_fmt(r['required'])} ({r['kind']}), "
+                f"achieved {_fmt(r['achieved'])} {r['unit']} [{r['source']}]"))
+            f.text = r["note"] or ""
+    return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"
