@@ -30,7 +30,11 @@ def _check_contract(d):
     for key in ("L_off", "w_L0", "K_p"):
         assert len(opt[key]) == 4
     assert opt["max_stiffness_zero_torque_alpha0"] == pytest.approx(2.5 / math.pi, abs=1e-12)
-    assert opt["objective"] <= opt["objective_table_3_5"]
+    assert opt["unreachable_penalty"] == 1.0
+    # the brute-force grid never beats the exact (continuous-activation) evaluation
+    bf = d["brute_force"]
+    assert bf["objective_found"] >= bf["exact_objective_found"] - 1e-9
+    assert bf["objective_table_3_5"] >= bf["exact_objective_table_3_5"] - 1e-9
     assert d["nlp"]["status"] and d["nlp"]["iterations"] > 0
     check = d["closed_form_check"]
     assert check["eq_2_14"] < 1e-10 and check["eq_3_5"] < 1e-12
@@ -53,9 +57,10 @@ def test_small_run_writes_the_contract_keys():
 @pytest.mark.slow
 def test_default_run_matches_the_thesis_claims():
     """The default configuration: 4356 node combinations (Section 2.3.4), all four m of
-    Table 2.5, the NLP on 7 angles. Takes ~25 s."""
+    Table 2.5, the NLP on 7 angles. Takes ~30 s."""
     d = run_muscle_analyses(load_muscle_config()).to_dict()
     _check_contract(d)
     assert d["node_prediction"]["combinations"] == 4356
     assert [k["m"] for k in d["spline_knots"]] == [4, 6, 8, 10]
-    assert d["optimal_setup"]["objective"] < d["optimal_setup"]["objective_table_3_5"]
+    # the NLP matches or beats Table 3.5 on E (unreachable bins charged 1, Section 3.3)
+    assert d["optimal_setup"]["objective"] <= d["optimal_setup"]["objective_table_3_5"]

@@ -234,7 +234,7 @@ def run_muscle_analyses(config: MuscleConfig, *,
                               n_random=oc.random_starts, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               max_iter=oc.max_iter, smoothing_study=oc.smoothing_study,
-                              progress=say)
+                              unreachable_penalty=oc.unreachable_penalty, progress=say)
     timings["nlp"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     angles = region_angles(oc.n_angles)
@@ -246,20 +246,24 @@ def run_muscle_analyses(config: MuscleConfig, *,
     gr_found = grid.surfaces(found)
     gr_t35 = grid.surfaces(TABLE_3_5)
     k0 = max_stiffness_at_torque(TABLE_3_5, 0.0, 0.0)
+    upen = oc.unreachable_penalty
     optimal = {**split(found), "objective": opt.objective,
-               "objective_table_3_5": ex_t35.objective,
+               "objective_table_3_5": ex_t35.objective_with(upen),
                "max_stiffness_zero_torque_alpha0": k0,
                "max_stiffness_zero_torque_alpha0_found": max_stiffness_at_torque(found, 0.0, 0.0),
+               "unreachable_penalty": upen,
+               "objective_dropped_bins": ex_found.objective,
+               "objective_dropped_bins_table_3_5": ex_t35.objective,
                "reachable_bins": int(ex_found.reachable.sum()),
                "reachable_bins_table_3_5": int(ex_t35.reachable.sum()),
-               "mean_penalty_per_bin": opt.objective / max(1, int(ex_found.reachable.sum())),
-               "mean_penalty_per_bin_table_3_5":
-                   ex_t35.objective / max(1, int(ex_t35.reachable.sum())),
                "n_angles": oc.n_angles, "n_bins": len(edges) - 1, "table_3_5": split(TABLE_3_5)}
     brute = {"step": grid.step, "patterns": int(grid.patterns.shape[0]),
-             "objective_found": gr_found.objective, "objective_table_3_5": gr_t35.objective,
-             "exact_objective_found": ex_found.objective,
-             "exact_objective_table_3_5": ex_t35.objective}
+             "objective_found": gr_found.objective_with(upen),
+             "objective_table_3_5": gr_t35.objective_with(upen),
+             "objective_dropped_bins_found": gr_found.objective,
+             "objective_dropped_bins_table_3_5": gr_t35.objective,
+             "exact_objective_found": ex_found.objective_with(upen),
+             "exact_objective_table_3_5": ex_t35.objective_with(upen)}
     surf_angles = region_angles(oc.surface_angles)
     surfaces = {"found": exact_surfaces(found, surf_angles, edges).to_dict(),
                 "table_3_5": exact_surfaces(TABLE_3_5, surf_angles, edges).to_dict(),
@@ -279,7 +283,8 @@ def run_muscle_analyses(config: MuscleConfig, *,
         spline_knots=_plain([f.to_dict() for f in fits]), table_2_6=_plain(table_2_6),
         node_table_2_4=_plain(node_table), regions=_plain(reg),
         four_muscle_nodes=_plain(four_nodes), node_prediction=_plain(pred.to_dict()),
-        optimal_setup=_plain(optimal), nlp=_plain(nlp), brute_force=_plain(brute),
+        optimal_setup=_plain(optimal), nlp=_plain(nlp),
+        brute_force=_plain(brute),
         stiffness_surfaces=_plain(surfaces), elbow_curves=_plain(curves),
         closed_form_check=_plain(check), config=_plain(config.to_dict()),
         timings_s=_plain(timings))

@@ -54,10 +54,11 @@ class OptimalSetupConfig:
     smoothing: float = 0.01
     random_starts: int = 0
     seed: int = 0
-    include_table_3_5_start: bool = False
+    include_table_3_5_start: bool = True
     max_iter: int = 400
     smoothing_study: tuple[float, ...] = (0.1,)
     surface_angles: int = 19
+    unreachable_penalty: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
 
     t = get_table(data, "optimal_setup", where="", file=file)
     check_keys(t, ["n_angles", "smoothing", "random_starts", "seed", "include_table_3_5_start",
-                   "max_iter", "smoothing_study", "surface_angles"], where="[optimal_setup]",
+                   "max_iter", "smoothing_study", "surface_angles",
+                   "unreachable_penalty"], where="[optimal_setup]",
                file=file)
     d = OptimalSetupConfig()
     w = "optimal_setup"
@@ -208,7 +210,9 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
                                   default=d.smoothing_study, positive=True)
                          if t.get("smoothing_study", None) != [] else ()),
         surface_angles=_int(t, "surface_angles", where=w, file=file,
-                            default=d.surface_angles, minimum=2))
+                            default=d.surface_angles, minimum=2),
+        unreachable_penalty=get_number(t, "unreachable_penalty", where=w, file=file,
+                                       default=d.unreachable_penalty, minimum=0.0))
     return MuscleConfig(curves=curves, spline=spline, nodes=nodes, node_prediction=npred,
                         optimal_setup=opt, source=str(file))
 

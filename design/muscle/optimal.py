@@ -216,8 +216,8 @@ class GridEvaluator:
                         s_min=np.where(reach, s_min, 0.0).reshape(shape),
                         reachable=reach.reshape(shape))
 
-    def objective(self, x) -> float:
-        return self.surfaces(x).objective
+    def objective(self, x, *, unreachable_penalty: float = 0.0) -> float:
+        return self.surfaces(x).objective_with(unreachable_penalty)
 
 
 # --- the NLP -----------------------------------------------------------------------------------
