@@ -413,6 +413,13 @@ def _pm_and_crossover(L: Any, w: np.ndarray) -> tuple[float, float]:
     return pm, float(w[j] * (w[j + 1] / w[j]) ** f)
 
 
+def _first_crossover(v: LoopVerdict) -> float | None:
+    """The lowest gain-crossover frequency (the loop's bandwidth in the thesis's sense; the
+    verdict's ``crossover_frequency_rad_s`` is the highest one, which for the free load can be a
+    crossing near the elastomer resonance)."""
+    return min((g.omega_rad_s for g in v.gain_crossovers), default=None)
+
+
 def _u_limit(model: DriveModel, options: PlantOptions) -> tuple[float, str]:
     if options.actuation == "duty":
         return 1.0, "1"
@@ -424,7 +431,8 @@ def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
     """Speed PI from specs (Section 5.3.1): the zero ``i/k`` at ``spec.zero_rad_s`` (100 rad/s)
     and the gain ``k`` the largest one for which the *discrete* loop keeps
     ``spec.phase_margin_deg`` (≈ 45°, ζ ≈ PM/100 = 0.45 for ≤ 20 % overshoot), the crossover
-    stays below ``spec.bandwidth_max_rad_s`` and the initial control signal
+    (continuous and discrete) stays below ``spec.bandwidth_max_rad_s`` and the initial control
+    signal
     ``k ω_step`` stays within the actuator limit (initial-value theorem)."""
     w = np.logspace(0, 4, 1500)
     u_max, _ = _u_limit(model, options)
@@ -436,8 +444,10 @@ def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
         Lc, _ = speed_loops(model, g, spec=spec, options=options)
         pm, wc = _pm_and_crossover(Ld, w)
         _, wcc = _pm_and_crossover(Lc, w)
-        return (pm >= spec.phase_margin_deg and (math.isnan(wcc) or wcc <= spec.bandwidth_max_rad_s)
-                and k * spec.speed_step_rad_s <= u_max)
+        # 0.5 % below the crossover limit: the grid interpolation error of this cheap estimate
+        lim = 0.995 * spec.bandwidth_max_rad_s
+        return (pm >= spec.phase_margin_deg and (math.isnan(wcc) or wcc <= lim)
+                and (math.isnan(wc) or wc <= lim) and k * spec.speed_step_rad_s <= u_max)
 
     lo, hi = 1e-7, 1.0
     if not ok(lo):
@@ -476,7 +486,7 @@ def evaluate_speed(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = Speed
     _spec_both(checks, "settling_time", vc=vc, vd=vd, get=lambda v: v.step.settling_time_s,
                required=spec.settling_time_max_s, kind="max", unit="s")
     _spec_both(checks, "crossover_frequency", vc=vc, vd=vd,
-               get=lambda v: v.crossover_frequency_rad_s, required=spec.bandwidth_max_rad_s,
+               get=_first_crossover, required=spec.bandwidth_max_rad_s,
                kind="max", unit="rad/s")
     checks.append(check_spec("control_signal_initial", required=u_max,
                              achieved=gains.k * spec.speed_step_rad_s, kind="max", unit=u_unit,

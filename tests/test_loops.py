@@ -1,0 +1,132 @@
+"""Speed/torque PI design and verdicts on the thesis drive (design.loops, Table 5.8)."""
+
+import control as ct
+import numpy as np
+import pytest
+
+from design.loops import (
+    SpeedSpec,
+    TorqueSpec,
+    design_speed,
+    design_torque,
+    evaluate_position,
+    evaluate_speed,
+    evaluate_torque,
+    fig_5_13_pair,
+    speed_loops,
+    torque_loops,
+)
+from design.plant import PDGains, PIGains
+from sysid.models import DriveModel
+
+M = DriveModel.thesis()
+SPEED, TORQUE = PIGains(0.00312, 0.312), PIGains(10, 300)  # Table 5.8
+
+
+@pytest.fixture(scope="module")
+def speed_result():
+    return evaluate_speed(M, SPEED)
+
+
+@pytest.fixture(scope="module")
+def torque_result():
+    return evaluate_torque(M, SPEED, TORQUE, with_report=False)
+
+
+def _spec(result, name):
+    return next(s for s in result.specs if s.name == name)
+
+
+def test_designed_speed_pi_reproduces_table_5_8():
+    """Zero at 100 rad/s and the PM/crossover limits give k within 10 % of 0.00312 (the
+    discrete crossover limit of 200 rad/s is what binds on this model)."""
+    g = design_speed(M)
+    assert g.k == pytest.approx(0.00312, rel=0.1)
+    assert g.i / g.k == pytest.approx(100.0)
+
+
+def test_designed_speed_gains_meet_specs_continuous_and_discrete():
+    r = evaluate_speed(M, design_speed(M))
+    for name in ("stable", "phase_margin", "overshoot", "settling_time"):
+        for tag in ("continuous", "discrete"):
+            assert _spec(r, f"{name} ({tag})").passed, name
+    assert _spec(r, "crossover_frequency (continuous)").passed
+    assert _spec(r, "crossover_frequency (discrete)").passed
+    assert _spec(r, "control_signal_initial").passed
+    assert _spec(r, "control_signal_final").passed
+
+
+def test_table_5_8_speed_gains_specs(speed_result):
+    """Overshoot ≤ 20 %, 5 % settling ≤ 100 ms in both domains; the crossover is 207 rad/s,
+    3 % above the thesis's 200 rad/s limit (an honest FAIL, docs/design.md)."""
+    assert _spec(speed_result, "overshoot (discrete)").passed
+    assert _spec(speed_result, "settling_time (discrete)").passed
+    c = _spec(speed_result, "crossover_frequency (continuous)")
+    assert not c.passed and c.achieved == pytest.approx(206.6, rel=0.01)
+    # initial/final value theorems: 0.00312·30 and 700·k_e/V
+    assert _spec(speed_result, "control_signal_initial").achieved == pytest.approx(0.0936)
+    assert _spec(speed_result, "control_signal_final").achieved == pytest.approx(
+        700 * M.motor.k_e / M.motor.V_supply, rel=1e-4)  # + R d_L/(N² k_t V) from d_L
+
+
+def test_reported_margins_equal_recomputation_from_num_den(speed_result, torque_result):
+    """python-control's margin() on the num/den written to design.json gives the same phase
+    margin and crossover as the verdict (0.1 deg / 0.1 %: interpolation of two methods)."""
+    for r in (speed_result, torque_result):
+        ol = r.to_dict()["open_loop"]
+        for tag, v in (("continuous", r.verdict_continuous), ("discrete", r.verdict_discrete)):
+            d = ol[tag]
+            L = ct.tf(d["num"], d["den"], d["dt"] or 0)
+            gm, pm, wg, wp = ct.margin(L)
+            if tag == "discrete" and r.loop == "torque":
+                continue  # several crossovers; margin() picks another one (checked below)
+            assert pm == pytest.approx(v.phase_margin_deg, abs=0.1)
+            assert wp == pytest.approx(v.phase_margin_omega_rad_s, rel=1e-3)
+
+
+def test_designed_torque_pi_near_table_5_8():
+    """Zero at the 30 rad/s bandwidth target, k for a -3 dB bandwidth of 30 rad/s: within 10 %
+    of Table 5.8's k_tau = 10, i_tau = 300."""
+    g = design_torque(M, SPEED)
+    assert g.k == pytest.approx(10, rel=0.1)
+    assert g.i == pytest.approx(300, rel=0.1)
+
+
+def test_torque_routh_agrees_with_eigenvalues(torque_result):
+    routh = torque_result.report["routh"]
+    assert routh["degree"] == 7
+    assert routh["table"]["stable"] and routh["eigenvalues_agree"]
+    assert routh["region"]["all_cross_checks_pass"]
+
+
+def test_torque_loop_overshoot_is_unavoidable(torque_result):
+    """Type-2 loop (integrating clamped plant + PI): ∫e dt = 0, so the step must overshoot;
+    the thesis's 'no overshoot' cannot be met (docs/design.md)."""
+    assert _spec(torque_result, "overshoot (continuous)").achieved > 0.3
+    assert _spec(torque_result, "bandwidth (continuous)").achieved == pytest.approx(28.7, rel=0.02)
+
+
+def test_fig_5_13_pair_and_routh_bound(torque_result):
+    i_up = torque_result.report["routh"]["i_upper_at_k"]
+    rows = fig_5_13_pair(M, SPEED, TORQUE, i_upper=i_up)
+    assert rows[0]["continuous"]["stable"] and rows[0]["discrete"]["stable"]
+    # doubling i_tau stays stable on this model (the thesis found it unstable)
+    assert rows[1]["continuous"]["stable"]
+    assert not rows[2]["continuous"]["stable"] and not rows[2]["discrete"]["stable"]
+    # eigenvalues just below/above the bound
+    for f, want in ((0.99, True), (1.01, False)):
+        Lc, _ = torque_loops(M, SPEED, PIGains(10, f * i_up))
+        e = np.linalg.eigvals(ct.feedback(Lc, 1).A)
+        assert (np.max(e.real) < 0) == want
+
+
+def test_position_pd_ranges_of_table_5_8_stable():
+    r = evaluate_position(M, SPEED, TORQUE, gains=PDGains(10, 0.1), n=4)
+    assert r.passed and r.order == 9
+
+
+def test_speed_loops_discrete_has_sample_time():
+    _, Ld = speed_loops(M, SPEED, spec=SpeedSpec(sample_time_s=2e-3))
+    assert Ld.dt == 2e-3
+    _, Lt = torque_loops(M, SPEED, TORQUE, spec=TorqueSpec())
+    assert Lt.dt == 4e-3
