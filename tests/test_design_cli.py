@@ -1,0 +1,82 @@
+"""jointlab design / check on a project with no experiments (thesis parameters)."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from jointlab.cli import main
+
+BASE = """name = "t"
+[drive]
+gear_ratio = 100
+[design.speed]
+phase_margin_deg = 45
+overshoot_max = 0.20
+settling_time_max_s = 0.100
+bandwidth_max_rad_s = {speed_bw}
+zero_rad_s = 100
+max_speed_rad_s = 700
+sample_time_s = 0.001
+gains = {{ k = 0.00312, i = 0.312 }}
+[design.torque]
+bandwidth_rad_s = 30
+settling_time_max_s = {torque_ts}
+overshoot_max = {torque_os}
+sample_time_s = 0.004
+gains = {{ k = 10, i = {i_tau} }}
+[design.position]
+k_p_range = [0.001, 200]
+d_p_range = [0.001, 10]
+sample_time_s = 0.006
+"""
+# The specs Table 5.8's gains meet on this model (docs/design.md): speed crossover 207 rad/s,
+# torque overshoot 0.48/0.53 (type-2 loop), settling 0.59 s.
+HONEST = dict(speed_bw=220, torque_ts=0.7, torque_os=0.6, i_tau=300)
+
+
+def _write(tmp_path, **kw):
+    p = tmp_path / "project.toml"
+    p.write_text(BASE.format(**{**HONEST, **kw}), encoding="utf-8")
+    return p
+
+
+@pytest.mark.slow
+def test_design_writes_design_json(tmp_path):
+    p = _write(tmp_path)
+    assert main(["design", str(p), "--out", str(tmp_path / "out")]) == 0
+    d = json.loads((tmp_path / "out" / "design.json").read_text())
+    assert (tmp_path / "out" / "design.json").stat().st_size < 2e6
+    for loop in ("speed", "torque"):
+        ol = d[loop]["open_loop"]
+        assert ol["discrete"]["dt"] > 0 and ol["continuous"]["den"][0] == 1.0
+        assert d[loop]["firmware"]["gains"]
+    assert d["parameter_sources"]["J_m"] == "thesis"
+
+
+@pytest.mark.slow
+def test_check_passes_and_fails_on_routh_bound(tmp_path, capsys):
+    p = _write(tmp_path)
+    assert main(["check", str(p), "--json", str(tmp_path / "c.json"),
+                 "--junit", str(tmp_path / "c.xml")]) == 0
+    # i_tau 10x the Routh bound (2569 at k_tau = 10)
+    p = _write(tmp_path, i_tau=25690)
+    assert main(["check", str(p), "--json", str(tmp_path / "c.json"),
+                 "--junit", str(tmp_path / "c.xml")]) == 1
+    err = capsys.readouterr().err
+    assert "torque.routh_hurwitz" in err
+    data = json.loads((tmp_path / "c.json").read_text())
+    assert not data["passed"] and data["n_failed"] >= 1
+    suite = ET.parse(tmp_path / "c.xml").getroot()
+    assert suite.get("name") == "jointlab check"
+    assert len(suite.findall("testcase/failure")) == data["n_failed"]
+
+
+@pytest.mark.slow
+def test_thesis_literal_specs_fail_for_table_5_8(tmp_path, capsys):
+    """With the thesis's literal specs (crossover < 200 rad/s, no overshoot, t_s <= 0.5 s) the
+    Table 5.8 gains fail on this model, and the check says which."""
+    p = _write(tmp_path, speed_bw=200, torque_ts=0.5, torque_os=0.0)
+    assert main(["check", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "speed.crossover_frequency" in err and "torque.overshoot" in err
