@@ -1,0 +1,326 @@
+"""The controllers on the drive twin (thesis Sections 5.3.3-5.4, Figs. 5.16-5.22).
+
+The outer law runs every 6 ms inside :func:`sysid.simulate.simulate_cascade` (torque PI every
+4 ms on the Tustin ECM estimate of the quantised torsion, speed PI every 1 ms on the backward
+difference of the quantised motor encoder; plant discretised exactly (ZOH) at 1 ms):
+
+* PD (eq. 5.12): ``τ_des = k_p e_p - d_p ω_L`` with k_p switched 10 → 100 at t = 5 s, d_p = 0.1
+  (Section 5.4.1);
+* bio-inspired (eq. 5.13): ``τ_des = [F_M,2 - F_M,1] r`` from :class:`BioController` on the
+  elbow muscles with α = ϑ_L, ω = the 6 ms backward difference of ϑ_L and the GTO signal
+  τ_L = -τ̂_L (the torque the environment puts on the lever is minus the elastomer torque,
+  quasi-statically); K_CNS,des 3 → 25 N·m/rad at 5 s in the step test (Fig. 5.19), 3 N·m/rad
+  in the disturbance tests (Figs. 5.20-5.22).
+
+Environment: a horizontal lever (no gravity) whose inertia makes the drive's load side equal to
+the elbow model's, ``J_tot,L,drive = J_arm,model = 0.06125 kg·m²`` (Section 5.1 and Table 2.2;
+the thesis gives no lever data). With a much lighter lever the muscle-spindle derivative
+(c_d c_p,α ≈ 1.5 N·m·s/rad) destabilises the cascade (linear check: PD with d_p = 1.5 on
+5e-3 kg·m² has a pole at +4.5 1/s), so the light lever is not an option for eq. (5.13).
+Disturbances, applied by "a user" in the thesis (Fig. 5.15), are taken
+from Fig. 4.9: 2 N·m at 4 rad/s (slow), 2 N·m at 40 rad/s (fast), -5 N·m pulses of 20 ms.
+The twin's ``tau_l`` opposes positive load motion, so a torque ``d(t)`` on the lever is
+``tau_l = -d(t)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from design.bio.common import Claim, Integrator, Series, plain
+from design.bio.controller import BioController, BioGains
+from design.muscle.model import MuscleSet, elbow
+from sysid.models import DriveModel
+from sysid.simulate import Cascade, Environment, Measurements, Sensors, simulate_cascade
+
+
+@dataclass(frozen=True)
+class DriveExperimentConfig:
+    """Shared settings of the Chapter 5 experiments."""
+
+    duration: float = 10.0
+    t_switch: float = 5.0
+    lever_inertia: float = 0.06125 - 5.21e-6
+    step_amplitude: float = 0.4
+    step_duration: float = 1.25
+    hold: float = -0.3
+    kp_low: float = 10.0
+    kp_high: float = 100.0
+    d_p: float = 0.1
+    k_low: float = 3.0
+    k_high: float = 25.0
+    slow: tuple[float, float] = (2.0, 4.0)    # amplitude N·m, rad/s
+    fast: tuple[float, float] = (2.0, 40.0)
+    pulse_amplitude: float = -5.0
+    pulse_duration: float = 0.020
+    pulses_at: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0)
+    gto_threshold: float = 0.3
+    encoder_bits: int = 12
+
+    def to_dict(self) -> dict[str, Any]:
+        return plain(dict(self.__dict__))
+
+    def steps(self, t: float) -> float:
+        k = int(math.floor(t / self.step_duration))
+        return self.step_amplitude if k % 2 == 0 else -self.step_amplitude
+
+    def disturbance(self, kind: str) -> Callable[[np.ndarray], np.ndarray]:
+        """Torque on the lever (positive direction) as a vectorised function of t."""
+        if kind == "none":
+            return lambda t: np.zeros_like(np.asarray(t, float))
+        if kind in ("slow", "fast"):
+            amp, w = getattr(self, kind)
+            return lambda t: amp * np.sin(w * np.asarray(t, float))
+        if kind == "pulses":
+            def pulses(t):
+                t = np.asarray(t, float)
+                out = np.zeros_like(t)
+                for tp in self.pulses_at:
+                    out = np.where((t >= tp) & (t < tp + self.pulse_duration),
+                                   self.pulse_amplitude, out)
+                return out
+            return pulses
+        raise ValueError(f"unknown disturbance {kind!r}")
+
+
+class BioDriveLaw:
+    """``law(t, Measurements) -> τ_des`` for :func:`simulate_cascade`: the bio-inspired
+    controller's net torque (eq. 5.13); keeps every sample for the report."""
+
+    def __init__(self, controller: BioController) -> None:
+        self.controller = controller
+        self.samples: list = []
+
+    def __call__(self, t: float, meas: Measurements) -> float:
+        out = self.controller.step(t, meas.theta_l, meas.omega_l, -meas.tau_hat)
+        self.samples.append(out)
+        return out.tau_net
+
+
+class SwitchedPDLaw:
+    """Eq. (5.12) with k_p switched at ``t_switch`` (Section 5.4.1)."""
+
+    def __init__(self, *, kp_low: float, kp_high: float, d_p: float, t_switch: float,
+                 ref: Callable[[float], float]) -> None:
+        self.kp_low, self.kp_high, self.d_p, self.t_switch, self.ref = (
+            kp_low, kp_high, d_p, t_switch, ref)
+
+    def __call__(self, t: float, meas: Measurements) -> float:
+        kp = self.kp_low if t < self.t_switch else self.kp_high
+        return kp * (self.ref(t) - meas.theta_l) - self.d_p * meas.omega_l
+
+
+@dataclass(frozen=True)
+class DriveRun:
+    """One experiment: figure, controller, disturbance, series, metrics and claims."""
+
+    figure: str
+    controller: str
+    disturbance: str
+    series: tuple[Series, ...]
+    metrics: dict
+    claims: tuple[Claim, ...]
+    integrator: Integrator
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"figure": self.figure, "controller": self.controller,
+                "disturbance": self.disturbance, "series": [s.to_dict() for s in self.series],
+                "metrics": plain(self.metrics), "claims": [c.to_dict() for c in self.claims],
+                "integrator": self.integrator.to_dict()}
+
+
+_INTEGRATOR = Integrator("exact ZOH discretisation of the drive twin (sysid.simulate), "
+                         "discrete cascade 1/4/6 ms", 1e-3, 6e-3)
+
+
+def _run(model: DriveModel, cfg: DriveExperimentConfig, law, disturbance: str,
+         cascade: Cascade | None):
+    dist = cfg.disturbance(disturbance)
+    return simulate_cascade(model, duration=cfg.duration, law=law,
+                            cascade=cascade or Cascade(),
+                            environment=Environment(inertia=cfg.lever_inertia),
+                            tau_l=lambda t: -dist(t),
+                            sensors=Sensors(encoder_bits=cfg.encoder_bits))
+
+
+def _deviation(r, ref, lo, hi):
+    m = (r.t >= lo) & (r.t < hi)
+    return float(np.max(np.abs(r.theta_l_true[m] - ref[m])))
+
+
+def _rise_time(r, ref, cfg, lo, hi):
+    """Mean time from each step change in [lo, hi) until θ_L is within 10 % of the step
+    (2·amplitude) of the new reference; a step never reached counts its whole duration."""
+    times = []
+    k0 = int(math.ceil(lo / cfg.step_duration - 1e-9))
+    t_step = k0 * cfg.step_duration
+    while t_step + cfg.step_duration <= hi + 1e-9:
+        if t_step > 0:
+            m = (r.t >= t_step) & (r.t < t_step + cfg.step_duration)
+            close = np.abs(r.theta_l_true[m] - ref[m]) < 0.2 * cfg.step_amplitude
+            idx = np.flatnonzero(close)
+            times.append(float(r.t[m][idx[0]] - t_step) if idx.size else cfg.step_duration)
+        t_step += cfg.step_duration
+    return float(np.mean(times))
+
+
+def _settled_error(r, ref, cfg, lo, hi):
+    """Mean |θ_L - ref| over the last 20 % of every step that lies in [lo, hi)."""
+    phase = np.mod(r.t, cfg.step_duration)
+    m = (r.t >= lo) & (r.t < hi) & (phase > 0.8 * cfg.step_duration)
+    return float(np.mean(np.abs(r.theta_l_true[m] - ref[m])))
+
+
+def pd_experiment(model: DriveModel, disturbance: str, *,
+                  config: DriveExperimentConfig | None = None,
+                  cascade: Cascade | None = None) -> DriveRun:
+    """Figs. 5.16 (``"none"``: ±0.4 rad steps), 5.17 (``"slow"``) and 5.18 (``"fast"``)."""
+    cfg = config or DriveExperimentConfig()
+    if disturbance == "none":
+        ref_fn = cfg.steps
+        fig = "Fig. 5.16"
+    else:
+        def ref_fn(t):
+            return cfg.hold
+        fig = {"slow": "Fig. 5.17", "fast": "Fig. 5.18"}[disturbance]
+    law = SwitchedPDLaw(kp_low=cfg.kp_low, kp_high=cfg.kp_high, d_p=cfg.d_p,
+                        t_switch=cfg.t_switch, ref=ref_fn)
+    r = _run(model, cfg, law, disturbance, cascade)
+    ref = np.array([ref_fn(t) for t in r.t])
+    ts, T = cfg.t_switch, cfg.duration
+    if disturbance == "none":
+        before = _rise_time(r, ref, cfg, 0.0, ts)
+        after = _rise_time(r, ref, cfg, ts, T)
+        metrics = {"rise_time_kp_low_s": before, "rise_time_kp_high_s": after,
+                   "settled_error_kp_low_rad": _settled_error(r, ref, cfg, 0.0, ts),
+                   "settled_error_kp_high_rad": _settled_error(r, ref, cfg, ts, T)}
+        claims = (Claim(f"{fig}: with k_p = 100 the lever reaches the alternating positions "
+                        "faster (rise-time ratio high/low)", after / before, 1.0, "<"),)
+    else:
+        before = _deviation(r, ref, 1.0, ts)
+        after = _deviation(r, ref, ts + 1.0, T)
+        metrics = {"max_deviation_kp_low_rad": before, "max_deviation_kp_high_rad": after}
+        claims = (Claim(f"{fig}: with k_p = 100 the lever keeps its position better "
+                        "(max deviation ratio high/low)", after / before, 1.0, "<"),)
+    series = (Series.of("theta_l", "rad", r.t, r.theta_l), Series.of("theta_ref", "rad", r.t, ref),
+              Series.of("tau_des", "N·m", r.t, r.tau_des),
+              Series.of("tau_hat", "N·m", r.t, r.tau_hat),
+              Series.of("disturbance", "N·m", r.t, cfg.disturbance(disturbance)(r.t)))
+    return DriveRun(figure=fig, controller="PD (eq. 5.12)", disturbance=disturbance,
+                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR)
+
+
+def bio_experiment(model: DriveModel, disturbance: str, *,
+                   config: DriveExperimentConfig | None = None, cascade: Cascade | None = None,
+                   setup: MuscleSet | None = None, gains: BioGains | None = None) -> DriveRun:
+    """Figs. 5.19 (``"none"``: ±0.4 rad steps, K 3 → 25 at 5 s), 5.20 (``"slow"``), 5.21
+    (``"fast"``) and 5.22 (``"pulses"``), K_CNS = 3 N·m/rad, hold at -0.3 rad."""
+    cfg = config or DriveExperimentConfig()
+    casc = cascade or Cascade()
+    g = gains or BioGains(tau_load_min=cfg.gto_threshold)
+    if disturbance == "none":
+        ref_fn = cfg.steps
+
+        def k_ref(t):
+            return cfg.k_low if t < cfg.t_switch else cfg.k_high
+        fig = "Fig. 5.19"
+    else:
+        def ref_fn(t):
+            return cfg.hold
+
+        def k_ref(t):
+            return cfg.k_low
+        fig = {"slow": "Fig. 5.20", "fast": "Fig. 5.21", "pulses": "Fig. 5.22"}[disturbance]
+    ctrl = BioController(setup or elbow(), dt=casc.dt_position, alpha_ref=ref_fn, k_ref=k_ref,
+                         gains=g)
+    law = BioDriveLaw(ctrl)
+    r = _run(model, cfg, law, disturbance, casc)
+    ref = np.array([ref_fn(t) for t in r.t])
+    ts_ = np.array([s.t for s in law.samples])
+    kc = np.array([s.k_comp for s in law.samples])
+    kd = np.array([s.k_des for s in law.samples])
+    T, tsw = cfg.duration, cfg.t_switch
+
+    def mean_in(v, lo, hi):
+        m = (ts_ >= lo) & (ts_ < hi)
+        return float(v[m].mean())
+
+    if disturbance == "none":
+        before = _rise_time(r, ref, cfg, 0.0, tsw)
+        after = _rise_time(r, ref, cfg, tsw, T)
+        k_after = mean_in(kc, tsw + 1.0, T)
+        metrics = {"rise_time_k3_s": before, "rise_time_k25_s": after,
+                   "settled_error_k3_rad": _settled_error(r, ref, cfg, 0.0, tsw),
+                   "settled_error_k25_rad": _settled_error(r, ref, cfg, tsw, T),
+                   "stiffness_mean_after_switch": k_after,
+                   "stiffness_mean_before_switch": mean_in(kc, 0.5, tsw)}
+        claims = (
+            Claim(f"{fig}: after the switch the stiffness follows K_des = 25 "
+                  "(|mean K - 25| / 25)", abs(k_after - cfg.k_high) / cfg.k_high, 0.3, "<"),
+            Claim(f"{fig}: with K_des = 25 the lever reacts faster (rise-time ratio "
+                  "after/before)", after / before, 1.0, "<"),
+        )
+    else:
+        k_mean = mean_in(kc, 1.0, T)
+        kd_mean = mean_in(kd, 1.0, T)
+        metrics = {"stiffness_mean": k_mean, "desired_stiffness_mean": kd_mean,
+                   "stiffness_max": float(kc[ts_ >= 1.0].max()),
+                   "max_deviation_rad": _deviation(r, ref, 1.0, T)}
+        claims = ()
+    series = (Series.of("theta_l", "rad", r.t, r.theta_l), Series.of("theta_ref", "rad", r.t, ref),
+              Series.of("tau_des", "N·m", r.t, r.tau_des),
+              Series.of("tau_hat", "N·m", r.t, r.tau_hat),
+              Series.of("disturbance", "N·m", r.t, cfg.disturbance(disturbance)(r.t)),
+              Series.of("k_comp", "N·m/rad", ts_, kc), Series.of("k_des", "N·m/rad", ts_, kd))
+    return DriveRun(figure=fig, controller="bio-inspired (eq. 5.13)", disturbance=disturbance,
+                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR)
+
+
+@dataclass(frozen=True)
+class DriveExperiments:
+    """Figs. 5.16-5.22 and the cross-experiment claims (adaptation against the disturbance)."""
+
+    config: DriveExperimentConfig
+    runs: tuple[DriveRun, ...]
+    claims: tuple[Claim, ...]
+    cascade: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"config": self.config.to_dict(), "cascade": plain(self.cascade),
+                "runs": [r.to_dict() for r in self.runs],
+                "claims": [c.to_dict() for c in self.claims]}
+
+
+def drive_experiments(model: DriveModel | None = None, *,
+                      config: DriveExperimentConfig | None = None,
+                      cascade: Cascade | None = None) -> DriveExperiments:
+    """All seven experiments of Section 5.4 on the drive twin."""
+    model = model or DriveModel.thesis()
+    cfg = config or DriveExperimentConfig()
+    casc = cascade or Cascade()
+    runs = [pd_experiment(model, d, config=cfg, cascade=casc) for d in ("none", "slow", "fast")]
+    bio = {d: bio_experiment(model, d, config=cfg, cascade=casc)
+           for d in ("none", "slow", "fast", "pulses")}
+    runs += list(bio.values())
+    ks = bio["slow"].metrics["stiffness_mean"]
+    kf = bio["fast"].metrics["stiffness_mean"]
+    kp = bio["pulses"].metrics["stiffness_max"]
+    claims = (
+        Claim("Fig. 5.20: under the slow disturbance the stiffness stays low (mean K / K_CNS)",
+              ks / cfg.k_low, 2.5, "<"),
+        Claim("Fig. 5.21: the fast disturbance raises the stiffness (mean K fast / slow)",
+              kf / ks, 1.5, ">"),
+        Claim("Fig. 5.22: the impulses raise the stiffness (max K / K_CNS)", kp / cfg.k_low,
+              1.5, ">"),
+    )
+    return DriveExperiments(config=cfg, runs=tuple(runs), claims=claims,
+                            cascade=casc.to_dict())
+
+
+__all__ = ["DriveExperimentConfig", "BioDriveLaw", "SwitchedPDLaw", "DriveRun",
+           "DriveExperiments", "pd_experiment", "bio_experiment", "drive_experiments"]
