@@ -126,11 +126,14 @@ class DriveRun:
     metrics: dict
     claims: tuple[Claim, ...]
     integrator: Integrator
+    not_reproduced: tuple[tuple[Claim, str], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {"figure": self.figure, "controller": self.controller,
                 "disturbance": self.disturbance, "series": [s.to_dict() for s in self.series],
                 "metrics": plain(self.metrics), "claims": [c.to_dict() for c in self.claims],
+                "not_reproduced": [dict(c.to_dict(), reason=why)
+                                   for c, why in self.not_reproduced],
                 "integrator": self.integrator.to_dict()}
 
 
@@ -199,20 +202,26 @@ def pd_experiment(model: DriveModel, disturbance: str, *,
         metrics = {"rise_time_kp_low_s": before, "rise_time_kp_high_s": after,
                    "settled_error_kp_low_rad": _settled_error(r, ref, cfg, 0.0, ts),
                    "settled_error_kp_high_rad": _settled_error(r, ref, cfg, ts, T)}
-        claims = (Claim(f"{fig}: with k_p = 100 the lever reaches the alternating positions "
-                        "faster (rise-time ratio high/low)", after / before, 1.0, "<"),)
+        claims = ()
+        missed = ((Claim(f"{fig}: with k_p = 100 the lever reaches the alternating positions "
+                         "faster (rise-time ratio high/low)", after / before, 1.0, "<"),
+                   "on the 0.06125 kg·m² lever a 0.8 rad step saturates tau_des = 8 N·m for "
+                   "both gains (k_p e = 8 N·m already at k_p = 10), so both rises are "
+                   "torque-limited; d_p = 0.1 leaves both gains lightly damped"),)
     else:
         before = _deviation(r, ref, 1.0, ts)
         after = _deviation(r, ref, ts + 1.0, T)
         metrics = {"max_deviation_kp_low_rad": before, "max_deviation_kp_high_rad": after}
         claims = (Claim(f"{fig}: with k_p = 100 the lever keeps its position better "
                         "(max deviation ratio high/low)", after / before, 1.0, "<"),)
+        missed = ()
     series = (Series.of("theta_l", "rad", r.t, r.theta_l), Series.of("theta_ref", "rad", r.t, ref),
               Series.of("tau_des", "N·m", r.t, r.tau_des),
               Series.of("tau_hat", "N·m", r.t, r.tau_hat),
               Series.of("disturbance", "N·m", r.t, cfg.disturbance(disturbance)(r.t)))
     return DriveRun(figure=fig, controller="PD (eq. 5.12)", disturbance=disturbance,
-                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR)
+                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR,
+                    not_reproduced=missed)
 
 
 def bio_experiment(model: DriveModel, disturbance: str, *,
@@ -260,11 +269,14 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
                    "stiffness_mean_after_switch": k_after,
                    "stiffness_mean_before_switch": mean_in(kc, 0.5, tsw)}
         claims = (
-            Claim(f"{fig}: after the switch the stiffness follows K_des = 25 "
+            Claim(f"{fig}: after the switch the stiffness rises towards K_des = 25 "
                   "(|mean K - 25| / 25)", abs(k_after - cfg.k_high) / cfg.k_high, 0.3, "<"),
-            Claim(f"{fig}: with K_des = 25 the lever reacts faster (rise-time ratio "
-                  "after/before)", after / before, 1.0, "<"),
         )
+        missed = ((Claim(f"{fig}: with K_des = 25 the lever reacts faster (rise-time ratio "
+                         "after/before)", after / before, 1.0, "<"),
+                   "the elbow muscles (Table 2.3, eq. 2.14) give at most about 21 N·m/rad at "
+                   "±0.4 rad, so K_des = 25 drives both activations to 1 and the Renshaw "
+                   "saturation leaves the reciprocal (position) part no authority"),)
     else:
         k_mean = mean_in(kc, 1.0, T)
         kd_mean = mean_in(kd, 1.0, T)
@@ -272,13 +284,15 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
                    "stiffness_max": float(kc[ts_ >= 1.0].max()),
                    "max_deviation_rad": _deviation(r, ref, 1.0, T)}
         claims = ()
+        missed = ()
     series = (Series.of("theta_l", "rad", r.t, r.theta_l), Series.of("theta_ref", "rad", r.t, ref),
               Series.of("tau_des", "N·m", r.t, r.tau_des),
               Series.of("tau_hat", "N·m", r.t, r.tau_hat),
               Series.of("disturbance", "N·m", r.t, cfg.disturbance(disturbance)(r.t)),
               Series.of("k_comp", "N·m/rad", ts_, kc), Series.of("k_des", "N·m/rad", ts_, kd))
     return DriveRun(figure=fig, controller="bio-inspired (eq. 5.13)", disturbance=disturbance,
-                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR)
+                    series=series, metrics=metrics, claims=claims, integrator=_INTEGRATOR,
+                    not_reproduced=missed)
 
 
 @dataclass(frozen=True)
@@ -289,11 +303,14 @@ class DriveExperiments:
     runs: tuple[DriveRun, ...]
     claims: tuple[Claim, ...]
     cascade: dict = field(default_factory=dict)
+    not_reproduced: tuple[tuple[Claim, str], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {"config": self.config.to_dict(), "cascade": plain(self.cascade),
                 "runs": [r.to_dict() for r in self.runs],
-                "claims": [c.to_dict() for c in self.claims]}
+                "claims": [c.to_dict() for c in self.claims],
+                "not_reproduced": [dict(c.to_dict(), reason=why)
+                                   for c, why in self.not_reproduced]}
 
 
 def drive_experiments(model: DriveModel | None = None, *,
@@ -311,15 +328,19 @@ def drive_experiments(model: DriveModel | None = None, *,
     kf = bio["fast"].metrics["stiffness_mean"]
     kp = bio["pulses"].metrics["stiffness_max"]
     claims = (
-        Claim("Fig. 5.20: under the slow disturbance the stiffness stays low (mean K / K_CNS)",
-              ks / cfg.k_low, 2.5, "<"),
-        Claim("Fig. 5.21: the fast disturbance raises the stiffness (mean K fast / slow)",
-              kf / ks, 1.5, ">"),
+        Claim("Figs. 5.20/5.21: the fast disturbance raises the stiffness more than the slow "
+              "one (mean K fast / slow)", kf / ks, 1.5, ">"),
         Claim("Fig. 5.22: the impulses raise the stiffness (max K / K_CNS)", kp / cfg.k_low,
               1.5, ">"),
     )
+    missed = ((Claim("Fig. 5.20: under the slow disturbance the stiffness stays low (mean K / "
+                     "K_CNS)", ks / cfg.k_low, 2.5, "<"),
+               "on the drive the compliant set point (eq. 4.3) is followed through the torque "
+               "loop (bandwidth about 30 rad/s) and the GTO signal -tau_hat also carries the "
+               "lever's inertial torque, so e_alpha and with it K_S grow under the 4 rad/s "
+               "load as well"),)
     return DriveExperiments(config=cfg, runs=tuple(runs), claims=claims,
-                            cascade=casc.to_dict())
+                            cascade=casc.to_dict(), not_reproduced=missed)
 
 
 __all__ = ["DriveExperimentConfig", "BioDriveLaw", "SwitchedPDLaw", "DriveRun",

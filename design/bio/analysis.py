@@ -1,0 +1,143 @@
+"""Every bio-inspired study for ``muscle.json`` (and the impedance comparison for ``design.json``).
+
+:func:`run_bio_analyses` runs Sections 3.2/3.4 (Figs. 3.2, 3.3, 3.8, 3.9, 3.13, 3.17),
+Section 4.1 (Table 4.1, Fig. 4.2), Section 4.3 (Fig. 4.9) and Section 5.4 (Figs. 5.16-5.22 on the
+drive twin). Its ``to_dict()`` is merged at the top level of ``muscle.json``: ``table_4_1``
+(``a2_low``, ``a2_high``), ``fig_4_9`` (``stiffness_slow_load_mean``,
+``stiffness_fast_load_mean``, ``stiffness_reference``) and ``bio`` with every figure's series,
+claims, integrator and step. :func:`design.bio.impedance.impedance_comparison` gives
+``design.json``'s ``impedance_comparison``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from design.bio.common import Claim, plain
+from design.bio.drive import DriveExperimentConfig, DriveExperiments, drive_experiments
+from design.bio.elbow import Fig49Config, Fig49Result, simulate_fig_4_9
+from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
+from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
+from sysid.models import DriveModel
+from sysid.simulate import Cascade
+
+
+@dataclass(frozen=True)
+class BioConfig:
+    """Settings of :func:`run_bio_analyses` (defaults reproduce the thesis's scenarios)."""
+
+    stability: StabilityConfig = field(default_factory=StabilityConfig)
+    fig_4_9: Fig49Config = field(default_factory=Fig49Config)
+    drive: DriveExperimentConfig = field(default_factory=DriveExperimentConfig)
+    surface_angles: int = 13
+    include_chapter_3: bool = True
+    include_drive: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"stability": self.stability.to_dict(), "fig_4_9": self.fig_4_9.to_dict(),
+                "drive": self.drive.to_dict(), "surface_angles": self.surface_angles,
+                "include_chapter_3": self.include_chapter_3,
+                "include_drive": self.include_drive}
+
+
+@dataclass(frozen=True)
+class BioAnalysis:
+    """All bio-inspired results; ``claims`` gathers every figure's claims."""
+
+    config: BioConfig
+    stability: StabilityAnalysis
+    fig_4_9: Fig49Result
+    chapter_3: TorqueStiffnessStudy | None
+    drive: DriveExperiments | None
+    timings_s: dict
+
+    @property
+    def claims(self) -> tuple[Claim, ...]:
+        out = list(self.stability.claims) + list(self.fig_4_9.claims)
+        if self.chapter_3 is not None:
+            for r in self.chapter_3.runs:
+                out += list(r.claims)
+            out += list(self.chapter_3.surfaces.claims)
+        if self.drive is not None:
+            for r in self.drive.runs:
+                out += list(r.claims)
+            out += list(self.drive.claims)
+        return tuple(out)
+
+    def not_reproduced(self) -> list[dict]:
+        """Thesis statements this model does not reproduce, with the number and the reason."""
+        out = [{"claim": text, "reason": "see text"} for text in self.stability.not_reproduced]
+        if self.drive is not None:
+            for r in self.drive.runs:
+                out += [dict(c.to_dict(), reason=why) for c, why in r.not_reproduced]
+            out += [dict(c.to_dict(), reason=why) for c, why in self.drive.not_reproduced]
+        return out
+
+    def figures(self) -> list[str]:
+        figs = ["Table 4.1", self.stability.figure, self.fig_4_9.figure]
+        if self.chapter_3 is not None:
+            figs += [r.figure for r in self.chapter_3.runs] + [self.chapter_3.surfaces.figure]
+        if self.drive is not None:
+            figs += [r.figure for r in self.drive.runs]
+        return figs
+
+    def to_dict(self) -> dict[str, Any]:
+        claims = [c.to_dict() for c in self.claims]
+        return plain({
+            "table_4_1": self.stability.table_4_1(),
+            "fig_4_9": self.fig_4_9.fig_4_9(),
+            "bio": {
+                "config": self.config.to_dict(),
+                "figures": self.figures(),
+                "stability": self.stability.to_dict(),
+                "fig_4_9": self.fig_4_9.to_dict(),
+                "chapter_3": None if self.chapter_3 is None else self.chapter_3.to_dict(),
+                "drive": None if self.drive is None else self.drive.to_dict(),
+                "claims": claims,
+                "claims_holding": sum(1 for c in claims if c["holds"]),
+                "claims_total": len(claims),
+                "not_reproduced": self.not_reproduced(),
+                "timings_s": self.timings_s,
+            }})
+
+
+def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel | None = None,
+                     cascade: Cascade | None = None,
+                     progress: Callable[[str], None] | None = None) -> BioAnalysis:
+    """Run every study; ``progress(message)`` is called before each step."""
+    cfg = config or BioConfig()
+
+    def say(msg: str) -> None:
+        if progress is not None:
+            progress(msg)
+
+    timings = {}
+    t0 = time.perf_counter()
+    say("bio: stability of the loaded elbow (Section 4.1)")
+    stab = stability_analysis(config=cfg.stability)
+    timings["stability"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    say("bio: bio-inspired controller on the elbow (Fig. 4.9)")
+    f49 = simulate_fig_4_9(config=cfg.fig_4_9)
+    timings["fig_4_9"] = time.perf_counter() - t0
+    ch3 = None
+    if cfg.include_chapter_3:
+        t0 = time.perf_counter()
+        say("bio: torque/stiffness controllers (Chapter 3)")
+        ch3 = torque_stiffness_study(surface_angles=cfg.surface_angles)
+        timings["chapter_3"] = time.perf_counter() - t0
+    drv = None
+    if cfg.include_drive:
+        t0 = time.perf_counter()
+        say("bio: controllers on the drive twin (Figs. 5.16-5.22)")
+        drv = drive_experiments(drive_model or DriveModel.thesis(), config=cfg.drive,
+                                cascade=cascade)
+        timings["drive"] = time.perf_counter() - t0
+    return BioAnalysis(config=cfg, stability=stab, fig_4_9=f49, chapter_3=ch3, drive=drv,
+                       timings_s=timings)
+
+
+__all__ = ["BioConfig", "BioAnalysis", "run_bio_analyses"]
