@@ -128,5 +128,116 @@ def stiffness(project: Project, item, progress: Progress) -> dict:
     return _select(exp, entry)
 
 
+def _short(path) -> str:
+    return Path(str(path)).name
+
+
+def _ecm_start(project: Project, exp) -> dict:
+    """ECM starting values: the experiment's ``start``, else ``[drive.params]``, else Table 5.2."""
+    from sysid.elastomer import PARAMS
+
+    params = project.drive.params
+    start = {k: params[k] for k in PARAMS if k in params}
+    start.update(exp.options.get("start", {}))
+    return start
+
+
+def _elastomer_fit(project: Project, item):
+    from sysid.elastomer import ElastomerFit
+
+    exp = item.experiment
+    band = exp.options.get("validation_band_rad_s")
+    dt = project.design.get("torque", {}).get("sample_time_s", 4e-3)
+    return ElastomerFit(start=_ecm_start(project, exp), band_rad_s=band,
+                        torque_sample_time=float(dt)).fit(item.logs)
+
+
+def elastomer(project: Project, item, progress: Progress) -> dict:
+    """ECM fit jointly over the records (sysid.elastomer, Section 5.1.2, eq. 5.1, Table 5.2).
+
+    Options: ``start`` (k1..d2; default ``[drive.params]`` then Table 5.2) and
+    ``validation_band_rad_s`` ([low, high]: the band for the frequency-response checks; default
+    derived from the records' torsion spectra). The firmware ECM uses
+    ``[design.torque].sample_time_s`` (default 4 ms, Table 5.8).
+    """
+    exp = item.experiment
+    progress(f"  {exp.name}: ECM fit on {len(item.logs)} record(s)")
+    fit = _elastomer_fit(project, item)
+    validation = fit.validate(item.validation)
+    res = fit.result_
+    reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
+              f"{res.fit_percent['tau_l']:.2f} % over {len(item.logs)} record(s), band {fit.band_rad_s_[0]:.3g}–"
+              f"{fit.band_rad_s_[1]:.3g} rad/s")
+    return _entry(exp.kind, {"ecm": res}, "ecm", reason, validation=validation,
+                  discrete=fit.discrete_.to_dict())
+
+
+def _friction_start(project: Project) -> tuple[dict, str]:
+    """F_vd, F_vs from the project's friction_steps experiment (coulomb_viscous fit), else
+    Table 5.6."""
+    from sysid.friction import FrictionFit
+    from sysid.models import CoulombViscousFriction
+
+    for exp in project.experiments.values():
+        if exp.kind == "friction_steps" and exp.options.get("format", "log") == "log" \
+                and len(exp.files) == 1:
+            log = project.load(exp, exp.files[0])
+            fit = FrictionFit(models=("coulomb_viscous",)).fit(log)
+            r = fit.results_["coulomb_viscous"]
+            vals = {p.name: p.value for p in r.params}
+            if vals["F_vd"] > 0 and vals["F_vs"] > 0:
+                return vals, f"friction experiment {exp.name!r} (coulomb_viscous)"
+    f = CoulombViscousFriction.table_5_6()
+    return {"F_vd": f.F_vd, "F_vs": f.F_vs}, "Table 5.6"
+
+
+def graybox(project: Project, item, progress: Progress) -> dict:
+    """Gray-box two-mass output-error fit (sysid.graybox, Section 5.2.3, eq. 5.5, Table 5.7).
+
+    Starting values: the experiment's ``start``, then ``[drive.params]``, then the CAD values
+    of Table 5.4 for the inertias; F_vd, F_vs from the project's friction_steps experiment
+    (refitted here with the coulomb_viscous model) or Table 5.6; the held ECM from the project's
+    elastomer experiment (refitted) or Table 5.2. Options ``relative_bounds`` (0.2) and
+    ``outputs`` (list; default theta_m, omega_m and theta_l when logged).
+    """
+    from sysid.graybox import GrayboxFit
+    from sysid.models import DriveModel
+
+    exp = item.experiment
+    cad = DriveModel.cad()
+    start = {"J_m": cad.J_m, "J_g": cad.J_g, "J_l": cad.J_l}
+    start.update({k: v for k, v in project.drive.params.items() if k in start})
+    fric, fric_src = _friction_start(project)
+    start.update(fric)
+    start.update({k: v for k, v in exp.options.get("start", {}).items()})
+    ecm_src = "Table 5.2"
+    base = DriveModel(N=project.drive.gear_ratio)
+    from jointlab.pipeline import LoadedExperiment
+
+    for other in project.experiments.values():
+        if other.kind == "elastomer":
+            progress(f"  {exp.name}: ECM from experiment {other.name!r}")
+            loaded = LoadedExperiment(other, tuple(project.load(other, p) for p in other.files),
+                                      ())
+            base = DriveModel(N=project.drive.gear_ratio,
+                              ecm=_elastomer_fit(project, loaded).ecm_)
+            ecm_src = f"elastomer experiment {other.name!r}"
+            break
+    outputs = exp.options.get("outputs")
+    progress(f"  {exp.name}: gray-box fit on {len(item.logs)} record(s)")
+    fit = GrayboxFit(start=start, drive=base,
+                     relative_bounds=float(exp.options.get("relative_bounds", 0.2)),
+                     outputs=None if outputs is None else list(outputs)).fit(list(item.logs))
+    validation = fit.validate(item.validation)
+    res = fit.result_
+    vtxt = ", ".join(f"{v['file']}: {v['fit_percent_mean']:.2f} %" for v in validation)
+    reason = ("the two-mass model of eq. (5.5) is the model of Section 5.2.3; "
+              f"not identifiable and held: {', '.join(fit.held_) or 'none'}; "
+              f"validation fit (mean over outputs) {vtxt or 'no validation data'}")
+    return _entry(exp.kind, {"two_mass": res}, "two_mass", reason, validation=validation,
+                  start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
+
+
 STEPS: dict[str, Callable] = {"idim": idim, "friction_steps": friction_steps,
-                              "gearbox_clamp": stiffness, "stiffness": stiffness}
+                              "gearbox_clamp": stiffness, "stiffness": stiffness,
+                              "elastomer": elastomer, "graybox": graybox}

@@ -422,8 +422,9 @@ class GrayboxFit:
             try:
                 sol = scipy.optimize.least_squares(fun, z0, jac=jac, bounds=(lb, ub),
                                                    method="trf", x_scale="jac",
-                                                   max_nfev=self.max_nfev, xtol=1e-10,
-                                                   ftol=1e-10, gtol=1e-10)
+                                                   max_nfev=self.max_nfev, xtol=1e-8,
+                                                   ftol=1e-8 if _pass else 1e-4,
+                                                   gtol=1e-10)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 raise SolverError(f"gray-box least squares failed on "
                                   f"{[rec.source for rec in records]}: {exc}") from exc
