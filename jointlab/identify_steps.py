@@ -166,8 +166,8 @@ def elastomer(project: Project, item, progress: Progress) -> dict:
     validation = fit.validate(item.validation)
     res = fit.result_
     reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
-              f"{res.fit_percent['tau_l']:.2f} % over {len(item.logs)} record(s), band {fit.band_rad_s_[0]:.3g}–"
-              f"{fit.band_rad_s_[1]:.3g} rad/s")
+              f"{res.fit_percent['tau_l']:.2f} % over {len(item.logs)} record(s), band "
+              f"{fit.band_rad_s_[0]:.3g}–{fit.band_rad_s_[1]:.3g} rad/s")
     return _entry(exp.kind, {"ecm": res}, "ecm", reason, validation=validation,
                   discrete=fit.discrete_.to_dict())
 
