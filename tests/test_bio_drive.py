@@ -1,0 +1,60 @@
+"""Section 5.4 on the drive twin: the bio-inspired net torque (eq. 5.13) as tau_des of the
+discrete cascade (1/4/6 ms, 12-bit encoders), PD (eq. 5.12) for comparison, Figs. 5.16-5.22."""
+
+import json
+
+import pytest
+
+from design.bio.controller import BioController
+from design.bio.drive import BioDriveLaw, drive_experiments
+from design.muscle.model import elbow
+from sysid.simulate import Measurements
+
+
+@pytest.fixture(scope="module")
+def experiments():
+    return drive_experiments()
+
+
+def test_law_outputs_eq_5_13_and_feeds_gto():
+    ctrl = BioController(elbow(), dt=6e-3, alpha_ref=-0.3, k_ref=3.0)
+    law = BioDriveLaw(ctrl)
+    m = Measurements(t=0.0, theta_m=0.0, omega_m=0.0, theta_s=0.0, theta_l=-0.35, omega_l=0.0,
+                     tau_hat=-1.2)
+    tau = law(0.0, m)
+    s = law.samples[-1]
+    assert tau == s.tau_net
+    # the GTO signal is -tau_hat: the set point moves by +1.2 / K_des (eq. 4.3)
+    assert s.delta_alpha == pytest.approx(1.2 / s.k_des)
+
+
+def test_every_reproduced_claim_holds(experiments):
+    for run in experiments.runs:
+        for c in run.claims:
+            assert c.holds, (run.figure, c.to_dict())
+    for c in experiments.claims:
+        assert c.holds, c.to_dict()
+
+
+def test_adaptation_on_the_drive(experiments):
+    """Figs. 5.21/5.22: the fast disturbance and the impulses raise the stiffness above the
+    reference 3 N·m/rad by more than 50 %; PD with k_p = 100 keeps the lever within 0.05 rad
+    under the slow 2 N·m load (Fig. 5.17)."""
+    runs = {r.figure: r for r in experiments.runs}
+    assert runs["Fig. 5.21"].metrics["stiffness_mean"] > 1.5 * 3.0
+    assert runs["Fig. 5.22"].metrics["stiffness_max"] > 1.5 * 3.0
+    assert runs["Fig. 5.17"].metrics["max_deviation_kp_high_rad"] < 0.05
+
+
+def test_not_reproduced_are_reported_with_numbers(experiments):
+    d = experiments.to_dict()
+    json.dumps(d)
+    missed = [m for r in d["runs"] for m in r["not_reproduced"]] + d["not_reproduced"]
+    assert {m["claim"].split(":")[0] for m in missed} == {"Fig. 5.16", "Fig. 5.19",
+                                                         "Fig. 5.20"}
+    for m in missed:
+        assert m["holds"] is False and m["reason"]
+    figs = [r["figure"] for r in d["runs"]]
+    assert figs == ["Fig. 5.16", "Fig. 5.17", "Fig. 5.18", "Fig. 5.19", "Fig. 5.20",
+                    "Fig. 5.21", "Fig. 5.22"]
+    assert all(r["integrator"]["step_s"] == 1e-3 for r in d["runs"])

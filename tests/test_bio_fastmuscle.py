@@ -1,0 +1,59 @@
+"""The activation-linear joint (design.bio.fastmuscle) against the MuscleSet it linearises
+(eqs. 2.1, 2.13, 2.14, 3.4, 3.5) and the exact stiffness-loop solve of the bio controller."""
+
+import numpy as np
+import pytest
+
+from design.bio.controller import solve_coactivation
+from design.bio.fastmuscle import LinearisedJoint
+from design.bio.torque_stiffness import four_muscle_node, optimal_setup
+from design.muscle.curves import GaussianCurve
+from design.muscle.model import elbow, stiffness_eq_3_5
+from sysid.errors import WorkbenchError
+
+
+@pytest.mark.parametrize("setup", [elbow(), four_muscle_node(), optimal_setup()],
+                         ids=["elbow", "four_node", "optimal"])
+def test_coefficients_reproduce_muscleset(setup):
+    rng = np.random.default_rng(7)
+    lin = LinearisedJoint(setup)
+    for _ in range(50):
+        al = rng.uniform(-0.9, 0.7)
+        om = rng.uniform(-3.0, 3.0)
+        a = rng.uniform(0, 1, setup.n)
+        c = lin.coefficients(al, om)
+        # exact identities (same formulas), so a tight relative tolerance
+        assert c.torque(a) == pytest.approx(float(setup.net_torque(al, om, list(a))),
+                                            rel=1e-10, abs=1e-12)
+        assert c.stiffness(a) == pytest.approx(float(setup.stiffness(al, om, list(a))),
+                                               rel=1e-10, abs=1e-12)
+        assert c.viscosity(a) == pytest.approx(float(setup.viscosity(al, om, list(a))),
+                                               rel=1e-10, abs=1e-12)
+
+
+def test_static_coefficients_match_eq_3_5():
+    setup = optimal_setup()  # K_p = 0: eq. (3.5) holds exactly
+    lin = LinearisedJoint(setup)
+    al = np.linspace(-1.5, 1.5, 7)
+    T, K, tp, kp = lin.static_coefficients(al)
+    a = np.array([0.3, 0.7, 0.11, 0.13])
+    np.testing.assert_allclose(K @ a + kp, stiffness_eq_3_5(setup, al, a), atol=1e-12)
+    np.testing.assert_allclose(T @ a + tp, setup.net_torque(al, 0.0, list(a)), atol=1e-12)
+
+
+def test_rejects_non_quadratic_curve():
+    with pytest.raises(WorkbenchError, match="quadratic"):
+        LinearisedJoint(elbow(GaussianCurve()))
+
+
+def test_solve_coactivation_is_a_fixed_point():
+    """x = c_p (K_des - K(x)) + rhs with K piecewise linear through the Renshaw saturation."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        p1, p2 = rng.uniform(0, 1.2, 2)
+        k1, k2 = rng.uniform(-3, 30, 2)
+        k0 = rng.uniform(0, 2)
+        c_p, rhs, kd = rng.uniform(0, 0.2), rng.uniform(-1, 1), rng.uniform(0, 40)
+        x = solve_coactivation(p1, p2, k1, k2, k0, c_p=c_p, rhs=rhs, k_des=kd)
+        kk = k0 + k1 * np.clip(p1 + x, 0, 1) + k2 * np.clip(p2 + x, 0, 1)
+        assert x == pytest.approx(c_p * (kd - kk) + rhs, abs=1e-9)

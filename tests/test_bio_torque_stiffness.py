@@ -1,0 +1,148 @@
+"""Chapter 3: concurrent torque/stiffness control, node control, strategies on the optimal
+setup (Figs. 3.2, 3.3, 3.8, 3.9, 3.13, 3.17) and their building blocks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from design.bio.torque_stiffness import (
+    distribute_overflow,
+    four_muscle_node,
+    inverse_model,
+    newton_solve,
+    node_control_runs,
+    node_gradient,
+    node_position,
+    node_sign,
+    optimal_setup,
+    response_time_comparison,
+    select_node_muscle,
+    strategy_surfaces,
+    two_muscle_runs,
+)
+from design.muscle.model import stiffness_eq_3_5
+from design.muscle.nodes import node_eq_3_1
+
+
+def test_node_position_is_eq_3_1():
+    s = four_muscle_node()
+    a = (0.3, 0.7, 0.2, 0.5)
+    assert node_position(s, a) == pytest.approx(float(node_eq_3_1(s, *a)), rel=1e-12)
+
+
+def test_node_gradient_eq_3_3_against_finite_differences():
+    s = four_muscle_node()
+    a = np.array([0.31, 0.53, 0.17, 0.71])
+    g = node_gradient(s, a)
+    h = 1e-7
+    for j in range(4):
+        da = a.copy()
+        da[j] += h
+        fd = (node_position(s, da) - node_position(s, a)) / h
+        assert g[j] == pytest.approx(fd, rel=1e-5, abs=1e-9)
+
+
+def test_node_sign_rule():
+    """ε_node of Section 3.2.3: node left of the joint (α - α_node > 0) must move left, so a
+    negative slope asks for an increase."""
+    assert node_sign(-1.0, 0.1, 0.0) == 1
+    assert node_sign(+1.0, 0.1, 0.0) == -1
+    assert node_sign(+1.0, -0.1, 0.0) == 1
+    assert node_sign(-1.0, -0.1, 0.0) == -1
+    assert node_sign(+1.0, 0.0, 0.0) == 1     # tie: increase (docs)
+
+
+def test_second_best_muscle_when_best_is_saturated():
+    grad = np.array([0.5, -3.0, 0.2, 1.0])
+    a = np.array([0.2, 1.0, 0.4, 0.3])
+    # node left of the joint: the best (M2, slope < 0) must increase but is at 1 -> next: M4
+    # (slope > 0 -> decrease, possible from 0.3)
+    assert select_node_muscle(grad, a, 0.1, 0.0) == (3, -1)
+    a[3] = 0.0                               # M4 cannot decrease either -> M1 (decrease)
+    assert select_node_muscle(grad, a, 0.1, 0.0) == (0, -1)
+
+
+def test_overflow_keeps_torque_and_spills():
+    a = distribute_overflow(np.array([0.3]), np.array([1.4]))[0]
+    # stiffness overflow 0.4 to both torque muscles (room: 1 - 0.3 = 0.7)
+    np.testing.assert_allclose(a, [1.0, 1.0, 0.4, 0.7])
+    a = distribute_overflow(np.array([1.6]), np.array([0.2]))[0]
+    # torque overflow 0.6 to M2 (same side as M4)
+    np.testing.assert_allclose(a, [0.2, 0.8, 0.0, 1.0])
+    a = distribute_overflow(np.array([-0.5]), np.array([-0.3]))[0]
+    # negative stiffness command taken from the torque pair as far as the lower (M4 = 0) allows
+    np.testing.assert_allclose(a, [0.0, 0.0, 0.5, 0.0])
+
+
+def test_inverse_model_round_trip_eqs_3_6_to_3_13():
+    s = optimal_setup()
+    for alpha, tau, k in ((0.0, 0.3, 0.5), (0.4, -0.2, 0.45), (-0.7, 0.1, 0.6)):
+        ak, at = inverse_model(s, alpha, tau, k)
+        # eq. (3.6): a3 = 0, a4 = a_tau for tau >= 0; the mirror case uses a3 (a_tau is
+        # returned signed); the raw solution may leave [0, 1] (hence the overflow strategy)
+        at = float(at)
+        a = [float(ak), float(ak), 0.0, at] if tau >= 0 else [float(ak), float(ak), -at, 0.0]
+        assert float(s.net_torque(alpha, 0.0, a)) == pytest.approx(tau, abs=1e-12)
+        assert float(stiffness_eq_3_5(s, alpha, a)) == pytest.approx(k, abs=1e-12)
+
+
+def test_newton_solves_piecewise_linear_loop():
+    def fun(u):
+        return np.stack([0.5 * np.clip(1 - u[:, 0], 0, None), 2.0 - 0.3 * u[:, 1]], axis=-1)
+    u, res = newton_solve(fun, np.zeros((3, 2)))
+    np.testing.assert_allclose(u[:, 0], 1 / 3, atol=1e-10)
+    np.testing.assert_allclose(u[:, 1], 2 / 1.3, atol=1e-10)
+    assert res < 1e-10
+
+
+@pytest.fixture(scope="module")
+def two():
+    return two_muscle_runs()
+
+
+def test_fig_3_2_and_3_3_claims(two):
+    """Without a node the stiffness error is under 10 % (P offset 0.6 % here) and the torque
+    error is the P offset ≈ 1/(1 + c_τ ∂τ/∂a2) ≈ 6 %; with the node at α = 0.05 the stiffness
+    error exceeds 50 % (73 %: a1 = a2 = 1 give K = 0.4 against 1.5)."""
+    no, node = two
+    for run in two:
+        for c in run.claims:
+            assert c.holds, c.to_dict()
+    assert no.final["stiffness_error_rel"] < 0.05
+    assert node.final["stiffness_error_rel"] == pytest.approx(1 - 0.4 / 1.5, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def node_runs():
+    return node_control_runs()
+
+
+def test_fig_3_8_and_3_9_claims(node_runs):
+    off, on = node_runs
+    for run in node_runs:
+        for c in run.claims:
+            assert c.holds, c.to_dict()
+    # Fig. 3.9: the node controller acts on a3 (the thesis's "offset added to activation a_3")
+    assert on.final["node_muscle"] == 3
+    assert off.final["stiffness"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_fig_3_17_inverse_model_faster():
+    r = response_time_comparison()
+    for c in r.claims:
+        assert c.holds, c.to_dict()
+    assert r.final["stiffness_rise_time_inverse_s"] < r.final["stiffness_rise_time_overflow_s"]
+
+
+def test_fig_3_13_surfaces():
+    """Optimal max stiffness peak 2/π + 2/(4π) = 0.796 (fig. 3.11, 'almost 0.8'); the basic
+    controller peaks lower (thesis 0.68 against 0.8; here 0.65)."""
+    s = strategy_surfaces(n_angles=9)
+    assert s.peaks["optimal"] == pytest.approx(2 / math.pi + 2 / (4 * math.pi), abs=1e-9)
+    for c in s.claims:
+        assert c.holds, c.to_dict()
+    assert 0.55 < s.peaks["basic"] < 0.75
+    d = s.to_dict()
+    assert set(d["strategies"]) == {"basic", "overflow", "inverse_open_loop",
+                                    "inverse_closed_loop"}
