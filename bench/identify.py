@@ -25,7 +25,7 @@ import scipy.optimize
 
 from jointlab.synthetic import truth
 from sysid.data import Log
-from sysid.graybox import GrayboxFit, _record, drive_with
+from sysid.graybox import GrayboxFit, drive_with
 from sysid.models import DriveModel
 from sysid.simulate import Sensors, simulate_cascade
 
