@@ -165,7 +165,7 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
                          setup: MuscleSet | None = None, gains: BioGains | None = None,
                          alpha0: float = -0.3, lever_inertia: float = 0.06125 - 5.21e-6,
                          coactivations=(0.0, 0.2, 0.4, 0.6, 0.8, 0.95),
-                         k_p_range=(0.001, 200.0), d_p_range=(0.001, 10.0), n_kp: int = 9,
+                         k_p_range=(0.001, 200.0), d_p_range=(0.001, 10.0), n_kp: int = 17,
                          n_dp: int = 5,
                          omega_min: float = 0.1, omega_max: float = 1.0e4, n_points: int = 120,
                          actuation: str = "torque") -> ImpedanceComparison:

@@ -595,6 +595,8 @@ def strategy_surfaces(*, n_angles: int = 13, torque_limit: float = 1.0, duration
         Claim("Fig. 3.13(a2): the basic controller's max stiffness peaks below the optimal "
               "(peak basic / optimal; thesis 0.68/0.8 = 0.85)",
               peaks["basic"] / peaks["optimal"], 1.0, "<"),
+        Claim("Fig. 3.13(a2): the basic controller's peak is near the thesis's 0.68 "
+              "(|peak - 0.68|)", abs(peaks["basic"] - 0.68), 0.05, "<"),
         Claim("Fig. 3.13(a2): the basic controller misses torque bins that the optimal setup "
               "reaches (coverage of the optimal bins)", coverage["basic"], 1.0, "<"),
         Claim("Fig. 3.13(a3): overflow covers more of the working range than basic (coverage "
