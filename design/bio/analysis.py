@@ -70,6 +70,7 @@ class BioAnalysis:
     def not_reproduced(self) -> list[dict]:
         """Thesis statements this model does not reproduce, with the number and the reason."""
         out = [{"claim": text, "reason": "see text"} for text in self.stability.not_reproduced]
+        out += [dict(c.to_dict(), reason=why) for c, why in self.fig_4_9.not_reproduced]
         if self.drive is not None:
             for r in self.drive.runs:
                 out += [dict(c.to_dict(), reason=why) for c, why in r.not_reproduced]

@@ -89,6 +89,7 @@ class Fig49Result:
     claims: tuple[Claim, ...]
     integrator: Integrator
     figure: str = "Fig. 4.9"
+    not_reproduced: tuple[tuple[Claim, str], ...] = ()
 
     def fig_4_9(self) -> dict[str, float]:
         return {"stiffness_slow_load_mean": self.phase_means["slow_load"]["k_comp"],
@@ -104,6 +105,8 @@ class Fig49Result:
                 "gains": self.gains.to_dict(), "series": [s.to_dict() for s in self.series],
                 "phase_means": plain(self.phase_means), "summary": self.fig_4_9(),
                 "claims": [c.to_dict() for c in self.claims],
+                "not_reproduced": [dict(c.to_dict(), reason=why)
+                                   for c, why in self.not_reproduced],
                 "integrator": self.integrator.to_dict()}
 
 
@@ -180,12 +183,22 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
               "(max |alpha - alpha_des|, 1-2 s, rad)",
               float(np.abs(rec["alpha"][pre] - rec["alpha_des"][pre]).max()), 0.1, "<"),
     )
+    fast_m = window(*cfg.fast_load[:2])
+    fast_offset = float(np.abs(rec["alpha"][fast_m].mean() - cfg.alpha_hold))
+    missed = ((Claim("Fig. 4.9: the raised stiffness reduces the disturbance on the position "
+                     "under the fast load (|mean alpha - alpha_des|, 12-16 s, rad)",
+                     fast_offset, 0.05, "<"),
+               "K_des rises to about 36 N·m/rad, above the 20-21 N·m/rad the elbow muscles give "
+               "near -0.3..0 rad: both activations saturate (Renshaw cell), the reciprocal part "
+               "loses its authority and the lever drifts to the full co-activation equilibrium "
+               "near 0 rad (the 40 rad/s oscillation itself stays within about ±0.06 rad)"),)
     units = {"alpha": "rad", "omega": "rad/s", "alpha_des": "rad", "tau_ext": "N·m",
              "k_comp": "N·m/rad", "k_des": "N·m/rad", "a1": "1", "a2": "1", "tau_net": "N·m",
              "e_alpha": "rad"}
     series = tuple(Series.of(k, units[k], t_arr, rec[k]) for k in names)
     return Fig49Result(config=cfg, gains=g, series=series, phase_means=means, claims=claims,
-                       integrator=Integrator("RK4 (fixed step), controller ZOH", cfg.dt, cfg.dt))
+                       integrator=Integrator("RK4 (fixed step), controller ZOH", cfg.dt, cfg.dt),
+                       not_reproduced=missed)
 
 
 __all__ = ["Fig49Config", "Fig49Result", "simulate_fig_4_9"]
