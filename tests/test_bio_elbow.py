@@ -34,3 +34,17 @@ def test_fig_4_9_result_is_json(fig):
     assert d["figure"] == "Fig. 4.9"
     assert d["integrator"]["step_s"] == 1e-3
     assert all(len(s["t"]) <= 400 for s in d["series"])
+
+
+def test_window_unit_sensitivity_orders_the_readings():
+    """The adaptive term scales with the time unit of eq. (4.8): the fast-load stiffness grows
+    from the seconds reading to the degree-equivalent (57.3x) to the milliseconds reading
+    (1000x), and with seconds the slow-load stiffness is the reference within 1 %."""
+    from design.bio.elbow import window_unit_sensitivity
+
+    s = window_unit_sensitivity()
+    ms, sec, deg = (s[k] for k in ("milliseconds (default)", "seconds",
+                                   "seconds, e_alpha in degrees"))
+    assert sec["stiffness_fast_load_mean"] < deg["stiffness_fast_load_mean"] \
+        < ms["stiffness_fast_load_mean"]
+    assert sec["stiffness_slow_load_mean"] == pytest.approx(3.0, rel=0.01)

@@ -18,7 +18,12 @@ from typing import Any
 
 from design.bio.common import Claim, plain
 from design.bio.drive import DriveExperimentConfig, DriveExperiments, drive_experiments
-from design.bio.elbow import Fig49Config, Fig49Result, simulate_fig_4_9
+from design.bio.elbow import (
+    Fig49Config,
+    Fig49Result,
+    simulate_fig_4_9,
+    window_unit_sensitivity,
+)
 from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
 from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
 from sysid.models import DriveModel
@@ -35,12 +40,14 @@ class BioConfig:
     surface_angles: int = 13
     include_chapter_3: bool = True
     include_drive: bool = True
+    include_sensitivity: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return {"stability": self.stability.to_dict(), "fig_4_9": self.fig_4_9.to_dict(),
                 "drive": self.drive.to_dict(), "surface_angles": self.surface_angles,
                 "include_chapter_3": self.include_chapter_3,
-                "include_drive": self.include_drive}
+                "include_drive": self.include_drive,
+                "include_sensitivity": self.include_sensitivity}
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,7 @@ class BioAnalysis:
     chapter_3: TorqueStiffnessStudy | None
     drive: DriveExperiments | None
     timings_s: dict
+    fig_4_9_sensitivity: dict | None = None
 
     @property
     def claims(self) -> tuple[Claim, ...]:
@@ -95,6 +103,7 @@ class BioAnalysis:
                 "figures": self.figures(),
                 "stability": self.stability.to_dict(),
                 "fig_4_9": self.fig_4_9.to_dict(),
+                "fig_4_9_window_unit_sensitivity": self.fig_4_9_sensitivity,
                 "chapter_3": None if self.chapter_3 is None else self.chapter_3.to_dict(),
                 "drive": None if self.drive is None else self.drive.to_dict(),
                 "claims": claims,
@@ -124,6 +133,12 @@ def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel
     say("bio: bio-inspired controller on the elbow (Fig. 4.9)")
     f49 = simulate_fig_4_9(config=cfg.fig_4_9)
     timings["fig_4_9"] = time.perf_counter() - t0
+    sens = None
+    if cfg.include_sensitivity:
+        t0 = time.perf_counter()
+        say("bio: Fig. 4.9 under the readings of eq. (4.8)")
+        sens = window_unit_sensitivity(config=cfg.fig_4_9)
+        timings["fig_4_9_sensitivity"] = time.perf_counter() - t0
     ch3 = None
     if cfg.include_chapter_3:
         t0 = time.perf_counter()
@@ -138,7 +153,7 @@ def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel
                                 cascade=cascade)
         timings["drive"] = time.perf_counter() - t0
     return BioAnalysis(config=cfg, stability=stab, fig_4_9=f49, chapter_3=ch3, drive=drv,
-                       timings_s=timings)
+                       timings_s=timings, fig_4_9_sensitivity=sens)
 
 
 __all__ = ["BioConfig", "BioAnalysis", "run_bio_analyses"]

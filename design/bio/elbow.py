@@ -201,4 +201,30 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
                        not_reproduced=missed)
 
 
-__all__ = ["Fig49Config", "Fig49Result", "simulate_fig_4_9"]
+#: Readings of eq. (4.8)'s window integral compared by :func:`window_unit_sensitivity`:
+#: the time unit of ∫|e_α| dt (1e-3: milliseconds, the default; 1.0: seconds; 1/57.3 s: the
+#: same numbers as seconds with e_α in degrees).
+WINDOW_READINGS = {"milliseconds (default)": 1e-3, "seconds": 1.0,
+                   "seconds, e_alpha in degrees": 1.0 / math.degrees(1.0)}
+
+
+def window_unit_sensitivity(*, config: Fig49Config | None = None,
+                            gains: BioGains | None = None) -> dict[str, Any]:
+    """Fig. 4.9's phase stiffness under the three readings of eq. (4.8) (docs/bio_control.md)."""
+    base = gains or BioGains()
+    out = {}
+    for label, unit in WINDOW_READINGS.items():
+        g = BioGains(**{**base.__dict__, "window_time_unit_s": unit})
+        r = simulate_fig_4_9(config=config, gains=g)
+        pm = r.phase_means
+        out[label] = {"window_time_unit_s": unit,
+                      "stiffness_slow_load_mean": pm["slow_load"]["k_comp"],
+                      "stiffness_fast_load_mean": pm["fast_load"]["k_comp"],
+                      "stiffness_collision_mean": pm["collision"]["k_comp"],
+                      "stiffness_pulses_max": pm["pulses"]["k_comp_max"],
+                      "fast_load_position_offset_rad": r.not_reproduced[0][0].value}
+    return plain(out)
+
+
+__all__ = ["Fig49Config", "Fig49Result", "simulate_fig_4_9", "window_unit_sensitivity",
+           "WINDOW_READINGS"]
