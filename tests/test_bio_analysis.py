@@ -9,7 +9,8 @@ from design.bio.analysis import BioConfig, run_bio_analyses
 
 @pytest.fixture(scope="module")
 def light():
-    return run_bio_analyses(config=BioConfig(include_chapter_3=False, include_drive=False))
+    return run_bio_analyses(config=BioConfig(include_chapter_3=False, include_drive=False,
+                                           include_sensitivity=False))
 
 
 def test_muscle_json_contract(light):
@@ -28,6 +29,7 @@ def test_muscle_json_contract(light):
 
 def test_progress_is_called():
     msgs = []
-    run_bio_analyses(config=BioConfig(include_chapter_3=False, include_drive=False),
+    run_bio_analyses(config=BioConfig(include_chapter_3=False, include_drive=False,
+                                           include_sensitivity=False),
                      progress=msgs.append)
     assert len(msgs) == 2 and "Fig. 4.9" in msgs[1]
