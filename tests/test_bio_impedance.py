@@ -65,3 +65,10 @@ def test_elbow_model_without_drive(comp):
     lo = w < 1.0
     slope = np.polyfit(np.log(w[lo]), np.log(comp.elbow_max[lo]), 1)[0]
     assert slope == pytest.approx(-1.0, abs=0.05)
+
+
+def test_rigid_model_is_rejected():
+    from sysid.errors import DataError
+
+    with pytest.raises(DataError, match="elastic drive model"):
+        impedance_comparison(DriveModel.thesis(model="rigid"))

@@ -95,8 +95,15 @@ def bio_closed_loop_impedance(model: DriveModel, speed: PIGains, torque: PIGains
     law = ct.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((1, 0)),
                 [[-K_c, -B_c, -K_c / k_des]], inputs=["theta_l", "omega_l", "tau_hat"],
                 outputs=["tau_des"], name="bio")
-    L = ct.interconnect([W, law], inplist=["tau_l"], outlist=["omega_l"], inputs=["tau_l"],
-                        outputs=["omega_l"], name="W_bio", ignore_outputs=["omega_ref"])
+    try:
+        L = ct.interconnect([W, law], inplist=["tau_l"], outlist=["omega_l"],
+                            inputs=["tau_l"], outputs=["omega_l"], name="W_bio",
+                            ignore_outputs=["omega_ref"])
+    except RuntimeError as exc:  # python-control: "algebraic loop detected"
+        raise DataError(f"bio-inspired impedance: closing the GTO feedback -tau_hat on the "
+                        f"{model.model!r} drive model failed ({exc}); the elastomer torque "
+                        "must not feed through from tau_des (use model = 'two_mass' or "
+                        "'three_mass')") from exc
     return impedance_from_loop(L)
 
 
@@ -178,6 +185,10 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
     """
     if not (0 < omega_min < omega_max) or n_points < 2:
         raise DataError("impedance grid needs 0 < omega_min < omega_max and n_points >= 2")
+    if drive_model.model == "rigid":
+        raise DataError("impedance_comparison needs an elastic drive model (two_mass or "
+                        "three_mass): the rigid model has no elastomer, so the torque loop on "
+                        "its torque estimate is an algebraic loop; set drive.model")
     casc = cascade or Cascade()
     setup = setup or elbow()
     speed = PIGains(casc.k_omega, casc.i_omega)
