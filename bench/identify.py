@@ -118,7 +118,7 @@ def main() -> None:
     except Budget:
         t_base = args.budget
         status = f"stopped at the {args.budget:.0f} s budget"
-    cost_b = score(best["lam"]) if np.isfinite(best["cost"]) else float("inf")
+    cost_b = score(best["lam"])  # the start when no baseline simulation finished
     print(f"baseline: {t_base:.2f} s ({status}), cost {cost_b:.6g}, lambda "
           f"{best['lam'].tolist()}")
     print(f"speedup: {t_base / t_project:.3g} cost_ratio: {cost_p / cost_b:.3g}")
