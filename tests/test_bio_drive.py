@@ -39,19 +39,21 @@ def test_every_reproduced_claim_holds(experiments):
 def test_adaptation_on_the_drive(experiments):
     """Figs. 5.21/5.22: the fast disturbance and the impulses raise the stiffness above the
     reference 3 N·m/rad by more than 50 %; PD with k_p = 100 keeps the lever within 0.05 rad
-    under the slow 2 N·m load (Fig. 5.17)."""
+    under the slow 2 N·m load (Fig. 5.17); Fig. 5.16: k_p = 10 settles an order of magnitude
+    worse than k_p = 100 (0.24 against 0.027 rad)."""
     runs = {r.figure: r for r in experiments.runs}
     assert runs["Fig. 5.21"].metrics["stiffness_mean"] > 1.5 * 3.0
     assert runs["Fig. 5.22"].metrics["stiffness_max"] > 1.5 * 3.0
     assert runs["Fig. 5.17"].metrics["max_deviation_kp_high_rad"] < 0.05
+    m16 = runs["Fig. 5.16"].metrics
+    assert m16["settled_error_kp_low_rad"] > 5 * m16["settled_error_kp_high_rad"]
 
 
 def test_not_reproduced_are_reported_with_numbers(experiments):
     d = experiments.to_dict()
     json.dumps(d)
     missed = [m for r in d["runs"] for m in r["not_reproduced"]] + d["not_reproduced"]
-    assert {m["claim"].split(":")[0] for m in missed} == {"Fig. 5.16", "Fig. 5.19",
-                                                         "Fig. 5.20"}
+    assert {m["claim"].split(":")[0] for m in missed} == {"Fig. 5.19", "Fig. 5.20"}
     for m in missed:
         assert m["holds"] is False and m["reason"]
     figs = [r["figure"] for r in d["runs"]]

@@ -19,6 +19,15 @@ def comp():
     return impedance_comparison(DriveModel.thesis(), cascade=Cascade())
 
 
+def test_frequencies_next_to_the_thesis(comp):
+    """With the 5e-3 kg·m² lever (a choice from a scan of the unknown lever inertia, see
+    docs/bio_control.md) the linearised comparison gives 59 and 307 rad/s; the grid has 120
+    log points over 0.1..1e4 rad/s (ratio 1.1 between points), so ±15 % around the thesis's
+    60 and 300 rad/s is within two grid points."""
+    assert comp.pd_above_bio_until_rad_s == pytest.approx(60.0, rel=0.15)
+    assert comp.bio_controllable_until_rad_s == pytest.approx(300.0, rel=0.15)
+
+
 def test_artifact_keys_and_thesis_numbers(comp):
     d = comp.to_dict()
     json.dumps(d)

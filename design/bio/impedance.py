@@ -21,8 +21,9 @@ operating point and use the python-control cascade of :mod:`design.plant`, conti
     and the adaptive term K_S (zero without a sustained position error).
 
   With the drive: ``Z = -T_L / Ω_L`` of the cascade (speed and torque PI of ``cascade``) with
-  this outer law on the load-side inertia ``J_l + J_extra``; without the drive (the elbow model,
-  Fig. 5.14a's light-gray area): ``Z = J s + B_c + K_c / s`` with the same inertia.
+  this outer law on the load-side inertia ``J_l + J_extra`` (the lever); without the drive
+  (the elbow model, Fig. 5.14a's light-gray area): ``Z = J s + B_c + K_eff / s`` with the same
+  inertia and ``K_eff = K_c K_des / (K_c + K_des)``.
 * **PD** (eq. 5.12): ``k_p`` in [0.001, 200], ``d_p`` in [0.001, 10] (Table 5.8) on a log grid;
   stable grid points only.
 * **Passivity bound**: the elastomer's own impedance ``|ECM(jω)/(jω)|`` (Fig. 5.14's dashed line).
@@ -170,7 +171,7 @@ class ImpedanceComparison:
 
 def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = None,
                          setup: MuscleSet | None = None, gains: BioGains | None = None,
-                         alpha0: float = -0.3, lever_inertia: float = 0.06125 - 5.21e-6,
+                         alpha0: float = -0.3, lever_inertia: float = 5e-3,
                          coactivations=(0.0, 0.2, 0.4, 0.6, 0.8, 0.95),
                          k_p_range=(0.001, 200.0), d_p_range=(0.001, 10.0), n_kp: int = 17,
                          n_dp: int = 5,
@@ -179,9 +180,9 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
     """Envelopes of Fig. 5.14 and the frequencies compared with the thesis's 60 and 300 rad/s.
 
     ``cascade`` gives the speed/torque PI gains (Table 5.8 by default); ``lever_inertia`` is
-    added at the output (default: the drive's load side equals the elbow's J_arm = 0.06125
-    kg·m², as in :mod:`design.bio.drive`); ``actuation`` as in :class:`design.plant.PlantOptions`
-    (the drive twin's default ideal current loop).
+    added at the output (default 5e-3 kg·m², the lever of :mod:`design.bio.drive`);
+    ``actuation`` as in :class:`design.plant.PlantOptions` (the drive twin's default ideal
+    current loop).
     """
     if not (0 < omega_min < omega_max) or n_points < 2:
         raise DataError("impedance grid needs 0 < omega_min < omega_max and n_points >= 2")
