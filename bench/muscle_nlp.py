@@ -4,8 +4,9 @@ Both minimise the same objective: the thesis's E (Section 3.3) of the 12 muscle 
 the activation grid (steps of 0.1, 11^4 patterns per angle) evaluated by brute force.
 
 * NLP: :func:`design.muscle.optimal.solve_optimal_setup` as in the default muscle configuration
-  (starts: Table 3.4's start values and Table 3.5; smoothing eps = 0.01, warm re-solve at
-  eps = 0.1; an unreachable bin costs 1); its time includes building the NLP. Its answer is scored
+  (starts: Table 3.4's start values, Table 3.5 and the ``--starts`` best of 400 seeded random
+  setups screened by their exact E; smoothing eps = 0.01; an unreachable bin costs 1); its time
+  includes building the NLP and the screening. Its answer is scored
   with the brute-force grid E, like the baseline's.
 * Baseline: ``scipy.optimize.differential_evolution`` over the 12 parameters within Table 3.4's
   bounds, objective = brute-force grid E. It stops as soon as it reaches the NLP's objective or
@@ -43,6 +44,9 @@ def main(argv=None) -> None:
     ap.add_argument("--n-angles", type=int, default=7, help="angles in region 1 (default 7)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the baseline (default 0)")
     ap.add_argument("--eps", type=float, default=0.01, help="NLP smoothing (default 0.01)")
+    ap.add_argument("--starts", type=int, default=2,
+                    help="NLP starts screened from 400 random setups, besides Tables 3.4 and "
+                         "3.5 (default 2)")
     ap.add_argument("--unreachable-penalty", type=float, default=1.0,
                     help="cost of an unreachable torque bin in E (default 1.0; 0 drops it)")
     args = ap.parse_args(argv)
@@ -54,9 +58,10 @@ def main(argv=None) -> None:
     # --- NLP ----------------------------------------------------------------------------
     t0 = time.perf_counter()
     upen = args.unreachable_penalty
-    opt = solve_optimal_setup(n_angles=args.n_angles, eps=args.eps, n_random=0,
-                              include_table_3_5_start=True, smoothing_study=(0.1,),
-                              max_iter=300, unreachable_penalty=upen)
+    opt = solve_optimal_setup(n_angles=args.n_angles, eps=args.eps, n_random=args.starts,
+                              n_screen=400, seed=args.seed, include_table_3_5_start=True,
+                              include_table_3_4_start=True, smoothing_study=(),
+                              max_iter=400, unreachable_penalty=upen)
     t_nlp = time.perf_counter() - t0
     e_nlp = grid.objective(np.asarray(opt.params), unreachable_penalty=upen)
     print(f"NLP      time {t_nlp:8.2f} s  grid objective {e_nlp:10.4f}  "

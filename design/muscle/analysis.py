@@ -231,7 +231,7 @@ def run_muscle_analyses(config: MuscleConfig, *,
     say("muscle: four-muscle NLP (Section 3.3)")
     oc = config.optimal_setup
     opt = solve_optimal_setup(n_angles=oc.n_angles, eps=oc.smoothing,
-                              n_random=oc.random_starts, seed=oc.seed,
+                              n_random=oc.random_starts, n_screen=oc.screen, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               max_iter=oc.max_iter, smoothing_study=oc.smoothing_study,
                               unreachable_penalty=oc.unreachable_penalty, progress=say)

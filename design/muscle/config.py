@@ -52,7 +52,8 @@ class NodePredictionConfig:
 class OptimalSetupConfig:
     n_angles: int = 7
     smoothing: float = 0.01
-    random_starts: int = 0
+    random_starts: int = 2
+    screen: int = 400
     seed: int = 0
     include_table_3_5_start: bool = True
     max_iter: int = 400
@@ -190,7 +191,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
                            f"spline.m = {list(spline.m)}")
 
     t = get_table(data, "optimal_setup", where="", file=file)
-    check_keys(t, ["n_angles", "smoothing", "random_starts", "seed", "include_table_3_5_start",
+    check_keys(t, ["n_angles", "smoothing", "random_starts", "screen", "seed",
+                   "include_table_3_5_start",
                    "max_iter", "smoothing_study", "surface_angles",
                    "unreachable_penalty"], where="[optimal_setup]",
                file=file)
@@ -202,6 +204,7 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
                              positive=True),
         random_starts=_int(t, "random_starts", where=w, file=file, default=d.random_starts,
                            minimum=0),
+        screen=_int(t, "screen", where=w, file=file, default=d.screen, minimum=1),
         seed=_int(t, "seed", where=w, file=file, default=d.seed, minimum=0),
         include_table_3_5_start=_bool(t, "include_table_3_5_start", where=w, file=file,
                                       default=d.include_table_3_5_start),

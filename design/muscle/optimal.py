@@ -291,8 +291,8 @@ class OptimalSetupNLP:
     """
 
     def __init__(self, angles, edges, *, eps: float = 0.01, max_iter: int = 500,
-                 tol: float = 1e-8, hessian: str = "exact", expand: bool = False,
-                 symbolic: str = "SX"):
+                 tol: float = 1e-5, hessian: str = "exact", expand: bool = False,
+                 symbolic: str = "SX", mu_strategy: str = "monotone"):
         self.angles = np.asarray(angles, dtype=float)
         self.edges = np.asarray(edges, dtype=float)
         self.eps = float(eps)
@@ -356,7 +356,7 @@ class OptimalSetupNLP:
         self.n_act = 4 * nj * nb
         nlp = {"x": xvar, "p": par, "f": obj, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
-                "ipopt.tol": tol, "ipopt.sb": "yes",
+                "ipopt.tol": tol, "ipopt.sb": "yes", "ipopt.mu_strategy": mu_strategy,
                 "ipopt.hessian_approximation": hessian, "expand": expand}
         self.solver = ca.nlpsol("optimal_setup", "ipopt", nlp, opts)
         self.lbg, self.ubg = lbg, ubg
@@ -414,13 +414,15 @@ ACCEPTABLE = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 
 
 def solve_optimal_setup(*, n_angles: int = 13, eps: float = 0.01, n_random: int = 3,
-                        seed: int = 0, include_table_3_5_start: bool = True,
+                        n_screen: int = 400, seed: int = 0, include_table_3_5_start: bool = True,
+                        include_table_3_4_start: bool = True,
                         max_iter: int = 500, smoothing_study=(), unreachable_penalty: float = 0.0,
                         progress=None) -> OptimalSetup:
     """Multi-start NLP of Section 3.3; the best start by *exact* objective wins.
 
-    Starts: Table 3.4's starting values, ``n_random`` seeded uniform draws inside Table 3.4's
-    bounds and (optionally) Table 3.5 itself, so that the NLP can only improve on it.
+    Starts: Table 3.4's starting values, the ``n_random`` best of ``n_screen`` seeded uniform
+    draws inside Table 3.4's bounds (screened by their exact E, a fraction of a second) and
+    (optionally) Table 3.5 itself.
     ``smoothing_study``: further smoothing parameters, each solved warm from the best start's
     solution, to show how the answer depends on eps. ``unreachable_penalty`` > 0 charges every
     unreachable bin (a variant of E that does not reward shrinking the torque range).
@@ -429,9 +431,13 @@ def solve_optimal_setup(*, n_angles: int = 13, eps: float = 0.01, n_random: int 
     edges = torque_edges()
     nlp = OptimalSetupNLP(angles, edges, eps=eps, max_iter=max_iter)
     rng = np.random.default_rng(seed)
-    starts = [("table_3_4_start", START_TABLE_3_4)]
-    starts += [(f"random_{i}", LOWER + (UPPER - LOWER) * rng.uniform(size=12))
-               for i in range(n_random)]
+    starts = [("table_3_4_start", START_TABLE_3_4)] if include_table_3_4_start else []
+    if n_random > 0:
+        cand = LOWER + (UPPER - LOWER) * rng.uniform(size=(max(n_screen, n_random), 12))
+        e_cand = np.array([exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)
+                           for x in cand])
+        order = np.argsort(e_cand, kind="stable")[:n_random]
+        starts += [(f"screened_{i}", cand[i]) for i in order]
     if include_table_3_5_start:
         starts.append(("table_3_5", TABLE_3_5))
     results, primal = [], []
