@@ -218,7 +218,11 @@ class StabilityAnalysis:
     not_reproduced: tuple[str, ...] = (
         "Fig. 4.2(b): the thesis's high-activation lever settles within 2 s; here the muscle "
         "viscosity of eq. (2.5) with Table 2.3 (B = 0.18-0.21 N·m·s/rad) gives a decay time "
-        "of about 4.7 s, so the lever still swings at 2 s",)
+        "of about 4.7 s, so the lever still swings at 2 s",
+        "Fig. 4.2(a): the low-activation lever oscillates around alpha*; here the net stiffness "
+        "at alpha* is only 0.44 N·m/rad (muscles 2.81 against the gravity term 2.37 of this "
+        "sign convention), so the initial 5 rad/s throws the lever out of the elbow's range of "
+        "motion (the run is reported as computed)",)
     sign_convention: str = field(default=(
         "J_tot w' = tau_net + M g d sin(alpha) + F_L l + tau_imp: gravity and load force act "
         "on the lever (eq. 2.11's printed minus signs give a2 = -0.20 for a1 = 0); the load "
