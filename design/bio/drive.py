@@ -265,7 +265,14 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
         before = _rise_time(r, ref, cfg, 0.0, tsw)
         after = _rise_time(r, ref, cfg, tsw, T)
         k_after = mean_in(kc, tsw + 1.0, T)
+        lin = ctrl.lin
+        k_full = {f"{a:+.1f}": lin.coefficients(a, 0.0).stiffness((1.0, 1.0))
+                  for a in (-cfg.step_amplitude, cfg.step_amplitude)}
+        tau_full = {f"{a:+.1f}": lin.torque(a, 0.0, (1.0, 1.0))
+                    for a in (-cfg.step_amplitude, cfg.step_amplitude)}
         metrics = {"rise_time_k3_s": before, "rise_time_k25_s": after,
+                   "stiffness_at_full_coactivation": k_full,
+                   "torque_at_full_coactivation": tau_full,
                    "settled_error_k3_rad": _settled_error(r, ref, cfg, 0.0, tsw),
                    "settled_error_k25_rad": _settled_error(r, ref, cfg, tsw, T),
                    "stiffness_mean_after_switch": k_after,
@@ -276,9 +283,11 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
         )
         missed = ((Claim(f"{fig}: with K_des = 25 the lever reacts faster (rise-time ratio "
                          "after/before)", after / before, 1.0, "<"),
-                   "the elbow muscles (Table 2.3, eq. 2.14) give at most about 21 N·m/rad at "
-                   "±0.4 rad, so K_des = 25 drives both activations to 1 and the Renshaw "
-                   "saturation leaves the reciprocal (position) part no authority; before the "
+                   "with the elbow muscles (Table 2.3, eq. 2.14) full co-activation gives "
+                   f"{k_full['-0.4']:.1f} N·m/rad at -0.4 rad and {k_full['+0.4']:.1f} N·m/rad "
+                   f"at +0.4 rad (with a net torque of {tau_full['+0.4']:.1f} N·m there), so "
+                   "K_des = 25 drives both activations to 1 and the Renshaw saturation leaves "
+                   "the reciprocal (position) part no authority; before the "
                    "switch the GTO signal -tau_hat carries the lever's inertial torque during "
                    "the steps, so K_S already lifts the stiffness above 3"),)
     else:
