@@ -493,6 +493,9 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
                       "<"),
                 Claim("Fig. 3.9: the node is shifted away from the joint (|α_node - α|, rad)",
                       abs(node_final - tg["alpha"]), 0.01, ">"),
+                Claim("Fig. 3.9: the torque controller compensates the node offset on a3 by "
+                      "increasing a4 (a4 at 6 s - a4 before 2 s)",
+                      float(A[-1, 3] - A[int(round(2.0 / dt)) - 1, 3]), 0.1, ">"),
             )
         else:
             claims = (
