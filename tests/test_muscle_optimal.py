@@ -93,9 +93,9 @@ def test_grid_evaluator_equals_a_plain_loop():
 
 def test_nlp_improves_the_table_3_4_start_and_reports_status():
     ang, edges = region_angles(3), torque_edges()
-    nlp = OptimalSetupNLP(ang, edges, eps=0.03, max_iter=150)
-    res, xs = nlp.solve(START_TABLE_3_4, label="start")
-    start_e = exact_surfaces(START_TABLE_3_4, ang, edges).objective
+    nlp = OptimalSetupNLP(ang, edges, eps=0.03, max_iter=80)
+    res, xs = nlp.solve(START_TABLE_3_4, label="start", unreachable_penalty=1.0)
+    start_e = exact_surfaces(START_TABLE_3_4, ang, edges).objective_with(1.0)
     assert res.status in ACCEPTABLE or res.status == "Maximum_Iterations_Exceeded"
     assert res.iterations > 0 and res.solve_time_s > 0
     assert res.exact_objective < start_e
