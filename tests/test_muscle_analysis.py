@@ -57,7 +57,7 @@ def test_small_run_writes_the_contract_keys():
 @pytest.mark.slow
 def test_default_run_matches_the_thesis_claims():
     """The default configuration: 4356 node combinations (Section 2.3.4), all four m of
-    Table 2.5, the NLP on 7 angles. Takes ~30 s."""
+    Table 2.5, the NLP on 5 angles. Takes ~25 s."""
     d = run_muscle_analyses(load_muscle_config()).to_dict()
     _check_contract(d)
     assert d["node_prediction"]["combinations"] == 4356

@@ -50,9 +50,9 @@ class NodePredictionConfig:
 
 @dataclass(frozen=True)
 class OptimalSetupConfig:
-    n_angles: int = 7
+    n_angles: int = 5
     smoothing: float = 0.01
-    random_starts: int = 2
+    random_starts: int = 1
     screen: int = 400
     seed: int = 0
     include_table_3_5_start: bool = True
