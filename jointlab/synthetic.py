@@ -79,13 +79,17 @@ def _gearbox_clamp(rng):
     model = truth()
     duration, f = 20.0, 0.1
     amp = 8.0 / model.N  # motor torque for ±8 N·m at the output (friction makes it a bit less)
+    # The clamp rig reads the motor angle with a 16-bit encoder: the drive's 12-bit one quantises
+    # the torsion θ_m/N to 1.5e-5 rad (1 % of its range), which as an error in the regressor
+    # biases the cubic coefficient by 4 % (docs/identification_friction_stiffness.md).
     sim = simulate(model, duration=duration, tau_m=lambda t: amp * 1.05 * np.sin(
         2 * np.pi * f * t), environment=Environment.clamped(at="gearbox"),
-                   sensors=Sensors(current_noise_std=CURRENT_NOISE), rng=rng)
+                   sensors=Sensors(encoder_bits=16, current_noise_std=CURRENT_NOISE), rng=rng)
     frame = _frame(sim, ["t", "theta_m", "theta_g", "tau_l"])
     frame["tau_l"] += rng.normal(0.0, TORQUE_NOISE, len(frame))
     return frame, {"input": f"motor torque {1.05 * amp:.4g} N·m · sin(2π·{f} Hz·t)",
-                   "clamp": "gearbox output", "torque_sensor_noise_Nm": TORQUE_NOISE}
+                   "clamp": "gearbox output", "torque_sensor_noise_Nm": TORQUE_NOISE,
+                   "motor_encoder_bits": 16}
 
 
 def _elastomer(frequency_hz: float, cycles: int):
@@ -110,8 +114,13 @@ def _elastomer(frequency_hz: float, cycles: int):
 
 def _speed_profile(kind: str):
     """Periodic speed references of the gray-box records (Section 5.2.3)."""
+    levels = np.array([5.0, 12.0, 20.0, 30.0, 8.0, 25.0, 15.0, 3.0, 18.0, 28.0])
+
     def square(t):
-        return 20.0 * np.sign(np.sin(2 * np.pi * 0.5 * t)) + 5.0 * np.sin(2 * np.pi * 3.0 * t)
+        # a 0.5 Hz square wave whose amplitude changes every period: the friction's viscous and
+        # Coulomb parts are only separable when |ω| takes several values
+        amp = levels[np.floor(np.asarray(t) / 2.0).astype(int) % levels.size]
+        return amp * np.sign(np.sin(2 * np.pi * 0.5 * t)) + 3.0 * np.sin(2 * np.pi * 3.0 * t)
 
     def sines(t):
         return 15.0 * np.sin(2 * np.pi * 0.8 * t) + 8.0 * np.sin(2 * np.pi * 4.1 * t)

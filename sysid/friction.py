@@ -140,27 +140,34 @@ def batch_means_se(x: np.ndarray, *, n_batches: int = 10) -> float:
     return float(np.std(means, ddof=1) / math.sqrt(n_batches))
 
 
-def huber_location(x: np.ndarray, *, c: float = HUBER_C, max_iter: int = 50
-                   ) -> tuple[float, np.ndarray]:
-    """Huber M-estimate of location and the pseudo-observations μ + s·ψ((x − μ)/s).
+#: a sample is wild when it lies further from the plateau median than this many half-widths of
+#: the plateau's central 99 % range
+REJECT_HALF_WIDTHS = 3.0
 
-    The scale s is 1.4826·MAD (fixed). The pseudo-observations (samples pulled to within c·s of
-    μ) have mean μ at the solution, so their batch-means SE is the SE of the robust location.
-    A few wild samples move μ by at most c·s/n each.
+
+def robust_plateau_mean(x: np.ndarray, *, k: float = REJECT_HALF_WIDTHS
+                        ) -> tuple[float, np.ndarray]:
+    """Mean of a plateau after rejecting wild samples, and the pseudo-observations.
+
+    Under a speed loop with a 12-bit encoder the torque samples of a plateau are far from
+    Gaussian: a quantisation limit cycle makes them skewed and spiky, with the spikes part of the
+    physics. Eq. (5.7) asks for their plain mean (mean torque = friction at the mean speed); any
+    estimator that down-weights the body's tails (a Huber location with c = 1.345, or rejection
+    at a few MAD) was biased by up to 30 % on the bundled log. So only samples outside the body
+    are rejected: further from the median than ``k`` half-widths of the central 99 % range
+    (0.5 %–99.5 % quantiles, which a handful of wild samples cannot move). The
+    pseudo-observations are the samples with the rejected ones replaced by the mean, so that
+    their batch-means SE is the SE of the plateau mean.
     """
     x = np.asarray(x, dtype=float)
-    mu = float(np.median(x))
-    s = 1.4826 * float(np.median(np.abs(x - mu)))
-    if s == 0.0:
+    med = float(np.median(x))
+    lo, hi = np.quantile(x, [0.005, 0.995])
+    half = 0.5 * float(hi - lo)
+    if half == 0.0:
         return float(np.mean(x)), x.copy()
-    for _ in range(max_iter):
-        pseudo = mu + np.clip(x - mu, -c * s, c * s)
-        new = float(pseudo.mean())
-        if abs(new - mu) <= 1e-12 * (abs(mu) + s):
-            mu = new
-            break
-        mu = new
-    return mu, mu + np.clip(x - mu, -c * s, c * s)
+    keep = np.abs(x - med) <= k * half
+    mu = float(np.mean(x[keep]))
+    return mu, np.where(keep, x, mu)
 
 
 def _segments_from_reference(ref: np.ndarray, tol: float) -> list[tuple[int, int]]:
@@ -293,8 +300,8 @@ def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: floa
             continue
         w_seg, tau_seg = omega[k:j], tau[k:j]
         if robust:
-            w_mean, w_pseudo = huber_location(w_seg)
-            tau_mean, tau_pseudo = huber_location(tau_seg)
+            w_mean, w_pseudo = robust_plateau_mean(w_seg)
+            tau_mean, tau_pseudo = robust_plateau_mean(tau_seg)
         else:
             w_mean, w_pseudo = float(w_seg.mean()), w_seg
             tau_mean, tau_pseudo = float(tau_seg.mean()), tau_seg
@@ -574,7 +581,7 @@ class FrictionFit:
         names from :data:`MODELS` to fit.
     ``robust``
         Huber IRLS on the per-plateau standardised residuals (c = 1.345, scale 1.4826·MAD), and
-        Huber locations inside each plateau when plateaus are detected from a log.
+        plateau means with wild samples rejected when plateaus are detected from a log.
     ``criterion``
         ``"bic"`` (default), ``"aic"`` or ``"aicc"`` for the model choice.
     ``weighted``

@@ -362,3 +362,21 @@ def test_predict_and_json_round_trip():
     d = json.loads(json.dumps(fit.to_dict()))
     assert d["selected"]["model"] == "coulomb_viscous"
     assert d["models"]["coulomb_viscous"]["params"]["F_vd"]["unit"] == "N*m*s/rad"
+
+
+def test_plateau_mean_unbiased_under_quantised_speed_loop():
+    """Bug: a Huber location (c = 1.345) biased the plateau torques of the bundled friction log
+    (speed loop on a 12-bit encoder: skewed, spiky torque samples) by up to 30 %.
+
+    The plateau means must equal eq. (5.9) at the plateau speeds (Table 5.7 truth of the bundled
+    log) to 0.5 % — the plain means of the settled samples do (see datasets/README.md).
+    """
+    from conftest import REPO
+    from jointlab.project import load_project
+
+    proj = load_project(REPO / "datasets" / "thesis_drive" / "project.toml")
+    exp = proj.experiments["friction"]
+    table = detect_plateaus(proj.load(exp, exp.files[0]))
+    omega, tau = np.asarray(table.omega), np.asarray(table.tau)
+    truth = 1.49e-4 * omega + 4.3e-3 * np.sign(omega)
+    assert np.max(np.abs(tau / truth - 1)) < 5e-3
