@@ -138,12 +138,23 @@ def design(project, *, identified, progress=_quiet) -> dict:
                              omega_min=float(imp_t.get("omega_min_rad_s", 0.1)),
                              omega_max=float(imp_t.get("omega_max_rad_s", 1e4)),
                              n_points=int(imp_t.get("n_points", 200)))
+    comparison = None
+    if model.model != "rigid":
+        from design.bio.impedance import impedance_comparison
+        from sysid.simulate import Cascade
+
+        progress("design: bio-inspired against PD impedance (Fig. 5.14)")
+        comparison = impedance_comparison(
+            model, cascade=Cascade(k_omega=sp_used.k, i_omega=sp_used.i, k_tau=tq_used.k,
+                                   i_tau=tq_used.i),
+            k_p_range=tuple(pspec.k_p_range), d_p_range=tuple(pspec.d_p_range)).to_dict()
     out: dict[str, Any] = {
         "project": project.name, "drive": model.to_dict(), "parameter_sources": sources,
         "identified": identified is not None, "plant_options": DEFAULT_OPTIONS.to_dict(),
         "speed": {**speed.to_dict(), "firmware": speed_fw.to_dict() if speed_fw else None},
         "torque": {**torque.to_dict(), "firmware": torque_fw.to_dict() if torque_fw else None},
         "position": position.to_dict(), "impedance": imp.to_dict(),
+        "impedance_comparison": comparison,
     }
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out

@@ -171,21 +171,46 @@ def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
 
 
 def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _quiet) -> Path:
+    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json."""
+    from design.bio.analysis import run_bio_analyses
     from design.muscle.analysis import run_muscle_analyses
     from design.muscle.config import default_muscle_config_path, load_muscle_config
 
     config = load_muscle_config(muscle_file or default_muscle_config_path())
-    result = run_muscle_analyses(config, progress=progress)
-    return write_json(out / "muscle.json", result.to_dict())
+    result = run_muscle_analyses(config, progress=progress).to_dict()
+    bio = run_bio_analyses(progress=progress).to_dict()
+    clash = sorted(set(result) & set(bio))
+    if clash:  # pragma: no cover - a programming error, not a user's
+        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
+    result.update(bio)
+    return write_json(out / "muscle.json", result)
+
+
+def _stderr_progress(message: str) -> None:
+    import sys
+
+    print(f"  {message}", file=sys.stderr, flush=True)
 
 
 def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
     """The whole pipeline; the report is written even when a check fails."""
     t0 = time.perf_counter()
-    identify(project, out=out, progress=progress)
-    design(project, out=out, progress=progress)
+    # The muscle branch does not depend on the drive's identification: on a second core it runs
+    # beside identify → design (the machine this is built for has two).
+    pending = None
     if project.muscle is not None:
-        muscle(project.muscle, out=out, progress=progress)
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=1)
+        pending = pool.submit(muscle, project.muscle, out=out, progress=_stderr_progress)
+    try:
+        identify(project, out=out, progress=progress)
+        design(project, out=out, progress=progress)
+    finally:
+        if pending is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    if pending is not None:
+        pending.result()  # re-raises a muscle-branch error here
     status = check(project, identified=out / "identified.json", json_path=out / "checks.json",
                    junit=out / "checks.xml", progress=progress)
     path = report(project, out=out, progress=progress)
