@@ -63,10 +63,39 @@ def open_loops(loop: dict) -> list[dict]:
     return out
 
 
+#: relative accuracy required of a polynomial value before a point of the discrete curve is
+#: drawn (see :func:`polynomial_accuracy`)
+DISCRETE_RTOL = 1e-3
+
+
+def polynomial_accuracy(coeffs, z) -> np.ndarray:
+    """Bound on the relative rounding error of ``polyval(coeffs, z)``: ``n·eps·Σ|a_k||z|^k /
+    |p(z)|`` (Higham, *Accuracy and Stability of Numerical Algorithms*, eq. (5.3)).
+
+    A high-order discrete loop with poles clustered near ``z = 1`` (integrators, slow plant
+    poles) has ``|p(e^{jωdt})|`` many orders of magnitude below its coefficients at small
+    ``ω·dt``: there the stored coefficients no longer determine the value (the torque loop's
+    phase went to −35 000° that way), and factoring into roots does not help because the roots
+    near 1 are just as ill-determined by the coefficients.
+    """
+    a = np.asarray(coeffs, float)
+    zz = np.abs(np.asarray(z))
+    bound = np.zeros(zz.shape)
+    for c in a:  # Horner on |a_k| and |z|
+        bound = bound * zz + abs(c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return len(a) * np.finfo(float).eps * bound / np.abs(np.polyval(a, z))
+
+
 def freq_response(sys: dict, omega: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray,
                                                                        np.ndarray]:
-    """(ω, |L| in dB, unwrapped phase in deg) of a stored ``num``/``den``."""
-    n, d, dt = np.asarray(sys["num"]), np.asarray(sys["den"]), sys.get("dt")
+    """(ω, |L| in dB, unwrapped phase in deg) of a stored ``num``/``den``.
+
+    For a discrete loop the curve stops at 0.9·Nyquist and starts where both polynomials can
+    be evaluated to :data:`DISCRETE_RTOL` (:func:`polynomial_accuracy`): below that frequency
+    the points are dropped rather than drawn as noise.
+    """
+    n, d, dt = np.asarray(sys["num"], float), np.asarray(sys["den"], float), sys.get("dt")
     if omega is None:
         roots = np.concatenate([np.roots(n), np.roots(d)]) if len(n) + len(d) > 2 else []
         if dt:
@@ -78,7 +107,14 @@ def freq_response(sys: dict, omega: np.ndarray | None = None) -> tuple[np.ndarra
             hi = min(hi, 0.9 * math.pi / dt)
             lo = min(lo, hi / 1e3)
         omega = np.logspace(math.log10(lo), math.log10(hi), 1200)
+    omega = np.asarray(omega, float)
     x = np.exp(1j * omega * dt) if dt else 1j * omega
+    if dt:
+        err = np.maximum(polynomial_accuracy(n, x), polynomial_accuracy(d, x))
+        bad = np.flatnonzero(~(err <= DISCRETE_RTOL))
+        if bad.size:
+            keep = slice(int(bad.max()) + 1, None)
+            omega, x = omega[keep], x[keep]
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.polyval(n, x) / np.polyval(d, x)
     mag = 20 * np.log10(np.abs(h))
@@ -101,46 +137,84 @@ def _bode_arrays(piece) -> tuple | None:
 
 # ---- Bode (Figs. 5.11, 5.13 left) ----------------------------------------------------------
 
+#: line styles of the Bode and step curves by label keyword (designed solid, firmware dashed)
+_STYLE = {"continuous": ("black", "-"), "discrete": ("#c0392b", "-"),
+          "firmware continuous": ("0.5", "--"), "firmware discrete": ("#1f4e79", "--")}
+_COLOURS = ["black", "#c0392b", "0.55", "#1f4e79", "#2e8b57", "#d68910"]
 
-def draw_bode(axes, loop: dict) -> None:
-    """Magnitude (dB) and phase (deg) of every open loop of ``loop``; gain crossovers
-    (dashed vertical), phase margins (dotted, with the value) and phase crossovers (gain
-    margin) from the stored verdicts."""
-    ax_m, ax_p = axes[0], axes[1]
+
+def _style(label: str, i: int) -> tuple[str, str]:
+    key = str(label).lower().replace("designed ", "").replace("(", "").replace(")", "").strip()
+    return _STYLE.get(key, (_COLOURS[i % len(_COLOURS)], "-" if i < 2 else "--"))
+
+
+def bode_curves(loop: dict) -> list[tuple]:
+    """``(label, ω, dB, deg, verdict)`` for every stored Bode curve of ``loop`` (``bode`` as one
+    dict, a list of dicts, ``{cases: [...]}`` or ``{continuous: {...}, discrete: {...}}``),
+    else every open loop's ``num``/``den`` evaluated by :func:`freq_response`."""
     curves = []
     stored = loop.get("bode")
     if isinstance(stored, dict) and isinstance(stored.get("cases"), list):
         stored = stored["cases"]
+    if isinstance(stored, dict) and _bode_arrays(stored) is None:
+        stored = [dict(v, label=v.get("label", k)) for k, v in stored.items()
+                  if isinstance(v, dict)]
     if isinstance(stored, dict):
         stored = [dict(stored, label=stored.get("label", "open loop"))]
     for piece in stored if isinstance(stored, list) else []:
         arr = _bode_arrays(piece)
         if arr is not None:
-            curves.append((str(piece.get("label", "open loop")), *arr,
-                           piece.get("verdict") or loop.get("verdict")))
+            label = str(piece.get("label", "open loop"))
+            verdict = piece.get("verdict") or (loop.get("verdict_discrete") if "discrete" in
+                                               label else loop.get("verdict"))
+            curves.append((label, *arr, verdict))
     if not curves:
         for sys in open_loops(loop):
-            curves.append((sys["label"], *freq_response(sys), sys.get("verdict")))
+            w, db, ph = freq_response(sys)
+            if len(w):
+                curves.append((sys["label"], w, db, ph, sys.get("verdict")))
+    return curves
+
+
+def draw_bode(axes, loop: dict) -> None:
+    """Magnitude (dB) and phase (deg) of every open loop of ``loop`` (and of ``loop["compare"]``,
+    e.g. the firmware gains, dashed); gain crossovers (dashed vertical), phase margins (bar
+    from the curve to −180°, with the value) and phase crossovers (upper/lower gain margin)
+    from the stored verdicts."""
+    ax_m, ax_p = axes[0], axes[1]
+    curves = bode_curves(loop)
+    extra = loop.get("compare")
+    if isinstance(extra, dict):
+        prefix = str(extra.get("label", "compared"))
+        curves += [(f"{prefix} {c[0]}", *c[1:]) for c in bode_curves(extra)]
     if not curves:
         raise NoData("no bode arrays and no open-loop num/den")
-    colours = ["black", "#c0392b", "0.55", "#1f4e79", "#2e8b57"]
     for i, (label, w, db, ph, verdict) in enumerate(curves):
-        c = colours[i % len(colours)]
-        ax_m.semilogx(w, db, color=c, label=text(label))
-        ax_p.semilogx(w, ph, color=c)
-        _mark_margins(ax_m, ax_p, verdict, c)
+        c, ls = _style(label, i)
+        ax_m.semilogx(w, db, color=c, ls=ls, label=text(label))
+        ax_p.semilogx(w, ph, color=c, ls=ls)
+        _mark_margins(ax_m, ax_p, verdict, c, curve=(w, ph), slot=i)
     ax_m.axhline(0, color="0.4", lw=0.7)
-    for k in range(-6, 3):
-        lim = ax_p.get_ylim()
+    lim = ax_p.get_ylim()
+    for k in range(-8, 4):
         if lim[0] <= -180 + 360 * k <= lim[1]:
             ax_p.axhline(-180 + 360 * k, color="0.4", lw=0.7)
     ax_m.set_ylabel("|L| [dB]")
     ax_p.set_ylabel("∠L [deg]")
     ax_p.set_xlabel("ω [rad/s]")
-    ax_m.legend(loc="lower left", frameon=False)
+    ax_m.legend(loc="lower left", frameon=False, fontsize=7)
 
 
-def _mark_margins(ax_m, ax_p, verdict, colour) -> None:
+def _on_curve(phase, w, curve) -> float:
+    """``phase`` shifted by a multiple of 360° to the curve's branch at ``w`` (verdicts may
+    report a discrete loop's phase on another branch, e.g. +237° for −123°)."""
+    if curve is None or not len(curve[0]):
+        return phase
+    ref = float(np.interp(math.log(w), np.log(curve[0]), curve[1]))
+    return phase - 360.0 * round((phase - ref) / 360.0)
+
+
+def _mark_margins(ax_m, ax_p, verdict, colour, *, curve=None, slot: int = 0) -> None:
     if not isinstance(verdict, dict):
         return
     for gc in verdict.get("gain_crossovers") or []:
@@ -151,8 +225,9 @@ def _mark_margins(ax_m, ax_p, verdict, colour) -> None:
             ax.axvline(w, color=colour, ls="--", lw=0.8)
         ph = num(gc.get("phase_deg"))
         if pm is not None and ph is not None:
+            ph = _on_curve(ph, w, curve)
             ax_p.plot([w, w], [ph - pm, ph], color=colour, lw=2.2, solid_capstyle="butt")
-            ax_p.annotate(f"φ_M = {pm:.1f}°", (w, ph), xytext=(4, 4),
+            ax_p.annotate(f"φ_M = {pm:.1f}°", (w, ph), xytext=(4, 4 - 10 * slot),
                           textcoords="offset points", fontsize=7.5, color=colour)
     for pc in verdict.get("phase_crossovers") or []:
         w, gm = num(pc.get("omega_rad_s")), num(pc.get("margin_db"))
@@ -160,8 +235,9 @@ def _mark_margins(ax_m, ax_p, verdict, colour) -> None:
             continue
         ax_m.axvline(w, color=colour, ls=":", lw=0.8)
         if gm is not None and math.isfinite(gm):
-            ax_m.annotate(f"{pc.get('kind', '')} GM {gm:.1f} dB", (w, 0), xytext=(4, -12),
-                          textcoords="offset points", fontsize=7.5, color=colour)
+            ax_m.annotate(f"{pc.get('kind', '')} GM {gm:.1f} dB", (w, 0),
+                          xytext=(4, -12 - 10 * slot), textcoords="offset points",
+                          fontsize=7.5, color=colour)
 
 
 # ---- root locus (Fig. 5.13 right) ----------------------------------------------------------
@@ -191,6 +267,12 @@ def draw_root_locus(ax, loop: dict) -> None:
         c = complex_list(b)
         if c:
             branches.append(np.asarray(c))
+    br_re, br_im = rl.get("branches_real"), rl.get("branches_imag")
+    if not branches and isinstance(br_re, list) and isinstance(br_im, list):
+        for re_, im_ in zip(br_re, br_im, strict=False):  # design.loops: one list per branch
+            re_, im_ = array(re_), array(im_)
+            if re_ and im_ and len(re_) == len(im_):
+                branches.append(np.asarray(re_) + 1j * np.asarray(im_))
     cont = next((s for s in systems if not s.get("dt") and not s.get("case")), None)
     if branches:
         for b in branches:
@@ -304,24 +386,37 @@ def spec_limits(specs) -> dict[str, float]:
 
 
 def draw_step(ax, loop: dict, *, specs=None) -> None:
-    """Closed-loop unit step(s), continuous and discrete, inside the spec box: the forbidden
-    area above ``1 + overshoot_max`` and outside the settling band after
-    ``settling_time_max_s`` is shaded."""
+    """Closed-loop unit step(s), continuous and discrete (and those of ``loop["compare"]``,
+    e.g. the firmware gains, dashed), inside the spec box: the forbidden area above
+    ``1 + overshoot_max`` and outside the settling band after ``settling_time_max_s`` is
+    shaded. The box is ``loop["step_box"]`` (``{overshoot_max, settling_time_max_s, band}``)
+    when stored, else read from the specs."""
     series = step_series(loop)
+    extra = loop.get("compare")
+    if isinstance(extra, dict):
+        prefix = str(extra.get("label", "compared"))
+        series += [(f"{prefix} {s[0]}", *s[1:]) for s in step_series(extra)]
     if not series:
         raise NoData("no step arrays (step.t/step.y)")
     tmax = 0.0
-    for label, t, y, disc in series:
+    for i, (label, t, y, disc) in enumerate(series):
+        c, ls = _style(label, i)
         if disc:
-            ax.step(t, y, where="post", lw=1.1, label=text(label))
+            ax.step(t, y, where="post", lw=1.1, color=c, ls=ls, label=text(label))
         else:
-            ax.plot(t, y, lw=1.4, label=text(label))
+            ax.plot(t, y, lw=1.4, color=c, ls=ls, label=text(label))
         tmax = max(tmax, t[-1])
     verdict = loop.get("verdict") if isinstance(loop.get("verdict"), dict) else {}
     sm = verdict.get("step") if isinstance(verdict.get("step"), dict) else {}
     yss = num(sm.get("steady_state")) or 1.0
     band = num(sm.get("settling_band")) or 0.05
     lim = spec_limits(specs if specs is not None else loop.get("specs"))
+    box = loop.get("step_box") if isinstance(loop.get("step_box"), dict) else {}
+    if num(box.get("overshoot_max")) is not None:
+        lim["overshoot"] = num(box["overshoot_max"])
+    if num(box.get("settling_time_max_s")) is not None:
+        lim["settling_time_s"] = num(box["settling_time_max_s"])
+    band = num(box.get("band")) or band
     ax.axhline(yss, color="0.3", lw=0.7, ls="-")
     if "overshoot" in lim:
         top = yss * (1 + lim["overshoot"])
@@ -340,7 +435,7 @@ def draw_step(ax, loop: dict, *, specs=None) -> None:
         ax.set_ylim(y0, y1)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("output / reference")
-    ax.legend(loc="lower right", frameon=False)
+    ax.legend(loc="lower right", frameon=False, fontsize=7)
 
 
 # ---- (k_τ, i_τ) stability region (Section 5.3.2) -------------------------------------------
@@ -435,3 +530,41 @@ def draw_impedance(ax, data: dict) -> None:
     ax.set_xlabel("ω [rad/s]")
     ax.set_ylabel(text(data.get("ylabel", "|Z_L(jω)| [N·m·s/rad]")))
     ax.legend(loc="upper left", frameon=False)
+
+
+# ---- position PD loop over its gain grid (Section 5.3.3) ---------------------------------
+
+
+def draw_gain_grid(ax, data: dict) -> None:
+    """The largest real part of the closed-loop poles at every ``(k_p[a], d_p[b])`` of a gain
+    grid (``max_real_part[a][b]``, ``stable[a][b]`` as design.loops stores them), as a colour
+    map over log axes with every grid point marked stable (✓) or unstable (✗)."""
+    kp, dp = array(data.get("k_p")), array(data.get("d_p"))
+    mr = data.get("max_real_part")
+    if not kp or not dp or not isinstance(mr, list) or len(mr) != len(kp):
+        raise NoData("no k_p / d_p / max_real_part grid")
+    z = np.array([[np.nan if num(v) is None else num(v) for v in row] for row in mr], float)
+    if z.shape != (len(kp), len(dp)):
+        raise NoData(f"max_real_part has shape {z.shape}, expected {(len(kp), len(dp))}")
+    lk, ld = np.log10(kp), np.log10(dp)
+    im = ax.pcolormesh(_edges(ld), _edges(lk), z, cmap="viridis", shading="flat",
+                       rasterized=True)
+    cb = ax.figure.colorbar(im, ax=ax, shrink=0.9)
+    cb.set_label("max Re(pole) [1/s]")
+    st = data.get("stable") if isinstance(data.get("stable"), list) else []
+    for a, row in enumerate(st):
+        for b_, v in enumerate(row if isinstance(row, list) else []):
+            if a < len(lk) and b_ < len(ld):
+                ax.text(ld[b_], lk[a], "✓" if v is True else "✗", ha="center", va="center",
+                        fontsize=7, color="white" if v is True else "#c0392b")
+    ax.set_xlabel("log₁₀ d_p [N·m·s/rad]")
+    ax.set_ylabel("log₁₀ k_p [N·m/rad]")
+    ax.grid(False)
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges around centres ``c`` (midpoints, extrapolated at the ends)."""
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])

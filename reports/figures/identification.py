@@ -14,8 +14,8 @@ import numpy as np
 from reports.figures import NoData, array, first, num, text
 
 X_KEYS = ("x", "torsion", "theta_s", "theta", "angle", "omega")
-Y_KEYS = ("y", "tau", "tau_l", "torque")
-YHAT_KEYS = ("y_hat", "tau_hat", "model", "fit")
+Y_KEYS = ("y", "tau", "tau_l", "torque", "tau_measured")
+YHAT_KEYS = ("y_hat", "tau_hat", "model", "fit", "tau_model")
 
 
 def _models(entry: dict) -> dict:
@@ -191,7 +191,8 @@ def _stiffness_curves(ax, entry: dict, selected) -> bool:
 
 def hysteresis_loops(entry: dict) -> list[dict]:
     """Loops ``[{x, y, y_hat, label}]`` from the selected (else any) model's ``extra``:
-    ``extra["loops"]`` / ``extra["hysteresis"]`` (a dict or a list of dicts)."""
+    ``extra["loops"]`` / ``extra["hysteresis"]`` (a dict or a list of dicts). sysid.elastomer
+    stores ``{file, t, theta_s, tau_measured, tau_model}`` per record."""
     models = _models(entry)
     order = [_selected(entry)] + [m for m in models if m != _selected(entry)]
     for name in order:
@@ -209,7 +210,7 @@ def hysteresis_loops(entry: dict) -> list[dict]:
             if x and (y or yh):
                 loops.append({"x": x, "y": y if y and len(y) == len(x) else None,
                               "y_hat": yh if yh and len(yh) == len(x) else None,
-                              "label": lp.get("label", f"loop {i + 1}")})
+                              "label": lp.get("label") or lp.get("file") or f"loop {i + 1}"})
         if loops:
             return loops
     return []

@@ -10,6 +10,10 @@ A block is a small dict that the template renders generically:
 * ``{"type": "list", "caption": str, "items": [str], "level": ...}``
 * ``{"type": "pre", "caption": str, "text": str}``
 * ``{"type": "heading", "text": str, "id": str}``
+* ``{"type": "details", "summary": str, "blocks": [block], "open": bool}`` — collapsed
+  (``<details>``) long material: raw tables, pole lists
+* ``{"type": "claims", "caption": str, "items": [{"text", "holds", "value", "note"}]}`` —
+  a pass/fail list
 
 Only ``svg`` is :class:`markupsafe.Markup` (made by :func:`reports.figures.render_svg` from our
 own drawing code); every other string — names, file names, columns, project text — is plain
@@ -74,6 +78,12 @@ def note(text: str, level: str = "info") -> dict:
 
 def heading(text: str) -> dict:
     return {"type": "heading", "text": text, "id": slug(text)}
+
+
+def details(summary: str, blocks: list, *, open_: bool = False) -> dict:
+    """Collapsed long material (expanded when printing)."""
+    return {"type": "details", "summary": str(summary), "blocks": [b for b in blocks if b],
+            "open": bool(open_)}
 
 
 def table(columns, rows, caption: str = "") -> dict:

@@ -13,6 +13,7 @@ from reports.sections import (
     fmt,
     heading,
     items,
+    missing,
     note,
     records_table,
     table,
@@ -87,11 +88,14 @@ def kind_figures(kind: str, entry: dict, b: Builder) -> list[dict]:
     if kind == "elastomer":
         loops = fig.hysteresis_loops(entry)
         if loops:
+            figs = []
             for i, lp in enumerate(loops):
                 sub = "(a)" if i == 0 else "(b)" if i == 1 else ""
-                out.append(b.figure(fig.draw_hysteresis, lp, figure=f"Fig. 5.3{sub}",
-                                    size=(4.6, 3.2),
-                                    caption=f"ECM hysteresis loop: {lp.get('label', i + 1)}"))
+                figs.append(b.figure(fig.draw_hysteresis, lp, figure=f"Fig. 5.3{sub}",
+                                     size=(4.6, 3.4),
+                                     caption="ECM hysteresis loop, measured (grey) and ECM "
+                                             f"model (black dashed): {lp.get('label', i + 1)}"))
+            out.append({"type": "figures", "blocks": figs})
         else:
             out.append(b.figure(fig.draw_hysteresis, {}, figure="Fig. 5.3",
                                 caption="ECM hysteresis loops"))
@@ -101,6 +105,7 @@ def kind_figures(kind: str, entry: dict, b: Builder) -> list[dict]:
                             caption="ECM frequency response with its uncertainty band"))
     if kind == "graybox":
         records = [v for v in entry.get("validation") or [] if isinstance(v, dict)]
+        listed = records
         if not any(fig.validation_signals(r)[1] for r in records):
             sel = (entry.get("models") or {}).get(_selected(entry)) or {}
             records = [v for v in sel.get("validation") or [] if isinstance(v, dict)]
@@ -116,8 +121,14 @@ def kind_figures(kind: str, entry: dict, b: Builder) -> list[dict]:
                                 caption=f"Gray-box validation on {rec.get('file', i + 1)}: "
                                         "measured (grey) and simulated (black dashed)"))
         if not drawn:
-            out.append(b.figure(fig.draw_validation, {}, figure="Fig. 5.7",
-                                caption="Gray-box validation overlays"))
+            files = ", ".join(str(r.get("file")) for r in records or listed if r.get("file"))
+            out.append(missing(
+                "Fig. 5.7: Gray-box validation overlays — not available: the validation "
+                f"records{' (' + files + ')' if files else ''} store fit percentages only, no "
+                "time series. The figure needs, per record, \"t\" (list of n times, s) and "
+                "\"signals\": {name: {\"measured\": [n], \"simulated\": [n]}} for theta_m "
+                "and omega_m (Fig. 5.7 shows motor position and speed), decimated to ≤ 2000 "
+                "samples."))
     return out
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from reports.sections import Section, fmt, items, note, table
+from reports.sections import Section, cell, details, fmt, items, note, table
 
 
 def section(artifacts: dict) -> Section:
@@ -18,27 +18,39 @@ def section(artifacts: dict) -> Section:
                                         ["identification run", fmt(prov.get("date"))]],
                             "Run"))
     logs = [lg for lg in prov.get("logs") or [] if isinstance(lg, dict)]
-    rows = []
+    rows, hashes = [], []
     for lg in logs:
+        sha = str(lg.get("sha256") or "")
         rows.append([fmt(lg.get("experiment")), fmt(lg.get("role")), fmt(lg.get("file")),
-                     fmt(lg.get("kind")), fmt(lg.get("n_samples")),
-                     fmt(lg.get("sample_time_s")), fmt(lg.get("duration_s")),
-                     {"text": fmt(lg.get("sha256")), "class": "hash"}])
+                     fmt(lg.get("kind")), cell(fmt(lg.get("n_samples")), "num"),
+                     cell(fmt(lg.get("sample_time_s")), "num"),
+                     cell(fmt(lg.get("duration_s")), "num"),
+                     cell(sha[:12] + "…" if len(sha) > 12 else sha or "—", "hash")])
+        if sha:
+            hashes.append([fmt(lg.get("file")), cell(sha, "hash")])
     if rows:
         sec.blocks.append(table(["experiment", "role", "file", "kind", "samples",
-                                 "sample time [s]", "duration [s]", "SHA-256"], rows,
+                                 "sample time [s]", "duration [s]", "SHA-256 (start)"], rows,
                                 f"{len(rows)} log files"))
+        if hashes:
+            sec.blocks.append(details("Full SHA-256 of every log file",
+                                      [table(["file", "SHA-256"], hashes, "")]))
     else:
         sec.blocks.append(note("provenance.json lists no log files.", "warning"))
     crow = []
     for lg in logs:
         cols = lg.get("columns") if isinstance(lg.get("columns"), dict) else {}
         units = lg.get("units") if isinstance(lg.get("units"), dict) else {}
+        parts = []
         for canon in list(cols) + [u for u in units if u not in cols]:
-            crow.append([fmt(lg.get("file")), fmt(canon), fmt(cols.get(canon, canon)),
-                         fmt(units.get(canon, "SI"))])
+            col = str(cols.get(canon, canon))
+            unit = str(units.get(canon, "SI"))
+            parts.append(f"{canon} ← {col} [{unit}]" if col != str(canon)
+                         else f"{canon} [{unit}]")
+        if parts:
+            crow.append([fmt(lg.get("file")), cell(" · ".join(parts), "mapping")])
     if crow:
-        sec.blocks.append(table(["file", "signal", "file column", "unit in file"], crow,
+        sec.blocks.append(table(["file", "signal ← file column [unit in file]"], crow,
                                 "Column mapping and units (converted to SI on loading)"))
     warns = [f"{lg.get('file')}: {w}" for lg in logs for w in (lg.get("warnings") or [])]
     sec.blocks.append(items(warns, "Warnings raised while loading", "warning") if warns
