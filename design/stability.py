@@ -40,6 +40,7 @@ from typing import Any, Literal
 
 import control as ct
 import numpy as np
+import scipy.linalg
 from scipy.optimize import brentq
 
 from sysid.errors import DataError, SolverError
@@ -109,13 +110,23 @@ def _dataclass_dict(obj: Any) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Siso:
-    num: np.ndarray          # highest power first, same length as den (zero padded)
-    den: np.ndarray          # highest power first, den[0] != 0
+    """A SISO loop in factored form ``L = gain * prod(x - zeros) / prod(x - poles)``.
+
+    ``num``/``den`` are the polynomial coefficients of a TransferFunction input (highest power
+    first, zero padded to the same length) and None for a StateSpace input: the factored form
+    of a StateSpace comes from the state space itself (eigenvalues, invariant zeros), never
+    from its transfer-function polynomials, which are ill-conditioned for clustered roots
+    (see :func:`_ss_factored`).
+    """
+
+    num: np.ndarray | None
+    den: np.ndarray | None
     dt: float | None         # None: continuous
     ss: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None
     zeros: np.ndarray
     poles: np.ndarray
-    gain: float              # num_lead / den[0] (0 for L = 0)
+    gain: float              # leading coefficient ratio (0 for L = 0)
+    biproper: bool           # L(inf) = gain != 0 (as many finite zeros as poles)
 
     @property
     def discrete(self) -> bool:
@@ -124,6 +135,81 @@ class _Siso:
     @property
     def nyquist(self) -> float:
         return math.pi / self.dt if self.dt is not None else math.inf
+
+
+#: invariant zeros farther than this factor times the largest pole modulus (at least 1) are
+#: taken as infinite zeros of the Rosenbrock pencil (their finite value is round-off).
+_ZERO_RANGE = 1e8
+
+
+def _snap(roots: np.ndarray, dt: float | None, scale: float) -> np.ndarray:
+    """Round-off roots onto the exact points a structure puts them at: ``|r| <= 1e-12 scale``
+    -> 0 (continuous: an integrator computed as 1e-16 would count as a right half-plane root);
+    discrete ``|r - 1| <= 1e-12`` -> 1 and ``|r| <= 1e-12`` -> 0."""
+    r = roots.copy()
+    if dt is None:
+        r[np.abs(r) <= 1e-12 * scale] = 0.0
+    else:
+        r[np.abs(r - 1.0) <= 1e-12] = 1.0
+        r[np.abs(r) <= 1e-12] = 0.0
+    return r
+
+
+def _ss_factored(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, dt: float | None
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(zeros, poles, gain) of ``C (xI - A)^-1 B + D`` from the state space.
+
+    Poles are the eigenvalues of ``A``; zeros are the finite generalised eigenvalues of the
+    Rosenbrock pencil ``([[A, B], [C, D]], [[I, 0], [0, 0]])`` (QZ), which include the
+    decoupling zeros of a non-minimal realisation, so that those cancel against the matching
+    eigenvalues. The gain is fixed by one evaluation of the state space at a point of the
+    contour far from every root, so the factored form agrees with the state space there.
+
+    Why not ``ss2tf`` + ``np.roots``: a lifted discrete loop with several poles and zeros
+    within 1e-2 of ``z = 1`` (the 4 ms torque loop of Section 5.3.2) loses them to round-off
+    in the polynomial coefficients (roots move by ~5e-3, one pole leaves the unit circle), and
+    ``|L|`` computed from those roots is wrong near ``z = 1``: the closed-loop bandwidth came
+    out as 1e-5 rad/s instead of 31 rad/s.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex), np.zeros(0, complex), float(D)
+    poles = np.linalg.eigvals(A).astype(complex)
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:], M[n:, :n], M[n, n] = A, B, C, D
+    N = np.zeros((n + 1, n + 1))
+    N[:n, :n] = np.eye(n)
+    alpha, beta = scipy.linalg.eigvals(M, N, homogeneous_eigvals=True)
+    scale = max(1.0, float(np.max(np.abs(poles))))
+    finite = np.abs(alpha) < _ZERO_RANGE * scale * np.abs(beta)
+    zeros = (alpha[finite] / beta[finite]).astype(complex)
+    if D != 0.0:
+        if zeros.size != n:   # biproper: n finite zeros; a lost one is at "infinity" (huge)
+            raise DataError("the state-space loop has D != 0 but fewer than n finite zeros; "
+                            "rescale the state-space model")
+        return zeros, poles, float(D)
+    zeros, poles = _snap(zeros, dt, scale), _snap(poles, dt, scale)
+    # gain from one evaluation at the contour point farthest (relatively) from every root
+    roots = np.concatenate([poles, zeros])
+    if dt is None:
+        mags = np.abs(roots[np.abs(roots) > 0])
+        lo, hi = (float(mags.min()), float(mags.max())) if mags.size else (1.0, 1.0)
+        cand = 1j * np.geomspace(lo / 10.0, hi * 10.0, 41)
+        dist = np.min(np.abs(cand[:, None] - roots[None, :]), axis=1) / np.abs(cand)
+    else:
+        cand = np.exp(1j * np.linspace(0.05, 0.95, 41) * math.pi)
+        dist = np.min(np.abs(cand[:, None] - roots[None, :]), axis=1)
+    x = complex(cand[int(np.argmax(dist))])
+    try:
+        h = complex((C @ np.linalg.solve(x * np.eye(n) - A, B))[0, 0])
+    except np.linalg.LinAlgError:   # pragma: no cover - x is away from every pole
+        h = 0.0
+    if h == 0.0 or not np.isfinite(h):
+        return np.zeros(0, complex), poles, 0.0
+    with np.errstate(divide="ignore"):
+        log_ratio = (np.sum(np.log(x - poles)) - np.sum(np.log(x - zeros)))
+    g = h * np.exp(log_ratio)
+    return zeros, poles, float(g.real)
 
 
 def _trim(c: np.ndarray, rtol: float) -> np.ndarray:
@@ -135,7 +221,7 @@ def _trim(c: np.ndarray, rtol: float) -> np.ndarray:
 
 
 def _as_siso(sys: Any, *, what: str) -> _Siso:
-    """Validate a python-control SISO system and put it into polynomial and factored form."""
+    """Validate a python-control SISO system and put it into factored form."""
     if not isinstance(sys, (ct.TransferFunction, ct.StateSpace)):
         raise DataError(f"{what} must be a control.TransferFunction or control.StateSpace, "
                         f"got {type(sys).__name__}; build it with control.tf(num, den[, dt])")
@@ -147,23 +233,21 @@ def _as_siso(sys: Any, *, what: str) -> _Siso:
         raise DataError(f"{what} is discrete with an unspecified sample time (dt=True); "
                         f"give the sample time in seconds, e.g. control.tf(num, den, 0.001)")
     dt_f: float | None = None if (dt is None or dt == 0) else float(dt)
-    ss_data = None
     if isinstance(sys, ct.StateSpace):
         A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
         if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
             raise DataError(f"{what} has non-finite state-space matrices")
-        ss_data = (A, B, C, float(D[0, 0]))
-        tf = ct.ss2tf(sys)
-        num = _trim(np.atleast_1d(np.asarray(tf.num[0][0], dtype=float)), 1e-12)
-        den = _trim(np.atleast_1d(np.asarray(tf.den[0][0], dtype=float)), 1e-12)
-    else:
-        num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
-        den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
-        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-            raise DataError(f"{what} has non-finite coefficients: num={num.tolist()}, "
-                            f"den={den.tolist()}")
-        num = _trim(num, 0.0)
-        den = _trim(den, 0.0)
+        d0 = float(D[0, 0])
+        zeros, poles, gain = _ss_factored(A, B, C, d0, dt_f)
+        return _Siso(num=None, den=None, dt=dt_f, ss=(A, B, C, d0), zeros=zeros, poles=poles,
+                     gain=gain, biproper=d0 != 0.0)
+    num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+    den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise DataError(f"{what} has non-finite coefficients: num={num.tolist()}, "
+                        f"den={den.tolist()}")
+    num = _trim(num, 0.0)
+    den = _trim(den, 0.0)
     if not np.any(den):
         raise DataError(f"{what} has a zero denominator")
     if num.size > den.size and np.any(num):
@@ -173,8 +257,9 @@ def _as_siso(sys: Any, *, what: str) -> _Siso:
     zeros = np.roots(num) if np.any(num) else np.zeros(0, dtype=complex)
     poles = np.roots(den)
     gain = float(num[0] / den[0]) if np.any(num) else 0.0
-    return _Siso(num=num_p, den=den, dt=dt_f, ss=ss_data, zeros=np.asarray(zeros, complex),
-                 poles=np.asarray(poles, complex), gain=gain)
+    return _Siso(num=num_p, den=den, dt=dt_f, ss=None, zeros=np.asarray(zeros, complex),
+                 poles=np.asarray(poles, complex), gain=gain,
+                 biproper=bool(np.any(num)) and num.size == den.size)
 
 
 def _contour(w: np.ndarray, dt: float | None) -> np.ndarray:
@@ -233,6 +318,31 @@ def _eval_exact(num: np.ndarray, den: np.ndarray, x: complex) -> complex | None:
     if d == 0:
         return None
     return complex(np.polyval(num, x) / d)
+
+
+def _on_root(x: complex, roots: np.ndarray) -> bool:
+    """True when ``x`` lies on one of ``roots`` (within the axis snap, relative)."""
+    if roots.size == 0:
+        return False
+    return bool(np.any(np.abs(roots - x) <= _AXIS_SNAP * np.maximum(np.abs(roots), 1.0)))
+
+
+def _value(sys: _Siso, x: complex) -> complex | None:
+    """``L(x)`` at a point of the contour; None at a pole.
+
+    A TransferFunction is evaluated exactly from its polynomials; a StateSpace from its
+    factored form (the one every other frequency-domain quantity uses), so that a pole on the
+    contour (an integrator at ``s = 0``/``z = 1``) is recognised as one rather than as a huge
+    value of a round-off polynomial.
+    """
+    if sys.num is not None and sys.den is not None:
+        return _eval_exact(sys.num, sys.den, x)
+    if _on_root(x, sys.poles):
+        return None
+    if sys.gain == 0.0 or _on_root(x, sys.zeros):
+        return 0j
+    return complex(sys.gain * np.exp(np.sum(np.log(x - sys.zeros))
+                                     - np.sum(np.log(x - sys.poles))))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -577,6 +687,46 @@ def _first_crossing(t: np.ndarray, y: np.ndarray, level: float, interpolate: boo
     return float(t[i - 1] + (t[i] - t[i - 1]) * (level - y[i - 1]) / (y[i] - y[i - 1]))
 
 
+def _step_samples(T: ct.StateSpace, n: int, h: float, *, continuous: bool) -> np.ndarray:
+    """Unit-step response ``y_0 .. y_{n-1}`` at the instants ``k h`` from ``x_0 = 0``.
+
+    The recursion is the one python-control's ``step_response`` runs (continuous: the exact
+    sampling ``x_{k+1} = e^{Ah} x_k + (int_0^h e^{As} ds) B`` from the same augmented matrix
+    exponential; discrete: ``x_{k+1} = A x_k + B``), evaluated in blocks of ``m ~ sqrt(n)``
+    samples: ``x_{k+m} = A_d^m x_k + x_m`` (exact for a constant input), so a 200 000-sample
+    response costs ~900 small matrix products instead of a python loop over every sample.
+    """
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (T.A, T.B, T.C, T.D))
+    ns = A.shape[0]
+    d = float(D[0, 0])
+    if ns == 0:
+        return np.full(n, d)
+    if continuous:
+        M = np.zeros((ns + 2, ns + 2))
+        M[:ns, :ns], M[:ns, ns:ns + 1], M[ns, ns + 1] = A * h, B[:, :1] * h, 1.0
+        E = scipy.linalg.expm(M)
+        Ad, g = E[:ns, :ns], E[:ns, ns]   # Bd0 + Bd1 of python-control's first-order hold
+    else:
+        Ad, g = A, B[:, 0]
+    c = C[0]
+    m = max(1, min(n, int(math.sqrt(n))))
+    y = np.empty(n)
+    X = np.empty((ns, m))
+    x = np.zeros(ns)
+    for k in range(m):
+        X[:, k] = x
+        x = Ad @ x + g
+    y[:m] = c @ X + d
+    P = np.linalg.matrix_power(Ad, m)
+    k = m
+    while k < n:
+        kk = min(k + m, n)
+        X = P @ X[:, :kk - k] + x[:, None]      # x holds x_m
+        y[k:kk] = c @ X + d
+        k = kk
+    return y
+
+
 def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
     """Unit-step metrics of a stable SISO system ``T`` (continuous or discrete).
 
@@ -596,6 +746,7 @@ def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
                         f"{np.round(poles, 6).tolist()})")
     yss = ct.dcgain(T)
     yss = float(np.real(np.asarray(yss).reshape(-1)[0]))
+    ss_T = T if isinstance(T, ct.StateSpace) else ct.ss(T)
     if sys.dt is None:
         if poles.size == 0:
             sigma, fastest = 1.0, 1.0
@@ -618,8 +769,7 @@ def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
                 raise SolverError(f"step response of T needs {n} samples (slowest pole "
                                   f"|z| = {rmax:.12g}); the loop is too slow to simulate")
             t = np.arange(n) * sys.dt
-        resp = ct.step_response(T, timepts=t)
-        y = np.asarray(resp.outputs, dtype=float).reshape(-1)
+        y = _step_samples(ss_T, len(t), float(t[1] - t[0]), continuous=sys.dt is None)
         if not np.all(np.isfinite(y)):
             raise SolverError("step response of T contains non-finite values")
         if abs(yss) <= 1e-12 * max(float(np.max(np.abs(y))), 1e-300):
@@ -668,15 +818,15 @@ def _critical_gains(sys: _Siso, w: np.ndarray) -> list[tuple[float, float, float
             out.append((om, mag, 1.0 / mag))
     # omega = 0: L(0) (z = 1) real; a negative value is a crossing at DC
     x0 = 0.0 if sys.dt is None else 1.0
-    v0 = _eval_exact(sys.num, sys.den, x0)
+    v0 = _value(sys, x0)
     if v0 is not None and v0.real < 0 and abs(v0) > 0:
         out.append((0.0, abs(v0.real), 1.0 / abs(v0.real)))
     if sys.dt is not None:
         # Nyquist end z = -1 (omega = pi/dt), evaluated exactly
-        vn = _eval_exact(sys.num, sys.den, -1.0)
+        vn = _value(sys, -1.0)
         if vn is not None and vn.real < 0 and abs(vn) > 0:
             out.append((sys.nyquist, abs(vn.real), 1.0 / abs(vn.real)))
-    elif sys.gain < 0 and sys.num[0] != 0:
+    elif sys.gain < 0 and sys.biproper:
         # biproper continuous loop: L(inf) = gain < 0 -> poles through infinity at k* = 1/|g|
         out.append((math.inf, abs(sys.gain), 1.0 / abs(sys.gain)))
     out.sort(key=lambda item: item[0])
@@ -717,17 +867,29 @@ def _db(x: float) -> float:
 
 
 def _bandwidth(sys: _Siso, cl: np.ndarray, w: np.ndarray) -> float | None:
-    den_t = sys.den + sys.num
-    if sys.gain == 0 or den_t[0] == 0:
+    """Lowest frequency where ``|T| = |T(0)|/sqrt(2)``, ``T = L/(1+L)`` (stable loops only).
+
+    ``T`` is taken in factored form: the zeros of ``L``, the closed-loop poles ``cl``
+    (eigenvalues) and the leading gain (``g`` for a strictly proper ``L``, ``g/(1+g)`` for a
+    biproper one). The DC value and the curve come from the same factored form; the old code
+    mixed a polynomial DC value with roots of the (ill-conditioned) closed-loop polynomial,
+    which put the 4 ms torque loop's bandwidth at 1e-5 rad/s.
+    """
+    if sys.gain == 0:
         return None
+    if sys.biproper:
+        if 1.0 + sys.gain == 0.0:
+            return None
+        gain_t = sys.gain / (1.0 + sys.gain)
+    else:
+        gain_t = sys.gain
     x0 = 0.0 if sys.dt is None else 1.0
-    t0 = _eval_exact(sys.num, den_t, x0)
-    if t0 is None or abs(t0) == 0 or not np.isfinite(abs(t0)):
-        return None
-    gain_t = float(sys.num[np.flatnonzero(sys.num)[0]] / den_t[0])
-    zeros_t = sys.zeros
-    poles_t = np.roots(den_t)
-    target = math.log(abs(t0)) - 0.5 * math.log(2.0)
+    if _on_root(x0, sys.zeros) or _on_root(x0, cl):
+        return None        # T(0) = 0, or a closed-loop pole at DC (not a stable loop)
+    zeros_t, poles_t = sys.zeros, cl
+    log_t0 = (math.log(abs(gain_t)) + float(np.sum(np.log(np.abs(x0 - zeros_t))))
+              - float(np.sum(np.log(np.abs(x0 - poles_t)))))
+    target = log_t0 - 0.5 * math.log(2.0)
 
     def f(x):
         return _log_abs(sys, np.atleast_1d(x), zeros=zeros_t, poles=poles_t, gain=gain_t) - target
@@ -737,9 +899,8 @@ def _bandwidth(sys: _Siso, cl: np.ndarray, w: np.ndarray) -> float | None:
     if below.size == 0:
         return math.inf
     i = int(below[0])
-    if i == 0:
-        return float(w[0])
-    return _refine(lambda x: float(f(x)[0]), float(w[i - 1]), float(w[i]))
+    lo = float(w[i - 1]) if i > 0 else 0.0     # f(0) = ln(2)/2 > 0 by construction
+    return _refine(lambda x: float(f(x)[0]), lo, float(w[i]))
 
 
 def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> LoopVerdict:

@@ -309,6 +309,80 @@ def test_bandwidth_and_crossover_of_integrator_loop():
     assert math.isinf(v.gain_margin_upper) and not v.phase_crossovers
 
 
+def _clustered_discrete_integrator_loop(T=4e-3, p=0.9, seed=7):
+    """``L(z) = (1 - p)/(z - 1)`` (so ``T(z) = (1 - p)/(z - p)``) realised with five extra
+    unobservable modes at 0.99..0.999 and a random orthogonal change of coordinates: poles and
+    zeros cluster within 1e-2 of ``z = 1``, as in the lifted 4 ms torque loop of Section
+    5.3.2, where ss2tf + np.roots moves them by ~5e-3."""
+    cs = [0.999, 0.998, 0.997, 0.995, 0.99]
+    n = 1 + len(cs)
+    A = np.diag([1.0] + cs)
+    B = np.ones((n, 1))
+    C = np.zeros((1, n))
+    C[0, 0] = 1 - p
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(n, n)))
+    return ct.ss(Q @ A @ Q.T, Q @ B, C @ Q.T, [[0.0]], T)
+
+
+def test_discrete_bandwidth_with_poles_and_zeros_clustered_at_z_1():
+    """The bug of the 4 ms torque loop (Section 5.3.2): the verdict's bandwidth came out as
+    1e-5 rad/s (here 20.05 rad/s instead of 26.36) because |T| was computed from roots of
+    the ill-conditioned transfer-function polynomials. With T = (1-p)/(z-p),
+    |T(e^{j theta})| = 1/sqrt(2) at cos(theta) = (1 + p^2 - 2 (1-p)^2)/(2 p); |L| = 1 at
+    theta_c = 2 asin((1-p)/2) with PM = 90 - theta_c/2 (deg). Exact to 1e-9 (brentq)."""
+    T, p = 4e-3, 0.9
+    v = analyse_loop(_clustered_discrete_integrator_loop(T, p))
+    theta_b = math.acos((1 + p**2 - 2 * (1 - p) ** 2) / (2 * p))
+    theta_c = 2 * math.asin((1 - p) / 2)
+    assert v.stable
+    assert v.bandwidth_rad_s == pytest.approx(theta_b / T, rel=REL)
+    assert v.crossover_frequency_rad_s == pytest.approx(theta_c / T, rel=REL)
+    assert v.phase_margin_deg == pytest.approx(90 - math.degrees(theta_c) / 2, rel=1e-8)
+
+
+def test_state_space_factored_form_matches_direct_evaluation():
+    """The factored form of a StateSpace (eigenvalues, Rosenbrock-pencil zeros, gain) equals
+    C (xI - A)^-1 B + D on the contour (1e-9: a few ulps times the condition of the solve)."""
+    from design.stability import _as_siso, _log_abs, _phase
+
+    L = _clustered_discrete_integrator_loop()
+    sys_ = _as_siso(L, what="L")
+    w = np.logspace(-1, math.log10(math.pi / L.dt) - 0.01, 50)
+    x = np.exp(1j * w * L.dt)
+    A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
+    H = np.array([(C @ np.linalg.solve(xi * np.eye(A.shape[0]) - A, B))[0, 0] for xi in x])
+    np.testing.assert_allclose(np.exp(_log_abs(sys_, w)), np.abs(H), rtol=1e-9)
+    ph = _phase(sys_, w)
+    np.testing.assert_allclose(np.exp(1j * ph), H / np.abs(H), atol=1e-9)
+    # continuous: a two-mass loop as a state space with an integrator (pole at s = 0)
+    Lc = ct.ss(_two_mass_speed_loop())
+    sc = _as_siso(Lc, what="Lc")
+    wc = np.logspace(-1, 3, 60)
+    Hc = np.array([(np.asarray(Lc.C) @ np.linalg.solve(1j * wi * np.eye(Lc.nstates)
+                                                      - np.asarray(Lc.A), np.asarray(Lc.B)))
+                   [0, 0] for wi in wc])
+    np.testing.assert_allclose(np.exp(_log_abs(sc, wc)), np.abs(Hc), rtol=1e-9)
+
+
+def test_fast_step_response_equals_python_control():
+    """The blocked recursion of step_metrics equals python-control's step_response sample by
+    sample (continuous and discrete; 1e-12 relative: round-off of the block products)."""
+    from design.stability import _step_samples
+
+    rng = np.random.default_rng(3)
+    for dt in (0.0, 2e-3):
+        A = rng.normal(size=(6, 6))
+        A -= (np.max(np.linalg.eigvals(A).real) + 1.0) * np.eye(6)
+        if dt:
+            A /= 1.1 * np.max(np.abs(np.linalg.eigvals(A)))
+        S = ct.ss(A, rng.normal(size=(6, 1)), rng.normal(size=(1, 6)), [[0.3]], dt)
+        n = 5003
+        t = np.linspace(0, 20, n) if not dt else np.arange(n) * dt
+        ref = np.asarray(ct.step_response(S, timepts=t).outputs).reshape(-1)
+        y = _step_samples(S, n, float(t[1] - t[0]), continuous=not dt)
+        np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
 def test_state_space_input_gives_same_verdict():
     L = 2.0 / (s * (s + 1) * (s + 2))
     v_tf, v_ss = analyse_loop(L), analyse_loop(ct.ss(L))
