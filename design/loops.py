@@ -75,6 +75,7 @@ __all__ = [
     "evaluate_torque",
     "evaluate_position",
     "tf_coefficients",
+    "freqresp",
 ]
 
 
@@ -335,11 +336,32 @@ def _open_loop_dict(Lc: Any, Ld: Any) -> dict[str, Any]:
             "discrete": {"num": nd, "den": dd, "dt": float(Ld.dt)}}
 
 
+def freqresp(sys: Any, w: np.ndarray) -> np.ndarray:
+    """Complex SISO response at ``x = j w`` (continuous) or ``x = exp(j w dt)`` (discrete).
+
+    A StateSpace is evaluated as ``C (xI - A)^-1 B + D`` with one batched LU solve over all
+    frequencies (the per-frequency loop of ``control.frequency_response`` costs ~50 ms for
+    1500 points); a TransferFunction by its polynomials. Same numbers to round-off.
+    """
+    w = np.asarray(w, dtype=float).reshape(-1)
+    dt = sys.dt
+    x = 1j * w if dt in (None, 0) else np.exp(1j * w * float(dt))
+    if isinstance(sys, ct.TransferFunction):
+        num, den = np.asarray(sys.num[0][0], float), np.asarray(sys.den[0][0], float)
+        return np.polyval(num, x) / np.polyval(den, x)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0]
+    if n == 0:
+        return np.full(w.shape, complex(D[0, 0]))
+    M = x[:, None, None] * np.eye(n) - A[None, :, :]
+    v = np.linalg.solve(M, np.broadcast_to(B[:, :1].astype(complex), (w.size, n, 1)))
+    return (v[:, :, 0] @ C[0]) + D[0, 0]
+
+
 def _bode(L: Any, w: np.ndarray) -> dict[str, Any]:
     if L.dt not in (None, 0):
         w = w[w < math.pi / L.dt]
-    resp = ct.frequency_response(L, w)
-    H = np.asarray(resp.complex).reshape(-1)
+    H = freqresp(L, w)
     return {"omega": w, "magnitude_db": 20 * np.log10(np.abs(H)),
             "phase_deg": np.degrees(np.unwrap(np.angle(H)))}
 
@@ -394,12 +416,9 @@ def speed_loops(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = SpeedSpe
     return Lc, Ld
 
 
-def _pm_and_crossover(L: Any, w: np.ndarray) -> tuple[float, float]:
-    """Cheap first-crossover phase margin on a grid (design iterations only; verdicts use
-    :func:`design.stability.analyse_loop`)."""
-    if L.dt not in (None, 0):
-        w = w[w < math.pi / L.dt]
-    H = np.asarray(ct.frequency_response(L, w).complex).reshape(-1)
+def _pm_and_crossover(H: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Cheap first-crossover phase margin of the response ``H`` on the grid ``w`` (design
+    iterations only; verdicts use :func:`design.stability.analyse_loop`)."""
     mag = np.abs(H)
     idx = np.flatnonzero((mag[:-1] >= 1) & (mag[1:] < 1))
     if idx.size == 0:
@@ -437,13 +456,21 @@ def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
     w = np.logspace(0, 4, 1500)
     u_max, _ = _u_limit(model, options)
     z = spec.zero_rad_s
+    # the plant responses do not depend on the gains: evaluate them once, and the PI
+    # (k + i/s, backward Euler ((k + iT) z - k)/(z - 1)) and the delay z^-d on the grid
+    T = spec.sample_time_s
+    G = speed_plant(model, load="free", options=options)
+    Gw = freqresp(G, w)
+    wd = w[w < math.pi / T]
+    zd = np.exp(1j * wd * T)
+    Hdw = freqresp(zoh_with_speed_estimate(G, T), wd) * zd ** (-spec.delay_samples)
 
     def ok(k: float) -> bool:
-        g = PIGains(k, k * z)
-        _, Ld = speed_loops(model, g, spec=spec, options=options)
-        Lc, _ = speed_loops(model, g, spec=spec, options=options)
-        pm, wc = _pm_and_crossover(Ld, w)
-        _, wcc = _pm_and_crossover(Lc, w)
+        i = k * z
+        Lcw = (k + i / (1j * w)) * Gw
+        Ldw = ((k + i * T) * zd - k) / (zd - 1.0) * Hdw
+        pm, wc = _pm_and_crossover(Ldw, wd)
+        _, wcc = _pm_and_crossover(Lcw, w)
         # 0.5 % below the crossover limit: the grid interpolation error of this cheap estimate
         lim = 0.995 * spec.bandwidth_max_rad_s
         return (pm >= spec.phase_margin_deg and (math.isnan(wcc) or wcc <= lim)
@@ -543,8 +570,9 @@ def torque_loops(model: DriveModel, speed: PIGains, gains: PIGains, *,
     return Lc, Ld
 
 
-def _bandwidth_cheap(L: Any, w: np.ndarray) -> float:
-    H = np.asarray(ct.frequency_response(L, w).complex).reshape(-1)
+def _bandwidth_cheap(H: np.ndarray, w: np.ndarray) -> float:
+    """First grid frequency where ``|T| = |H/(1+H)|`` is 3 dB below its first value (design
+    iterations only)."""
     T = np.abs(H / (1 + H))
     idx = np.flatnonzero(T < T[0] / math.sqrt(2))
     return float(w[idx[0]]) if idx.size else math.inf
@@ -560,10 +588,10 @@ def design_torque(model: DriveModel, speed: PIGains, *, spec: TorqueSpec = Torqu
     w = np.logspace(-1, 3, 800)
     z = spec.bandwidth_rad_s
     G = torque_plant(model, speed, load=spec.load, options=options)
+    Gw = freqresp(G, w) * (1.0 + z / (1j * w))     # L(jw)/k: the PI k (1 + z/s) on G
 
     def bw(k: float) -> float:
-        L = ct.series(ct.ss([[0.0]], [[1.0]], [[k * z]], [[k]]), G)
-        return _bandwidth_cheap(L, w)
+        return _bandwidth_cheap(k * Gw, w)
 
     lo, hi = 1e-3, 1e3
     if bw(hi) < z:
@@ -645,12 +673,9 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
                              note=f"largest stable i at k = {gains.k:g}: {i_up:.6g}"))
     bw = spec.bandwidth_rad_s
     rng = (bw * (1 - spec.bandwidth_tolerance), bw * (1 + spec.bandwidth_tolerance))
-    # -3 dB bandwidth of T = L/(1+L) on a dense grid from 0.01 rad/s: for the lifted discrete
-    # loop (poles of L at and near z = 1) LoopVerdict.bandwidth_rad_s returned 1.1e-5 rad/s
-    # although |T| = 1.00 up to 1 rad/s (docs/design.md); both verdict values are in the report
-    wg = np.logspace(-2, math.log10(math.pi / spec.sample_time_s) - 1e-3, 4000)
-    bws = {id(vc): _bandwidth_cheap(Lc, wg), id(vd): _bandwidth_cheap(Ld, wg)}
-    _spec_both(checks, "bandwidth", vc=vc, vd=vd, get=lambda v: bws[id(v)],
+    # the verdict's -3 dB bandwidth of T = L/(1+L) (exact, brentq-refined; for the lifted
+    # discrete loop this once needed a dense-grid workaround, see docs/design.md)
+    _spec_both(checks, "bandwidth", vc=vc, vd=vd, get=lambda v: v.bandwidth_rad_s,
                required=rng, kind="range", unit="rad/s")
     _spec_both(checks, "settling_time", vc=vc, vd=vd, get=lambda v: v.step.settling_time_s,
                required=spec.settling_time_max_s, kind="max", unit="s")
@@ -660,10 +685,8 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
         _spec_both(checks, "phase_margin", vc=vc, vd=vd, get=lambda v: v.phase_margin_deg,
                    required=spec.phase_margin_deg, kind="min", unit="deg")
     report: dict[str, Any] = {"routh": routh, "spec": spec.to_dict(),
-                              "bandwidth_3db_rad_s": {"continuous": bws[id(vc)],
-                                                      "discrete": bws[id(vd)]},
-                              "verdict_bandwidth_rad_s": {"continuous": vc.bandwidth_rad_s,
-                                                          "discrete": vd.bandwidth_rad_s}}
+                              "bandwidth_3db_rad_s": {"continuous": vc.bandwidth_rad_s,
+                                                      "discrete": vd.bandwidth_rad_s}}
     if with_report:
         w = np.logspace(-1, math.log10(math.pi / spec.sample_time_s) + 0.3, 300)
         report["bode"] = {"continuous": _bode(Lc, w), "discrete": _bode(Ld, w)}

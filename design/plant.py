@@ -35,6 +35,7 @@ loops have no spurious pole at the origin.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -315,6 +316,57 @@ def pd_law(gains: PDGains) -> ct.TransferFunction:
     return ct.tf([gains.d_p, gains.k_p], [1.0])
 
 
+def _hashable(*args) -> bool:
+    try:
+        hash(args)
+    except TypeError:
+        return False
+    return True
+
+
+@functools.lru_cache(maxsize=16)
+def _cascade_free(model: DriveModel, speed: PIGains, torque: PIGains,
+                  options: PlantOptions) -> tuple:
+    """The cascade on a free load with the outer law open: inputs ``tau_des``, ``tau_l``;
+    outputs ``theta_l``, ``omega_l``, ``tau_s``. Cached per (model, gains, options): the PD
+    grids of Sections 5.3.3/5.3.4 close this one system with a hundred static gains.
+    Returned as read-only arrays ``(A, B, C, D, state_labels)``."""
+    outs = ("omega_m", "tau_s", "theta_l", "omega_l")
+    parts = _cascade_parts(model, speed, torque, "free", options, outs)
+    W = _connect(parts, ["tau_des", "tau_l"], ["theta_l", "omega_l", "tau_s"], "W_open")
+    mats = tuple(np.array(M, dtype=float) for M in (W.A, W.B, W.C, W.D))
+    for M in mats:
+        M.setflags(write=False)
+    return (*mats, tuple(W.state_labels))
+
+
+def _close_pd(model: DriveModel, speed: PIGains, torque: PIGains, outer: PDGains,
+              options: PlantOptions) -> ct.StateSpace:
+    """Eq. (5.12) closed on the cached open cascade by plain state-space algebra:
+    ``tau_des = k_p theta_ref - k_p theta_l - d_p omega_l`` (a static law, so the closed loop
+    has the open cascade's states in the same order as ``control.interconnect`` gives)."""
+    if _hashable(model, speed, torque, options):
+        A, B, C, D, labels = _cascade_free(model, speed, torque, options)
+    else:  # pragma: no cover - every DriveModel of the package is hashable
+        A, B, C, D, labels = _cascade_free.__wrapped__(model, speed, torque, options)
+    K = np.array([outer.k_p, outer.d_p])           # on (theta_l, omega_l), rows 0 and 1
+    b_u, b_l = B[:, 0], B[:, 1]
+    den = 1.0 + K @ D[:2, 0]
+    if abs(den) <= 1e-12:   # pragma: no cover - the drive has no feed-through to theta_l
+        raise DataError("the PD law makes an algebraic loop with the cascade (1 + K D = 0)")
+    f_x = -(K @ C[:2]) / den                        # tau_des = f_x x + f_r theta_ref + f_l tau_l
+    f_r = outer.k_p / den
+    f_l = -(K @ D[:2, 1]) / den
+    Acl = A + np.outer(b_u, f_x)
+    Bcl = np.column_stack([b_u * f_r, b_l + b_u * f_l])
+    Ccl = np.vstack([C + np.outer(D[:, 0], f_x), f_x])
+    Dcl = np.vstack([np.column_stack([D[:, 0] * f_r, D[:, 1] + D[:, 0] * f_l]),
+                     [f_r, f_l]])
+    return ct.ss(Acl, Bcl, Ccl, Dcl, inputs=["theta_ref", "tau_l"],
+                 outputs=["theta_l", "omega_l", "tau_hat", "tau_des"], states=list(labels),
+                 name="W_p")
+
+
 def outer_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains,
                       outer: PDGains | ct.TransferFunction | ct.StateSpace, *,
                       options: PlantOptions = DEFAULT_OPTIONS) -> ct.StateSpace:
@@ -322,24 +374,24 @@ def outer_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains,
     :class:`PDGains` (eq. 5.12: ``tau_des = k_p (theta_ref - theta_l) - d_p omega_l``, the
     derivative on the measured speed only) or any proper continuous SISO LTI ``K(s)`` with
     ``tau_des = K(s) (theta_ref - theta_l)``. Inputs ``theta_ref``, ``tau_l``; outputs
-    ``theta_l``, ``omega_l``, ``tau_hat``, ``tau_des``."""
+    ``theta_l``, ``omega_l``, ``tau_hat``, ``tau_des``.
+
+    The PD law is closed on a cached open cascade (:func:`_close_pd`, equal to the
+    ``control.interconnect`` result to round-off, tests/test_plant.py); a dynamic law is
+    interconnected."""
+    if isinstance(outer, PDGains):
+        return _close_pd(model, speed, torque, outer, options)
     outs = ("omega_m", "tau_s", "theta_l", "omega_l")
     parts = _cascade_parts(model, speed, torque, "free", options, outs)
-    if isinstance(outer, PDGains):
-        K = ct.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((1, 0)),
-                  [[outer.k_p, -outer.k_p, -outer.d_p]],
-                  inputs=["theta_ref", "theta_l", "omega_l"], outputs=["tau_des"], name="K")
-        parts.append(K)
-    else:
-        if not isinstance(outer, ct.TransferFunction | ct.StateSpace) or outer.ninputs != 1 \
-                or outer.noutputs != 1:
-            raise DataError("outer law must be PDGains or a SISO control.TransferFunction")
-        if outer.dt not in (None, 0):
-            raise DataError("outer law must be continuous for the continuous cascade")
-        Ks = ct.ss(outer)
-        parts.append(ct.ss(Ks.A, Ks.B, Ks.C, Ks.D, inputs=["e_p"], outputs=["tau_des"],
-                           name="K"))
-        parts.append(ct.summing_junction(inputs=["theta_ref", "-theta_l"], output="e_p"))
+    if not isinstance(outer, ct.TransferFunction | ct.StateSpace) or outer.ninputs != 1 \
+            or outer.noutputs != 1:
+        raise DataError("outer law must be PDGains or a SISO control.TransferFunction")
+    if outer.dt not in (None, 0):
+        raise DataError("outer law must be continuous for the continuous cascade")
+    Ks = ct.ss(outer)
+    parts.append(ct.ss(Ks.A, Ks.B, Ks.C, Ks.D, inputs=["e_p"], outputs=["tau_des"],
+                       name="K"))
+    parts.append(ct.summing_junction(inputs=["theta_ref", "-theta_l"], output="e_p"))
     W = _connect(parts, ["theta_ref", "tau_l"], ["theta_l", "omega_l", "tau_s", "tau_des"],
                  "W_p")
     return _rename(W, {"tau_s": "tau_hat"}, "W_p")

@@ -13,10 +13,12 @@ from design.loops import (
     evaluate_speed,
     evaluate_torque,
     fig_5_13_pair,
+    freqresp,
     speed_loops,
     torque_loops,
 )
 from design.plant import PDGains, PIGains
+from design.stability import analyse_loop
 from sysid.models import DriveModel
 
 M = DriveModel.thesis()
@@ -130,3 +132,40 @@ def test_speed_loops_discrete_has_sample_time():
     assert Ld.dt == 2e-3
     _, Lt = torque_loops(M, SPEED, TORQUE, spec=TorqueSpec())
     assert Lt.dt == 4e-3
+
+
+def test_discrete_torque_loop_bandwidth_equals_closed_loop_state_space():
+    """The 4 ms lifted torque loop of Section 5.3.2 (Table 5.8 gains): the verdict's -3 dB
+    bandwidth (once 1e-5 rad/s from ill-conditioned polynomial roots) equals the first
+    frequency where |T(e^{jwT})|, evaluated from the closed-loop state space, drops below
+    |T(1)|/sqrt(2): within the 0.05 % spacing of a 20 000-point grid."""
+    _, Ld = torque_loops(M, SPEED, TORQUE)
+    v = analyse_loop(Ld)
+    T = ct.feedback(Ld, 1)
+    A, B, C, D = (np.asarray(x) for x in (T.A, T.B, T.C, T.D))
+    n = A.shape[0]
+    w = np.logspace(-3, np.log10(np.pi / Ld.dt) - 1e-6, 20000)
+    z = np.exp(1j * w * Ld.dt)
+    H = np.linalg.solve(z[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (w.size, n, 1)))
+    mag = np.abs(H[:, :, 0] @ C[0] + D[0, 0])
+    t0 = abs((C @ np.linalg.solve(np.eye(n) - A, B))[0, 0] + D[0, 0])
+    i = int(np.flatnonzero(mag < t0 / np.sqrt(2))[0])
+    assert v.stable and t0 == pytest.approx(1.0, rel=1e-9)   # type-2 loop: T(1) = 1
+    assert w[i - 1] <= v.bandwidth_rad_s <= w[i]
+    assert 24 < v.bandwidth_rad_s < 36                       # the 30 rad/s ± 20 % spec
+
+
+def test_torque_bandwidth_spec_uses_the_verdict(torque_result):
+    for tag in ("continuous", "discrete"):
+        v = getattr(torque_result, f"verdict_{tag}")
+        assert _spec(torque_result, f"bandwidth ({tag})").achieved == v.bandwidth_rad_s
+
+
+def test_freqresp_equals_python_control():
+    """The batched solve of design.loops.freqresp equals control.frequency_response (1e-10
+    relative: the same LU solves, different order of operations)."""
+    for L in torque_loops(M, SPEED, TORQUE) + speed_loops(M, SPEED):
+        top = np.pi / L.dt if L.dt else 1e4
+        w = np.logspace(-1, np.log10(top) - 1e-3, 97)
+        ref = np.asarray(ct.frequency_response(L, w).complex).reshape(-1)
+        np.testing.assert_allclose(freqresp(L, w), ref, rtol=1e-10)

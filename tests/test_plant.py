@@ -81,3 +81,29 @@ def test_pd_impedance_matches_output_inertia_at_high_frequency():
     w = 1e5
     z = abs(np.polyval(Z.num[0][0], 1j * w) / np.polyval(Z.den[0][0], 1j * w))
     assert z == pytest.approx(M.J_l * w, rel=0.05)  # k3/ω and d_L are < 5 % of J_L ω there
+
+
+@pytest.mark.parametrize("gains", [PDGains(0.001, 0.001), PDGains(10, 0.1), PDGains(200, 10)])
+@pytest.mark.parametrize("actuation", ["duty", "torque"])
+def test_pd_closed_loop_fast_path_equals_interconnect(gains, actuation):
+    """The PD law (eq. 5.12) closed by state-space algebra on the cached open cascade equals
+    control.interconnect of the same blocks: same states in the same order, matrices to
+    1e-12 relative (round-off of one product)."""
+    from design.plant import _cascade_parts, _connect, _rename, outer_closed_loop
+
+    opts = PlantOptions(actuation=actuation)
+    W = outer_closed_loop(M, SPEED, TORQUE, gains, options=opts)
+    parts = _cascade_parts(M, SPEED, TORQUE, "free", opts,
+                           ("omega_m", "tau_s", "theta_l", "omega_l"))
+    parts.append(ct.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((1, 0)),
+                       [[gains.k_p, -gains.k_p, -gains.d_p]],
+                       inputs=["theta_ref", "theta_l", "omega_l"], outputs=["tau_des"],
+                       name="K"))
+    R = _rename(_connect(parts, ["theta_ref", "tau_l"],
+                         ["theta_l", "omega_l", "tau_s", "tau_des"], "W_p"),
+                {"tau_s": "tau_hat"}, "W_p")
+    assert W.state_labels == R.state_labels
+    assert W.input_labels == R.input_labels and W.output_labels == R.output_labels
+    for a, b in ((W.A, R.A), (W.B, R.B), (W.C, R.C), (W.D, R.D)):
+        a, b = np.asarray(a), np.asarray(b)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(b))))
