@@ -43,6 +43,7 @@ __all__ = [
     "RouthTable",
     "StabilityRegion",
     "pi_characteristic_polynomial",
+    "routh_stable",
     "routh_table",
     "stability_region",
 ]
@@ -92,6 +93,7 @@ class RouthTable:
     special_cases: tuple[RouthSpecialCase, ...]
     epsilon: float
     epsilon_consistent: bool
+    rhp_roots_from: str = "table"
 
     @property
     def stable(self) -> bool:
@@ -111,6 +113,7 @@ class RouthTable:
             "status": self.status, "stable": self.stable, "marginal": self.marginal,
             "special_cases": [c.to_dict() for c in self.special_cases],
             "epsilon": self.epsilon, "epsilon_consistent": self.epsilon_consistent,
+            "rhp_roots_from": self.rhp_roots_from,
         }
 
 
@@ -222,6 +225,32 @@ def _build(c: np.ndarray, epsilon: float, zero_tol: float):
     return rows[: n + 1], first, changes, specials, axis_roots, repeated_axis
 
 
+def _count_without_epsilon(c: np.ndarray, zero_tol: float) -> tuple[int, str] | None:
+    """RHP root count of ``c`` from a table without special cases of a polynomial with the
+    same RHP roots: the reversed one ``s^n c(1/s)`` (roots ``1/r``, same half-plane; needs
+    ``c(0) != 0``) and either of them times ``(s + 1)^m``, ``m = 1, 2, 3`` (adds roots at -1,
+    fills the zero coefficients that made the epsilon substitutions). None when every
+    candidate needs a special case too."""
+    bases: list[tuple[np.ndarray, str]] = [(c, "p(s)")]
+    if c[-1] != 0.0:
+        bases.append((c[::-1].copy(), "s^n p(1/s)"))
+    cands: list[tuple[np.ndarray, str]] = bases[1:]
+    for m in (1, 2, 3):
+        for base, label in bases:
+            cc = base
+            for _ in range(m):
+                cc = np.polymul(cc, [1.0, 1.0])
+            cands.append((cc, f"(s + 1)^{m} {label}"))
+    for cc, label in cands:
+        cc = cc / np.max(np.abs(cc))
+        if cc[0] < 0:
+            cc = -cc
+        _, _, ch, sp, _, _ = _build(cc, 1e-6, zero_tol)
+        if not sp:
+            return ch, label
+    return None
+
+
 def routh_table(coeffs: Sequence[float], *, epsilon: float = 1e-6,
                 zero_tol: float = 1e-10) -> RouthTable:
     """Routh array of the real polynomial ``coeffs`` (highest power first).
@@ -246,12 +275,21 @@ def routh_table(coeffs: Sequence[float], *, epsilon: float = 1e-6,
     if c[0] < 0:
         c = -c
     rows, first, changes, specials, axis, repeated = _build(c, epsilon, zero_tol)
+    table_changes = changes
     consistent = True
+    source = "table"
     if any(sc.kind == "epsilon" for sc in specials):
         _, _, changes2, _, _, _ = _build(c, epsilon * 1e-3, zero_tol)
         if changes2 != changes:
             consistent = False
             changes = max(changes, changes2)
+        if not any(sc.kind == "zero_row" for sc in specials):
+            # the epsilon method with a fixed epsilon can miscount when epsilon enters several
+            # rows (s^7 - s^3 - 2 s^2 - 3: 5 instead of 3); count on an equivalent polynomial
+            # whose table has no special case instead
+            alt = _count_without_epsilon(c, zero_tol)
+            if alt is not None:
+                changes, source = alt
     if changes > 0:
         status: Literal["stable", "marginal", "unstable"] = "unstable"
     elif specials:
@@ -264,10 +302,11 @@ def routh_table(coeffs: Sequence[float], *, epsilon: float = 1e-6,
     return RouthTable(coefficients=tuple(float(x) for x in c_in), degree=n,
                       powers=tuple(range(n, -1, -1)),
                       rows=tuple(tuple(float(x) for x in r) for r in rows),
-                      first_column=tuple(float(x) for x in first), sign_changes=changes,
-                      rhp_roots=changes, imaginary_axis_roots=tuple(axis), status=status,
+                      first_column=tuple(float(x) for x in first),
+                      sign_changes=table_changes, rhp_roots=changes,
+                      imaginary_axis_roots=tuple(axis), status=status,
                       special_cases=tuple(specials), epsilon=epsilon,
-                      epsilon_consistent=consistent)
+                      epsilon_consistent=consistent, rhp_roots_from=source)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -310,8 +349,48 @@ class StabilityRegion:
                 "all_cross_checks_pass": self.all_cross_checks_pass}
 
 
+def routh_stable(coeffs: Sequence[float], *, zero_tol: float = 1e-10) -> bool:
+    """``routh_table(coeffs).stable``, without building the table object.
+
+    The same arithmetic as :func:`routh_table` (coefficients scaled to ``max|c| = 1`` with a
+    positive leading one, each row scaled to ``max|row| = 1``, the same relative cancellation
+    test), stopping at the first sign change or the first special case: a zero first-column
+    element or a zero row always means "not stable" there, so no epsilon table is needed.
+    About ten times faster; the stability-region scans call it a few thousand times.
+    """
+    c = _clean_coeffs(coeffs, "polynomial")
+    n = c.size - 1
+    if n == 0:
+        return True
+    c = c / np.max(np.abs(c))
+    if c[0] < 0:
+        c = -c
+    width = n // 2 + 1
+    cl = [float(x) for x in c]
+    a = cl[0::2] + [0.0] * (width - len(cl[0::2]))
+    b = cl[1::2] + [0.0] * (width - len(cl[1::2]))
+    for i in range(1, n + 1):
+        if not b[0] > 0.0:          # a zero (special case) or a sign change
+            return False
+        if i == n:
+            return True
+        a0, b0 = a[0], b[0]
+        new = []
+        for j in range(width - 1):
+            p1 = b0 * a[j + 1]
+            p2 = a0 * b[j + 1]
+            val = p1 - p2
+            if abs(val) <= zero_tol * (abs(p1) + abs(p2)):
+                val = 0.0
+            new.append(val / b0)
+        new.append(0.0)
+        m = max(abs(x) for x in new)
+        a, b = b, ([x / m for x in new] if m > 0 else new)
+    return True   # pragma: no cover - the loop returns at i == n
+
+
 def _stable(fn: Callable[[float, float], Sequence[float]], k: float, i: float) -> bool:
-    return routh_table(fn(k, i)).stable
+    return routh_stable(fn(k, i))
 
 
 def _max_re(coeffs: Sequence[float]) -> tuple[float, float]:

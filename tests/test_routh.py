@@ -10,7 +10,12 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from design.routh import pi_characteristic_polynomial, routh_table, stability_region
+from design.routh import (
+    pi_characteristic_polynomial,
+    routh_stable,
+    routh_table,
+    stability_region,
+)
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -128,6 +133,27 @@ def test_routh_agrees_with_eigenvalues(coeffs):
     n_rhp = int(np.sum(r.real > 0))
     assert t.rhp_roots == n_rhp
     assert t.stable == (n_rhp == 0)
+
+
+def test_epsilon_in_two_rows_does_not_miscount():
+    """s^7 - s^3 - 2 s^2 - 3 (found by the property test below): epsilon enters the s^6 and
+    the s^5 rows and the fixed-epsilon table shows 5 sign changes for 3 RHP roots (np.roots:
+    0.50 +- 0.97j and 1.38). The count then comes from (s + 1) s^7 p(1/s), whose table has
+    no special case."""
+    c = [1.0, 0.0, 0.0, 0.0, -1.0, -2.0, 0.0, -3.0]
+    t = routh_table(c)
+    assert int(np.sum(np.roots(c).real > 0)) == 3
+    assert t.sign_changes == 5 and t.rhp_roots == 3
+    assert t.rhp_roots_from != "table" and t.status == "unstable"
+    assert routh_table([1, 1, 2, 2, 3]).rhp_roots == 2
+
+
+@settings(max_examples=1000, deadline=None)
+@given(_polynomials())
+def test_fast_routh_verdict_equals_table(coeffs):
+    """routh_stable (the stability-region scans' fast path) gives routh_table(...).stable."""
+    assume(coeffs[0] != 0)
+    assert routh_stable(coeffs) == routh_table(coeffs).stable
 
 
 # --------------------------------------------------------------------- stability region
