@@ -57,10 +57,22 @@ def test_small_run_writes_the_contract_keys():
 @pytest.mark.slow
 def test_default_run_matches_the_thesis_claims():
     """The default configuration: 4356 node combinations (Section 2.3.4), all four m of
-    Table 2.5, the NLP on 5 angles. Takes ~25 s."""
+    Table 2.5, the NLP on 7 angles. Takes ~10 s on one core."""
     d = run_muscle_analyses(load_muscle_config()).to_dict()
     _check_contract(d)
     assert d["node_prediction"]["combinations"] == 4356
     assert [k["m"] for k in d["spline_knots"]] == [4, 6, 8, 10]
     # the NLP matches or beats Table 3.5 on E (unreachable bins charged 1, Section 3.3)
     assert d["optimal_setup"]["objective"] <= d["optimal_setup"]["objective_table_3_5"]
+    # 7 angles: exact E 105.75, grid 108.89 (docs/muscles.md) against Table 3.5's 175.53 and
+    # the 111.05 of the earlier independent-start formulation. IPOPT is deterministic, but
+    # another casadi/MUMPS build may land in a neighbouring local optimum: the bound 108 lies
+    # above the 107.17 reached without the eps = 0.001 step and below 111.05.
+    assert d["optimal_setup"]["n_angles"] == 7
+    assert d["optimal_setup"]["objective_table_3_5"] == pytest.approx(175.528, abs=1e-3)
+    assert d["optimal_setup"]["objective"] < 108.0
+    assert d["brute_force"]["objective_found"] < 111.0
+    # warm-started continuation and smoothing study are there and cheap
+    assert [c["smoothing"] for c in d["nlp"]["continuation"]] == [0.003, 0.001]
+    assert d["nlp"]["smoothing_study"][0]["smoothing"] == 0.1
+    assert all(c["iterations"] < 150 for c in d["nlp"]["continuation"])

@@ -64,3 +64,27 @@ def test_missing_and_invalid_files(tmp_path):
 def test_empty_smoothing_study_is_allowed():
     cfg = parse_muscle_config({"optimal_setup": {"smoothing_study": []}}, file="x.toml")
     assert cfg.optimal_setup.smoothing_study == ()
+
+
+def test_continuation_and_table_3_4_start_keys():
+    cfg = parse_muscle_config({"optimal_setup": {"continuation": [0.005, 0.002],
+                                                 "include_table_3_4_start": True}},
+                              file="x.toml")
+    assert cfg.optimal_setup.continuation == (0.005, 0.002)
+    assert cfg.optimal_setup.include_table_3_4_start is True
+    assert parse_muscle_config({"optimal_setup": {"continuation": []}},
+                               file="x.toml").optimal_setup.continuation == ()
+    with pytest.raises(ProjectError, match=r"optimal_setup\.continuation\[0\] must be > 0"):
+        parse_muscle_config({"optimal_setup": {"continuation": [0.0]}}, file="x.toml")
+
+
+def test_packaged_config_equals_its_dataset_copy_and_the_dataclass_defaults():
+    """datasets/thesis_drive/muscle.toml is a copy of the packaged default, and the dataclass
+    defaults are the packaged values (an empty muscle.toml runs the same analysis)."""
+    path = default_muscle_config_path()
+    copy = path.parents[2] / "datasets" / "thesis_drive" / "muscle.toml"
+    assert copy.read_text() == path.read_text()
+    packaged = load_muscle_config(path).to_dict()
+    empty = parse_muscle_config({}, file="x.toml").to_dict()
+    packaged.pop("source"), empty.pop("source")
+    assert packaged == empty

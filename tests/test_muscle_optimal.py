@@ -11,6 +11,7 @@ from design.muscle.model import four_muscle_setup
 from design.muscle.optimal import (
     ACCEPTABLE,
     LOWER,
+    SIDES,
     START_TABLE_3_4,
     TABLE_3_5,
     UPPER,
@@ -20,6 +21,7 @@ from design.muscle.optimal import (
     max_stiffness_at_torque,
     muscle_tables,
     region_angles,
+    screen_starts,
     solve_optimal_setup,
     torque_edges,
 )
@@ -94,7 +96,7 @@ def test_grid_evaluator_equals_a_plain_loop():
 def test_nlp_improves_the_table_3_4_start_and_reports_status():
     ang, edges = region_angles(3), torque_edges()
     nlp = OptimalSetupNLP(ang, edges, eps=0.03, max_iter=80)
-    res, xs = nlp.solve(START_TABLE_3_4, label="start", unreachable_penalty=1.0)
+    res, it = nlp.solve(START_TABLE_3_4, label="start", unreachable_penalty=1.0)
     start_e = exact_surfaces(START_TABLE_3_4, ang, edges).objective_with(1.0)
     assert res.status in ACCEPTABLE or res.status == "Maximum_Iterations_Exceeded"
     assert res.iterations > 0 and res.solve_time_s > 0
@@ -102,14 +104,92 @@ def test_nlp_improves_the_table_3_4_start_and_reports_status():
     p = np.array(res.params)
     assert np.all(p >= LOWER - 1e-12) and np.all(p <= UPPER + 1e-12)
     # the activations the NLP returns respect [0, 1]
-    assert np.all(xs[12:] >= -1e-8) and np.all(xs[12:] <= 1 + 1e-8)
+    acts = it.activations
+    assert acts.shape == (2 * 4 * 3 * 40,)
+    assert np.all(acts >= -1e-8) and np.all(acts <= 1 + 1e-8)
 
 
 def test_solve_optimal_setup_result_is_json_plain():
     import json
 
     r = solve_optimal_setup(n_angles=2, eps=0.05, n_random=0, include_table_3_5_start=False,
-                            max_iter=60)
+                            include_table_3_4_start=True, max_iter=60)
     d = r.to_dict()
     json.dumps(d, allow_nan=False)
     assert len(d["L_off"]) == 4 and d["n_bins"] == 40 and d["starts"][0]["label"]
+
+
+def test_lifted_quantities_are_the_exact_muscle_tables_as_eps_vanishes():
+    """The lifted variables (t, k, passive torque/stiffness per angle) tend to muscle_tables()
+    and tau_max/tau_min to the exact torque range as eps -> 0: smooth_pos differs from max(0, x)
+    by at most eps/2, so at eps = 1e-9 the gap is below 1e-8 (angles near a border |u| = 1, where
+    the smoothed slope is a step of width eps, are avoided by the random draw)."""
+    rng = np.random.default_rng(11)
+    ang = region_angles(5)
+    nlp = OptimalSetupNLP(ang, torque_edges(), eps=0.01, max_iter=1)
+    for _ in range(3):
+        x = LOWER + (UPPER - LOWER) * rng.uniform(size=12)
+        q = nlp.lifted_quantities(x, eps=1e-9)
+        t, k, tp, kp = muscle_tables(x, ang)
+        assert np.allclose(q[:, 0:4], t, atol=1e-8)
+        assert np.allclose(q[:, 4:8], k, atol=1e-8)
+        assert np.allclose(q[:, 8], tp, atol=1e-8) and np.allclose(q[:, 9], kp, atol=1e-8)
+        assert np.allclose(q[:, 10], tp + np.maximum(t, 0).sum(axis=1), atol=1e-8)
+        assert np.allclose(q[:, 11], tp + np.minimum(t, 0).sum(axis=1), atol=1e-8)
+        # with eps = 0.01 the smoothed active force (-side * t) sits below the exact one by at
+        # most eps/2 (smooth_pos is a lower bound of max(0, x), down to -eps/2 outside)
+        q2 = nlp.lifted_quantities(x)
+        gap = (-SIDES * t) - (-SIDES * q2[:, 0:4])
+        assert np.all(gap >= -1e-12) and np.all(gap <= 0.005 + 1e-12)
+
+
+def test_warm_continuation_is_cheaper_than_a_cold_restart():
+    """Continuation eps = 0.01 -> 0.003 from the converged primal-dual point (IPOPT warm start)
+    needs far fewer iterations than a cold solve from the same primal point (19 against 117 on
+    3 angles) and does not lose exact E (39.34 against 39.62 at eps = 0.01)."""
+    ang, edges = region_angles(3), torque_edges()
+    nlp = OptimalSetupNLP(ang, edges, eps=0.01)
+    cold, it = nlp.solve(TABLE_3_5, label="cold", unreachable_penalty=1.0)
+    warm, it_w = nlp.solve_warm(it, eps=0.003, label="warm", unreachable_penalty=1.0)
+    again, _ = nlp.solve(None, x0=it.x, eps=0.003, unreachable_penalty=1.0)
+    assert cold.status in ACCEPTABLE and warm.status in ACCEPTABLE
+    assert warm.smoothing == 0.003 and cold.smoothing == 0.01
+    assert warm.iterations < again.iterations / 2
+    assert warm.exact_objective <= cold.exact_objective + 1e-6
+    # the thesis's optimum is improved on this grid (E of Table 3.5 = 94.32 on 3 angles)
+    assert cold.exact_objective < exact_surfaces(TABLE_3_5, ang, edges).objective_with(1.0)
+    assert np.all(it_w.activations >= -1e-8) and np.all(it_w.activations <= 1 + 1e-8)
+
+
+def test_screening_ranks_by_exact_objective_and_reports_the_table_starts():
+    """Table 3.5's exact E on 7 angles is 175.53 (docs/muscles.md); Table 3.4's start values
+    (every muscle alike: L_off 0, w_L0 1, K_p 1) score 278 = 280 - 2, worse than the best of 400
+    seeded draws, which is why the default no longer solves from it."""
+    ang, edges = region_angles(7), torque_edges()
+    starts, summary = screen_starts(ang, edges, n_screen=400, n_best=3, seed=0,
+                                    unreachable_penalty=1.0,
+                                    extra=(("table_3_4_start", START_TABLE_3_4),
+                                           ("table_3_5", TABLE_3_5)))
+    e = [s[2] for s in starts]
+    assert e == sorted(e) and len(e) == 3 and summary["best"] == e[0]
+    assert e[0] == pytest.approx(exact_surfaces(starts[0][1], ang, edges).objective_with(1.0))
+    assert summary["exact_objective_table_3_5"] == pytest.approx(175.528, abs=1e-3)
+    assert summary["exact_objective_table_3_4_start"] == pytest.approx(278.0, abs=1e-9)
+    assert e[0] < summary["exact_objective_table_3_4_start"]
+
+
+def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
+    r = solve_optimal_setup(n_angles=3, n_random=1, continuation=(0.003,),
+                            smoothing_study=(0.1,), unreachable_penalty=1.0)
+    every = [s.exact_objective for s in (*r.starts, *r.continuation, *r.smoothing_study)
+             if s.status in ACCEPTABLE or s.status == "Maximum_Iterations_Exceeded"]
+    assert r.objective == pytest.approx(min(every), abs=1e-12)
+    assert [s.label for s in r.starts] == [r.starts[0].label, "table_3_5"]
+    assert r.continuation[0].smoothing == 0.003 and r.smoothing_study[0].smoothing == 0.1
+    d = r.to_dict()
+    assert d["screening"]["n_screen"] == 400 and d["build_time_s"] > 0
+    assert d["smoothing_study"][0]["smoothing"] == 0.1
+    assert r.objective == pytest.approx(
+        exact_surfaces(np.array(r.params), region_angles(3), torque_edges()).objective_with(1.0),
+        abs=1e-9)
+

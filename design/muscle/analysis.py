@@ -233,7 +233,9 @@ def run_muscle_analyses(config: MuscleConfig, *,
     opt = solve_optimal_setup(n_angles=oc.n_angles, eps=oc.smoothing,
                               n_random=oc.random_starts, n_screen=oc.screen, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
-                              max_iter=oc.max_iter, smoothing_study=oc.smoothing_study,
+                              include_table_3_4_start=oc.include_table_3_4_start,
+                              max_iter=oc.max_iter, continuation=oc.continuation,
+                              smoothing_study=oc.smoothing_study,
                               unreachable_penalty=oc.unreachable_penalty, progress=say)
     timings["nlp"] = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -27,7 +27,7 @@ class CurvesConfig:
 class SplineConfig:
     m: tuple[int, ...] = (4, 6, 8, 10)
     n_points: int = 1000
-    random_starts: int = 6
+    random_starts: int = 3
     split_spread: int = 1
     seed: int = 0
 
@@ -50,13 +50,15 @@ class NodePredictionConfig:
 
 @dataclass(frozen=True)
 class OptimalSetupConfig:
-    n_angles: int = 5
+    n_angles: int = 7
     smoothing: float = 0.01
-    random_starts: int = 1
+    random_starts: int = 2
     screen: int = 400
     seed: int = 0
     include_table_3_5_start: bool = True
+    include_table_3_4_start: bool = False
     max_iter: int = 400
+    continuation: tuple[float, ...] = (0.003, 0.001)
     smoothing_study: tuple[float, ...] = (0.1,)
     surface_angles: int = 19
     unreachable_penalty: float = 1.0
@@ -192,8 +194,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
 
     t = get_table(data, "optimal_setup", where="", file=file)
     check_keys(t, ["n_angles", "smoothing", "random_starts", "screen", "seed",
-                   "include_table_3_5_start",
-                   "max_iter", "smoothing_study", "surface_angles",
+                   "include_table_3_5_start", "include_table_3_4_start",
+                   "max_iter", "continuation", "smoothing_study", "surface_angles",
                    "unreachable_penalty"], where="[optimal_setup]",
                file=file)
     d = OptimalSetupConfig()
@@ -208,7 +210,12 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
         seed=_int(t, "seed", where=w, file=file, default=d.seed, minimum=0),
         include_table_3_5_start=_bool(t, "include_table_3_5_start", where=w, file=file,
                                       default=d.include_table_3_5_start),
+        include_table_3_4_start=_bool(t, "include_table_3_4_start", where=w, file=file,
+                                      default=d.include_table_3_4_start),
         max_iter=_int(t, "max_iter", where=w, file=file, default=d.max_iter, minimum=1),
+        continuation=(_numbers(t, "continuation", where=w, file=file,
+                               default=d.continuation, positive=True)
+                      if t.get("continuation", None) != [] else ()),
         smoothing_study=(_numbers(t, "smoothing_study", where=w, file=file,
                                   default=d.smoothing_study, positive=True)
                          if t.get("smoothing_study", None) != [] else ()),

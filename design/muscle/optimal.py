@@ -225,7 +225,7 @@ class GridEvaluator:
 
 @dataclass(frozen=True)
 class StartResult:
-    """One IPOPT start: its origin, status, iterations, time and objectives."""
+    """One IPOPT solve: its origin, smoothing, status, iterations, time and objectives."""
 
     label: str
     status: str
@@ -235,17 +235,37 @@ class StartResult:
     nlp_objective: float
     exact_objective: float
     params: list
+    smoothing: float = 0.01
 
     def to_dict(self) -> dict:
         return {"label": self.label, "status": self.status, "success": self.success,
                 "iterations": self.iterations, "solve_time_s": self.solve_time_s,
                 "nlp_objective": self.nlp_objective, "exact_objective": self.exact_objective,
-                "params": split(self.params)}
+                "smoothing": self.smoothing, "params": split(self.params)}
+
+
+@dataclass(frozen=True)
+class NLPIterate:
+    """A primal-dual point of :class:`OptimalSetupNLP` (what a warm start needs)."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    n_act: int
+
+    @property
+    def params(self) -> np.ndarray:
+        return LOWER + (UPPER - LOWER) * np.clip(self.x[:12], 0.0, 1.0)
+
+    @property
+    def activations(self) -> np.ndarray:
+        """The max- and min-stiffness patterns (``2 n_act`` values in [0, 1])."""
+        return self.x[12:12 + 2 * self.n_act]
 
 
 @dataclass(frozen=True)
 class OptimalSetup:
-    """Result of :func:`solve_optimal_setup` (best start by exact objective)."""
+    """Result of :func:`solve_optimal_setup` (best exact objective over every solve)."""
 
     params: list
     objective: float
@@ -260,6 +280,10 @@ class OptimalSetup:
     best_start: str = ""
     smoothing_study: tuple[StartResult, ...] = field(default_factory=tuple)
     unreachable_penalty: float = 0.0
+    continuation: tuple[StartResult, ...] = field(default_factory=tuple)
+    screening: dict = field(default_factory=dict)
+    build_time_s: float = 0.0
+    total_time_s: float = 0.0
 
     def to_dict(self) -> dict:
         return {**split(self.params), "objective": self.objective,
@@ -267,9 +291,11 @@ class OptimalSetup:
                 "iterations": self.iterations, "solve_time_s": self.solve_time_s,
                 "smoothing": self.smoothing, "n_angles": self.n_angles, "n_bins": self.n_bins,
                 "best_start": self.best_start, "unreachable_penalty": self.unreachable_penalty,
+                "build_time_s": self.build_time_s, "total_time_s": self.total_time_s,
+                "screening": dict(self.screening),
                 "starts": [s.to_dict() for s in self.starts],
-                "smoothing_study": [dict(s.to_dict(), smoothing=float(s.label.split("=")[1]))
-                                    for s in self.smoothing_study]}
+                "continuation": [s.to_dict() for s in self.continuation],
+                "smoothing_study": [s.to_dict() for s in self.smoothing_study]}
 
 
 def _pos_upper(z, eps):
@@ -282,89 +308,142 @@ def _step(z, eps):
     return 0.5 * (1.0 + z / ca.sqrt(z * z + eps * eps))
 
 
+#: IPOPT options of the warm solver (primal and multipliers given, small barrier parameter).
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6}
+#: Number of lifted per-angle quantities: t (4), k (4), tau_p, K_p, tau_max, tau_min.
+N_LIFTED = 12
+
+
 class OptimalSetupNLP:
     """casadi/IPOPT formulation of Section 3.3 (built once, solved from several starts).
 
     Smoothing with one parameter ``eps`` (:func:`design.muscle.ops.smooth_pos`):
     the quadratic curve ``max(0, 1 - u^2)``, the passive ``max(0, ΔL)^2``, the clip of S to [0, 1],
     the reachability of each bin and the bin bounds clamped to the reachable torque range.
+
+    *Lifting*: the per-angle muscle quantities of eqs. (3.4)/(3.5) at full activation — torques
+    ``t`` and stiffnesses ``k`` of the four muscles, the passive torque and stiffness, and the
+    reachable torque range — are 12 auxiliary variables per angle, tied to the parameters by
+    equality constraints. Every (angle, bin) cell then depends on its angle's 12 quantities and
+    its own 8 activations only, so the Hessian of the Lagrangian is sparse and cheap (about 1 ms
+    per evaluation for 7 angles against 7 ms when each cell re-evaluates the model from the
+    parameters) and building the solver takes a fraction of a second.
+
+    Tolerances: the reported objective is the *exact* E of the returned parameters (not the
+    smoothed NLP objective, which differs from it by about 1 at eps = 0.01), so IPOPT stops when
+    its objective changes by less than ``acceptable_obj_change_tol`` (relative; 1e-4 of E ≈ 100
+    is 0.01) with the KKT error below ``acceptable_tol``, or at ``tol``.
     """
 
-    def __init__(self, angles, edges, *, eps: float = 0.01, max_iter: int = 500,
-                 tol: float = 1e-5, hessian: str = "exact", expand: bool = False,
-                 symbolic: str = "SX", mu_strategy: str = "monotone"):
+    def __init__(self, angles, edges, *, eps: float = 0.01, max_iter: int = 400,
+                 tol: float = 1e-3, acceptable_tol: float = 0.1, acceptable_iter: int = 5,
+                 acceptable_obj_change_tol: float = 1e-4, hessian: str = "exact",
+                 mu_strategy: str = "monotone", mu_init: float = 0.1):
+        t_build = time.perf_counter()
         self.angles = np.asarray(angles, dtype=float)
         self.edges = np.asarray(edges, dtype=float)
         self.eps = float(eps)
         nj, nb = len(self.angles), len(self.edges) - 1
         self.nj, self.nb = nj, nb
-
-        # one (angle, bin) cell as a small SX function, mapped over all cells
-        zc = ca.SX.sym("z", 12)
-        ah = ca.SX.sym("a_max", 4)
-        al = ca.SX.sym("a_min", 4)
-        cell = ca.SX.sym("cell", 3)                   # alpha, lower and upper bin edge
-        alpha, lo, hi = cell[0], cell[1], cell[2]
-        eps = ca.SX.sym("eps")                        # smoothing parameter (NLP parameter)
-        upen = ca.SX.sym("upen")                      # penalty of an unreachable bin (0: thesis)
-        sides = ca.DM(SIDES)
-        p = ca.DM(LOWER) + ca.DM(UPPER - LOWER) * zc  # parameters scaled to [0, 1]
-        loff, w, kp = p[0:4], p[4:8], p[8:12]
-        # model (smoothed quadratic curve, eqs. 3.4, 3.5; passive eq. 2.10)
-        dl = sides * alpha + loff
-        u = dl / w
-        t = -sides * smooth_pos(1.0 - u * u, eps, CA)      # full-activation torques
-        k = _step(1.0 - u * u, eps) * (-2.0 * u / w)        # their stiffness (= -dt/dalpha)
-        pos = smooth_pos(dl, eps, CA)
-        tp = ca.sum1(-sides * kp * pos * pos)
-        kpas = ca.sum1(2.0 * kp * pos * _step(dl, eps))
-        tau_max = tp + ca.sum1(smooth_pos(t, eps, CA))       # <= true max torque
-        tau_min = tp - ca.sum1(smooth_pos(-t, eps, CA))      # >= true min torque
-        # bin bounds clamped to the reachable range (unreachable bins stay feasible)
-        lo_c = tau_max - _pos_upper(tau_max - lo, eps)       # <= min(lo, tau_max)
-        hi_c = tau_min + _pos_upper(hi - tau_min, eps)       # >= max(hi, tau_min)
-        reach = _step(tau_max - lo, eps) * _step(hi - tau_min, eps)
-        tau_h = ca.dot(t, ah) + tp
-        tau_l = ca.dot(t, al) + tp
-        s_hi = ca.dot(k, ah) + kpas
-        s_lo = ca.dot(k, al) + kpas
-        clip_hi = smooth_pos(s_hi, eps, CA) - smooth_pos(s_hi - 1.0, eps, CA)
-        clip_lo = smooth_pos(s_lo, eps, CA) - smooth_pos(s_lo - 1.0, eps, CA)
-        f_cell = reach * ((1.0 - clip_hi) + clip_lo) + (1.0 - reach) * upen
-        g_cell = ca.vertcat(tau_h - lo_c, hi_c - tau_h, tau_l - lo_c, hi_c - tau_l)
-        fun = ca.Function("cell", [zc, ah, al, cell, eps, upen], [f_cell, g_cell])
         n_cells = nj * nb
-        cells = np.array([[a_, self.edges[b_], self.edges[b_ + 1]]
-                          for a_ in self.angles for b_ in range(nb)]).T
+        self.n_act = 4 * n_cells
 
-        # decision variables
-        sym = ca.SX if symbolic == "SX" else ca.MX
-        z = sym.sym("z", 12)
-        a_hi = sym.sym("a_max", 4, n_cells)            # maximal-stiffness patterns
-        a_lo = sym.sym("a_min", 4, n_cells)            # minimal-stiffness patterns
-        par = sym.sym("par", 2)                        # eps, unreachable-bin penalty
-        f_all, g_all = fun.map(n_cells)(ca.repmat(z, 1, n_cells), a_hi, a_lo, ca.DM(cells),
-                                        par[0], par[1])
-        # objective
-        obj = ca.sum2(f_all)
-        # constraints: both patterns' torques inside their (clamped) bin
-        g = [ca.vec(g_all)]
-        lbg = [0.0] * (4 * n_cells)
-        ubg = [ca.inf] * (4 * n_cells)
+        # decision variables: scaled parameters, patterns per cell, lifted per-angle quantities
+        z = ca.SX.sym("z", 12)
+        a_hi = ca.SX.sym("a_max", 4, n_cells)         # maximal-stiffness patterns
+        a_lo = ca.SX.sym("a_min", 4, n_cells)         # minimal-stiffness patterns
+        q_all = ca.SX.sym("q", N_LIFTED, nj)          # lifted muscle quantities per angle
+        par = ca.SX.sym("par", 2)                     # eps, unreachable-bin penalty
+        eps_s, upen = par[0], par[1]
+        sides = ca.DM(SIDES)
+        p = ca.DM(LOWER) + ca.DM(UPPER - LOWER) * z   # parameters scaled to [0, 1]
+        loff, w, kp = p[0:4], p[4:8], p[8:12]
+        lo_row = ca.DM(self.edges[:-1]).T
+        hi_row = ca.DM(self.edges[1:]).T
 
-        xvar = ca.vertcat(z, ca.vec(a_hi), ca.vec(a_lo))
-        self.n_act = 4 * nj * nb
-        nlp = {"x": xvar, "p": par, "f": obj, "g": ca.vertcat(*g)}
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
-                "ipopt.tol": tol, "ipopt.sb": "yes", "ipopt.mu_strategy": mu_strategy,
-                "ipopt.hessian_approximation": hessian, "expand": expand}
-        self.solver = ca.nlpsol("optimal_setup", "ipopt", nlp, opts)
-        self.lbg, self.ubg = lbg, ubg
-        self.lbx = np.zeros(xvar.shape[0])
-        self.ubx = np.ones(xvar.shape[0])
+        obj = 0
+        g_cells, g_lift, q_model = [], [], []
+        for j, alpha in enumerate(self.angles):
+            # model of angle j (smoothed quadratic curve, eqs. 3.4, 3.5; passive eq. 2.10)
+            dl = sides * float(alpha) + loff
+            u = dl / w
+            t = -sides * smooth_pos(1.0 - u * u, eps_s, CA)     # full-activation torques
+            k = _step(1.0 - u * u, eps_s) * (-2.0 * u / w)       # their stiffness (= -dt/dalpha)
+            pos = smooth_pos(dl, eps_s, CA)
+            tp = ca.sum1(-sides * kp * pos * pos)
+            kpas = ca.sum1(2.0 * kp * pos * _step(dl, eps_s))
+            tau_max = tp + ca.sum1(smooth_pos(t, eps_s, CA))   # <= true max torque
+            tau_min = tp - ca.sum1(smooth_pos(-t, eps_s, CA))  # >= true min torque
+            q_j = ca.vertcat(t, k, tp, kpas, tau_max, tau_min)
+            q_model.append(q_j)
+            qv = q_all[:, j]
+            g_lift.append(qv - q_j)
+            t, k, tp, kpas, tau_max, tau_min = qv[0:4], qv[4:8], qv[8], qv[9], qv[10], qv[11]
+            # the 40 cells of angle j
+            ah = a_hi[:, j * nb:(j + 1) * nb]
+            al = a_lo[:, j * nb:(j + 1) * nb]
+            # bin bounds clamped to the reachable range (unreachable bins stay feasible)
+            lo_c = tau_max - _pos_upper(tau_max - lo_row, eps_s)   # <= min(lo, tau_max)
+            hi_c = tau_min + _pos_upper(hi_row - tau_min, eps_s)   # >= max(hi, tau_min)
+            reach = _step(tau_max - lo_row, eps_s) * _step(hi_row - tau_min, eps_s)
+            tau_h = t.T @ ah + tp
+            tau_l = t.T @ al + tp
+            s_hi = k.T @ ah + kpas
+            s_lo = k.T @ al + kpas
+            clip_hi = smooth_pos(s_hi, eps_s, CA) - smooth_pos(s_hi - 1.0, eps_s, CA)
+            clip_lo = smooth_pos(s_lo, eps_s, CA) - smooth_pos(s_lo - 1.0, eps_s, CA)
+            # objective: E with unreachable bins charged upen
+            obj += ca.sum2(reach * ((1.0 - clip_hi) + clip_lo) + (1.0 - reach) * upen)
+            # constraints: both patterns' torques inside their (clamped) bin
+            g_cells.append(ca.vertcat(tau_h - lo_c, hi_c - tau_h, tau_l - lo_c, hi_c - tau_l))
 
-    def initial_guess(self, x_params) -> np.ndarray:
-        """Scaled parameters and the exact LP activation patterns of those parameters."""
+        xvar = ca.vertcat(z, ca.vec(a_hi), ca.vec(a_lo), ca.vec(q_all))
+        g = ca.vertcat(ca.vec(ca.horzcat(*g_cells)), *g_lift)
+        n_ineq = 4 * n_cells
+        self.lbg = np.zeros(n_ineq + N_LIFTED * nj)
+        self.ubg = np.concatenate([np.full(n_ineq, np.inf), np.zeros(N_LIFTED * nj)])
+        n_box = 12 + 2 * self.n_act
+        self.lbx = np.concatenate([np.zeros(n_box), np.full(N_LIFTED * nj, -np.inf)])
+        self.ubx = np.concatenate([np.ones(n_box), np.full(N_LIFTED * nj, np.inf)])
+        self._lifted = ca.Function("lifted", [z, eps_s], [ca.horzcat(*q_model)])
+        self._nlp = {"x": xvar, "p": par, "f": obj, "g": g}
+        self._opts = {"ipopt.print_level": 0, "print_time": False,
+                      "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
+                      "ipopt.acceptable_tol": acceptable_tol,
+                      "ipopt.acceptable_iter": int(acceptable_iter),
+                      "ipopt.acceptable_obj_change_tol": acceptable_obj_change_tol,
+                      "ipopt.sb": "yes", "ipopt.mu_strategy": mu_strategy,
+                      "ipopt.mu_init": mu_init, "ipopt.hessian_approximation": hessian}
+        self.solver = ca.nlpsol("optimal_setup", "ipopt", self._nlp, self._opts)
+        self._warm_solver = None
+        self.build_time_s = time.perf_counter() - t_build
+
+    @property
+    def warm_solver(self):
+        """The same NLP with IPOPT's warm-start options (built on first use)."""
+        if self._warm_solver is None:
+            t0 = time.perf_counter()
+            self._warm_solver = ca.nlpsol("optimal_setup_warm", "ipopt", self._nlp,
+                                          {**self._opts, **WARM_OPTIONS})
+            self.build_time_s += time.perf_counter() - t0
+        return self._warm_solver
+
+    def lifted_quantities(self, x_params, *, eps: float | None = None) -> np.ndarray:
+        """The lifted variables of setup ``x_params`` at smoothing ``eps``, (angles x 12): columns
+        t (4), k (4), passive torque, passive stiffness, tau_max, tau_min."""
+        zp = (np.asarray(x_params, float) - LOWER) / (UPPER - LOWER)
+        return np.asarray(self._lifted(zp, self.eps if eps is None else float(eps))).T
+
+    def _with_lifted(self, x_box: np.ndarray, eps: float) -> np.ndarray:
+        """Append the lifted quantities consistent with the scaled parameters ``x_box[:12]``."""
+        q = np.asarray(self._lifted(x_box[:12], eps)).T.ravel()
+        return np.concatenate([x_box[:12 + 2 * self.n_act], q])
+
+    def initial_guess(self, x_params, *, eps: float | None = None) -> np.ndarray:
+        """Scaled parameters, the exact LP activation patterns of those parameters and the lifted
+        quantities of the smoothed model."""
         zp = (np.asarray(x_params, float) - LOWER) / (UPPER - LOWER)
         s = exact_surfaces(x_params, self.angles, self.edges, patterns=True)
         a_hi = s.a_max.reshape(self.nj * self.nb, 4).T
@@ -378,96 +457,156 @@ class OptimalSetupNLP:
                     up = self.edges[b] > 0
                     corner = (t[j] > 0) if up else (t[j] < 0)
                     a_hi[:, col] = a_lo[:, col] = corner.astype(float)
-        return np.concatenate([zp, a_hi.T.ravel(), a_lo.T.ravel()])
+        x_box = np.concatenate([zp, a_hi.T.ravel(), a_lo.T.ravel()])
+        return self._with_lifted(x_box, self.eps if eps is None else float(eps))
 
-    def solve(self, x_params, *, label: str = "", eps: float | None = None,
-              x0: np.ndarray | None = None, unreachable_penalty: float = 0.0
-              ) -> tuple[StartResult, np.ndarray]:
-        """Solve from parameters ``x_params`` (activations from their exact LP patterns) or from a
-        full primal vector ``x0`` (warm start); ``eps`` overrides the smoothing parameter."""
-        # initial guess
-        if x0 is None:
-            x0 = self.initial_guess(x_params)
-        eps = self.eps if eps is None else float(eps)
-        # solve
+    def _run(self, solver, *, label, eps, unreachable_penalty, **kw):
         t0 = time.perf_counter()
         try:
-            sol = self.solver(x0=x0, p=[eps, unreachable_penalty], lbx=self.lbx, ubx=self.ubx,
-                              lbg=self.lbg, ubg=self.ubg)
+            sol = solver(p=[eps, unreachable_penalty], lbx=self.lbx, ubx=self.ubx,
+                         lbg=self.lbg, ubg=self.ubg, **kw)
         except RuntimeError as exc:
             raise SolverError(f"IPOPT failed on the Section 3.3 NLP ({label}): {exc}") from None
         elapsed = time.perf_counter() - t0
-        stats = self.solver.stats()
-        xs = np.asarray(sol["x"]).ravel()
-        params = LOWER + (UPPER - LOWER) * np.clip(xs[:12], 0.0, 1.0)
+        stats = solver.stats()
+        it = NLPIterate(x=np.asarray(sol["x"]).ravel(), lam_x=np.asarray(sol["lam_x"]).ravel(),
+                        lam_g=np.asarray(sol["lam_g"]).ravel(), n_act=self.n_act)
+        params = it.params
         exact = exact_surfaces(params, self.angles, self.edges).objective_with(
             unreachable_penalty)
         res = StartResult(label=label, status=str(stats.get("return_status", "")),
                           success=bool(stats.get("success", False)),
                           iterations=int(stats.get("iter_count", -1)),
                           solve_time_s=float(elapsed), nlp_objective=float(sol["f"]),
-                          exact_objective=float(exact), params=params.tolist())
-        return res, xs
+                          exact_objective=float(exact), params=params.tolist(),
+                          smoothing=float(eps))
+        return res, it
+
+    def solve(self, x_params, *, label: str = "", eps: float | None = None,
+              x0: np.ndarray | None = None, unreachable_penalty: float = 0.0
+              ) -> tuple[StartResult, NLPIterate]:
+        """Cold solve from parameters ``x_params`` (activations from their exact LP patterns) or
+        from a full primal vector ``x0``; ``eps`` overrides the smoothing parameter."""
+        eps = self.eps if eps is None else float(eps)
+        if x0 is None:
+            x0 = self.initial_guess(x_params, eps=eps)
+        return self._run(self.solver, label=label, eps=eps,
+                         unreachable_penalty=unreachable_penalty, x0=x0)
+
+    def solve_warm(self, start: NLPIterate, *, eps: float, label: str = "",
+                   unreachable_penalty: float = 0.0) -> tuple[StartResult, NLPIterate]:
+        """Warm solve at smoothing ``eps`` from a previous primal-dual point (IPOPT
+        ``warm_start_init_point``, barrier parameter 1e-4); the lifted quantities are
+        recomputed for the new ``eps`` so that the start is feasible."""
+        x0 = self._with_lifted(start.x, float(eps))
+        return self._run(self.warm_solver, label=label, eps=float(eps),
+                         unreachable_penalty=unreachable_penalty, x0=x0,
+                         lam_x0=start.lam_x, lam_g0=start.lam_g)
 
 
 ACCEPTABLE = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+#: statuses whose point is used (a run that hit max_iter still holds a feasible setup).
+USABLE = ACCEPTABLE | {"Maximum_Iterations_Exceeded"}
+
+
+def screen_starts(angles, edges, *, n_screen: int, n_best: int, seed: int = 0,
+                  unreachable_penalty: float = 0.0, extra=()) -> tuple[list, dict]:
+    """The ``n_best`` lowest-exact-E setups of ``n_screen`` seeded uniform draws inside Table
+    3.4's bounds (0.5 ms each), and each ``(label, params)`` of ``extra`` with its exact E (for
+    the report). Returns ``[(label, params, E), ...]`` best first and a summary."""
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    out, summary = [], {"n_screen": int(n_screen) if n_best > 0 else 0, "n_best": int(n_best)}
+    if n_best > 0:
+        cand = LOWER + (UPPER - LOWER) * rng.uniform(size=(max(n_screen, n_best), 12))
+        e = np.array([exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)
+                      for x in cand])
+        order = np.argsort(e, kind="stable")
+        out = [(f"screened_{i}", cand[i], float(e[i])) for i in order[:n_best]]
+        summary.update(best=float(e[order[0]]), median=float(np.median(e)))
+    for label, x in extra:
+        summary[f"exact_objective_{label}"] = float(
+            exact_surfaces(x, angles, edges).objective_with(unreachable_penalty))
+    summary["time_s"] = time.perf_counter() - t0
+    return out, summary
 
 
 def solve_optimal_setup(*, n_angles: int = 13, eps: float = 0.01, n_random: int = 3,
                         n_screen: int = 400, seed: int = 0, include_table_3_5_start: bool = True,
-                        include_table_3_4_start: bool = True,
-                        max_iter: int = 500, smoothing_study=(), unreachable_penalty: float = 0.0,
-                        progress=None) -> OptimalSetup:
-    """Multi-start NLP of Section 3.3; the best start by *exact* objective wins.
+                        include_table_3_4_start: bool = False,
+                        max_iter: int = 400, continuation=(), smoothing_study=(),
+                        unreachable_penalty: float = 0.0, progress=None) -> OptimalSetup:
+    """Multi-start NLP of Section 3.3; the best *exact* objective over every solve wins.
 
-    Starts: Table 3.4's starting values, the ``n_random`` best of ``n_screen`` seeded uniform
-    draws inside Table 3.4's bounds (screened by their exact E, a fraction of a second) and
-    (optionally) Table 3.5 itself.
-    ``smoothing_study``: further smoothing parameters, each solved warm from the best start's
-    solution, to show how the answer depends on eps. ``unreachable_penalty`` > 0 charges every
-    unreachable bin (a variant of E that does not reward shrinking the torque range).
+    1. *Starts* (cold, at ``eps``): the ``n_random`` best of ``n_screen`` seeded uniform draws
+       inside Table 3.4's bounds, screened by their exact E (:func:`screen_starts`), Table 3.5
+       itself (``include_table_3_5_start``) and, optionally, Table 3.4's starting values
+       (``include_table_3_4_start``; off by default: with every muscle alike it is the worst
+       start, exact E 278 on 7 angles against 166 for the best screened draw, and its solve ends
+       at max_iter with E ≈ 160-220 — its E is reported in ``screening`` either way).
+    2. *Continuation*: from the best start's primal-dual point, each eps of ``continuation`` in
+       turn, warm-started from the previous one (e.g. 0.003: the smoothed model moves closer to
+       the exact one and E drops by 0.3-0.7 in a few dozen iterations).
+    3. *Smoothing study*: each eps of ``smoothing_study``, warm from the best start's point, to
+       show how the answer depends on eps.
+    ``unreachable_penalty`` > 0 charges every unreachable bin (a variant of E that does not
+    reward shrinking the torque range).
     """
+    t_total = time.perf_counter()
     angles = region_angles(n_angles)
     edges = torque_edges()
     nlp = OptimalSetupNLP(angles, edges, eps=eps, max_iter=max_iter)
-    rng = np.random.default_rng(seed)
+    if progress:
+        progress(f"muscle NLP: built in {nlp.build_time_s:.2f} s; screening {n_screen} setups")
+    screened, screening = screen_starts(angles, edges, n_screen=n_screen, n_best=n_random,
+                                        seed=seed, unreachable_penalty=unreachable_penalty,
+                                        extra=(("table_3_4_start", START_TABLE_3_4),
+                                               ("table_3_5", TABLE_3_5)))
     starts = [("table_3_4_start", START_TABLE_3_4)] if include_table_3_4_start else []
-    if n_random > 0:
-        cand = LOWER + (UPPER - LOWER) * rng.uniform(size=(max(n_screen, n_random), 12))
-        e_cand = np.array([exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)
-                           for x in cand])
-        order = np.argsort(e_cand, kind="stable")[:n_random]
-        starts += [(f"screened_{i}", cand[i]) for i in order]
+    starts += [(label, x) for label, x, _e in screened]
     if include_table_3_5_start:
         starts.append(("table_3_5", TABLE_3_5))
-    results, primal = [], []
+    if not starts:
+        raise WorkbenchError("solve_optimal_setup needs at least one start")
+    results, iterates = [], []
     for label, x0 in starts:
         if progress:
             progress(f"muscle NLP: start {label}")
-        res, xs = nlp.solve(x0, label=label, unreachable_penalty=unreachable_penalty)
+        res, it = nlp.solve(x0, label=label, unreachable_penalty=unreachable_penalty)
         results.append(res)
-        primal.append(xs)
-    ok = [r for r in results if r.status in ACCEPTABLE or r.status == "Maximum_Iterations_Exceeded"]
+        iterates.append(it)
+    ok = [i for i, r in enumerate(results) if r.status in USABLE]
     if not ok:
         raise SolverError("no start of the Section 3.3 NLP converged: "
                           + ", ".join(f"{r.label}: {r.status}" for r in results))
-    best = min(ok, key=lambda r: r.exact_objective)
-    x_best = primal[results.index(best)]
+    i_best = min(ok, key=lambda i: results[i].exact_objective)
+    best, it_best = results[i_best], iterates[i_best]
+    # continuation: smaller eps, each warm from the previous
+    cont, it_c = [], it_best
+    for e in continuation:
+        if progress:
+            progress(f"muscle NLP: continuation eps = {e:g}")
+        res, it = nlp.solve_warm(it_c, eps=e, label=f"continuation eps={float(e)!r}",
+                                 unreachable_penalty=unreachable_penalty)
+        cont.append(res)
+        if res.status in USABLE:
+            it_c = it
     study = []
     for e in smoothing_study:
         if progress:
             progress(f"muscle NLP: smoothing eps = {e:g}")
-        res, _ = nlp.solve(None, label=f"eps={float(e)!r}", eps=e, x0=x_best,
-                           unreachable_penalty=unreachable_penalty)
+        res, _ = nlp.solve_warm(it_best, eps=e, label=f"eps={float(e)!r}",
+                                unreachable_penalty=unreachable_penalty)
         study.append(res)
-    # the answer is the best exact objective over every solve (starts and smoothing study)
-    final = min([best, *[r for r in study if r.status in ACCEPTABLE
-                         or r.status == "Maximum_Iterations_Exceeded"]],
+    # the answer is the best exact objective over every solve
+    final = min([best, *[r for r in (*cont, *study) if r.status in USABLE]],
                 key=lambda r: r.exact_objective)
-    final_eps = eps if final is best else float(final.label.split("=")[1])
     return OptimalSetup(params=final.params, objective=final.exact_objective,
                         nlp_objective=final.nlp_objective, status=final.status,
                         iterations=final.iterations, solve_time_s=final.solve_time_s,
-                        smoothing=final_eps, n_angles=n_angles, n_bins=len(edges) - 1,
+                        smoothing=final.smoothing, n_angles=n_angles, n_bins=len(edges) - 1,
                         starts=tuple(results), best_start=best.label,
-                        smoothing_study=tuple(study), unreachable_penalty=unreachable_penalty)
+                        smoothing_study=tuple(study), unreachable_penalty=unreachable_penalty,
+                        continuation=tuple(cont), screening=screening,
+                        build_time_s=nlp.build_time_s,
+                        total_time_s=time.perf_counter() - t_total)
