@@ -468,3 +468,199 @@ def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
     assert cubic.get_ydata()[-1] == pytest.approx(21.0, rel=1e-12)
     svg = render_svg(lambda axes: ifig.draw_stiffness(axes[0], entry))
     assert "linear" in svg
+
+
+# ---- the real pipeline's artifacts ---------------------------------------------------------
+#
+# tests/data/report_artifacts.json is the output of `jointlab run` on the default project
+# (design.loops, design.bio, design.muscle, sysid.elastomer as they write today), trimmed by
+# tests/data/trim_artifacts.py: long arrays resampled to 20 points, structure unchanged.
+
+REAL = Path(__file__).with_name("data") / "report_artifacts.json"
+
+
+@pytest.fixture(scope="module")
+def real():
+    return json.loads(REAL.read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def real_html(real):
+    return render_report(real, command="jointlab run", rendered_at="2026-01-02T03:04:05+00:00")
+
+
+def _table_after(html: str, caption: str) -> str:
+    i = html.index(caption)
+    return html[i:html.index("</table>", i)]
+
+
+def _row(table_html: str, label: str) -> list[str]:
+    row = re.search(r"<tr><td>" + re.escape(label) + r"</td>(.*?)</tr>", table_html, re.S)
+    assert row, label
+    return re.findall(r"<td[^>]*>([^<]*)</td>", row.group(1))
+
+
+@pytest.mark.parametrize("loop", ["speed", "torque"])
+def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real, real_html,
+                                                                          loop):
+    """design.loops stores verdict = {continuous, discrete} and the firmware gains' verdict
+    under firmware: every column of the table is filled from those numbers."""
+    tab = _table_after(real_html, f"Verdict of the {loop} loop")
+    for col in ("designed continuous", "designed discrete", "firmware continuous",
+                "firmware discrete"):
+        assert f'<th scope="col">{col}</th>' in tab
+    for label in ("closed loop (from the poles)", "phase margin φ_M", "upper gain margin",
+                  "lower gain margin", "delay margin", "crossover ω_C [rad/s]",
+                  "bandwidth (−3 dB closed loop) [rad/s]", "overshoot", "settling time (band)"):
+        cells = _row(tab, label)
+        assert len(cells) == 4 and "—" not in cells, (label, cells)
+    assert _row(tab, "closed loop (from the poles)") == ["STABLE"] * 4
+    d = real["design"][loop]
+    for who, src in (("designed", d), ("firmware", d["firmware"])):
+        for part in ("continuous", "discrete"):
+            v = src["verdict"][part]
+            assert f"{v['phase_margin_deg']:.4g}° at " in tab, (who, part)
+            assert f"{v['crossover_frequency_rad_s']:.4g}" in tab
+    # upper/lower labelled: the discrete loops have a finite upper margin, no lower one
+    vd = d["verdict"]["discrete"]
+    assert f"{vd['gain_margin_upper_db']:.4g} dB at {vd['gain_margin_upper_omega_rad_s']:.3g}" \
+        in tab
+    assert _row(tab, "lower gain margin")[1] == "∞ (none)"
+
+
+def test_real_position_loop_shows_its_grid_verdict(real, real_html):
+    pos = real["design"]["position"]
+    n = sum(len(r) for r in pos["stable"])
+    assert f"{n} of {n} (k_p, d_p) points STABLE" in real_html
+    assert "No verdict is stored for the position loop" not in real_html
+
+
+def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
+    """Every figure the artifacts hold data for is drawn (the issue's list: ECM loops,
+    step responses, Fig. 5.14, the muscle and bio figures); only Fig. 5.7 is missing."""
+    for label in ("Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.6(b)", "Fig. 5.11", "Fig. 5.12(b)",
+                  "Fig. 5.13 (left)", "Fig. 5.13 (right)", "Fig. 5.14(a)", "Fig. 5.14(b)",
+                  "Fig. 2.6", "Fig. 2.7", "Fig. 2.8", "Fig. 2.9", "Fig. 2.10", "Fig. 2.14",
+                  "Fig. 3.11", "Fig. 3.13", "Fig. 3.2", "Fig. 3.3", "Fig. 3.8", "Fig. 3.9",
+                  "Fig. 4.2", "Fig. 4.9", "Fig. 5.16", "Fig. 5.17", "Fig. 5.18", "Fig. 5.19",
+                  "Fig. 5.20", "Fig. 5.21", "Fig. 5.22"):
+        assert f'<span class="fignum">{label}</span>' in real_html, label
+    missing = re.findall(r'class="missing">([^<]*)', real_html)
+    assert len(missing) == 1 and missing[0].startswith("Fig. 5.7")
+    # the gray-box record lacks time series: the message names the keys the figure needs
+    assert "&#34;signals&#34;" in missing[0] and "&#34;t&#34;" in missing[0]
+    assert "render-problems" not in real_html
+
+
+def test_real_ecm_hysteresis_loops_come_from_sysid_elastomer_keys(real):
+    """sysid.elastomer stores extra.loops = [{file, t, theta_s, tau_measured, tau_model}]."""
+    loops = ifig.hysteresis_loops(real["identified"]["elastomer"])
+    raw = real["identified"]["elastomer"]["models"]["ecm"]["extra"]["loops"]
+    assert [lp["label"] for lp in loops] == [r["file"] for r in raw]
+    assert loops[0]["y"] == raw[0]["tau_measured"] and loops[0]["y_hat"] == raw[0]["tau_model"]
+
+
+def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
+    """pd_above_bio_until_rad_s / bio_controllable_until_rad_s next to the thesis's 60 and
+    300 rad/s (Section 5.3.4), both envelopes and the elastomer bound drawn."""
+    cmp_ = real["design"]["impedance_comparison"]
+    tab = _table_after(real_html, "Fig. 5.14 numbers")
+    assert f"{cmp_['pd_above_bio_until_rad_s']:.3g} rad/s" in tab and "60 rad/s" in tab
+    assert f"{cmp_['bio_controllable_until_rad_s']:.3g} rad/s" in tab and "300 rad/s" in tab
+    svg = real_html[real_html.index("Fig. 5.14(a)") - 200000:real_html.index("Fig. 5.14(a)")]
+    svg = svg[svg.rindex("<svg"):]
+    for text in ("bio-inspired control on the drive", "elbow model alone (no drive)",
+                 "elastomer coupling (passivity bound)"):
+        assert text in svg
+
+
+def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real_html):
+    bio = real["muscle"]["bio"]
+    sec = real_html[real_html.index('<section id="muscle"'):]
+    sec = sec[:sec.index("</section>")]
+    n = len(bio["claims"])
+    assert f"{sum(c['holds'] for c in bio['claims'])} of {n} checked claims" in sec
+    assert sec.count('<span class="badge">PASS</span>') >= n
+    assert "Not reproduced" in sec
+    assert sec.count('class="fails"') >= len(bio["not_reproduced"])
+    acc = _table_after(sec, "Acceptance numbers (agrees")
+    t41 = real["muscle"]["table_4_1"]
+    assert _row(acc, "Table 4.1: a2 for a1 = 0")[:2] == [f"{t41['a2_low']:.3g}", "0.21"]
+    assert _row(acc, "Table 4.1: a2 for a1 = 1")[:2] == [f"{t41['a2_high']:.3g}", "0.98"]
+    assert "≈ 4×" in acc and "0.796" in acc and "0.68" in acc
+    spline = _table_after(sec, "Table 2.5: cubic-spline")
+    for k in real["muscle"]["spline_knots"]:
+        assert f"<td class=\"num\">{k['m']}</td>" in spline
+    # the raw tables are collapsed at the end, after every figure
+    assert sec.index("All tables of muscle.json") > sec.rindex('class="fignum"')
+    assert sec.index("<details", sec.index("Raw numbers")) < sec.index("table 2 6")
+
+
+def test_real_provenance_is_one_mapping_row_per_file(real, real_html):
+    logs = real["provenance"]["logs"]
+    tab = _table_after(real_html, "Column mapping and units")
+    assert tab.count("<tr>") == len(logs) + 1  # header + one row per file
+    assert "tau_m [N*m]" in tab or "←" in tab
+    main = _table_after(real_html, f"{len(logs)} log files")
+    assert logs[0]["sha256"] not in main and logs[0]["sha256"][:12] + "…" in main
+    assert logs[0]["sha256"] in real_html  # full hash in the collapsed table
+
+
+def test_real_bode_draws_the_stored_arrays(real):
+    """With report.bode stored, the Bode curves are those arrays, not re-evaluations."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from reports.sections.design import normalise_loop
+
+    loop = normalise_loop(real["design"]["speed"])
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        axes = Figure().subplots(2, 1)
+        cfig.draw_bode(axes, loop)
+    stored = real["design"]["speed"]["report"]["bode"]["discrete"]
+    line = next(ln for ln in axes[0].get_lines() if ln.get_label() == "discrete")
+    np.testing.assert_array_equal(line.get_xdata(), stored["omega"])
+    np.testing.assert_array_equal(line.get_ydata(), stored["magnitude_db"])
+
+
+def test_discrete_bode_drops_frequencies_where_the_polynomials_lose_precision():
+    """L(z) = 1e-6 (z + 1) / (z − 1)(z − r)^7, r = 0.9995 (an integrator and clustered slow
+    poles, the torque loop's situation): at small ω·dt the expanded denominator cancels to
+    |p| ~ 1e-22 of its coefficients and polyval is noise. The kept points must match the
+    factored form to 0.01 dB / 0.1° (accuracy bound 1e-3 relative ≈ 0.009 dB), and the curve
+    must not start below the frequency where the bound is violated."""
+    dt, r = 0.004, 0.9995
+    den = np.poly([1.0] + [r] * 7)
+    num = 1e-6 * np.array([1.0, 1.0])
+    w_all = np.logspace(-3, math.log10(0.9 * math.pi / dt), 400)
+    w, db, ph = cfig.freq_response({"num": num, "den": den, "dt": dt}, w_all)
+    z = np.exp(1j * w * dt)
+    exact = 1e-6 * (z + 1) / ((z - 1) * (z - r) ** 7)
+    np.testing.assert_allclose(db, 20 * np.log10(np.abs(exact)), atol=0.01)
+    ref = np.degrees(np.unwrap(np.angle(exact)))
+    np.testing.assert_allclose(ph - 360 * np.round((ph[0] - ref[0]) / 360), ref, atol=0.1)
+    assert w[0] > w_all[0]  # the lowest frequencies were dropped ...
+    zl = np.exp(1j * w_all[:5] * dt)  # ... because polyval is wrong there by far more
+    naive = np.polyval(num, zl) / np.polyval(den, zl)
+    exact_l = 1e-6 * (zl + 1) / ((zl - 1) * (zl - r) ** 7)
+    assert np.max(np.abs(20 * np.log10(np.abs(naive / exact_l)))) > 1.0
+
+
+def test_margin_marks_sit_on_the_drawn_phase_branch():
+    """A discrete verdict may give the crossover phase as +237.5° for a curve drawn at
+    −122.5° (design.stability unwraps from 0 rad/s): the φ_M bar is moved by 360°."""
+    curve = (np.array([10.0, 100.0, 1000.0]), np.array([-100.0, -122.5, -200.0]))
+    assert cfig._on_curve(237.5, 100.0, curve) == pytest.approx(-122.5)
+    assert cfig._on_curve(-122.5, 100.0, curve) == pytest.approx(-122.5)
+
+
+def test_inconsistent_stored_crossings_are_flagged(real, real_html):
+    """The stored discrete torque verdict lists a gain crossover at 0.11 rad/s where its own
+    stored Bode magnitude is ~80 dB (an inaccurate evaluation in the design step): the report
+    shows it as stored and says so."""
+    v = real["design"]["torque"]["verdict"]["discrete"]
+    low = [g for g in v["gain_crossovers"] if g["omega_rad_s"] < 1.0]
+    if not low:
+        pytest.skip("the stored verdict no longer has the spurious crossing")
+    assert "Inconsistent numbers in the stored torque loop verdict" in real_html
+    assert f"gain crossover at {low[0]['omega_rad_s']:.3g} rad/s" in real_html

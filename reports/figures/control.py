@@ -148,7 +148,7 @@ def _style(label: str, i: int) -> tuple[str, str]:
     return _STYLE.get(key, (_COLOURS[i % len(_COLOURS)], "-" if i < 2 else "--"))
 
 
-def bode_curves(loop: dict) -> list[tuple]:
+def bode_curves(loop: dict, omega: np.ndarray | None = None) -> list[tuple]:
     """``(label, ω, dB, deg, verdict)`` for every stored Bode curve of ``loop`` (``bode`` as one
     dict, a list of dicts, ``{cases: [...]}`` or ``{continuous: {...}, discrete: {...}}``),
     else every open loop's ``num``/``den`` evaluated by :func:`freq_response`."""
@@ -170,7 +170,10 @@ def bode_curves(loop: dict) -> list[tuple]:
             curves.append((label, *arr, verdict))
     if not curves:
         for sys in open_loops(loop):
-            w, db, ph = freq_response(sys)
+            w = omega
+            if w is not None and sys.get("dt"):
+                w = w[w <= 0.9 * math.pi / sys["dt"]]
+            w, db, ph = freq_response(sys, w if w is not None and len(w) else None)
             if len(w):
                 curves.append((sys["label"], w, db, ph, sys.get("verdict")))
     return curves
@@ -186,7 +189,10 @@ def draw_bode(axes, loop: dict) -> None:
     extra = loop.get("compare")
     if isinstance(extra, dict):
         prefix = str(extra.get("label", "compared"))
-        curves += [(f"{prefix} {c[0]}", *c[1:]) for c in bode_curves(extra)]
+        span = np.concatenate([c[1] for c in curves]) if curves else None
+        grid = np.logspace(math.log10(span.min()), math.log10(span.max()), 600) \
+            if span is not None and len(span) and span.min() > 0 else None
+        curves += [(f"{prefix} {c[0]}", *c[1:]) for c in bode_curves(extra, grid)]
     if not curves:
         raise NoData("no bode arrays and no open-loop num/den")
     for i, (label, w, db, ph, verdict) in enumerate(curves):
@@ -281,7 +287,8 @@ def draw_root_locus(ax, loop: dict) -> None:
         sys = cont or systems[0]
         dt = sys.get("dt")
         p = locus_points(sys)
-        ax.plot(p.real, p.imag, ".", color="#1f4e79", ms=1.2, label="locus (k·L)")
+        ax.plot(p.real, p.imag, ".", color="#1f4e79", ms=1.2, label="locus (k·L)",
+                rasterized=True)
     else:
         raise NoData("no root-locus branches and no open-loop num/den")
     sys = cont or (systems[0] if systems else None)
@@ -309,8 +316,13 @@ def draw_root_locus(ax, loop: dict) -> None:
                     color="0.45", label=text(case.get("label", f"case {i + 1}")))
     marked = [z for z in list(ol_p) + list(ol_z) + list(cl) if np.isfinite(z)]
     if marked and not branches and not dt:
-        # zoom on the marked poles and zeros: far locus branches would flatten the picture
+        # zoom on the marked poles and zeros: far locus branches would flatten the picture;
+        # with a known crossover, on the poles within 5·ω_C (the ones that shape the response)
         r = 1.6 * max(max(abs(z) for z in marked), 1e-9)
+        wc = num(verdict.get("crossover_frequency_rad_s"))
+        near = [abs(z) for z in marked if wc and abs(z) <= 5 * wc]
+        if near:
+            r = 1.6 * max(max(near), wc)
         ax.set_xlim(-r, 0.25 * r)
         ax.set_ylim(-r, r)
     _forbidden(ax, first(loop, "forbidden_region") or rl.get("forbidden_region"), dt)
@@ -458,7 +470,8 @@ def draw_stability_region(ax, data: dict) -> None:
         imin = [0.0] * len(k)
     ax.fill_between(k, imin, imax, color="#2e8b57", alpha=0.25, lw=0, label="stable")
     ax.plot(k, imax, color="#2e8b57", lw=1.2)
-    if num(data.get("i_max")) is not None:
+    top = max((v for v in imax if math.isfinite(v)), default=None)
+    if num(data.get("i_max")) is not None and (top is None or num(data["i_max"]) < 3 * top):
         ax.axhline(num(data["i_max"]), color="0.5", ls=":", lw=0.8, label="scan limit")
     points = data.get("points") or []
     if isinstance(data.get("design"), dict):

@@ -98,3 +98,178 @@ def draw_simulation(axes, data: dict) -> None:
     if not drawn:
         raise NoData("no series matching t")
     axes[min(len(panels), len(axes)) - 1].set_xlabel("t [s]")
+
+
+# ---- muscle.json pieces as written by design.muscle / design.bio -------------------------
+
+
+def _grid(z) -> np.ndarray:
+    try:
+        return np.array([[np.nan if num(v) is None else num(v) for v in row] for row in z],
+                        float)
+    except TypeError:
+        raise NoData("not a numeric grid") from None
+
+
+def _edges(c) -> np.ndarray:
+    c = np.asarray(c, float)
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def draw_angle_curves(ax, data: dict) -> None:
+    """One quantity against the joint angle for every co-activation (Figs. 2.7–2.9):
+    ``{"alpha": [n], "curves": [[n], ...], "labels": [...], "ylabel", "title"}``; the
+    highest co-activation darkest, as the thesis draws it."""
+    x = array(data.get("alpha"))
+    curves = data.get("curves") or []
+    labels = data.get("labels") or []
+    drawn = 0
+    for i, c in enumerate(curves):
+        y = array(c)
+        if x and y and len(y) == len(x):
+            shade = 0.75 - 0.65 * i / max(len(curves) - 1, 1)
+            ax.plot(x, y, color=(0.1 * shade, 0.35 + 0.4 * shade, 0.1 * shade),
+                    label=text(labels[i]) if i < len(labels) else None)
+            drawn += 1
+    if not drawn:
+        raise NoData("no alpha and curves of matching length")
+    ax.set_xlabel("joint angle α [rad]")
+    apply_labels(ax, {"ylabel": data.get("ylabel"), "title": data.get("title")})
+
+
+def draw_forces(ax, data: dict) -> None:
+    """Fig. 2.6: the two muscle forces at full activation against the joint angle."""
+    x = array(data.get("alpha"))
+    forces = data.get("forces") if isinstance(data.get("forces"), dict) else {}
+    drawn = 0
+    for (name, f), colour in zip(forces.items(), ("#c0392b", "#1f4e79", "black", "#2e8b57"),
+                                 strict=False):
+        y = array(f)
+        if x and y and len(y) == len(x):
+            ax.plot(x, y, color=colour, label=text(name))
+            drawn += 1
+    if not drawn:
+        raise NoData("no muscle forces against alpha")
+    ax.set_xlabel("joint angle α [rad]")
+    ax.set_ylabel("muscle force [N]")
+    ax.legend(loc="best", frameon=False)
+
+
+def draw_regions(ax, data: dict) -> None:
+    """Fig. 2.10 (regions): the active range of every muscle's force-length curve as a bar
+    over the joint angle, region 1 (where all overlap) shaded and the stiffness nodes marked:
+    ``{"setups": [{"label", "active_ranges": [[lo, hi], ...], "region_1": [lo, hi],
+    "nodes": [alpha, ...]}]}``."""
+    setups = [s for s in data.get("setups") or [] if isinstance(s, dict)]
+    y = 0
+    ticks, labels = [], []
+    colours = ("#c0392b", "#1f4e79", "black", "#2e8b57")
+    for s in setups:
+        rngs = [r for r in s.get("active_ranges") or [] if array(r) and len(r) == 2]
+        if not rngs:
+            continue
+        r1 = array(s.get("region_1"))
+        top = y + len(rngs) - 0.5
+        if r1 and len(r1) == 2:
+            ax.fill_between(r1, [y - 0.5] * 2, [top] * 2, color="#2e8b57", alpha=0.15, lw=0)
+        for j, (lo, hi) in enumerate(rngs):
+            ax.plot([lo, hi], [y, y], lw=6, color=colours[j % 4], solid_capstyle="butt")
+            ticks.append(y)
+            labels.append(text(f"{s.get('label', '')}: M{j + 1}"))
+            y += 1
+        for a in s.get("nodes") or []:
+            v = num(a)
+            if v is not None:
+                ax.plot([v, v], [top - len(rngs) + 0.0, top], color="#d68910", lw=1.6,
+                        ls="--")
+        y += 0.6
+    if not ticks:
+        raise NoData("no active ranges")
+    ax.set_yticks(ticks, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("joint angle α [rad]")
+    ax.grid(axis="y", visible=False)
+
+
+def draw_heatmaps(axes, data: dict) -> None:
+    """Stiffness surfaces in top view (Figs. 3.11(b)/(e), 3.13 a/b rows): ``{"x": angles,
+    "y": torques, "panels": [{"title", "z": [[value per torque] per angle]}], "zlabel"}``;
+    unreachable bins (None) blank; one colour scale for all panels."""
+    x, y = array(data.get("x")), array(data.get("y"))
+    panels = [p for p in data.get("panels") or [] if isinstance(p, dict)]
+    grids = []
+    for p in panels:
+        z = p.get("z")
+        if not x or not y or not isinstance(z, list) or len(z) != len(x):
+            continue
+        g = _grid(z)
+        if g.shape == (len(x), len(y)) and np.isfinite(g).any():
+            grids.append((p, g))
+    if not grids:
+        raise NoData("no angle × torque grids")
+    vmin = min(np.nanmin(g) for _, g in grids)
+    vmax = max(np.nanmax(g) for _, g in grids)
+    im = None
+    for ax, (p, g) in zip(axes, grids, strict=False):
+        im = ax.pcolormesh(_edges(x), _edges(y), g.T, cmap="viridis", vmin=vmin, vmax=vmax,
+                           shading="flat", rasterized=True)
+        ax.set_title(text(p.get("title", "")), fontsize=8)
+        ax.grid(False)
+    for ax in axes[len(grids):]:
+        ax.set_visible(False)
+    ncols = int(data.get("ncols") or len(axes))
+    for i, ax in enumerate(axes[:len(grids)]):
+        if i % ncols == 0:
+            ax.set_ylabel("torque τ")
+        if i >= len(grids) - ncols:
+            ax.set_xlabel("α [rad]")
+    cb = axes[0].figure.colorbar(im, ax=list(axes), shrink=0.85)
+    cb.set_label(text(data.get("zlabel", "stiffness")))
+
+
+def draw_series_panels(axes, data: dict) -> None:
+    """Time series in stacked panels: ``{"panels": [{"ylabel", "series": [{"t", "y",
+    "label", "style"}]}], "shade": [t0, t1]}`` (Figs. 3.2–3.9, 4.2, 4.9, 5.16–5.22); every
+    series keeps its own time base."""
+    panels = [p for p in data.get("panels") or [] if isinstance(p, dict)]
+    drawn = 0
+    styles = {"dashed": "--", "dotted": ":", "line": "-"}
+    for ax, panel in zip(axes, panels, strict=False):
+        for s in panel.get("series") or []:
+            t, y = array(s.get("t")), array(s.get("y"))
+            if t and y and len(t) == len(y):
+                ax.plot(t, y, styles.get(s.get("style"), "-"), color=s.get("color"), lw=1.1,
+                        label=text(s.get("label", "")) or None)
+                drawn += 1
+        sh = array(data.get("shade"))
+        if sh and len(sh) == 2:
+            ax.axvspan(sh[0], sh[1], color="0.85", alpha=0.5, lw=0)
+        apply_labels(ax, {"ylabel": panel.get("ylabel"), "title": panel.get("title")})
+        if ax.get_legend() is not None:
+            ax.legend(loc="upper right", frameon=False, fontsize=7, ncols=3)
+    if not drawn:
+        raise NoData("no time series")
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    axes[min(len(panels), len(axes)) - 1].set_xlabel(text(data.get("xlabel", "t [s]")))
+
+
+def draw_phase_portraits(axes, data: dict) -> None:
+    """Fig. 4.2 (bottom): lever trajectories in the (α, ω) plane, one panel per run:
+    ``{"runs": [{"label", "alpha": [n], "omega": [n]}]}``."""
+    drawn = 0
+    runs = [r for r in data.get("runs") or [] if isinstance(r, dict)]
+    for ax, r in zip(axes, runs, strict=False):
+        a, w = array(r.get("alpha")), array(r.get("omega"))
+        if a and w and len(a) == len(w):
+            ax.plot(a, w, color="#1f4e79", lw=1.0)
+            ax.plot(a[0], w[0], "o", color="black", ms=4, label="start")
+            ax.set_title(text(r.get("label", "")), fontsize=8.5)
+            ax.set_xlabel("α [rad]")
+            ax.set_ylabel("ω [rad/s]")
+            drawn += 1
+    if not drawn:
+        raise NoData("no alpha/omega trajectories")

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from reports.figures import array, num
 from reports.figures import control as fig
 from reports.figures.generic import draw_plot_spec, is_plot_spec
@@ -121,6 +123,11 @@ def loop_blocks(name: str, loop: dict, b: Builder) -> list[dict]:
             notes = v.get("notes")
             if isinstance(notes, list) and notes:
                 out.append(items(notes, f"Notes on the {name} loop verdict ({label})"))
+        odd = consistency(name, view, fw_view)
+        if odd:
+            out.append(items(odd, f"Inconsistent numbers in the stored {name} loop verdict "
+                                  "(shown as stored; to be fixed in the design step)",
+                             "warning"))
         rep = loop.get("report") if isinstance(loop.get("report"), dict) else {}
         extra = extra_table(name, rep, (fw or {}).get("report"))
         if extra:
@@ -142,7 +149,10 @@ def loop_blocks(name: str, loop: dict, b: Builder) -> list[dict]:
                         figure=_fig_no(name, "step", view.get("step")),
                         caption=f"Closed-loop step response of the {name} loop against its "
                                 "spec box (shaded: forbidden)"
-                                + ("; firmware gains dashed" if fw_view else "")))
+                                + ("; firmware gains dashed" if fw_view and
+                                   fig.step_series(fw_view) else
+                                   "; no step response is stored for the firmware gains"
+                                   if fw_view else "")))
     out.append(b.figure(fig.draw_root_locus, view, size=(5.8, 4.2),
                         figure=_fig_no(name, "root_locus", view.get("root_locus")),
                         caption=f"Root locus of the {name} loop (continuous, designed gains) "
@@ -156,11 +166,44 @@ def loop_blocks(name: str, loop: dict, b: Builder) -> list[dict]:
     return out
 
 
+def consistency(name: str, view: dict, fw_view: dict | None) -> list[str]:
+    """Gain crossovers of a stored verdict where the stored Bode curve of the same loop is not
+    at 0 dB (by more than 3 dB): such a crossing (and the numbers derived from it) comes from
+    an inaccurate evaluation in the design step, not from the loop."""
+    out = []
+    for who, v in (("designed", view), ("firmware", fw_view)):
+        if not isinstance(v, dict):
+            continue
+        stored = [c for c in fig.bode_curves(v) if isinstance(v.get("bode"), dict | list)]
+        for label, w, db, _, _ in stored:
+            verdict = v.get("verdict_discrete") if "discrete" in label else v.get("verdict")
+            if not isinstance(verdict, dict) or not len(w):
+                continue
+            for gc in verdict.get("gain_crossovers") or []:
+                om = num((gc or {}).get("omega_rad_s"))
+                if om is None or om <= 0 or not (w[0] <= om <= w[-1]):
+                    continue
+                mag = float(np.interp(math.log(om), np.log(w), db))
+                if abs(mag) > 3.0:
+                    out.append(f"{who} {label}: the verdict lists a gain crossover at "
+                               f"{fmt(om, 3)} rad/s (φ_M {fmt(gc.get('phase_margin_deg'), 3)}°) "
+                               f"where the stored Bode magnitude is {fmt(mag, 3)} dB")
+        for label, d in (("continuous", v.get("verdict")), ("discrete",
+                                                             v.get("verdict_discrete"))):
+            bw, wc = num((d or {}).get("bandwidth_rad_s")), num((d or {}).get(
+                "crossover_frequency_rad_s"))
+            if bw is not None and wc and bw < 0.01 * wc:
+                out.append(f"{who} {label}: the verdict's bandwidth {fmt(bw, 3)} rad/s is "
+                           f"far below its crossover {fmt(wc, 3)} rad/s")
+    return out
+
+
 def gains_table(name: str, loop: dict, fw: dict | None) -> dict:
     g = loop.get("gains") if isinstance(loop.get("gains"), dict) else {}
     gf = fw.get("gains") if isinstance(fw, dict) and isinstance(fw.get("gains"), dict) else {}
     keys = list(g) + [k for k in gf if k not in g]
-    cols = ["gain", f"designed ({fmt(loop.get('source', 'design'))})"]
+    src = str(loop.get("source") or "designed")
+    cols = ["gain", src if src != "designed" else "designed"]
     if gf:
         cols.append("firmware")
     rows = [[k, cell(fmt(g.get(k)), "num")] + ([cell(fmt(gf.get(k)), "num")] if gf else [])
