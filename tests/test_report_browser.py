@@ -168,6 +168,7 @@ def inspect_report(report: Path, screenshot: Path) -> dict:
                 scripts: document.querySelectorAll('script').length,
                 evil: evil,
                 height: document.documentElement.scrollHeight,
+                scroll_width: document.documentElement.scrollWidth,
               };
             })()""")
             height = min(int(facts["height"]), 16000)
@@ -234,6 +235,24 @@ def test_fixture_report_in_browser(tmp_path):
                                                   html.index("</table>",
                                                              html.index('id="verdict-table"'))
                                                   ) - 1
+
+
+def test_real_artifacts_report_in_browser(tmp_path):
+    """The report of the trimmed real artifacts (tests/data/report_artifacts.json: what
+    ``jointlab run`` writes today) in headless Chromium: every figure has a size, nothing is
+    wider than the 1100 px viewport."""
+    _chromium()
+    from test_report import REAL, write_report
+
+    from reports.html import render_report
+
+    html = render_report(json.loads(REAL.read_text(encoding="utf-8")), command="jointlab run",
+                         rendered_at="2026-01-02")
+    report = write_report(tmp_path, html)
+    facts = check_report_in_browser(report, _screenshot_dir(tmp_path) / "report_real.png",
+                                    evil_expected=False)
+    assert len(facts["figures"]) >= 35
+    assert facts["scroll_width"] <= 1100  # the 1100 px viewport: nothing overflows sideways
 
 
 @pytest.mark.slow
