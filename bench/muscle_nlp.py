@@ -1,19 +1,21 @@
 """Benchmark: the Section 3.3 casadi/IPOPT NLP against a plain global baseline.
 
-Both minimise the same objective: the thesis's E (Section 3.3) of the 12 muscle parameters with
-the activation grid (steps of 0.1, 11^4 patterns per angle) evaluated by brute force.
+Both are scored the same way at the end: the thesis's E (Section 3.3) of their 12 muscle
+parameters with the brute-force activation grid (steps of 0.1, 11^4 patterns per angle), unreachable
+torque bins charged ``--unreachable-penalty`` (1 by default, docs/muscles.md ambiguity 9).
 
-* NLP: :func:`design.muscle.optimal.solve_optimal_setup` as in the default muscle configuration
-  (starts: Table 3.4's start values, Table 3.5 and the ``--starts`` best of 400 seeded random
-  setups screened by their exact E; smoothing eps = 0.01; an unreachable bin costs 1); its time
-  includes building the NLP and the screening. Its answer is scored
-  with the brute-force grid E, like the baseline's.
-* Baseline: ``scipy.optimize.differential_evolution`` over the 12 parameters within Table 3.4's
-  bounds, objective = brute-force grid E. It stops as soon as it reaches the NLP's objective or
-  when the budget (``--budget`` seconds, default 300) runs out; then the budget counts as its
-  time and its best objective as its objective.
+* NLP: :func:`design.muscle.optimal.solve_optimal_setup` with the shipped
+  ``[optimal_setup]`` settings of ``jointlab/defaults/muscle.toml`` (angles, smoothing, screened
+  starts, Table 3.5 start, continuation) without the smoothing study, which is report data. Its time
+  includes building the NLP, the screening and every solve.
+* Baseline: ``scipy.optimize.differential_evolution`` (seed ``--seed``, ``polish=False``) over the
+  12 parameters within Table 3.4's bounds, minimising the brute-force grid E directly. It stops as
+  soon as it has evaluated a setup whose grid E is at most the NLP's (its time is then the moment
+  of that evaluation) or when the budget (``--budget`` seconds, default 300, at most 900) runs out
+  (then the budget is its time and its best grid E its objective).
 
-Last line: ``speedup: <baseline time / NLP time> objective_ratio: <NLP objective / baseline>``.
+Last line: ``speedup: <baseline time / NLP time> objective_ratio: <NLP objective / baseline
+objective>`` (grid objectives). A baseline stopped by the budget makes the speedup a lower bound.
 
     /work/venv/bin/python bench/muscle_nlp.py [--budget 300] [--n-angles 7] [--seed 0]
 """
@@ -21,11 +23,14 @@ Last line: ``speedup: <baseline time / NLP time> objective_ratio: <NLP objective
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import time
 
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from design.muscle.config import load_muscle_config
 from design.muscle.optimal import (
     LOWER,
     UPPER,
@@ -36,52 +41,67 @@ from design.muscle.optimal import (
     torque_edges,
 )
 
+MAX_BUDGET_S = 900.0
+
 
 def main(argv=None) -> None:
+    oc = load_muscle_config().optimal_setup
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=float, default=300.0,
-                    help="baseline time budget in seconds (default 300; at most 900)")
-    ap.add_argument("--n-angles", type=int, default=7, help="angles in region 1 (default 7)")
+                    help=f"baseline time budget in seconds (default 300; at most "
+                         f"{MAX_BUDGET_S:g})")
+    ap.add_argument("--n-angles", type=int, default=oc.n_angles,
+                    help=f"angles in region 1 (default {oc.n_angles}, muscle.toml)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the baseline (default 0)")
-    ap.add_argument("--eps", type=float, default=0.01, help="NLP smoothing (default 0.01)")
-    ap.add_argument("--starts", type=int, default=2,
-                    help="NLP starts screened from 400 random setups, besides Tables 3.4 and "
-                         "3.5 (default 2)")
-    ap.add_argument("--unreachable-penalty", type=float, default=1.0,
-                    help="cost of an unreachable torque bin in E (default 1.0; 0 drops it)")
+    ap.add_argument("--eps", type=float, default=oc.smoothing,
+                    help=f"NLP smoothing of the cold solves (default {oc.smoothing:g})")
+    ap.add_argument("--starts", type=int, default=oc.random_starts,
+                    help=f"NLP starts screened from {oc.screen} random setups, besides Table 3.5 "
+                         f"(default {oc.random_starts})")
+    ap.add_argument("--unreachable-penalty", type=float, default=oc.unreachable_penalty,
+                    help="cost of an unreachable torque bin in E (default "
+                         f"{oc.unreachable_penalty:g}; 0 drops it)")
     args = ap.parse_args(argv)
-    budget = min(args.budget, 900.0)
+    budget = min(args.budget, MAX_BUDGET_S)
+    upen = args.unreachable_penalty
+    print(f"machine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}; "
+          f"load average {os.getloadavg()[0]:.2f}; {args.n_angles} angles x 40 bins; "
+          f"unreachable bins cost {upen:g}")
 
     angles = region_angles(args.n_angles)
     grid = GridEvaluator(angles, torque_edges())
 
     # --- NLP ----------------------------------------------------------------------------
     t0 = time.perf_counter()
-    upen = args.unreachable_penalty
     opt = solve_optimal_setup(n_angles=args.n_angles, eps=args.eps, n_random=args.starts,
-                              n_screen=400, seed=args.seed, include_table_3_5_start=True,
-                              include_table_3_4_start=True, smoothing_study=(),
-                              max_iter=400, unreachable_penalty=upen)
+                              n_screen=oc.screen, seed=oc.seed,
+                              include_table_3_5_start=oc.include_table_3_5_start,
+                              include_table_3_4_start=oc.include_table_3_4_start,
+                              max_iter=oc.max_iter, continuation=oc.continuation,
+                              smoothing_study=(), unreachable_penalty=upen)
     t_nlp = time.perf_counter() - t0
     e_nlp = grid.objective(np.asarray(opt.params), unreachable_penalty=upen)
+    solves = len(opt.starts) + len(opt.continuation)
     print(f"NLP      time {t_nlp:8.2f} s  grid objective {e_nlp:10.4f}  "
-          f"(exact {opt.objective:.4f}, status {opt.status}, {opt.iterations} iterations, "
-          f"eps {opt.smoothing:g})")
+          f"(exact {opt.objective:.4f}; {solves} solves, build {opt.build_time_s:.2f} s; "
+          f"best start {opt.best_start}, final eps {opt.smoothing:g}, status {opt.status})")
     print(f"         setup {split(opt.params)}")
 
     # --- baseline: differential evolution on the brute-force objective -----------------------
-    state = {"best": np.inf, "x": None, "nfev": 0, "stopped": "converged"}
+    state = {"best": np.inf, "x": None, "nfev": 0, "t_reach": None, "stopped": "converged"}
     t1 = time.perf_counter()
 
     def fun(x):
         state["nfev"] += 1
-        return grid.objective(x, unreachable_penalty=upen)
+        f = grid.objective(x, unreachable_penalty=upen)
+        if f < state["best"]:
+            state["best"], state["x"] = f, np.array(x)
+        if f <= e_nlp and state["t_reach"] is None:
+            state["t_reach"] = time.perf_counter() - t1
+        return f
 
     def callback(intermediate_result):
-        f = float(intermediate_result.fun)
-        if f < state["best"]:
-            state["best"], state["x"] = f, np.array(intermediate_result.x)
-        if state["best"] <= e_nlp:
+        if state["t_reach"] is not None:
             state["stopped"] = "reached the NLP objective"
             return True
         if time.perf_counter() - t1 >= budget:
@@ -89,18 +109,21 @@ def main(argv=None) -> None:
             return True
         return False
 
-    res = differential_evolution(fun, list(zip(LOWER, UPPER, strict=True)), seed=args.seed,
-                                 polish=False, maxiter=100000, tol=0.0, callback=callback)
-    t_de = time.perf_counter() - t1
-    if res.fun < state["best"]:
-        state["best"], state["x"] = float(res.fun), np.array(res.x)
-    if state["stopped"] == "budget":
+    differential_evolution(fun, list(zip(LOWER, UPPER, strict=True)), seed=args.seed,
+                           polish=False, maxiter=1_000_000, tol=0.0, callback=callback)
+    if state["t_reach"] is not None:
+        t_de = state["t_reach"]
+    elif state["stopped"] == "budget":
         t_de = budget
-    print(f"baseline time {t_de:8.2f} s  grid objective {state['best']:10.4f}  "
+    else:
+        t_de = time.perf_counter() - t1
+    # both objectives the same way: the brute-force grid E of the returned parameters
+    e_de = grid.objective(state["x"], unreachable_penalty=upen)
+    print(f"baseline time {t_de:8.2f} s  grid objective {e_de:10.4f}  "
           f"(differential_evolution, {state['nfev']} evaluations, stopped: {state['stopped']}, "
           f"budget {budget:g} s)")
     print(f"         setup {split(state['x'])}")
-    ratio = e_nlp / state["best"] if state["best"] > 0 else float("inf")
+    ratio = e_nlp / e_de if e_de > 0 else float("inf")
     print(f"speedup: {t_de / t_nlp:.2f} objective_ratio: {ratio:.4f}")
 
 

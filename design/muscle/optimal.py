@@ -340,7 +340,8 @@ class OptimalSetupNLP:
     def __init__(self, angles, edges, *, eps: float = 0.01, max_iter: int = 400,
                  tol: float = 1e-3, acceptable_tol: float = 0.1, acceptable_iter: int = 5,
                  acceptable_obj_change_tol: float = 1e-4, hessian: str = "exact",
-                 mu_strategy: str = "monotone", mu_init: float = 0.1):
+                 mu_strategy: str = "monotone", mu_init: float = 0.1,
+                 ipopt_options: dict | None = None):
         t_build = time.perf_counter()
         self.angles = np.asarray(angles, dtype=float)
         self.edges = np.asarray(edges, dtype=float)
@@ -415,7 +416,8 @@ class OptimalSetupNLP:
                       "ipopt.acceptable_iter": int(acceptable_iter),
                       "ipopt.acceptable_obj_change_tol": acceptable_obj_change_tol,
                       "ipopt.sb": "yes", "ipopt.mu_strategy": mu_strategy,
-                      "ipopt.mu_init": mu_init, "ipopt.hessian_approximation": hessian}
+                      "ipopt.mu_init": mu_init, "ipopt.hessian_approximation": hessian,
+                      **{f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()}}
         self.solver = ca.nlpsol("optimal_setup", "ipopt", self._nlp, self._opts)
         self._warm_solver = None
         self.build_time_s = time.perf_counter() - t_build
@@ -425,8 +427,11 @@ class OptimalSetupNLP:
         """The same NLP with IPOPT's warm-start options (built on first use)."""
         if self._warm_solver is None:
             t0 = time.perf_counter()
+            # the derivatives of the cold solver serve again (building them is most of the cost)
+            derivs = {"hess_lag": "nlp_hess_l", "jac_g": "nlp_jac_g", "grad_f": "nlp_grad_f"}
+            reuse = {opt: self.solver.get_function(name) for opt, name in derivs.items()}
             self._warm_solver = ca.nlpsol("optimal_setup_warm", "ipopt", self._nlp,
-                                          {**self._opts, **WARM_OPTIONS})
+                                          {**self._opts, **WARM_OPTIONS, **reuse})
             self.build_time_s += time.perf_counter() - t0
         return self._warm_solver
 
@@ -531,7 +536,7 @@ def screen_starts(angles, edges, *, n_screen: int, n_best: int, seed: int = 0,
     return out, summary
 
 
-def solve_optimal_setup(*, n_angles: int = 13, eps: float = 0.01, n_random: int = 3,
+def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int = 2,
                         n_screen: int = 400, seed: int = 0, include_table_3_5_start: bool = True,
                         include_table_3_4_start: bool = False,
                         max_iter: int = 400, continuation=(), smoothing_study=(),
