@@ -251,6 +251,10 @@ def draw_frequency_response(axes, data: dict) -> None:
     if isinstance(pts, dict) and array(pts.get("omega")) and array(pts.get("magnitude")):
         ax_m.loglog(pts["omega"], pts["magnitude"], "o", ms=3, color="#c0392b",
                     label="measured")
+    band = array(data.get("band_rad_s"))
+    if band and len(band) == 2:
+        for ax in axes[:2]:
+            ax.axvspan(band[0], band[1], color="#2e8b57", alpha=0.08, lw=0)
     ax_m.set_ylabel(text(data.get("magnitude_unit", "|ECM| [N·m/rad]")))
     ax_m.legend(loc="upper left", frameon=False)
     ph = array(first(data, "phase_deg", "phase"))
@@ -258,7 +262,8 @@ def draw_frequency_response(axes, data: dict) -> None:
         ax_p = axes[1]
         if ph and len(ph) == len(w):
             ax_p.semilogx(w, ph, color="black")
-            plo, phi = array(data.get("phase_lower")), array(data.get("phase_upper"))
+            plo = array(first(data, "phase_lower", "phase_lower_deg"))
+            phi = array(first(data, "phase_upper", "phase_upper_deg"))
             if plo and phi and len(plo) == len(w) == len(phi):
                 ax_p.fill_between(w, plo, phi, color="#1f4e79", alpha=0.2, lw=0)
         ax_p.set_ylabel("phase [deg]")

@@ -167,33 +167,43 @@ def loop_blocks(name: str, loop: dict, b: Builder) -> list[dict]:
 
 
 def consistency(name: str, view: dict, fw_view: dict | None) -> list[str]:
-    """Gain crossovers of a stored verdict where the stored Bode curve of the same loop is not
-    at 0 dB (by more than 3 dB): such a crossing (and the numbers derived from it) comes from
-    an inaccurate evaluation in the design step, not from the loop."""
+    """Gain crossovers of a stored verdict where the loop's Bode curve is not at 0 dB (by more
+    than 3 dB): the stored curve of the same loop, else — for a discrete crossing at
+    ω·dt < 0.1, where the discrete loop approaches the continuous one — the continuous curve.
+    Such a crossing (and the numbers derived from it) comes from an inaccurate evaluation in
+    the design step, not from the loop."""
     out = []
     for who, v in (("designed", view), ("firmware", fw_view)):
         if not isinstance(v, dict):
             continue
-        stored = [c for c in fig.bode_curves(v) if isinstance(v.get("bode"), dict | list)]
-        for label, w, db, _, _ in stored:
-            verdict = v.get("verdict_discrete") if "discrete" in label else v.get("verdict")
-            if not isinstance(verdict, dict) or not len(w):
+        curves = {("discrete" if "discrete" in c[0] else "continuous"): c
+                  for c in fig.bode_curves(v)}
+        for part, verdict in (("continuous", v.get("verdict")),
+                              ("discrete", v.get("verdict_discrete"))):
+            if not isinstance(verdict, dict):
                 continue
+            dt = num(verdict.get("dt"))
             for gc in verdict.get("gain_crossovers") or []:
                 om = num((gc or {}).get("omega_rad_s"))
-                if om is None or om <= 0 or not (w[0] <= om <= w[-1]):
+                if om is None or om <= 0:
                     continue
-                mag = float(np.interp(math.log(om), np.log(w), db))
+                ref = curves.get(part)
+                against = "the stored Bode magnitude" if isinstance(
+                    v.get("bode"), dict | list) else "the Bode magnitude"
+                if (ref is None or not len(ref[1]) or not ref[1][0] <= om <= ref[1][-1]) \
+                        and part == "discrete" and dt and om * dt < 0.1:
+                    ref, against = curves.get("continuous"), "the continuous loop's magnitude"
+                if ref is None or not len(ref[1]) or not ref[1][0] <= om <= ref[1][-1]:
+                    continue
+                mag = float(np.interp(math.log(om), np.log(ref[1]), ref[2]))
                 if abs(mag) > 3.0:
-                    out.append(f"{who} {label}: the verdict lists a gain crossover at "
+                    out.append(f"{who} {part}: the verdict lists a gain crossover at "
                                f"{fmt(om, 3)} rad/s (φ_M {fmt(gc.get('phase_margin_deg'), 3)}°) "
-                               f"where the stored Bode magnitude is {fmt(mag, 3)} dB")
-        for label, d in (("continuous", v.get("verdict")), ("discrete",
-                                                             v.get("verdict_discrete"))):
-            bw, wc = num((d or {}).get("bandwidth_rad_s")), num((d or {}).get(
+                               f"where {against} is {fmt(mag, 3)} dB")
+            bw, wc = num(verdict.get("bandwidth_rad_s")), num(verdict.get(
                 "crossover_frequency_rad_s"))
             if bw is not None and wc and bw < 0.01 * wc:
-                out.append(f"{who} {label}: the verdict's bandwidth {fmt(bw, 3)} rad/s is "
+                out.append(f"{who} {part}: the verdict's bandwidth {fmt(bw, 3)} rad/s is "
                            f"far below its crossover {fmt(wc, 3)} rad/s")
     return out
 
@@ -224,7 +234,7 @@ def _crossings(d: dict) -> str:
             parts.append(f"∠L = −180° at {fmt(pc.get('omega_rad_s'), 3)} rad/s: "
                          f"{pc.get('kind', '?')} (gain ×{fmt(pc.get('margin'), 3)}, "
                          f"{fmt(pc.get('margin_db'), 3)} dB)")
-    return "; ".join(parts) or "none"
+    return "\n".join(parts) or "none"
 
 
 def _margin(d: dict, side: str) -> str:

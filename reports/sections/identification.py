@@ -10,6 +10,7 @@ from reports.sections import (
     Builder,
     Section,
     cell,
+    details,
     fmt,
     heading,
     items,
@@ -64,9 +65,16 @@ def experiment_blocks(name: str, entry: dict, b: Builder) -> list[dict]:
                         spec.get("caption", pname)), figure=spec.get("figure")))
     if models:
         out.append(fit_table(models, selected))
-        order = ([selected] if selected in models else []) + [m for m in models if m != selected]
-        for m in order:
-            out += model_blocks(m, models[m], m == selected)
+        if selected in models:
+            out += model_blocks(selected, models[selected], True)
+        others = [m for m in models if m != selected]
+        if others:
+            inner = [blk for m in others for blk in model_blocks(m, models[m], False)]
+            if selected in models:
+                out.append(details(f"Parameters of the other {len(others)} model(s): "
+                                   + ", ".join(map(str, others)), inner))
+            else:
+                out += inner
     else:
         out.append(note("No fitted models are stored for this experiment.", "warning"))
     val = entry.get("validation")
@@ -100,9 +108,19 @@ def kind_figures(kind: str, entry: dict, b: Builder) -> list[dict]:
             out.append(b.figure(fig.draw_hysteresis, {}, figure="Fig. 5.3",
                                 caption="ECM hysteresis loops"))
         fr = _find(entry, "frequency_response")
+        band = None
+        for m in (entry.get("models") or {}).values():
+            if isinstance(m, dict) and isinstance(m.get("extra"), dict):
+                band = band or m["extra"].get("band_rad_s")
+        if isinstance(fr, dict) and band and "band_rad_s" not in fr:
+            fr = dict(fr, band_rad_s=band)
+        nsig = fr.get("n_sigma") if isinstance(fr, dict) else None
         out.append(b.figure(fig.draw_frequency_response, fr or {}, nrows=2, sharex=True,
                             size=(6.4, 4.4),
-                            caption="ECM frequency response with its uncertainty band"))
+                            caption="ECM(jω) of eq. (5.1) with the fitted parameters and its "
+                                    f"uncertainty band ({fmt(nsig) + ' σ' if nsig else 'band'}"
+                                    " from the parameter covariance); green: the frequency "
+                                    "band excited by the identification records"))
     if kind == "graybox":
         records = [v for v in entry.get("validation") or [] if isinstance(v, dict)]
         listed = records

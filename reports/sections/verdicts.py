@@ -58,14 +58,20 @@ def section(artifacts: dict) -> Section:
     sec.blocks.append({"type": "summary", "text": summary,
                        "level": "fail" if n_fail else "pass"})
     body = []
+    with_source = any(r.get("source") for r in rows)
     for r in rows:
         unit = r.get("unit") or ""
-        body.append([status_cell(r.get("pass")), fmt(r.get("loop", "")), fmt(r.get("name", "")),
-                     cell(required_text(r.get("required"), r.get("kind"), unit), "num"),
-                     cell(achieved_text(r.get("achieved"), unit), "num"),
-                     fmt(r.get("note", "")) if r.get("note") else ""])
-    tab = table(["result", "loop", "check", "required", "achieved", "note"], body,
-                "Every spec and check, with required and achieved values.")
+        body.append([status_cell(r.get("pass")), fmt(r.get("loop", ""))]
+                    + ([fmt(r.get("source") or "")] if with_source else [])
+                    + [fmt(r.get("name", "")),
+                       cell(required_text(r.get("required"), r.get("kind"), unit), "num"),
+                       cell(achieved_text(r.get("achieved"), unit), "num"),
+                       fmt(r.get("note", "")) if r.get("note") else ""])
+    tab = table(["result", "loop"] + (["gains"] if with_source else [])
+                + ["check", "required", "achieved", "note"], body,
+                "Every spec and check, with required and achieved values"
+                + (" (gains: the firmware's, from the project file, or designed)"
+                   if with_source else "") + ".")
     tab["id"] = "verdict-table"
     sec.blocks.append(tab)
     return sec
