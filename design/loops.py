@@ -25,6 +25,7 @@ Sampled-data models (exact at the sample instants for the linear plant):
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -560,14 +561,33 @@ def torque_loops(model: DriveModel, speed: PIGains, gains: PIGains, *,
     if n < 1 or abs(n * speed_dt - T4) > 1e-9 * T4:
         raise ProjectError(f"[design.torque].sample_time_s = {T4:g} s must be a whole multiple "
                            f"of the speed loop's {speed_dt:g} s")
-    blk = drive_block(model, load=spec.load, options=options, outputs=("omega_m", "theta_s"))
+    key = (model, speed, spec.load, float(T4), float(speed_dt), int(speed_delay), n, options)
+    try:
+        A, B, C, D = _lifted_torque_plant(*key)
+    except TypeError:  # pragma: no cover - unhashable model: build without the cache
+        A, B, C, D = _lifted_torque_plant.__wrapped__(*key)
+    P = ct.ss(A, B, C, D, T4)
+    Ld = ct.series(discrete_pi(gains, T4), delay(spec.delay_samples, T4), P)
+    return Lc, Ld
+
+
+@functools.lru_cache(maxsize=16)
+def _lifted_torque_plant(model: DriveModel, speed: PIGains, load: str, T4: float,
+                         speed_dt: float, speed_delay: int, n: int, options: PlantOptions
+                         ) -> tuple[np.ndarray, ...]:
+    """The discrete torque plant ``omega_ref -> tau_hat`` at ``T4`` (inner loop at
+    ``speed_dt`` lifted ``n`` times, Tustin ECM): read-only matrices, cached because they do
+    not depend on the torque gains (Fig. 5.13 evaluates three gain sets on it)."""
+    blk = drive_block(model, load=load, options=options, outputs=("omega_m", "theta_s"))
     Hd = zoh_with_speed_estimate(blk, speed_dt, sampled_rows=(1,))
     Wd = close_discrete_speed_loop(Hd, speed, delay_samples=speed_delay)
     W4 = lift(Wd, n)
     theta = ct.ss(W4.A, W4.B, W4.C[[1]], W4.D[[1]], T4)
     P = ct.series(theta, discrete_ecm(model.ecm, T4))
-    Ld = ct.series(discrete_pi(gains, T4), delay(spec.delay_samples, T4), P)
-    return Lc, Ld
+    mats = tuple(np.array(M, dtype=float) for M in (P.A, P.B, P.C, P.D))
+    for M in mats:
+        M.setflags(write=False)
+    return mats
 
 
 def _bandwidth_cheap(H: np.ndarray, w: np.ndarray) -> float:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import control as ct
 import numpy as np
+import scipy.signal
 
 from sysid.errors import DataError, ProjectError
 from sysid.models import CoulombViscousFriction, DriveModel
@@ -148,6 +149,15 @@ class PlantOptions:
 def _check(value: str, allowed: tuple[str, ...], what: str) -> None:
     if value not in allowed:
         raise ProjectError(f"{what} must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def _hashable(*args) -> bool:
+    """True when ``args`` can key a cache (frozen dataclasses of floats are hashable)."""
+    try:
+        hash(args)
+    except TypeError:
+        return False
+    return True
 
 
 #: the default plant choices (duty actuation, friction compensated)
@@ -282,11 +292,27 @@ def torque_plant(model: DriveModel, speed: PIGains, *, load: str = "clamped",
                  options: PlantOptions = DEFAULT_OPTIONS) -> ct.StateSpace:
     """The plant of the torque PI: ``omega_ref`` (the torque PI output, Fig. 5.8(c): a
     velocity-sourced SEA) -> closed speed loop -> drive -> ECM -> ``tau_hat``."""
+    _check(load, LOADS, "load")
+    if _hashable(model, speed, load, options):
+        A, B, C, D, labels = _torque_plant_matrices(model, speed, load, options)
+    else:  # pragma: no cover - every DriveModel of the package is hashable
+        A, B, C, D, labels = _torque_plant_matrices.__wrapped__(model, speed, load, options)
+    return ct.ss(A, B, C, D, inputs=["omega_ref"], outputs=["tau_hat"], states=list(labels),
+                 name="G_tau")
+
+
+@functools.lru_cache(maxsize=16)
+def _torque_plant_matrices(model: DriveModel, speed: PIGains, load: str,
+                           options: PlantOptions) -> tuple:
+    """(A, B, C, D, state labels) of :func:`torque_plant`, read-only, cached per arguments
+    (one design evaluates the same plant a dozen times)."""
     W = speed_closed_loop(model, speed, load=load, options=options,
                           outputs=("omega_m", "tau_s"))
     j = W.output_labels.index("tau_s")
-    return ct.ss(W.A, W.B[:, :1], W.C[[j]], W.D[[j], :1], inputs=["omega_ref"],
-                 outputs=["tau_hat"], states=W.state_labels, name="G_tau")
+    mats = tuple(np.array(M, dtype=float) for M in (W.A, W.B[:, :1], W.C[[j]], W.D[[j], :1]))
+    for M in mats:
+        M.setflags(write=False)
+    return (*mats, tuple(W.state_labels))
 
 
 def _cascade_parts(model, speed, torque, load, options, outs):
@@ -314,14 +340,6 @@ def torque_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains, *,
 def pd_law(gains: PDGains) -> ct.TransferFunction:
     """The PD law of eq. (5.12) as ``K(s) = k_p + d_p s`` on ``theta_ref - theta_l``."""
     return ct.tf([gains.d_p, gains.k_p], [1.0])
-
-
-def _hashable(*args) -> bool:
-    try:
-        hash(args)
-    except TypeError:
-        return False
-    return True
 
 
 @functools.lru_cache(maxsize=16)
@@ -410,9 +428,12 @@ def impedance_from_loop(W: ct.StateSpace) -> ct.TransferFunction:
     """``Z = -T_L/Omega_L`` (eq. 5.14) from a closed loop with input ``tau_l`` and output
     ``omega_l`` (reference held at 0): ``Z = -1/H``."""
     i, j = W.input_labels.index("tau_l"), W.output_labels.index("omega_l")
-    H = ct.ss2tf(ct.ss(W.A, W.B[:, i:i + 1], W.C[[j]], W.D[[j], i:i + 1]))
-    num = np.trim_zeros(np.asarray(H.num[0][0], float), "f")
-    den = np.trim_zeros(np.asarray(H.den[0][0], float), "f")
+    # scipy's ss2tf is what control.ss2tf runs without slycot (same coefficients), minus the
+    # per-call wrapper cost (a failed slycot import each time)
+    num2, den = scipy.signal.ss2tf(np.asarray(W.A), np.asarray(W.B)[:, i:i + 1],
+                                   np.asarray(W.C)[[j]], np.asarray(W.D)[[j], i:i + 1])
+    num = np.trim_zeros(np.asarray(num2[0], float), "f")
+    den = np.trim_zeros(np.asarray(den, float), "f")
     if num.size == 0:
         raise DataError("the load speed does not respond to the load torque")
     return ct.tf(-den, num, inputs="omega_l", outputs="tau", name="Z_closed_loop")

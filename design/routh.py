@@ -465,10 +465,21 @@ def pi_characteristic_polynomial(G: Any) -> Callable[[float, float], np.ndarray]
         raise DataError(f"G must be continuous for the s-domain PI polynomial, got dt={G.dt}; "
                         f"use design.stability.analyse_loop for discrete loops")
     tf = ct.tf(G) if isinstance(G, ct.StateSpace) else G
-    num = np.asarray(tf.num[0][0], dtype=float)
-    den = np.asarray(tf.den[0][0], dtype=float)
+    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
+    den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")
+    if num.size == 0:
+        num = np.zeros(1)
+    # den*s + (k s + i)*num with the vectors laid out once: the region scans call this a few
+    # thousand times (np.polymul/np.polyadd cost ~0.2 ms a call in their poly1d wrappers)
+    size = max(den.size, num.size) + 1
+    den_s = np.zeros(size)
+    den_s[size - den.size - 1:size - 1] = den
+    n_k = np.zeros(size)
+    n_k[size - num.size - 1:size - 1] = num       # num * s
+    n_i = np.zeros(size)
+    n_i[size - num.size:] = num                   # num * 1
 
     def char(k: float, i: float) -> np.ndarray:
-        return np.polyadd(np.polymul(den, [1.0, 0.0]), np.polymul([float(k), float(i)], num))
+        return den_s + (float(k) * n_k + float(i) * n_i)
 
     return char

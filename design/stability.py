@@ -64,6 +64,7 @@ __all__ = [
 #: ``| |z| - 1 | <= POLE_TOL`` (discrete); such a pole makes the verdict "marginal", never stable.
 POLE_TOL = 1e-9
 _POINTS_PER_DECADE = 200
+_STEP_BLOCK = 4096
 _AXIS_SNAP = 1e-9
 
 
@@ -465,10 +466,12 @@ def _gain_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
     def fun(x: float) -> float:
         return float(_log_abs(sys, np.array([x]))[0])
 
-    for i in range(len(w) - 1):
+    fa_all, fb_all = f[:-1], f[1:]
+    with np.errstate(invalid="ignore"):
+        cand = (np.isfinite(fa_all) & np.isfinite(fb_all)
+                & ((fa_all == 0.0) | (fa_all * fb_all < 0)))
+    for i in np.flatnonzero(cand):     # the sign changes of the grid, in order
         fa, fb = f[i], f[i + 1]
-        if not (np.isfinite(fa) and np.isfinite(fb)):
-            continue
         if fa == 0.0:
             roots.append(float(w[i]))
         elif fa * fb < 0:
@@ -486,7 +489,9 @@ def _phase_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
         return []
     m = (np.degrees(_phase(sys, w)) + 180.0) / 360.0
     roots: list[float] = []
-    for i in range(len(w) - 1):
+    with np.errstate(invalid="ignore"):
+        cand = np.ceil(np.minimum(m[:-1], m[1:])) <= np.floor(np.maximum(m[:-1], m[1:]))
+    for i in np.flatnonzero(cand):     # intervals that contain a -180 + 360 n line
         lo, hi = min(m[i], m[i + 1]), max(m[i], m[i + 1])
         for n in range(math.ceil(lo), math.floor(hi) + 1):
             def fun(x: float, n: int = n) -> float:
@@ -709,19 +714,22 @@ def _step_samples(T: ct.StateSpace, n: int, h: float, *, continuous: bool) -> np
     else:
         Ad, g = A, B[:, 0]
     c = C[0]
-    m = max(1, min(n, int(math.sqrt(n))))
+    # doubling: X holds x_0 .. x_{b-1}, xb = x_b, P = A_d^b; then x_{b..2b-1} = P X + x_b
+    X = np.zeros((ns, 1))
+    xb = g.copy()
+    P = Ad.copy()
+    b = 1
+    while b < _STEP_BLOCK and b < n:
+        X = np.hstack([X, P @ X + xb[:, None]])
+        xb = P @ xb + xb
+        P = P @ P
+        b *= 2
     y = np.empty(n)
-    X = np.empty((ns, m))
-    x = np.zeros(ns)
-    for k in range(m):
-        X[:, k] = x
-        x = Ad @ x + g
-    y[:m] = c @ X + d
-    P = np.linalg.matrix_power(Ad, m)
-    k = m
-    while k < n:
-        kk = min(k + m, n)
-        X = P @ X[:, :kk - k] + x[:, None]      # x holds x_m
+    k = min(b, n)
+    y[:k] = c @ X[:, :k] + d
+    while k < n:                     # blocks of b samples: x_{k+j} = A_d^b x_{k-b+j} + x_b
+        kk = min(k + b, n)
+        X = P @ X[:, :kk - k] + xb[:, None]
         y[k:kk] = c @ X + d
         k = kk
     return y

@@ -6,6 +6,7 @@ this module maps the project file and identified.json onto them (docs/design.md,
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -27,6 +28,7 @@ from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
 from sysid.errors import ArtifactError
 from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
+from sysid.results import plain
 
 _ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
 _DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
@@ -106,6 +108,30 @@ def _pi(gains: dict | None, default: PIGains) -> PIGains:
     return PIGains(float(gains.get("k", default.k)), float(gains.get("i", default.i)))
 
 
+def _pd(fw_p: dict | None) -> PDGains | None:
+    return PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
+
+
+def check_inputs(project, model: DriveModel) -> dict:
+    """Everything the spec verdicts of ``check`` depend on, JSON-plain: the drive model (after
+    identification), the plant options, the three spec tables and the project's gains, plus
+    the jointlab version (the algorithms). design.json stores it as ``check_inputs``; a check
+    that is handed that design.json reuses its evaluations only when this matches exactly."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    sspec, tspec, pspec = _specs(project)
+    try:
+        ver = version("jointlab")
+    except PackageNotFoundError:  # pragma: no cover - the package is installed editable
+        ver = "unknown"
+    data = {"jointlab": ver, "drive": model.to_dict(), "plant_options": DEFAULT_OPTIONS.to_dict(),
+            "specs": {"speed": sspec.to_dict(), "torque": tspec.to_dict(),
+                      "position": pspec.to_dict()},
+            "gains": {loop: project.gains(loop) or None
+                      for loop in ("speed", "torque", "position")}}
+    return json.loads(json.dumps(plain(data), allow_nan=False))
+
+
 def design(project, *, identified, progress=_quiet) -> dict:
     """Design the speed and torque PI, check the PD ranges and the impedance; the firmware
     gains of the project (if any) are evaluated too. Returns the design.json content."""
@@ -129,7 +155,7 @@ def design(project, *, identified, progress=_quiet) -> dict:
     tq_used = _pi(fw_t, tq)
     progress("design: position loop and impedance (Sections 5.3.3, 5.3.4)")
     fw_p = project.gains("position")
-    pd = PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
+    pd = _pd(fw_p)
     position = evaluate_position(model, sp_used, tq_used, spec=pspec, gains=pd,
                                  source="firmware" if pd else "designed")
     imp_t = project.design.get("impedance", {})
@@ -155,15 +181,69 @@ def design(project, *, identified, progress=_quiet) -> dict:
         "torque": {**torque.to_dict(), "firmware": torque_fw.to_dict() if torque_fw else None},
         "position": position.to_dict(), "impedance": imp.to_dict(),
         "impedance_comparison": comparison,
+        "check_inputs": check_inputs(project, model),
     }
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out
 
 
 def _rows(loop: str, result, source: str) -> list[dict]:
-    return [{"loop": loop, "name": s.name, "required": s.to_dict()["required"],
-             "achieved": s.to_dict()["achieved"], "pass": bool(s.passed), "unit": s.unit,
-             "kind": s.kind, "source": source, "note": s.note} for s in result.specs]
+    return _spec_rows(loop, [s.to_dict() for s in result.specs], source)
+
+
+def _spec_rows(loop: str, specs: list[dict], source: str) -> list[dict]:
+    """Check rows from SpecCheck.to_dict() entries (fresh, or read back from design.json)."""
+    return [{"loop": loop, "name": s["name"], "required": s["required"],
+             "achieved": s["achieved"], "pass": bool(s["pass"]), "unit": s["unit"],
+             "kind": s["kind"], "source": source, "note": s["note"]} for s in specs]
+
+
+def _reusable_rows(design_data: Any, inputs: dict, fw: dict) -> list[dict] | None:
+    """The check rows from a design.json made on the same inputs, or None.
+
+    design.json holds every evaluation ``check`` needs: the speed and torque loops with the
+    firmware gains (``<loop>.firmware``) or, without firmware gains, with the designed ones
+    (``<loop>``; the check designs the same gains from the same model and specs), and the
+    position loop evaluated on the gains the check uses. Anything missing or different
+    (another model, spec, gain or jointlab version) means None: recompute.
+    """
+    if not isinstance(design_data, dict) or design_data.get("check_inputs") != inputs:
+        return None
+    rows: list[dict] = []
+    try:
+        for loop in ("speed", "torque"):
+            entry = design_data[loop]
+            result = entry["firmware"] if fw[loop] else entry
+            if not isinstance(result, dict) or result.get("source") != (
+                    "firmware" if fw[loop] else "designed"):
+                return None
+            rows += _spec_rows(loop, result["specs"], result["source"])
+        pos = design_data["position"]
+        pos_source = "firmware" if fw["position"] else "designed"
+        if pos.get("source") != pos_source:
+            return None
+        rows += _spec_rows("position", pos["specs"], pos_source)
+    except (KeyError, TypeError):
+        return None
+    return rows
+
+
+def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> list[dict]:
+    rows: list[dict] = []
+    progress("check: speed loop")
+    sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
+    rows += _rows("speed", evaluate_speed(model, sp, spec=sspec), "firmware" if fw_s else
+                  "designed")
+    progress("check: torque loop")
+    tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
+    rows += _rows("torque", evaluate_torque(model, sp, tq, spec=tspec, speed_spec=sspec,
+                                            with_report=False),
+                  "firmware" if fw_t else "designed")
+    progress("check: position loop")
+    pd = _pd(fw_p)
+    rows += _rows("position", evaluate_position(model, sp, tq, spec=pspec, gains=pd),
+                  "firmware" if pd else "designed")
+    return rows
 
 
 def _fmt(v: Any) -> str:
@@ -174,28 +254,25 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def check(project, *, identified, json_path=None, junit=None, progress=_quiet) -> CheckStatus:
+def check(project, *, identified, design=None, json_path=None, junit=None,
+          progress=_quiet) -> CheckStatus:
     """Evaluate the project's gains (firmware, else the designed ones) against every spec;
-    write checks.json / JUnit XML when asked. Fails when any spec fails."""
+    write checks.json / JUnit XML when asked. Fails when any spec fails.
+
+    ``design`` is an optional design.json content: when it was made on the same identified
+    model, plant options, specs and gains (its ``check_inputs``), its evaluations are reused
+    instead of recomputed (``jointlab run``); the rows are identical either way."""
     model, _ = drive_model_for_design(project, identified)
     sspec, tspec, pspec = _specs(project)
-    rows: list[dict] = []
-    fw_s = project.gains("speed")
-    progress("check: speed loop")
-    sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
-    rows += _rows("speed", evaluate_speed(model, sp, spec=sspec), "firmware" if fw_s else
-                  "designed")
-    fw_t = project.gains("torque")
-    progress("check: torque loop")
-    tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
-    rows += _rows("torque", evaluate_torque(model, sp, tq, spec=tspec, speed_spec=sspec,
-                                            with_report=False),
-                  "firmware" if fw_t else "designed")
-    fw_p = project.gains("position")
-    progress("check: position loop")
-    pd = PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
-    rows += _rows("position", evaluate_position(model, sp, tq, spec=pspec, gains=pd),
-                  "firmware" if pd else "designed")
+    fw_s, fw_t, fw_p = (project.gains(loop) for loop in ("speed", "torque", "position"))
+    rows = None
+    if design is not None:
+        rows = _reusable_rows(design, check_inputs(project, model),
+                              {"speed": fw_s, "torque": fw_t, "position": fw_p})
+        progress("check: reusing the evaluations of design.json" if rows is not None else
+                 "check: design.json was made on other inputs; evaluating")
+    if rows is None:
+        rows = _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress)
     failed = [r for r in rows if not r["pass"]]
     data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
             "checks": rows}

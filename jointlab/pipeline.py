@@ -156,12 +156,15 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
 
 def check(project: Project, *, identified: str | Path | None = None,
           json_path: str | Path | None = None, junit: str | Path | None = None,
-          progress: Progress = _quiet) -> CheckStatus:
+          design: str | Path | None = None, progress: Progress = _quiet) -> CheckStatus:
+    """Check the specs; with ``design`` (a design.json made on the same model, specs and gains,
+    as in :func:`run`) its evaluations are reused instead of recomputed: same result."""
     from jointlab import design_steps
 
     ident = read_json(identified, what="identified file") if identified else None
-    return design_steps.check(project, identified=ident, json_path=json_path, junit=junit,
-                              progress=progress)
+    des = read_json(design, what="design file") if design else None
+    return design_steps.check(project, identified=ident, design=des, json_path=json_path,
+                              junit=junit, progress=progress)
 
 
 def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
@@ -212,7 +215,7 @@ def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckSta
     if pending is not None:
         pending.result()  # re-raises a muscle-branch error here
     status = check(project, identified=out / "identified.json", json_path=out / "checks.json",
-                   junit=out / "checks.xml", progress=progress)
+                   junit=out / "checks.xml", design=out / "design.json", progress=progress)
     path = report(project, out=out, progress=progress)
     progress(f"done in {time.perf_counter() - t0:.1f} s: {path}")
     return status

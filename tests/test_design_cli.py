@@ -41,7 +41,6 @@ def _write(tmp_path, **kw):
     return p
 
 
-@pytest.mark.slow
 def test_design_writes_design_json(tmp_path):
     p = _write(tmp_path)
     assert main(["design", str(p), "--out", str(tmp_path / "out")]) == 0
@@ -54,7 +53,6 @@ def test_design_writes_design_json(tmp_path):
     assert d["parameter_sources"]["J_m"] == "thesis"
 
 
-@pytest.mark.slow
 def test_check_passes_and_fails_on_routh_bound(tmp_path, capsys):
     p = _write(tmp_path)
     assert main(["check", str(p), "--json", str(tmp_path / "c.json"),
@@ -72,7 +70,6 @@ def test_check_passes_and_fails_on_routh_bound(tmp_path, capsys):
     assert len(suite.findall("testcase/failure")) == data["n_failed"]
 
 
-@pytest.mark.slow
 def test_thesis_literal_specs_fail_for_table_5_8(tmp_path, capsys):
     """With the thesis's literal specs (crossover < 200 rad/s, no overshoot, t_s <= 0.5 s) the
     Table 5.8 gains fail on this model, and the check says which."""
@@ -80,3 +77,60 @@ def test_thesis_literal_specs_fail_for_table_5_8(tmp_path, capsys):
     assert main(["check", str(p)]) == 1
     err = capsys.readouterr().err
     assert "speed.crossover_frequency" in err and "torque.overshoot" in err
+
+
+def _design_and_check(tmp_path, **kw):
+    from jointlab import design_steps
+    from jointlab.pipeline import load
+
+    project = load(_write(tmp_path, **kw))
+    d = json.loads(json.dumps(design_steps.design(project, identified=None)))
+    return project, d
+
+
+@pytest.mark.parametrize("kw", [{}, {"speed_bw": 200, "torque_ts": 0.5, "torque_os": 0.0}])
+def test_check_reusing_design_json_is_identical(tmp_path, kw):
+    """jointlab run hands design.json to check: reused and recomputed checks give the same
+    status, table, checks.json and JUnit XML (a passing and a failing project)."""
+    from jointlab import design_steps
+
+    project, d = _design_and_check(tmp_path, **kw)
+    out = {}
+    for tag, des in (("fresh", None), ("reused", d)):
+        msgs = []
+        st = design_steps.check(project, identified=None, design=des, progress=msgs.append,
+                                json_path=tmp_path / f"{tag}.json",
+                                junit=tmp_path / f"{tag}.xml")
+        out[tag] = (st, (tmp_path / f"{tag}.json").read_bytes(),
+                    (tmp_path / f"{tag}.xml").read_bytes(), msgs)
+    assert out["fresh"][:3] == out["reused"][:3]
+    assert "check: reusing the evaluations of design.json" in out["reused"][3]
+    assert "check: speed loop" in out["fresh"][3]
+    assert out["fresh"][0].passed == (not kw)
+
+
+def test_check_reuses_only_matching_design_json(tmp_path):
+    """The stored evaluation is what check reports when check_inputs match (a marked value
+    comes through), and is ignored when the model, a spec or a gain differs."""
+    from jointlab import design_steps
+
+    project, d = _design_and_check(tmp_path)
+    marked = json.loads(json.dumps(d))
+    marked["speed"]["firmware"]["specs"][2]["note"] = "from design.json"
+    st = design_steps.check(project, identified=None, design=marked,
+                            json_path=tmp_path / "c.json")
+    rows = json.loads((tmp_path / "c.json").read_text())["checks"]
+    assert st.passed and rows[2]["note"] == "from design.json"
+    for path, value in ((("drive", "J_l"), 4.4e-6), (("specs", "torque", "overshoot_max"), 0.5),
+                        (("gains", "torque", "i"), 301.0)):
+        other = json.loads(json.dumps(marked))
+        node = other["check_inputs"]
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+        msgs = []
+        design_steps.check(project, identified=None, design=other, progress=msgs.append,
+                           json_path=tmp_path / "c.json")
+        rows = json.loads((tmp_path / "c.json").read_text())["checks"]
+        assert rows[2]["note"] != "from design.json", path
+        assert "check: design.json was made on other inputs; evaluating" in msgs
