@@ -46,9 +46,10 @@ def baseline(model: DriveModel, duration: float, *, method: str = "LSODA", rtol:
 
     def rhs(_, x, tau):
         # the non-viscous friction torque is the input tau_f (B's column already opposes motion);
-        # plain sign(ω): the baseline has no stick rule, so inside |ω| < 1e-4 rad/s it is 0
+        # the baseline has no stick rule, so the sign is smoothed, tanh(ω/1e-3 rad/s), the usual
+        # plain-ODE choice (a hard sign makes the solver chatter through every zero crossing)
         w = x[iw]
-        tau_f = float(friction.torque(w) - friction.viscous * w) if abs(w) > 1e-4 else 0.0
+        tau_f = float(friction.F_vs * np.tanh(w / 1e-3))
         return A @ x + B[:, 0] * tau + B[:, 2] * tau_f
 
     for k in range(n):
