@@ -221,11 +221,20 @@ def draw_heatmaps(axes, data: dict) -> None:
     for ax in axes[len(grids):]:
         ax.set_visible(False)
     ncols = int(data.get("ncols") or len(axes))
+    xt = [v for v in (-1.0, 0.0, 1.0) if x[0] <= v <= x[-1]]
+    yt = [v for v in (-1.0, 0.0, 1.0) if min(y) <= v <= max(y)]
     for i, ax in enumerate(axes[:len(grids)]):
+        # fixed ticks, labels on the outer panels only: tick layout is most of the drawing time
+        ax.set_xticks(xt)
+        ax.set_yticks(yt)
         if i % ncols == 0:
             ax.set_ylabel("torque τ")
+        else:
+            ax.tick_params(labelleft=False)
         if i >= len(grids) - ncols:
             ax.set_xlabel("α [rad]")
+        else:
+            ax.tick_params(labelbottom=False)
     cb = axes[0].figure.colorbar(im, ax=list(axes), shrink=0.85)
     cb.set_label(text(data.get("zlabel", "stiffness")))
 
