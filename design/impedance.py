@@ -9,7 +9,14 @@
 * the rendered-stiffness bound: the largest ``k_p`` whose impedance stays below the elastomer's
   at every grid frequency up to the controllable frequency (above it the output inertia, not the
   controller, sets the impedance) (Vallery et al. 2007, thesis footnote 9), with the passivity
-  verdict of the closed-loop impedance at that gain;
+  verdict of the closed-loop impedance at that gain. It is undefined (None) when no scanned
+  ``k_p`` meets the criterion, and the result says why: with imposed output motion the torque
+  loop runs on the clamped-load plant, and the closed-loop impedance contains the elastomer's
+  impedance multiplied by that loop's sensitivity ``S_tau = 1/(1 + C_tau G_tau)``, roughly
+  ``Z ~ J_L s + d_L + S_tau ECM(s)/s + T_tau (k_p + d_p s)/s``. By Bode's sensitivity
+  integral ``|S_tau| > 1`` on some band around the torque crossover, so for small ``k_p``
+  ``|Z|/|Z_e|`` peaks at about ``max |S_tau|`` whatever the PD gains, and larger ``k_p`` only
+  move the excess (``stiffness_bound_ratio_*``, ``torque_sensitivity_peak``; docs/design.md);
 * the frequency up to which the impedance is controllable: the highest grid frequency where the
   max/min envelope ratio still exceeds 3 dB (above it the gains no longer change ``|Z|``).
 """
@@ -69,6 +76,12 @@ class ImpedanceResult:
     passivity_elastomer: dict[str, Any]
     passivity_intrinsic: dict[str, Any]
     outer_law: dict[str, Any] | None
+    stiffness_bound_ratio_smallest_k_p: float | None = None
+    stiffness_bound_ratio_omega_rad_s: float | None = None
+    stiffness_bound_best_ratio: float | None = None
+    stiffness_bound_best_k_p: float | None = None
+    torque_sensitivity_peak: dict[str, float] | None = None
+    stiffness_bound_note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return json_plain({
@@ -80,7 +93,13 @@ class ImpedanceResult:
             "stiffness_bound_passive": self.stiffness_bound_passive,
             "elastomer_static_stiffness": self.elastomer_static_stiffness,
             "passivity_elastomer": self.passivity_elastomer,
-            "passivity_intrinsic": self.passivity_intrinsic, "outer_law": self.outer_law})
+            "passivity_intrinsic": self.passivity_intrinsic, "outer_law": self.outer_law,
+            "stiffness_bound_ratio_smallest_k_p": self.stiffness_bound_ratio_smallest_k_p,
+            "stiffness_bound_ratio_omega_rad_s": self.stiffness_bound_ratio_omega_rad_s,
+            "stiffness_bound_best_ratio": self.stiffness_bound_best_ratio,
+            "stiffness_bound_best_k_p": self.stiffness_bound_best_k_p,
+            "torque_sensitivity_peak": self.torque_sensitivity_peak,
+            "stiffness_bound_note": self.stiffness_bound_note})
 
 
 def _stable_Z(Z: ct.TransferFunction) -> bool:
@@ -125,12 +144,29 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
     d_mid = float(math.sqrt(d_p_range[0] * d_p_range[1]))
     bound, passive = None, None
     band = w <= (ctrl if ctrl is not None else w[-1])
+    worst: list[tuple[float, float, float]] = []      # (k_p, max ratio in band, where)
     for a in np.logspace(math.log10(k_p_range[0]), math.log10(k_p_range[1]), 25):
         Z = closed_loop_impedance(model, speed, torque, PDGains(float(a), d_mid),
                                   options=options)
-        if _stable_Z(Z) and np.all(impedance_magnitude(Z, w)[band] <= ze[band]):
+        if not _stable_Z(Z):
+            continue
+        ratio = impedance_magnitude(Z, w)[band] / ze[band]
+        j = int(np.argmax(ratio))
+        worst.append((float(a), float(ratio[j]), float(w[band][j])))
+        if ratio[j] <= 1.0:
             bound = float(a)
             passive = bool(passivity_test(Z).passive)
+    sens = _torque_sensitivity_peak(model, speed, torque, options, omega_min, omega_max)
+    note = ""
+    if bound is None and worst:
+        note = (f"no k_p in [{k_p_range[0]:g}, {k_p_range[1]:g}] N·m/rad (d_p = {d_mid:.3g}) "
+                f"keeps |Z| <= |ECM/s| up to {w[band][-1]:.4g} rad/s: at the smallest k_p "
+                f"|Z|/|ECM/s| peaks at {worst[0][1]:.3g} ({worst[0][2]:.3g} rad/s), the "
+                f"clamped torque loop's sensitivity peak max|S_tau| = {sens['value']:.3g} "
+                f"at {sens['omega_rad_s']:.3g} rad/s amplifying the elastomer impedance; the "
+                f"best k_p ({min(worst, key=lambda x: x[1])[0]:.3g}) still reaches "
+                f"{min(x[1] for x in worst):.3g}")
+    best = min(worst, key=lambda x: x[1]) if worst else None
     law = None
     if outer is not None:
         Zo = closed_loop_impedance(model, speed, torque, outer, options=options)
@@ -142,4 +178,35 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
         controllable_up_to_rad_s=ctrl, stiffness_bound_k_p=bound,
         stiffness_bound_passive=passive, elastomer_static_stiffness=model.ecm.static_stiffness,
         passivity_elastomer=passivity_test(Ze).to_dict(),
-        passivity_intrinsic=passivity_test(Zi).to_dict(), outer_law=law)
+        passivity_intrinsic=passivity_test(Zi).to_dict(), outer_law=law,
+        stiffness_bound_ratio_smallest_k_p=worst[0][1] if worst else None,
+        stiffness_bound_ratio_omega_rad_s=worst[0][2] if worst else None,
+        stiffness_bound_best_ratio=best[1] if best else None,
+        stiffness_bound_best_k_p=best[0] if best else None,
+        torque_sensitivity_peak=sens, stiffness_bound_note=note)
+
+
+def _torque_sensitivity_peak(model: DriveModel, speed: PIGains, torque: PIGains,
+                             options: PlantOptions, omega_min: float, omega_max: float
+                             ) -> dict[str, float]:
+    """``max |S_tau(j omega)|`` of the clamped-load torque loop ``L = (k + i/s) G_tau`` on a
+    dense log grid (40 points per decade, refined by a parabola through the peak's
+    neighbours in log omega), with its frequency."""
+    from design.loops import freqresp
+    from design.plant import torque_plant
+
+    n = int(40 * math.log10(omega_max / omega_min)) + 2
+    w = np.logspace(math.log10(omega_min), math.log10(omega_max), n)
+    G = torque_plant(model, speed, load="clamped", options=options)
+    S = np.abs(1.0 / (1.0 + (torque.k + torque.i / (1j * w)) * freqresp(G, w)))
+    j = int(np.argmax(S))
+    om, val = float(w[j]), float(S[j])
+    if 0 < j < n - 1:
+        y0, y1, y2 = S[j - 1], S[j], S[j + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            d = 0.5 * (y0 - y2) / den                  # vertex offset in grid steps
+            step = math.log(w[j + 1] / w[j])
+            om = float(w[j] * math.exp(d * step))
+            val = float(y1 - 0.25 * (y0 - y2) * d)
+    return {"value": val, "omega_rad_s": om}
