@@ -199,7 +199,7 @@ def draw_bode(axes, loop: dict) -> None:
         c, ls = _style(label, i)
         ax_m.semilogx(w, db, color=c, ls=ls, label=text(label))
         ax_p.semilogx(w, ph, color=c, ls=ls)
-        _mark_margins(ax_m, ax_p, verdict, c, curve=(w, ph), slot=i)
+        _mark_margins(ax_m, ax_p, verdict, c, curve=(w, ph), slot=i, label=label)
     ax_m.axhline(0, color="0.4", lw=0.7)
     lim = ax_p.get_ylim()
     for k in range(-8, 4):
@@ -220,9 +220,23 @@ def _on_curve(phase, w, curve) -> float:
     return phase - 360.0 * round((phase - ref) / 360.0)
 
 
-def _mark_margins(ax_m, ax_p, verdict, colour, *, curve=None, slot: int = 0) -> None:
+def _corner_text(ax, text_: str, colour) -> None:
+    """Stack a margin label in the axes' upper-right corner (several curves' margins would
+    overlap at their nearly equal crossover frequencies)."""
+    n = getattr(ax, "_jl_labels", 0)
+    ax.text(0.99, 0.96 - 0.085 * n, text_, transform=ax.transAxes, ha="right", va="top",
+            fontsize=7, color=colour,
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.6})
+    ax._jl_labels = n + 1
+
+
+def _mark_margins(ax_m, ax_p, verdict, colour, *, curve=None, slot: int = 0,
+                  label: str = "") -> None:
+    """Crossovers as dashed verticals, φ_M as a bar from the curve to −180° (on the curve's
+    branch), phase crossovers as dotted verticals; the values stacked in the corners."""
     if not isinstance(verdict, dict):
         return
+    tag = f" ({label})" if label else ""
     for gc in verdict.get("gain_crossovers") or []:
         w, pm = num(gc.get("omega_rad_s")), num(gc.get("phase_margin_deg"))
         if w is None or w <= 0 or not math.isfinite(w):
@@ -233,17 +247,15 @@ def _mark_margins(ax_m, ax_p, verdict, colour, *, curve=None, slot: int = 0) -> 
         if pm is not None and ph is not None:
             ph = _on_curve(ph, w, curve)
             ax_p.plot([w, w], [ph - pm, ph], color=colour, lw=2.2, solid_capstyle="butt")
-            ax_p.annotate(f"φ_M = {pm:.1f}°", (w, ph), xytext=(4, 4 - 10 * slot),
-                          textcoords="offset points", fontsize=7.5, color=colour)
+            _corner_text(ax_p, f"φ_M = {pm:.1f}° at {w:.3g} rad/s{tag}", colour)
     for pc in verdict.get("phase_crossovers") or []:
         w, gm = num(pc.get("omega_rad_s")), num(pc.get("margin_db"))
         if w is None or w <= 0 or not math.isfinite(w) or pc.get("kind") == "none":
             continue
         ax_m.axvline(w, color=colour, ls=":", lw=0.8)
         if gm is not None and math.isfinite(gm):
-            ax_m.annotate(f"{pc.get('kind', '')} GM {gm:.1f} dB", (w, 0),
-                          xytext=(4, -12 - 10 * slot), textcoords="offset points",
-                          fontsize=7.5, color=colour)
+            _corner_text(ax_m, f"{pc.get('kind', '')} GM {gm:.1f} dB at {w:.3g} rad/s{tag}",
+                         colour)
 
 
 # ---- root locus (Fig. 5.13 right) ----------------------------------------------------------

@@ -405,8 +405,8 @@ def cases_table(name: str, cases: list) -> dict:
                          cell(fmt_complex(d.get("critical_pole")), "num")])
     return table(["case", "gains", "model", "closed loop", "φ_M [deg]", "ω_C [rad/s]",
                   "bandwidth [rad/s]", "slowest pole"], rows,
-                 f"Fig. 5.13 cases of the {name} loop (design gains against the doubled "
-                 "integral gain)")
+                 f"Fig. 5.13 cases of the {name} loop: closed-loop verdicts of the design "
+                 "gains and the stored variations of the integral gain")
 
 
 def position_blocks(name: str, loop: dict, fw, b: Builder) -> list[dict]:
@@ -515,11 +515,11 @@ def impedance_comparison_blocks(c: dict, imp, b: Builder) -> list[dict]:
     out = []
     bound = {"y": c.get("elastomer_passivity_bound"),
              "label": "elastomer coupling (passivity bound)"}
-    imp = imp if isinstance(imp, dict) else {}
+    # design.json["impedance"].output_inertia is J_L·ω of the drive alone; the comparison is
+    # computed with the lever on the output, so only the comparison's own line is drawn
     lines = []
-    if array(imp.get("output_inertia")) and array(imp.get("omega")):
-        lines.append({"label": "output inertia J_L·ω", "omega": imp["omega"],
-                      "y": imp["output_inertia"]})
+    if array(c.get("output_inertia")):
+        lines.append({"label": "output inertia", "y": c["output_inertia"]})
     a_case = {"omega": c.get("omega"), "passivity_bound": bound, "envelopes": [
         {"label": "bio-inspired control on the drive", "lower": c.get("bio_min"),
          "upper": c.get("bio_max")},
@@ -536,8 +536,9 @@ def impedance_comparison_blocks(c: dict, imp, b: Builder) -> list[dict]:
                                 "coupling's impedance (below it the drive is passive)"))
     out.append(b.figure(fig.draw_impedance, b_case, size=(6.4, 3.8), figure=f"{fno}(b)",
                         caption="Output impedance range |Z_L(jω)| with the PD position "
-                                "controller over its stable (k_p, d_p) grid; dashed: the "
-                                "output inertia, red: the elastomer coupling"))
+                                "controller over its stable (k_p, d_p) grid; red: the "
+                                "elastomer coupling" + ("; dashed: the output inertia" if lines
+                                                        else "")))
     thesis = c.get("thesis") if isinstance(c.get("thesis"), dict) else {}
     defs = c.get("definitions") if isinstance(c.get("definitions"), dict) else {}
     rows = []
@@ -596,8 +597,9 @@ def piece_blocks(name: str, data: dict, b: Builder) -> list[dict]:
                                 figure=region.get("figure"),
                                 caption="Stable (k_τ, i_τ) region from the Routh–Hurwitz "
                                         "conditions of the closed-loop denominator (Section "
-                                        "5.3.2); design gains and the doubled integral gain "
-                                        "marked"))
+                                        "5.3.2); design gains"
+                                        + (" and the compared gains" if region.get("points")
+                                           else "") + " marked"))
     imp = data.get("impedance")
     if isinstance(imp, dict):
         cases = imp.get("cases") if isinstance(imp.get("cases"), list) else [imp]
