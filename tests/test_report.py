@@ -409,6 +409,20 @@ def test_drawers_raise_nodata_on_empty_input(draw, nrows):
         render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
 
 
+@pytest.mark.parametrize("name, nrows", [
+    ("draw_angle_curves", 1), ("draw_forces", 1), ("draw_regions", 1), ("draw_heatmaps", 2),
+    ("draw_series_panels", 2), ("draw_phase_portraits", 2)])
+def test_muscle_drawers_raise_nodata_on_empty_input(name, nrows):
+    from reports.figures import muscle as mfig
+
+    draw = getattr(mfig, name)
+    with pytest.raises(NoData):
+        render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
+    with pytest.raises(NoData):
+        render_svg(lambda axes: cfig.draw_gain_grid(axes[0], {"k_p": [1, 2], "d_p": [1],
+                                                              "max_real_part": [[0.1]]}))
+
+
 # ---- the report step -----------------------------------------------------------------------
 
 
@@ -664,3 +678,23 @@ def test_inconsistent_stored_crossings_are_flagged(real, real_html):
         pytest.skip("the stored verdict no longer has the spurious crossing")
     assert "Inconsistent numbers in the stored torque loop verdict" in real_html
     assert f"gain crossover at {low[0]['omega_rad_s']:.3g} rad/s" in real_html
+
+
+def test_heatmap_draws_the_angle_by_torque_grid_unchanged():
+    """design.muscle stores s_max[angle][torque] (None: torque not reachable): the heat map
+    shows it transposed (torque up, angle across), unreachable bins masked, values exact."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from reports.figures import muscle as mfig
+
+    grid = [[0.1, None, 0.3], [0.4, 0.5, 0.6]]  # 2 angles × 3 torques
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        fig = Figure()
+        axes = list(fig.subplots(1, 1, squeeze=False).ravel())
+        mfig.draw_heatmaps(axes, {"x": [-1.0, 1.0], "y": [-0.5, 0.0, 0.5],
+                                  "panels": [{"title": "max", "z": grid}], "ncols": 1})
+    mesh = axes[0].collections[0]
+    arr = np.ma.masked_invalid(mesh.get_array().reshape(3, 2))
+    assert arr.mask[1, 0] and not arr.mask[1, 1]
+    np.testing.assert_array_equal(arr.filled(np.nan)[[0, 2]], [[0.1, 0.4], [0.3, 0.6]])

@@ -258,7 +258,7 @@ def draw_series_panels(axes, data: dict) -> None:
             ax.axvspan(sh[0], sh[1], color="0.85", alpha=0.5, lw=0)
         apply_labels(ax, {"ylabel": panel.get("ylabel"), "title": panel.get("title")})
         if ax.get_legend() is not None:
-            ax.legend(loc="upper right", frameon=False, fontsize=7, ncols=3)
+            ax.legend(loc="best", frameon=False, fontsize=7, ncols=3)
     if not drawn:
         raise NoData("no time series")
     for ax in axes[len(panels):]:
