@@ -596,7 +596,7 @@ def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real
     assert f"{sum(c['holds'] for c in bio['claims'])} of {n} checked claims" in sec
     assert sec.count('<span class="badge">PASS</span>') >= n
     assert "Not reproduced" in sec
-    assert sec.count('class="fails"') >= len(bio["not_reproduced"])
+    assert sec.count("NOT REPRODUCED</span>") == len(bio["not_reproduced"])
     acc = _table_after(sec, "Acceptance numbers (agrees")
     t41 = real["muscle"]["table_4_1"]
     assert _row(acc, "Table 4.1: a2 for a1 = 0")[:2] == [f"{t41['a2_low']:.3g}", "0.21"]

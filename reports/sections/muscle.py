@@ -120,10 +120,11 @@ def claims_blocks(bio: dict) -> list[dict]:
                     if isinstance(c, dict) and c.get("reason") and c.get("claim") and \
                             c["reason"] != "see text":
                         reasons[str(c["claim"])] = str(c["reason"])
-        out.append({"type": "claims", "caption": "Not reproduced (thesis results this "
+        out.append({"type": "claims", "kind": "not-reproduced",
+                    "caption": "Not reproduced (thesis results this "
                                                  "implementation does not reproduce, and why)",
-                    "items": [{"text": str(c.get("claim")), "holds": c.get("holds", False)
-                               if c.get("holds") is not None else False,
+                    "items": [{"text": str(c.get("claim")), "holds": False,
+                               "badge": "NOT REPRODUCED",
                                "value": _claim_value(c),
                                "note": _reason(c, reasons)} for c in nr]})
     return out
