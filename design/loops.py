@@ -497,9 +497,10 @@ def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
 
 
 def evaluate_speed(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = SpeedSpec(),
-                   options: PlantOptions = DEFAULT_OPTIONS, source: str = "designed"
-                   ) -> LoopResult:
-    """Verdicts of the speed loop with ``gains`` against every spec of :class:`SpeedSpec`."""
+                   options: PlantOptions = DEFAULT_OPTIONS, source: str = "designed",
+                   with_report: bool = True) -> LoopResult:
+    """Verdicts of the speed loop with ``gains`` against every spec of :class:`SpeedSpec`;
+    ``with_report`` adds the Bode and step data of the report (the specs do not need them)."""
     Lc, Ld = speed_loops(model, gains, spec=spec, options=options)
     vc = analyse_loop(Lc, name="speed (continuous)")
     vd = analyse_loop(Ld, name="speed (discrete)")
@@ -524,13 +525,16 @@ def evaluate_speed(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = Speed
                              achieved=spec.max_speed_rad_s / g0, kind="max", unit=u_unit,
                              note=f"final-value theorem: ω_max/G_ω(0), ω_max = "
                                   f"{spec.max_speed_rad_s:g} rad/s, G_ω(0) = {g0:.6g}"))
-    w = np.logspace(0, math.log10(math.pi / spec.sample_time_s) + 0.5, 300)
-    report = {
-        "bode": {"continuous": _bode(Lc, w), "discrete": _bode(Ld, w)},
-        "step": {"continuous": _step(Lc, 2 * spec.settling_time_max_s),
-                 "discrete": _step(Ld, 2 * spec.settling_time_max_s),
-                 "box": {"overshoot_max": spec.overshoot_max,
-                         "settling_time_max_s": spec.settling_time_max_s, "band": 0.05}},
+    report: dict[str, Any] = {}
+    if with_report:
+        w = np.logspace(0, math.log10(math.pi / spec.sample_time_s) + 0.5, 300)
+        report["bode"] = {"continuous": _bode(Lc, w), "discrete": _bode(Ld, w)}
+        report["step"] = {"continuous": _step(Lc, 2 * spec.settling_time_max_s),
+                          "discrete": _step(Ld, 2 * spec.settling_time_max_s),
+                          "box": {"overshoot_max": spec.overshoot_max,
+                                  "settling_time_max_s": spec.settling_time_max_s,
+                                  "band": 0.05}}
+    report |= {
         "G_omega_dc": g0, "one_over_G_omega_dc_db": -20 * math.log10(abs(g0)),
         "bandwidth_3db_rad_s": {"continuous": vc.bandwidth_rad_s,
                                 "discrete": vd.bandwidth_rad_s},

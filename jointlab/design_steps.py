@@ -232,8 +232,8 @@ def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> li
     rows: list[dict] = []
     progress("check: speed loop")
     sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
-    rows += _rows("speed", evaluate_speed(model, sp, spec=sspec), "firmware" if fw_s else
-                  "designed")
+    rows += _rows("speed", evaluate_speed(model, sp, spec=sspec, with_report=False),
+                  "firmware" if fw_s else "designed")
     progress("check: torque loop")
     tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
     rows += _rows("torque", evaluate_torque(model, sp, tq, spec=tspec, speed_spec=sspec,
