@@ -222,9 +222,10 @@ def draw_hysteresis(ax, loop: dict) -> None:
     if not x:
         raise NoData("empty loop")
     if loop.get("y"):
-        ax.plot(x, loop["y"], "-", color="0.6", lw=1.0, label="measured")
+        ax.plot(x, loop["y"], "-", color="0.72", lw=3.0, label="measured")
     if loop.get("y_hat"):
-        ax.plot(x, loop["y_hat"], "--", color="black", lw=1.2, label="ECM model")
+        ax.plot(x, loop["y_hat"], "--", color="black", lw=0.9, dashes=(4, 3),
+                label="ECM model")
     ax.set_xlabel("torsion θ_S [rad]")
     ax.set_ylabel("torque τ_S [N·m]")
     if loop.get("label"):
