@@ -658,15 +658,29 @@ def fig_5_13_pair(model: DriveModel, speed: PIGains, gains: PIGains, *,
     """The experiment of Fig. 5.13 on this model: the gain set, the same with the integral gain
     doubled and (when the Routh bound ``i_upper`` is known) with ``2 i_upper``; each with the
     continuous and discrete verdicts (status, phase margin, crossover, bandwidth)."""
+    return _fig_5_13_rows(model, speed, gains, spec=spec, i_upper=i_upper, options=options)
+
+
+def _fig_5_13_rows(model: DriveModel, speed: PIGains, gains: PIGains, *, spec: TorqueSpec,
+                   i_upper: float | None, options: PlantOptions,
+                   nominal: tuple[LoopVerdict, LoopVerdict] | None = None,
+                   speed_dt: float = 1e-3, speed_delay: int = 1) -> list[dict[str, Any]]:
+    """:func:`fig_5_13_pair`; ``nominal`` are the verdicts of ``gains`` already computed
+    (continuous, discrete) on the same loops, reused instead of recomputed."""
     sets = [("nominal", gains), ("doubled integral gain", PIGains(gains.k, 2 * gains.i))]
     if i_upper is not None and math.isfinite(i_upper):
         sets.append(("twice the Routh bound", PIGains(gains.k, 2 * i_upper)))
     out = []
     for label, g in sets:
-        Lc, Ld = torque_loops(model, speed, g, spec=spec, options=options)
         row = {"label": label, "gains": g.to_dict()}
-        for tag, L in (("continuous", Lc), ("discrete", Ld)):
-            v = analyse_loop(L, name=f"torque {label} ({tag})")
+        if label == "nominal" and nominal is not None:
+            pairs = (("continuous", nominal[0]), ("discrete", nominal[1]))
+        else:
+            Lc, Ld = torque_loops(model, speed, g, spec=spec, speed_dt=speed_dt,
+                                  speed_delay=speed_delay, options=options)
+            pairs = tuple((tag, analyse_loop(L, name=f"torque {label} ({tag})"))
+                          for tag, L in (("continuous", Lc), ("discrete", Ld)))
+        for tag, v in pairs:
             row[tag] = {"status": v.status, "stable": v.stable,
                         "phase_margin_deg": v.phase_margin_deg,
                         "crossover_frequency_rad_s": v.crossover_frequency_rad_s,
@@ -721,8 +735,10 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
                                   "band": 0.05}}
         report["root_locus"] = root_locus(Lc, gains=np.logspace(-2, 1.5, 120)).to_dict()
         report["forbidden_real_part"] = forbidden_real_part(spec.settling_time_max_s)
-        report["fig_5_13"] = fig_5_13_pair(model, speed, gains, spec=spec, i_upper=i_up,
-                                           options=options)
+        report["fig_5_13"] = _fig_5_13_rows(model, speed, gains, spec=spec, i_upper=i_up,
+                                            options=options, nominal=(vc, vd),
+                                            speed_dt=speed_spec.sample_time_s,
+                                            speed_delay=speed_spec.delay_samples)
     G = torque_plant(model, speed, load=spec.load, options=options)
     plant = {"name": "G_tau", "input": "omega_ref", "output": "tau_hat", "load": spec.load,
              "order": int(G.nstates), "closed_loop_order": int(G.nstates + 1),

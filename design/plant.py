@@ -330,11 +330,32 @@ def torque_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains, *,
                        outputs: tuple[str, ...] = ()) -> ct.StateSpace:
     """``W_tau``: inputs ``tau_des``, ``tau_l``; outputs ``tau_hat``, then ``outputs`` (drive
     signals) and ``omega_ref`` (the torque PI output). State counts: docs/design.md."""
+    _check(load, LOADS, "load")
+    key = (model, speed, torque, load, options, tuple(outputs))
+    if _hashable(*key):
+        A, B, C, D, ins, outs, states = _torque_closed_loop_matrices(*key)
+    else:  # pragma: no cover - every DriveModel of the package is hashable
+        A, B, C, D, ins, outs, states = _torque_closed_loop_matrices.__wrapped__(*key)
+    return ct.ss(A, B, C, D, inputs=list(ins), outputs=list(outs), states=list(states),
+                 name="W_tau")
+
+
+@functools.lru_cache(maxsize=16)
+def _torque_closed_loop_matrices(model: DriveModel, speed: PIGains, torque: PIGains,
+                                 load: str, options: PlantOptions,
+                                 outputs: tuple[str, ...]) -> tuple:
+    """Read-only matrices and labels of :func:`torque_closed_loop`, cached per arguments (the
+    bio-inspired impedance comparison closes its law on the same loop for every co-activation).
+    """
     outs = tuple(dict.fromkeys(("omega_m", "tau_s") + tuple(outputs)))
     parts = _cascade_parts(model, speed, torque, load, options, outs)
     rest = [o for o in outs if o != "tau_s" and (o in outputs)]
-    W = _connect(parts, ["tau_des", "tau_l"], ["tau_s"] + rest + ["omega_ref"], "W_tau")
-    return _rename(W, {"tau_s": "tau_hat"}, "W_tau")
+    W = _rename(_connect(parts, ["tau_des", "tau_l"], ["tau_s"] + rest + ["omega_ref"],
+                         "W_tau"), {"tau_s": "tau_hat"}, "W_tau")
+    mats = tuple(np.array(M, dtype=float) for M in (W.A, W.B, W.C, W.D))
+    for M in mats:
+        M.setflags(write=False)
+    return (*mats, tuple(W.input_labels), tuple(W.output_labels), tuple(W.state_labels))
 
 
 def pd_law(gains: PDGains) -> ct.TransferFunction:

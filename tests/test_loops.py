@@ -169,3 +169,14 @@ def test_freqresp_equals_python_control():
         w = np.logspace(-1, np.log10(top) - 1e-3, 97)
         ref = np.asarray(ct.frequency_response(L, w).complex).reshape(-1)
         np.testing.assert_allclose(freqresp(L, w), ref, rtol=1e-10)
+
+
+def test_fig_5_13_in_the_report_equals_the_recomputed_pair():
+    """evaluate_torque reuses its own verdicts for the 'nominal' row of Fig. 5.13; the rows
+    equal fig_5_13_pair's, which recomputes every loop."""
+    from design.stability import json_plain
+
+    r = evaluate_torque(M, SPEED, TORQUE)
+    i_up = r.report["routh"]["i_upper_at_k"]
+    assert json_plain(r.report["fig_5_13"]) == json_plain(
+        fig_5_13_pair(M, SPEED, TORQUE, i_upper=i_up))
