@@ -13,15 +13,17 @@ simulation (output) error, on outputs scaled by their noise (see *weights*).
 Method (:class:`GrayboxFit`):
 
 * **Simulation.** The linear part (:meth:`sysid.models.DriveModel.linear_plant`, 6 states) is
-  discretised exactly with a zero-order hold of the logged torque (matrix exponential); the
-  recursion runs as six complex first-order filters in the eigenbasis of the discrete state
-  matrix (:func:`scipy.signal.lfilter`): no Python loop over samples. The Coulomb term is an input
-  held over each step, computed by the drive twin's stick-slip rule (:mod:`sysid.simulate`:
-  slide with ``F_vs sign(ω_k)`` while the speed keeps its sign over the step, otherwise the
-  friction that stops the motor exactly if static friction can supply it, else break away). The
-  rule needs the speed, so the friction sequence is the fixed point of "simulate the linear part
-  with this friction, apply the rule to every step": started from the sign of the measured speed,
-  iterated until no step's friction changes by more than 1e-9·F_vs (a few passes).
+  discretised exactly with a zero-order hold of the logged torque (matrix exponential of the
+  augmented matrix); the recursion runs in the eigenbasis of the discrete state matrix as
+  first-order filters (:func:`scipy.signal.lfilter`; real modes as real filters, one complex
+  filter per conjugate pair): no Python loop over samples. The Coulomb term is an input held
+  over each step, computed by the drive twin's stick-slip rule (:mod:`sysid.simulate`: slide
+  with ``F_vs sign(ω_k)`` while the speed keeps its sign over the step, otherwise the friction
+  that stops the motor exactly if static friction can supply it, else break away). The rule
+  needs the speed: the first step whose friction disagrees with the rule is corrected and the
+  later speeds updated by superposition of the speed impulse response, in time order, so the
+  result is the sequential twin's (to 1e-9). Each evaluation is warm-started from the
+  previous one's friction pattern (scaled by F_vs), which typically needs no correction.
 * **Drifting integrator.** Motor position is the integral of the speed: a small speed error
   becomes a drift that grows without bound over a long record and would dominate a plain
   output-error cost. Position enters the cost as *position increments over windows* of
@@ -33,20 +35,33 @@ Method (:class:`GrayboxFit`):
 * **Weights.** Outputs have different units and noise; each is divided by its noise scale: pass
   1 uses the signal standard deviations, pass 2 (the reported fit) the residual RMS of pass 1
   per output (iteratively re-weighted least squares).
-* **Solver.** ``scipy.optimize.least_squares`` (trust region reflective) on ``ln λ`` within the
-  bounds, Jacobian by forward finite differences on the fast simulator (relative step 1e-6, the
-  friction fixed point warm-started from the nominal one).
+* **Solver.** ``scipy.optimize.least_squares`` (trust region reflective, ``x_scale="jac"``) on
+  ``ln λ`` within the bounds, with the **exact Jacobian from forward sensitivities**:
+  differentiating ``x_{k+1} = Φ x_k + Γ_τ τ_k + Γ_f f_k`` gives the same recursion for
+  ``∂x/∂ln λ_j`` driven by ``∂Φ x_k + ∂Γ_τ τ_k + ∂Γ_f f_k + Γ_f ∂f_k``; ``∂Φ``, ``∂Γ`` are the
+  Fréchet derivatives of the matrix exponential (all directions from one ``expm`` of a
+  block-triangular matrix), ``∂f_k/∂ln F_vs = f_k`` on sliding steps and, on sticking steps,
+  whatever keeps ``ω_{k+1} = 0``. One simulation and one sensitivity pass per iteration.
 * **Identifiability.** Before fitting, the normalised sensitivity ``‖∂ŷ/∂ln λ_i‖/‖ŷ‖`` of the
   weighted outputs is computed at the starting values. A parameter below ``sensitivity_limit``
   (1e-3) is held at its starting value: seen from the motor side through N = 100, ``J_g`` and
   ``J_l`` change the effective inertia by ``(J_g + J_l)/N²/J_m ≈ 5·10⁻⁵`` and the logs cannot
-  determine them. They keep a :class:`~sysid.results.Param` with the standard error from the full
-  covariance (huge) and a diagnostic with the numbers (sensitivity, relative standard error,
-  correlation) instead of a confident value.
-* **Covariance.** From the Jacobian of all five ln-parameters at the solution, Newey-West
-  (Bartlett, per record) sandwich form by default because the output errors are correlated in
-  time (see :func:`sysid.elastomer.newey_west_covariance`), ``covariance="white"`` for the
-  plain ``s²(JᵀJ)⁻¹``.
+  determine them. They keep a :class:`~sysid.results.Param` with the standard error they
+  would have if fitted (huge or infinite) and a diagnostic with the numbers (sensitivity,
+  relative standard error, correlation) instead of a confident value.
+* **Covariance.** Of the free parameters only (the held ones are fixed: zero variance in this
+  fit), from the Jacobian at the solution. The output errors of an output-error fit are
+  correlated over a whole position window (a position error is an integrated speed error), so
+  ``s²(JᵀJ)⁻¹`` is 5–35 times too optimistic. Default ``covariance="jackknife"``: delete-one-
+  window jackknife over the 1 s position windows (CR3 cluster-robust form,
+  :func:`jackknife_covariance`); ``"newey_west"``: Bartlett HAC on the per-sample scores with a
+  bandwidth of one window (:func:`hac_covariance`); ``"white"``: ``s²(JᵀJ)⁻¹``. On 40 Monte
+  Carlo records like the bundled one the jackknife σ̂ is 0.86/1.00/1.01 of the empirical spread
+  of J_m/F_vd/F_vs (Newey-West with one-window bandwidth 0.71/0.79/0.77, with the usual
+  ``⌈4(n/100)^(2/9)⌉`` = 13 lags ≈ 0.2; ``docs/identification_dynamic.md``). The held
+  parameters' standard errors in the result are what they would be if freed as well
+  (Newey-West over all five; infinite for J_g, which enters eq. 5.5 only through
+  ``J_eff = J_m + J_g/N²``, so its Jacobian column is J_m's times a constant).
 * **Validation.** Free-run simulation (no windows) of each validation record from its measured
   initial state; fit percent per output, ``100·(1 − ‖y − ŷ‖/‖y − ȳ‖)``.
 """
@@ -59,17 +74,18 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
 from sysid.data import Log
-from sysid.elastomer import newey_west_covariance
 from sysid.errors import DataError, NotFittedError, SolverError
 from sysid.models import CoulombViscousFriction, DriveModel
 from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, plain
 
-__all__ = ["GrayboxFit", "PARAMS", "UNITS", "TwoMassSimulator", "OUTPUTS"]
+__all__ = ["GrayboxFit", "PARAMS", "UNITS", "TwoMassSimulator", "OUTPUTS", "hac_covariance",
+           "augmented_derivatives", "drive_with"]
 
 PARAMS = ("J_m", "J_g", "J_l", "F_vd", "F_vs")
 UNITS = {"J_m": "kg*m^2", "J_g": "kg*m^2", "J_l": "kg*m^2", "F_vd": "N*m*s/rad",
@@ -79,12 +95,8 @@ OUTPUTS = ("theta_m", "omega_m", "theta_l")
 MIN_SAMPLES = 100
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
-    return E[:n, :n], E[:n, n:]
+#: derivatives are taken with respect to ln λ_j (the solver's variables), j in PARAMS order
+_F_VS = PARAMS.index("F_vs")
 
 
 def drive_with(base: DriveModel, lam: Sequence[float]) -> DriveModel:
@@ -94,108 +106,231 @@ def drive_with(base: DriveModel, lam: Sequence[float]) -> DriveModel:
                    friction=CoulombViscousFriction(F_vd=F_vd, F_vs=F_vs))
 
 
-class TwoMassSimulator:
-    """Exact-ZOH two-mass drive (eq. 5.5) with stick-slip Coulomb friction, vectorised.
+def augmented_derivatives(model: DriveModel, M: np.ndarray, states: Sequence[str]
+                          ) -> np.ndarray:
+    """``∂M/∂ln λ_j`` (5 × 8 × 8) of the augmented matrix ``M = [[A, B], [0, 0]]`` of the
+    two-mass plant (inputs ``tau_m``, ``tau_f``), exactly.
 
-    ``simulate(tau_m, x0, friction=None)`` returns ``(states, friction)``: the 6 states at every
-    sample (rows, order ``states``) and the friction sequence held over each step.
+    In eq. (5.5) the motor row of ``[A B]`` is a sum of terms divided by
+    ``J_eff = J_m + J_g/N²`` (the viscous term ``−F_vd/J_eff`` on ω_m among them), the load row
+    one divided by ``J_l``; the ECM rows hold no λ. Hence ``∂/∂ln J_m = −(J_m/J_eff)·row_m``,
+    ``∂/∂ln J_g = −(J_g/N²/J_eff)·row_m``, ``∂/∂ln J_l = −row_l``, ``∂/∂ln F_vd`` is the viscous
+    entry itself and ``F_vs`` does not enter the linear part (it enters through the friction
+    input). ``tests/test_graybox.py`` checks these against finite differences of
+    :meth:`DriveModel.linear_plant`.
+    """
+    im, il = states.index("omega_m"), states.index("omega_l")
+    J_eff = model.J_eff
+    d = np.zeros((len(PARAMS),) + M.shape)
+    d[0, im] = -(model.J_m / J_eff) * M[im]
+    d[1, im] = -(model.J_g / model.N ** 2 / J_eff) * M[im]
+    d[2, il] = -M[il]
+    d[3, im, im] = M[im, im]
+    return d
+
+
+def jackknife_covariance(jac: np.ndarray, resid: np.ndarray,
+                         clusters: Sequence[np.ndarray]) -> np.ndarray:
+    """Delete-one-cluster jackknife covariance of a least-squares estimate (the CR3
+    cluster-robust form), from one Gauss-Newton step per cluster.
+
+    Leaving cluster ``c`` (row indices ``clusters[c]``) out moves the estimate by
+    ``Δ_c = (JᵀJ − J_cᵀJ_c)⁻¹ J_cᵀ r_c``; the covariance is ``(C − 1)/C Σ_c (Δ_c − Δ̄)(Δ_c − Δ̄)ᵀ``.
+    Unlike the plain cluster sandwich (CR1) it accounts for each cluster's own leverage,
+    which matters with the few clusters (20 one-second windows) of a 20 s record.
+    """
+    jac = np.asarray(jac, float)
+    H = jac.T @ jac
+    D = []
+    for rows in clusters:
+        Jc = jac[rows]
+        Hc = H - Jc.T @ Jc
+        g = Jc.T @ resid[rows]
+        try:
+            D.append(np.linalg.solve(Hc, g))
+        except np.linalg.LinAlgError:
+            D.append(np.linalg.pinv(Hc) @ g)
+    D = np.array(D)
+    C = D.shape[0]
+    if C < 2:
+        return np.full((jac.shape[1], jac.shape[1]), np.inf)
+    dev = D - D.mean(axis=0)
+    return (C - 1) / C * (dev.T @ dev)
+
+
+def hac_covariance(jac: np.ndarray, resid: np.ndarray, layout: Sequence[tuple[int, int]], *,
+                   n_params: int, lags: int | None = None) -> tuple[np.ndarray, int]:
+    """Sandwich covariance ``(JᵀJ)⁻¹ Ŝ (JᵀJ)⁻¹`` with a Newey-West (Bartlett) estimate ``Ŝ`` of
+    the score covariance, and the number of lags used.
+
+    ``layout`` gives per record ``(n_samples, n_outputs)``; the rows of ``jac``/``resid`` are
+    ordered per record, per output, per sample. The score of a *time sample* is the sum over
+    the outputs ``g_t = Σ_o J_{o,t} r_{o,t}`` (the outputs at one instant share the same
+    error: treating them as separate observations drops their cross terms), and ``Ŝ`` is
+    ``Σ_{|l| ≤ L} (1 − |l|/(L + 1)) Σ_t g_{t+l} g_tᵀ`` per record, summed over records, with
+    the autocovariances for every lag from one FFT. ``lags`` (L) defaults to the record's
+    position window (see :class:`GrayboxFit`) or, without windows, ``⌈4 (n/100)^(2/9)⌉``.
+    A small-sample factor n/(n − p) is applied.
+    """
+    jac = np.asarray(jac, float)
+    p = jac.shape[1]
+    S = np.zeros((p, p))
+    start, used, n_tot = 0, 0, 0
+    for n, q in layout:
+        blk = slice(start, start + n * q)
+        start += n * q
+        n_tot += n
+        g = (jac[blk] * resid[blk, None]).reshape(q, n, p).sum(axis=0)
+        L = lags if lags is not None else int(math.ceil(4 * (n / 100.0) ** (2.0 / 9.0)))
+        L = int(min(max(L, 0), n - 1))
+        used = max(used, L)
+        nfft = scipy.fft.next_fast_len(2 * n, real=True)
+        F = np.fft.rfft(g, nfft, axis=0)
+        cross = np.fft.irfft(F[:, :, None] * np.conj(F[:, None, :]), nfft, axis=0)[:L + 1]
+        w = 1.0 - np.arange(1, L + 1) / (L + 1.0)
+        G = np.tensordot(w, cross[1:], axes=(0, 0)) if L else np.zeros((p, p))
+        S += cross[0] + G + G.T
+    S *= n_tot / max(n_tot - n_params, 1)
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv.max() * max(jac.shape) * np.finfo(float).eps
+    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    with np.errstate(invalid="ignore"):
+        bread = (vt.T * inv) @ vt
+    bread = np.where(np.isnan(bread), np.inf, bread)
+    with np.errstate(invalid="ignore"):
+        cov = bread @ S @ bread
+    return np.where(np.isnan(cov), np.inf, cov), used
+
+
+class TwoMassSimulator:
+    """Exact-ZOH two-mass drive (eq. 5.5) with stick-slip Coulomb friction, vectorised, and its
+    exact forward sensitivities to ln λ.
+
+    Discretisation: ``x_{k+1} = Φ x_k + Γ_τ τ_k + Γ_f f_k`` from the matrix exponential of the
+    augmented matrix ``M = [[A, B], [0, 0]]``; ``∂Φ/∂ln λ``, ``∂Γ/∂ln λ`` from its Fréchet
+    derivative (the exponential of a block-triangular matrix, the construction behind
+    :func:`scipy.linalg.expm_frechet`, all directions in one ``expm``) when
+    ``sensitivities=True``. The recursion
+    runs in the eigenbasis of Φ as first-order filters (:func:`scipy.signal.lfilter`, one per
+    real mode and one complex filter per conjugate pair): no Python loop over samples.
+
+    ``simulate(tau_m, x0, friction=None)`` returns ``(states, friction, corrections)``: the 6
+    states at every sample (n × 6, order ``states``), the friction held over each step and the
+    number of stick-slip corrections made. :meth:`sensitivities` gives ``∂x/∂ln λ`` along a
+    simulated trajectory.
     """
 
-    def __init__(self, model: DriveModel, dt: float):
+    def __init__(self, model: DriveModel, dt: float, *, sensitivities: bool = False):
         lin = model.linear_plant(model="two_mass")
         self.states = lin.states
         self.dt = float(dt)
-        Phi, Gam = _zoh(lin.A, lin.B, self.dt)
-        mu, V = np.linalg.eig(Phi)
-        self.mu, self.V = mu.astype(complex), V.astype(complex)
-        self.Vi = np.linalg.inv(self.V)
-        self.g_tau = self.Vi @ Gam[:, 0]
-        self.g_f = self.Vi @ Gam[:, 2]
+        ns = len(self.states)
+        M = np.zeros((ns + 2, ns + 2))
+        M[:ns, :ns] = lin.A
+        M[:ns, ns:] = lin.B[:, [0, 2]]  # inputs tau_m and tau_f
+        if sensitivities:
+            # one matrix exponential gives e^{M dt} and every Fréchet derivative L(M dt, dM dt):
+            # expm([[M, D_1, …, D_q], [0, M, 0 …], …, [0 … M]]) has L(M, D_j) in its first
+            # block row (the D_j never multiply each other)
+            dM = augmented_derivatives(model, M, self.states)
+            nz = [j for j in range(len(PARAMS)) if np.any(dM[j])]
+            k = M.shape[0]
+            big = np.zeros((k * (1 + len(nz)), k * (1 + len(nz))))
+            for b in range(1 + len(nz)):
+                big[b * k:(b + 1) * k, b * k:(b + 1) * k] = M * self.dt
+            for b, j in enumerate(nz, start=1):
+                big[:k, b * k:(b + 1) * k] = dM[j] * self.dt
+            EB = scipy.linalg.expm(big)
+            E = EB[:k, :k]
+            dE = np.zeros_like(dM)
+            for b, j in enumerate(nz, start=1):
+                dE[j] = EB[:k, b * k:(b + 1) * k]
+            self.dPhi, self.dGam = dE[:, :ns, :ns], dE[:, :ns, ns:]
+        else:
+            E = scipy.linalg.expm(M * self.dt)
+        self.Phi, self.Gam = E[:ns, :ns], E[:ns, ns:]
+        mu, V = np.linalg.eig(self.Phi)
+        Vi = np.linalg.inv(V)
+        # real modes (real filters) and one representative of each conjugate pair
+        im_part = np.imag(mu)
+        self._real = np.flatnonzero(im_part == 0.0)
+        self._pair = np.flatnonzero(im_part > 0.0)
+        self.mu = mu.astype(complex)
+        self.V, self.Vi = V.astype(complex), Vi.astype(complex)
         self.iw = self.states.index("omega_m")
-        self.b = float(Gam[self.iw, 2])
+        self.b = float(self.Gam[self.iw, 1])
         self.friction = model.friction
         self.F_vs = float(model.friction.F_vs)
+        self._h: np.ndarray | None = None
 
-    def _modal(self, g: np.ndarray, w: np.ndarray, z0: np.ndarray | None = None
+    # ------------------------------------------------------------------ linear recursion
+    def run(self, drive: np.ndarray, rows: Sequence[int] | None = None) -> np.ndarray:
+        """States of ``x_k = Φ x_{k−1} + drive_k`` with ``x_{−1} = 0``: ``drive_0`` is the
+        initial state, ``drive_k = Γ u_{k−1}`` the input of the step that ends at sample k.
+
+        ``drive`` is (6, n) or (6, m, n) (m sequences at once); returns the same shape with the
+        state ``rows`` only (all by default)."""
+        squeeze = drive.ndim == 2
+        F = drive[:, None, :] if squeeze else drive
+        ns, m, n = F.shape
+        rows = list(range(ns)) if rows is None else list(rows)
+        flat = F.reshape(ns, m * n)
+        out = np.zeros((len(rows), m * n))
+        if self._real.size:
+            idx = self._real
+            G = (self.Vi[idx].real @ flat).reshape(idx.size, m, n)
+            for a, i in enumerate(idx):
+                G[a] = scipy.signal.lfilter([1.0], [1.0, -self.mu[i].real], G[a], axis=-1)
+            out += self.V[np.ix_(rows, idx)].real @ G.reshape(idx.size, m * n)
+        for i in self._pair:
+            # the pair (μ, μ̄) as one real second-order filter per output row r:
+            # 2 Re(V_ri z) with z = V⁻¹_i d / (1 − μ q⁻¹) is Re(c)·d_k − Re(c μ̄)·d_{k−1}
+            # filtered by 1/(1 − 2 Re μ q⁻¹ + |μ|² q⁻²), c = 2 V_ri V⁻¹_i
+            mu = self.mu[i]
+            den = [1.0, -2.0 * mu.real, abs(mu) ** 2]
+            c = 2.0 * self.V[rows, i][:, None] * self.Vi[i][None, :]  # (rows, 6)
+            u = (c.real @ flat).reshape(len(rows), m, n)
+            u[:, :, 1:] -= (((c * np.conj(mu)).real @ flat).reshape(len(rows), m, n)
+                            [:, :, :-1])
+            out += scipy.signal.lfilter([1.0], den, u, axis=-1).reshape(len(rows), m * n)
+        out = out.reshape(len(rows), m, n)
+        return out[:, 0, :] if squeeze else out
+
+    def _drive(self, tau_m: np.ndarray, f: np.ndarray | None, x0: np.ndarray | None
                ) -> np.ndarray:
-        """Modal states (n × 6) driven by input ``w`` through input vector ``g`` from ``z0``
-        (zero by default): ``z_{k+1} = μ z_k + g w_k``."""
-        n = w.size
-        z = np.empty((n, self.mu.size), dtype=complex)
-        drive = np.empty(n, dtype=complex)
-        for i, m in enumerate(self.mu):
-            drive[0] = 0.0 if z0 is None else z0[i]
-            drive[1:] = g[i] * w[:-1]
-            z[:, i] = scipy.signal.lfilter([1.0], [1.0, -m], drive)
-        return z
-
-    def simulate(self, tau_m: np.ndarray, x0: np.ndarray, friction: np.ndarray | None = None,
-                 *, chunk: int = 256, jacobi_passes: int = 0
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
-        """States (n × 6), the friction held over each step, and the number of corrections.
-
-        The linear response to the torque and the initial state is computed once; the friction
-        sequence (guess: ``friction``, else ``F_vs·sign`` of that response) is then made
-        consistent with the stick-slip rule step by step in time order: at the first step whose
-        friction disagrees with the rule, it is corrected and the speed of every later sample is
-        updated by superposition of the (decaying, truncated at 1e-13 of its peak) speed impulse
-        response to a friction input. Steps before a correction never change, so this is the
-        sequential twin's result, with vector operations only.
-        """
+        """``drive`` of :meth:`run` for the torque ``tau_m``, friction ``f`` and ``x0``."""
         n = tau_m.size
-        z_base = self._modal(self.g_tau, tau_m, self.Vi @ x0)
-        w_base = (z_base @ self.V[self.iw]).real
-        h = self._impulse(n)
-        if friction is None:
-            f = self.F_vs * np.sign(w_base)
-        else:
-            f = friction.astype(float).copy()
-        zf = self._modal(self.g_f, f)
-        omega = w_base + (zf @ self.V[self.iw]).real
-        for _ in range(jacobi_passes):
-            # vectorised fixed-point passes bring a rough guess close (few corrections left)
-            f = np.append(self._rule(omega, f[:-1]), f[-1])
-            zf = self._modal(self.g_f, f)
-            omega = w_base + (zf @ self.V[self.iw]).real
-        tol = 1e-9 * max(self.F_vs, 1e-300)
-        pos, corrections = 0, 0
-        nh = h.size
-        while pos < n - 1:
-            stop = min(pos + chunk, n - 1)
-            seg = slice(pos, stop)
-            f_rule = self._rule(omega[pos:stop + 1], f[seg])
-            bad = np.flatnonzero(np.abs(f_rule - f[seg]) > tol)
-            if bad.size == 0:
-                pos = stop
-                continue
-            j = pos + int(bad[0])
-            delta = f_rule[bad[0]] - f[j]
-            f[j] += delta
-            end = min(n, j + 1 + nh)
-            omega[j + 1:end] += h[:end - j - 1] * delta
-            corrections += 1
-            pos = j + 1
-        zf = self._modal(self.g_f, f)
-        x = ((z_base + zf) @ self.V.T).real
-        return x, f, corrections
+        d = np.empty((len(self.states), n))
+        d[:, 0] = 0.0 if x0 is None else x0
+        d[:, 1:] = np.outer(self.Gam[:, 0], tau_m[:-1])
+        if f is not None:
+            d[:, 1:] += np.outer(self.Gam[:, 1], f[:-1])
+        return d
 
     def _impulse(self, n: int) -> np.ndarray:
-        """Speed response ω_{k+1+j} to a unit friction input at step k, j = 0, 1, ..."""
-        if getattr(self, "_h", None) is not None and self._h_n >= min(n, self._h.size):
-            return self._h
-        imp = np.zeros(n + 1)
-        imp[0] = 1.0
-        h = self._modal(self.g_f, imp)[1:] @ self.V[self.iw]
-        h = h.real
-        peak = np.max(np.abs(h))
-        big = np.flatnonzero(np.abs(h) > 1e-13 * peak)
-        h = h[: (big[-1] + 1) if big.size else 1]
-        self._h, self._h_n = h, n
-        return h
+        """Speed response ω_{k+1+j} to a unit friction input at step k, j = 0 … n − 1."""
+        if self._h is None or self._h.size < n:
+            d = np.zeros((len(self.states), n + 1))
+            d[:, 1] = self.Gam[:, 1]
+            self._h = self.run(d, rows=[self.iw])[0, 1:]
+        return self._h[:n]
 
+    def _impulse_at(self, lags: np.ndarray) -> np.ndarray:
+        """The speed impulse response of :meth:`_impulse` at the given lags (any shape; negative
+        lags give 0)."""
+        lags = np.asarray(lags)
+        if lags.size == 0:
+            return np.zeros(lags.shape)
+        h = self._impulse(int(max(lags.max(), 0)) + 1)
+        return np.where(lags >= 0, h[np.clip(lags, 0, None)], 0.0)
+
+    # ------------------------------------------------------------------ stick-slip friction
     def _rule(self, omega: np.ndarray, f: np.ndarray) -> np.ndarray:
         """The twin's stick-slip rule on steps 0..m-1 of ``omega`` (m + 1 samples) given the
         friction ``f`` (m values) the trajectory was computed with."""
+        return self._rule_stick(omega, f)[0]
+
+    def _rule_stick(self, omega: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         b = self.b
         w0 = omega[:-1]
         a = omega[1:] - b * f  # speed at the end of each step without its friction
@@ -203,7 +338,112 @@ class TwoMassSimulator:
         slide = (w0 != 0.0) & ((a + b * sl) * w0 > 0.0)
         f_stick = -a / b
         stick = ~slide & (np.abs(f_stick) <= self.F_vs)
-        return np.where(slide, sl, np.where(stick, f_stick, self.F_vs * np.sign(f_stick)))
+        return (np.where(slide, sl, np.where(stick, f_stick, self.F_vs * np.sign(f_stick))),
+                stick)
+
+    def simulate(self, tau_m: np.ndarray, x0: np.ndarray, friction: np.ndarray | None = None,
+                 *, chunk: int = 4096, jacobi_passes: int = 0
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+        """States (n × 6), the friction held over each step, and the number of corrections.
+
+        The response to the torque, the initial state and a friction guess (``friction``, else
+        ``F_vs·sign`` of the frictionless response) is computed in one pass; the friction
+        sequence is then made consistent with the stick-slip rule step by step in time order: at
+        the first step whose friction disagrees with the rule, it is corrected and the speed of
+        every later sample is updated by superposition of the speed impulse response to a
+        friction input. Steps before a correction never change, so this is the sequential
+        twin's result (whatever the guess), with vector operations only; a warm start from the
+        friction of a nearby λ typically needs no correction at all.
+        """
+        tau_m = np.asarray(tau_m, dtype=float)
+        n = tau_m.size
+        x0 = np.asarray(x0, dtype=float)
+        if friction is None:
+            w_base = self.run(self._drive(tau_m, None, x0), rows=[self.iw])[0]
+            f = self.F_vs * np.sign(w_base)
+        else:
+            f = np.array(friction, dtype=float)
+        X = self.run(self._drive(tau_m, f, x0))
+        for _ in range(jacobi_passes):
+            # vectorised fixed-point passes bring a rough guess close (few corrections left)
+            f = np.append(self._rule(X[self.iw], f[:-1]), f[-1])
+            X = self.run(self._drive(tau_m, f, x0))
+        f_run = f.copy()
+        omega = X[self.iw].copy()
+        tol = 1e-9 * max(self.F_vs, 1e-300)
+        pos, corrections, span = 0, 0, 64
+        while pos < n - 1:
+            # check the rule on a span of steps that doubles while clean (corrections come in
+            # bursts at stick phases, the long sliding stretches are checked in big spans)
+            stop = min(pos + span, n - 1)
+            seg = slice(pos, stop)
+            f_rule = self._rule(omega[pos:stop + 1], f[seg])
+            bad = np.flatnonzero(np.abs(f_rule - f[seg]) > tol)
+            if bad.size == 0:
+                pos = stop
+                span = min(2 * span, chunk)
+                continue
+            j = pos + int(bad[0])
+            delta = f_rule[bad[0]] - f[j]
+            f[j] += delta
+            omega[j + 1:] += self._impulse(n)[:n - j - 1] * delta
+            corrections += 1
+            pos, span = j + 1, 64
+        if corrections:
+            d = np.zeros_like(X)
+            d[:, 1:] = np.outer(self.Gam[:, 1], (f - f_run)[:-1])
+            X = X + self.run(d)
+        return X.T, f, corrections
+
+    def stick_steps(self, x: np.ndarray, friction: np.ndarray) -> np.ndarray:
+        """Boolean mask (n) of the steps k → k+1 on which the motor sticks (ω_{k+1} = 0)."""
+        stick = np.zeros(friction.size, dtype=bool)
+        stick[:-1] = self._rule_stick(x[:, self.iw], friction[:-1])[1]
+        return stick
+
+    # ------------------------------------------------------------------ sensitivities
+    def sensitivities(self, tau_m: np.ndarray, x: np.ndarray, friction: np.ndarray,
+                      params: Sequence[int], rows: Sequence[int]) -> np.ndarray:
+        """``∂x/∂ln λ_j`` along a trajectory of :meth:`simulate`: (len(rows), len(params), n).
+
+        Differentiating the recursion with the stick/slide pattern held:
+        ``S_{k+1} = Φ S_k + ∂Φ x_k + ∂Γ_τ τ_k + ∂Γ_f f_k + Γ_f ∂f_k``, ``S_0 = 0`` (the initial
+        state is measured). On a sliding or break-away step ``f_k = F_vs·(±1)``, so
+        ``∂f_k/∂ln F_vs = f_k`` and 0 for the others; on a sticking step the friction is what
+        stops the motor, ``ω_{k+1} = 0`` for every λ, so ``∂f_k`` is fixed by
+        ``∂ω_{k+1} = 0``: these are solved in time order by superposition of the speed impulse
+        response (one small dot product per sticking step), then one more linear pass.
+        Needs the simulator built with ``sensitivities=True``.
+        """
+        if not hasattr(self, "dPhi"):
+            raise SolverError("TwoMassSimulator.sensitivities needs the simulator built with "
+                              "sensitivities=True")
+        X = np.ascontiguousarray(x.T)
+        tau_m = np.asarray(tau_m, dtype=float)
+        n = tau_m.size
+        stick = self.stick_steps(x, friction)
+        params = list(params)
+        rows = list(rows)
+        W = np.zeros((X.shape[0], len(params), n))
+        for a, j in enumerate(params):
+            W[:, a, 1:] = (self.dPhi[j] @ X[:, :-1] + np.outer(self.dGam[j][:, 0], tau_m[:-1])
+                           + np.outer(self.dGam[j][:, 1], friction[:-1]))
+            if j == _F_VS:
+                W[:, a, 1:] += np.outer(self.Gam[:, 1], np.where(stick, 0.0, friction)[:-1])
+        all_rows = rows if self.iw in rows else rows + [self.iw]
+        S = self.run(W, rows=all_rows)
+        ks = np.flatnonzero(stick)
+        if ks.size:
+            H = self._impulse_at(ks[:, None] - ks[None, :])  # h at every pair's lag
+            sw = S[all_rows.index(self.iw)]
+            C = np.zeros((len(params), ks.size))
+            for i, k in enumerate(ks):
+                val = sw[:, k + 1] + C[:, :i] @ H[i, :i]
+                C[:, i] = -val / self.b
+            d = np.zeros((X.shape[0], len(params), n))
+            d[:, :, ks + 1] = self.Gam[:, 1][:, None, None] * C[None]
+            S = S + self.run(d, rows=all_rows)
+        return S[[all_rows.index(r) for r in rows]]
 
 
 @dataclass(frozen=True)
@@ -215,6 +455,14 @@ class _Record:
     x0: np.ndarray
     windows: np.ndarray  # window start index of every sample
     omega: np.ndarray  # measured (or differentiated) motor speed, for the friction guess
+
+
+@dataclass(frozen=True)
+class _Sim:
+    sim: TwoMassSimulator
+    x: np.ndarray  # states (n × 6)
+    f: np.ndarray  # friction held over each step
+    y: dict  # simulated outputs
 
 
 def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) -> _Record:
@@ -261,18 +509,22 @@ class GrayboxFit:
     parts: N, ECM, d_l; default :meth:`DriveModel.thesis`), ``relative_bounds`` (0.2),
     ``outputs`` (None: theta_m, omega_m and theta_l when every log has it),
     ``position_window_s`` (1.0; None compares absolute positions), ``sensitivity_limit``
-    (1e-3), ``covariance`` ("newey_west" or "white"), ``max_nfev``.
+    (1e-3), ``covariance`` ("jackknife", "newey_west" or "white"), ``hac_lags`` (Newey-West
+    bandwidth in samples; None: one position window), ``max_nfev`` (per pass),
+    ``speed_output`` ("backward_difference" of the simulated position, the encoder speed, or
+    "state" for a tachometer).
 
     Learned: ``result_`` (FitResult, model ``"two_mass"``), ``model_`` (the identified
-    DriveModel), ``outputs_``, ``weights_`` (1/noise scale per output), ``held_`` (names held at
-    their start), ``sensitivity_`` (at the start values).
+    DriveModel), ``lam_`` (λ), ``outputs_``, ``weights_`` (1/noise scale per output), ``held_``
+    (names held at their start), ``sensitivity_`` (at the start values), ``records_`` and
+    ``base_`` (the prepared records and held drive parts, for :meth:`cost`).
     """
 
     def __init__(self, *, start: Mapping[str, float], drive: DriveModel | None = None,
                  relative_bounds: float = 0.2, outputs: Sequence[str] | None = None,
                  position_window_s: float | None = 1.0, sensitivity_limit: float = 1e-3,
-                 covariance: str = "newey_west", max_nfev: int = 60,
-                 speed_output: str = "backward_difference"):
+                 covariance: str = "jackknife", hac_lags: int | None = None,
+                 max_nfev: int = 60, speed_output: str = "backward_difference"):
         self.start = start
         self.speed_output = speed_output
         self.drive = drive
@@ -281,6 +533,7 @@ class GrayboxFit:
         self.position_window_s = position_window_s
         self.sensitivity_limit = sensitivity_limit
         self.covariance = covariance
+        self.hac_lags = hac_lags
         self.max_nfev = max_nfev
 
     # ------------------------------------------------------------------ settings
@@ -301,9 +554,9 @@ class GrayboxFit:
         if self.speed_output not in ("backward_difference", "state"):
             raise DataError(f"GrayboxFit speed_output must be 'backward_difference' or 'state', "
                             f"got {self.speed_output!r}")
-        if self.covariance not in ("newey_west", "white"):
-            raise DataError(f"GrayboxFit covariance must be 'newey_west' or 'white', got "
-                            f"{self.covariance!r}")
+        if self.covariance not in ("jackknife", "newey_west", "white"):
+            raise DataError(f"GrayboxFit covariance must be 'jackknife', 'newey_west' or "
+                            f"'white', got {self.covariance!r}")
         if self.outputs is None:
             outs = ["theta_m", "omega_m"]
             if all(log.has("theta_l") for log in logs):
@@ -320,11 +573,23 @@ class GrayboxFit:
         return lam0, tuple(outs), self.drive or DriveModel.thesis()
 
     # ------------------------------------------------------------------ simulation
-    def _simulate(self, lam: np.ndarray, rec: _Record, base: DriveModel,
-                  friction: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
-        sim = TwoMassSimulator(drive_with(base, lam), rec.dt)
-        guess = lam[4] * np.sign(rec.omega) if friction is None else friction
-        x, f, _ = sim.simulate(rec.tau, rec.x0, guess, jacobi_passes=1)
+    def _evaluate(self, lam: np.ndarray, records: Sequence[_Record], base: DriveModel,
+                  guesses: Sequence[np.ndarray | None] | None = None) -> list[_Sim]:
+        """Simulate every record at λ. ``guesses``: friction per record divided by F_vs (the
+        stick-slip pattern of a nearby λ; None: start from the sign of the measured speed)."""
+        out = []
+        for i, rec in enumerate(records):
+            sim = TwoMassSimulator(drive_with(base, lam), rec.dt, sensitivities=True)
+            g = None if guesses is None else guesses[i]
+            if g is None:
+                x, f, _ = sim.simulate(rec.tau, rec.x0, lam[_F_VS] * np.sign(rec.omega),
+                                       jacobi_passes=1)
+            else:
+                x, f, _ = sim.simulate(rec.tau, rec.x0, lam[_F_VS] * g)
+            out.append(_Sim(sim=sim, x=x, f=f, y=self._outputs_of(sim, x, rec)))
+        return out
+
+    def _outputs_of(self, sim: TwoMassSimulator, x: np.ndarray, rec: _Record) -> dict:
         st = sim.states
         th = x[:, st.index("theta_m")]
         if self.speed_output == "backward_difference":
@@ -333,28 +598,56 @@ class GrayboxFit:
             om[0] = rec.x0[1]
         else:
             om = x[:, st.index("omega_m")]
-        out = {"theta_m": th, "omega_m": om, "theta_l": x[:, st.index("theta_l")]}
-        return out, f
+        return {"theta_m": th, "omega_m": om, "theta_l": x[:, st.index("theta_l")]}
+
+    def _windowed_output(self, o: str) -> bool:
+        return o in ("theta_m", "theta_l") and self.position_window_s is not None
 
     @staticmethod
     def _windowed(y: np.ndarray, windows: np.ndarray) -> np.ndarray:
-        return y - y[windows]
+        return y - y[..., windows]
 
-    def _residuals(self, lam, records, base, outs, weights, frictions=None, store=None):
+    def _residuals(self, sims: Sequence[_Sim], records: Sequence[_Record], outs, weights
+                   ) -> np.ndarray:
+        """Weighted output errors: per record, per output, every sample (the cost's order)."""
         parts = []
-        for i, rec in enumerate(records):
-            y_hat, f = self._simulate(lam, rec, base, None if frictions is None
-                                      else frictions[i])
-            if store is not None:
-                store.append(f)
+        for s, rec in zip(sims, records, strict=True):
             for o in outs:
-                if o in ("theta_m", "theta_l") and self.position_window_s is not None:
+                if self._windowed_output(o):
                     e = (self._windowed(rec.y[o], rec.windows)
-                         - self._windowed(y_hat[o], rec.windows))
+                         - self._windowed(s.y[o], rec.windows))
                 else:
-                    e = rec.y[o] - y_hat[o]
+                    e = rec.y[o] - s.y[o]
                 parts.append(weights[o] * e)
         return np.concatenate(parts)
+
+    def _jacobian(self, sims: Sequence[_Sim], records: Sequence[_Record], outs, weights,
+                  params: Sequence[int]) -> np.ndarray:
+        """∂residuals/∂ln λ_params from the exact forward sensitivities (one linear pass per
+        record, :meth:`TwoMassSimulator.sensitivities`)."""
+        blocks = []
+        for s, rec in zip(sims, records, strict=True):
+            st = s.sim.states
+            need = ["theta_m"]
+            if "omega_m" in outs and self.speed_output == "state":
+                need.append("omega_m")
+            if "theta_l" in outs:
+                need.append("theta_l")
+            S = s.sim.sensitivities(rec.tau, s.x, s.f, params, [st.index(r) for r in need])
+            dS = dict(zip(need, S, strict=True))  # each (p, n)
+            for o in outs:
+                if o == "omega_m":
+                    if self.speed_output == "state":
+                        d = dS["omega_m"]
+                    else:
+                        d = np.zeros_like(dS["theta_m"])
+                        d[:, 1:] = np.diff(dS["theta_m"], axis=1) / rec.dt
+                elif self._windowed_output(o):
+                    d = self._windowed(dS[o], rec.windows)
+                else:
+                    d = dS[o]
+                blocks.append(-weights[o] * d.T)
+        return np.concatenate(blocks, axis=0)
 
     # ------------------------------------------------------------------ fit
     def fit(self, logs: Log | Sequence[Log]) -> GrayboxFit:
@@ -368,52 +661,53 @@ class GrayboxFit:
         weights = {o: 1.0 / max(float(np.std(np.concatenate([rec.y[o] for rec in records]))),
                                 1e-300) for o in outs}
         t0 = time.perf_counter()
-        nfev = 0
+        nfev = njev = 0
+        sources = [rec.source for rec in records]
 
-        def jac_at(lam, idx, weights, frictions):
-            r0 = self._residuals(lam, records, base, outs, weights, frictions)
-            J = np.empty((r0.size, len(idx)))
-            for j, i in enumerate(idx):
-                h = 1e-6
-                lam_h = lam.copy()
-                lam_h[i] *= math.exp(h)
-                J[:, j] = (self._residuals(lam_h, records, base, outs, weights, frictions)
-                           - r0) / h
-            return r0, J
+        def y_norm(weights):
+            return math.sqrt(sum(float(np.sum((weights[o] * rec.y[o]) ** 2))
+                                 for rec in records for o in outs))
 
         # identifiability at the start values
-        fr0: list = []
-        self._residuals(lam0, records, base, outs, weights, store=fr0)
-        y_norm = math.sqrt(sum(float(np.sum((weights[o] * rec.y[o]) ** 2))
-                               for rec in records for o in outs))
-        _, J0 = jac_at(lam0, range(5), weights, fr0)
-        sens0 = {n: float(np.linalg.norm(J0[:, i]) / y_norm) for i, n in enumerate(PARAMS)}
+        sims0 = self._evaluate(lam0, records, base)
+        J0 = self._jacobian(sims0, records, outs, weights, range(5))
+        sens0 = {n: float(np.linalg.norm(J0[:, i]) / y_norm(weights))
+                 for i, n in enumerate(PARAMS)}
         free = [i for i, n in enumerate(PARAMS) if sens0[n] >= self.sensitivity_limit]
         held = [PARAMS[i] for i in range(5) if i not in free]
         if not free:
-            raise DataError(f"{[rec.source for rec in records]}: no gray-box parameter is "
-                            f"visible in the outputs {outs} (sensitivities {sens0})")
+            raise DataError(f"{sources}: no gray-box parameter is visible in the outputs "
+                            f"{outs} (sensitivities {sens0})")
+        guesses = [s.f / lam0[_F_VS] for s in sims0]
 
         lam = lam0.copy()
         status, success = "converged", True
         for _pass in range(2):
-            frictions: list = []
-            self._residuals(lam, records, base, outs, weights, store=frictions)
+            cache: dict = {}
 
             def full(zf, lam_ref=lam):
                 v = lam_ref.copy()
                 v[free] = np.exp(zf)
                 return v
 
-            def fun(zf, frictions=frictions, weights=weights, full=full):
-                latest: list = []
-                out = self._residuals(full(zf), records, base, outs, weights, frictions,
-                                      store=latest)
-                frictions[:] = latest  # warm start of the next evaluation and the Jacobian
-                return out
+            def evaluate(zf, cache=cache, weights=weights, full=full):
+                nonlocal nfev
+                if cache.get("z") is not None and np.array_equal(cache["z"], zf):
+                    return cache["sims"]
+                v = full(zf)
+                sims = self._evaluate(v, records, base, guesses)
+                guesses[:] = [s.f / v[_F_VS] for s in sims]  # warm start of the next one
+                cache.update(z=np.array(zf), sims=sims)
+                nfev += 1
+                return sims
 
-            def jac(zf, frictions=frictions, weights=weights, full=full):
-                return jac_at(full(zf), free, weights, frictions)[1]
+            def fun(zf, weights=weights, evaluate=evaluate):
+                return self._residuals(evaluate(zf), records, outs, weights)
+
+            def jac(zf, weights=weights, evaluate=evaluate):
+                nonlocal njev
+                njev += 1
+                return self._jacobian(evaluate(zf), records, outs, weights, free)
 
             z0 = np.log(lam[free])
             lb = np.log(lo_b[free])
@@ -422,52 +716,72 @@ class GrayboxFit:
             try:
                 sol = scipy.optimize.least_squares(fun, z0, jac=jac, bounds=(lb, ub),
                                                    method="trf", x_scale="jac",
-                                                   max_nfev=self.max_nfev, xtol=1e-8,
-                                                   ftol=1e-8 if _pass else 1e-4,
+                                                   max_nfev=self.max_nfev,
+                                                   xtol=1e-8 if _pass else 1e-6,
+                                                   ftol=1e-7 if _pass else 1e-4,
                                                    gtol=1e-10)
             except (ValueError, np.linalg.LinAlgError) as exc:
-                raise SolverError(f"gray-box least squares failed on "
-                                  f"{[rec.source for rec in records]}: {exc}") from exc
+                raise SolverError(f"gray-box least squares failed on {sources}: {exc}") from exc
             if not np.all(np.isfinite(sol.x)):
-                raise SolverError(f"gray-box least squares diverged: {sol.message}")
-            nfev += int(sol.nfev)
+                raise SolverError(f"gray-box least squares diverged on {sources}: "
+                                  f"{sol.message}")
             lam = full(sol.x)
             success = bool(sol.status > 0)
             status = "converged" if success else f"stopped: {sol.message}"
-            # re-weight by the residual RMS of each output (noise scale)
-            res = self._residuals(lam, records, base, outs, weights)
-            n_per = [rec.tau.size for rec in records]
-            new_w = {}
-            pos = 0
+            # re-weight by the residual RMS of each output (its noise scale)
+            sims = evaluate(sol.x)
+            res = self._residuals(sims, records, outs, weights)
             acc = {o: [] for o in outs}
-            for n in n_per:
+            pos = 0
+            for rec in records:
                 for o in outs:
-                    acc[o].append(res[pos:pos + n] / weights[o])
-                    pos += n
-            for o in outs:
-                rms = float(np.sqrt(np.mean(np.concatenate(acc[o]) ** 2)))
-                new_w[o] = 1.0 / max(rms, 1e-300)
+                    acc[o].append(res[pos:pos + rec.tau.size] / weights[o])
+                    pos += rec.tau.size
+            new_w = {o: 1.0 / max(float(np.sqrt(np.mean(np.concatenate(acc[o]) ** 2))),
+                                  1e-300) for o in outs}
             if _pass == 0:
                 weights = new_w
         solve_time = time.perf_counter() - t0
 
-        # covariance over all five ln-parameters
-        frictions = []
-        self._residuals(lam, records, base, outs, weights, store=frictions)
-        resid, J = jac_at(lam, range(5), weights, frictions)
-        segments = [rec.tau.size for rec in records for _ in outs]
-        if self.covariance == "newey_west":
-            cov_log = newey_west_covariance(J, resid, segments, n_params=len(free))
-        else:
-            cov_log = covariance_from_jacobian(J, resid, n_params=len(free))
-        cov_white = covariance_from_jacobian(J, resid, n_params=len(free))
-        cov = cov_log * np.outer(lam, lam)
+        # covariance over all five ln-parameters, at the solution
+        sims = self._evaluate(lam, records, base, guesses)
+        resid = self._residuals(sims, records, outs, weights)
+        J = self._jacobian(sims, records, outs, weights, range(5))
+        layout = [(rec.tau.size, len(outs)) for rec in records]
+        nf = len(free)
+
+        def covariances(cols, method):
+            Jc = J[:, cols]
+            white = covariance_from_jacobian(Jc, resid, n_params=nf)
+            if method == "jackknife":
+                c, used = jackknife_covariance(Jc, resid, self._clusters(records, outs)), 0
+            elif method == "newey_west":
+                c, used = hac_covariance(Jc, resid, layout, n_params=nf, lags=self._lags(records))
+            else:
+                c, used = white, 0
+            return c, white, used
+
+        # the estimate: the free parameters (the held ones are fixed, zero variance here)
+        c_free, w_free, lags = covariances(free, self.covariance)
+        cov = np.zeros((5, 5))
+        cov_white = np.zeros((5, 5))
+        cov[np.ix_(free, free)] = c_free * np.outer(lam[free], lam[free])
+        cov_white[np.ix_(free, free)] = w_free * np.outer(lam[free], lam[free])
+        # what the held ones would have if they were freed as well (all five columns): their
+        # standard errors and correlations in the diagnostics (infinite for J_g, which enters
+        # eq. 5.5 only through J_eff = J_m + J_g/N²: its column is J_m's times a constant)
+        c_all, _, _ = covariances(list(range(5)), "white" if self.covariance == "white"
+                                  else "newey_west")
+        cov_all = c_all * np.outer(lam, lam)
+        sd_all = np.sqrt(np.clip(np.diag(cov_all), 0, None))
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-        y_norm = math.sqrt(sum(float(np.sum((weights[o] * rec.y[o]) ** 2))
-                               for rec in records for o in outs))
-        sens = {n: float(np.linalg.norm(J[:, i]) / y_norm) for i, n in enumerate(PARAMS)}
+        sd[[PARAMS.index(h) for h in held]] = sd_all[[PARAMS.index(h) for h in held]]
+        sens = {n: float(np.linalg.norm(J[:, i]) / y_norm(weights))
+                for i, n in enumerate(PARAMS)}
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sd, sd)
+            corr_all = cov_all / np.outer(sd_all, sd_all)
+        corr[np.ix_(free, free)] = np.clip(corr[np.ix_(free, free)], -1.0, 1.0)
         params = []
         diagnostics = []
         for i, n in enumerate(PARAMS):
@@ -478,14 +792,16 @@ class GrayboxFit:
                                 lower=float(lo_b[i]), upper=float(hi_b[i]),
                                 at_bound=bool(at_bound)))
             rel = None if s is None else s / lam[i]
-            others = [(PARAMS[j], corr[i, j]) for j in range(5) if j != i
-                      and np.isfinite(corr[i, j])]
+            cc = corr_all if n in held else corr
+            others = [(PARAMS[j], cc[i, j]) for j in range(5) if j != i
+                      and np.isfinite(cc[i, j]) and (n in held or PARAMS[j] not in held)]
             top = max(others, key=lambda kv: abs(kv[1])) if others else None
             if n in held:
                 diagnostics.append(
                     f"{n}: not identifiable from the outputs {', '.join(outs)}: normalised "
                     f"sensitivity {sens[n]:.3g} (limit {self.sensitivity_limit:g}), relative "
-                    f"standard error {'unknown' if rel is None else f'{100 * rel:.3g} %'}"
+                    f"standard error if it were fitted "
+                    f"{'infinite' if rel is None else f'{100 * rel:.3g} %'}"
                     + (f", correlation with {top[0]} {top[1]:+.4f}" if top else "")
                     + f"; held at its starting value {lam0[i]:.6g} {UNITS[n]}")
             else:
@@ -503,21 +819,18 @@ class GrayboxFit:
                     diagnostics.append(f"{PARAMS[a]} and {PARAMS[b]}: correlation "
                                        f"{corr[a, b]:+.3f} — only a combination is determined")
         model = drive_with(base, lam)
-        # fit percent on the estimation data (free run and windowed)
+        # fit percent on the estimation data (free run, and windowed for positions)
         fits, rms = {}, {}
         for o in outs:
-            ys, yh, ysw, yhw = [], [], [], []
-            for rec in records:
-                y_hat, _ = self._simulate(lam, rec, base)
-                ys.append(rec.y[o])
-                yh.append(y_hat[o])
-                if o != "omega_m":
-                    ysw.append(self._windowed(rec.y[o], rec.windows))
-                    yhw.append(self._windowed(y_hat[o], rec.windows))
-            fits[o] = fit_percent(np.concatenate(ys), np.concatenate(yh))
-            rms[o] = float(np.sqrt(np.mean((np.concatenate(ys) - np.concatenate(yh)) ** 2)))
-            if ysw and self.position_window_s is not None:
-                fits[f"{o} (windowed)"] = fit_percent(np.concatenate(ysw), np.concatenate(yhw))
+            ys = np.concatenate([rec.y[o] for rec in records])
+            yh = np.concatenate([s.y[o] for s in sims])
+            fits[o] = fit_percent(ys, yh)
+            rms[o] = float(np.sqrt(np.mean((ys - yh) ** 2)))
+            if o != "omega_m" and self.position_window_s is not None:
+                fits[f"{o} (windowed)"] = fit_percent(
+                    np.concatenate([self._windowed(rec.y[o], rec.windows) for rec in records]),
+                    np.concatenate([self._windowed(s.y[o], rec.windows)
+                                    for s, rec in zip(sims, records, strict=True)]))
         self.records_ = records
         self.base_ = base
         self.outputs_ = outs
@@ -535,12 +848,17 @@ class GrayboxFit:
             "sensitivity_start": sens0,
             "sensitivity": sens,
             "correlation": corr,
-            "stderr_white": dict(zip(PARAMS, (np.sqrt(np.clip(np.diag(cov_white), 0, None))
-                                              * lam).tolist(), strict=True)),
+            "correlation_all_free": corr_all,
+            "stderr_if_free": dict(zip(PARAMS, sd_all.tolist(), strict=True)),
+            "stderr_white": dict(zip(PARAMS, np.sqrt(np.clip(np.diag(cov_white), 0, None)
+                                                         ).tolist(), strict=True)),
             "covariance_method": self.covariance,
+            "hac_lags": lags,
             "position_window_s": self.position_window_s,
             "J_eff": model.J_eff,
             "held_parts": {"N": base.N, "ecm": base.ecm.to_dict(), "d_l": base.d_l},
+            "jacobian": "exact forward sensitivities (Fréchet derivative of the ZOH)",
+            "jacobian_evaluations": njev,
             "criterion": "V = mean squared noise-weighted output error (Section 5.2.3)",
         })
         self.result_ = FitResult(
@@ -552,13 +870,42 @@ class GrayboxFit:
             extra=extra)
         return self
 
+    def _clusters(self, records: Sequence[_Record], outs: Sequence[str]) -> list[np.ndarray]:
+        """Row indices (all outputs) of each block of ``position_window_s`` (1 s when the
+        positions are not windowed) of every record, in the residual order."""
+        out, offset = [], 0
+        for rec in records:
+            n = rec.tau.size
+            m = max(2, int(round((self.position_window_s or 1.0) / rec.dt)))
+            for a in range(0, n, m):
+                idx = np.arange(a, min(n, a + m))
+                out.append(np.concatenate([offset + k * n + idx for k in range(len(outs))]))
+            offset += n * len(outs)
+        return out
+
+    def _lags(self, records: Sequence[_Record]) -> int | None:
+        if self.hac_lags is not None:
+            return int(self.hac_lags)
+        if self.position_window_s is None:
+            return None
+        return max(int(round(self.position_window_s / rec.dt)) for rec in records)
+
+    def cost(self, lam: Sequence[float], records: Sequence[_Record] | None = None) -> float:
+        """The fitted criterion ``V(λ)`` (mean squared weighted, windowed output error with the
+        final weights ``weights_``) at any λ: the common yardstick of :mod:`bench.identify`."""
+        self._check_fitted()
+        records = self.records_ if records is None else records
+        sims = self._evaluate(np.asarray(lam, dtype=float), records, self.base_)
+        return float(np.mean(self._residuals(sims, records, self.outputs_, self.weights_)
+                             ** 2))
+
     # ------------------------------------------------------------------ use
     def simulate(self, log: Log) -> dict[str, np.ndarray]:
         """Free-run outputs of the fitted model on ``log`` (input tau_m, measured start)."""
         self._check_fitted()
         rec = _record(log, self.outputs_, self.position_window_s, self.base_.N)
-        y_hat, _ = self._simulate(self.lam_, rec, self.base_)
-        return {o: y_hat[o] for o in self.outputs_}
+        s = self._evaluate(self.lam_, [rec], self.base_)[0]
+        return {o: s.y[o] for o in self.outputs_}
 
     def validate(self, logs: Sequence[Log]) -> list[dict]:
         """``[{file, fit_percent: {output: %}}]``: free-run fit on each validation record."""
