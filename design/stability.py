@@ -160,7 +160,8 @@ def _ss_factored(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, dt: floa
                  ) -> tuple[np.ndarray, np.ndarray, float]:
     """(zeros, poles, gain) of ``C (xI - A)^-1 B + D`` from the state space.
 
-    Poles are the eigenvalues of ``A``; zeros are the finite generalised eigenvalues of the
+    Poles are the eigenvalues of ``A``; zeros are the eigenvalues of ``A - B C/D`` when
+    ``D != 0`` (biproper, gain ``D``), else the finite generalised eigenvalues of the
     Rosenbrock pencil ``([[A, B], [C, D]], [[I, 0], [0, 0]])`` (QZ), which include the
     decoupling zeros of a non-minimal realisation, so that those cancel against the matching
     eigenvalues. The gain is fixed by one evaluation of the state space at a point of the
@@ -176,6 +177,10 @@ def _ss_factored(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, dt: floa
     if n == 0:
         return np.zeros(0, complex), np.zeros(0, complex), float(D)
     poles = np.linalg.eigvals(A).astype(complex)
+    if D != 0.0:   # biproper: the n zeros are the eigenvalues of A - B C / D, gain D
+        scale = max(1.0, float(np.max(np.abs(poles))))
+        zeros = np.linalg.eigvals(A - (B @ C) / D).astype(complex)
+        return _snap(zeros, dt, scale), _snap(poles, dt, scale), float(D)
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n:], M[n:, :n], M[n, n] = A, B, C, D
     N = np.zeros((n + 1, n + 1))
@@ -184,11 +189,6 @@ def _ss_factored(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, dt: floa
     scale = max(1.0, float(np.max(np.abs(poles))))
     finite = np.abs(alpha) < _ZERO_RANGE * scale * np.abs(beta)
     zeros = (alpha[finite] / beta[finite]).astype(complex)
-    if D != 0.0:
-        if zeros.size != n:   # biproper: n finite zeros; a lost one is at "infinity" (huge)
-            raise DataError("the state-space loop has D != 0 but fewer than n finite zeros; "
-                            "rescale the state-space model")
-        return zeros, poles, float(D)
     zeros, poles = _snap(zeros, dt, scale), _snap(poles, dt, scale)
     # gain from one evaluation at the contour point farthest (relatively) from every root
     roots = np.concatenate([poles, zeros])

@@ -393,6 +393,18 @@ def test_state_space_input_gives_same_verdict():
                                sorted(closed_loop_poles(L).real), rtol=1e-8)
 
 
+def test_biproper_state_space_gives_same_verdict_as_transfer_function():
+    """D != 0: the zeros of a state space are the eigenvalues of A - B C/D. L = -0.3 + 2/(s(s+1))
+    is biproper with L(inf) = -0.3 (a crossing at omega = inf, k* = 1/0.3)."""
+    L = ct.tf(-0.3 + 2 / (s * (s + 1)))
+    v_tf, v_ss = analyse_loop(L), analyse_loop(ct.ss(L))
+    assert v_tf.stable and v_ss.stable
+    for f in ("phase_margin_deg", "gain_margin_upper", "bandwidth_rad_s", "delay_margin_s"):
+        assert getattr(v_ss, f) == pytest.approx(getattr(v_tf, f), rel=1e-9), f
+    assert v_ss.gain_margin_upper == pytest.approx(1 / 0.3, rel=REL)
+    assert math.isinf(v_ss.gain_margin_upper_omega_rad_s)
+
+
 def test_marginal_loop_is_not_stable():
     """K = 6 on K/(s(s+1)(s+2)) puts closed-loop poles at +-j sqrt(2): marginal, not stable."""
     v = analyse_loop(6.0 / (s * (s + 1) * (s + 2)))
