@@ -68,9 +68,36 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
         draw([a for row in axs for a in row])
+        for ax in fig.axes:
+            _plain_log_labels(ax)
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _pow10(value, _pos=None) -> str:
+    """``10⁻²`` as plain text (Unicode superscripts) for a decade tick, '' between decades."""
+    if value <= 0 or not math.isfinite(value):
+        return ""
+    e = math.log10(value)
+    if abs(e - round(e)) > 1e-9:
+        return ""
+    return "10" + str(int(round(e))).translate(_SUPERSCRIPT)
+
+
+def _plain_log_labels(ax) -> None:
+    """Log-axis tick labels as plain text: matplotlib's default ``$10^{2}$`` labels go
+    through mathtext (a pyparsing parse per label, about a quarter of the drawing time) and
+    its minor labels (``9×10¹``) clutter narrow axes."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        if axis.get_scale() == "log":
+            axis.set_major_formatter(FuncFormatter(_pow10))
+            axis.set_minor_formatter(NullFormatter())
 
 
 def _inline(svg: str, prefix: str) -> str:
