@@ -68,7 +68,6 @@ def test_gearbox_matches_table_5_5(identified):
     assert_close(params["k_fs3"], true["k_fs3"], "k_fs3")
 
 
-@pytest.mark.xfail(reason="F_vs is 0.16 % off but 6 σ̂: σ̂ under investigation", strict=True)
 def test_graybox_identifiable_parameters_match_truth(identified):
     """Section 5.2.3, Table 5.7: J_m, F_vd, F_vs from motor-side outputs."""
     true = truth("graybox_estimation")
