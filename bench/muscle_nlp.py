@@ -6,8 +6,8 @@ torque bins charged ``--unreachable-penalty`` (1 by default, docs/muscles.md amb
 
 * NLP: :func:`design.muscle.optimal.solve_optimal_setup` with the shipped
   ``[optimal_setup]`` settings of ``jointlab/defaults/muscle.toml`` (angles, smoothing, screened
-  starts, Table 3.5 start, continuation) without the smoothing study, which is report data. Its time
-  includes building the NLP, the screening and every solve.
+  starts, Table 3.5 start, coarse first solves, continuation) without the smoothing study, which
+  is report data. Its time includes building the NLPs, the screening and every solve.
 * Baseline: ``scipy.optimize.differential_evolution`` (seed ``--seed``, ``polish=False``) over the
   12 parameters within Table 3.4's bounds, minimising the brute-force grid E directly. It stops as
   soon as it has evaluated a setup whose grid E is at most the NLP's (its time is then the moment
@@ -58,6 +58,9 @@ def main(argv=None) -> None:
     ap.add_argument("--starts", type=int, default=oc.random_starts,
                     help=f"NLP starts screened from {oc.screen} random setups, besides Table 3.5 "
                          f"(default {oc.random_starts})")
+    ap.add_argument("--coarse-angles", type=int, default=oc.coarse_angles,
+                    help=f"angles of the coarse first solves, 0 for none (default "
+                         f"{oc.coarse_angles})")
     ap.add_argument("--unreachable-penalty", type=float, default=oc.unreachable_penalty,
                     help="cost of an unreachable torque bin in E (default "
                          f"{oc.unreachable_penalty:g}; 0 drops it)")
@@ -77,11 +80,12 @@ def main(argv=None) -> None:
                               n_screen=oc.screen, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               include_table_3_4_start=oc.include_table_3_4_start,
-                              max_iter=oc.max_iter, continuation=oc.continuation,
+                              max_iter=oc.max_iter, coarse_angles=args.coarse_angles,
+                              refine_best=oc.refine_best, continuation=oc.continuation,
                               smoothing_study=(), unreachable_penalty=upen)
     t_nlp = time.perf_counter() - t0
     e_nlp = grid.objective(np.asarray(opt.params), unreachable_penalty=upen)
-    solves = len(opt.starts) + len(opt.continuation)
+    solves = len(opt.coarse) + len(opt.starts) + len(opt.continuation)
     print(f"NLP      time {t_nlp:8.2f} s  grid objective {e_nlp:10.4f}  "
           f"(exact {opt.objective:.4f}; {solves} solves, build {opt.build_time_s:.2f} s; "
           f"best start {opt.best_start}, final eps {opt.smoothing:g}, status {opt.status})")

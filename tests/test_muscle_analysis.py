@@ -64,10 +64,10 @@ def test_default_run_matches_the_thesis_claims():
     assert [k["m"] for k in d["spline_knots"]] == [4, 6, 8, 10]
     # the NLP matches or beats Table 3.5 on E (unreachable bins charged 1, Section 3.3)
     assert d["optimal_setup"]["objective"] <= d["optimal_setup"]["objective_table_3_5"]
-    # 7 angles: exact E 105.75, grid 108.89 (docs/muscles.md) against Table 3.5's 175.53 and
-    # the 111.05 of the earlier independent-start formulation. IPOPT is deterministic, but
-    # another casadi/MUMPS build may land in a neighbouring local optimum: the bound 108 lies
-    # above the 107.17 reached without the eps = 0.001 step and below 111.05.
+    # 7 angles: exact E 107.44, grid 110.18 (docs/muscles.md) against Table 3.5's 175.53 and
+    # the 111.05 of the earlier independent-start formulation; seeds 1-3 give 105.51-107.40.
+    # IPOPT is deterministic, but another casadi/MUMPS build may land in a neighbouring local
+    # optimum: the bound 108 is 0.5 above the answers of four seeds and 3 below 111.05.
     assert d["optimal_setup"]["n_angles"] == 7
     assert d["optimal_setup"]["objective_table_3_5"] == pytest.approx(175.528, abs=1e-3)
     assert d["optimal_setup"]["objective"] < 108.0
@@ -76,3 +76,4 @@ def test_default_run_matches_the_thesis_claims():
     assert [c["smoothing"] for c in d["nlp"]["continuation"]] == [0.003, 0.001]
     assert d["nlp"]["smoothing_study"][0]["smoothing"] == 0.1
     assert all(c["iterations"] < 150 for c in d["nlp"]["continuation"])
+    assert d["nlp"]["coarse_angles"] == 4 and len(d["nlp"]["coarse"]) == 4

@@ -88,3 +88,12 @@ def test_packaged_config_equals_its_dataset_copy_and_the_dataclass_defaults():
     empty = parse_muscle_config({}, file="x.toml").to_dict()
     packaged.pop("source"), empty.pop("source")
     assert packaged == empty
+
+
+def test_coarse_angles_is_off_or_at_least_two():
+    cfg = parse_muscle_config({"optimal_setup": {"coarse_angles": 0}}, file="x.toml")
+    assert cfg.optimal_setup.coarse_angles == 0
+    with pytest.raises(ProjectError, match=r"coarse_angles = 1 must be 0 \(off\) or at least 2"):
+        parse_muscle_config({"optimal_setup": {"coarse_angles": 1}}, file="x.toml")
+    with pytest.raises(ProjectError, match="refine_best"):
+        parse_muscle_config({"optimal_setup": {"refine_best": 0}}, file="x.toml")

@@ -193,3 +193,25 @@ def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
         exact_surfaces(np.array(r.params), region_angles(3), torque_edges()).objective_with(1.0),
         abs=1e-9)
 
+
+
+def test_coarse_first_solves_are_ranked_on_the_full_grid():
+    """Grid continuation: every start solved on 2 angles (a subset of the 3), the coarse answers
+    scored by their exact E on all 3 angles, the best one solved on 3 angles."""
+    ang, edges = region_angles(3), torque_edges()
+    r = solve_optimal_setup(n_angles=3, n_random=1, coarse_angles=2, refine_best=1,
+                            unreachable_penalty=1.0)
+    assert r.coarse_angles == 2 and len(r.coarse) == 2 and len(r.starts) == 1
+    for c in r.coarse:
+        assert c.exact_objective == pytest.approx(
+            exact_surfaces(np.array(c.params), ang, edges).objective_with(1.0), abs=1e-9)
+    best_coarse = min(r.coarse, key=lambda c: c.exact_objective)
+    assert r.starts[0].label == best_coarse.label.replace("(2 angles)", "via 2 angles")
+    # the full solve starts from the coarse answer and ends near it (84.58 against 84.53 here)
+    # and far below Table 3.5 (94.32 on 3 angles)
+    assert r.objective <= best_coarse.exact_objective + 1.0
+    assert r.objective < exact_surfaces(TABLE_3_5, ang, edges).objective_with(1.0) - 5.0
+    # a coarse grid that is not coarser than the full one is skipped
+    r2 = solve_optimal_setup(n_angles=2, n_random=0, coarse_angles=4, max_iter=30)
+    assert r2.coarse_angles == 0 and r2.coarse == () and r2.starts[0].label == "table_3_5"
+    assert r.to_dict()["coarse"][0]["label"].endswith("(2 angles)")

@@ -234,7 +234,8 @@ def run_muscle_analyses(config: MuscleConfig, *,
                               n_random=oc.random_starts, n_screen=oc.screen, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               include_table_3_4_start=oc.include_table_3_4_start,
-                              max_iter=oc.max_iter, continuation=oc.continuation,
+                              max_iter=oc.max_iter, coarse_angles=oc.coarse_angles,
+                              refine_best=oc.refine_best, continuation=oc.continuation,
                               smoothing_study=oc.smoothing_study,
                               unreachable_penalty=oc.unreachable_penalty, progress=say)
     timings["nlp"] = time.perf_counter() - t0

@@ -43,7 +43,7 @@ class NodePredictionConfig:
     c1_values: int = 4
     w_values: int = 3
     l_off_values: int = 11
-    n_grid: int = 1501
+    n_grid: int = 1001
     spline: str = "fitted"
     spline_m: int = 6
 
@@ -52,12 +52,14 @@ class NodePredictionConfig:
 class OptimalSetupConfig:
     n_angles: int = 7
     smoothing: float = 0.01
-    random_starts: int = 2
+    random_starts: int = 3
     screen: int = 400
     seed: int = 0
     include_table_3_5_start: bool = True
     include_table_3_4_start: bool = False
     max_iter: int = 400
+    coarse_angles: int = 4
+    refine_best: int = 1
     continuation: tuple[float, ...] = (0.003, 0.001)
     smoothing_study: tuple[float, ...] = (0.1,)
     surface_angles: int = 19
@@ -195,7 +197,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
     t = get_table(data, "optimal_setup", where="", file=file)
     check_keys(t, ["n_angles", "smoothing", "random_starts", "screen", "seed",
                    "include_table_3_5_start", "include_table_3_4_start",
-                   "max_iter", "continuation", "smoothing_study", "surface_angles",
+                   "max_iter", "coarse_angles", "refine_best", "continuation",
+                   "smoothing_study", "surface_angles",
                    "unreachable_penalty"], where="[optimal_setup]",
                file=file)
     d = OptimalSetupConfig()
@@ -213,6 +216,10 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
         include_table_3_4_start=_bool(t, "include_table_3_4_start", where=w, file=file,
                                       default=d.include_table_3_4_start),
         max_iter=_int(t, "max_iter", where=w, file=file, default=d.max_iter, minimum=1),
+        coarse_angles=_int(t, "coarse_angles", where=w, file=file, default=d.coarse_angles,
+                           minimum=0),
+        refine_best=_int(t, "refine_best", where=w, file=file, default=d.refine_best,
+                         minimum=1),
         continuation=(_numbers(t, "continuation", where=w, file=file,
                                default=d.continuation, positive=True)
                       if t.get("continuation", None) != [] else ()),
@@ -223,6 +230,9 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
                             default=d.surface_angles, minimum=2),
         unreachable_penalty=get_number(t, "unreachable_penalty", where=w, file=file,
                                        default=d.unreachable_penalty, minimum=0.0))
+    if opt.coarse_angles == 1:
+        raise ProjectError(f"{file}: optimal_setup.coarse_angles = 1 must be 0 (off) or at least "
+                           f"2 (it is skipped when not below n_angles)")
     return MuscleConfig(curves=curves, spline=spline, nodes=nodes, node_prediction=npred,
                         optimal_setup=opt, source=str(file))
 

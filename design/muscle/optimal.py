@@ -25,7 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -282,6 +282,8 @@ class OptimalSetup:
     unreachable_penalty: float = 0.0
     continuation: tuple[StartResult, ...] = field(default_factory=tuple)
     screening: dict = field(default_factory=dict)
+    coarse: tuple[StartResult, ...] = field(default_factory=tuple)
+    coarse_angles: int = 0
     build_time_s: float = 0.0
     total_time_s: float = 0.0
 
@@ -293,6 +295,8 @@ class OptimalSetup:
                 "best_start": self.best_start, "unreachable_penalty": self.unreachable_penalty,
                 "build_time_s": self.build_time_s, "total_time_s": self.total_time_s,
                 "screening": dict(self.screening),
+                "coarse_angles": self.coarse_angles,
+                "coarse": [s.to_dict() for s in self.coarse],
                 "starts": [s.to_dict() for s in self.starts],
                 "continuation": [s.to_dict() for s in self.continuation],
                 "smoothing_study": [s.to_dict() for s in self.smoothing_study]}
@@ -539,20 +543,27 @@ def screen_starts(angles, edges, *, n_screen: int, n_best: int, seed: int = 0,
 def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int = 2,
                         n_screen: int = 400, seed: int = 0, include_table_3_5_start: bool = True,
                         include_table_3_4_start: bool = False,
-                        max_iter: int = 400, continuation=(), smoothing_study=(),
+                        max_iter: int = 400, coarse_angles: int = 0, refine_best: int = 2,
+                        continuation=(), smoothing_study=(),
                         unreachable_penalty: float = 0.0, progress=None) -> OptimalSetup:
     """Multi-start NLP of Section 3.3; the best *exact* objective over every solve wins.
 
-    1. *Starts* (cold, at ``eps``): the ``n_random`` best of ``n_screen`` seeded uniform draws
-       inside Table 3.4's bounds, screened by their exact E (:func:`screen_starts`), Table 3.5
-       itself (``include_table_3_5_start``) and, optionally, Table 3.4's starting values
+    1. *Starts*: the ``n_random`` best of ``n_screen`` seeded uniform draws inside Table 3.4's
+       bounds, screened by their exact E (:func:`screen_starts`), Table 3.5 itself
+       (``include_table_3_5_start``) and, optionally, Table 3.4's starting values
        (``include_table_3_4_start``; off by default: with every muscle alike it is the worst
        start, exact E 278 on 7 angles against 166 for the best screened draw, and its solve ends
        at max_iter with E ≈ 160-220 — its E is reported in ``screening`` either way).
-    2. *Continuation*: from the best start's primal-dual point, each eps of ``continuation`` in
-       turn, warm-started from the previous one (e.g. 0.003: the smoothed model moves closer to
-       the exact one and E drops by 0.3-0.7 in a few dozen iterations).
-    3. *Smoothing study*: each eps of ``smoothing_study``, warm from the best start's point, to
+       With 2 <= ``coarse_angles`` < ``n_angles`` every start is first solved on that many
+       angles (cold, at ``eps``; 4 angles are a subset of 7), the coarse answers are ranked by
+       their exact E on the ``n_angles`` grid and the ``refine_best`` best are solved cold on the
+       full grid (a grid continuation: from the coarse answers the full solves reach better
+       optima, 105.5-107.4 over seeds 0-3 against 105.75-111.4 directly, in half the
+       iterations). Without it every start is solved on the full grid.
+    2. *Continuation*: from the best full-grid solve's primal-dual point, each eps of
+       ``continuation`` in turn, warm-started from the previous one (e.g. 0.003, 0.001: the
+       smoothed model moves towards the exact one and E drops by 0.3-2).
+    3. *Smoothing study*: each eps of ``smoothing_study``, warm from the best full-grid solve, to
        show how the answer depends on eps.
     ``unreachable_penalty`` > 0 charges every unreachable bin (a variant of E that does not
     reward shrinking the torque range).
@@ -561,6 +572,7 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
     angles = region_angles(n_angles)
     edges = torque_edges()
     nlp = OptimalSetupNLP(angles, edges, eps=eps, max_iter=max_iter)
+    coarse_build = 0.0
     if progress:
         progress(f"muscle NLP: built in {nlp.build_time_s:.2f} s; screening {n_screen} setups")
     screened, screening = screen_starts(angles, edges, n_screen=n_screen, n_best=n_random,
@@ -573,6 +585,29 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
         starts.append(("table_3_5", TABLE_3_5))
     if not starts:
         raise WorkbenchError("solve_optimal_setup needs at least one start")
+    coarse_results = []
+    if not 2 <= coarse_angles < n_angles:
+        coarse_angles = 0                  # no coarser grid than the full one: skipped
+    if coarse_angles:
+        coarse = OptimalSetupNLP(region_angles(coarse_angles), edges, eps=eps,
+                                 max_iter=max_iter)
+        coarse_build = coarse.build_time_s
+        for label, x0 in starts:
+            if progress:
+                progress(f"muscle NLP: start {label} on {coarse_angles} angles")
+            res, _ = coarse.solve(x0, label=f"{label} ({coarse_angles} angles)",
+                                  unreachable_penalty=unreachable_penalty)
+            if res.status not in USABLE:
+                continue
+            # exact E on the full grid, so that coarse answers compare with the full solves
+            fine = exact_surfaces(np.array(res.params), angles, edges).objective_with(
+                unreachable_penalty)
+            coarse_results.append((replace(res, exact_objective=float(fine)), label))
+        if not coarse_results:
+            raise SolverError("no start of the coarse Section 3.3 NLP converged")
+        ranked = sorted(coarse_results, key=lambda r: r[0].exact_objective)[:max(1, refine_best)]
+        starts = [(f"{label} via {coarse_angles} angles", np.array(r.params))
+                  for r, label in ranked]
     results, iterates = [], []
     for label, x0 in starts:
         if progress:
@@ -603,7 +638,7 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
         res, _ = nlp.solve_warm(it_best, eps=e, label=f"eps={float(e)!r}",
                                 unreachable_penalty=unreachable_penalty)
         study.append(res)
-    # the answer is the best exact objective over every solve
+    # the answer is the best exact objective over every full-grid solve
     final = min([best, *[r for r in (*cont, *study) if r.status in USABLE]],
                 key=lambda r: r.exact_objective)
     return OptimalSetup(params=final.params, objective=final.exact_objective,
@@ -613,5 +648,7 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
                         starts=tuple(results), best_start=best.label,
                         smoothing_study=tuple(study), unreachable_penalty=unreachable_penalty,
                         continuation=tuple(cont), screening=screening,
-                        build_time_s=nlp.build_time_s,
+                        coarse=tuple(r for r, _label in coarse_results),
+                        coarse_angles=int(coarse_angles),
+                        build_time_s=nlp.build_time_s + coarse_build,
                         total_time_s=time.perf_counter() - t_total)
