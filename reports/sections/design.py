@@ -92,6 +92,14 @@ def normalise_loop(loop: dict) -> dict:
                 region.setdefault("design", {"k": gains["k"], "i": gains["i"],
                                              "label": f"gains (k = {fmt(gains['k'])}, "
                                                       f"i = {fmt(gains['i'])})"})
+            cases = rep.get("fig_5_13") if isinstance(rep.get("fig_5_13"), list) else []
+            points = [{"k": c["gains"].get("k"), "i": c["gains"].get("i"),
+                       "label": str(c.get("label", "case")),
+                       "stable": (c.get("continuous") or {}).get("stable")}
+                      for c in cases if isinstance(c, dict) and isinstance(c.get("gains"), dict)
+                      and c.get("gains") != gains]
+            if points and "points" not in region:
+                region["points"] = points
             out["stability_region"] = region
         out["routh"] = routh["table"]
     frp = num(rep.get("forbidden_real_part"))
