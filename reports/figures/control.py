@@ -327,7 +327,7 @@ def draw_root_locus(ax, loop: dict) -> None:
             ax.plot([z.real for z in pc], [z.imag for z in pc], "D", ms=5, mfc="none",
                     color="0.45", label=text(case.get("label", f"case {i + 1}")))
     marked = [z for z in list(ol_p) + list(ol_z) + list(cl) if np.isfinite(z)]
-    if marked and not branches and not dt:
+    if marked and (not branches or loop.get("zoom")) and not dt:
         # zoom on the marked poles and zeros: far locus branches would flatten the picture;
         # with a known crossover, on the poles within 5·ω_C (the ones that shape the response)
         r = 1.6 * max(max(abs(z) for z in marked), 1e-9)
@@ -341,6 +341,17 @@ def draw_root_locus(ax, loop: dict) -> None:
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
     ax.legend(loc="upper left", frameon=False, fontsize=7)
+
+
+def draw_root_locus_pair(axes, loop: dict) -> None:
+    """Fig. 5.13 (right) with stored branches: the whole locus (left) and the dominant region,
+    the poles within 5·ω_C (right)."""
+    draw_root_locus(axes[0], loop)
+    draw_root_locus(axes[1], dict(loop, zoom=True))
+    axes[0].set_title("whole locus", fontsize=8.5)
+    axes[1].set_title("dominant poles (|s| ≤ 5·ω_C)", fontsize=8.5)
+    if axes[1].get_legend() is not None:
+        axes[1].get_legend().remove()
 
 
 def _forbidden(ax, spec, dt) -> None:

@@ -161,7 +161,10 @@ def loop_blocks(name: str, loop: dict, b: Builder) -> list[dict]:
                                    fig.step_series(fw_view) else
                                    "; no step response is stored for the firmware gains"
                                    if fw_view else "")))
-    out.append(b.figure(fig.draw_root_locus, view, size=(5.8, 4.2),
+    rl = view.get("root_locus") if isinstance(view.get("root_locus"), dict) else {}
+    pair = bool(rl.get("branches") or rl.get("branches_real"))
+    out.append(b.figure(fig.draw_root_locus_pair if pair else fig.draw_root_locus, view,
+                        ncols=2 if pair else 1, size=(9.0, 3.9) if pair else (5.8, 4.2),
                         figure=_fig_no(name, "root_locus", view.get("root_locus")),
                         caption=f"Root locus of the {name} loop (continuous, designed gains) "
                                 "with the forbidden region shaded"
