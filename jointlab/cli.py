@@ -8,6 +8,11 @@ from __future__ import annotations
 
 import os
 import sys
+
+# The pipeline parallelises by process (the muscle branch runs on the second core); BLAS threads
+# on top of that only contend, and on the small matrices here they are slower than one thread.
+# A user's own setting wins. This must run before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from pathlib import Path
 
 import click
