@@ -698,3 +698,19 @@ def test_heatmap_draws_the_angle_by_torque_grid_unchanged():
     arr = np.ma.masked_invalid(mesh.get_array().reshape(3, 2))
     assert arr.mask[1, 0] and not arr.mask[1, 1]
     np.testing.assert_array_equal(arr.filled(np.nan)[[0, 2]], [[0.1, 0.4], [0.3, 0.6]])
+
+
+def test_malformed_design_loops_shape_gives_not_available_instead_of_crashing(real):
+    """design.loops' nested shape with wrong types in every piece must not crash the report."""
+    design = copy.deepcopy(real["design"])
+    design["speed"]["verdict"] = {"continuous": [], "discrete": {"status": 3}}
+    design["speed"]["firmware"] = "x"
+    design["speed"]["report"] = {"bode": {"continuous": {"omega": [1, 2], "magnitude_db": [1]}},
+                                 "step": {"continuous": 5}, "root_locus": {"branches_real": 1}}
+    design["torque"]["report"]["routh"] = {"table": {"rows": "x"}, "region": {"k": "y"}}
+    design["torque"]["report"]["fig_5_13"] = [1, {"gains": 2}]
+    design["position"]["max_real_part"] = [[None]]
+    design["impedance_comparison"] = {"omega": [1, 2], "bio_min": [1], "thesis": 3}
+    html = render_report({"design": design}, command="c", rendered_at="x")
+    assert "Rendering problems" not in html
+    assert html.count('class="missing"') >= 3
