@@ -704,10 +704,12 @@ class GrayboxFit:
             def fun(zf, weights=weights, evaluate=evaluate):
                 return self._residuals(evaluate(zf), records, outs, weights)
 
-            def jac(zf, weights=weights, evaluate=evaluate):
+            def jac(zf, weights=weights, evaluate=evaluate, cache=cache):
                 nonlocal njev
                 njev += 1
-                return self._jacobian(evaluate(zf), records, outs, weights, free)
+                J = self._jacobian(evaluate(zf), records, outs, weights, free)
+                cache["jac"] = (np.array(zf), J)
+                return J
 
             z0 = np.log(lam[free])
             lb = np.log(lo_b[free])
@@ -726,6 +728,7 @@ class GrayboxFit:
                 raise SolverError(f"gray-box least squares diverged on {sources}: "
                                   f"{sol.message}")
             lam = full(sol.x)
+            z_final = np.array(sol.x)
             success = bool(sol.status > 0)
             status = "converged" if success else f"stopped: {sol.message}"
             # re-weight by the residual RMS of each output (its noise scale)
@@ -743,10 +746,18 @@ class GrayboxFit:
                 weights = new_w
         solve_time = time.perf_counter() - t0
 
-        # covariance over all five ln-parameters, at the solution
-        sims = self._evaluate(lam, records, base, guesses)
+        # covariance at the solution: the last pass's simulation and (when the solver asked for
+        # it there) its Jacobian; the held columns are added for the diagnostics
         resid = self._residuals(sims, records, outs, weights)
-        J = self._jacobian(sims, records, outs, weights, range(5))
+        J = np.empty((resid.size, 5))
+        zj, Jf = cache.get("jac", (None, None))
+        if zj is not None and np.array_equal(zj, z_final):
+            J[:, free] = Jf
+            rest = [i for i in range(5) if i not in free]
+        else:
+            rest = list(range(5))
+        if rest:
+            J[:, rest] = self._jacobian(sims, records, outs, weights, rest)
         layout = [(rec.tau.size, len(outs)) for rec in records]
         nf = len(free)
 
