@@ -15,7 +15,9 @@ torque bins charged ``--unreachable-penalty`` (1 by default, docs/muscles.md amb
   (then the budget is its time and its best grid E its objective).
 
 Last line: ``speedup: <baseline time / NLP time> objective_ratio: <NLP objective / baseline
-objective>`` (grid objectives). A baseline stopped by the budget makes the speedup a lower bound.
+objective>`` (wall-clock times, grid objectives). A baseline stopped by the budget makes the
+speedup a lower bound. CPU times (``time.process_time``) are printed beside the wall-clock ones:
+on a shared machine they show what one core needs.
 
     /work/venv/bin/python bench/muscle_nlp.py [--budget 300] [--n-angles 7] [--seed 0]
 """
@@ -75,25 +77,27 @@ def main(argv=None) -> None:
     grid = GridEvaluator(angles, torque_edges())
 
     # --- NLP ----------------------------------------------------------------------------
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     opt = solve_optimal_setup(n_angles=args.n_angles, eps=args.eps, n_random=args.starts,
                               n_screen=oc.screen, seed=oc.seed,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               include_table_3_4_start=oc.include_table_3_4_start,
                               max_iter=oc.max_iter, coarse_angles=args.coarse_angles,
+                              coarse_max_iter=oc.coarse_max_iter,
                               refine_best=oc.refine_best, continuation=oc.continuation,
                               smoothing_study=(), unreachable_penalty=upen)
-    t_nlp = time.perf_counter() - t0
+    t_nlp, c_nlp = time.perf_counter() - t0, time.process_time() - c0
     e_nlp = grid.objective(np.asarray(opt.params), unreachable_penalty=upen)
     solves = len(opt.coarse) + len(opt.starts) + len(opt.continuation)
     print(f"NLP      time {t_nlp:8.2f} s  grid objective {e_nlp:10.4f}  "
-          f"(exact {opt.objective:.4f}; {solves} solves, build {opt.build_time_s:.2f} s; "
+          f"(CPU {c_nlp:.2f} s; exact {opt.objective:.4f}; {solves} solves, "
+          f"build {opt.build_time_s:.2f} s; "
           f"best start {opt.best_start}, final eps {opt.smoothing:g}, status {opt.status})")
     print(f"         setup {split(opt.params)}")
 
     # --- baseline: differential evolution on the brute-force objective -----------------------
     state = {"best": np.inf, "x": None, "nfev": 0, "t_reach": None, "stopped": "converged"}
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
 
     def fun(x):
         state["nfev"] += 1
@@ -102,6 +106,7 @@ def main(argv=None) -> None:
             state["best"], state["x"] = f, np.array(x)
         if f <= e_nlp and state["t_reach"] is None:
             state["t_reach"] = time.perf_counter() - t1
+            state["c_reach"] = time.process_time() - c1
         return f
 
     def callback(intermediate_result):
@@ -115,8 +120,9 @@ def main(argv=None) -> None:
 
     differential_evolution(fun, list(zip(LOWER, UPPER, strict=True)), seed=args.seed,
                            polish=False, maxiter=1_000_000, tol=0.0, callback=callback)
+    c_de = time.process_time() - c1
     if state["t_reach"] is not None:
-        t_de = state["t_reach"]
+        t_de, c_de = state["t_reach"], state["c_reach"]
     elif state["stopped"] == "budget":
         t_de = budget
     else:
@@ -124,7 +130,8 @@ def main(argv=None) -> None:
     # both objectives the same way: the brute-force grid E of the returned parameters
     e_de = grid.objective(state["x"], unreachable_penalty=upen)
     print(f"baseline time {t_de:8.2f} s  grid objective {e_de:10.4f}  "
-          f"(differential_evolution, {state['nfev']} evaluations, stopped: {state['stopped']}, "
+          f"(CPU {c_de:.2f} s; differential_evolution, {state['nfev']} evaluations, "
+          f"stopped: {state['stopped']}, "
           f"budget {budget:g} s)")
     print(f"         setup {split(state['x'])}")
     ratio = e_nlp / e_de if e_de > 0 else float("inf")

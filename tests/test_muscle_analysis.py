@@ -64,10 +64,10 @@ def test_default_run_matches_the_thesis_claims():
     assert [k["m"] for k in d["spline_knots"]] == [4, 6, 8, 10]
     # the NLP matches or beats Table 3.5 on E (unreachable bins charged 1, Section 3.3)
     assert d["optimal_setup"]["objective"] <= d["optimal_setup"]["objective_table_3_5"]
-    # 7 angles: exact E 107.44, grid 110.18 (docs/muscles.md) against Table 3.5's 175.53 and
-    # the 111.05 of the earlier independent-start formulation; seeds 1-3 give 105.51-107.40.
+    # 7 angles: exact E 105.75, grid 108.57 (docs/muscles.md) against Table 3.5's 175.53 and
+    # the 111.05 of the earlier independent-start formulation; seeds 1-3 give 105.52-107.39.
     # IPOPT is deterministic, but another casadi/MUMPS build may land in a neighbouring local
-    # optimum: the bound 108 is 0.5 above the answers of four seeds and 3 below 111.05.
+    # optimum: the bound 108 lies above the answers of four seeds and 3 below 111.05.
     assert d["optimal_setup"]["n_angles"] == 7
     assert d["optimal_setup"]["objective_table_3_5"] == pytest.approx(175.528, abs=1e-3)
     assert d["optimal_setup"]["objective"] < 108.0

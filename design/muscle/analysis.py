@@ -235,6 +235,7 @@ def run_muscle_analyses(config: MuscleConfig, *,
                               include_table_3_5_start=oc.include_table_3_5_start,
                               include_table_3_4_start=oc.include_table_3_4_start,
                               max_iter=oc.max_iter, coarse_angles=oc.coarse_angles,
+                              coarse_max_iter=oc.coarse_max_iter,
                               refine_best=oc.refine_best, continuation=oc.continuation,
                               smoothing_study=oc.smoothing_study,
                               unreachable_penalty=oc.unreachable_penalty, progress=say)

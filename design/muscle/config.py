@@ -59,6 +59,7 @@ class OptimalSetupConfig:
     include_table_3_4_start: bool = False
     max_iter: int = 400
     coarse_angles: int = 4
+    coarse_max_iter: int = 150
     refine_best: int = 1
     continuation: tuple[float, ...] = (0.003, 0.001)
     smoothing_study: tuple[float, ...] = (0.1,)
@@ -197,7 +198,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
     t = get_table(data, "optimal_setup", where="", file=file)
     check_keys(t, ["n_angles", "smoothing", "random_starts", "screen", "seed",
                    "include_table_3_5_start", "include_table_3_4_start",
-                   "max_iter", "coarse_angles", "refine_best", "continuation",
+                   "max_iter", "coarse_angles", "coarse_max_iter", "refine_best",
+                   "continuation",
                    "smoothing_study", "surface_angles",
                    "unreachable_penalty"], where="[optimal_setup]",
                file=file)
@@ -218,6 +220,8 @@ def parse_muscle_config(data: dict[str, Any], *, file: str | Path = "<muscle con
         max_iter=_int(t, "max_iter", where=w, file=file, default=d.max_iter, minimum=1),
         coarse_angles=_int(t, "coarse_angles", where=w, file=file, default=d.coarse_angles,
                            minimum=0),
+        coarse_max_iter=_int(t, "coarse_max_iter", where=w, file=file,
+                             default=d.coarse_max_iter, minimum=1),
         refine_best=_int(t, "refine_best", where=w, file=file, default=d.refine_best,
                          minimum=1),
         continuation=(_numbers(t, "continuation", where=w, file=file,

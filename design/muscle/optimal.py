@@ -544,6 +544,7 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
                         n_screen: int = 400, seed: int = 0, include_table_3_5_start: bool = True,
                         include_table_3_4_start: bool = False,
                         max_iter: int = 400, coarse_angles: int = 0, refine_best: int = 2,
+                        coarse_max_iter: int = 150,
                         continuation=(), smoothing_study=(),
                         unreachable_penalty: float = 0.0, progress=None) -> OptimalSetup:
     """Multi-start NLP of Section 3.3; the best *exact* objective over every solve wins.
@@ -559,7 +560,8 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
        their exact E on the ``n_angles`` grid and the ``refine_best`` best are solved cold on the
        full grid (a grid continuation: from the coarse answers the full solves reach better
        optima, 105.5-107.4 over seeds 0-3 against 105.75-111.4 directly, in half the
-       iterations). Without it every start is solved on the full grid.
+       iterations). The coarse solves stop earlier (``coarse_max_iter``, tol 1e-2). Without
+       it every start is solved on the full grid.
     2. *Continuation*: from the best full-grid solve's primal-dual point, each eps of
        ``continuation`` in turn, warm-started from the previous one (e.g. 0.003, 0.001: the
        smoothed model moves towards the exact one and E drops by 0.3-2).
@@ -589,8 +591,11 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
     if not 2 <= coarse_angles < n_angles:
         coarse_angles = 0                  # no coarser grid than the full one: skipped
     if coarse_angles:
+        # the coarse answers are only starts: E to 0.1 % (tol 1e-2, objective change 1e-3)
+        # and at most coarse_max_iter iterations (a start still wandering by then rarely wins)
         coarse = OptimalSetupNLP(region_angles(coarse_angles), edges, eps=eps,
-                                 max_iter=max_iter)
+                                 max_iter=min(max_iter, coarse_max_iter), tol=1e-2,
+                                 acceptable_obj_change_tol=1e-3)
         coarse_build = coarse.build_time_s
         for label, x0 in starts:
             if progress:
