@@ -14,12 +14,13 @@ Method (:class:`GrayboxFit`):
 
 * **Simulation.** The linear part (:meth:`sysid.models.DriveModel.linear_plant`, 6 states) is
   discretised exactly with a zero-order hold of the logged torque (matrix exponential of the
-  augmented matrix); the recursion runs in the eigenbasis of the discrete state matrix as
-  first-order filters (:func:`scipy.signal.lfilter`; real modes as real filters, one complex
-  filter per conjugate pair): no Python loop over samples. The Coulomb term is an input held
-  over each step, computed by the drive twin's stick-slip rule (:mod:`sysid.simulate`: slide
-  with ``F_vs sign(ω_k)`` while the speed keeps its sign over the step, otherwise the friction
-  that stops the motor exactly if static friction can supply it, else break away). The rule
+  augmented matrix); the recursion runs in the eigenbasis of the discrete state matrix
+  (:func:`scipy.signal.lfilter`; real modes as real first-order filters, the elastomer
+  resonance pair as one real second-order filter per output row): no Python loop over
+  samples. The Coulomb term is an input held over each step, computed by the drive twin's
+  stick-slip rule (:mod:`sysid.simulate`: slide with ``F_vs sign(ω_k)`` while the speed keeps
+  its sign over the step, otherwise the friction that stops the motor exactly if static
+  friction can supply it, else break away). The rule
   needs the speed: the first step whose friction disagrees with the rule is corrected and the
   later speeds updated by superposition of the speed impulse response, in time order, so the
   result is the sequential twin's (to 1e-9). Each evaluation is warm-started from the
@@ -210,9 +211,9 @@ class TwoMassSimulator:
     augmented matrix ``M = [[A, B], [0, 0]]``; ``∂Φ/∂ln λ``, ``∂Γ/∂ln λ`` from its Fréchet
     derivative (the exponential of a block-triangular matrix, the construction behind
     :func:`scipy.linalg.expm_frechet`, all directions in one ``expm``) when
-    ``sensitivities=True``. The recursion
-    runs in the eigenbasis of Φ as first-order filters (:func:`scipy.signal.lfilter`, one per
-    real mode and one complex filter per conjugate pair): no Python loop over samples.
+    ``sensitivities=True``. The recursion runs in the eigenbasis of Φ
+    (:func:`scipy.signal.lfilter`: a real first-order filter per real mode, and a conjugate pair
+    as one real second-order filter per requested state row): no Python loop over samples.
 
     ``simulate(tau_m, x0, friction=None)`` returns ``(states, friction, corrections)``: the 6
     states at every sample (n × 6, order ``states``), the friction held over each step and the

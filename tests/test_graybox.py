@@ -20,6 +20,7 @@ from sysid.graybox import (
     hac_covariance,
     jackknife_covariance,
 )
+from sysid.graybox import _record as gb_record
 from sysid.models import CoulombViscousFriction, DriveModel
 from sysid.simulate import Sensors, simulate, simulate_cascade
 
@@ -168,6 +169,39 @@ def test_sensitivities_match_central_differences():
             assert np.max(np.abs(fd[:, r] - S[a, j])) <= 1e-5 * np.max(np.abs(fd[:, r]))
     ratio = (m.J_g / m.N ** 2) / m.J_m
     assert np.max(np.abs(S[:, 1] - ratio * S[:, 0])) <= 1e-10 * np.max(np.abs(S[:, 1]))
+
+
+@pytest.mark.parametrize("speed_output,window", [("backward_difference", 1.0),
+                                                  ("state", None)])
+def test_residual_jacobian_matches_central_differences(speed_output, window):
+    """∂(weighted, windowed residuals)/∂ln λ assembled from the sensitivities (θ_m, ω_m as a
+    backward difference or the state, θ_l; windows or absolute positions) against central
+    differences of the residuals (step 1e-5, friction pattern unchanged; tolerance 1e-5 of each
+    column's largest entry) for the three visible parameters."""
+    truth = DriveModel()
+    sim = simulate_cascade(truth, duration=2.0, omega_ref=lambda t: 10 * np.sin(
+        2 * np.pi * 0.7 * t) + 3, sensors=Sensors(current_noise_std=0.005),
+        rng=np.random.default_rng(3))
+    log = Log.from_arrays(t=sim.t, kind="graybox", signals={
+        "theta_m": sim.theta_m, "omega_m": sim.omega_m, "tau_m": sim.tau_m,
+        "theta_l": sim.theta_l})
+    fit = GrayboxFit(start=dict(zip(PARAMS, _lam(truth) * 1.05, strict=True)),
+                     speed_output=speed_output, position_window_s=window)
+    lam, outs, base = fit._settings([log])
+    recs = [gb_record(log, outs, window, base.N)]
+    weights = {o: 1.0 / np.std(recs[0].y[o]) for o in outs}
+    sims = fit._evaluate(lam, recs, base)
+    guess = [sims[0].f / lam[4]]
+    J = fit._jacobian(sims, recs, outs, weights, [0, 3, 4])
+    h = 1e-5
+    for a, j in enumerate((0, 3, 4)):
+        rs = []
+        for sgn in (1, -1):
+            v = lam.copy()
+            v[j] *= np.exp(sgn * h)
+            rs.append(fit._residuals(fit._evaluate(v, recs, base, guess), recs, outs, weights))
+        fd = (rs[0] - rs[1]) / (2 * h)
+        assert np.max(np.abs(fd - J[:, a])) <= 1e-5 * np.max(np.abs(fd)), PARAMS[j]
 
 
 def test_hac_covariance_is_the_bartlett_sum_over_per_sample_scores(rng):
