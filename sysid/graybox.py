@@ -919,16 +919,22 @@ class GrayboxFit:
         s = self._evaluate(self.lam_, [rec], self.base_)[0]
         return {o: s.y[o] for o in self.outputs_}
 
-    def validate(self, logs: Sequence[Log]) -> list[dict]:
-        """``[{file, fit_percent: {output: %}}]``: free-run fit on each validation record."""
+    def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> list[dict]:
+        """``[{file, fit_percent: {output: %}, t, signals}]``: free-run fit on each validation
+        record, with measured and simulated outputs decimated to at most ``n_plot`` samples
+        (every k-th sample; for the Fig. 5.7 overlays)."""
         self._check_fitted()
         out = []
         for log in logs:
             y_hat = self.simulate(log)
             fp = {o: fit_percent(log[o], y_hat[o]) for o in self.outputs_}
+            step = max(1, -(-log.n_samples // n_plot))
+            signals = {o: {"measured": log[o][::step], "simulated": np.asarray(y_hat[o])[::step]}
+                       for o in self.outputs_}
             out.append(plain({"file": log.source.replace("\\", "/").rsplit("/", 1)[-1],
                               "fit_percent": fp,
-                              "fit_percent_mean": float(np.mean(list(fp.values())))}))
+                              "fit_percent_mean": float(np.mean(list(fp.values()))),
+                              "t": log.t[::step], "signals": signals}))
         return out
 
     def _check_fitted(self) -> None:

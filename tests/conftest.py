@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+# One BLAS thread, as the CLI uses (jointlab/cli.py): on 2 cores BLAS threads on small matrices
+# only contend. Before numpy is imported; a setting from the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import matplotlib
 import pytest

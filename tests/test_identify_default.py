@@ -82,7 +82,15 @@ def test_graybox_reports_J_g_and_J_l_not_identifiable(identified):
     text = " ".join(model["diagnostics"])
     for name in ("J_g", "J_l"):
         assert f"{name}: not identifiable" in text
-    assert len(identified["graybox"]["validation"]) == 2
+    validation = identified["graybox"]["validation"]
+    assert len(validation) == 2
+    for record in validation:  # Fig. 5.7 overlays: measured and simulated outputs
+        n = len(record["t"])
+        assert 100 < n <= 2000
+        for output in ("theta_m", "omega_m"):
+            assert len(record["signals"][output]["measured"]) == n
+            assert len(record["signals"][output]["simulated"]) == n
+            assert record["fit_percent"][output] > 90.0
 
 
 def test_ecm_frequency_response_within_3_percent_over_excited_band(identified):
