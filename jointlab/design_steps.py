@@ -151,7 +151,7 @@ def design(project, *, identified, progress=_quiet) -> dict:
     torque = evaluate_torque(model, sp_used, tq, spec=tspec, speed_spec=sspec)
     fw_t = project.gains("torque")
     torque_fw = (evaluate_torque(model, sp_used, _pi(fw_t, tq), spec=tspec, speed_spec=sspec,
-                                 source="firmware", with_report=False) if fw_t else None)
+                                 source="firmware") if fw_t else None)
     tq_used = _pi(fw_t, tq)
     progress("design: position loop and impedance (Sections 5.3.3, 5.3.4)")
     fw_p = project.gains("position")
