@@ -113,6 +113,28 @@ class Log:
         """Median sampling interval in s."""
         return float(np.median(np.diff(self.frame["t"].to_numpy()))) if len(self.frame) > 1 else 0.0
 
+    def uniform_sample_time(self, *, fit: str, min_samples: int = 3,
+                            tolerance: float = 0.05) -> float:
+        """Mean sampling interval of a log that a fit needs uniformly sampled, else DataError.
+
+        ``fit`` names the fit in the message ("the IDIM", "the elastomer fit"); the spread
+        (max − min)/mean of the interval must be within ``tolerance``. The mean, not the median,
+        is returned: over a jittered record it is what the samples' time base averages to.
+        """
+        t = self.frame["t"].to_numpy()
+        if t.size < min_samples:
+            raise DataError(f"{self.source}: {fit} needs at least {min_samples} samples, "
+                            f"found {t.size}")
+        dt = np.diff(t)
+        mean = float((t[-1] - t[0]) / (t.size - 1))
+        spread = float((dt.max() - dt.min()) / mean)
+        if spread > tolerance:
+            raise DataError(f"{self.source}: non-uniform sampling (interval {dt.min():.6g} s to "
+                            f"{dt.max():.6g} s, spread {100 * spread:.1f} % > "
+                            f"{100 * tolerance:.0f} %); {fit} needs a uniform grid: load the "
+                            "log with resample = true")
+        return mean
+
     @classmethod
     def from_arrays(cls, *, t: Iterable[float], source: str = "<arrays>", kind: str | None = None,
                     motion: str = "rotary", signals: Mapping[str, Iterable[float]]) -> Log:

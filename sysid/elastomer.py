@@ -93,17 +93,8 @@ def torsion_of(log: Log) -> np.ndarray:
 
 
 def _sample_time(log: Log) -> float:
-    t = log.t
-    if t.size < MIN_SAMPLES:
-        raise DataError(f"{log.source}: the elastomer fit needs at least {MIN_SAMPLES} samples, "
-                        f"found {t.size}")
-    dt = np.diff(t)
-    mean = float((t[-1] - t[0]) / (t.size - 1))
-    if float((dt.max() - dt.min()) / mean) > 0.05:
-        raise DataError(f"{log.source}: non-uniform sampling (interval {dt.min():.6g} s to "
-                        f"{dt.max():.6g} s); the exact discretisation needs a uniform grid: "
-                        "load the log with resample = true")
-    return mean
+    # the exact discretisation needs a uniform grid
+    return log.uniform_sample_time(fit="the elastomer fit", min_samples=MIN_SAMPLES)
 
 
 # ---------------------------------------------------------------------------------------------

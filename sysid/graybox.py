@@ -475,15 +475,8 @@ def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) 
                             f"tau_m, outputs {', '.join(outputs)}); the log has "
                             f"{', '.join(log.signals)}")
     t = log.t
-    if t.size < MIN_SAMPLES:
-        raise DataError(f"{log.source}: the gray-box fit needs at least {MIN_SAMPLES} samples, "
-                        f"found {t.size}")
-    d = np.diff(t)
-    dt = float((t[-1] - t[0]) / (t.size - 1))
-    if float((d.max() - d.min()) / dt) > 0.05:
-        raise DataError(f"{log.source}: non-uniform sampling (interval {d.min():.6g} s to "
-                        f"{d.max():.6g} s); the exact discretisation needs a uniform grid: load "
-                        "the log with resample = true")
+    # the exact discretisation needs a uniform grid
+    dt = log.uniform_sample_time(fit="the gray-box fit", min_samples=MIN_SAMPLES)
     tau = np.array(log["tau_m"])
     if np.ptp(tau) == 0.0:
         raise DataError(f"{log.source}: the motor torque never changes; the gray-box fit needs "

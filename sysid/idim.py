@@ -86,17 +86,7 @@ class ProcessedAxis:
 
 
 def _sample_time(log: Log, sample_time: float | None) -> float:
-    t = log.t
-    if t.size < 3:
-        raise DataError(f"{log.source}: the IDIM needs at least 3 samples, found {t.size}")
-    dt = np.diff(t)
-    mean = float((t[-1] - t[0]) / (t.size - 1))
-    spread = float((dt.max() - dt.min()) / mean)
-    if spread > SAMPLING_TOLERANCE:
-        raise DataError(f"{log.source}: non-uniform sampling (interval {dt.min():.6g} s to "
-                        f"{dt.max():.6g} s, spread {100 * spread:.1f} % > "
-                        f"{100 * SAMPLING_TOLERANCE:.0f} %); the IDIM filters need a uniform "
-                        "grid: load the log with resample = true")
+    mean = log.uniform_sample_time(fit="the IDIM", tolerance=SAMPLING_TOLERANCE)
     if sample_time is None:
         return mean
     if not (sample_time > 0 and math.isfinite(sample_time)):

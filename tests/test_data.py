@@ -281,3 +281,14 @@ def test_unknown_signal_in_mapping(tmp_path):
 def test_duplicate_header_names(tmp_path):
     msg = load_bad(write(tmp_path, "a.csv", "t,omega_m,omega_m,tau_m\n0,1,1,1\n0.001,1,1,1\n"))
     assert "duplicated column names omega_m" in msg
+
+
+def test_uniform_sample_time_is_shared_by_dynamic_fits():
+    """One check (Log.uniform_sample_time) serves the IDIM, elastomer and gray-box fits."""
+    log = Log.from_arrays(t=[0, 0.001, 0.002, 0.004], signals={"omega_m": [0, 1, 2, 3]})
+    with pytest.raises(DataError, match="the elastomer fit needs a uniform grid"):
+        log.uniform_sample_time(fit="the elastomer fit")
+    with pytest.raises(DataError, match="at least 10 samples"):
+        log.uniform_sample_time(fit="the IDIM", min_samples=10)
+    even = Log.from_arrays(t=[0, 0.001, 0.002, 0.003], signals={"omega_m": [0, 1, 2, 3]})
+    assert even.uniform_sample_time(fit="x") == pytest.approx(0.001)
