@@ -258,13 +258,15 @@ def other_drive():
 
 
 def test_other_drive_identifiable_parameters_and_flags(other_drive):
-    """J_m within 3σ̂ and 2 %; J_g, J_l held and reported as not identifiable (sensitivity
-    below 1e-3) with the numbers in the diagnostics."""
+    """J_m, F_vd, F_vs within 3σ̂ and 2 %; J_g, J_l held and reported as not identifiable
+    (sensitivity below 1e-3) with the numbers in the diagnostics."""
     truth, fit = other_drive
     res = fit.result_
-    jm = res["J_m"]
-    assert abs(jm.value - truth.J_m) < 3 * jm.stderr
-    assert abs(jm.value / truth.J_m - 1) < 0.02
+    for name, true in (("J_m", truth.J_m), ("F_vd", truth.friction.F_vd),
+                       ("F_vs", truth.friction.F_vs)):
+        p = res[name]
+        assert abs(p.value - true) < 3 * p.stderr, name
+        assert abs(p.value / true - 1) < 0.02, name
     assert set(fit.held_) == {"J_g", "J_l"}
     text = " ".join(res.diagnostics)
     assert "J_g: not identifiable" in text and "sensitivity" in text
