@@ -64,6 +64,7 @@ from sysid.results import (
     covariance_from_jacobian,
     fit_percent,
     identifiability,
+    newey_west_covariance,
     plain,
 )
 
@@ -536,7 +537,7 @@ class ElastomerFit:
         segments = [r.u.size for r in records]
         cov_white = covariance_from_jacobian(jac, resid, n_params=5 + nx)
         if self.covariance == "newey_west":
-            cov_full = newey_west_covariance(jac, resid, segments, n_params=5 + nx)
+            cov_full = newey_west_covariance(jac, resid, segments=segments, n_params=5 + nx)
         else:
             cov_full = cov_white
         cov_log = cov_full[:5, :5]
@@ -641,40 +642,3 @@ class ElastomerFit:
 
 def _short(source: str) -> str:
     return source.replace("\\", "/").rsplit("/", 1)[-1]
-
-
-def newey_west_covariance(jac: np.ndarray, resid: np.ndarray, segments: Sequence[int], *,
-                          n_params: int, lags: int | None = None) -> np.ndarray:
-    """Sandwich covariance ``(JᵀJ)⁻¹ S (JᵀJ)⁻¹`` with a Newey-West (Bartlett) estimate ``S`` of
-    the score covariance, computed per record (``segments``: samples per record) and summed.
-
-    The plain ``s²(JᵀJ)⁻¹`` assumes white residuals; the ECM residual is dominated by the
-    quantisation of the torsion encoder (12 bit: 1.53 mrad), which the ECM filters into a
-    correlated torque error (lag-1 correlation ≈ 0.6 on the bundled logs). ``lags`` defaults
-    to the usual rule ``⌈4 (n/100)^(2/9)⌉`` per record. A small-sample factor n/(n − p) is
-    applied.
-    """
-    jac = np.asarray(jac, float)
-    g = jac * resid[:, None]
-    S = np.zeros((jac.shape[1], jac.shape[1]))
-    start = 0
-    for n in segments:
-        gi = g[start:start + n]
-        start += n
-        L = lags if lags is not None else int(math.ceil(4 * (n / 100.0) ** (2.0 / 9.0)))
-        S += gi.T @ gi
-        for lag in range(1, min(L, n - 1) + 1):
-            w = 1.0 - lag / (L + 1.0)
-            G = gi[lag:].T @ gi[:-lag]
-            S += w * (G + G.T)
-    n_tot = jac.shape[0]
-    S *= n_tot / max(n_tot - n_params, 1)
-    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    tol = sv.max() * max(jac.shape) * np.finfo(float).eps
-    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
-    with np.errstate(invalid="ignore"):
-        bread = (vt.T * inv) @ vt
-    bread = np.where(np.isnan(bread), np.inf, bread)
-    with np.errstate(invalid="ignore"):
-        cov = bread @ S @ bread
-    return np.where(np.isnan(cov), np.inf, cov)

@@ -27,31 +27,18 @@ import numpy as np
 
 from sysid.data import Log
 from sysid.errors import DataError, NotFittedError
-from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, identifiability
+from sysid.results import (
+    FitResult,
+    Param,
+    covariance_from_jacobian,
+    fit_percent,
+    identifiability,
+    newey_west_covariance,
+)
 from sysid.results import plain as _plain
 
 MODELS = ("linear", "cubic")
 COVARIANCES = ("hac", "ols")
-
-
-def newey_west_covariance(X: np.ndarray, resid: np.ndarray, *, lags: int | None = None
-                          ) -> np.ndarray:
-    """Heteroscedasticity- and autocorrelation-consistent OLS covariance (Newey–West, 1987).
-
-    (XᵀX)⁻¹·S·(XᵀX)⁻¹ with S = Σ_l w_l·(Γ_l + Γ_lᵀ), Bartlett weights w_l = 1 − l/(L + 1) and the
-    usual bandwidth L = ⌊4·(n/100)^(2/9)⌋ when ``lags`` is None. A quasi-static loading loop with
-    hysteresis has strongly correlated residuals, for which the OLS formula s²(XᵀX)⁻¹ is far too
-    optimistic. Applied with a small-sample factor n/(n − p).
-    """
-    n, p = X.shape
-    L = int(math.floor(4.0 * (n / 100.0) ** (2.0 / 9.0))) if lags is None else int(lags)
-    g = X * resid[:, None]
-    S = g.T @ g
-    for lag in range(1, min(L, n - 1) + 1):
-        gam = g[lag:].T @ g[:-lag]
-        S += (1.0 - lag / (L + 1.0)) * (gam + gam.T)
-    inv = np.linalg.pinv(X.T @ X)
-    return inv @ S @ inv * (n / max(n - p, 1))
 
 
 def torsion_of(log: Log, *, gear_ratio: float | None) -> tuple[np.ndarray, str]:

@@ -171,6 +171,45 @@ def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray, *, n_params
     return s2 * cov
 
 
+def newey_west_covariance(jac: np.ndarray, resid: np.ndarray, *,
+                          segments: Sequence[int] | None = None, n_params: int | None = None,
+                          lags: int | None = None) -> np.ndarray:
+    """Sandwich covariance ``(JᵀJ)⁻¹ S (JᵀJ)⁻¹`` with a Newey–West (1987) estimate ``S``.
+
+    ``S = Σ_l w_l (Γ_l + Γ_lᵀ)`` of the scores ``J·r`` with Bartlett weights
+    ``w_l = 1 − l/(L + 1)``, summed over independent records (``segments``: samples per record;
+    one record when None), with the bandwidth ``L = ⌊4 (n/100)^(2/9)⌋`` per record unless
+    ``lags`` is given, and a small-sample factor n/(n − p). Hysteresis loops and quantised
+    encoders give strongly correlated residuals, for which ``s²(JᵀJ)⁻¹`` is far too optimistic.
+    The inverse is an SVD pseudo-inverse whose null directions get infinite variance, so a
+    non-identifiable combination shows up instead of raising.
+    """
+    jac = np.asarray(jac, dtype=float)
+    resid = np.asarray(resid, dtype=float)
+    n_tot, p = jac.shape
+    segments = [n_tot] if segments is None else list(segments)
+    g = jac * resid[:, None]
+    S = np.zeros((p, p))
+    start = 0
+    for n in segments:
+        gi = g[start:start + n]
+        start += n
+        L = int(math.floor(4.0 * (n / 100.0) ** (2.0 / 9.0))) if lags is None else int(lags)
+        S += gi.T @ gi
+        for lag in range(1, min(L, n - 1) + 1):
+            G = gi[lag:].T @ gi[:-lag]
+            S += (1.0 - lag / (L + 1.0)) * (G + G.T)
+    S *= n_tot / max(n_tot - (n_params or p), 1)
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv.max() * max(jac.shape) * np.finfo(float).eps if sv.size else 0.0
+    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    with np.errstate(invalid="ignore"):
+        bread = (vt.T * inv) @ vt
+        bread = np.where(np.isnan(bread), np.inf, bread)
+        cov = bread @ S @ bread
+    return np.where(np.isnan(cov), np.inf, cov)
+
+
 def identifiability(params: Sequence[Param], covariance: np.ndarray | None, *,
                     sensitivity: Mapping[str, float] | None = None) -> tuple[str, ...]:
     """Named findings: large relative stderr, |correlation| near 1, negligible sensitivity.

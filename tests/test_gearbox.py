@@ -19,7 +19,8 @@ from scipy import stats
 
 from sysid.data import Log, load_log
 from sysid.errors import DataError, NotFittedError
-from sysid.gearbox import StiffnessFit, newey_west_covariance
+from sysid.gearbox import StiffnessFit
+from sysid.results import newey_west_covariance
 
 # Thesis Table 5.5
 K_FS1, K_FS3, K_FS = 4834.0, 4710e5, 5718.0
