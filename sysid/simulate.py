@@ -26,6 +26,8 @@ Cascade (Section 5.3, Table 5.8): position PD (eq. 5.12) or any outer law every 
 estimate of the measured torsion -> motor speed reference saturated to ±700 rad/s -> speed PI
 (eq. 5.10) every 1 ms plus friction feed-forward ``F_vd ω + F_vs sign(ω)`` -> motor torque
 command saturated to ``k_t i_max`` -> applied as torque (ideal current loop) or as a duty cycle.
+With ``Cascade(speed_output="duty")`` the speed PI outputs the duty cycle itself (the design
+stage's reading of eq. 5.10, :mod:`design.plant`), see :class:`Cascade`.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ __all__ = [
     "simulate_cascade",
     "step_sequence",
     "CANONICAL_SIGNALS",
+    "SPEED_OUTPUTS",
 ]
 
 CANONICAL_SIGNALS = ("t", "theta_m", "omega_m", "omega_m_ref", "tau_m", "i_m", "u", "theta_g",
@@ -65,6 +68,9 @@ EXTRA_SIGNALS = ("omega_l", "tau_hat", "tau_ext", "theta_l_ref", "theta_m_true",
                  "theta_s_true", "theta_l_true", "i_m_true", "tau_m_true")
 
 Profile = float | Sequence[float] | np.ndarray | Callable[[Any], Any] | None
+
+#: what the speed PI of eq. (5.10) may output (:attr:`Cascade.speed_output`)
+SPEED_OUTPUTS = ("torque", "duty")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,6 +186,23 @@ class Cascade:
     ``friction_ff`` is the controller's friction model for the feed-forward (Section 5.3.1 uses
     the Section 5.2.2 fit, Table 5.6); ``None`` switches the feed-forward off. ``ecm`` is the
     controller's coupling model (default: the plant's).
+
+    ``speed_output`` says what the speed PI of eq. (5.10) outputs (docs/drive_model.md,
+    "What the speed PI outputs"):
+
+    * ``"torque"`` (default, the twin's historical reading): a motor torque command in N·m,
+      ``tau_cmd = C_ω(z) e_ω + S_v,ff`` saturated to ``tau_m_max``; applied by an ideal current
+      loop or, with ``simulate_cascade(actuation="duty")``, converted to the back-EMF
+      compensated duty ``(R tau_cmd/k_t + k_e ω̂)/V``. Table 5.8's k_omega is then N·m per rad/s.
+    * ``"duty"`` (the design stage's reading, :class:`design.plant.PlantOptions` default, the
+      only one for which the thesis's ``1/G_ω(0) ≈ -60 dB`` holds): the PI output *is* the duty
+      cycle, ``u = C_ω(z) e_ω + R S_v,ff/(k_t V)`` clipped to [-1, 1] with the PI's clamping
+      anti-windup at 1; the friction feed-forward torque ``S_v,ff = F_vd ω̂ + F_vs sign ω̂`` is
+      converted to the duty that produces it at standstill of the current (``R τ/(k_t V)``), no
+      back-EMF compensation is added (the PI integral supplies ``k_e ω/V``). Table 5.8's
+      k_omega is then duty per rad/s. The motor electrics are simulated (this implies duty
+      actuation) and ``tau_m_max`` is not used: the only limit is ``|u| <= 1``, as in the
+      design stage's LTI model (the current is not limited to ``i_max``).
     """
 
     k_omega: float = 0.00312
@@ -196,11 +219,16 @@ class Cascade:
     tau_m_max: float | None = None
     friction_ff: _Friction | None = field(default_factory=_table_5_6_friction)
     ecm: ECM | None = None
+    speed_output: str = "torque"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.speed_output, str) or self.speed_output not in SPEED_OUTPUTS:
+            raise ProjectError(f"Cascade: speed_output must be one of {', '.join(SPEED_OUTPUTS)} "
+                               f"(what the speed PI of eq. 5.10 outputs: a motor torque or the "
+                               f"duty cycle), got {self.speed_output!r}")
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in ("friction_ff", "ecm") or v is None:
+            if f.name in ("friction_ff", "ecm", "speed_output") or v is None:
                 continue
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ProjectError(f"Cascade: {f.name!r} must be finite and >= 0, got {v!r}")
@@ -212,6 +240,9 @@ class Cascade:
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if isinstance(v, str):
+                out[f.name] = v
+                continue
             out[f.name] = v.to_dict() if hasattr(v, "to_dict") else (None if v is None
                                                                      else float(v))
         return out
@@ -689,7 +720,7 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
                      tau_des: Profile = None, theta_ref: Profile = None,
                      law: Callable[[float, Measurements], float] | None = None,
                      cascade: Cascade | None = None, dt: float | None = None,
-                     actuation: str = "torque", tau_l: Profile = None,
+                     actuation: str | None = None, tau_l: Profile = None,
                      environment: Environment | None = None, sensors: Sensors | None = None,
                      rng: np.random.Generator | None = None,
                      x0: Mapping[str, float] | None = None) -> SimResult:
@@ -701,18 +732,29 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
     ``law`` (any outer law ``tau_des = law(t, measurements)`` called every
     ``cascade.dt_position``, e.g. the bio-inspired controller). ``actuation`` is ``"torque"``
     (the torque command is applied directly: an ideal current loop) or ``"duty"`` (duty
-    ``u = (R tau/k_t + k_e omega_hat)/V`` clipped to [-1, 1], motor electrics simulated).
-    The base step ``dt`` defaults to ``cascade.dt_speed``.
+    ``u = (R tau/k_t + k_e omega_hat)/V`` clipped to [-1, 1], motor electrics simulated);
+    ``None`` (default) means ``"torque"``, or ``"duty"`` when ``cascade.speed_output`` is
+    ``"duty"`` (the speed PI then outputs the duty itself, see :class:`Cascade`; an explicit
+    ``actuation="torque"`` with it is an error). The base step ``dt`` defaults to
+    ``cascade.dt_speed``.
     """
     given = [n for n, v in (("omega_ref", omega_ref), ("tau_des", tau_des),
                             ("theta_ref", theta_ref), ("law", law)) if v is not None]
     if len(given) != 1:
         raise ProjectError(f"simulate_cascade: give exactly one of omega_ref, tau_des, "
                            f"theta_ref or law (got {given or 'none'})")
-    if actuation not in ("torque", "duty"):
+    if actuation not in (None, "torque", "duty"):
         raise ProjectError(f"simulate_cascade: actuation must be 'torque' or 'duty', got "
                            f"{actuation!r}")
     cascade = cascade or Cascade()
+    duty_pi = cascade.speed_output == "duty"
+    if duty_pi and actuation == "torque":
+        raise ProjectError("simulate_cascade: Cascade(speed_output='duty') makes the speed PI "
+                           "output the duty cycle, which needs the motor electrics; use "
+                           "actuation='duty' (or leave it out), or speed_output='torque' for "
+                           "an ideal current loop")
+    if actuation is None:
+        actuation = "duty" if duty_pi else "torque"
     environment = environment or Environment()
     sensors = sensors or Sensors()
     _check_load(environment, tau_l)
@@ -724,7 +766,9 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
     motor = model.motor
     tau_m_max = motor.tau_max if cascade.tau_m_max is None else cascade.tau_m_max
     speed_pi = DiscretePI(kp=cascade.k_omega, ki=cascade.i_omega, dt=cascade.dt_speed,
-                          limit=tau_m_max)
+                          limit=1.0 if duty_pi else tau_m_max)
+    # speed_output="duty": the feed-forward torque S_v,ff as the duty R tau/(k_t V)
+    ff_scale = motor.R / (motor.k_t * motor.V_supply) if duty_pi else 1.0
     torque_pi = DiscretePI(kp=cascade.k_tau, ki=cascade.i_tau, dt=cascade.dt_torque,
                            limit=cascade.omega_ref_max)
     ecm_hat = DiscreteECM(cascade.ecm or model.ecm, dt=cascade.dt_torque)
@@ -776,8 +820,12 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
             st["th_m_prev"] = th_m
             om_hat = st["om_m"]
             fff = 0.0 if ff is None else float(ff.torque(om_hat))
-            st["tau_cmd"] = speed_pi.step(st["omega_ref"] - om_hat, fff)
-            if electrics:
+            if duty_pi:
+                # the PI output is the duty itself (clipped to [-1, 1] by the PI's limit)
+                st["u"] = speed_pi.step(st["omega_ref"] - om_hat, ff_scale * fff)
+            else:
+                st["tau_cmd"] = speed_pi.step(st["omega_ref"] - om_hat, fff)
+            if electrics and not duty_pi:
                 st["u"] = min(max(float(motor.duty_for_torque(st["tau_cmd"], om_hat)), -1.0),
                               1.0)
         rec["omega_m_ref"] = st["omega_ref"]
