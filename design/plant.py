@@ -19,8 +19,9 @@ Actuation of the speed plant ``G_omega`` (Fig. 5.10):
   Table 5.8's ``k_omega = 0.00312`` is in N·m per rad/s in this reading (as in the drive twin).
 * ``"duty"``: the speed PI output is the duty cycle ``u`` in [-1, 1] driving ``u*V_supply``
   through the motor's R-L circuit with back-EMF; ``G_omega(0) = k_t V/(R F_vd + k_t k_e)``
-  (664 rad/s per unit duty for the defaults: ``1/G_omega(0) = -56 dB``, the "≈ -60 dB" of
-  Fig. 5.11).
+  with friction kept (664 rad/s per unit duty, −56 dB) and ``V/k_e`` = 727 rad/s (−57 dB) with
+  the friction compensated by the feed-forward, the default here; either is the "≈ −60 dB" of
+  Fig. 5.11.
 
 Load: ``"free"`` (the output shaft carries the drive's own output inertia ``J_l`` plus an
 optional ``J_extra``, e.g. the lever) or ``"clamped"`` (``theta_l = 0``).
