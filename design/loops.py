@@ -33,7 +33,6 @@ from typing import Any
 
 import control as ct
 import numpy as np
-import scipy.linalg
 
 from design.plant import (
     DEFAULT_OPTIONS,
@@ -55,6 +54,7 @@ from design.stability import (
 )
 from sysid.errors import DataError, ProjectError
 from sysid.models import ECM, DriveModel
+from sysid.simulate import zoh
 
 __all__ = [
     "SpeedSpec",
@@ -104,14 +104,6 @@ def delay(n: int, dt: float) -> ct.StateSpace:
     return ct.ss(A, B, C, [[0.0]], dt)
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
-    return E[:n, :n], E[:n, n:]
-
-
 def zoh_with_speed_estimate(sys: ct.StateSpace, dt: float, *, omega_row: int = 0,
                             sampled_rows: tuple[int, ...] = ()) -> ct.StateSpace:
     """ZOH discretisation of a continuous plant (first input the held control) whose output
@@ -129,7 +121,7 @@ def zoh_with_speed_estimate(sys: ct.StateSpace, dt: float, *, omega_row: int = 0
     Aa[:n, :n] = A
     Aa[n, :n] = C[omega_row]
     Ba = np.vstack([B, np.zeros((1, 1))])
-    Phi_a, Gam_a = _zoh(Aa, Ba, dt)
+    Phi_a, Gam_a = zoh(Aa, Ba, dt)
     Phi, Gam = Phi_a[:n, :n], Gam_a[:n]
     r, g = Phi_a[n, :n], Gam_a[n]
     # state [x_k; w_k], w_k = (r x_{k-1} + g u_{k-1})/T = omega_hat_k

@@ -58,6 +58,7 @@ __all__ = [
     "simulate",
     "simulate_cascade",
     "step_sequence",
+    "zoh",
     "CANONICAL_SIGNALS",
     "SPEED_OUTPUTS",
 ]
@@ -439,7 +440,7 @@ class SimResult:
 # the discretised plant
 # ---------------------------------------------------------------------------------------------
 
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Φ, Γ], [0, I]]."""
     n, m = B.shape
     M = np.zeros((n + m, n + m))
@@ -468,7 +469,7 @@ class DiscretePlant:
                         J_extra=environment.J_extra, k_env=environment.stiffness,
                         d_env=environment.damping)
         self.lin = model.linear_plant(**self._kw)
-        self.Phi, self.Gamma = _zoh(self.lin.A, self.lin.B, self.dt)
+        self.Phi, self.Gamma = zoh(self.lin.A, self.lin.B, self.dt)
         self.nonlinear_gear = (isinstance(model.gearbox, CubicGearbox)
                                and (kind == "three_mass" or environment.clamp == "gearbox"))
         self._cache: dict[int, tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]] = {}
@@ -487,7 +488,7 @@ class DiscretePlant:
             k_q = gb.stiffness * (1.0 + self._KGRID) ** key
             lin = self.model.linear_plant(**self._kw, gearbox_stiffness=k_q)
             i_tau = lin.outputs.index("tau_s")
-            self._cache[key] = (*_zoh(lin.A, lin.B, self.dt), k_q, lin.C[i_tau], lin.D[i_tau])
+            self._cache[key] = (*zoh(lin.A, lin.B, self.dt), k_q, lin.C[i_tau], lin.D[i_tau])
         Phi, Gamma, k_q, c_tau, d_tau = self._cache[key]
         remainder = float(gb.torque(torsion)) - k_q * torsion
         return Phi, Gamma, remainder, c_tau, d_tau
