@@ -13,26 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from sysid.results import plain  # the one JSON-plain converter; the bio modules import it here
+
 #: Points kept per time series in the JSON artifacts.
 MAX_POINTS = 400
-
-
-def plain(value: Any) -> Any:
-    """JSON-plain copy: numpy scalars/arrays to python floats/lists, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value
 
 
 def decimate(t: np.ndarray, y: np.ndarray, *, max_points: int = MAX_POINTS

@@ -44,24 +44,7 @@ from design.muscle.optimal import (
     torque_edges,
 )
 from design.muscle.spline_fit import fit_all
-
-
-def _plain(v):
-    """JSON-plain copy: numpy scalars/arrays to floats/lists; NaN to None."""
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _plain(v.tolist())
-    if isinstance(v, bool | np.bool_):
-        return bool(v)
-    if isinstance(v, int | np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    return v
+from sysid.results import plain as _plain
 
 
 @dataclass(frozen=True)
