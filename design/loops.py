@@ -438,6 +438,20 @@ def _u_limit(model: DriveModel, options: PlantOptions) -> tuple[float, str]:
     return model.motor.tau_max, "N·m"
 
 
+def _bisect_log(holds, lo: float, hi: float) -> tuple[float, float]:
+    """Geometric bisection of the gain where ``holds`` turns false (true at ``lo``, false at
+    ``hi``), to a ratio hi/lo of 1 + 1e-4 or 60 halvings."""
+    for _ in range(60):
+        mid = math.sqrt(lo * hi)
+        if holds(mid):
+            lo = mid
+        else:
+            hi = mid
+        if hi / lo < 1 + 1e-4:
+            break
+    return lo, hi
+
+
 def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
                  options: PlantOptions = DEFAULT_OPTIONS) -> PIGains:
     """Speed PI from specs (Section 5.3.1): the zero ``i/k`` at ``spec.zero_rad_s`` (100 rad/s)
@@ -474,14 +488,7 @@ def design_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(),
         raise DataError("speed design: no PI gain meets the phase-margin, bandwidth and "
                         "control-limit specs with the zero at "
                         f"{z:g} rad/s; relax [design.speed]")
-    for _ in range(60):
-        mid = math.sqrt(lo * hi)
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-        if hi / lo < 1 + 1e-4:
-            break
+    lo, hi = _bisect_log(ok, lo, hi)
     k = float(f"{lo:.3g}")
     if not ok(k):
         k = lo
@@ -612,14 +619,7 @@ def design_torque(model: DriveModel, speed: PIGains, *, spec: TorqueSpec = Torqu
     lo, hi = 1e-3, 1e3
     if bw(hi) < z:
         raise DataError(f"torque design: bandwidth {z:g} rad/s not reachable")
-    for _ in range(60):
-        mid = math.sqrt(lo * hi)
-        if bw(mid) < z:
-            lo = mid
-        else:
-            hi = mid
-        if hi / lo < 1 + 1e-4:
-            break
+    lo, hi = _bisect_log(lambda k: bw(k) < z, lo, hi)
     k = float(f"{math.sqrt(lo * hi):.3g}")
     return PIGains(k, k * z)
 
