@@ -83,7 +83,14 @@ import scipy.signal
 from sysid.data import Log
 from sysid.errors import DataError, NotFittedError, SolverError
 from sysid.models import CoulombViscousFriction, DriveModel
-from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, plain
+from sysid.results import (
+    FitResult,
+    Param,
+    covariance_from_jacobian,
+    fit_percent,
+    inverse_normal_matrix,
+    plain,
+)
 
 __all__ = ["GrayboxFit", "PARAMS", "UNITS", "TwoMassSimulator", "OUTPUTS", "hac_covariance",
            "augmented_derivatives", "drive_with"]
@@ -192,12 +199,7 @@ def hac_covariance(jac: np.ndarray, resid: np.ndarray, layout: Sequence[tuple[in
         G = np.tensordot(w, cross[1:], axes=(0, 0)) if L else np.zeros((p, p))
         S += cross[0] + G + G.T
     S *= n_tot / max(n_tot - n_params, 1)
-    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    tol = sv.max() * max(jac.shape) * np.finfo(float).eps
-    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
-    with np.errstate(invalid="ignore"):
-        bread = (vt.T * inv) @ vt
-    bread = np.where(np.isnan(bread), np.inf, bread)
+    bread = inverse_normal_matrix(jac)
     with np.errstate(invalid="ignore"):
         cov = bread @ S @ bread
     return np.where(np.isnan(cov), np.inf, cov), used

@@ -162,10 +162,10 @@ def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray, *, n_params
     p = n_params or p
     dof = max(n - p, 1)
     s2 = float(np.dot(residuals, residuals)) / dof
-    return s2 * _inverse_normal_matrix(jac)
+    return s2 * inverse_normal_matrix(jac)
 
 
-def _inverse_normal_matrix(jac: np.ndarray) -> np.ndarray:
+def inverse_normal_matrix(jac: np.ndarray) -> np.ndarray:
     """``(JᵀJ)⁻¹`` from an SVD of J; null directions (rank deficiency) get infinite variance."""
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
     tol = sv.max() * max(jac.shape) * np.finfo(float).eps if sv.size else 0.0
@@ -204,7 +204,7 @@ def newey_west_covariance(jac: np.ndarray, resid: np.ndarray, *,
             G = gi[lag:].T @ gi[:-lag]
             S += (1.0 - lag / (L + 1.0)) * (G + G.T)
     S *= n_tot / max(n_tot - (n_params or p), 1)
-    bread = _inverse_normal_matrix(jac)
+    bread = inverse_normal_matrix(jac)
     with np.errstate(invalid="ignore"):
         cov = bread @ S @ bread
     return np.where(np.isnan(cov), np.inf, cov)
