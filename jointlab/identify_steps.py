@@ -3,7 +3,8 @@
 Each step gets the experiment with its logs already loaded and validated
 (:class:`jointlab.pipeline.LoadedExperiment`), calls the fitters of :mod:`sysid`, and returns
 ``{kind, models: {name: FitResult.to_dict()}, selected: {model, reason}, validation: [...]}``
-(INTERFACE.md, "Parameter names").
+(INTERFACE.md, "Parameter names"). ``earlier`` maps the experiments fitted before this one to
+their entries; the pipeline runs the kinds in :data:`USES_EARLIER` last.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def _option(exp, key: str, default, choices=None):
     return value
 
 
-def idim(project: Project, item, progress: Progress) -> dict:
+def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """IDIM least squares of a rigid axis (sysid.idim), cross-tests and the closed-loop run."""
     from sysid.emps import simulate_emps
     from sysid.idim import MODELS, IDIMFit
@@ -74,7 +75,7 @@ def _one_source(item) -> object:
     return item.logs[0] if item.logs else exp.files[0]
 
 
-def friction_steps(project: Project, item, progress: Progress) -> dict:
+def friction_steps(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """Friction models from constant-speed plateaus (sysid.friction, Section 5.2.2)."""
     from sysid.friction import MODELS, FrictionFit, plateaus_from_table
 
@@ -112,7 +113,7 @@ def _select(exp, entry: dict) -> dict:
     return entry
 
 
-def stiffness(project: Project, item, progress: Progress) -> dict:
+def stiffness(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """Gearbox (clamp test, Section 5.2.1) or spring stiffness (sysid.gearbox)."""
     from sysid.gearbox import StiffnessFit
 
@@ -152,7 +153,7 @@ def _elastomer_fit(project: Project, item):
                         torque_sample_time=float(dt)).fit(item.logs)
 
 
-def elastomer(project: Project, item, progress: Progress) -> dict:
+def elastomer(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """ECM fit jointly over the records (sysid.elastomer, Section 5.1.2, eq. 5.1, Table 5.2).
 
     Options: ``start`` (k1..d2; default ``[drive.params]`` then Table 5.2) and
@@ -172,55 +173,51 @@ def elastomer(project: Project, item, progress: Progress) -> dict:
                   discrete=fit.discrete_.to_dict())
 
 
-def _friction_start(project: Project) -> tuple[dict, str]:
-    """F_vd, F_vs from the project's friction_steps experiment (coulomb_viscous fit), else
-    Table 5.6."""
-    from sysid.friction import FrictionFit
+def _friction_start(project: Project, earlier: dict) -> tuple[dict, str]:
+    """F_vd, F_vs of the coulomb_viscous model of the project's friction_steps experiment (fitted
+    from a log), else Table 5.6."""
     from sysid.models import CoulombViscousFriction
 
     for exp in project.experiments.values():
+        entry = earlier.get(exp.name)
         if exp.kind == "friction_steps" and exp.options.get("format", "log") == "log" \
-                and len(exp.files) == 1:
-            log = project.load(exp, exp.files[0])
-            fit = FrictionFit(models=("coulomb_viscous",)).fit(log)
-            r = fit.results_["coulomb_viscous"]
-            vals = {p.name: p.value for p in r.params}
+                and entry is not None and "coulomb_viscous" in entry["models"]:
+            params = entry["models"]["coulomb_viscous"]["params"]
+            vals = {name: params[name]["value"] for name in ("F_vd", "F_vs")}
             if vals["F_vd"] > 0 and vals["F_vs"] > 0:
                 return vals, f"friction experiment {exp.name!r} (coulomb_viscous)"
     f = CoulombViscousFriction.table_5_6()
     return {"F_vd": f.F_vd, "F_vs": f.F_vs}, "Table 5.6"
 
 
-def graybox(project: Project, item, progress: Progress) -> dict:
+def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """Gray-box two-mass output-error fit (sysid.graybox, Section 5.2.3, eq. 5.5, Table 5.7).
 
     Starting values: the experiment's ``start``, then ``[drive.params]``, then the CAD values
     of Table 5.4 for the inertias; F_vd, F_vs from the project's friction_steps experiment
-    (refitted here with the coulomb_viscous model) or Table 5.6; the held ECM from the project's
-    elastomer experiment (refitted) or Table 5.2. Options ``relative_bounds`` (0.2) and
+    (its coulomb_viscous model) or Table 5.6; the held ECM from the project's elastomer
+    experiment or Table 5.2. Options ``relative_bounds`` (0.2) and
     ``outputs`` (list; default theta_m, omega_m and theta_l when logged).
     """
+    from sysid.elastomer import PARAMS as ECM_PARAMS
     from sysid.graybox import GrayboxFit
-    from sysid.models import DriveModel
+    from sysid.models import ECM, DriveModel
 
     exp = item.experiment
     cad = DriveModel.cad()
     start = {"J_m": cad.J_m, "J_g": cad.J_g, "J_l": cad.J_l}
     start.update({k: v for k, v in project.drive.params.items() if k in start})
-    fric, fric_src = _friction_start(project)
+    fric, fric_src = _friction_start(project, earlier)
     start.update(fric)
     start.update({k: v for k, v in exp.options.get("start", {}).items()})
     ecm_src = "Table 5.2"
     base = DriveModel(N=project.drive.gear_ratio)
-    from jointlab.pipeline import LoadedExperiment
-
     for other in project.experiments.values():
-        if other.kind == "elastomer":
+        if other.kind == "elastomer" and other.name in earlier:
             progress(f"  {exp.name}: ECM from experiment {other.name!r}")
-            loaded = LoadedExperiment(other, tuple(project.load(other, p) for p in other.files),
-                                      ())
+            params = earlier[other.name]["models"]["ecm"]["params"]
             base = DriveModel(N=project.drive.gear_ratio,
-                              ecm=_elastomer_fit(project, loaded).ecm_)
+                              ecm=ECM(**{k: params[k]["value"] for k in ECM_PARAMS}))
             ecm_src = f"elastomer experiment {other.name!r}"
             break
     outputs = exp.options.get("outputs")
@@ -237,6 +234,9 @@ def graybox(project: Project, item, progress: Progress) -> dict:
     return _entry(exp.kind, {"two_mass": res}, "two_mass", reason, validation=validation,
                   start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
 
+
+#: kinds whose step starts from the results of other experiments of the project
+USES_EARLIER = frozenset({"graybox"})
 
 STEPS: dict[str, Callable] = {"idim": idim, "friction_steps": friction_steps,
                               "gearbox_clamp": stiffness, "stiffness": stiffness,

@@ -123,13 +123,18 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Pat
     if missing:
         raise NotAvailable(f"fitting {', '.join(missing)} is not available in this version of "
                            "jointlab (it lands with the identification issue)")
-    results = {}
-    for name, item in loaded.items():
+    # Kinds that start from other experiments' results (the gray-box fit starts from the
+    # friction and elastomer fits) run after them and are handed what was fitted so far.
+    order = sorted(loaded, key=lambda n: loaded[n].experiment.kind in identify_steps.USES_EARLIER)
+    results: dict[str, dict] = {}
+    for name in order:
+        item = loaded[name]
         t0 = time.perf_counter()
-        results[name] = identify_steps.STEPS[item.experiment.kind](project, item, progress)
+        results[name] = identify_steps.STEPS[item.experiment.kind](project, item, progress,
+                                                                   results)
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
     write_json(out / "provenance.json", provenance(project, loaded))
-    return write_json(out / "identified.json", results)
+    return write_json(out / "identified.json", {name: results[name] for name in loaded})
 
 
 # ---------------------------------------------------------------------------------------------

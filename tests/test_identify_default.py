@@ -103,3 +103,14 @@ def test_ecm_frequency_response_within_3_percent_over_excited_band(identified):
     w = np.logspace(np.log10(lo), np.log10(hi), 200)
     rel = np.abs(fitted.frequency_response(w) / true.frequency_response(w) - 1)
     assert rel.max() < 0.03
+
+
+def test_graybox_starts_from_the_friction_and_elastomer_fits_of_the_same_run(identified):
+    """The gray-box step is handed the earlier fits (no refit): its start values are the
+    friction experiment's coulomb_viscous F_vd, F_vs."""
+    start = identified["graybox"]["start"]
+    friction = identified["friction"]["models"]["coulomb_viscous"]["params"]
+    assert start["friction_from"] == "friction experiment 'friction' (coulomb_viscous)"
+    assert start["ecm_from"] == "elastomer experiment 'elastomer'"
+    for name in ("F_vd", "F_vs"):
+        assert start["values"][name] == friction[name]["value"]
