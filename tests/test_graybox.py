@@ -297,7 +297,10 @@ def bundled_entry():
 
     project = load_project(BUNDLED / "project.toml")
     loaded = load_logs(project)
-    entry = identify_steps.graybox(project, loaded["graybox"], lambda _msg: None)
+    quiet = lambda _msg: None  # noqa: E731
+    earlier = {name: identify_steps.STEPS[loaded[name].experiment.kind](
+        project, loaded[name], quiet, {}) for name in ("friction", "elastomer")}
+    entry = identify_steps.graybox(project, loaded["graybox"], quiet, earlier)
     truth = json.loads((BUNDLED / "graybox_estimation.json").read_text())["truth"]
     return entry, truth
 
