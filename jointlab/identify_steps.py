@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from jointlab.project import Project
+from jointlab.project import Project, experiment_table
 from sysid.errors import ProjectError
 
 Progress = Callable[[str], None]
@@ -28,7 +28,7 @@ def _entry(kind: str, results: dict, selected: str, reason: str, **more) -> dict
 def _option(exp, key: str, default, choices=None):
     value = exp.options.get(key, default)
     if choices is not None and value not in choices:
-        raise ProjectError(f"[experiments.{exp.name}].{key} = {value!r} is not one of "
+        raise ProjectError(f"[{experiment_table(exp.name)}].{key} = {value!r} is not one of "
                            f"{', '.join(map(str, choices))}")
     return value
 
@@ -40,7 +40,7 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
 
     exp = item.experiment
     if len(item.logs) != 1:
-        raise ProjectError(f"[experiments.{exp.name}]: an idim experiment takes one estimation "
+        raise ProjectError(f"[{experiment_table(exp.name)}]: an idim experiment takes one estimation "
                            f"log, found {len(item.logs)}")
     log = item.logs[0]
     selected = _option(exp, "model", "coulomb_viscous", MODELS)
@@ -70,7 +70,7 @@ def _one_source(item) -> object:
     exp = item.experiment
     n = len(exp.files)
     if n != 1:
-        raise ProjectError(f"[experiments.{exp.name}]: a {exp.kind} experiment takes one log "
+        raise ProjectError(f"[{experiment_table(exp.name)}]: a {exp.kind} experiment takes one log "
                            f"(or one plateau table), found {n}; split it into experiments")
     return item.logs[0] if item.logs else exp.files[0]
 
@@ -87,11 +87,12 @@ def friction_steps(project: Project, item, progress: Progress, earlier: dict) ->
         source = plateaus_from_table(
             source, motion=project.drive.motion,
             columns={rename[k]: v for k, v in exp.columns.items() if k in rename} or None,
-            units={rename[k]: v for k, v in exp.units.items() if k in rename} or None)
+            units={rename[k]: v for k, v in exp.units.items() if k in rename} or None,
+            table=f"[{experiment_table(exp.name)}]")
     models = tuple(_option(exp, "models", list(MODELS)))
     unknown = [m for m in models if m not in MODELS]
     if unknown:
-        raise ProjectError(f"[experiments.{exp.name}].models: unknown model(s) "
+        raise ProjectError(f"[{experiment_table(exp.name)}].models: unknown model(s) "
                            f"{', '.join(unknown)}; known: {', '.join(MODELS)}")
     fit = FrictionFit(models=models, robust=bool(_option(exp, "robust", True)),
                       criterion=_option(exp, "criterion", "bic", ("bic", "aic", "aicc")))
@@ -105,7 +106,7 @@ def _select(exp, entry: dict) -> dict:
     forced = exp.options.get("select")
     if forced is not None:
         if forced not in entry["models"]:
-            raise ProjectError(f"[experiments.{exp.name}].select = {forced!r} is not one of "
+            raise ProjectError(f"[{experiment_table(exp.name)}].select = {forced!r} is not one of "
                                f"the fitted models {', '.join(entry['models'])}")
         auto = entry["selected"]
         entry["selected"] = {"model": forced, "reason": f"chosen in the project file "

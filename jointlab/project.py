@@ -7,6 +7,7 @@ project are relative to the project file.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,8 +22,8 @@ DRIVE_KEYS = ("motion", "model", "gear_ratio", "motor", "params")
 MOTOR_KEYS = ("k_t", "R", "L", "V_supply", "i_max", "omega_max")
 DRIVE_MODELS = ("rigid", "two_mass", "three_mass")
 
-COMMON_EXPERIMENT_KEYS = ("kind", "file", "validation", "columns", "units", "nan_policy",
-                          "sampling_tolerance", "resample", "description")
+COMMON_EXPERIMENT_KEYS = ("kind", "file", "validation", "columns", "units", "counts_per_rev",
+                          "nan_policy", "sampling_tolerance", "resample", "description")
 # Kind-specific settings; their meaning is documented with each fitter.
 KIND_KEYS: dict[str, tuple[str, ...]] = {
     "friction_steps": ("models", "criterion", "robust", "format", "select"),
@@ -76,6 +77,8 @@ class Experiment:
     validation: tuple[Path, ...] = ()
     columns: Mapping[str, str] = field(default_factory=dict)
     units: Mapping[str, str] = field(default_factory=dict)
+    #: encoder resolution for signals given in counts: one number, or one per canonical signal
+    counts_per_rev: float | Mapping[str, float] | None = None
     nan_policy: str = "raise"
     sampling_tolerance: float = 0.05
     resample: bool = False
@@ -104,7 +107,8 @@ class Project:
                         units=experiment.units, k_t=self.drive.motor.k_t,
                         motion=self.drive.motion, nan_policy=experiment.nan_policy,
                         sampling_tolerance=experiment.sampling_tolerance,
-                        resample=experiment.resample)
+                        resample=experiment.resample, counts_per_rev=experiment.counts_per_rev,
+                        experiment=f"[{experiment_table(experiment.name)}]")
 
     def gains(self, loop: str) -> dict[str, float] | None:
         """The firmware gains written in ``[design.<loop>] gains = {...}``, if any."""
@@ -186,11 +190,39 @@ def _str_map(table: dict, key: str, where: str, file: Path, *, values: str) -> d
     return dict(mapping)
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def experiment_table(name: str) -> str:
+    """The TOML header of experiment ``name``: experiments.x, or experiments."a.b" when quoted."""
+    return f"experiments.{name}" if _BARE_KEY.fullmatch(name) else f'experiments."{name}"'
+
+
+def _dotted_name(name: str, table: dict) -> list[str] | None:
+    """The key path of a table name TOML split at its dots ([experiments.a_0.5Nm] -> a_0, 5Nm)."""
+    for key, sub in table.items():
+        if isinstance(sub, dict):
+            if "kind" in sub or "file" in sub:
+                return [name, key]
+            deeper = _dotted_name(key, sub)
+            if deeper:
+                return [name, *deeper]
+    return None
+
+
 def _experiment(name: str, table: Any, file: Path) -> Experiment:
-    where = f"[experiments.{name}]"
+    where = f"[{experiment_table(name)}]"
     if not isinstance(table, dict):
         raise ProjectError(f"{file}: {where} must be a table")
     kind = table.get("kind")
+    known = set(COMMON_EXPERIMENT_KEYS).union(*KIND_KEYS.values())
+    dotted = _dotted_name(name, {k: v for k, v in table.items() if k not in known})
+    if dotted:
+        written = ".".join(dotted)
+        raise ProjectError(f"{file}: [experiments.{written}] is read as nested tables, because a "
+                           f"dot in a TOML table name separates tables (experiment {name!r} "
+                           f"holding a table {dotted[1]!r}); quote the name: "
+                           f'[experiments."{written}"]')
     if kind is None:
         raise ProjectError(f"{file}: {where} needs kind = one of {', '.join(KINDS)}")
     if kind not in KINDS:
@@ -214,11 +246,25 @@ def _experiment(name: str, table: Any, file: Path) -> Experiment:
         if "validation" in table else (),
         columns=_str_map(table, "columns", where, file, values="column name"),
         units=_str_map(table, "units", where, file, values="unit"),
+        counts_per_rev=_counts_per_rev(table, where, file),
         nan_policy=get_str(table, "nan_policy", where=where, file=file, default="raise",
                            choices=NAN_POLICIES),
         sampling_tolerance=get_number(table, "sampling_tolerance", where=where, file=file,
                                       default=0.05, positive=True),
         resample=resample, options=options)
+
+
+def _counts_per_rev(table: dict, where: str, file: Path) -> float | dict[str, float] | None:
+    """``counts_per_rev = 4096``, or per signal ``counts_per_rev = { theta_m = 4096, ... }``."""
+    value = table.get("counts_per_rev")
+    if value is None or not isinstance(value, dict):
+        return get_number(table, "counts_per_rev", where=where, file=file, positive=True)
+    for name in value:
+        if name not in SIGNALS:
+            raise ProjectError(f"{file}: {where}.counts_per_rev has {name!r}, which is not a "
+                               f"canonical signal{suggest(name, SIGNALS)}")
+    return {name: get_number(value, name, where=f"{where}.counts_per_rev", file=file,
+                             positive=True) for name in value}
 
 
 def _design(table: dict, file: Path) -> dict[str, dict[str, Any]]:

@@ -25,7 +25,7 @@ import pandas as pd
 
 from sysid.config import suggest
 from sysid.errors import DataError, UnitError
-from sysid.units import scale_to_si
+from sysid.units import hint_problem, scale_to_si
 
 # name -> (rotary SI unit, linear SI unit, meaning)
 SIGNALS: dict[str, tuple[str, str, str]] = {
@@ -173,7 +173,9 @@ class Log:
 def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None = None,
              units: Mapping[str, str] | None = None, k_t: float | None = None,
              motion: str = "rotary", nan_policy: str = "raise",
-             sampling_tolerance: float = 0.05, resample: bool = False) -> Log:
+             sampling_tolerance: float = 0.05, resample: bool = False,
+             counts_per_rev: float | Mapping[str, float] | None = None,
+             experiment: str | None = None) -> Log:
     """Load and validate one log for an experiment of ``kind``.
 
     ``columns`` maps canonical names to the file's column names (a canonical name absent from it
@@ -181,7 +183,11 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
     it is not the SI unit. ``k_t`` (N·m/A) converts a current ``i_m`` into ``tau_m`` when the log
     has no torque column. ``sampling_tolerance`` is the allowed spread of the sampling interval,
     (max − min)/median; ``resample`` puts a log whose spread exceeds it onto a uniform grid at the
-    median interval by linear interpolation (and says so in ``warnings``).
+    median interval by linear interpolation (and says so in ``warnings``). ``counts_per_rev``
+    (one number, or one per signal) converts encoder ``counts``; ``experiment`` is the project
+    table ("[experiments.friction]") that messages tell the user to edit. A column whose name
+    announces a unit (``defl_deg``, ``speed [rpm]``) must have that unit in ``units``
+    (:func:`sysid.units.hint_problem`).
     """
     path = Path(path)
     columns = dict(columns or {})
@@ -211,7 +217,8 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
     warnings: list[str] = []
     line_of = _line_mapper(first_line)
     frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)
-    frame = _convert_units(frame, wanted, units, motion, path, k_t)
+    frame = _convert_units(frame, wanted, units, motion, path, k_t, counts_per_rev=counts_per_rev,
+                           table=experiment or "the experiment")
 
     t = frame["t"].to_numpy()
     _check_time(t, f"log file {path}", line_of=line_of)
@@ -473,14 +480,22 @@ def _apply_nan_policy(frame: pd.DataFrame, path: Path, policy: str, line_of, war
 
 
 def _convert_units(frame: pd.DataFrame, wanted: Mapping[str, str], units: Mapping[str, str],
-                   motion: str, path: Path, k_t: float | None) -> pd.DataFrame:
+                   motion: str, path: Path, k_t: float | None, *,
+                   counts_per_rev: float | Mapping[str, float] | None, table: str
+                   ) -> pd.DataFrame:
     frame = frame.copy()
     for name in wanted:
         unit = units.get(name)
+        cpr = counts_per_rev.get(name) if isinstance(counts_per_rev, Mapping) else counts_per_rev
         if unit is None:
+            problem = hint_problem(wanted[name], name, si_unit(name, motion), table=table,
+                                   counts_per_rev=cpr)
+            if problem:
+                raise UnitError(f"log file {path}: {problem}")
             continue
         try:
-            factor = scale_to_si(unit, si_unit(name, motion), what=f"signal {name}")
+            factor = scale_to_si(unit, si_unit(name, motion), what=f"signal {name}",
+                                 counts_per_rev=cpr)
         except UnitError as exc:
             raise UnitError(f"log file {path}: column {wanted[name]!r}: {exc}") from None
         frame[name] = frame[name] * factor

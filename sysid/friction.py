@@ -43,10 +43,10 @@ import pandas as pd
 from scipy import optimize, stats
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError, SolverError
+from sysid.errors import DataError, NotFittedError, SolverError, UnitError
 from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, identifiability
 from sysid.results import plain as _plain
-from sysid.units import scale_to_si
+from sysid.units import hint_problem, scale_to_si
 
 MODELS = ("viscous", "coulomb_viscous", "coulomb_viscous_asym", "stribeck")
 CRITERIA = ("bic", "aic", "aicc")
@@ -317,8 +317,8 @@ def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: floa
     if not rows:
         raise DataError(f"{log.source}: no constant-speed plateau found ({len(segs)} segments, "
                         f"none with >= {min_samples} settled samples away from zero speed); "
-                        "check that the log holds speed steps, or lower min_samples / "
-                        "settle_fraction")
+                        "check that the log holds speed steps of constant speed, each long "
+                        f"enough to leave {min_samples} samples after its settling part")
     cols = list(zip(*rows, strict=True))
     return PlateauTable(t_start=tuple(cols[0]), t_end=tuple(cols[1]), omega=tuple(cols[2]),
                         tau=tuple(cols[3]), omega_se=tuple(cols[4]), tau_se=tuple(cols[5]),
@@ -334,7 +334,7 @@ TABLE_COLUMNS = {"omega": "w_mean_rad_s", "tau": "tau_mean_Nm", "omega_std": "w_
 def plateaus_from_table(source: pd.DataFrame | str | Path, *,
                         columns: Mapping[str, str] | None = None,
                         units: Mapping[str, str] | None = None,
-                        motion: str = "rotary") -> PlateauTable:
+                        motion: str = "rotary", table: str = "the experiment") -> PlateauTable:
     """A :class:`PlateauTable` from a precomputed table of per-run means (one row per run).
 
     ``columns`` maps ``omega``, ``tau`` (required) and ``omega_std``, ``tau_std``, ``n_samples``
@@ -343,6 +343,9 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     SI (e.g. ``{"omega": "rpm", "tau": "mN*m"}``). The standard error is std/√n — the tables hold
     no autocorrelation information, so this is the white-noise value (optimistic for correlated
     samples); without std or n columns the SEs are None and fits are unweighted.
+
+    Messages speak the project file's language: the project maps ``omega_m``/``tau_m`` onto
+    ``omega``/``tau``, and ``table`` is the experiment's table ("[experiments.drive1]").
     """
     cols = dict(TABLE_COLUMNS)
     if columns:
@@ -369,15 +372,21 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     else:
         raise DataError(f"plateaus_from_table needs a DataFrame or a path, got "
                         f"{type(source).__name__}")
+    signal = {"omega": "omega_m", "tau": "tau_m"}
     for key in ("omega", "tau"):
         if cols[key] not in frame.columns:
-            raise DataError(f"{name}: column {cols[key]!r} ({key}) not found (the table has "
-                            f"{', '.join(map(str, frame.columns))}); map it with "
-                            f"columns={{{key!r}: ...}}")
+            raise DataError(f"{name}: column {cols[key]!r} ({signal[key]}) not found (the table "
+                            f"has {', '.join(map(str, frame.columns))}); map it with columns = "
+                            f"{{ {signal[key]} = \"<column>\" }} in {table}")
     si = {"omega": "m/s" if motion == "linear" else "rad/s",
           "tau": "N" if motion == "linear" else "N*m"}
-    scale = {k: scale_to_si(units[k], si[k], what=f"friction table {k}") if k in units else 1.0
-             for k in ("omega", "tau")}
+    for key in ("omega", "tau"):
+        problem = None if key in units else hint_problem(cols[key], signal[key], si[key],
+                                                         table=table)
+        if problem:
+            raise UnitError(f"{name}: {problem}")
+    scale = {k: scale_to_si(units[k], si[k], what=f"friction table {signal[k]}")
+             if k in units else 1.0 for k in ("omega", "tau")}
 
     def column(key: str, scale_key: str | None = None) -> np.ndarray | None:
         if cols[key] not in frame.columns:

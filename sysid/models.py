@@ -1,11 +1,11 @@
 """The drive twin's parts: elastomer coupling, friction, gearbox, motor and the drive model.
 
 Everything here is a frozen dataclass with thesis defaults, validated on construction, with a
-JSON round trip (``to_dict()`` / ``from_dict()``). References are to the thesis
-(``../shared/seed/000_3386669e8acd9a37.txt``), chapter 5; the derivations are in
-``docs/drive_model.md``.
+JSON round trip (``to_dict()`` / ``from_dict()``). References are to chapter 5 of the thesis
+(Annunziata, "Bio-inspired control concepts for elastic rotatory joint drives", PhD thesis,
+Bielefeld University, 2013); the derivations are in ``docs/drive_model.md``.
 
-Sign conventions (INTERFACE.md, "Canonical log signals"):
+Sign conventions (docs/interface.md, "Canonical log signals"):
 
 * ``theta_m`` motor angle (high-speed side), ``theta_g`` gearbox output angle, ``theta_l`` load
   angle, ``theta_s = theta_g - theta_l`` elastomer torsion.
@@ -677,9 +677,9 @@ class DriveModel:
         for name, v in (("J_extra", J_extra), ("k_env", k_env), ("d_env", d_env)):
             _check_positive("DriveModel.linear_plant", name, v, allow_zero=True)
         if clamp == "gearbox" and model == "rigid":
-            raise ProjectError("DriveModel: clamp='gearbox' needs the gearbox spring; use "
-                               "model='two_mass' or 'three_mass' (both reduce to motor + gearbox "
-                               "spring against the clamp)")
+            raise ProjectError("DriveModel: a clamped gearbox needs the gearbox spring; set "
+                               "model = \"two_mass\" or \"three_mass\" in [drive] (both reduce "
+                               "to motor + gearbox spring against the clamp)")
         N, Jm, Jg = self.N, self.J_m, self.J_g
         Jl = self.J_l + J_extra
         dl = self.d_l + d_env
@@ -700,7 +700,7 @@ class DriveModel:
             states += ["theta_l", "omega_l"]
         if model == "rigid" and clamp == "load":
             raise ProjectError("DriveModel: the rigid model with a clamped load has no motion; "
-                               "use model='two_mass'")
+                               "set model = \"two_mass\" in [drive]")
         if electrics:
             states.append("i_m")
         n = len(states)

@@ -263,7 +263,7 @@ def test_unit_with_wrong_dimension(tmp_path):
 
 
 def test_unknown_unit(tmp_path):
-    with pytest.raises(UnitError, match="not a unit"):
+    with pytest.raises(UnitError, match="not a known unit"):
         load_log(write(tmp_path, "a.csv", GOOD), kind="friction_steps",
                  units={"omega_m": "furlongs_per_blink"})
 
