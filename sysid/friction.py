@@ -188,15 +188,18 @@ def _segments_from_speed(omega: np.ndarray, tol_abs: float, tol_rel: float
     """Greedy runs [i, j) where the (median-filtered) speed stays within tol of its anchor.
 
     The anchor of a run is the filtered speed at its first sample; the tolerance is
-    ``tol_abs + tol_rel·|anchor|``. During a transient the runs are short (and are dropped by
-    ``min_samples``); once the speed has settled one run covers the rest of the step. Neighbouring
-    runs whose medians agree within the tolerance are then merged.
+    ``tol_abs + tol_rel·|anchor|``, but at most |anchor|, so that a run never reaches the other
+    direction. During a transient the runs are short (and are dropped by ``min_samples``); once
+    the speed has settled one run covers the rest of the step. Neighbouring runs whose medians
+    agree within the tolerance and do not have opposite signs are then merged: two slow runs of
+    opposite direction in a row stay two plateaus even when their speeds differ by less than the
+    noise.
     """
     segs = []
     i, n = 0, omega.size
     while i < n:
         anchor = omega[i]
-        tol = tol_abs + tol_rel * abs(anchor)
+        tol = min(tol_abs + tol_rel * abs(anchor), abs(anchor)) if anchor else tol_abs
         dev = np.abs(omega[i:] - anchor) > tol
         k = int(np.argmax(dev)) if dev.any() else n - i
         j = i + max(k, 1)
@@ -210,11 +213,44 @@ def _segments_from_speed(omega: np.ndarray, tol_abs: float, tol_rel: float
             a, b = merged[-1]
             m_prev = float(np.median(omega[a:b]))
             m_next = float(np.median(omega[seg[0]:seg[1]]))
-            if abs(m_prev - m_next) <= tol_abs + tol_rel * max(abs(m_prev), abs(m_next)):
+            if (abs(m_prev - m_next) <= tol_abs + tol_rel * max(abs(m_prev), abs(m_next))
+                    and m_prev * m_next >= 0.0):
                 merged[-1] = (a, seg[1])
                 continue
         merged.append(seg)
     return merged
+
+
+def _speed_noise(omega: np.ndarray) -> float:
+    """Robust per-sample noise level of a speed record: 1.4826·MAD(Δω)/√2.
+
+    Differences remove the (slowly varying) speed itself; the MAD ignores wild samples.
+    """
+    d = np.diff(omega)
+    return 1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0) if d.size else 0.0
+
+
+def _filtered(omega: np.ndarray, median_window: int) -> tuple[np.ndarray, float]:
+    """The median-filtered speed and its noise 1.2533·σ̂/√w (asymptotic median efficiency)."""
+    from scipy.ndimage import median_filter
+
+    w = max(1, int(median_window) | 1)
+    filt = median_filter(omega, size=w, mode="nearest") if w > 1 else omega
+    return filt, 1.2533 * _speed_noise(omega) / math.sqrt(w)
+
+
+def _not_away_from_zero(w_seg: np.ndarray, w_mean: float, w_se: float, *, min_speed: float,
+                        median_window: int) -> str:
+    """Why a settled run's speed is not away from zero, judged against its noise ("" if it is)."""
+    if not abs(w_mean) > max(3.0 * w_se, min_speed):
+        return (f"not significantly away from zero (3·SE = {3.0 * w_se:.3g}, min_speed "
+                f"{min_speed:g})")
+    filt, sigma_f = _filtered(w_seg, median_window)
+    low = float(np.min(np.sign(w_mean) * filt))
+    if low < -3.0 * sigma_f:
+        return (f"the speed changes sign after settling (the filtered speed reaches "
+                f"{np.sign(w_mean) * low:.3g}, beyond 3·noise = {3.0 * sigma_f:.3g})")
+    return ""
 
 
 def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: float = 0.0,
@@ -237,10 +273,23 @@ def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: floa
     2. *Settling.* The first max(``settle_fraction``·duration, ``settle_time``) of each segment
        is discarded (the speed transient, during which J·ϑ̈ ≠ 0 in eq. (5.6)); with the default
        0.4 and the thesis's 2.5 s steps that is 1 s, many speed-loop time constants.
-    3. *Keep.* A segment is kept when at least ``min_samples`` samples remain; a kept segment
-       whose mean speed is not clearly away from zero (|ω̄| < 3·std(ω) — the speed changes sign
-       within it, so the Coulomb term is not constant — or |ω̄| ≤ ``min_speed``) is dropped too.
-       Every dropped segment is listed with the reason in ``dropped``.
+    3. *Keep.* A segment is kept when at least ``min_samples`` samples remain and its speed is
+       away from zero as judged against the run's own noise (eq. (5.7) needs sgn(ω) constant on
+       the plateau, so that the Coulomb term is):
+
+       * the mean is significantly non-zero: |ω̄| > 3·SE(ω̄), SE from the batch means of the run
+         (honest under autocorrelation), and |ω̄| > ``min_speed``;
+       * the speed does not change sign after settling: the median-filtered speed (the
+         ``median_window`` filter, which removes wild samples) stays above −3·σ_f on the side of
+         ω̄, with σ_f = 1.2533·σ̂_ω/√w the noise of the filtered speed and σ̂_ω the run's robust
+         per-sample noise level (1.4826·MAD(Δω)/√2).
+
+       A slow run whose noise is larger than its mean (an encoder-quantised speed of 0.2 rad/s
+       jumping between 0 and 0.1 rad/s) is kept: it never changes sign, and its mean is far from
+       zero in units of its standard error. Every dropped segment is listed with the reason in
+       ``dropped``. Without ``omega_m_ref`` no segment spans both directions (see
+       :func:`_segments_from_speed`), so two slow runs of opposite direction that follow each
+       other are not merged.
     4. *Estimates.* Per plateau the location of ω and τ_m: the Huber M-estimate when ``robust``
        (wild samples have bounded influence), else the mean; the standard error from
        ``n_batches`` batch means (of the Huber pseudo-observations when robust).
@@ -269,20 +318,17 @@ def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: floa
         how = (f"segments of constant omega_m_ref (within {tol:.3g})")
     else:
         w = max(1, int(median_window) | 1)
-        from scipy.ndimage import median_filter
-        filt = median_filter(omega, size=w, mode="nearest") if w > 1 else omega
-        d = np.diff(omega)
-        sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0)
-        # noise of the median-filtered speed: 1.2533·σ/√w (asymptotic median efficiency)
-        sigma_f = 1.2533 * sigma / math.sqrt(w)
+        filt, sigma_f = _filtered(omega, w)
         tol_abs = speed_tolerance if speed_tolerance is not None else 6.0 * sigma_f
         segs = _segments_from_speed(filt, tol_abs, speed_rel_tolerance)
         how = (f"segments where the {w}-sample median-filtered omega_m stays within "
-               f"{tol_abs:.3g} + {speed_rel_tolerance:g}·|ω| of its first value")
+               f"{tol_abs:.3g} + {speed_rel_tolerance:g}·|ω| of its first value and keeps "
+               "its sign")
     rule = (f"{how}; first max({settle_fraction:g}·duration, {settle_time:g} s) of each segment "
-            f"discarded; kept if >= {min_samples} samples remain and |mean speed| >= "
-            f"max(3·std, {min_speed:g}); {'Huber' if robust else 'plain'} location, SE from "
-            f"{n_batches} batch means")
+            f"discarded; kept if >= {min_samples} samples remain, |mean speed| > "
+            f"max(3·SE, {min_speed:g}) and the {median_window}-sample median-filtered speed "
+            f"stays above -3·(its noise) on the side of the mean (no sign change); "
+            f"{'robust' if robust else 'plain'} location, SE from {n_batches} batch means")
 
     rows: list[tuple] = []
     dropped: list[str] = []
@@ -305,13 +351,13 @@ def detect_plateaus(log: Log, *, settle_fraction: float = 0.4, settle_time: floa
         else:
             w_mean, w_pseudo = float(w_seg.mean()), w_seg
             tau_mean, tau_pseudo = float(tau_seg.mean()), tau_seg
-        w_sd = float(np.std(w_pseudo, ddof=1))
-        if abs(w_mean) < 3.0 * w_sd or abs(w_mean) <= min_speed:
-            dropped.append(f"t={t[k]:.4g}–{t1:.4g} s: mean speed {w_mean:.3g} is not clearly "
-                           f"away from zero (std {w_sd:.3g}, min_speed {min_speed:g})")
+        w_se = batch_means_se(w_pseudo, n_batches=n_batches)
+        reason = _not_away_from_zero(w_seg, w_mean, w_se, min_speed=min_speed,
+                                     median_window=median_window)
+        if reason:
+            dropped.append(f"t={t[k]:.4g}–{t1:.4g} s: mean speed {w_mean:.3g}: {reason}")
             continue
-        rows.append((float(t[k]), float(t1), w_mean, tau_mean,
-                     batch_means_se(w_pseudo, n_batches=n_batches),
+        rows.append((float(t[k]), float(t1), w_mean, tau_mean, w_se,
                      batch_means_se(tau_pseudo, n_batches=n_batches), int(n)))
 
     if not rows:
