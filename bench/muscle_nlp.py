@@ -19,7 +19,7 @@ objective>`` (wall-clock times, grid objectives). A baseline stopped by the budg
 speedup a lower bound. CPU times (``time.process_time``) are printed beside the wall-clock ones:
 on a shared machine they show what one core needs.
 
-    /work/venv/bin/python bench/muscle_nlp.py [--budget 300] [--n-angles 7] [--seed 0]
+    python bench/muscle_nlp.py [--budget 300] [--n-angles 7] [--seed 0]
 """
 
 from __future__ import annotations

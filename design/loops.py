@@ -181,7 +181,7 @@ def discrete_ecm(ecm: ECM, dt: float) -> ct.StateSpace:
 
 
 # ---------------------------------------------------------------------------------------------
-# specs (project file [design.<loop>], INTERFACE.md)
+# specs (project file [design.<loop>], docs/interface.md)
 # ---------------------------------------------------------------------------------------------
 def _get(table: Mapping[str, Any], key: str, default: Any) -> Any:
     v = table.get(key, default)

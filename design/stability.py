@@ -1,7 +1,7 @@
 """Loop verdicts: closed-loop stability first, then every crossing, margins and step metrics.
 
 A verdict is what a user gates firmware on, so it must never be wrong in the reassuring
-direction (ARCHITECTURE.md, "Result objects"). :func:`analyse_loop` therefore starts from the
+direction (docs/architecture.md, "Result objects"). :func:`analyse_loop` therefore starts from the
 closed-loop poles of the negative unity feedback loop ``T = L/(1+L)`` (the eigenvalues of the
 closed-loop state matrix, or the roots of the characteristic polynomial ``den_L + num_L``) and
 only then lists margins. python-control's ``margin``/``stability_margins`` return margins for

@@ -1,4 +1,4 @@
-"""The ``jointlab`` command line (INTERFACE.md, "Command line").
+"""The ``jointlab`` command line (docs/interface.md, "Command line").
 
 Exit status: 0 all good, 1 a spec check failed, 2 bad input or a failed solver — reported as one
 ``error: ...`` line on stderr with no traceback.

@@ -3,7 +3,7 @@
 Each step gets the experiment with its logs already loaded and validated
 (:class:`jointlab.pipeline.LoadedExperiment`), calls the fitters of :mod:`sysid`, and returns
 ``{kind, models: {name: FitResult.to_dict()}, selected: {model, reason}, validation: [...]}``
-(INTERFACE.md, "Parameter names"). ``earlier`` maps the experiments fitted before this one to
+(docs/interface.md, "Parameter names"). ``earlier`` maps the experiments fitted before this one to
 their entries; the pipeline runs the kinds in :data:`USES_EARLIER` last.
 """
 

@@ -1,4 +1,4 @@
-"""Project files: TOML → validated frozen dataclasses (INTERFACE.md, "Project file").
+"""Project files: TOML → validated frozen dataclasses (docs/interface.md, "Project file").
 
 Every key is checked: an unknown key is rejected by name with a suggestion, an unknown experiment
 kind lists the known ones, and every error names the file and the key path. Paths inside the

@@ -1,7 +1,7 @@
 """Log loading: canonical signals, column mapping, unit conversion and validation.
 
 A user's CSV log (optionally ``.csv.gz``) becomes a validated :class:`Log` with canonical column
-names in SI units (INTERFACE.md, "Canonical log signals"), or a :class:`~sysid.errors.DataError`
+names in SI units (docs/interface.md, "Canonical log signals"), or a :class:`~sysid.errors.DataError`
 whose message names the file, the column and the lines, and says how to fix it. The user's file is
 only ever read.
 

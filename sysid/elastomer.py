@@ -84,7 +84,7 @@ MIN_SAMPLES = 50
 
 def torsion_of(log: Log) -> np.ndarray:
     """``theta_s`` of a log, or ``theta_g − theta_l`` when the torsion is not logged
-    (INTERFACE.md, elastomer row)."""
+    (docs/interface.md, elastomer row)."""
     if log.has("theta_s"):
         return log["theta_s"]
     if log.has("theta_g") and log.has("theta_l"):

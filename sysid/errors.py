@@ -1,4 +1,4 @@
-"""The one exceptions module of jointlab (ARCHITECTURE.md, "Errors").
+"""The one exceptions module of jointlab (docs/architecture.md, "Errors").
 
 Every failure a user can cause raises a subclass of :class:`WorkbenchError`. The CLI turns
 them into one ``error: ...`` line on stderr and exit status 2.

@@ -15,7 +15,7 @@ Pipeline
    iteratively reweighted least squares (the thesis's "iterative least squares"), and selects one
    by an information criterion and the residual structure.
 
-Models (parameter names from INTERFACE.md; ω is the motor speed):
+Models (parameter names from docs/interface.md; ω is the motor speed):
 
 * ``viscous`` (5.8):               τ = F_vl·ω
 * ``coulomb_viscous`` (5.9):       τ = F_vd·ω + F_vs·sgn(ω)

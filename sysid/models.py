@@ -327,7 +327,7 @@ class AsymmetricFriction(_Friction):
 
 @dataclass(frozen=True)
 class StribeckFriction(_Friction):
-    """Coulomb-viscous friction with a Stribeck peak (INTERFACE.md parameter names).
+    """Coulomb-viscous friction with a Stribeck peak (docs/interface.md parameter names).
 
     ``tau_DF = F_vd*omega + sign(omega) * (F_vs + (F_s - F_vs) * exp(-(omega/omega_s)²))``:
     break-away level ``F_s`` at rest, decaying to the Coulomb level ``F_vs`` over ``omega_s``

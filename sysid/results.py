@@ -1,4 +1,4 @@
-"""Fit-result objects shared by every fitter (ARCHITECTURE.md, "Result objects").
+"""Fit-result objects shared by every fitter (docs/architecture.md, "Result objects").
 
 A fitted parameter is a :class:`Param` (name, value, stderr, unit, bounds, at_bound), modelled on
 lmfit's ``Parameter`` except that bad bounds raise instead of being swapped or clipped. A fit is a

@@ -373,7 +373,7 @@ def step_sequence(levels: Sequence[float], *, step_duration: float) -> Callable[
 class SimResult:
     """A simulated record sampled at the base step.
 
-    Canonical signals (INTERFACE.md) are what the drive's sensors and controller would log:
+    Canonical signals (docs/interface.md) are what the drive's sensors and controller would log:
     ``theta_m``, ``theta_s``, ``theta_l`` quantised encoder readings; ``theta_g`` =
     ``theta_s + theta_l`` from the two encoders (0 with a gearbox clamp); ``omega_m`` backward
     difference of the motor encoder; ``i_m`` measured current (noise), ``tau_m = k_t i_m``;

@@ -1,4 +1,4 @@
-"""Shared test setup: the Agg backend, paths to the bundled and shared data sets."""
+"""Shared test setup: the Agg backend and the path to the bundled real data sets."""
 
 from __future__ import annotations
 
@@ -16,15 +16,14 @@ matplotlib.use("Agg")
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO / "datasets" / "real"
-SHARED = REPO.parent / "shared" / "datasets"
 
 
 def real_dataset(name: str) -> Path:
-    """A real data set: the bundled copy in datasets/real, else ../shared/datasets."""
-    for root in (REAL, SHARED):
-        if (root / name).is_dir():
-            return root / name
-    pytest.skip(f"data set {name} not found in {REAL} or {SHARED}")
+    """A bundled real data set (datasets/real/<name>); missing is a packaging defect, not a skip."""
+    path = REAL / name
+    if not path.is_dir():
+        pytest.fail(f"bundled data set {path} is missing; the repository ships it")
+    return path
 
 
 @pytest.fixture

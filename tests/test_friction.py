@@ -39,11 +39,10 @@ THESIS_LEVELS = np.r_[np.arange(-30.0, 0.0, 2.5), np.arange(2.5, 30.01, 2.5)]
 
 
 def _datasets() -> Path:
-    here = Path(__file__).resolve()
-    for base in (here.parents[1] / "datasets" / "real", here.parents[2] / "shared" / "datasets"):
-        if (base / "rvim_friction").exists():
-            return base
-    pytest.skip("real data sets (datasets/real or ../shared/datasets) not found")
+    base = Path(__file__).resolve().parents[1] / "datasets" / "real"
+    if not (base / "rvim_friction").exists():
+        pytest.fail(f"the bundled real data sets are missing from {base}")
+    return base
 
 
 def synth_steps(rng, *, model="coulomb_viscous", params=None, levels=THESIS_LEVELS, step=2.5,

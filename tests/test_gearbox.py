@@ -28,11 +28,10 @@ N_GEAR = 100
 
 
 def _sea_dir() -> Path:
-    here = Path(__file__).resolve()
-    for base in (here.parents[1] / "datasets" / "real", here.parents[2] / "shared" / "datasets"):
-        if (base / "sea_spring" / "stiffness_results_reproduced.csv").exists():
-            return base / "sea_spring"
-    pytest.skip("SEA spring data (datasets/real/sea_spring or ../shared/datasets) not found")
+    path = Path(__file__).resolve().parents[1] / "datasets" / "real" / "sea_spring"
+    if not (path / "stiffness_results_reproduced.csv").exists():
+        pytest.fail(f"the bundled SEA spring data are missing from {path}")
+    return path
 
 
 def _peak_torsion(k1: float, k3: float, tau_max: float) -> float:

@@ -31,12 +31,10 @@ COLUMNS = {"t": "t_s", "theta_m": "q_m_m", "tau_m": "F_motor_N"}
 
 
 def _emps_dir() -> Path:
-    here = Path(__file__).resolve()
-    for candidate in (here.parents[1] / "datasets" / "real" / "emps",
-                      here.parents[2] / "shared" / "datasets" / "emps"):
-        if (candidate / "DATA_EMPS.csv").exists():
-            return candidate
-    pytest.skip("EMPS benchmark CSVs not found (datasets/real/emps or ../shared/datasets/emps)")
+    path = Path(__file__).resolve().parents[1] / "datasets" / "real" / "emps"
+    if not (path / "DATA_EMPS.csv").exists():
+        pytest.fail(f"the bundled EMPS benchmark CSVs are missing from {path}")
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -232,7 +230,7 @@ def test_idim_recovers_rigid_axis_from_analytic_force():
     central-difference truncation (ω²dt²/6 ≈ 2e-5 at 1.9 Hz, twice), the Butterworth attenuation
     (< 1e-14 at 2 Hz for 100 Hz, order 4) and sign(q̇) near the many reversals at low speed,
     where the filtered velocity's sign can differ from the true one. So every parameter must lie
-    within 3σ̂ of the truth (ARCHITECTURE.md, tolerances from the estimate's uncertainty), and the
+    within 3σ̂ of the truth (docs/architecture.md, tolerances from the estimate's uncertainty), and the
     well-excited M and F_vd within 1e-3 relative."""
     t, q, dq, ddq = _synthetic_trajectory()
     tau = (TRUE["inertia"] * ddq + TRUE["F_vd"] * dq + TRUE["F_vs"] * np.sign(dq)

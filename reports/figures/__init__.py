@@ -1,7 +1,7 @@
 """Figures for the design report: ``draw_<thing>(ax, data)`` functions and an inline-SVG helper.
 
 Every drawing function draws on axes it is given, from a JSON-plain dict (a piece of an
-artifact), and never creates a figure (ARCHITECTURE.md, "Figures and reports"). A drawer that
+artifact), and never creates a figure (docs/architecture.md, "Figures and reports"). A drawer that
 finds none of the data it needs raises :class:`NoData`; the report then says "not available" for
 that figure instead of failing.
 
