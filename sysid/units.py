@@ -74,6 +74,8 @@ SPELLINGS: tuple[tuple[str, str, str, float], ...] = (
     ("kNm", "kilonewton metre", "N*m", 1e3),
     ("Ncm", "newton centimetre", "N*m", 1e-2),
     ("Nmm", "newton millimetre", "N*m", 1e-3),
+    ("9.84e-5 N*m", "a scaled unit: here 1 % of a 9.84 mN·m nominal torque (EPOS torque in %)",
+     "N*m", 9.84e-5),
     ("A", "ampere", "A", 1.0),
     ("mA", "milliampere", "A", 1e-3),
     ("V", "volt (no canonical signal is a voltage yet)", "V", 1.0),
@@ -95,24 +97,51 @@ _EXAMPLES = "write it like 'rpm', 'deg', 'mNm', 'mN*m', 'deg/s', 'ms' or 'A' (do
 
 @functools.cache
 def parse(unit: str) -> pint.Unit:
-    """Parse a unit string ("rpm", "mNm", "deg", "ms", "mN·m") into a pint unit.
+    """Parse a unit string ("rpm", "mNm", "deg", "ms", "mN·m") into a pint unit."""
+    return quantity(unit).units
 
-    Every failure of pint's parser (it raises AssertionError or a tokenizer error on strings such
-    as ``"m**"`` or ``"("``) becomes a UnitError that lists close spellings.
+
+@functools.cache
+def quantity(unit: str) -> pint.Quantity:
+    """A unit string as a pint quantity: 1 of a unit ("rpm"), or a scaled unit ("9.84e-5 N*m").
+
+    A scaled unit is what a log in "% of nominal torque" needs: one count of such a column is
+    9.84e-5 N·m for a 9.84 mN·m motor. Every failure of pint's parser (it raises AssertionError or
+    a tokenizer error on strings such as ``"m**"`` or ``"("``) becomes a UnitError that lists
+    close spellings.
     """
     if not isinstance(unit, str):
         raise UnitError(f"unit {unit!r} must be a string such as 'rpm' or 'deg'")
     text = unit.strip()
     if text in ("", "1", "-"):
-        return _UREG.dimensionless
+        return 1.0 * _UREG.dimensionless
     try:
-        return _UREG.parse_units(text)
+        return 1.0 * _UREG.parse_units(text)
+    except ValueError as exc:
+        if "scaling factor" not in str(exc):
+            raise UnitError(f"unit {unit!r} is not a unit expression pint can read"
+                            f"{_close(text) or '; ' + _EXAMPLES}") from None
+        return _scaled(unit, text)
     except pint.errors.UndefinedUnitError as exc:
         raise UnitError(f"unit {unit!r} is not a known unit ({_undefined(exc)} is not defined)"
                         f"{_close(text) or '; ' + _EXAMPLES}") from None
     except Exception:  # noqa: BLE001 - pint's parser raises AssertionError, TokenError, ...
         raise UnitError(f"unit {unit!r} is not a unit expression pint can read"
                         f"{_close(text) or '; ' + _EXAMPLES}") from None
+
+
+def _scaled(unit: str, text: str) -> pint.Quantity:
+    try:
+        q = _UREG.parse_expression(text)
+    except Exception:  # noqa: BLE001 - as in quantity()
+        raise UnitError(f"unit {unit!r} is not a unit expression pint can read; "
+                        f"{_EXAMPLES}") from None
+    q = q if isinstance(q, pint.Quantity) else q * _UREG.dimensionless
+    magnitude = float(q.magnitude)
+    if not (math.isfinite(magnitude) and magnitude > 0.0):
+        raise UnitError(f"unit {unit!r} has the factor {magnitude:g}; a scaled unit needs a "
+                        "factor > 0 (write '9.84e-5 N*m', not a negative or zero factor)")
+    return q
 
 
 def _undefined(exc: pint.errors.UndefinedUnitError) -> str:
@@ -141,7 +170,7 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value",
     Only multiplicative units are accepted (no offsets such as degC): every log signal here is a
     linear quantity. Encoder counts (``counts``, ``counts/s``) need ``counts_per_rev``.
     """
-    src = 1.0 * parse(unit)
+    src = quantity(unit)
     dst = parse(si_unit)
     power = src.dimensionality.get("[encoder]", 0)
     if power:

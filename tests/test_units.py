@@ -246,3 +246,19 @@ def test_plateau_table_messages_use_project_keys(tmp_path):
     msg = str(info.value)
     assert 'columns = { tau_m = "<column>" } in [experiments.drive1]' in msg
     assert "columns={" not in msg
+
+
+def test_scaled_unit_reads_a_torque_in_percent_of_nominal(tmp_path):
+    # EPOS data recorder: torque in % of the nominal 9.84 mN·m (the bundled RViM raw files)
+    path = write(tmp_path, "epos.csv", "ms;rpm;torque [%]\n0;10;50\n10;10;52\n20;10;51\n")
+    columns = {"t": "ms", "omega_m": "rpm", "tau_m": "torque [%]"}
+    with pytest.raises(UnitError, match=r"looks like percent, which is not a unit of tau_m"):
+        load_log(path, kind="friction_steps", columns=columns,
+                 units={"t": "ms", "omega_m": "rpm"})
+    log = load_log(path, kind="friction_steps", columns=columns,
+                   units={"t": "ms", "omega_m": "rpm", "tau_m": "9.84e-5 N*m"})
+    assert np.allclose(log["tau_m"], np.array([50, 52, 51]) * 9.84e-5, rtol=1e-12)
+    assert np.allclose(log["omega_m"], 10 * math.pi / 30) and np.allclose(log.t, [0, 0.01, 0.02])
+    for bad in ("-9.84e-5 N*m", "0 N*m"):
+        with pytest.raises(UnitError, match="factor > 0"):
+            scale_to_si(bad, "N*m")
