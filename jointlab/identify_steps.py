@@ -40,8 +40,8 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
 
     exp = item.experiment
     if len(item.logs) != 1:
-        raise ProjectError(f"[{experiment_table(exp.name)}]: an idim experiment takes one estimation "
-                           f"log, found {len(item.logs)}")
+        raise ProjectError(f"[{experiment_table(exp.name)}]: an idim experiment takes one "
+                           f"estimation log, found {len(item.logs)}")
     log = item.logs[0]
     selected = _option(exp, "model", "coulomb_viscous", MODELS)
     settings = {"cutoff_hz": float(_option(exp, "cutoff_hz", 100.0)),

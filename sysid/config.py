@@ -1,7 +1,7 @@
 """Strict reading of user-written TOML tables (project and muscle files).
 
-A typo must not be silently ignored (docs/architecture.md, "Options"): every table is checked against
-its allowed keys and an unknown key is rejected by name, with a suggestion.
+A typo must not be silently ignored (docs/architecture.md, "Options"): every table is checked
+against its allowed keys and an unknown key is rejected by name, with a suggestion.
 """
 
 from __future__ import annotations

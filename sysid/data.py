@@ -1,9 +1,9 @@
 """Log loading: canonical signals, column mapping, unit conversion and validation.
 
 A user's CSV log (optionally ``.csv.gz``) becomes a validated :class:`Log` with canonical column
-names in SI units (docs/interface.md, "Canonical log signals"), or a :class:`~sysid.errors.DataError`
-whose message names the file, the column and the lines, and says how to fix it. The user's file is
-only ever read.
+names in SI units (docs/interface.md, "Canonical log signals"), or a
+:class:`~sysid.errors.DataError` whose message names the file, the column and the lines, and says
+how to fix it. The user's file is only ever read.
 
 Line numbers in messages are 1-based lines of the file as a text editor shows them (the header is
 line 1 when there is no comment block).

@@ -13,8 +13,8 @@ squares gives them exactly. For ``stiffness``/``elastomer`` logs (a spring teste
 the SEA springs) the torsion is the measured ``theta_s`` directly.
 
 With ``offset=True`` both models get a torque intercept ``tau_0`` (N·m): the linear model is then
-the ordinary ``linregress(x, τ)`` line. Parameter names follow docs/interface.md (``k_fs``, ``k_fs1``,
-``k_fs3``).
+the ordinary ``linregress(x, τ)`` line. Parameter names follow docs/interface.md (``k_fs``,
+``k_fs1``, ``k_fs3``).
 """
 
 from __future__ import annotations

@@ -1,14 +1,15 @@
-"""The one units module of jointlab: unit strings are parsed by pint, not a hand table.
+"""The one units module of jointlab: unit strings are parsed by pint, not by a hand-written parser.
 
 Every canonical signal has an SI unit (docs/interface.md, "Canonical log signals"). A user's unit
 string is converted to it with :func:`scale_to_si`, which checks the dimension first, so a speed
 declared in ``N*m`` is an error instead of a silently wrong number.
 
 pint knows most spellings engineers write (``rpm``, ``deg``, ``mrad``, ``mA``, ``ms``, ``us``,
-``N*m``, ``N.m``, ``%``). The registry below adds the few that drive logs and datasheets use and pint
-does not: ``Nm`` with its prefixes (``mNm``, ``kNm``; pint alone reads ``Nm`` as "number·metre"),
-``Ncm``, ``Nmm``, ``RPM``, ``deg/s`` as ``degps``/``dps``, ``rev``, and encoder ``counts`` as a
-dimension of its own, turned into an angle by the experiment's ``counts_per_rev``. :data:`SPELLINGS`
+``N*m``, ``N.m``, ``%``). The registry below adds the few that drive logs and datasheets use and
+pint does not: ``Nm`` with its prefixes (``mNm``, ``kNm``; pint alone reads ``Nm`` as
+"number·metre"), ``Ncm``, ``Nmm``, ``RPM``, ``deg/s`` as ``degps``/``dps``, ``rev``, and encoder
+``counts`` as a dimension of its own, turned into an angle by the experiment's
+``counts_per_rev``. :data:`SPELLINGS`
 is the table of docs/data.md; a test converts every row.
 """
 
@@ -58,8 +59,8 @@ SPELLINGS: tuple[tuple[str, str, str, float], ...] = (
     ("mrad", "milliradian", "rad", 1e-3),
     ("deg", "degree (also `degree`, `degrees`)", "rad", math.pi / 180),
     ("rev", "revolution (also `turn`)", "rad", 2 * math.pi),
-    ("counts", "encoder counts, with counts_per_rev (here 4096; also `count`, `cnt`, `ticks`)", "rad",
-     2 * math.pi / 4096),
+    ("counts", "encoder counts, with counts_per_rev (here 4096; also `count`, `cnt`, `ticks`)",
+     "rad", 2 * math.pi / 4096),
     ("rad/s", "radian per second", "rad/s", 1.0),
     ("deg/s", "degree per second (also `degps`, `dps`)", "rad/s", math.pi / 180),
     ("rpm", "revolutions per minute (also `RPM`)", "rad/s", math.pi / 30),
@@ -182,7 +183,8 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value",
     # Angles are dimensionless in pint's SI: rad and 1 share a dimension, which would let
     # "rad" stand for a duty cycle. pint's root units keep the radian, so compare its power too.
     mismatch = (f"{what}: unit {unit!r} has dimension {_dim_text(src)}, expected a unit "
-                f"convertible to {si_unit!r} ({_dim_text(1.0 * dst)}){_close(unit.strip(), si_unit=si_unit)}")
+                f"convertible to {si_unit!r} ({_dim_text(1.0 * dst)})"
+                f"{_close(unit.strip(), si_unit=si_unit)}")
     if _angle_power(src) != _angle_power(1.0 * dst):
         raise UnitError(mismatch)
     try:

@@ -230,8 +230,8 @@ def test_idim_recovers_rigid_axis_from_analytic_force():
     central-difference truncation (ω²dt²/6 ≈ 2e-5 at 1.9 Hz, twice), the Butterworth attenuation
     (< 1e-14 at 2 Hz for 100 Hz, order 4) and sign(q̇) near the many reversals at low speed,
     where the filtered velocity's sign can differ from the true one. So every parameter must lie
-    within 3σ̂ of the truth (docs/architecture.md, tolerances from the estimate's uncertainty), and the
-    well-excited M and F_vd within 1e-3 relative."""
+    within 3σ̂ of the truth (docs/architecture.md, tolerances from the estimate's uncertainty), and
+    the well-excited M and F_vd within 1e-3 relative."""
     t, q, dq, ddq = _synthetic_trajectory()
     tau = (TRUE["inertia"] * ddq + TRUE["F_vd"] * dq + TRUE["F_vs"] * np.sign(dq)
            + TRUE["offset"])
