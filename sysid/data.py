@@ -358,7 +358,8 @@ def _select_signals(header: list[str], columns: dict[str, str], required: tuple[
             if k_t is None:
                 raise DataError(f"log file {path}: kind {kind!r} needs tau_m; the log has the "
                                 f"current i_m (column {columns.get('i_m', 'i_m')!r}) but no "
-                                "k_t to convert it; set drive.motor.k_t in the project file")
+                                "k_t to convert it; add k_t = <N·m/A> to [drive.motor] in the "
+                                "project file")
             wanted["i_m"] = lookup("i_m")
             continue
         if col is None:
@@ -502,7 +503,7 @@ def _convert_units(frame: pd.DataFrame, wanted: Mapping[str, str], units: Mappin
     if "i_m" in frame.columns and "tau_m" not in frame.columns:
         if k_t is None:
             raise DataError(f"log file {path}: tau_m is computed from i_m, which needs "
-                            "drive.motor.k_t in the project file")
+                            "k_t = <N·m/A> in [drive.motor] of the project file")
         frame["tau_m"] = frame["i_m"] * k_t
     return frame
 

@@ -85,7 +85,7 @@ def test_current_converted_with_k_t(tmp_path):
 def test_current_without_k_t_is_an_error(tmp_path):
     text = "t,omega_m,i_m\n0,1,2\n0.001,1,3\n"
     msg = load_bad(write(tmp_path, "i.csv", text))
-    assert "k_t" in msg and "drive.motor.k_t" in msg
+    assert "k_t = <N·m/A>" in msg and "[drive.motor]" in msg  # the project-file spelling
 
 
 def test_gzip_csv(tmp_path):
