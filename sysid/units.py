@@ -32,7 +32,7 @@ newton_millimeter = newton * millimeter = Nmm
 RPM = revolutions_per_minute
 degree_per_second = degree / second = degps = dps
 rev = turn
-encoder_count = [encoder] = counts = cnt = cts = ticks
+encoder_count = [encoder] = counts = cnt = cts = ticks = inc = increments = qc
 """
 
 # "1/min" and "min^-1" are how drive datasheets write rpm (a speed, not a rate); "count" is pint's
@@ -59,8 +59,8 @@ SPELLINGS: tuple[tuple[str, str, str, float], ...] = (
     ("mrad", "milliradian", "rad", 1e-3),
     ("deg", "degree (also `degree`, `degrees`)", "rad", math.pi / 180),
     ("rev", "revolution (also `turn`)", "rad", 2 * math.pi),
-    ("counts", "encoder counts, with counts_per_rev (here 4096; also `count`, `cnt`, `ticks`)",
-     "rad", 2 * math.pi / 4096),
+    ("counts", "encoder counts, with counts_per_rev (here 4096; also `count`, `cnt`, `ticks`, "
+     "`inc`, and `qc`, the EPOS quad counts)", "rad", 2 * math.pi / 4096),
     ("rad/s", "radian per second", "rad/s", 1.0),
     ("deg/s", "degree per second (also `degps`, `dps`)", "rad/s", math.pi / 180),
     ("rpm", "revolutions per minute (also `RPM`)", "rad/s", math.pi / 30),
@@ -225,7 +225,7 @@ HINT_TOKENS: dict[str, tuple[str, str]] = {
     "mrad": ("mrad", "milliradians"),
     "urad": ("urad", "microradians"),
     **dict.fromkeys(("rev", "revs", "turns"), ("rev", "revolutions")),
-    **dict.fromkeys(("counts", "count", "cnt", "cnts", "cts", "ticks", "inc", "incr"),
+    **dict.fromkeys(("counts", "count", "cnt", "cnts", "cts", "ticks", "inc", "incr", "qc"),
                     ("counts", "encoder counts")),
     "rpm": ("rpm", "revolutions per minute"),
     "rps": ("rps", "revolutions per second"),
