@@ -107,6 +107,9 @@ def check(project: str, identified: str | None, json_path: str | None, junit: st
     from jointlab import pipeline
 
     proj = _project(project)
+    earlier = _out_dir(None, proj) / "identified.json"  # of an earlier identify/run (docs/ci.md)
+    if identified is None and earlier.is_file():
+        identified = str(earlier)
     status = pipeline.check(proj, identified=identified, json_path=json_path, junit=junit,
                             progress=_progress)
     click.echo(status.table)

@@ -135,6 +135,10 @@ def check_inputs(project, model: DriveModel) -> dict:
 def design(project, *, identified, progress=_quiet) -> dict:
     """Design the speed and torque PI, check the PD ranges and the impedance; the firmware
     gains of the project (if any) are evaluated too. Returns the design.json content."""
+    if project.drive.model == "rigid":  # no cascade: the rigid axis's loops
+        from jointlab import rigid_steps
+
+        return rigid_steps.design(project, identified=identified, progress=progress)
     t0 = time.perf_counter()
     model, sources = drive_model_for_design(project, identified)
     sspec, tspec, pspec = _specs(project)
@@ -254,15 +258,51 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def model_line(sources: dict[str, str], identified_from: str | None) -> str:
+    """One line saying which drive model was checked: identified (which file), project values
+    or the thesis catalogue, and which parameters came from where."""
+    groups: dict[str, list[str]] = {}
+    for name, src in sources.items():
+        kind = src.split(":", 1)[0].split(" ", 1)[0]
+        groups.setdefault(kind, []).append(name)
+    parts = []
+    if "identified" in groups:
+        exps = sorted({sources[n].split(":", 1)[1].split(" ", 1)[0]
+                       for n in groups["identified"]})
+        parts.append(f"identified from {identified_from or 'identified.json'} "
+                     f"(experiments {', '.join(exps)}: {', '.join(groups['identified'])})")
+    elif identified_from:
+        parts.append(f"{identified_from} was read but identifies none of the model's "
+                     "parameters")
+    if "project" in groups:
+        parts.append(f"project values for {', '.join(groups['project'])}")
+    if "thesis" in groups:
+        parts.append(f"thesis catalogue values for {', '.join(groups['thesis'])}")
+    rest = [n for k, ns in groups.items() if k not in ("identified", "project", "thesis")
+            for n in ns]
+    if rest:
+        parts.append(f"no value (0) for {', '.join(rest)}")
+    if not identified_from:
+        parts.insert(0, "not identified (no identified.json: pass --identified or run "
+                        "jointlab identify first)")
+    return "drive model checked: " + "; ".join(parts)
+
+
 def check(project, *, identified, design=None, json_path=None, junit=None,
-          progress=_quiet) -> CheckStatus:
+          progress=_quiet, identified_from: str | None = None) -> CheckStatus:
     """Evaluate the project's gains (firmware, else the designed ones) against every spec;
     write checks.json / JUnit XML when asked. Fails when any spec fails.
 
     ``design`` is an optional design.json content: when it was made on the same identified
     model, plant options, specs and gains (its ``check_inputs``), its evaluations are reused
     instead of recomputed (``jointlab run``); the rows are identical either way."""
-    model, _ = drive_model_for_design(project, identified)
+    if project.drive.model == "rigid":
+        from jointlab import rigid_steps
+
+        rows, sources = rigid_steps.check_rows(project, identified=identified,
+                                               design_data=design, progress=progress)
+        return _status(project, rows, model_line(sources, identified_from), json_path, junit)
+    model, sources = drive_model_for_design(project, identified)
     sspec, tspec, pspec = _specs(project)
     fw_s, fw_t, fw_p = (project.gains(loop) for loop in ("speed", "torque", "position"))
     rows = None
@@ -273,22 +313,26 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
                  "check: design.json was made on other inputs; evaluating")
     if rows is None:
         rows = _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress)
+    return _status(project, rows, model_line(sources, identified_from), json_path, junit)
+
+
+def _status(project, rows: list[dict], model: str, json_path, junit) -> CheckStatus:
     failed = [r for r in rows if not r["pass"]]
     data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
-            "checks": rows}
+            "drive_model": model, "checks": rows}
     if json_path:
         write_json(Path(json_path), data)
     if junit:
         write_text(Path(junit), _junit(rows))
     header = f"{'loop':<9} {'spec':<34} {'required':>18} {'achieved':>12} {'unit':<10} result"
-    lines = [header, "-" * len(header)]
+    lines = [model, header, "-" * len(header)]
     for r in rows:
         lines.append(f"{r['loop']:<9} {r['name']:<34} {_fmt(r['required']):>18} "
                      f"{_fmt(r['achieved']):>12} {r['unit']:<10} "
                      f"{'PASS' if r['pass'] else 'FAIL'}")
     if failed:
         names = ", ".join(f"{r['loop']}.{r['name']}" for r in failed)
-        summary = f"{len(failed)} of {len(rows)} specs failed: {names}"
+        summary = f"{len(failed)} of {len(rows)} specs failed: {names} ({model})"
     else:
         summary = f"all {len(rows)} specs passed"
     return CheckStatus(passed=not failed, summary=summary, table="\n".join(lines))

@@ -53,7 +53,7 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
         cross = fits[selected].cross_test(vlog)
         cross["file"] = Path(vlog.source).name
         validation.append(cross)
-    more = {"validation": validation}
+    more = {"validation": validation, "sample_time_s": log.sample_time}
     if log.has("theta_ref") and "controller" in exp.options:
         progress(f"  {exp.name}: closed-loop simulation with the identified parameters")
         ctrl = exp.options["controller"]
@@ -232,7 +232,7 @@ def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
               f"not identifiable and held: {', '.join(fit.held_) or 'none'}; "
               f"validation fit (mean over outputs) {vtxt or 'no validation data'}")
     return _entry(exp.kind, {"two_mass": res}, "two_mass", reason, validation=validation,
-                  start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
+                  sample_time_s=item.logs[0].sample_time, start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
 
 
 #: kinds whose step starts from the results of other experiments of the project

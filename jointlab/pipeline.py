@@ -169,7 +169,8 @@ def check(project: Project, *, identified: str | Path | None = None,
     ident = read_json(identified, what="identified file") if identified else None
     des = read_json(design, what="design file") if design else None
     return design_steps.check(project, identified=ident, design=des, json_path=json_path,
-                              junit=junit, progress=progress)
+                              junit=junit, progress=progress,
+                              identified_from=str(identified) if identified else None)
 
 
 def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
@@ -202,25 +203,37 @@ def _stderr_progress(message: str) -> None:
 
 def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
     """The whole pipeline; the report is written even when a check fails."""
+    from jointlab import stages
+
     t0 = time.perf_counter()
+    plan = stages.plan(project)  # what the project's data supports (docs/stages.md)
+    for stage in plan.skipped:
+        progress(stage.line())
+    stages.write(plan, out)
     # The muscle branch does not depend on the drive's identification: on a second core it runs
     # beside identify → design (the machine this is built for has two).
     pending = None
-    if project.muscle is not None:
+    if plan.runs("muscle"):
         from concurrent.futures import ProcessPoolExecutor
 
         pool = ProcessPoolExecutor(max_workers=1)
         pending = pool.submit(muscle, project.muscle, out=out, progress=_stderr_progress)
     try:
-        identify(project, out=out, progress=progress)
-        design(project, out=out, progress=progress)
+        if plan.runs("identify"):
+            identify(project, out=out, progress=progress)
+        if plan.runs("design"):
+            design(project, out=out, progress=progress)
     finally:
         if pending is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     if pending is not None:
         pending.result()  # re-raises a muscle-branch error here
-    status = check(project, identified=out / "identified.json", json_path=out / "checks.json",
-                   junit=out / "checks.xml", design=out / "design.json", progress=progress)
+    status = CheckStatus(True, "nothing to check: " + plan["check"].reason)
+    if plan.runs("check"):
+        ident = out / "identified.json"
+        status = check(project, identified=ident if ident.is_file() else None,
+                       json_path=out / "checks.json", junit=out / "checks.xml",
+                       design=out / "design.json", progress=progress)
     path = report(project, out=out, progress=progress)
     progress(f"done in {time.perf_counter() - t0:.1f} s: {path}")
     return status

@@ -25,9 +25,10 @@ from reports.sections import footer as footer_section
 from reports.sections import identification as identification_section
 from reports.sections import muscle as muscle_section
 from reports.sections import provenance as provenance_section
+from reports.sections import stages as stages_section
 from reports.sections import verdicts as verdicts_section
 
-ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle")
+ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle", "stages")
 
 
 def environment() -> Environment:
@@ -65,6 +66,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
     b = Builder()
     sections = [
+        stages_section.section(artifacts),
         verdicts_section.section(artifacts),
         provenance_section.section(artifacts),
         identification_section.section(artifacts, b),

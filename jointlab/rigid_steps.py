@@ -1,0 +1,190 @@
+"""Design and check of a rigid axis (``[drive] model = "rigid"``): the project and
+identified.json mapped onto :mod:`design.rigid` (docs/design_rigid.md).
+
+Parameters, later sources winning: ``[drive.params]`` (``inertia``, or ``J_m`` + ``J_g`` +
+``J_l``/N²; ``F_vd`` viscous, ``F_vs`` Coulomb), then the selected model of each identified
+experiment: idim (``inertia``, ``F_vd``, ``F_vs``; the asymmetric model's two directions
+averaged), graybox (``J_m``, ``J_g``, ``J_l``, ``F_vd``, ``F_vs``), friction_steps (``F_vd``/
+``F_vs``, ``F_vl`` of the viscous model, averaged directions). The sample time is
+``[design.speed].sample_time_s``, else that of the log the inertia was identified from.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from design.rigid import RigidAxis, RigidSpec, design_rigid
+from jointlab.stages import INERTIA_KINDS, rigid_design_reason
+from sysid.errors import ProjectError
+
+DEFAULT_SAMPLE_TIME_S = 1e-3
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+def _value(params: dict, name: str) -> float | None:
+    p = params.get(name)
+    v = p.get("value") if isinstance(p, dict) else p
+    return None if v is None else float(v)
+
+
+def _directional(params: dict, name: str) -> float | None:
+    """``name`` or the mean of ``name_pos`` and ``name_neg`` (asymmetric friction models)."""
+    v = _value(params, name)
+    if v is not None:
+        return v
+    pos, neg = _value(params, f"{name}_pos"), _value(params, f"{name}_neg")
+    return None if pos is None or neg is None else 0.5 * (pos + neg)
+
+
+def _selected_params(entry: Any) -> dict:
+    if not isinstance(entry, dict) or "selected" not in entry:
+        return {}
+    sel = entry["selected"]
+    name = sel.get("model") if isinstance(sel, dict) else sel
+    model = entry.get("models", {}).get(name)
+    return model.get("params", {}) if isinstance(model, dict) else {}
+
+
+def rigid_axis(project, identified: dict | None) -> tuple[RigidAxis, dict[str, str], float, str]:
+    """The rigid axis, each parameter's source, the sample time and where it came from."""
+    why_not = rigid_design_reason(project)
+    if why_not:
+        raise ProjectError(f"design: {why_not}")
+    N = float(project.drive.gear_ratio)
+    prm = project.drive.params
+    values: dict[str, float] = {"viscous": 0.0, "coulomb": 0.0}
+    sources = {"viscous": "none (no friction given: 0)", "coulomb": "none (no friction given: 0)"}
+    if "inertia" in prm:
+        values["inertia"], sources["inertia"] = float(prm["inertia"]), "project"
+    elif "J_m" in prm:
+        values["inertia"] = float(prm["J_m"]) + float(prm.get("J_g", 0.0)) + float(
+            prm.get("J_l", 0.0)) / N**2
+        sources["inertia"] = "project (J_m + J_g + J_l/N²)"
+    for key, name in (("viscous", "F_vd"), ("coulomb", "F_vs")):
+        if name in prm:
+            values[key], sources[key] = float(prm[name]), "project"
+    inertia_exp = None
+    for exp in project.experiments.values():
+        params = _selected_params((identified or {}).get(exp.name))
+        if not params:
+            continue
+        src = f"identified:{exp.name}"
+        if exp.kind == "idim" and _value(params, "inertia") is not None:
+            values["inertia"], sources["inertia"], inertia_exp = _value(
+                params, "inertia"), src, exp.name
+        elif exp.kind == "graybox" and _value(params, "J_m") is not None:
+            values["inertia"] = sum(_value(params, k) or 0.0 for k in ("J_m", "J_g")) + (
+                _value(params, "J_l") or 0.0) / N**2
+            sources["inertia"], inertia_exp = f"{src} (J_m + J_g + J_l/N²)", exp.name
+        viscous = _directional(params, "F_vd")
+        if viscous is None and exp.kind == "friction_steps":
+            viscous = _value(params, "F_vl")
+        coulomb = _directional(params, "F_vs")
+        if viscous is not None:
+            values["viscous"], sources["viscous"] = max(viscous, 0.0), src
+        if coulomb is not None:
+            values["coulomb"], sources["coulomb"] = max(coulomb, 0.0), src
+    if "inertia" not in values:
+        kinds = ", ".join(INERTIA_KINDS)
+        raise ProjectError("design: the rigid axis's inertia was not identified; run "
+                           f"jointlab identify first (experiments of kind {kinds}) or give "
+                           "inertia = … in [drive.params]")
+    dt, dt_src = _sample_time(project, identified, inertia_exp)
+    axis = RigidAxis(inertia=values["inertia"], viscous=values["viscous"],
+                     coulomb=values["coulomb"], motion=project.drive.motion)
+    return axis, sources, dt, dt_src
+
+
+def _sample_time(project, identified, inertia_exp: str | None) -> tuple[float, str]:
+    speed = project.design.get("speed", {})
+    if "sample_time_s" in speed:
+        return float(speed["sample_time_s"]), "[design.speed].sample_time_s"
+    if inertia_exp is not None:
+        entry = (identified or {}).get(inertia_exp, {})
+        if isinstance(entry, dict) and entry.get("sample_time_s"):
+            return float(entry["sample_time_s"]), f"the log of experiment {inertia_exp!r}"
+        exp = project.experiments[inertia_exp]
+        log = project.load(exp, exp.files[0])
+        return float(log.sample_time), f"the log of experiment {inertia_exp!r}"
+    return DEFAULT_SAMPLE_TIME_S, ("not given: 1 ms assumed; set [design.speed] "
+                                   "sample_time_s")
+
+
+def rigid_spec(project, dt: float) -> RigidSpec:
+    speed = project.design.get("speed", {})
+    kw: dict[str, Any] = {"sample_time_s": dt}
+    if "phase_margin_deg" in speed:
+        kw["speed_phase_margin_deg"] = float(speed["phase_margin_deg"])
+    if "bandwidth_max_rad_s" in speed:
+        kw["speed_crossover_max_rad_s"] = float(speed["bandwidth_max_rad_s"])
+    return RigidSpec(**kw)
+
+
+def _firmware(project) -> tuple[dict | None, float | None]:
+    speed = project.gains("speed")
+    pos = project.gains("position")
+    if speed is not None and "k" not in speed:
+        raise ProjectError("[design.speed].gains of a rigid axis needs k (and i, default 0)")
+    if pos is not None:
+        if "d_p" in pos or "k_p" not in pos:
+            raise ProjectError("[design.position].gains of a rigid axis is a P on the speed "
+                               "loop: give k_p (1/s) only")
+        return speed, float(pos["k_p"])
+    return speed, None
+
+
+def inputs(project, axis: RigidAxis, spec: RigidSpec) -> dict:
+    speed, k_p = _firmware(project)
+    return {"axis": axis.to_dict(), "spec": spec.to_dict(), "speed_gains": speed, "k_p": k_p}
+
+
+def design(project, *, identified, progress=_quiet) -> dict:
+    """design.json of a rigid axis."""
+    t0 = time.perf_counter()
+    axis, sources, dt, dt_src = rigid_axis(project, identified)
+    spec = rigid_spec(project, dt)
+    speed, k_p = _firmware(project)
+    progress(f"design: rigid axis J = {axis.inertia:.6g}, F_v = {axis.viscous:.6g}, "
+             f"T = {dt:g} s ({dt_src})")
+    result = design_rigid(axis, spec, speed_gains=speed, k_p=k_p)
+    out = {"project": project.name, "kind": "rigid", "drive": axis.to_dict(),
+           "parameter_sources": {**sources, "sample_time_s": dt_src},
+           "identified": identified is not None, "spec": spec.to_dict(),
+           "rigid_speed": result.speed.to_dict(), "rigid_position": result.position.to_dict(),
+           "check_inputs": _plain(inputs(project, axis, spec))}
+    progress(f"design: done in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def check_rows(project, *, identified, design_data=None, progress=_quiet
+               ) -> tuple[list[dict], dict[str, str]]:
+    """The check rows of the rigid loops (reusing design.json made on the same inputs)."""
+    axis, sources, dt, dt_src = rigid_axis(project, identified)
+    spec = rigid_spec(project, dt)
+    data = design_data
+    if not (isinstance(data, dict) and data.get("kind") == "rigid"
+            and data.get("check_inputs") == _plain(inputs(project, axis, spec))):
+        progress("check: rigid speed and position loops")
+        data = design(project, identified=identified)
+    else:
+        progress("check: reusing the evaluations of design.json")
+    rows = []
+    for loop in ("rigid_speed", "rigid_position"):
+        res = data[loop]
+        for s in res["specs"]:
+            rows.append({"loop": loop, "name": s["name"], "required": s["required"],
+                         "achieved": s["achieved"], "pass": bool(s["pass"]), "unit": s["unit"],
+                         "kind": s["kind"], "source": res["source"], "note": s["note"]})
+    return rows, sources
+
+
+def _plain(value):
+    import json
+
+    from sysid.results import plain
+
+    return json.loads(json.dumps(plain(value), allow_nan=False))

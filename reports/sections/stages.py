@@ -1,0 +1,59 @@
+"""The "Stages" section: which stages ran, which were skipped and why (``stages.json``), and
+what was identified (one row per experiment of ``identified.json``)."""
+
+from __future__ import annotations
+
+from reports.sections import Section, cell, fmt, items, note, table
+
+#: parameters shown per identified model (the rest is in the identification section)
+_MAX_PARAMS = 6
+
+
+def _identified_rows(identified: dict) -> list[list]:
+    rows = []
+    for name, entry in identified.items():
+        if not isinstance(entry, dict):
+            continue
+        sel = entry.get("selected")
+        model = sel.get("model") if isinstance(sel, dict) else sel
+        params = ((entry.get("models") or {}).get(model) or {}).get("params") or {}
+        shown = []
+        for pname, p in list(params.items())[:_MAX_PARAMS]:
+            value = p.get("value") if isinstance(p, dict) else p
+            unit = p.get("unit", "") if isinstance(p, dict) else ""
+            shown.append(f"{pname} = {fmt(value)}" + (f" {unit}" if unit else ""))
+        if len(params) > _MAX_PARAMS:
+            shown.append(f"… ({len(params) - _MAX_PARAMS} more)")
+        rows.append([fmt(name), fmt(entry.get("kind", "")), fmt(model or "—"),
+                     "; ".join(shown) or "—"])
+    return rows
+
+
+def section(artifacts: dict) -> Section:
+    sec = Section("stages", "Stages")
+    plan = artifacts.get("stages")
+    if not isinstance(plan, dict) or not isinstance(plan.get("stages"), list):
+        sec.available = False
+        sec.blocks.append(note("stages.json was not found: this output folder was not made by "
+                               "`jointlab run`, so which stages ran is not recorded."))
+    else:
+        rows = [[cell("RUN" if s.get("status") == "run" else "SKIPPED",
+                      "pass" if s.get("status") == "run" else "na"),
+                 fmt(s.get("name", "")), fmt(s.get("reason", ""))]
+                for s in plan["stages"] if isinstance(s, dict)]
+        tab = table(["status", "stage", "why"], rows, "The stages of `jointlab run`: each runs "
+                    "when the project has what it needs, else it is skipped with what to add")
+        tab["id"] = "stage-table"
+        sec.blocks.append(tab)
+        skipped = [f"{s.get('name')}: {s.get('reason')}" for s in plan["stages"]
+                   if isinstance(s, dict) and s.get("status") != "run"]
+        if skipped:
+            sec.blocks.append(items(skipped, "Skipped stages and what to add"))
+    identified = artifacts.get("identified")
+    if isinstance(identified, dict) and identified:
+        sec.blocks.append(table(["experiment", "kind", "selected model", "parameters"],
+                                _identified_rows(identified), "What was identified (selected "
+                                "model of each experiment; details under Identification)"))
+    else:
+        sec.blocks.append(note("Nothing was identified (identified.json is absent)."))
+    return sec
