@@ -4,8 +4,15 @@
 (``datasets/thesis_drive/``) with a sidecar JSON of the true parameters and the generating
 settings. The truth is the thesis drive (Tables 5.2, 5.4–5.7) and each record follows the
 experiment the thesis describes; ``datasets/README.md`` is the datasheet. Every random number
-comes from one seeded generator per record, and numbers are written with a fixed format, so a
-rerun reproduces the files byte for byte (on the same numpy/scipy build).
+comes from one seeded generator per record, so a rerun reproduces the same numbers.
+
+Numbers are written to :data:`FLOAT_FORMAT`'s 8 significant digits (a relative step of at most
+1e-7). The simulation's round-off differs between BLAS builds and CPUs (SIMD paths, fused
+multiply-adds) by ~1e-15 relative: rounding to 8 digits absorbs that except for the rare value
+that lies within round-off of a rounding boundary, which then moves by one step. What a rerun
+reproduces on any machine is therefore every value to one unit in its 8th digit and every
+sidecar field but the byte hash (``tests/test_synthetic.py``). 8 digits lie far below every
+sensor's resolution and noise (12-bit encoder 1.5e-3 rad, current 0.01 A, torque 0.01 N·m).
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ from sysid.simulate import (
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO_ROOT / "datasets" / "thesis_drive"
-FLOAT_FORMAT = "%.9g"
+FLOAT_FORMAT = "%.8g"  #: 8 significant digits: see the module docstring
 SEED = 5_2_2013  # Section 5.2, the drive of Paskarbeit et al. (2013)
 
 #: output torque sensor noise (N·m) of the elastomer and clamp tests; motor current noise (A)
@@ -214,7 +221,8 @@ def generate(out: Path | None, *, progress: Callable[[str], None] = lambda _: No
             "sample_time_s": float(frame["t"].iloc[1] - frame["t"].iloc[0]),
             "columns": {c: _unit(c) for c in frame.columns},
             "truth": truth().to_dict(), "settings": settings,
-            "seed": [SEED, i], "generator": "jointlab.synthetic (jointlab datasets generate)",
+            "seed": [SEED, i], "float_format": FLOAT_FORMAT,
+            "generator": "jointlab.synthetic (jointlab datasets generate)",
         }
         side = out / (record.name.split(".csv")[0] + ".json")
         write_text(side, json.dumps(sidecar, indent=2, sort_keys=False) + "\n")

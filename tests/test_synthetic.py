@@ -5,12 +5,14 @@ from __future__ import annotations
 import hashlib
 import json
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import REPO
 from jointlab.cli import main
 from jointlab.project import load_project
-from jointlab.synthetic import RECORDS
+from jointlab.synthetic import FLOAT_FORMAT, RECORDS
 
 BUNDLED = REPO / "datasets" / "thesis_drive"
 
@@ -22,9 +24,35 @@ def regenerated(tmp_path_factory):
     return out
 
 
+#: one unit in the 8th significant digit of FLOAT_FORMAT = "%.8g" (jointlab/synthetic.py)
+WRITTEN_RELATIVE_STEP = 1e-7
+
+
 @pytest.mark.parametrize("record", [r.name for r in RECORDS])
-def test_regenerated_log_is_byte_identical(regenerated, record):
-    assert (regenerated / record).read_bytes() == (BUNDLED / record).read_bytes()
+def test_regenerated_log_equals_bundled_to_the_written_precision(regenerated, record):
+    """The bundled data is what the generator writes today. Values are compared to what is
+    determined on any machine: the round-off of the simulation (~1e-15 relative, BLAS/CPU
+    dependent) can move a value across a rounding boundary of the 8-digit format, by one unit
+    in its 8th digit, i.e. |Δ| <= 1e-7 |x| <= 1e-7 max|column|. Anything larger is a change."""
+    assert FLOAT_FORMAT == "%.8g"
+    new, old = pd.read_csv(regenerated / record), pd.read_csv(BUNDLED / record)
+    assert list(new.columns) == list(old.columns) and new.shape == old.shape
+    for col in old.columns:
+        a, b = new[col].to_numpy(float), old[col].to_numpy(float)
+        scale = float(np.max(np.abs(b))) or 1.0
+        np.testing.assert_allclose(a, b, rtol=0, atol=1.01 * WRITTEN_RELATIVE_STEP * scale,
+                                   err_msg=f"{record}: column {col}")
+
+
+@pytest.mark.parametrize("record", [r.name for r in RECORDS])
+def test_regenerated_sidecar_equals_bundled(regenerated, record):
+    """Sidecars exactly (truth, settings, seed, format), except the hash of the bytes, which
+    follows the last digits; the bundled hash is checked against the bundled file below."""
+    side = record.split(".csv")[0] + ".json"
+    new, old = (json.loads((d / side).read_text()) for d in (regenerated, BUNDLED))
+    new.pop("sha256")
+    old.pop("sha256")
+    assert new == old
 
 
 def test_sidecars_hold_truth_and_hash():
