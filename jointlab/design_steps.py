@@ -78,7 +78,9 @@ def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel
         if not isinstance(model_entry, dict):
             raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
                                 f"{name!r}, which is not among its models")
-        params = model_entry.get("params", {})
+        from jointlab.rigid_steps import with_direction_means
+
+        params = with_direction_means(model_entry.get("params", {}))
         for k, p in params.items():
             key = "k_fs" if k in ("k_fs", "k_fs1") else k
             if key in values:

@@ -31,6 +31,17 @@ def _value(params: dict, name: str) -> float | None:
     return None if v is None else float(v)
 
 
+def with_direction_means(params: dict) -> dict:
+    """``params`` plus ``name`` = the mean of ``name_pos`` and ``name_neg`` where a model has
+    both directions (asymmetric friction) and no ``name`` of its own."""
+    out = dict(params)
+    for key in params:
+        base = key[:-4] if key.endswith("_pos") else None
+        if base and base not in params and f"{base}_neg" in params:
+            out[base] = _directional(params, base)
+    return out
+
+
 def _directional(params: dict, name: str) -> float | None:
     """``name`` or the mean of ``name_pos`` and ``name_neg`` (asymmetric friction models)."""
     v = _value(params, name)

@@ -70,11 +70,10 @@ def test_readme_first_command_on_a_fresh_clone(clone):
 def test_wheel_holds_every_packaged_data_file(clone, tmp_path):
     """Every committed non-Python file inside a package folder is in the wheel (package data),
     so a non-editable install finds its templates and defaults too."""
+    # with build isolation: the build backend pyproject.toml names, as a fresh machine gets it
     res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps",
-                          "--no-build-isolation", "-w", str(tmp_path), str(clone)],
+                          "-w", str(tmp_path), str(clone)],
                          env=_env(), capture_output=True, text=True, timeout=300)
-    if res.returncode != 0 and "No module named" in res.stderr:
-        pytest.skip(f"cannot build a wheel here: {res.stderr.strip()[-200:]}")
     assert res.returncode == 0, res.stderr[-2000:]
     wheel = next(tmp_path.glob("jointlab-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())

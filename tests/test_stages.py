@@ -5,7 +5,6 @@ drive model it checked."""
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
@@ -95,9 +94,10 @@ def test_rigid_project_with_inertia_param_designs(tmp_path, capsys):
     assert "identify skipped" in capsys.readouterr().err
 
 
-def test_design_verb_without_inertia_exits_2_with_the_reason(capsys):
+def test_design_verb_without_inertia_exits_2_with_the_reason(tmp_path, capsys):
     assert main(["design", str(REAL / "sea_spring" / "project.toml"), "--out",
-                 os.devnull + "_x"]) == 2
+                 str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out" / "design.json").exists()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: design: a rigid drive with spring")
 
