@@ -232,7 +232,8 @@ def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
               f"not identifiable and held: {', '.join(fit.held_) or 'none'}; "
               f"validation fit (mean over outputs) {vtxt or 'no validation data'}")
     return _entry(exp.kind, {"two_mass": res}, "two_mass", reason, validation=validation,
-                  sample_time_s=item.logs[0].sample_time, start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
+                  sample_time_s=item.logs[0].sample_time,
+                  start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
 
 
 #: kinds whose step starts from the results of other experiments of the project

@@ -228,7 +228,8 @@ def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckSta
             pool.shutdown(wait=True, cancel_futures=True)
     if pending is not None:
         pending.result()  # re-raises a muscle-branch error here
-    status = CheckStatus(True, "nothing to check: " + plan["check"].reason)
+    status = CheckStatus(True, "no specs checked (skipped: " + ", ".join(
+        s.name for s in plan.skipped) + "; see stages.json and the report's Stages section)")
     if plan.runs("check"):
         ident = out / "identified.json"
         status = check(project, identified=ident if ident.is_file() else None,

@@ -2,8 +2,8 @@
 inline CSS with a print stylesheet, no network, no JavaScript.
 
 ``artifacts`` maps artifact names to their parsed JSON (any may be missing or None):
-``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``. The report reads only these
-(it never recomputes a result) and says plainly what was not run.
+``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``. The report reads
+only these (it never recomputes a result) and says plainly what was not run.
 
 Escaping: the Jinja2 environment autoescapes every ``.html`` template; all user strings
 (project name and text, experiment, file and column names, model names, notes) reach the

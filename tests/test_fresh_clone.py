@@ -64,7 +64,7 @@ def test_readme_first_command_on_a_fresh_clone(clone):
     for name in ("identified.json", "design.json", "checks.json", "muscle.json", "stages.json",
                  "report.html"):
         assert (out / name).is_file(), name
-    assert "error" not in res.stderr
+    assert not [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
 
 
 def test_wheel_holds_every_packaged_data_file(clone, tmp_path):

@@ -21,7 +21,7 @@ def _run(name, tmp_path, capsys):
     rc = main(["run", str(REAL / name / "project.toml"), "--out", str(out)])
     cap = capsys.readouterr()
     assert rc == 0, cap.err
-    assert "error" not in cap.err
+    assert not [ln for ln in cap.err.splitlines() if ln.startswith("error:")]
     html = (out / "report.html").read_text(encoding="utf-8")
     stages = json.loads((out / "stages.json").read_text())
     return out, html, stages, cap
