@@ -33,6 +33,7 @@ import numpy as np
 
 from design.loops import (
     LoopResult,
+    _bode,  # the Bode data of the report, one implementation
     delay,
     discrete_pi,
     freqresp,
@@ -238,14 +239,6 @@ def _checks(vc: LoopVerdict, vd: LoopVerdict, pm_min: float, gm_min_db: float
     out.append(check_spec("gain_margin (discrete)", required=gm_min_db, achieved=gm, kind="min",
                           unit="dB", note="" if vd.stable else f"closed loop {vd.status}"))
     return out
-
-
-def _bode(L: Any, w: np.ndarray) -> dict[str, Any]:
-    if L.dt not in (None, 0):
-        w = w[w < math.pi / L.dt]
-    H = freqresp(L, w)
-    return {"omega": w, "magnitude_db": 20 * np.log10(np.abs(H)),
-            "phase_deg": np.degrees(np.unwrap(np.angle(H)))}
 
 
 def _report(Lc, Ld, vc: LoopVerdict, vd: LoopVerdict, T: float) -> dict[str, Any]:
