@@ -73,6 +73,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
         design_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
+    stages_section.mark_skipped(sections, artifacts)
     name = title or project_name(artifacts)
     not_run = [s.title for s in sections if not s.available]
     return environment().get_template("report.html").render(

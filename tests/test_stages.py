@@ -58,6 +58,8 @@ def test_identification_only_projects_run_to_a_report(name, what, tmp_path, caps
     # the report lists each skipped stage with its reason (autoescaped)
     for stage in ("design", "check", "muscle"):
         assert f"<li>{stage}: " in html
+        # the section of a skipped stage says so instead of asking for the artifact
+        assert f"{stage} skipped by jointlab run: " in html
     assert "What was identified" in html
 
 

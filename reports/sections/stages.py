@@ -5,6 +5,10 @@ from __future__ import annotations
 
 from reports.sections import Section, cell, fmt, items, note, table
 
+#: report section id -> the stage whose artifact it shows
+SECTION_STAGE = {"identification": "identify", "provenance": "identify", "design": "design",
+                 "verdicts": "check", "muscle": "muscle"}
+
 #: parameters shown per identified model (the rest is in the identification section)
 _MAX_PARAMS = 6
 
@@ -57,3 +61,18 @@ def section(artifacts: dict) -> Section:
     else:
         sec.blocks.append(note("Nothing was identified (identified.json is absent)."))
     return sec
+
+
+def mark_skipped(sections: list[Section], artifacts: dict) -> None:
+    """A section whose stage ``jointlab run`` skipped says so, with the reason, instead of
+    asking for the artifact to be made (its title gets " (skipped)")."""
+    plan = artifacts.get("stages")
+    if not isinstance(plan, dict):
+        return
+    skipped = {s.get("name"): s.get("reason", "") for s in plan.get("stages") or []
+               if isinstance(s, dict) and s.get("status") == "skipped"}
+    for sec in sections:
+        stage = SECTION_STAGE.get(sec.id)
+        if not sec.available and stage in skipped:
+            sec.title = f"{sec.title} (skipped)"
+            sec.blocks = [note(f"{stage} skipped by jointlab run: {skipped[stage]}.")]
