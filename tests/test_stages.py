@@ -128,3 +128,20 @@ def test_check_without_identification_says_catalogue(tmp_path, capsys, monkeypat
     line = capsys.readouterr().out.splitlines()[0]
     assert line.startswith("drive model checked: not identified")
     assert "thesis catalogue values for J_m" in line
+
+
+def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
+    """A selected coulomb_viscous_asym model (F_vd_pos/neg, F_vs_pos/neg) gives the cascade's
+    symmetric F_vd, F_vs as the means of the two directions (it was silently dropped)."""
+    from jointlab.design_steps import drive_model_for_design
+
+    f = tmp_path / "p.toml"
+    f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
+                 'file = "m.csv"\n', encoding="utf-8")
+    params = {"F_vd_pos": {"value": 1e-4}, "F_vd_neg": {"value": 3e-4},
+              "F_vs_pos": {"value": 2e-3}, "F_vs_neg": {"value": 4e-3}}
+    ident = {"fr": {"kind": "friction_steps", "selected": {"model": "coulomb_viscous_asym"},
+                    "models": {"coulomb_viscous_asym": {"params": params}}}}
+    model, sources = drive_model_for_design(load_project(f), ident)
+    assert model.friction.F_vd == pytest.approx(2e-4) and model.friction.F_vs == pytest.approx(3e-3)
+    assert sources["F_vd"] == sources["F_vs"] == "identified:fr"
