@@ -2,8 +2,8 @@
 inline CSS with a print stylesheet, no network, no JavaScript.
 
 ``artifacts`` maps artifact names to their parsed JSON (any may be missing or None):
-``provenance``, ``identified``, ``design``, ``checks``, ``muscle``. The report reads only these
-(it never recomputes a result) and says plainly what was not run.
+``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``. The report reads
+only these (it never recomputes a result) and says plainly what was not run.
 
 Escaping: the Jinja2 environment autoescapes every ``.html`` template; all user strings
 (project name and text, experiment, file and column names, model names, notes) reach the
@@ -25,9 +25,10 @@ from reports.sections import footer as footer_section
 from reports.sections import identification as identification_section
 from reports.sections import muscle as muscle_section
 from reports.sections import provenance as provenance_section
+from reports.sections import stages as stages_section
 from reports.sections import verdicts as verdicts_section
 
-ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle")
+ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle", "stages")
 
 
 def environment() -> Environment:
@@ -65,12 +66,14 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
     b = Builder()
     sections = [
+        stages_section.section(artifacts),
         verdicts_section.section(artifacts),
         provenance_section.section(artifacts),
         identification_section.section(artifacts, b),
         design_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
+    stages_section.mark_skipped(sections, artifacts)
     name = title or project_name(artifacts)
     not_run = [s.title for s in sections if not s.available]
     return environment().get_template("report.html").render(
