@@ -1,0 +1,8 @@
+"""Robust verdicts: the loops' verdicts under the identification's uncertainty (docs/robust.md).
+
+:mod:`.uncertainty` the uncertain drive model and its draws, :mod:`.lti` batched state-space
+algebra, :mod:`.loops` the speed and torque loops built for a batch of drives, :mod:`.verdicts`
+the verdict numbers of a batch, :mod:`.montecarlo` the draws on dask.distributed,
+:mod:`.linearised` the delta method, :mod:`.worstcase` the box (vertices, optimisation,
+Kharitonov).
+"""

@@ -1,0 +1,99 @@
+"""The speed and torque loops of :mod:`design.loops` built for a batch of drives.
+
+Only the drive mechanics come from :func:`design.plant.drive_block` per draw (any model kind,
+any plant option; ~0.6 ms); everything above it — the PI controllers, the closed speed loop,
+the ZOH with the backward-difference speed estimate, the delay, the multirate lifting and the
+firmware's Tustin ECM — is the batched algebra of :mod:`design.robust.lti`, so that the cost of
+a draw is a few microseconds of numpy instead of a stack of python-control objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from design.loops import SpeedSpec, TorqueSpec
+from design.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
+from design.robust import lti
+from design.robust.verdicts import loop_metrics
+from sysid.models import DriveModel
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """What the loops of a check depend on besides the drive: gains, specs, plant options."""
+
+    speed: PIGains
+    torque: PIGains
+    speed_spec: SpeedSpec = SpeedSpec()
+    torque_spec: TorqueSpec = TorqueSpec()
+    options: PlantOptions = DEFAULT_OPTIONS
+
+
+def _blocks(models: Sequence[DriveModel], load: str, outputs: tuple[str, ...],
+            options: PlantOptions) -> lti.Batch:
+    mats = [drive_block(m, load=load, options=options, outputs=outputs) for m in models]
+    return tuple(np.stack([np.asarray(getattr(s, M), float) for s in mats])
+                 for M in ("A", "B", "C", "D"))
+
+
+def speed_loops(models: Sequence[DriveModel], setup: LoopSetup
+                ) -> tuple[list[lti.Batch], list[lti.Batch]]:
+    """Open loops ``F_omega`` (continuous, discrete) as :func:`design.loops.speed_loops`, each
+    as its factors in signal order (controller, delay, plant)."""
+    A, B, C, D = _blocks(models, "free", ("omega_m",), setup.options)
+    b, g, T = len(models), setup.speed, setup.speed_spec.sample_time_s
+    G = (A, B[:, :, :1], C, D[:, :, :1])
+    Lc = [lti.continuous_pi(g.k, g.i, b), G]
+    Hd = lti.zoh_with_speed_estimate(*G, T)
+    Ld = [lti.discrete_pi(g.k, g.i, T, b), lti.delay(setup.speed_spec.delay_samples, T, b), Hd]
+    return Lc, Ld
+
+
+def torque_loops(models: Sequence[DriveModel], setup: LoopSetup
+                 ) -> tuple[list[lti.Batch], list[lti.Batch]]:
+    """Open loops ``F_tau`` (continuous, discrete) as :func:`design.loops.torque_loops`, as
+    factors in signal order."""
+    b, sp, g = len(models), setup.speed, setup.torque
+    ts, ss = setup.torque_spec, setup.speed_spec
+    # continuous: the speed loop closed on the clamped drive, omega_ref -> tau_s
+    A, B, C, D = _blocks(models, ts.load, ("omega_m", "tau_s"), setup.options)
+    bu, c0, c1 = B[:, :, :1], C[:, :1], C[:, 1:2]
+    n = A.shape[1]
+    Aw = np.zeros((b, n + 1, n + 1))
+    Aw[:, :n, :n] = A - sp.k * bu @ c0
+    Aw[:, :n, n:] = sp.i * bu
+    Aw[:, n:, :n] = -c0
+    Bw = np.concatenate([sp.k * bu, np.ones((b, 1, 1))], axis=1)
+    Cw = np.concatenate([c1, np.zeros((b, 1, 1))], axis=2)
+    Gt = (Aw, Bw, Cw, np.zeros((b, 1, 1)))
+    Lc = [lti.continuous_pi(g.k, g.i, b), Gt]
+    # discrete: inner loop at the speed rate, lifted to the torque rate, Tustin ECM
+    T4, dt = ts.sample_time_s, ss.sample_time_s
+    m = int(round(T4 / dt))
+    A, B, C, D = _blocks(models, ts.load, ("omega_m", "theta_s"), setup.options)
+    Hd = lti.zoh_with_speed_estimate(A, B, C, D, dt, sampled_rows=(1,))
+    Wd = lti.close_discrete_speed_loop(Hd, sp.k, sp.i, dt, ss.delay_samples)
+    P4, G4, C4, D4 = lti.lift(Wd, m)
+    theta = (P4, G4, C4[:, 1:2], D4[:, 1:2])
+    ecm = tuple(np.stack([np.asarray(M, float) for M in mats])
+                for mats in zip(*(mm.ecm.matrices() for mm in models), strict=True))
+    P = lti.series(theta, lti.tustin(ecm, T4))
+    Ld = [lti.discrete_pi(g.k, g.i, T4, b), lti.delay(ts.delay_samples, T4, b), P]
+    return Lc, Ld
+
+
+#: the verdict numbers per loop and discretisation, keyed "<loop>.<tag>.<metric>"
+def evaluate(models: Sequence[DriveModel], setup: LoopSetup) -> dict[str, np.ndarray]:
+    """Every verdict number of the speed and torque loops for each drive of ``models``."""
+    out: dict[str, np.ndarray] = {}
+    sc, sd = speed_loops(models, setup)
+    tc, td = torque_loops(models, setup)
+    for loop, (Lc, Ld, dts) in (("speed", (sc, sd, setup.speed_spec.sample_time_s)),
+                                ("torque", (tc, td, setup.torque_spec.sample_time_s))):
+        for tag, L, dt in (("continuous", Lc, None), ("discrete", Ld, dts)):
+            for k, v in loop_metrics(L, dt).items():
+                out[f"{loop}.{tag}.{k}"] = v
+    return out
