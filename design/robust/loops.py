@@ -9,7 +9,7 @@ a draw is a few microseconds of numpy instead of a stack of python-control objec
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +17,7 @@ import numpy as np
 from design.loops import SpeedSpec, TorqueSpec
 from design.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
 from design.robust import lti
-from design.robust.verdicts import loop_metrics
+from design.robust.verdicts import frequency_response, loop_metrics
 from sysid.models import DriveModel
 
 
@@ -85,15 +85,29 @@ def torque_loops(models: Sequence[DriveModel], setup: LoopSetup
     return Lc, Ld
 
 
-#: the verdict numbers per loop and discretisation, keyed "<loop>.<tag>.<metric>"
-def evaluate(models: Sequence[DriveModel], setup: LoopSetup) -> dict[str, np.ndarray]:
-    """Every verdict number of the speed and torque loops for each drive of ``models``."""
+def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
+             loops: tuple[str, ...] = ("speed", "torque"),
+             bode: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Every verdict number of the ``loops`` for each drive of ``models``, keyed
+    ``"<loop>.<continuous|discrete>.<metric>"`` (see :func:`design.robust.verdicts.loop_metrics`)
+    plus ``speed.plant_dc_gain`` (``G_omega(0)``, the final-value check). With ``bode``
+    (``{loop: omega grid}``) also ``"<loop>.<tag>.bode"``: the complex responses (n, m)."""
     out: dict[str, np.ndarray] = {}
-    sc, sd = speed_loops(models, setup)
-    tc, td = torque_loops(models, setup)
-    for loop, (Lc, Ld, dts) in (("speed", (sc, sd, setup.speed_spec.sample_time_s)),
-                                ("torque", (tc, td, setup.torque_spec.sample_time_s))):
+    for loop in loops:
+        if loop == "speed":
+            Lc, Ld = speed_loops(models, setup)
+            dts = setup.speed_spec.sample_time_s
+            A, B, C, D = Lc[1]
+            out["speed.plant_dc_gain"] = (D[:, 0, 0] - (C @ np.linalg.solve(A, B))[:, 0, 0])
+        else:
+            Lc, Ld = torque_loops(models, setup)
+            dts = setup.torque_spec.sample_time_s
         for tag, L, dt in (("continuous", Lc, None), ("discrete", Ld, dts)):
             for k, v in loop_metrics(L, dt).items():
                 out[f"{loop}.{tag}.{k}"] = v
+            if bode is not None and loop in bode:
+                w = np.asarray(bode[loop], float)
+                if dt is not None:
+                    w = w[w < np.pi / dt]
+                out[f"{loop}.{tag}.bode"] = frequency_response(L, dt, w)
     return out

@@ -304,3 +304,9 @@ def _dense(lo: np.ndarray, hi: np.ndarray, dt: float | None, n: int = 257) -> np
     if span <= 4096:
         return np.minimum(lo[:, None] + np.arange(span)[None, :] * dt, hi[:, None])
     return np.rint((lo[:, None] + (hi - lo)[:, None] * np.linspace(0, 1, 4096)) / dt) * dt
+
+
+def frequency_response(factors: list[lti.Batch], dt: float | None, w: np.ndarray) -> np.ndarray:
+    """The open loop of every row at the frequencies ``w`` (m,) → (b, m)."""
+    b = factors[0][0].shape[0]
+    return _Loop(factors, dt)(np.broadcast_to(np.asarray(w, float), (b, len(w))))
