@@ -102,13 +102,33 @@ def design(project: str, identified: str | None, out: str | None) -> None:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the checks "
               "as JSON here.")
 @click.option("--junit", type=click.Path(dir_okay=False), help="Write JUnit XML here.")
-def check(project: str, identified: str | None, json_path: str | None, junit: str | None) -> None:
+@click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=True, max_open=True),
+              help="Gate each spec on its one-sided bound at this confidence, from a Monte "
+                   "Carlo of the identified uncertainty (docs/robust.md).")
+@click.option("--worst-case", is_flag=True, help="Gate each spec on its worst value over the "
+              "parameter box (±3σ of the fits, bounds of the unidentifiable parameters).")
+@click.option("--samples", type=click.IntRange(min=10), help="Monte Carlo draws [2000].")
+@click.option("--seed", type=click.IntRange(min=0), help="Monte Carlo seed [0].")
+@click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT [a LocalCluster].")
+def check(project: str, identified: str | None, json_path: str | None, junit: str | None,
+          confidence: float | None, worst_case: bool, samples: int | None, seed: int | None,
+          scheduler: str | None) -> None:
     """Check the firmware gains written in PROJECT against every spec (exit 1 on a failure)."""
     from jointlab import pipeline
+    from jointlab.robust_steps import RobustOptions
 
+    if confidence is None and not worst_case and (samples, seed, scheduler) != (None,) * 3:
+        raise click.UsageError("--samples, --seed and --scheduler need --confidence or "
+                               "--worst-case")
+    robust = RobustOptions(confidence=confidence, worst_case=worst_case,
+                           samples=2000 if samples is None else samples,
+                           seed=0 if seed is None else seed, scheduler=scheduler)
     proj = _project(project)
+    if robust.active and identified is None:
+        from jointlab.robust_steps import identified_for
+        identified = identified_for(proj, _out_dir(None, proj), progress=_progress)
     status = pipeline.check(proj, identified=identified, json_path=json_path, junit=junit,
-                            progress=_progress)
+                            progress=_progress, robust=robust if robust.active else None)
     click.echo(status.table)
     if not status.passed:
         raise CheckFailed(status.summary)

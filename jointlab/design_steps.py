@@ -255,14 +255,17 @@ def _fmt(v: Any) -> str:
 
 
 def check(project, *, identified, design=None, json_path=None, junit=None,
-          progress=_quiet) -> CheckStatus:
+          progress=_quiet, robust=None) -> CheckStatus:
     """Evaluate the project's gains (firmware, else the designed ones) against every spec;
     write checks.json / JUnit XML when asked. Fails when any spec fails.
 
     ``design`` is an optional design.json content: when it was made on the same identified
     model, plant options, specs and gains (its ``check_inputs``), its evaluations are reused
-    instead of recomputed (``jointlab run``); the rows are identical either way."""
-    model, _ = drive_model_for_design(project, identified)
+    instead of recomputed (``jointlab run``); the rows are identical either way.
+
+    ``robust`` (:class:`jointlab.robust_steps.RobustOptions`) gates on the uncertainty of the
+    identification instead (docs/robust.md); robust.json goes beside ``json_path``."""
+    model, sources = drive_model_for_design(project, identified)
     sspec, tspec, pspec = _specs(project)
     fw_s, fw_t, fw_p = (project.gains(loop) for loop in ("speed", "torque", "position"))
     rows = None
@@ -273,19 +276,35 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
                  "check: design.json was made on other inputs; evaluating")
     if rows is None:
         rows = _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress)
+    robust_data = None
+    if robust is not None and robust.active:
+        from jointlab import robust_steps
+
+        rows, robust_data = robust_steps.apply(
+            rows, model=model, sources=sources, identified=identified,
+            setup=robust_steps.setup_for(project, (sspec, tspec, pspec), _check_gains(
+                model, sspec, tspec, fw_s, fw_t)), options=robust, progress=progress)
     failed = [r for r in rows if not r["pass"]]
     data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
             "checks": rows}
     if json_path:
+        if robust_data is not None:
+            write_json(Path(json_path).with_name("robust.json"), robust_data)
         write_json(Path(json_path), data)
     if junit:
         write_text(Path(junit), _junit(rows))
     header = f"{'loop':<9} {'spec':<34} {'required':>18} {'achieved':>12} {'unit':<10} result"
+    if robust_data is not None:
+        header += f"  {'bound':>20} {'P(pass)':>7} method"
     lines = [header, "-" * len(header)]
     for r in rows:
-        lines.append(f"{r['loop']:<9} {r['name']:<34} {_fmt(r['required']):>18} "
-                     f"{_fmt(r['achieved']):>12} {r['unit']:<10} "
-                     f"{'PASS' if r['pass'] else 'FAIL'}")
+        line = (f"{r['loop']:<9} {r['name']:<34} {_fmt(r['required']):>18} "
+                f"{_fmt(r['achieved']):>12} {r['unit']:<10} "
+                f"{'PASS' if r['pass'] else 'FAIL':<6}")
+        if robust_data is not None:
+            pp = "-" if r["p_pass"] is None else f"{r['p_pass']:.3f}"
+            line += f" {_fmt(r['bound']):>20} {pp:>7} {r['method']}"
+        lines.append(line.rstrip())
     if failed:
         names = ", ".join(f"{r['loop']}.{r['name']}" for r in failed)
         summary = f"{len(failed)} of {len(rows)} specs failed: {names}"
@@ -294,14 +313,26 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     return CheckStatus(passed=not failed, summary=summary, table="\n".join(lines))
 
 
+def _check_gains(model, sspec, tspec, fw_s, fw_t) -> tuple[PIGains, PIGains]:
+    """The speed and torque gains the check evaluates (firmware, else designed)."""
+    sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
+    tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
+    return sp, tq
+
+
 def _junit(rows: list[dict]) -> str:
     suite = ET.Element("testsuite", name="jointlab check", tests=str(len(rows)),
                        failures=str(sum(not r["pass"] for r in rows)), errors="0")
     for r in rows:
         case = ET.SubElement(suite, "testcase", classname=r["loop"], name=r["name"])
+        if "method" in r:   # the robust gate (docs/robust.md)
+            props = ET.SubElement(case, "properties")
+            for key in ("nominal", "bound", "p_pass", "method"):
+                ET.SubElement(props, "property", name=key, value=_fmt(r[key]))
         if not r["pass"]:
             f = ET.SubElement(case, "failure", message=(
                 f"{r['loop']}.{r['name']}: required {_fmt(r['required'])} ({r['kind']}), "
-                f"achieved {_fmt(r['achieved'])} {r['unit']} [{r['source']}]"))
+                f"achieved {_fmt(r['achieved'])} {r['unit']} [{r['source']}]"
+                + (f", bound {_fmt(r['bound'])} by {r['method']}" if "method" in r else "")))
             f.text = r["note"] or ""
     return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

@@ -161,15 +161,17 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
 
 def check(project: Project, *, identified: str | Path | None = None,
           json_path: str | Path | None = None, junit: str | Path | None = None,
-          design: str | Path | None = None, progress: Progress = _quiet) -> CheckStatus:
-    """Check the specs; with ``design`` (a design.json made on the same model, specs and gains,
+          design: str | Path | None = None, progress: Progress = _quiet,
+          robust=None) -> CheckStatus:
+    """Check the specs (``robust``: the gate on the identification's uncertainty,
+    :class:`jointlab.robust_steps.RobustOptions`); with ``design`` (a design.json made on the same model, specs and gains,
     as in :func:`run`) its evaluations are reused instead of recomputed: same result."""
     from jointlab import design_steps
 
     ident = read_json(identified, what="identified file") if identified else None
     des = read_json(design, what="design file") if design else None
     return design_steps.check(project, identified=ident, design=des, json_path=json_path,
-                              junit=junit, progress=progress)
+                              junit=junit, progress=progress, robust=robust)
 
 
 def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:

@@ -59,8 +59,9 @@ def delta_method(model: UncertainModel, setup: LoopSetup, *,
     for key, v in out.items():
         v = np.asarray(v, float)
         g = np.zeros(len(theta0))
-        for c, j in enumerate(varying):
-            g[j] = (v[1 + 2 * c] - v[2 + 2 * c]) / (2 * rel_step * theta0[j])
+        with np.errstate(invalid="ignore"):   # inf - inf (no crossing): NaN sensitivity
+            for c, j in enumerate(varying):
+                g[j] = (v[1 + 2 * c] - v[2 + 2 * c]) / (2 * rel_step * theta0[j])
         nominal[key] = float(v[0])
         sens[key] = g
         sd[key] = float(np.sqrt(max(g @ cov @ g, 0.0))) if np.all(np.isfinite(g)) else np.nan

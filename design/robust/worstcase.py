@@ -98,7 +98,7 @@ def make_box(model: UncertainModel, k_sigma: float,
 
 
 def worst_values(model: UncertainModel, setup: LoopSetup, box: Box,
-                 keys: Mapping[str, str], *, maxiter: int = 8) -> dict[str, WorstValue]:
+                 keys: Mapping[str, str], *, maxiter: int = 4) -> dict[str, WorstValue]:
     """The worst value of each ``keys[key]`` (``"min"``/``"max"``) over the box."""
     if len(box.names) > 12:
         raise ValueError(f"{len(box.names)} box parameters: more than {MAX_VERTICES} vertices")

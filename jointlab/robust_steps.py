@@ -1,0 +1,281 @@
+"""The robust gate of ``jointlab check --confidence C`` / ``--worst-case`` (docs/robust.md).
+
+Every check row of the nominal check gets ``nominal`` (its nominal achieved value), ``bound``
+(the value the gate compares with the requirement), ``p_pass`` (the Monte Carlo probability that
+the spec holds; None where the spec is not sampled) and ``method``; ``pass`` becomes the robust
+verdict (``nominal_pass`` keeps the nominal one). With ``--confidence C`` a spec passes when its
+one-sided C bound holds (``min``: the (1 - C) quantile >= required; ``max``: the C quantile <=
+required; ``range``: both; ``stable``: P(stable) >= C). With ``--worst-case`` the bound is the
+worst value over the box. The three methods and the data of the report go to ``robust.json``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from design.plant import DEFAULT_OPTIONS, PIGains
+from design.robust import linearised, montecarlo, worstcase
+from design.robust.loops import LoopSetup
+from design.robust.uncertainty import uncertain_model
+from design.stability import json_plain
+
+#: the box half-width of the identified parameters, in standard deviations (log scale)
+BOX_SIGMA = 3.0
+_BODE = {"speed": np.logspace(0, 3.7, 120), "torque": np.logspace(-1, 2.9, 120)}
+
+
+@dataclass(frozen=True)
+class RobustOptions:
+    """The gate's settings from the command line."""
+
+    confidence: float | None = None
+    worst_case: bool = False
+    samples: int = 2000
+    seed: int = 0
+    scheduler: str | None = None
+
+    @property
+    def active(self) -> bool:
+        return self.confidence is not None or self.worst_case
+
+    @property
+    def level(self) -> float:
+        return 0.95 if self.confidence is None else float(self.confidence)
+
+
+def identified_for(project, out, *, progress) -> str:
+    """The identified.json the robust gate uses when none is given: ``OUT/identified.json`` of
+    an earlier ``jointlab identify``/``run``, else the project's logs are identified now into
+    a temporary folder (the uncertainty of the gate is that of the identification)."""
+    import tempfile
+    from pathlib import Path
+
+    from jointlab import pipeline
+
+    path = Path(out) / "identified.json"
+    if path.is_file():
+        progress(f"robust: using {path}")
+        return str(path)
+    progress("robust: no identified.json given; identifying from the project's logs")
+    tmp = Path(tempfile.mkdtemp(prefix="jointlab-robust-"))
+    return str(pipeline.identify(project, out=tmp, progress=progress))
+
+
+_ROW = re.compile(r"^(?P<base>[a-z_]+)(?: \((?P<tag>continuous|discrete)\))?$")
+_METRIC = {"phase_margin": "phase_margin_deg", "overshoot": "overshoot",
+           "settling_time": "settling_time_s", "crossover_frequency": "crossover_first_rad_s",
+           "bandwidth": "bandwidth_rad_s", "stable": "stability_degree"}
+
+
+def _row_key(row: dict) -> str | None:
+    """The verdict key of a speed/torque check row (None: not a sampled loop number)."""
+    m = _ROW.match(row["name"])
+    if row["loop"] not in ("speed", "torque") or not m:
+        return None
+    base, tag = m["base"], m["tag"]
+    if base == "routh_hurwitz":
+        return f"{row['loop']}.continuous.stability_degree"
+    if base in _METRIC and tag:
+        return f"{row['loop']}.{tag}.{_METRIC[base]}"
+    return None
+
+
+def _per_draw(row: dict, metrics: dict, setup: LoopSetup) -> np.ndarray | None:
+    """The achieved value of ``row`` for every draw (stability rows: True/False)."""
+    key = _row_key(row)
+    if key is not None:
+        v = np.asarray(metrics[key], float)
+        return v > 0 if key.endswith("stability_degree") else v
+    if row["loop"] == "speed" and row["name"] == "control_signal_final":
+        return setup.speed_spec.max_speed_rad_s / np.asarray(metrics["speed.plant_dc_gain"])
+    if row["loop"] == "speed" and row["name"] == "control_signal_initial":
+        n = len(next(iter(metrics.values())))
+        return np.full(n, setup.speed.k * setup.speed_spec.speed_step_rad_s)
+    return None
+
+
+def _passes(row: dict, x: np.ndarray) -> np.ndarray:
+    req, kind = row["required"], row["kind"]
+    with np.errstate(invalid="ignore"):
+        if kind == "equal":
+            return x == req
+        x = np.asarray(x, float)
+        if kind == "min":
+            return x >= float(req)
+        if kind == "max":
+            return x <= float(req)
+        return (x >= float(req[0])) & (x <= float(req[1]))
+
+
+def quantile(x: np.ndarray, q: float, worst: float) -> float:
+    """Order-statistic quantile (numpy's ``inverted_cdf``) with undefined values (unstable
+    draws) counted as ``worst``."""
+    x = np.where(np.isnan(x), worst, np.asarray(x, float))
+    return float(np.quantile(x, q, method="inverted_cdf"))
+
+
+def _mc_bound(row: dict, x: np.ndarray, c: float):
+    kind = row["kind"]
+    if kind == "equal":
+        return float(np.mean(x))
+    if kind == "min":
+        return quantile(x, 1 - c, -math.inf)
+    if kind == "max":
+        return quantile(x, c, math.inf)
+    return [quantile(x, 1 - c, -math.inf), quantile(x, c, math.inf)]
+
+
+def _bound_passes(row: dict, bound, c: float) -> bool:
+    kind, req = row["kind"], row["required"]
+    if bound is None:
+        return False
+    if kind == "equal":
+        return bool(bound >= c) if not isinstance(bound, bool) else bound == req
+    if kind == "range":
+        return bool(req[0] <= bound[0] and bound[1] <= req[1])
+    return bool(bound >= req) if kind == "min" else bool(bound <= req)
+
+
+def setup_for(project, specs, gains: tuple[PIGains, PIGains]) -> LoopSetup:
+    sspec, tspec, _ = specs
+    return LoopSetup(speed=gains[0], torque=gains[1], speed_spec=sspec, torque_spec=tspec,
+                     options=DEFAULT_OPTIONS)
+
+
+def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
+          options: RobustOptions, progress) -> tuple[list[dict], dict]:
+    """The robust rows and the robust.json content."""
+    t0 = time.perf_counter()
+    um = uncertain_model(model, sources, identified)
+    c = options.level
+    progress("robust: linearised sensitivities (delta method)")
+    lin = linearised.delta_method(um, setup)
+    progress(f"robust: Monte Carlo, {options.samples} draws, seed {options.seed}")
+    mc = montecarlo.run(um, setup, samples=options.samples, seed=options.seed,
+                        scheduler=options.scheduler, bode=_BODE, progress=progress)
+    wc = ks = box = None
+    if options.worst_case:
+        box = worstcase.make_box(um, BOX_SIGMA, lin.sensitivity)
+        progress(f"robust: worst case over the box of {len(box.names)} parameters "
+                 f"({2 ** len(box.names)} vertices)")
+        keys: dict[str, str] = {}
+        for r in rows:
+            k = _row_key(r)
+            if k is None:
+                continue
+            if r["kind"] == "range":
+                keys[k + "|min"], keys[k + "|max"] = "min", "max"
+            else:
+                keys[k] = "min" if r["kind"] in ("min", "equal") else "max"
+        keys["speed.plant_dc_gain"] = "min"
+        raw = worstcase.worst_values(um, setup, box, {k.split("|")[0]: v for k, v in keys.items()
+                                                      if "|" not in k})
+        ranged = {k.split("|")[0] for k in keys if "|" in k}
+        for k in ranged:
+            for kind in ("min", "max"):
+                raw[f"{k}|{kind}"] = worstcase.worst_values(um, setup, box, {k: kind})[k]
+        wc = raw
+        progress("robust: Kharitonov / edge theorem on the continuous torque loop")
+        ks = worstcase.robust_stability_torque(um, setup, box)
+    out_rows = []
+    for r in rows:
+        x = _per_draw(r, mc.metrics, setup)
+        new = dict(r, nominal=r["achieved"], nominal_pass=r["pass"])
+        if x is None:
+            new.update(bound=r["achieved"], p_pass=None, method="nominal",
+                       note=(r["note"] + "; " if r["note"] else "") +
+                       "not sampled: checked on the nominal model only")
+            out_rows.append(new)
+            continue
+        p_pass = float(np.mean(_passes(r, x)))
+        constant = bool(np.all(x == x[0])) and r["name"].startswith("control_signal")
+        if options.worst_case:
+            bound, method = _wc_bound(r, wc, ks, setup)
+        else:
+            bound, method = _mc_bound(r, x, c), f"monte_carlo(n={options.samples}, c={c:g})"
+        if constant:
+            method = "exact (no uncertain parameter)"
+        new.update(bound=json_plain(bound), p_pass=p_pass, method=method,
+                   **{"pass": _bound_passes(r, bound, c)})
+        out_rows.append(new)
+    data = _artifact(um, lin, mc, wc, ks, box, rows, setup, options)
+    progress(f"robust: done in {time.perf_counter() - t0:.1f} s ({mc.scheduler})")
+    return out_rows, data
+
+
+def _wc_bound(r: dict, wc: dict, ks: dict, setup: LoopSetup):
+    key = _row_key(r)
+    if key is None:                    # control_signal_final: the smallest G_omega(0)
+        dc = wc["speed.plant_dc_gain"].value
+        return setup.speed_spec.max_speed_rad_s / dc, "worst_case(vertices+optimisation)"
+    if r["kind"] == "equal":
+        if key == "torque.continuous.stability_degree":
+            return ks["verdict"] != "unstable in the box", ks["method"]
+        v = wc[key].value
+        return bool(np.isfinite(v) and v > 0), "worst_case(vertices+optimisation)"
+    if r["kind"] == "range":
+        lo, hi = wc[key + "|min"].value, wc[key + "|max"].value
+        return [lo, hi], "worst_case(vertices+optimisation)"
+    return wc[key].value, "worst_case(vertices+optimisation)"
+
+
+def _artifact(um, lin, mc, wc, ks, box, rows, setup, options) -> dict[str, Any]:
+    qs = (0.05, 0.25, 0.5, 0.75, 0.95)
+    c = options.level
+    metrics = {}
+    for key, v in mc.metrics.items():
+        v = np.asarray(v, float)
+        fin = v[np.isfinite(v)]
+        lo_l, hi_l = (lin.interval(key, 2 * c - 1) if key in lin.stderr else (None, None))
+        metrics[key] = {
+            "nominal": lin.nominal.get(key), "linearised_stderr": lin.stderr.get(key),
+            "linearised_interval": [lo_l, hi_l],
+            "sensitivity": dict(zip(lin.names, lin.sensitivity[key].tolist(), strict=True)),
+            "quantiles": {str(q): (float(np.quantile(fin, q, method="inverted_cdf"))
+                                   if fin.size else None) for q in qs},
+            "mc_interval": ([float(np.quantile(fin, 1 - c, method="inverted_cdf")),
+                             float(np.quantile(fin, c, method="inverted_cdf"))]
+                            if fin.size else [None, None]),
+            "n_defined": int(fin.size)}
+    hist = {}
+    for loop, tag in (("speed", "continuous"), ("speed", "discrete"), ("torque", "continuous"),
+                      ("torque", "discrete")):
+        hist[f"{loop}.{tag}"] = {m: [float(x) for x in mc.metrics[f"{loop}.{tag}.{m}"]
+                                     if np.isfinite(x)]
+                                 for m in ("phase_margin_deg", "crossover_first_rad_s")}
+    bode = {}
+    for loop, w in _BODE.items():
+        for tag in ("continuous", "discrete"):
+            k = f"{loop}.{tag}.bode"
+            n = len(mc.bode[k + ".mag_min"])
+            bode[f"{loop}.{tag}"] = {"omega": w[:n].tolist(),
+                                     **{s: mc.bode[f"{k}.{s}"].tolist() for s in
+                                        ("mag_min", "mag_max", "phase_min", "phase_max")}}
+    return json_plain({
+        "confidence": c, "mode": "worst_case" if options.worst_case else "confidence",
+        "uncertainty": um.to_dict(),
+        "monte_carlo": {"samples": options.samples, "seed": options.seed,
+                        "scheduler": mc.scheduler, "workers": mc.n_workers,
+                        "wall_time_s": mc.wall_time_s},
+        "metrics": metrics, "histograms": hist, "bode": bode,
+        "box": box.to_dict() if box else None,
+        "worst_case": {k: v.to_dict() for k, v in wc.items()} if wc else None,
+        "robust_stability_torque": ks,
+        "gains": {"speed": setup.speed.to_dict(), "torque": setup.torque.to_dict()},
+        "specs": {"speed": setup.speed_spec.to_dict(), "torque": setup.torque_spec.to_dict()},
+        "validity": {
+            "linearised": "first order around the nominal drive: valid while each verdict "
+                          "number is close to linear over the parameters' spread",
+            "monte_carlo": "no linearity assumed; sampling error of a q-quantile ~ "
+                           "sqrt(q(1-q)/n)/density",
+            "worst_case": f"box ±{BOX_SIGMA:g}σ (log scale) of the identified parameters and "
+                          "the bounds of the unidentifiable ones; vertices + local "
+                          "optimisation (a found bound); Kharitonov on the coefficient hull "
+                          "(sufficient) for the continuous torque loop"},
+    })
