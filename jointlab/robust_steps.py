@@ -194,13 +194,13 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
             out_rows.append(new)
             continue
         p_pass = float(np.mean(_passes(r, x)))
-        constant = bool(np.all(x == x[0])) and r["name"].startswith("control_signal")
-        if options.worst_case:
+        if _row_key(r) is None and bool(np.all(x == x[0])):
+            # k·ω_step, ω_max/G_ω(0): no uncertain parameter enters (every draw the same)
+            bound, method = float(x[0]), "exact (no uncertain parameter)"
+        elif options.worst_case:
             bound, method = _wc_bound(r, wc, ks, setup)
         else:
             bound, method = _mc_bound(r, x, c), f"monte_carlo(n={options.samples}, c={c:g})"
-        if constant:
-            method = "exact (no uncertain parameter)"
         new.update(bound=json_plain(bound), p_pass=p_pass, method=method,
                    **{"pass": _bound_passes(r, bound, c)})
         out_rows.append(new)

@@ -100,7 +100,7 @@ def run(model: UncertainModel, setup: LoopSetup, *, samples: int = 2000, seed: i
         if scheduler is None:
             nw = n_workers or max(1, min(os.cpu_count() or 1, len(chunks)))
             cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
+                                   dashboard_address=":0", silence_logs=40)
             client = Client(cluster)
             label = f"LocalCluster({nw} workers)"
         else:
