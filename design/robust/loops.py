@@ -87,8 +87,10 @@ def torque_loops(models: Sequence[DriveModel], setup: LoopSetup
 
 def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
              loops: tuple[str, ...] = ("speed", "torque"),
+             tags: tuple[str, ...] = ("continuous", "discrete"),
              bode: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
-    """Every verdict number of the ``loops`` for each drive of ``models``, keyed
+    """Every verdict number of the ``loops`` (``tags``: continuous, discrete) for each drive of
+    ``models``, keyed
     ``"<loop>.<continuous|discrete>.<metric>"`` (see :func:`design.robust.verdicts.loop_metrics`)
     plus ``speed.plant_dc_gain`` (``G_omega(0)``, the final-value check). With ``bode``
     (``{loop: omega grid}``) also ``"<loop>.<tag>.bode"``: the complex responses (n, m)."""
@@ -103,6 +105,8 @@ def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
             Lc, Ld = torque_loops(models, setup)
             dts = setup.torque_spec.sample_time_s
         for tag, L, dt in (("continuous", Lc, None), ("discrete", Ld, dts)):
+            if tag not in tags:
+                continue
             for k, v in loop_metrics(L, dt).items():
                 out[f"{loop}.{tag}.{k}"] = v
             if bode is not None and loop in bode:

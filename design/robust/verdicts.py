@@ -21,7 +21,7 @@ from design.stability import POLE_TOL
 
 _PPD = 200          # grid points per decade (as analyse_loop)
 _BISECT = 40
-_STEP_N = 1000
+_STEP_N = 500
 
 
 def _grid(roots: np.ndarray, dt: float | None) -> np.ndarray:
