@@ -328,7 +328,7 @@ def _junit(rows: list[dict]) -> str:
         if "method" in r:   # the robust gate (docs/robust.md)
             props = ET.SubElement(case, "properties")
             for key in ("nominal", "bound", "p_pass", "method"):
-                ET.SubElement(props, "property", name=key, value=_fmt(r[key]))
+                ET.SubElement(props, "property", name=key, value=json.dumps(plain(r[key])))
         if not r["pass"]:
             f = ET.SubElement(case, "failure", message=(
                 f"{r['loop']}.{r['name']}: required {_fmt(r['required'])} ({r['kind']}), "

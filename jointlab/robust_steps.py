@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import re
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +22,7 @@ import numpy as np
 
 from design.plant import DEFAULT_OPTIONS, PIGains
 from design.robust import linearised, montecarlo, worstcase
-from design.robust.loops import LoopSetup
+from design.robust.loops import LoopSetup, evaluate
 from design.robust.uncertainty import uncertain_model
 from design.stability import json_plain
 
@@ -205,8 +206,42 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
                    **{"pass": _bound_passes(r, bound, c)})
         out_rows.append(new)
     data = _artifact(um, lin, mc, wc, ks, box, rows, setup, options)
+    data["checks"] = json_plain(out_rows)
+    data["routh_region"] = routh_band(um, setup, mc.values[:24])
+    nom = evaluate([um.nominal], setup, bode=_BODE)
+    for key, entry in data["bode"].items():
+        H = nom[key + ".bode"][0]
+        entry["nominal_mag"] = (20 * np.log10(np.abs(H))).tolist()
+        entry["nominal_phase"] = np.degrees(np.angle(H)).tolist()
     progress(f"robust: done in {time.perf_counter() - t0:.1f} s ({mc.scheduler})")
     return out_rows, data
+
+
+def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
+    """The (k, i) stability region of the continuous torque PI (Routh, Section 5.3.2) for the
+    nominal drive and its band over ``draws`` (the parameter-induced boundary band)."""
+    import control as ct
+    import scipy.signal
+
+    from design.robust.loops import torque_loops
+    from design.routh import pi_characteristic_polynomial, stability_region
+
+    ks = np.unique(np.concatenate([np.logspace(0, 2, 13), [setup.torque.k]]))
+    rows = np.vstack([um.nominal_values, draws])
+    Lc, _ = torque_loops(um.models(rows), setup)
+    A, B, C, D = Lc[1]
+    curves = []
+    for j in range(len(rows)):
+        num, den = scipy.signal.ss2tf(A[j], B[j], C[j], D[j])
+        char = pi_characteristic_polynomial(ct.tf(num[0], den))
+        curves.append(stability_region(char, ks, i_max=1e5, n_scan=48).i_upper)
+    curves = np.array(curves, float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a k with no stable i: all NaN
+        lo, hi = np.nanmin(curves[1:], axis=0), np.nanmax(curves[1:], axis=0)
+    return json_plain({"k": ks, "nominal": curves[0], "band_min": lo,
+                       "band_max": hi, "n_drives": len(rows) - 1,
+                       "gains": setup.torque.to_dict()})
 
 
 def _wc_bound(r: dict, wc: dict, ks: dict, setup: LoopSetup):

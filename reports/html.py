@@ -25,9 +25,10 @@ from reports.sections import footer as footer_section
 from reports.sections import identification as identification_section
 from reports.sections import muscle as muscle_section
 from reports.sections import provenance as provenance_section
+from reports.sections import robust as robust_section
 from reports.sections import verdicts as verdicts_section
 
-ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle")
+ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle", "robust")
 
 
 def environment() -> Environment:
@@ -69,6 +70,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
         provenance_section.section(artifacts),
         identification_section.section(artifacts, b),
         design_section.section(artifacts, b),
+        robust_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
     name = title or project_name(artifacts)

@@ -1,0 +1,70 @@
+"""Figures of the robust section (robust.json): Bode band, histograms, Routh region band."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reports.figures import NoData, array, num
+
+
+def draw_bode_band(axes, data: dict) -> None:
+    """``data``: {"loop": "speed"|"torque", "bode": robust.json bode}: the envelope over the
+    draws (shaded) with the nominal curve, continuous and discrete."""
+    ax_m, ax_p = axes
+    drawn = False
+    for tag, colour in (("continuous", "C0"), ("discrete", "C3")):
+        b = data["bode"].get(f"{data['loop']}.{tag}")
+        if not b:
+            continue
+        w = np.asarray(array(b["omega"]), float)
+        for ax, lo, hi, nom in ((ax_m, "mag_min", "mag_max", "nominal_mag"),
+                                (ax_p, "phase_min", "phase_max", "nominal_phase")):
+            ax.fill_between(w, array(b[lo]), array(b[hi]), color=colour, alpha=0.3, lw=0,
+                            label=f"{tag}: band over the draws")
+            if b.get(nom):
+                ax.semilogx(w, array(b[nom]), color=colour, lw=1, label=f"{tag}: nominal")
+        drawn = True
+    if not drawn:
+        raise NoData("no Bode band in robust.json")
+    ax_m.set_xscale("log")
+    ax_p.set_xscale("log")
+    ax_m.axhline(0, color="k", lw=0.5)
+    ax_p.axhline(-180, color="k", lw=0.5)
+    ax_m.set_ylabel("|L| (dB)")
+    ax_p.set_ylabel("∠L (deg, wrapped)")
+    ax_p.set_xlabel("ω (rad/s)")
+    ax_m.legend(fontsize=7)
+
+
+def draw_histograms(axes, data: dict) -> None:
+    """``data``: {"values": {label: [..]}, "spec": {label: value|None}, "unit": {label: str}}."""
+    for ax, (label, vals) in zip(axes, data["values"].items(), strict=False):
+        v = np.asarray([x for x in vals if x is not None], float)
+        if v.size == 0:
+            ax.text(0.5, 0.5, "no stable draw", transform=ax.transAxes, ha="center")
+            continue
+        ax.hist(v, bins=40, color="C0", alpha=0.8)
+        spec = num(data["spec"].get(label))
+        if spec is not None:
+            ax.axvline(spec, color="C3", lw=1.5, label=f"spec {spec:g}")
+            ax.legend(fontsize=7)
+        ax.set_xlabel(f"{label} ({data['unit'][label]})")
+        ax.set_ylabel("draws")
+
+
+def draw_routh_band(ax, data: dict) -> None:
+    """The (k, i) region: nominal boundary, the band over the draws, the gains."""
+    k = np.asarray(array(data["k"]), float)
+    nom = np.asarray([np.nan if x is None else x for x in data["nominal"]], float)
+    lo = np.asarray([np.nan if x is None else x for x in data["band_min"]], float)
+    hi = np.asarray([np.nan if x is None else x for x in data["band_max"]], float)
+    if not np.any(np.isfinite(nom)):
+        raise NoData("no Routh boundary")
+    ax.fill_between(k, lo, hi, color="C1", alpha=0.4, lw=0,
+                    label=f"boundary band over {data['n_drives']} draws")
+    ax.loglog(k, nom, color="C0", label="nominal boundary i_upper(k)")
+    g = data["gains"]
+    ax.plot([g["k"]], [g["i"]], "k*", ms=9, label=f"gains k = {g['k']:g}, i = {g['i']:g}")
+    ax.set_xlabel("k_τ")
+    ax.set_ylabel("i_τ")
+    ax.legend(fontsize=7)

@@ -1,0 +1,94 @@
+"""The robust section: the check under the identification's uncertainty (robust.json)."""
+
+from __future__ import annotations
+
+from reports.figures.robust import draw_bode_band, draw_histograms, draw_routh_band
+from reports.sections import Section, fmt, note, table
+
+_HIST = (("speed.continuous", "speed (continuous)"), ("speed.discrete", "speed (discrete)"),
+         ("torque.continuous", "torque (continuous)"), ("torque.discrete", "torque (discrete)"))
+
+
+def section(artifacts: dict, b) -> Section:
+    data = artifacts.get("robust")
+    s = Section(id="robust", title="Robust verdicts")
+    if not isinstance(data, dict):
+        s.available = False
+        s.blocks.append(note("Not run: `jointlab check PROJECT --confidence 0.95 --json "
+                             "OUT/checks.json` (or --worst-case) writes robust.json."))
+        return s
+    mc = data.get("monte_carlo", {})
+    s.blocks.append(note(
+        f"Mode {data.get('mode')}, confidence {fmt(data.get('confidence'))}; Monte Carlo "
+        f"{mc.get('samples')} draws (seed {mc.get('seed')}) on {mc.get('scheduler')} in "
+        f"{fmt(mc.get('wall_time_s'), 3)} s."))
+    rows = data.get("checks") or []
+    s.blocks.append(table(
+        ["loop", "spec", "required", "nominal", "bound", "P(pass)", "method", "result"],
+        [[r["loop"], r["name"], fmt(r["required"]), fmt(r["nominal"]), fmt(r["bound"]),
+          fmt(r["p_pass"]), r["method"],
+          {"text": "PASS" if r["pass"] else "FAIL", "class": "pass" if r["pass"] else "fail"}]
+         for r in rows], caption="P(stable) and P(pass) per spec, and the gated bound"))
+    unc = data.get("uncertainty", {})
+    s.blocks.append(table(
+        ["parameter", "nominal", "distribution", "stderr", "interval / bounds", "source",
+         "note"],
+        [[p["name"], fmt(p["nominal"]), p["distribution"], fmt(p["stderr"]),
+          fmt([p["lower"], p["upper"]]) if p["lower"] is not None else "—", p["source"],
+          p["note"]] for p in unc.get("parameters", [])],
+        caption="The uncertain drive model (" + str(unc.get("independence", "")) + "; "
+                + str(unc.get("positivity", "")) + ")"))
+    for loop in ("speed", "torque"):
+        s.blocks.append(b.figure(draw_bode_band, {"loop": loop, "bode": data.get("bode", {})},
+                                 caption=f"{loop} loop: Bode band over the draws with the "
+                                         "nominal curve", nrows=2, size=(6.4, 4.6),
+                                 sharex=True))
+    specs = data.get("specs", {})
+    for metric, unit, spec_of in (
+            ("phase_margin_deg", "deg", lambda lp: specs.get(lp, {}).get("phase_margin_deg")),
+            ("crossover_first_rad_s", "rad/s",
+             lambda lp: specs.get("speed", {}).get("bandwidth_max_rad_s")
+             if lp == "speed" else None)):
+        hist = data.get("histograms", {})
+        values = {lab: hist.get(key, {}).get(metric, []) for key, lab in _HIST}
+        s.blocks.append(b.figure(
+            draw_histograms, {"values": values,
+                              "spec": {lab: spec_of(key.split(".")[0]) for key, lab in _HIST},
+                              "unit": {lab: unit for _, lab in _HIST}},
+            caption=f"Histograms of {metric} over the draws, with the spec line", nrows=2,
+            ncols=2, size=(6.4, 4.6)))
+    s.blocks.append(_methods(data))
+    wc = data.get("worst_case")
+    if wc:
+        s.blocks.append(table(
+            ["verdict number", "worst", "where", "at (parameters)"],
+            [[k, fmt(v["value"]), v["where"], fmt(v["at"])] for k, v in wc.items()],
+            caption="Worst case over the box " + fmt(data.get("box", {}).get("parameters"))))
+    ks = data.get("robust_stability_torque")
+    if ks:
+        s.blocks.append(note(f"Continuous torque loop over the box: {ks['verdict']} "
+                             f"({ks['method']}: {ks['note']})."))
+    if data.get("routh_region"):
+        s.blocks.append(b.figure(draw_routh_band, data["routh_region"],
+                                 caption="(k_τ, i_τ) stability region (Routh, Section 5.3.2): "
+                                         "nominal boundary and the band over the draws"))
+    return s
+
+
+def _methods(data: dict) -> dict:
+    """Linearised against Monte Carlo intervals; flagged where they disagree."""
+    rows = []
+    for key, m in sorted(data.get("metrics", {}).items()):
+        lin, mc = m.get("linearised_interval") or [None, None], m.get("mc_interval")
+        if None in lin or None in (mc or [None]):
+            verdict = "—"
+        else:
+            wl, wm = lin[1] - lin[0], mc[1] - mc[0]
+            verdict = ("agree" if abs(wl - wm) <= 0.25 * max(wm, 1e-300) or max(wl, wm) <= 1e-12
+                       * max(1.0, abs(m["nominal"] or 0)) else "differ: nonlinear over the "
+                       "spread (or a switching crossing)")
+        rows.append([key, fmt(m.get("nominal")), fmt(lin), fmt(mc), verdict])
+    return table(["verdict number", "nominal", "linearised interval", "Monte Carlo interval",
+                  "comparison"], rows,
+                 caption="Linearised (delta method) against Monte Carlo, two-sided, at the "
+                         "confidence of the gate")
