@@ -163,9 +163,9 @@ def check(project: Project, *, identified: str | Path | None = None,
           json_path: str | Path | None = None, junit: str | Path | None = None,
           design: str | Path | None = None, progress: Progress = _quiet,
           robust=None) -> CheckStatus:
-    """Check the specs (``robust``: the gate on the identification's uncertainty,
-    :class:`jointlab.robust_steps.RobustOptions`); with ``design`` (a design.json made on the same model, specs and gains,
-    as in :func:`run`) its evaluations are reused instead of recomputed: same result."""
+    """Check the specs; with ``design`` (a design.json made on the same model, specs and gains,
+    as in :func:`run`) its evaluations are reused instead of recomputed: same result.
+    ``robust`` (:class:`jointlab.robust_steps.RobustOptions`) gates on the uncertainty."""
     from jointlab import design_steps
 
     ident = read_json(identified, what="identified file") if identified else None

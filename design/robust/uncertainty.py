@@ -1,6 +1,7 @@
 """The uncertain drive model: each parameter's distribution, and draws from their joint law.
 
-Sources (one per parameter, as the design used it, :func:`jointlab.design_steps.drive_model_for_design`):
+Sources (one per parameter, as the design used it: ``jointlab.design_steps.
+drive_model_for_design``):
 
 * **Identified, with a standard error** — drawn lognormal, ``theta = theta_0 exp(sigma_rel z)``
   with ``sigma_rel = stderr/theta_0`` and ``z`` standard normal with the fit's *correlation*

@@ -87,7 +87,7 @@ def _bisect(f, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> np.ndarray:
 def _crossings(g: np.ndarray, w: np.ndarray, f) -> tuple[np.ndarray, np.ndarray]:
     """All sign changes of ``g`` (b, m) along the grid, refined: (row index, omega)."""
     s = np.sign(g)
-    rows, j = np.nonzero((s[:, :-1] * s[:, 1:] < 0))
+    rows, j = np.nonzero(s[:, :-1] * s[:, 1:] < 0)
     if rows.size == 0:
         return rows, np.zeros(0)
     om = _bisect(f, w[j], w[j + 1], rows)
