@@ -19,7 +19,8 @@ and settling time of both loops and the torque loop's upper gain margin (the spe
 infinite: ``stability_margins`` returns round-off like 1e14 or NaN for it) over the same
 draws; the error is the largest relative difference of any quantile. ``step_info`` samples
 the response on its own grid, so the step-metric quantiles agree to that grid, not to
-round-off. One core (BLAS threads 1). Last line: ``speedup: <plain time / our time> quantile_error: <max rel diff>``.
+round-off. One core (BLAS threads 1). Last line:
+``speedup: <plain time / our time> quantile_error: <max rel diff>``.
 
     python bench/robust.py [--draws N]
 """
