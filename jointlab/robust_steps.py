@@ -11,8 +11,10 @@ worst value over the box. The three methods and the data of the report go to ``r
 
 from __future__ import annotations
 
+import atexit
 import math
 import re
+import shutil
 import time
 import warnings
 from dataclasses import dataclass
@@ -65,6 +67,7 @@ def identified_for(project, out, *, progress) -> str:
         return str(path)
     progress("robust: no identified.json given; identifying from the project's logs")
     tmp = Path(tempfile.mkdtemp(prefix="jointlab-robust-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)   # nothing left behind
     return str(pipeline.identify(project, out=tmp, progress=progress))
 
 
