@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from reports.figures.robust import draw_bode_band, draw_histograms, draw_routh_band
-from reports.sections import Section, fmt, note, table
+from reports.sections import Section, fmt, items, note, table
 
 _HIST = (("speed.continuous", "speed (continuous)"), ("speed.discrete", "speed (discrete)"),
          ("torque.continuous", "torque (continuous)"), ("torque.discrete", "torque (discrete)"))
@@ -58,6 +58,10 @@ def section(artifacts: dict, b) -> Section:
             caption=f"Histograms of {metric} over the draws, with the spec line", nrows=2,
             ncols=2, size=(6.4, 4.6)))
     s.blocks.append(_methods(data))
+    validity = data.get("validity") or {}
+    if validity:
+        s.blocks.append(items([f"{k}: {v}" for k, v in validity.items()],
+                              caption="Where each method is valid"))
     wc = data.get("worst_case")
     if wc:
         s.blocks.append(table(
