@@ -215,7 +215,7 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
     for key, entry in data["bode"].items():
         H = nom[key + ".bode"][0]
         entry["nominal_mag"] = (20 * np.log10(np.abs(H))).tolist()
-        entry["nominal_phase"] = np.degrees(np.angle(H)).tolist()
+        entry["nominal_phase"] = np.degrees(np.unwrap(np.angle(H))).tolist()
     progress(f"robust: done in {time.perf_counter() - t0:.1f} s ({mc.scheduler})")
     return out_rows, data
 

@@ -39,7 +39,7 @@ def evaluate_chunk(model: UncertainModel, setup: LoopSetup, values: np.ndarray,
     out = evaluate(model.models(values), setup, bode=bode)
     for key in [k for k in out if k.endswith(".bode")]:
         H = out.pop(key)
-        mag, ph = 20 * np.log10(np.abs(H)), np.degrees(np.angle(H))
+        mag, ph = 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H), axis=1))
         out[key + ".mag_min"], out[key + ".mag_max"] = mag.min(axis=0), mag.max(axis=0)
         out[key + ".phase_min"], out[key + ".phase_max"] = ph.min(axis=0), ph.max(axis=0)
     return out

@@ -31,7 +31,7 @@ def draw_bode_band(axes, data: dict) -> None:
     ax_m.axhline(0, color="k", lw=0.5)
     ax_p.axhline(-180, color="k", lw=0.5)
     ax_m.set_ylabel("|L| (dB)")
-    ax_p.set_ylabel("∠L (deg, wrapped)")
+    ax_p.set_ylabel("∠L (deg)")
     ax_p.set_xlabel("ω (rad/s)")
     ax_m.legend(fontsize=7)
 
@@ -45,9 +45,15 @@ def draw_histograms(axes, data: dict) -> None:
             continue
         ax.hist(v, bins=40, color="C0", alpha=0.8)
         spec = num(data["spec"].get(label))
-        if spec is not None:
+        span = max(float(np.ptp(v)), 1e-12 * max(1.0, abs(float(v.mean()))))
+        if spec is not None and abs(spec - float(np.median(v))) <= 10 * span:
             ax.axvline(spec, color="C3", lw=1.5, label=f"spec {spec:g}")
             ax.legend(fontsize=7)
+        elif spec is not None:       # far off: a line there would squash the histogram
+            side = "left" if spec < v.min() else "right"
+            ax.text(0.02 if side == "left" else 0.98, 0.92, f"spec {spec:g}: off scale, "
+                    f"{side}", transform=ax.transAxes, color="C3", fontsize=7,
+                    ha="left" if side == "left" else "right")
         ax.set_xlabel(f"{label} ({data['unit'][label]})")
         ax.set_ylabel("draws")
 

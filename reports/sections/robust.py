@@ -75,7 +75,8 @@ def section(artifacts: dict, b) -> Section:
     if data.get("routh_region"):
         s.blocks.append(b.figure(draw_routh_band, data["routh_region"],
                                  caption="(k_τ, i_τ) stability region (Routh, Section 5.3.2): "
-                                         "nominal boundary and the band over the draws"))
+                                         "nominal boundary and the band over the draws "
+                                         f"(relative width up to {_band_width(data):.2g} %)"))
     return s
 
 
@@ -96,3 +97,11 @@ def _methods(data: dict) -> dict:
                   "comparison"], rows,
                  caption="Linearised (delta method) against Monte Carlo, two-sided, at the "
                          "confidence of the gate")
+
+
+def _band_width(data: dict) -> float:
+    rr = data["routh_region"]
+    ws = [100 * (hi - lo) / nom for lo, hi, nom in zip(rr["band_min"], rr["band_max"],
+                                                       rr["nominal"], strict=True)
+          if None not in (lo, hi, nom) and nom > 0]
+    return max(ws, default=0.0)
