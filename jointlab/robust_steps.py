@@ -168,23 +168,15 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
         box = worstcase.make_box(um, BOX_SIGMA, lin.sensitivity)
         progress(f"robust: worst case over the box of {len(box.names)} parameters "
                  f"({2 ** len(box.names)} vertices)")
-        keys: dict[str, str] = {}
+        keys: list[tuple[str, str]] = [("speed.plant_dc_gain", "min")]
         for r in rows:
             k = _row_key(r)
             if k is None:
                 continue
-            if r["kind"] == "range":
-                keys[k + "|min"], keys[k + "|max"] = "min", "max"
-            else:
-                keys[k] = "min" if r["kind"] in ("min", "equal") else "max"
-        keys["speed.plant_dc_gain"] = "min"
-        raw = worstcase.worst_values(um, setup, box, {k.split("|")[0]: v for k, v in keys.items()
-                                                      if "|" not in k})
-        ranged = {k.split("|")[0] for k in keys if "|" in k}
-        for k in ranged:
-            for kind in ("min", "max"):
-                raw[f"{k}|{kind}"] = worstcase.worst_values(um, setup, box, {k: kind})[k]
-        wc = raw
+            kinds = (("min", "max") if r["kind"] == "range" else
+                     ("min",) if r["kind"] in ("min", "equal") else ("max",))
+            keys += [(k, kind) for kind in kinds if (k, kind) not in keys]
+        wc = worstcase.worst_values(um, setup, box, keys)
         progress("robust: Kharitonov / edge theorem on the continuous torque loop")
         ks = worstcase.robust_stability_torque(um, setup, box)
     out_rows = []
@@ -249,18 +241,17 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
 
 def _wc_bound(r: dict, wc: dict, ks: dict, setup: LoopSetup):
     key = _row_key(r)
+    method = "worst_case(vertices+optimisation)"
     if key is None:                    # control_signal_final: the smallest G_omega(0)
-        dc = wc["speed.plant_dc_gain"].value
-        return setup.speed_spec.max_speed_rad_s / dc, "worst_case(vertices+optimisation)"
+        return setup.speed_spec.max_speed_rad_s / wc["speed.plant_dc_gain|min"].value, method
     if r["kind"] == "equal":
         if key == "torque.continuous.stability_degree":
             return ks["verdict"] != "unstable in the box", ks["method"]
-        v = wc[key].value
-        return bool(np.isfinite(v) and v > 0), "worst_case(vertices+optimisation)"
+        v = wc[key + "|min"].value
+        return bool(np.isfinite(v) and v > 0), method
     if r["kind"] == "range":
-        lo, hi = wc[key + "|min"].value, wc[key + "|max"].value
-        return [lo, hi], "worst_case(vertices+optimisation)"
-    return wc[key].value, "worst_case(vertices+optimisation)"
+        return [wc[key + "|min"].value, wc[key + "|max"].value], method
+    return wc[key + ("|min" if r["kind"] == "min" else "|max")].value, method
 
 
 def _artifact(um, lin, mc, wc, ks, box, rows, setup, options) -> dict[str, Any]:

@@ -193,3 +193,19 @@ def test_edge_search_finds_an_unstable_box(problem, identified):
     some_unstable = max(np.max(np.roots(p).real) for p in P) > 0
     assert some_unstable
     assert res["verdict"] == "unstable in the box"
+
+
+def test_worst_case_search_bounds_dense_sampling_of_the_box(problem, identified):
+    """The worst phase margin and crossover found over the box (vertices + L-BFGS-B) are not
+    beaten by 200 random drives inside the box."""
+    model, sources, setup = problem
+    um = uncertain_model(model, sources, identified)
+    box = worstcase.make_box(um, 3.0, linearised.delta_method(um, setup).sensitivity)
+    keys = [(PM, "min"), ("speed.continuous.crossover_first_rad_s", "max")]
+    wc = worstcase.worst_values(um, setup, box, keys, maxiter=2)
+    U = np.random.default_rng(2).random((200, len(box.names)))
+    got = evaluate(um.models(box.point(U)), setup, loops=("speed",), tags=("continuous",))
+    assert wc[PM + "|min"].value <= got[PM].min() + 1e-9
+    cross = "speed.continuous.crossover_first_rad_s"
+    assert wc[cross + "|max"].value >= got[cross].max() - 1e-9
+    assert set(wc[PM + "|min"].at) == set(box.names)

@@ -212,8 +212,12 @@ def uncertain_model(nominal: DriveModel, sources: Mapping[str, str],
         exp = src.split(":", 1)[1]
         fit = _selected(identified, exp)
         key = _param_key(fit.get("params", {}), name)
+        if key is None:
+            params.append(UncertainParameter(name, v, "", src, "fixed",
+                                             note=f"{exp} fit has no parameter {name!r}"))
+            continue
         p = fit["params"][key]
-        held = name in (fit.get("extra", {}) or {}).get("held", []) if key else False
+        held = name in (fit.get("extra", {}) or {}).get("held", [])
         se, lo, hi = _finite(p.get("stderr")), _finite(p.get("lower")), _finite(p.get("upper"))
         unit = str(p.get("unit", ""))
         if held or se is None:

@@ -22,7 +22,7 @@ the parameters a verdict depends on span the box (zero sensitivity: no vertex do
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,20 +98,24 @@ def make_box(model: UncertainModel, k_sigma: float,
 
 
 def worst_values(model: UncertainModel, setup: LoopSetup, box: Box,
-                 keys: Mapping[str, str], *, maxiter: int = 4) -> dict[str, WorstValue]:
-    """The worst value of each ``keys[key]`` (``"min"``/``"max"``) over the box."""
+                 keys: Sequence[tuple[str, str]], *, maxiter: int = 4
+                 ) -> dict[str, WorstValue]:
+    """The worst value over the box of each ``(key, kind)`` (kind ``"min"``: the smallest
+    value is the worst; ``"max"``: the largest), keyed ``"key|kind"``; the vertices are
+    evaluated once for all."""
     if len(box.names) > 12:
         raise ValueError(f"{len(box.names)} box parameters: more than {MAX_VERTICES} vertices")
     U = box.vertices()
     th = box.point(U)
     at_v = evaluate(model.models(th), setup)
     out = {}
-    for key, kind in keys.items():
+    for key, kind in keys:
         v = np.asarray(at_v[key], float)
         sgn = 1.0 if kind == "min" else -1.0
         if np.isnan(v).any():
             j = int(np.flatnonzero(np.isnan(v))[0])
-            out[key] = WorstValue(key, kind, float("nan"), _at(box, th[j]), "unstable vertex")
+            out[f"{key}|{kind}"] = WorstValue(key, kind, float("nan"), _at(box, th[j]),
+                                              "unstable vertex")
             continue
         j = int(np.argmin(sgn * v))
         best, u_best, where = float(v[j]), U[j], "vertex"
@@ -131,7 +135,8 @@ def worst_values(model: UncertainModel, setup: LoopSetup, box: Box,
                            options={"maxiter": maxiter})
             if np.isfinite(res.fun) and sgn * res.fun < sgn * best - 1e-9 * max(1, abs(best)):
                 best, u_best, where = float(sgn * res.fun), res.x, "interior"
-        out[key] = WorstValue(key, kind, best, _at(box, box.point(u_best[None])[0]), where)
+        out[f"{key}|{kind}"] = WorstValue(key, kind, best,
+                                          _at(box, box.point(u_best[None])[0]), where)
     return out
 
 
