@@ -11,11 +11,7 @@ line 1 when there is no comment block).
 
 from __future__ import annotations
 
-import csv
-import gzip
 import hashlib
-import io
-import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +20,9 @@ import numpy as np
 import pandas as pd
 
 from sysid.config import suggest
+from sysid.csvread import open_table
 from sysid.errors import DataError, UnitError
+from sysid.files import read_bytes
 from sysid.units import scale_to_si
 
 # name -> (rotary SI unit, linear SI unit, meaning)
@@ -198,18 +196,16 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
             raise DataError(f"{path}: {name!r} is not a canonical signal{suggest(name, SIGNALS)}; "
                             f"canonical signals: {', '.join(SIGNALS)}")
 
-    raw = _read_bytes(path)
-    text = _decode(raw, path)
-    body, first_line = _strip_comments(text)
-    delimiter, decimal = _dialect(body, path)
-    header, rows = _split_rows(body, path, delimiter, first_line)
+    raw = read_bytes(path, what="log file", gunzip=True)
+    table = open_table(raw, path)
+    header = list(table.header)
 
     required, optional = KINDS[kind]
     wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
-    frame = _numeric_frame(header, rows, wanted, path, decimal, first_line)
+    frame, line_of = table.read(wanted)
+    del table
 
     warnings: list[str] = []
-    line_of = _line_mapper(first_line)
     frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)
     frame = _convert_units(frame, wanted, units, motion, path, k_t)
 
@@ -227,111 +223,6 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
 
 # --------------------------------------------------------------------------------------------
 # reading
-
-
-def _read_bytes(path: Path) -> bytes:
-    if not path.exists():
-        raise DataError(f"log file {path} does not exist; check the path (relative paths are "
-                        "relative to the project file)")
-    if path.is_dir():
-        raise DataError(f"log file {path} is a directory; give the path of a .csv or .csv.gz file")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"log file {path} cannot be read: {exc.strerror}; check its permissions"
-                        ) from None
-    if path.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
-        try:
-            return gzip.decompress(raw) if raw else raw
-        except (OSError, EOFError, gzip.BadGzipFile) as exc:
-            raise DataError(f"log file {path} is not a valid gzip file ({exc}); "
-                            "re-compress it or give the plain .csv") from None
-    return raw
-
-
-def _decode(raw: bytes, path: Path) -> str:
-    if not raw.strip():
-        raise DataError(f"log file {path} is empty; it needs a header line and data rows")
-    if b"\x00" in raw[:65536]:
-        raise DataError(f"log file {path} is not a text CSV (it contains NUL bytes; binary "
-                        "file?); export the log as comma-separated text")
-    for encoding in ("utf-8-sig", "latin-1"):
-        try:
-            text = raw.decode(encoding)
-            break
-        except UnicodeDecodeError:
-            continue
-    printable = sum(ch.isprintable() or ch in "\r\n\t" for ch in text[:65536])
-    if printable < 0.95 * min(len(text), 65536):
-        raise DataError(f"log file {path} is not a text CSV (mostly non-printable bytes); "
-                        "export the log as comma-separated text")
-    return text
-
-
-def _strip_comments(text: str) -> tuple[str, int]:
-    """Drop leading blank and '#' comment lines; return the rest and its first line number."""
-    lines = text.splitlines(keepends=True)
-    skipped = 0
-    while skipped < len(lines) and (not lines[skipped].strip()
-                                    or lines[skipped].lstrip().startswith("#")):
-        skipped += 1
-    return "".join(lines[skipped:]), skipped + 1
-
-
-_COMMA_DECIMAL = re.compile(r"^\s*[-+]?\d+,\d+([eE][-+]?\d+)?\s*$")
-
-
-def _dialect(body: str, path: Path) -> tuple[str, str]:
-    """Delimiter and decimal mark from the header and a few rows."""
-    sample = body.splitlines()[:50]
-    header = sample[0] if sample else ""
-    counts = {d: header.count(d) for d in (",", ";", "\t")}
-    delimiter = max(counts, key=counts.get)
-    if counts[delimiter] == 0:
-        delimiter = ","  # a single column; validated later
-    decimal = "."
-    if delimiter in (";", "\t"):
-        cells = [c for line in sample[1:] for c in line.split(delimiter)]
-        if any(_COMMA_DECIMAL.match(c) for c in cells):
-            decimal = ","
-    return delimiter, decimal
-
-
-def _split_rows(body: str, path: Path, delimiter: str, first_line: int
-                ) -> tuple[list[str], list[list[str]]]:
-    reader = csv.reader(io.StringIO(body), delimiter=delimiter)
-    try:
-        rows = [row for row in reader]
-    except csv.Error as exc:
-        raise DataError(f"log file {path} is not a readable CSV: {exc}") from None
-    # blank lines come through as []: keep their line numbers but drop them from the data
-    numbered = [(first_line + i, row) for i, row in enumerate(rows) if row]
-    if not numbered:
-        raise DataError(f"log file {path} is empty; it needs a header line and data rows")
-    (_, header), data = numbered[0], numbered[1:]
-    header = [h.strip() for h in header]
-    if not data:
-        raise DataError(f"log file {path} has a header ({', '.join(header)}) but no data rows")
-    if any(not h for h in header):
-        raise DataError(f"log file {path}: the header (line {first_line}) has an empty column "
-                        "name; name every column")
-    dupes = sorted({h for h in header if header.count(h) > 1})
-    if dupes:
-        raise DataError(f"log file {path}: the header has duplicated column names "
-                        f"{', '.join(dupes)}; make them unique")
-    bad = [(line, len(row)) for line, row in data if len(row) != len(header)]
-    if bad:
-        shown = ", ".join(f"line {line} has {n}" for line, n in bad[:5])
-        more = f" and {len(bad) - 5} more lines" if len(bad) > 5 else ""
-        raise DataError(f"log file {path}: ragged rows: the header has {len(header)} fields but "
-                        f"{shown}{more}; fix or remove those rows")
-    return header, [row for _, row in data]
-
-
-def _line_mapper(first_line: int):
-    # data row i (0-based, after the header) is on file line first_line + 1 + i when the file has
-    # no blank lines inside; blank lines inside the data are rare enough to be ignored here.
-    return lambda i: first_line + 1 + int(i)
 
 
 def _select_signals(header: list[str], columns: dict[str, str], required: tuple[str, ...],
@@ -381,29 +272,6 @@ def _select_signals(header: list[str], columns: dict[str, str], required: tuple[
                                 f"{suggest(col, header)}; the file has columns {', '.join(header)}")
             wanted[name] = col
     return wanted
-
-
-def _numeric_frame(header: list[str], rows: list[list[str]], wanted: Mapping[str, str],
-                   path: Path, decimal: str, first_line: int) -> pd.DataFrame:
-    line_of = _line_mapper(first_line)
-    data = {}
-    for name, col in wanted.items():
-        idx = header.index(col)
-        cells = pd.Series([row[idx].strip() for row in rows], dtype="string")
-        if decimal == ",":
-            cells = cells.str.replace(",", ".", regex=False)
-        values = pd.to_numeric(cells, errors="coerce").astype(float)
-        empty = cells.isna() | (cells == "") | cells.str.lower().isin(
-            ["nan", "na", "inf", "+inf", "-inf", "infinity", "-infinity"])
-        bad = np.flatnonzero(values.isna().to_numpy() & ~empty.to_numpy())
-        if bad.size:
-            examples = ", ".join(f"line {line_of(i)}: {rows[i][idx].strip()!r}" for i in bad[:3])
-            label = repr(col) if col == name else f"{col!r} ({name})"
-            raise DataError(f"log file {path}: column {label} has {bad.size} "
-                            f"non-numeric cell{'s' if bad.size > 1 else ''} ({examples}); "
-                            "fix them or remove those rows")
-        data[name] = values.to_numpy()
-    return pd.DataFrame(data)
 
 
 def _runs(indices: np.ndarray, line_of) -> str:

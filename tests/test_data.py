@@ -155,7 +155,7 @@ def test_header_only(tmp_path):
 def test_binary_garbage(tmp_path):
     data = bytes(np.random.default_rng(1).integers(0, 256, 2000, dtype=np.uint8))
     msg = load_bad(write(tmp_path, "b.csv", data))
-    assert "not a text CSV" in msg
+    assert "not a CSV log" in msg
 
 
 def test_bad_gzip(tmp_path):
@@ -184,7 +184,7 @@ def test_missing_mapped_column_suggests(tmp_path):
 def test_non_numeric_cells(tmp_path):
     text = GOOD + "0.010,abc,1\n"
     msg = load_bad(write(tmp_path, "n.csv", text))
-    assert "'omega_m'" in msg and "non-numeric" in msg and "line 12" in msg and "abc" in msg
+    assert "'omega_m'" in msg and "non-numeric" in msg and "line 12" in msg and "abc" not in msg  # no cell content is quoted (issue 12)
 
 
 @pytest.mark.parametrize("cell,label", [("nan", "NaN"), ("", "NaN"), ("inf", "infinite")])
