@@ -74,10 +74,10 @@ def run(project: str | None, out: str | None) -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
 def identify(project: str, out: str | None) -> None:
     """Fit every experiment of PROJECT; writes OUT/identified.json."""
-    from jointlab import pipeline
+    from jointlab import runner
 
     proj = _project(project)
-    path = pipeline.identify(proj, out=_out_dir(out, proj), progress=_progress)
+    path = runner.identify(proj, out=_out_dir(out, proj), progress=_progress)
     click.echo(f"wrote {path}")
 
 
@@ -88,11 +88,11 @@ def identify(project: str, out: str | None) -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
 def design(project: str, identified: str | None, out: str | None) -> None:
     """Design the speed, torque and position loops; writes OUT/design.json."""
-    from jointlab import pipeline
+    from jointlab import runner
 
     proj = _project(project)
-    path = pipeline.design(proj, out=_out_dir(out, proj), identified=identified,
-                           progress=_progress)
+    path = runner.design(proj, out=_out_dir(out, proj), identified=identified,
+                         progress=_progress)
     click.echo(f"wrote {path}")
 
 
@@ -104,11 +104,11 @@ def design(project: str, identified: str | None, out: str | None) -> None:
 @click.option("--junit", type=click.Path(dir_okay=False), help="Write JUnit XML here.")
 def check(project: str, identified: str | None, json_path: str | None, junit: str | None) -> None:
     """Check the firmware gains written in PROJECT against every spec (exit 1 on a failure)."""
-    from jointlab import pipeline
+    from jointlab import runner
 
     proj = _project(project)
-    status = pipeline.check(proj, identified=identified, json_path=json_path, junit=junit,
-                            progress=_progress)
+    status = runner.check(proj, identified=identified, json_path=json_path, junit=junit,
+                          progress=_progress)
     click.echo(status.table)
     if not status.passed:
         raise CheckFailed(status.summary)
@@ -157,8 +157,15 @@ def datasets_generate(out: str | None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: maps errors to exit codes and one ``error:`` line."""
+    from jointlab.signals import Interrupted, handle_signals
+
     try:
-        cli.main(args=argv, prog_name="jointlab", standalone_mode=False)
+        with handle_signals():
+            cli.main(args=argv, prog_name="jointlab", standalone_mode=False)
+    except Interrupted as exc:
+        click.echo(f"error: interrupted by {exc.name}; nothing was written (the output is as "
+                   "it was before)", err=True)
+        return exc.exit_code
     except CheckFailed as exc:
         click.echo(f"error: check failed: {exc}", err=True)
         return EXIT_CHECK_FAILED
@@ -166,14 +173,14 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"error: {exc}", err=True)
         return EXIT_BAD_INPUT
     except click.exceptions.Abort:
-        click.echo("error: aborted", err=True)
-        return EXIT_BAD_INPUT
+        click.echo("error: interrupted", err=True)
+        return 128 + 2  # SIGINT, as the shell reports it
     except click.exceptions.ClickException as exc:
         click.echo(f"error: {exc.format_message()} (see jointlab --help)", err=True)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         click.echo("error: interrupted", err=True)
-        return EXIT_BAD_INPUT
+        return 128 + 2
     except Exception as exc:  # a bug: still one line, the traceback on request
         if os.environ.get("JOINTLAB_DEBUG"):
             raise

@@ -112,12 +112,14 @@ def _rel(path: Path, root: Path) -> str:
 # identify
 
 
-def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``)."""
+def identify(project: Project, *, out: Path, progress: Progress = _quiet,
+             loaded: dict[str, LoadedExperiment] | None = None) -> Path:
+    """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``).
+    ``loaded``: the logs already loaded by :func:`load_logs` (``run`` validates them first)."""
     from jointlab import identify_steps
 
     progress(f"identify: {project.name} ({len(project.experiments)} experiments)")
-    loaded = load_logs(project)
+    loaded = load_logs(project) if loaded is None else loaded
     missing = [f"{item.experiment.name} ({item.experiment.kind})" for item in loaded.values()
                if item.experiment.kind not in identify_steps.STEPS]
     if missing:
@@ -179,48 +181,24 @@ def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
 
 
 def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json."""
-    from design.bio.analysis import run_bio_analyses
-    from design.muscle.analysis import run_muscle_analyses
+    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json.
+    The two run as separate worker processes (:mod:`jointlab.runner`)."""
     from design.muscle.config import default_muscle_config_path, load_muscle_config
+    from jointlab.paths import check_output_dir
+    from jointlab.runner import merge_muscle, muscle_tasks
+    from jointlab.workers import Workers
 
     config = load_muscle_config(muscle_file or default_muscle_config_path())
-    result = run_muscle_analyses(config, progress=progress).to_dict()
-    bio = run_bio_analyses(progress=progress).to_dict()
-    clash = sorted(set(result) & set(bio))
-    if clash:  # pragma: no cover - a programming error, not a user's
-        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
-    result.update(bio)
+    check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
+                     artifacts=("muscle.json",))
+    with Workers(muscle_tasks(config)) as workers:
+        result = merge_muscle(workers.result("muscle"), workers.result("bio"))
     return write_json(out / "muscle.json", result)
 
 
-def _stderr_progress(message: str) -> None:
-    import sys
-
-    print(f"  {message}", file=sys.stderr, flush=True)
-
-
 def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
-    """The whole pipeline; the report is written even when a check fails."""
-    t0 = time.perf_counter()
-    # The muscle branch does not depend on the drive's identification: on a second core it runs
-    # beside identify → design (the machine this is built for has two).
-    pending = None
-    if project.muscle is not None:
-        from concurrent.futures import ProcessPoolExecutor
+    """The whole pipeline as one transaction (:func:`jointlab.runner.run`); the report is
+    written even when a check fails."""
+    from jointlab import runner
 
-        pool = ProcessPoolExecutor(max_workers=1)
-        pending = pool.submit(muscle, project.muscle, out=out, progress=_stderr_progress)
-    try:
-        identify(project, out=out, progress=progress)
-        design(project, out=out, progress=progress)
-    finally:
-        if pending is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-    if pending is not None:
-        pending.result()  # re-raises a muscle-branch error here
-    status = check(project, identified=out / "identified.json", json_path=out / "checks.json",
-                   junit=out / "checks.xml", design=out / "design.json", progress=progress)
-    path = report(project, out=out, progress=progress)
-    progress(f"done in {time.perf_counter() - t0:.1f} s: {path}")
-    return status
+    return runner.run(project, out=out, progress=progress)

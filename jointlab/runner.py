@@ -1,0 +1,173 @@
+"""``jointlab run`` as a transaction over three worker processes (issue 12, issue 16).
+
+1. Before anything is computed: every input file is a regular file within the size limits,
+   ``--out`` can be written and overwrites no input, the muscle file parses
+   (:func:`preflight`). The project file itself was validated when it was loaded.
+2. The muscle analyses (Chapters 2–3) and the bio-inspired analyses (Chapters 3–5) do not
+   depend on the drive's identification: they start at once, as two tasks, so that with the
+   drive branch there are three tasks that balance on two cores.
+3. Meanwhile every log is loaded and validated (no fit has run yet); only then does the drive
+   branch (identify → design → check) start, with the logs handed over.
+4. ``muscle.json`` and ``report.html`` are written when all three are back, into the
+   transaction's temporary folder, which is then moved in place (:mod:`jointlab.transaction`).
+
+Any error, SIGINT or SIGTERM on the way stops every worker (:mod:`jointlab.workers`) and removes
+the temporary folder: ``--out`` is as it was before the run.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from jointlab.project import Project
+from jointlab.transaction import OutputTransaction
+from jointlab.workers import Task, Workers
+from sysid.errors import ProjectError
+from sysid.files import SMALL_FILE_LIMIT, check_regular_file
+
+Progress = Callable[[str], None]
+
+
+def stderr_progress(message: str) -> None:
+    print(f"  {message}", file=sys.stderr, flush=True)
+
+
+def run_inputs(project: Project) -> list[Path]:
+    """Every file the project names (the project file, logs, validation logs, muscle file)."""
+    paths = [project.path]
+    for exp in project.experiments.values():
+        paths += [*exp.files, *exp.validation]
+    if project.muscle is not None:
+        paths.append(project.muscle)
+    return paths
+
+
+def preflight(project: Project):
+    """Check every input file of the project before a byte of work; returns the parsed muscle
+    configuration (None without ``[muscle]``)."""
+    for exp in project.experiments.values():
+        for path in (*exp.files, *exp.validation):
+            check_regular_file(path, what=f"[experiments.{exp.name}] log file")
+    if project.muscle is None:
+        return None
+    from design.muscle.config import load_muscle_config
+
+    check_regular_file(project.muscle, what="[muscle].file", limit=SMALL_FILE_LIMIT,
+                       error=ProjectError)
+    return load_muscle_config(project.muscle)
+
+
+# --------------------------------------------------------------------------------------------
+# the three tasks (module level: they run in spawned processes)
+
+
+def muscle_task(config) -> dict:
+    from design.muscle.analysis import run_muscle_analyses
+
+    return run_muscle_analyses(config, progress=stderr_progress).to_dict()
+
+
+def bio_task() -> dict:
+    from design.bio.analysis import run_bio_analyses
+
+    return run_bio_analyses(progress=stderr_progress).to_dict()
+
+
+def drive_task(project: Project, loaded: dict, out: Path):
+    """identify → design → check into ``out`` (the transaction's folder); the CheckStatus."""
+    from jointlab import pipeline
+
+    pipeline.identify(project, out=out, loaded=loaded, progress=stderr_progress)
+    pipeline.design(project, out=out, progress=stderr_progress)
+    return pipeline.check(project, identified=out / "identified.json",
+                          json_path=out / "checks.json", junit=out / "checks.xml",
+                          design=out / "design.json", progress=stderr_progress)
+
+
+def merge_muscle(muscle: dict, bio: dict) -> dict:
+    """muscle.json: the muscle analyses and the bio-inspired ones side by side."""
+    clash = sorted(set(muscle) & set(bio))
+    if clash:  # pragma: no cover - a programming error, not a user's
+        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
+    return {**muscle, **bio}
+
+
+def muscle_tasks(config) -> list[Task]:
+    return [Task("muscle", muscle_task, (config,)), Task("bio", bio_task)]
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def run(project: Project, *, out: Path, progress: Progress):
+    """The whole pipeline as one transaction; returns the CheckStatus (report written even
+    when a check fails)."""
+    from jointlab import pipeline
+    from jointlab.artifacts import write_json
+
+    t0 = time.perf_counter()
+    config = preflight(project)
+    with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
+            Workers(muscle_tasks(config) if config is not None else []) as workers:
+        progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
+        loaded = pipeline.load_logs(project)
+        workers.start(Task("drive", drive_task, (project, loaded, tx.path)))
+        del loaded
+        status = workers.result("drive")
+        if config is not None:
+            write_json(tx.path / "muscle.json",
+                       merge_muscle(workers.result("muscle"), workers.result("bio")))
+        pipeline.report(project, out=tx.path, progress=progress)
+        tx.commit()
+    progress(f"done in {time.perf_counter() - t0:.1f} s: {out / 'report.html'}")
+    return status
+
+
+# --------------------------------------------------------------------------------------------
+# the single-stage verbs: the same output checks, before the work
+
+
+def identify(project: Project, *, out: Path, progress: Progress) -> Path:
+    """``jointlab identify``: provenance.json and identified.json, moved in together."""
+    from jointlab import pipeline
+
+    preflight_logs_only(project)
+    with OutputTransaction(out, inputs=run_inputs(project),
+                           artifacts=("provenance.json", "identified.json")) as tx:
+        pipeline.identify(project, out=tx.path, progress=progress)
+        tx.commit()
+    return out / "identified.json"
+
+
+def preflight_logs_only(project: Project) -> None:
+    for exp in project.experiments.values():
+        for path in (*exp.files, *exp.validation):
+            check_regular_file(path, what=f"[experiments.{exp.name}] log file")
+
+
+def design(project: Project, *, out: Path, identified: str | None, progress: Progress) -> Path:
+    from jointlab import pipeline
+    from jointlab.paths import check_output_dir
+
+    inputs = run_inputs(project) + ([Path(identified)] if identified else [])
+    check_output_dir(out, inputs=inputs, artifacts=("design.json",))
+    return pipeline.design(project, out=out, identified=identified, progress=progress)
+
+
+def check(project: Project, *, identified: str | None, json_path: str | None,
+          junit: str | None, progress: Progress):
+    from jointlab import pipeline
+    from jointlab.paths import check_output_file
+    from sysid.errors import ArtifactError
+
+    inputs = run_inputs(project) + ([Path(identified)] if identified else [])
+    if json_path and junit and Path(json_path).absolute() == Path(junit).absolute():
+        raise ArtifactError(f"--json and --junit are the same file {json_path}; give two paths")
+    for path, what in ((json_path, "--json file"), (junit, "--junit file")):
+        if path:
+            check_output_file(Path(path), what=what, inputs=inputs)
+    return pipeline.check(project, identified=identified, json_path=json_path, junit=junit,
+                          progress=progress)
