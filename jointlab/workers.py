@@ -30,7 +30,7 @@ _POLL_S = 0.1
 
 @dataclass(frozen=True)
 class Task:
-    """``fn(*args, **kwargs)`` run in a worker; ``fn`` and the arguments must pickle."""
+    """``fn(*args, **kwargs)`` run in a worker; its result (or exception) must pickle."""
 
     name: str
     fn: Callable[..., Any]
@@ -52,8 +52,7 @@ def _watch_parent(parent: int) -> None:
 def _child(conn: Connection, task: Task, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us; no half-sent results
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    # started with both blocked (see Workers.__enter__): a Ctrl-C during the interpreter's start
-    # must not print a KeyboardInterrupt traceback; a pending SIGTERM now ends us
+    # forked with both blocked (see Workers.start); a pending SIGTERM now ends us
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     try:
@@ -78,7 +77,11 @@ class Workers:
     block stops whatever still runs (always, also on an exception or a signal)."""
 
     def __init__(self, tasks: list[Task]):
-        self._ctx = mp.get_context("spawn")  # no inherited locks or threads, same on every OS
+        # fork: the child starts with the parent's signal mask (blocked in start(), so no
+        # signal can reach it before it has set its own handlers; spawn resets the mask and a
+        # Ctrl-C during the new interpreter's imports printed a traceback) and with the
+        # arguments in memory (no pickling of large logs). The parent has no threads then.
+        self._ctx = mp.get_context("fork")
         self._tasks = tasks
         self._procs: dict[str, Any] = {}
         self._conns: dict[str, Connection] = {}
