@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from jointlab.validation import check_design_table, check_name, check_options
 from sysid.config import check_keys, get_number, get_str, get_table, read_toml, suggest
 from sysid.data import KINDS, NAN_POLICIES, SIGNALS, Log, load_log
 from sysid.errors import ProjectError
+from sysid.files import check_path_text
 
 TOP_KEYS = ("name", "description", "drive", "experiments", "design", "muscle", "report")
 DRIVE_KEYS = ("motion", "model", "gear_ratio", "motor", "params")
@@ -120,8 +122,7 @@ def load_project(path: str | Path) -> Project:
     name = get_str(data, "name", where="", file=path)
     if not name:
         raise ProjectError(f"{path}: the project needs a name = \"...\" at the top level")
-    if any(ch in name for ch in "/\\") or name in (".", ".."):
-        raise ProjectError(f"{path}: name {name!r} is used as a folder name; avoid / and \\")
+    check_name(name, where="name", file=path, portable=True)
     drive = _drive(get_table(data, "drive", where="", file=path), path)
     experiments = {
         exp_name: _experiment(exp_name, table, path)
@@ -163,7 +164,11 @@ def _drive(table: dict, file: Path) -> Drive:
 def _path(value: Any, file: Path, where: str) -> Path:
     if not isinstance(value, str) or not value:
         raise ProjectError(f"{file}: {where} must be a file path string, found {value!r}")
-    return (file.parent / value).resolve()
+    check_path_text(value, what=f"{file}: {where}", error=ProjectError)
+    try:
+        return (file.parent / value).resolve()
+    except (OSError, RuntimeError):  # a symbolic-link loop: said by the file check
+        return (file.parent / value).absolute()
 
 
 def _paths(value: Any, file: Path, where: str) -> tuple[Path, ...]:
@@ -187,6 +192,7 @@ def _str_map(table: dict, key: str, where: str, file: Path, *, values: str) -> d
 
 
 def _experiment(name: str, table: Any, file: Path) -> Experiment:
+    check_name(name, where="[experiments] table name", file=file, portable=False)
     where = f"[experiments.{name}]"
     if not isinstance(table, dict):
         raise ProjectError(f"{file}: {where} must be a table")
@@ -207,6 +213,7 @@ def _experiment(name: str, table: Any, file: Path) -> Experiment:
         if key in options:
             sub = get_table(table, key, where=where, file=file)
             options[key] = {k: get_number(sub, k, where=f"{where}.{key}", file=file) for k in sub}
+    check_options(kind, options, where=where, file=file)
     return Experiment(
         name=name, kind=kind,
         files=_paths(table["file"], file, f"{where}.file"),
@@ -248,5 +255,6 @@ def _design(table: dict, file: Path) -> dict[str, dict[str, Any]]:
                                       choices=("free", "clamped"))
             else:
                 values[key] = get_number(sub, key, where=where, file=file, minimum=0.0)
+        check_design_table(loop, values, where=where, file=file)
         design[loop] = values
     return design
