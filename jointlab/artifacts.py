@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from sysid.errors import ArtifactError
+from sysid.files import read_bytes
 from sysid.results import plain
 
 
@@ -39,12 +40,23 @@ def write_json(path: str | Path, data: Any) -> Path:
     return write_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
 
 
-def read_json(path: str | Path, *, what: str) -> dict:
+#: largest JSON artifact read back (the default run's are a few MB)
+JSON_SIZE_LIMIT = 256 << 20
+
+
+def read_json(path: str | Path, *, what: str) -> Any:
+    """Parsed JSON of a regular file (special files and oversized files refused unread)."""
     path = Path(path)
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise ArtifactError(f"{what} {path} does not exist; run the step that writes it first "
                             "(e.g. jointlab identify PROJECT)")
+    raw = read_bytes(path, what=what, limit=JSON_SIZE_LIMIT, error=ArtifactError)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ArtifactError(f"{what} {path} is not readable JSON ({exc}); regenerate it") from None
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ArtifactError(f"{what} {path} is not UTF-8 text; regenerate it") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
+        where = f"line {exc.lineno}, column {exc.colno}: {exc.msg}" if isinstance(
+            exc, json.JSONDecodeError) else "nested too deeply"
+        raise ArtifactError(f"{what} {path} is not valid JSON ({where}); regenerate it"
+                            ) from None

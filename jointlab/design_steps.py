@@ -132,7 +132,40 @@ def check_inputs(project, model: DriveModel) -> dict:
     return json.loads(json.dumps(plain(data), allow_nan=False))
 
 
-def design(project, *, identified, progress=_quiet) -> dict:
+def gain_sources(project) -> dict[str, str]:
+    """Per loop, which gains ``check`` evaluates and where they come from (checks.json,
+    design.json and every JUnit testcase state it)."""
+    out = {}
+    for loop in ("speed", "torque", "position"):
+        gains = project.gains(loop)
+        if gains:
+            shown = ", ".join(f"{k} = {v:g}" for k, v in gains.items())
+            out[loop] = f"firmware: [design.{loop}].gains of {project.path.name} ({shown})"
+        else:
+            out[loop] = (f"designed: the project has no [design.{loop}].gains, so the gains "
+                         "jointlab designs were checked")
+    return out
+
+
+def plausibility_rows(identified: dict | None) -> list[dict]:
+    """One failing check row per experiment whose selected fit is marked ``plausible: false``
+    (sign, conditioning: sysid.results.plausibility): the gate does not pass on it."""
+    rows = []
+    for name, entry in (identified or {}).items():
+        sel = entry["selected"]
+        model = sel["model"] if isinstance(sel, dict) else sel
+        fit = entry["models"][model]
+        if fit.get("plausible", True) is False or entry.get("plausible", True) is False:
+            why = "; ".join(fit.get("plausibility") or entry.get("plausibility") or []) or \
+                "marked implausible"
+            rows.append({"loop": "identification", "name": f"{name}.plausible",
+                         "required": True, "achieved": False, "pass": False, "unit": "",
+                         "kind": "plausible fit", "source": f"identified:{name}",
+                         "note": f"{name} ({model}): {why}"})
+    return rows
+
+
+def design(project, *, identified, progress=_quiet, identified_from: str | None = None) -> dict:
     """Design the speed and torque PI, check the PD ranges and the impedance; the firmware
     gains of the project (if any) are evaluated too. Returns the design.json content."""
     t0 = time.perf_counter()
@@ -176,7 +209,8 @@ def design(project, *, identified, progress=_quiet) -> dict:
             k_p_range=tuple(pspec.k_p_range), d_p_range=tuple(pspec.d_p_range)).to_dict()
     out: dict[str, Any] = {
         "project": project.name, "drive": model.to_dict(), "parameter_sources": sources,
-        "identified": identified is not None, "plant_options": DEFAULT_OPTIONS.to_dict(),
+        "identified": identified is not None, "identified_from": identified_from,
+        "gain_sources": gain_sources(project), "plant_options": DEFAULT_OPTIONS.to_dict(),
         "speed": {**speed.to_dict(), "firmware": speed_fw.to_dict() if speed_fw else None},
         "torque": {**torque.to_dict(), "firmware": torque_fw.to_dict() if torque_fw else None},
         "position": position.to_dict(), "impedance": imp.to_dict(),
@@ -255,14 +289,14 @@ def _fmt(v: Any) -> str:
 
 
 def check(project, *, identified, design=None, json_path=None, junit=None,
-          progress=_quiet) -> CheckStatus:
+          progress=_quiet, identified_from: str | None = None) -> CheckStatus:
     """Evaluate the project's gains (firmware, else the designed ones) against every spec;
     write checks.json / JUnit XML when asked. Fails when any spec fails.
 
     ``design`` is an optional design.json content: when it was made on the same identified
     model, plant options, specs and gains (its ``check_inputs``), its evaluations are reused
     instead of recomputed (``jointlab run``); the rows are identical either way."""
-    model, _ = drive_model_for_design(project, identified)
+    model, sources = drive_model_for_design(project, identified)
     sspec, tspec, pspec = _specs(project)
     fw_s, fw_t, fw_p = (project.gains(loop) for loop in ("speed", "torque", "position"))
     rows = None
@@ -273,13 +307,16 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
                  "check: design.json was made on other inputs; evaluating")
     if rows is None:
         rows = _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress)
+    rows = plausibility_rows(identified) + rows
     failed = [r for r in rows if not r["pass"]]
+    gsrc = gain_sources(project)
     data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
-            "checks": rows}
+            "identified_from": identified_from, "parameter_sources": sources,
+            "gain_sources": gsrc, "checks": rows}
     if json_path:
         write_json(Path(json_path), data)
     if junit:
-        write_text(Path(junit), _junit(rows))
+        write_text(Path(junit), _junit(rows, gsrc))
     header = f"{'loop':<9} {'spec':<34} {'required':>18} {'achieved':>12} {'unit':<10} result"
     lines = [header, "-" * len(header)]
     for r in rows:
@@ -294,14 +331,20 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     return CheckStatus(passed=not failed, summary=summary, table="\n".join(lines))
 
 
-def _junit(rows: list[dict]) -> str:
+def _junit(rows: list[dict], sources: dict[str, str]) -> str:
     suite = ET.Element("testsuite", name="jointlab check", tests=str(len(rows)),
                        failures=str(sum(not r["pass"] for r in rows)), errors="0")
     for r in rows:
         case = ET.SubElement(suite, "testcase", classname=r["loop"], name=r["name"])
+        # every testcase says which gains it tested: a reader of one case must not assume
+        source = sources.get(r["loop"], r["source"])
+        props = ET.SubElement(case, "properties")
+        ET.SubElement(props, "property", name="gain_source", value=r["source"])
         if not r["pass"]:
             f = ET.SubElement(case, "failure", message=(
                 f"{r['loop']}.{r['name']}: required {_fmt(r['required'])} ({r['kind']}), "
                 f"achieved {_fmt(r['achieved'])} {r['unit']} [{r['source']}]"))
             f.text = r["note"] or ""
+        label = "gains" if r["loop"] in sources else "source"
+        ET.SubElement(case, "system-out").text = f"{label}: {source}"
     return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

@@ -117,6 +117,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``).
     ``loaded``: the logs already loaded by :func:`load_logs` (``run`` validates them first)."""
     from jointlab import identify_steps
+    from jointlab.identified import mark_plausibility
 
     progress(f"identify: {project.name} ({len(project.experiments)} experiments)")
     loaded = load_logs(project) if loaded is None else loaded
@@ -132,8 +133,8 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     for name in order:
         item = loaded[name]
         t0 = time.perf_counter()
-        results[name] = identify_steps.STEPS[item.experiment.kind](project, item, progress,
-                                                                   results)
+        results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
+            project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
     write_json(out / "provenance.json", provenance(project, loaded))
     return write_json(out / "identified.json", {name: results[name] for name in loaded})
@@ -154,10 +155,11 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
            progress: Progress = _quiet) -> Path:
     from jointlab import design_steps
 
-    ident = read_json(identified, what="identified file") if identified else None
-    if ident is None and (out / "identified.json").is_file():
-        ident = read_json(out / "identified.json", what="identified file")
-    result = design_steps.design(project, identified=ident, progress=progress)
+    if identified is None and (out / "identified.json").is_file():
+        identified = out / "identified.json"
+    ident = _read_identified(identified, project)
+    result = design_steps.design(project, identified=ident, progress=progress,
+                                 identified_from=str(identified) if identified else None)
     return write_json(out / "design.json", result)
 
 
@@ -168,10 +170,21 @@ def check(project: Project, *, identified: str | Path | None = None,
     as in :func:`run`) its evaluations are reused instead of recomputed: same result."""
     from jointlab import design_steps
 
-    ident = read_json(identified, what="identified file") if identified else None
+    ident = _read_identified(identified, project)
     des = read_json(design, what="design file") if design else None
     return design_steps.check(project, identified=ident, design=des, json_path=json_path,
-                              junit=junit, progress=progress)
+                              junit=junit, progress=progress,
+                              identified_from=str(identified) if identified else None)
+
+
+def _read_identified(path: str | Path | None, project: Project) -> dict | None:
+    """A validated identified.json (never silently dropped for the thesis values), or None."""
+    from jointlab.identified import validate_identified
+
+    if path is None:
+        return None
+    return validate_identified(read_json(path, what="identified file"), project,
+                               source=str(path))
 
 
 def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:

@@ -72,6 +72,8 @@ __all__ = ["ElastomerFit", "DiscreteECMResult", "PARAMS", "UNITS", "simulate_ecm
            "excited_band", "discrete_ecm", "frequency_response_band", "torsion_of"]
 
 PARAMS = ("k1", "k2", "k3", "d1", "d2")
+#: sign constraints of the ECM (eq. 5.1): springs and dampers are positive
+PLAUSIBLE = {name: ">0" for name in PARAMS}
 UNITS = {"k1": "N*m/rad", "k2": "N*m/rad", "k3": "N*m/rad", "d1": "N*m*s/rad",
          "d2": "N*m*s/rad"}
 #: lowest number of samples per record (two initial states + a meaningful residual)
@@ -608,7 +610,8 @@ class ElastomerFit:
             fit_percent={"tau_l": total_fit}, residual_rms={"tau_l": float(
                 np.sqrt(np.mean(resid ** 2))), **{f"tau_l:{k}": v for k, v in res_rms.items()}},
             status=status, success=bool(sol.status > 0), iterations=int(sol.nfev),
-            solve_time_s=solve_time, diagnostics=diagnostics, extra=extra)
+            solve_time_s=solve_time, diagnostics=diagnostics, extra=extra,
+        ).checked(rules=PLAUSIBLE, jac=jac)
         return self
 
     def predict(self, log: Log) -> np.ndarray:

@@ -429,6 +429,9 @@ PARAM_NAMES = {
     "coulomb_viscous_asym": ("F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg"),
     "stribeck": ("F_vd", "F_vs", "F_s", "omega_s"),
 }
+#: sign constraints: every friction level and viscous coefficient opposes the motion
+PLAUSIBLE = {"F_vl": ">=0", "F_vd": ">=0", "F_vs": ">=0", "F_vd_pos": ">=0", "F_vs_pos": ">=0",
+             "F_vd_neg": ">=0", "F_vs_neg": ">=0", "F_s": ">=0", "omega_s": ">0"}
 _UNIT_KIND = {"F_vl": "visc", "F_vd": "visc", "F_vs": "force", "F_vd_pos": "visc",
               "F_vs_pos": "force", "F_vd_neg": "visc", "F_vs_neg": "force", "F_s": "force",
               "omega_s": "speed"}
@@ -677,7 +680,7 @@ class FrictionFit:
 
         results = {m: self._result(r, w, tau, table, crit[m], runs[m], weighted, s_star)
                    for m, r in raw.items()}
-        selected, reason = self._select(crit, runs)
+        selected, reason = self._select(crit, runs, results)
 
         self.plateaus_ = table
         self.results_ = results
@@ -874,16 +877,22 @@ class FrictionFit:
             residual_rms={torque_name: float(np.sqrt(np.mean(r.resid ** 2)))},
             status=r.status, success=r.status == "converged", iterations=r.iterations,
             solve_time_s=r.time_s,
-            diagnostics=identifiability(params, r.cov) + r.notes, extra=_plain(extra))
+            diagnostics=identifiability(params, r.cov) + r.notes, extra=_plain(extra),
+        ).checked(rules=PLAUSIBLE,
+                  jac=_stribeck_jac(r.p, w) if r.model == "stribeck" else _design(r.model, w))
 
-    def _select(self, crit: Mapping[str, float], runs: Mapping[str, dict]) -> tuple[str, str]:
-        """Lowest criterion among the models whose residuals show no structure."""
+    def _select(self, crit: Mapping[str, float], runs: Mapping[str, dict],
+                results: Mapping[str, FitResult]) -> tuple[str, str]:
+        """Lowest criterion among the plausible models whose residuals show no structure."""
         def structured(m):
             p = runs[m]["p"]
             return p is not None and p < RUNS_ALPHA
 
-        clean = [m for m in crit if not structured(m)]
-        pool = clean or list(crit)
+        # a model with friction of the wrong sign or undetermined parameters is chosen only
+        # when no model is plausible (and then the entry is marked so: check fails on it)
+        candidates = [m for m in crit if results[m].plausible] or list(crit)
+        clean = [m for m in candidates if not structured(m)]
+        pool = clean or candidates
         best = min(pool, key=lambda m: crit[m])
         label = self.criterion.upper()
         parts = []

@@ -38,6 +38,8 @@ from sysid.results import (
 from sysid.results import plain as _plain
 
 MODELS = ("linear", "cubic")
+#: sign constraint: the (initial) stiffness is positive; the cubic term may soften or stiffen
+PLAUSIBLE = {"k_fs": ">0", "k_fs1": ">0"}
 COVARIANCES = ("hac", "ols")
 
 
@@ -161,8 +163,10 @@ class StiffnessFit:
                 extra=_plain({"bic": bic[model], "torsion": how, "covariance": self.covariance,
                               "residual_lag1_correlation": lag1,
                               "torsion_range_rad": [float(x.min()), float(x.max())],
-                              "torque_range": [float(tau.min()), float(tau.max())]}))
-        order = sorted(bic, key=bic.get)
+                              "torque_range": [float(tau.min()), float(tau.max())]}),
+            ).checked(rules=PLAUSIBLE, jac=X)
+        # a physically impossible fit is never chosen over a possible one
+        order = sorted(bic, key=lambda m: (not results[m].plausible, bic[m]))
         best = order[0]
         parts = "; ".join(f"{m} BIC {bic[m]:.2f}" for m in order)
         margin = f" ({bic[order[1]] - bic[best]:.2f} below the next)" if len(order) > 1 else ""

@@ -96,6 +96,8 @@ __all__ = ["GrayboxFit", "PARAMS", "UNITS", "TwoMassSimulator", "OUTPUTS", "hac_
            "augmented_derivatives", "drive_with"]
 
 PARAMS = ("J_m", "J_g", "J_l", "F_vd", "F_vs")
+#: sign constraints of eq. (5.5): inertias positive, friction levels non-negative
+PLAUSIBLE = {"J_m": ">0", "J_g": ">0", "J_l": ">0", "F_vd": ">=0", "F_vs": ">=0"}
 UNITS = {"J_m": "kg*m^2", "J_g": "kg*m^2", "J_l": "kg*m^2", "F_vd": "N*m*s/rad",
          "F_vs": "N*m"}
 #: outputs the model can be compared on
@@ -874,7 +876,7 @@ class GrayboxFit:
             covariance=tuple(tuple(float(c) for c in row) for row in cov),
             fit_percent=fits, residual_rms=rms, status=status, success=success,
             iterations=nfev, solve_time_s=solve_time, diagnostics=tuple(diagnostics),
-            extra=extra)
+            extra=extra).checked(rules=PLAUSIBLE, jac=J[:, free] if free else None)
         return self
 
     def _clusters(self, records: Sequence[_Record], outs: Sequence[str]) -> list[np.ndarray]:

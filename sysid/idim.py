@@ -50,6 +50,10 @@ MODELS: dict[str, tuple[str, ...]] = {
     "coulomb_viscous_asym": ("inertia", "F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg"),
 }
 
+#: sign constraints: a positive inertia, friction that opposes the motion (the offset is free)
+PLAUSIBLE = {"inertia": ">0", "F_vd": ">=0", "F_vs": ">=0", "F_vd_pos": ">=0",
+             "F_vs_pos": ">=0", "F_vd_neg": ">=0", "F_vs_neg": ">=0"}
+
 # parameter -> (rotary unit, linear unit)
 _UNITS: dict[str, tuple[str, str]] = {
     "inertia": ("kg*m^2", "kg"),
@@ -250,7 +254,8 @@ class IDIMFit:
             fit_percent={"tau_m": fit_percent(y, y_hat)},
             residual_rms={"tau_m": float(np.sqrt(np.mean(e ** 2)))},
             status="solved (linear least squares)", success=True, iterations=1,
-            diagnostics=identifiability(params, cov), extra=extra)
+            diagnostics=identifiability(params, cov), extra=extra,
+        ).checked(rules=PLAUSIBLE, jac=phi)
         return self
 
     def cross_test(self, log: Log) -> dict:

@@ -107,6 +107,10 @@ class FitResult:
     diagnostics: tuple[str, ...] = ()
     validation: tuple[Mapping, ...] = ()
     extra: Mapping = field(default_factory=dict)
+    #: False when the fit violates its model's physics or is not determined in double
+    #: precision (:func:`plausibility`); ``jointlab check`` fails on a selected implausible fit
+    plausible: bool = True
+    plausibility: tuple[str, ...] = ()
 
     def __getitem__(self, name: str) -> Param:
         for p in self.params:
@@ -147,7 +151,66 @@ class FitResult:
             "diagnostics": list(self.diagnostics),
             "validation": list(self.validation),
             "extra": dict(self.extra),
+            "plausible": self.plausible,
+            "plausibility": list(self.plausibility),
         })
+
+    def checked(self, *, rules: Mapping[str, str], jac: np.ndarray | None = None
+                ) -> FitResult:
+        """This result with ``plausible``/``plausibility`` set by :func:`plausibility`."""
+        import dataclasses
+
+        findings = plausibility(self.params, rules=rules, jac=jac)
+        if not math.isfinite(self.cost):
+            findings += (f"the cost is {self.cost}: the fit did not produce a number",)
+        return dataclasses.replace(self, plausible=not findings, plausibility=findings)
+
+
+#: κ(JᵀJ) beyond 1/ε: the normal equations cannot be solved in double precision
+CONDITION_LIMIT = 1.0 / float(np.finfo(float).eps)
+
+
+def normal_matrix_condition(jac: np.ndarray) -> float:
+    """Condition number of the normal matrix JᵀJ after scaling each column of J to unit norm
+    (so that parameters in different units do not count as ill-conditioning): κ(J_s)².
+    A zero or non-finite column gives inf."""
+    jac = np.asarray(jac, dtype=float)
+    if jac.ndim != 2 or jac.size == 0 or not np.all(np.isfinite(jac)):
+        return math.inf
+    norm = np.linalg.norm(jac, axis=0)
+    if np.any(norm == 0):
+        return math.inf
+    sv = np.linalg.svd(jac / norm, compute_uv=False)
+    return math.inf if sv[-1] == 0 else float((sv[0] / sv[-1]) ** 2)
+
+
+def plausibility(params: Sequence[Param], *, rules: Mapping[str, str],
+                 jac: np.ndarray | None = None) -> tuple[str, ...]:
+    """What makes a fit physically impossible or numerically undetermined.
+
+    ``rules`` maps a parameter name to ``">0"`` or ``">=0"`` (the sign constraint of its model:
+    inertias, stiffnesses, damping positive, friction levels non-negative); ``jac`` is the
+    Jacobian (regressor) whose normal matrix gave the estimate; κ(JᵀJ) > 1/ε is a finding.
+    """
+    findings: list[str] = []
+    for p in params:
+        if not math.isfinite(p.value):
+            findings.append(f"{p.name} = {p.value}: not a finite number")
+            continue
+        rule = rules.get(p.name)
+        if rule == ">0" and not p.value > 0:
+            findings.append(f"{p.name} = {p.value:.4g} {p.unit}: must be > 0 for a physical "
+                            "drive")
+        elif rule == ">=0" and p.value < 0:
+            findings.append(f"{p.name} = {p.value:.4g} {p.unit}: has the wrong sign (must be "
+                            ">= 0: friction opposes the motion)")
+    if jac is not None:
+        cond = normal_matrix_condition(jac)
+        if not cond <= CONDITION_LIMIT:
+            findings.append(f"the normal matrix JᵀJ has condition number {cond:.3g} (columns "
+                            f"scaled), beyond double precision (1/eps = {CONDITION_LIMIT:.3g}): "
+                            "these data do not determine the parameters")
+    return tuple(findings)
 
 
 def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray, *, n_params: int | None = None

@@ -184,7 +184,8 @@ def test_missing_mapped_column_suggests(tmp_path):
 def test_non_numeric_cells(tmp_path):
     text = GOOD + "0.010,abc,1\n"
     msg = load_bad(write(tmp_path, "n.csv", text))
-    assert "'omega_m'" in msg and "non-numeric" in msg and "line 12" in msg and "abc" not in msg  # no cell content is quoted (issue 12)
+    # no cell content is quoted (issue 12)
+    assert "'omega_m'" in msg and "non-numeric" in msg and "line 12" in msg and "abc" not in msg
 
 
 @pytest.mark.parametrize("cell,label", [("nan", "NaN"), ("", "NaN"), ("inf", "infinite")])

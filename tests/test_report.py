@@ -452,7 +452,7 @@ def test_render_step_without_artifacts_raises_artifact_error(tmp_path):
     with pytest.raises(ArtifactError, match="run jointlab identify/design first"):
         render(_Project(), out=tmp_path, progress=lambda _: None)
     (tmp_path / "design.json").write_text("{not json")
-    with pytest.raises(ArtifactError, match="not readable JSON"):
+    with pytest.raises(ArtifactError, match="not valid JSON"):
         render(_Project(), out=tmp_path, progress=lambda _: None)
     assert not (tmp_path / "report.html").exists()
 

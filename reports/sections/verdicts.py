@@ -41,8 +41,31 @@ def rows_from(artifacts: dict) -> tuple[list[dict], str]:
     return rows, "design.json"
 
 
+def implausible(artifacts: dict) -> list[str]:
+    """'experiment (model): why' for every identified experiment whose selected fit is marked
+    ``plausible: false`` (sysid.results.plausibility)."""
+    out = []
+    ident = artifacts.get("identified")
+    for name, entry in (ident.items() if isinstance(ident, dict) else ()):
+        if isinstance(entry, dict) and entry.get("plausible") is False:
+            sel = entry.get("selected")
+            model = sel.get("model") if isinstance(sel, dict) else sel
+            why = "; ".join(map(str, entry.get("plausibility") or [])) or "marked implausible"
+            out.append(f"{name} ({model}): {why}")
+    return out
+
+
 def section(artifacts: dict) -> Section:
     sec = Section("verdicts", "Verdicts")
+    bad_fits = implausible(artifacts)
+    if bad_fits:  # first thing in the report, in red: the gate does not pass on these
+        sec.blocks.append({"type": "summary", "level": "fail",
+                           "text": "physically implausible identification — "
+                                   + " | ".join(bad_fits)})
+    checks = artifacts.get("checks")
+    if isinstance(checks, dict) and isinstance(checks.get("gain_sources"), dict):
+        sec.blocks.append(note("Gains checked: " + "; ".join(
+            f"{loop}: {src}" for loop, src in checks["gain_sources"].items()) + ".", "info"))
     rows, source = rows_from(artifacts)
     if not rows:
         sec.available = False

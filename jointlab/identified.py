@@ -1,0 +1,114 @@
+"""Validation of an ``identified.json`` before the design or the check uses it (issue 12).
+
+A file that is malformed, or that was made on another project, is an error naming the key; it
+is never skipped in favour of the thesis parameters (which would let the gate pass on values it
+never checked). The rules follow what ``jointlab identify`` writes: one entry per experiment of
+the project, of the same kind, each with its fitted ``models`` (``params.<name>.value`` finite
+numbers) and a ``selected`` model among them. A selected parameter that the design uses must
+have the sign its physics demands (inertia, stiffness, damping > 0; friction levels >= 0).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from sysid.errors import ArtifactError
+
+#: design parameters and the sign they must have: ">0" or ">=0"
+SIGN_RULES: dict[str, str] = {
+    "J_m": ">0", "J_g": ">0", "J_l": ">0", "k1": ">0", "k2": ">0", "k3": ">0", "d1": ">0",
+    "d2": ">0", "k_fs": ">0", "k_fs1": ">0", "d_l": ">=0", "F_vd": ">=0", "F_vs": ">=0",
+}
+_ENTRY_KEYS = ("kind", "models", "selected")
+
+
+def _fail(source: str, key: str, problem: str) -> ArtifactError:
+    return ArtifactError(f"identified file {source}: {key} {problem}; regenerate it with "
+                         "jointlab identify PROJECT (or give the identified.json of this project)")
+
+
+def _finite(value: Any) -> bool:
+    return (not isinstance(value, bool) and isinstance(value, int | float)
+            and math.isfinite(value))
+
+
+def selected_model(entry: dict) -> str:
+    sel = entry["selected"]
+    return sel["model"] if isinstance(sel, dict) else sel
+
+
+def validate_identified(data: Any, project, *, source: str) -> dict:
+    """``data`` if it is a valid identified.json for ``project``, else ArtifactError."""
+    if not isinstance(data, dict):
+        raise _fail(source, "the top level", f"is a JSON {type(data).__name__}, expected an "
+                    "object {experiment: entry}")
+    experiments = dict(project.experiments)
+    for name in data:
+        if name not in experiments:
+            known = ", ".join(experiments) or "none"
+            raise _fail(source, repr(name), f"is not an experiment of project "
+                        f"{project.name!r} (its experiments: {known})")
+    for name, exp in experiments.items():
+        if name not in data:
+            raise _fail(source, repr(name), f"is missing: the project's experiment {name!r} "
+                        "has no entry")
+        _check_entry(data[name], name, exp.kind, source)
+    return data
+
+
+def _check_entry(entry: Any, name: str, kind: str, source: str) -> None:
+    if not isinstance(entry, dict):
+        raise _fail(source, f"{name}", f"is a JSON {type(entry).__name__}, expected an object "
+                    f"with {', '.join(_ENTRY_KEYS)}")
+    for key in _ENTRY_KEYS:
+        if key not in entry:
+            raise _fail(source, f"{name}.{key}", "is missing")
+    if entry["kind"] != kind:
+        raise _fail(source, f"{name}.kind", f"is {entry['kind']!r} but the project's "
+                    f"experiment {name!r} is {kind!r}")
+    models = entry["models"]
+    if not isinstance(models, dict) or not models:
+        raise _fail(source, f"{name}.models", "must be a non-empty object {model: fit}, found "
+                    f"{type(models).__name__}")
+    for model, fit in models.items():
+        where = f"{name}.models.{model}"
+        if not isinstance(fit, dict) or not isinstance(fit.get("params"), dict):
+            raise _fail(source, f"{where}.params", "must be an object {parameter: {value}}")
+        for pname, p in fit["params"].items():
+            value = p.get("value") if isinstance(p, dict) else None
+            if not _finite(value):
+                raise _fail(source, f"{where}.params.{pname}.value", f"is {value!r}, expected "
+                            "a finite number")
+    sel = entry["selected"]
+    model = sel.get("model") if isinstance(sel, dict) else sel
+    if not isinstance(model, str) or model not in models:
+        raise _fail(source, f"{name}.selected.model", f"is {model!r}, not one of its models "
+                    f"({', '.join(models)})")
+    for pname, p in models[model]["params"].items():
+        rule = SIGN_RULES.get(pname)
+        v = p["value"]
+        if rule and (v <= 0 if rule == ">0" else v < 0):
+            raise _fail(source, f"{name}.models.{model}.params.{pname}.value",
+                        f"= {v:g} violates {pname} {rule.replace('0', ' 0')} (a physical drive has "
+                        "positive inertia, stiffness and damping and friction that opposes "
+                        "the motion)")
+
+
+def mark_plausibility(name: str, entry: dict) -> dict:
+    """Copy the selected fit's ``plausible``/``plausibility`` onto the experiment's entry; a
+    selected fit whose design parameters have an impossible sign is rejected (exit 2)."""
+    from sysid.errors import DataError
+
+    model = selected_model(entry)
+    fit = entry["models"][model]
+    entry["plausible"] = bool(fit.get("plausible", True))
+    entry["plausibility"] = list(fit.get("plausibility", []))
+    for pname, p in fit.get("params", {}).items():
+        rule, v = SIGN_RULES.get(pname), p.get("value")
+        if rule and v is not None and (v <= 0 if rule == ">0" else v < 0):
+            raise DataError(f"experiment {name!r}: the selected {model} fit gives {pname} = "
+                            f"{v:.4g}, which violates {pname} {rule.replace('0', ' 0')}: no "
+                            "physical drive does that; check the signs and units of the "
+                            "logged signals (and that the log is the experiment it claims)")
+    return entry
