@@ -116,7 +116,10 @@ class Project:
 
 def load_project(path: str | Path) -> Project:
     """Read and validate a project file."""
-    path = Path(path).resolve()
+    try:
+        path = Path(path).resolve()
+    except (OSError, RuntimeError, ValueError):  # a link loop or NUL: read_toml says which
+        path = Path(path).absolute()
     data = read_toml(path, what="project file")
     check_keys(data, TOP_KEYS, where="the top level", file=path)
     name = get_str(data, "name", where="", file=path)

@@ -18,21 +18,19 @@ from sysid.errors import ProjectError
 
 def read_toml(path: str | Path, *, what: str = "project file") -> dict[str, Any]:
     """Read a TOML file, turning every I/O or syntax problem into a ProjectError."""
+    from sysid.files import SMALL_FILE_LIMIT, read_bytes
+
     path = Path(path)
-    if not path.exists():
-        raise ProjectError(f"{what} {path} does not exist; check the path")
-    if path.is_dir():
-        raise ProjectError(f"{what} {path} is a directory; give the path of a .toml file")
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ProjectError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    # regular files only (a FIFO would hang, a device never end), within 16 MiB
+    data = read_bytes(path, what=what, limit=SMALL_FILE_LIMIT, error=ProjectError)
     try:
         return tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError:
         raise ProjectError(f"{what} {path} is not UTF-8 text; save it as UTF-8 TOML") from None
     except tomllib.TOMLDecodeError as exc:
         raise ProjectError(f"{what} {path} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ProjectError(f"{what} {path} is not valid TOML: nested too deeply") from None
 
 
 def suggest(word: str, choices: Iterable[str]) -> str:

@@ -208,6 +208,7 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
     warnings: list[str] = []
     frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)
     frame = _convert_units(frame, wanted, units, motion, path, k_t)
+    _check_magnitude(frame, wanted, path, motion, line_of)
 
     t = frame["t"].to_numpy()
     _check_time(t, f"log file {path}", line_of=line_of)
@@ -358,6 +359,28 @@ def _convert_units(frame: pd.DataFrame, wanted: Mapping[str, str], units: Mappin
                             "drive.motor.k_t in the project file")
         frame["tau_m"] = frame["i_m"] * k_t
     return frame
+
+
+#: largest |value| in SI units a log signal may hold (time: 1e12 s, epoch stamps fit)
+MAGNITUDE_LIMIT = 1e9
+_TIME_LIMIT = 1e12
+
+
+def _check_magnitude(frame: pd.DataFrame, wanted: Mapping[str, str], path: Path, motion: str,
+                     line_of) -> None:
+    """A value far beyond any drive (1e300 N·m) is a unit or export error, not data: the fits
+    would return zeros with no standard error (issue 12)."""
+    for name in frame.columns:
+        values = np.abs(frame[name].to_numpy())
+        limit = _TIME_LIMIT if name == "t" else MAGNITUDE_LIMIT
+        bad = np.flatnonzero(~(values <= limit) & ~np.isnan(values))
+        if bad.size:
+            col = wanted.get(name, name)
+            raise DataError(f"log file {path}: column {col!r} ({name}) has {bad.size} "
+                            f"value{'s' if bad.size > 1 else ''} beyond {limit:g} "
+                            f"{si_unit(name, motion)} after unit conversion ("
+                            f"{_runs(bad, line_of)}); no drive reaches that: check the unit "
+                            "of the column and the export")
 
 
 def _check_time(t: np.ndarray, path, *, line_of) -> None:

@@ -355,15 +355,19 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     if set(units) - {"omega", "tau"}:
         raise DataError(f"plateaus_from_table: units may be given for 'omega' and 'tau', got "
                         f"{sorted(units)}")
+    line_of = lambda i: int(i) + 1  # noqa: E731 - a DataFrame's rows, 1-based
+    row_word = "rows"
     if isinstance(source, str | Path):
+        from sysid.csvread import open_table
+        from sysid.files import read_bytes
+
         path = Path(source)
-        if not path.exists():
-            raise DataError(f"friction table {path} does not exist; check the path")
-        try:
-            frame = pd.read_csv(path, comment="#")
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-            raise DataError(f"friction table {path} is not a readable CSV: {exc}") from None
-        name = str(path)
+        table = open_table(read_bytes(path, what="friction table", gunzip=True), path,
+                           what="friction table")
+        # the columns used, as floats; messages give the file's own line numbers
+        frame, line_of = table.read({c: c for c in table.header if c in cols.values()})
+        frame = frame.reindex(columns=list(table.header))
+        name, row_word = str(path), "lines"
     elif isinstance(source, pd.DataFrame):
         frame, name = source, "<table>"
     else:
@@ -394,7 +398,8 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     if not ok.all():
         bad = np.flatnonzero(~ok)
         raise DataError(f"{name}: {bad.size} rows have NaN/non-numeric mean speed or torque "
-                        f"(rows {', '.join(str(int(b) + 1) for b in bad[:5])}); remove them")
+                        f"({row_word} {', '.join(str(line_of(b)) for b in bad[:5])}); remove "
+                        "them")
     n = column("n_samples")
     w_sd, tq_sd = column("omega_std", "omega"), column("tau_std", "tau")
     nn = n.astype(int) if n is not None and np.all(np.isfinite(n)) else None

@@ -27,8 +27,8 @@ def parse(unit: str) -> pint.Unit:
         return _UREG.dimensionless
     try:
         return _UREG.parse_units(text)
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, ValueError,
-            AttributeError, TypeError, SyntaxError) as exc:
+    except Exception as exc:  # noqa: BLE001 - pint's parser also fails with AssertionError,
+        # KeyError, RecursionError ... on malformed text: every one is a bad unit string
         raise UnitError(f"unit {unit!r} is not a unit pint understands ({exc}); "
                         "write it like 'rpm', 'deg', 'mN*m', 'ms' or 'A'") from None
 
@@ -41,6 +41,17 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value") -> float:
     """
     src = parse(unit)
     dst = parse(si_unit)
+    try:
+        return _factor(src, dst, unit, si_unit, what)
+    except UnitError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - overflow or a pint failure on an odd unit
+        raise UnitError(f"{what}: unit {unit!r} cannot be converted to {si_unit!r} "
+                        f"({type(exc).__name__}); write a plain unit like 'rpm' or 'mN*m'"
+                        ) from None
+
+
+def _factor(src, dst, unit: str, si_unit: str, what: str) -> float:
     # Angles are dimensionless in pint's SI: rad and 1 share a dimension, which would let
     # "rad" stand for a duty cycle. pint's root units keep the radian, so compare its power too.
     if _angle_power(src) != _angle_power(dst):
