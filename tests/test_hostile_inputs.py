@@ -15,11 +15,12 @@ import pytest
 
 from jointlab.cli import main
 
-# a friction log good enough to pass every check of the loader (two speed directions)
-_T = np.arange(400) * 1e-3
-_W = np.where(np.arange(400) < 200, 5.0, -5.0)
-GOOD = "t,omega_m,tau_m\n" + "".join(f"{t:.3f},{w:.3f},{0.01 * np.sign(w) + 1e-4 * w:.5f}\n"
-                                     for t, w in zip(_T, _W, strict=True))
+# a friction log good enough to fit: eight constant-speed plateaus in both directions
+_W = np.repeat([-20.0, -10.0, -5.0, 5.0, 10.0, 20.0, 30.0, -30.0], 400)
+_T = np.arange(_W.size) * 1e-3
+_TAU = 0.01 * np.sign(_W) + 1e-4 * _W + 1e-4 * np.random.default_rng(12).normal(size=_W.size)
+GOOD = "t,omega_m,tau_m\n" + "".join(f"{t:.3f},{w:.3f},{q:.6f}\n"
+                                     for t, w, q in zip(_T, _W, _TAU, strict=True))
 
 
 def tree(root):
