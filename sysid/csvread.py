@@ -103,9 +103,12 @@ class CsvTable:
             return None
         if table.num_rows == 0:
             raise DataError(f"{self.what} {self.path} has a header but no data rows")
-        out = pd.DataFrame({c: table.column(index[c]).to_numpy() for c in cols})
+        out = {}
+        for c in cols:  # one column at a time: the table's buffers go as the arrays come
+            out[c] = table.column(index[c]).to_numpy()
+            table = table.drop_columns([index[c]])
         del table
-        return out
+        return pd.DataFrame(out, copy=False)
 
     # slow, diagnosing path ----------------------------------------------------------------
     def _read_slow(self, cols: list[str]) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -161,25 +164,27 @@ class CsvTable:
 
 
 class _LazyLines:
-    """Row index → file line for the fast path, computed from the bytes on first use (only
-    messages need it): the non-empty lines after the header are the rows."""
+    """Row index → file line for the fast path. Without blank lines inside the data (the usual
+    case) a row's line is arithmetic; with them the line of every row is computed once from the
+    bytes (int32). Either way the bytes themselves are not kept."""
 
     def __init__(self, table: CsvTable):
-        self._table = table
+        self._first = table.header_line + 1
         self._lines: np.ndarray | None = None
-
-    def __call__(self, i: int) -> int:
-        if self._lines is None:
-            t = self._table
-            arr = np.frombuffer(t.raw, dtype=np.uint8)[t.offset:]
+        raw, off = table.raw, table.offset
+        if raw.find(b"\n\n", off) >= 0 or raw.find(b"\n\r\n", off) >= 0:
+            arr = np.frombuffer(raw, dtype=np.uint8)[off:]
             nl = np.flatnonzero(arr == 10)
             starts = np.concatenate(([0], nl + 1))
             ends = np.concatenate((nl, [arr.size]))
             length = ends - starts
             cr = (length > 0) & (arr[np.clip(ends - 1, 0, max(arr.size - 1, 0))] == 13)
             nonempty = np.flatnonzero((length - cr) > 0)
-            self._lines = t.header_line + nonempty[1:]  # [0] is the header
-            self._table = None  # type: ignore[assignment]  # drop the bytes
+            self._lines = (table.header_line + nonempty[1:]).astype(np.int32)  # [0]: header
+
+    def __call__(self, i: int) -> int:
+        if self._lines is None:
+            return self._first + int(i)
         return int(self._lines[int(i)])
 
 

@@ -197,13 +197,14 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
                             f"canonical signals: {', '.join(SIGNALS)}")
 
     raw = read_bytes(path, what="log file", gunzip=True)
+    sha256 = hashlib.sha256(raw).hexdigest()
     table = open_table(raw, path)
     header = list(table.header)
 
     required, optional = KINDS[kind]
     wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
     frame, line_of = table.read(wanted)
-    del table
+    del table, raw  # the text is not needed any more (a 10 M-row log: 400 MB)
 
     warnings: list[str] = []
     frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)
@@ -216,7 +217,7 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
         frame = _check_uniform(frame, path, sampling_tolerance, resample, warnings)
 
     return Log(frame=frame.reset_index(drop=True), source=str(path), kind=kind, motion=motion,
-               sha256=hashlib.sha256(raw).hexdigest(),
+               sha256=sha256,
                columns={name: col for name, col in wanted.items()},
                units={name: units.get(name, si_unit(name, motion)) for name in wanted},
                warnings=tuple(warnings))
