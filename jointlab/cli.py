@@ -120,8 +120,10 @@ def check(project: str, identified: str | None, json_path: str | None, junit: st
 def report(project: str, out: str | None) -> None:
     """Re-render OUT/report.html from the JSON artifacts in OUT."""
     from jointlab import pipeline
+    from jointlab.paths import check_output_dir
 
     proj = _project(project)
+    check_output_dir(_out_dir(out, proj), artifacts=("report.html",))
     path = pipeline.report(proj, out=_out_dir(out, proj), progress=_progress)
     click.echo(f"wrote {path}")
 
@@ -150,7 +152,10 @@ def datasets() -> None:
 def datasets_generate(out: str | None) -> None:
     """Regenerate the bundled synthetic logs from the drive twin, deterministically."""
     from jointlab import synthetic
+    from jointlab.paths import check_output_dir
 
+    if out:
+        check_output_dir(Path(out))
     written = synthetic.generate(Path(out) if out else None, progress=_progress)
     click.echo(f"wrote {len(written)} files to {written[0].parent if written else out}")
 

@@ -11,6 +11,8 @@ have the sign its physics demands (inertia, stiffness, damping > 0; friction lev
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from sysid.errors import ArtifactError
@@ -112,3 +114,19 @@ def mark_plausibility(name: str, entry: dict) -> dict:
                             "physical drive does that; check the signs and units of the "
                             "logged signals (and that the log is the experiment it claims)")
     return entry
+
+
+@contextmanager
+def numerical_failures(what: str) -> Iterator[None]:
+    """A linear-algebra or floating-point failure inside a fit is a property of the data (a
+    singular regressor, an overflow), so it is reported as a SolverError naming the fit."""
+    import numpy as np
+
+    from sysid.errors import SolverError
+
+    try:
+        yield
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError) as exc:
+        raise SolverError(f"{what} failed numerically ({type(exc).__name__}: {exc}); the data "
+                          "do not determine the model: check the log's signals and units"
+                          ) from None

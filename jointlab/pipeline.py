@@ -117,7 +117,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``).
     ``loaded``: the logs already loaded by :func:`load_logs` (``run`` validates them first)."""
     from jointlab import identify_steps
-    from jointlab.identified import mark_plausibility
+    from jointlab.identified import mark_plausibility, numerical_failures
 
     progress(f"identify: {project.name} ({len(project.experiments)} experiments)")
     loaded = load_logs(project) if loaded is None else loaded
@@ -133,8 +133,9 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     for name in order:
         item = loaded[name]
         t0 = time.perf_counter()
-        results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
-            project, item, progress, results))
+        with numerical_failures(f"the fit of experiment {name!r} ({item.experiment.kind})"):
+            results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
+                project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
     write_json(out / "provenance.json", provenance(project, loaded))
     return write_json(out / "identified.json", {name: results[name] for name in loaded})

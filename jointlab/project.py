@@ -7,12 +7,13 @@ project are relative to the project file.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from jointlab.validation import check_design_table, check_name, check_options
+from jointlab.validation import check_design_table, check_drive, check_name, check_options
 from sysid.config import check_keys, get_number, get_str, get_table, read_toml, suggest
 from sysid.data import KINDS, NAN_POLICIES, SIGNALS, Log, load_log
 from sysid.errors import ProjectError
@@ -154,14 +155,15 @@ def _drive(table: dict, file: Path) -> Drive:
     params_table = get_table(table, "params", where=where, file=file)
     params = {k: get_number(params_table, k, where="[drive.params]", file=file)
               for k in params_table}
+    gear_ratio = get_number(table, "gear_ratio", where=where, file=file, default=100.0,
+                            positive=True)
+    check_drive(params, gear_ratio, dataclasses.asdict(motor), file=file)
     return Drive(
         motion=get_str(table, "motion", where=where, file=file, default="rotary",
                        choices=("rotary", "linear")),
         model=get_str(table, "model", where=where, file=file, default="two_mass",
                       choices=DRIVE_MODELS),
-        gear_ratio=get_number(table, "gear_ratio", where=where, file=file, default=100.0,
-                              positive=True),
-        motor=motor, params=params)
+        gear_ratio=gear_ratio, motor=motor, params=params)
 
 
 def _path(value: Any, file: Path, where: str) -> Path:

@@ -173,3 +173,33 @@ def check_options(kind: str, options: dict[str, Any], *, where: str, file: Path)
                 if not v > 0 or v > 1e9:
                     raise ProjectError(f"{file}: {where}.start.{name} = {v:g}: a starting "
                                        "value must be > 0 and at most 1e9")
+
+
+#: the [drive.params] the design and the fits read (docs/drive_model.md)
+DRIVE_PARAMS = ("J_m", "J_g", "J_l", "d_l", "k1", "k2", "k3", "d1", "d2", "F_vd", "F_vs", "k_fs")
+_PHYSICAL_MAX = 1e9
+
+
+def check_drive(params: dict[str, float], gear_ratio: float, motor: dict[str, float | None], *,
+                file: Path) -> None:
+    """[drive.params] known and of the right sign; gear ratio and motor constants in range."""
+    from jointlab.identified import SIGN_RULES
+    from sysid.config import suggest
+
+    for name, value in params.items():
+        if name not in DRIVE_PARAMS:
+            raise ProjectError(f"{file}: unknown key {name!r} in [drive.params]"
+                               f"{suggest(name, DRIVE_PARAMS)} (allowed: "
+                               f"{', '.join(DRIVE_PARAMS)})")
+        rule = SIGN_RULES.get(name, ">=0")
+        if (value <= 0 if rule == ">0" else value < 0) or value > _PHYSICAL_MAX:
+            raise ProjectError(f"{file}: [drive.params].{name} = {value:g} must be "
+                               f"{rule.replace('0', ' 0')} and at most {_PHYSICAL_MAX:g} "
+                               "(SI units)")
+    if not 1e-3 <= gear_ratio <= 1e5:
+        raise ProjectError(f"{file}: [drive].gear_ratio = {gear_ratio:g} is outside "
+                           "[0.001, 1e5]")
+    for name, value in motor.items():
+        if value is not None and value > _PHYSICAL_MAX:
+            raise ProjectError(f"{file}: [drive.motor].{name} = {value:g} is beyond "
+                               f"{_PHYSICAL_MAX:g} (SI units); check the unit")
