@@ -23,6 +23,8 @@ SIGN_RULES: dict[str, str] = {
     "d2": ">0", "k_fs": ">0", "k_fs1": ">0", "d_l": ">=0", "F_vd": ">=0", "F_vs": ">=0",
 }
 _ENTRY_KEYS = ("kind", "models", "selected")
+#: largest |value| of a design parameter, SI units (as for [drive.params])
+PHYSICAL_MAX = 1e9
 
 
 def _fail(source: str, key: str, problem: str) -> ArtifactError:
@@ -90,6 +92,9 @@ def _check_entry(entry: Any, name: str, kind: str, source: str) -> None:
     for pname, p in models[model]["params"].items():
         rule = SIGN_RULES.get(pname)
         v = p["value"]
+        if rule and abs(v) > PHYSICAL_MAX:
+            raise _fail(source, f"{name}.models.{model}.params.{pname}.value",
+                        f"= {v:g} is beyond {PHYSICAL_MAX:g} (SI units): no physical drive")
         if rule and (v <= 0 if rule == ">0" else v < 0):
             raise _fail(source, f"{name}.models.{model}.params.{pname}.value",
                         f"= {v:g} violates {pname} {rule.replace('0', ' 0')} (a physical drive has "

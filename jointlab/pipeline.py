@@ -159,8 +159,9 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
     if identified is None and (out / "identified.json").is_file():
         identified = out / "identified.json"
     ident = _read_identified(identified, project)
-    result = design_steps.design(project, identified=ident, progress=progress,
-                                 identified_from=str(identified) if identified else None)
+    with numerical_failures("the design of the loops"):
+        result = design_steps.design(project, identified=ident, progress=progress,
+                                     identified_from=str(identified) if identified else None)
     return write_json(out / "design.json", result)
 
 
@@ -173,9 +174,16 @@ def check(project: Project, *, identified: str | Path | None = None,
 
     ident = _read_identified(identified, project)
     des = read_json(design, what="design file") if design else None
-    return design_steps.check(project, identified=ident, design=des, json_path=json_path,
-                              junit=junit, progress=progress,
-                              identified_from=str(identified) if identified else None)
+    with numerical_failures("the check of the loops"):
+        return design_steps.check(project, identified=ident, design=des, json_path=json_path,
+                                  junit=junit, progress=progress,
+                                  identified_from=str(identified) if identified else None)
+
+
+def numerical_failures(what: str):
+    from jointlab.identified import numerical_failures as guard
+
+    return guard(what)
 
 
 def _read_identified(path: str | Path | None, project: Project) -> dict | None:
