@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from sysid.errors import ArtifactError
+from sysid.results import sign_ok
 
 #: design parameters and the sign they must have: ">0" or ">=0"
 SIGN_RULES: dict[str, str] = {
@@ -95,7 +96,7 @@ def _check_entry(entry: Any, name: str, kind: str, source: str) -> None:
         if rule and abs(v) > PHYSICAL_MAX:
             raise _fail(source, f"{name}.models.{model}.params.{pname}.value",
                         f"= {v:g} is beyond {PHYSICAL_MAX:g} (SI units): no physical drive")
-        if rule and (v <= 0 if rule == ">0" else v < 0):
+        if not sign_ok(rule, v):
             raise _fail(source, f"{name}.models.{model}.params.{pname}.value",
                         f"= {v:g} violates {pname} {rule.replace('0', ' 0')} (a physical drive has "
                         "positive inertia, stiffness and damping and friction that opposes "
@@ -113,7 +114,7 @@ def mark_plausibility(name: str, entry: dict) -> dict:
     entry["plausibility"] = list(fit.get("plausibility", []))
     for pname, p in fit.get("params", {}).items():
         rule, v = SIGN_RULES.get(pname), p.get("value")
-        if rule and v is not None and (v <= 0 if rule == ">0" else v < 0):
+        if v is not None and not sign_ok(rule, v):
             raise DataError(f"experiment {name!r}: the selected {model} fit gives {pname} = "
                             f"{v:.4g}, which violates {pname} {rule.replace('0', ' 0')}: no "
                             "physical drive does that; check the signs and units of the "

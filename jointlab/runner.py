@@ -48,9 +48,7 @@ def run_inputs(project: Project) -> list[Path]:
 def preflight(project: Project):
     """Check every input file of the project before a byte of work; returns the parsed muscle
     configuration (None without ``[muscle]``)."""
-    for exp in project.experiments.values():
-        for path in (*exp.files, *exp.validation):
-            check_regular_file(path, what=f"[experiments.{exp.name}] log file")
+    preflight_logs_only(project)
     if project.muscle is None:
         return None
     from design.muscle.config import load_muscle_config

@@ -185,6 +185,7 @@ def check_drive(params: dict[str, float], gear_ratio: float, motor: dict[str, fl
     """[drive.params] known and of the right sign; gear ratio and motor constants in range."""
     from jointlab.identified import SIGN_RULES
     from sysid.config import suggest
+    from sysid.results import sign_ok
 
     for name, value in params.items():
         if name not in DRIVE_PARAMS:
@@ -192,7 +193,7 @@ def check_drive(params: dict[str, float], gear_ratio: float, motor: dict[str, fl
                                f"{suggest(name, DRIVE_PARAMS)} (allowed: "
                                f"{', '.join(DRIVE_PARAMS)})")
         rule = SIGN_RULES.get(name, ">=0")
-        if (value <= 0 if rule == ">0" else value < 0) or value > _PHYSICAL_MAX:
+        if not sign_ok(rule, value) or value > _PHYSICAL_MAX:
             raise ProjectError(f"{file}: [drive.params].{name} = {value:g} must be "
                                f"{rule.replace('0', ' 0')} and at most {_PHYSICAL_MAX:g} "
                                "(SI units)")

@@ -184,6 +184,15 @@ def normal_matrix_condition(jac: np.ndarray) -> float:
     return math.inf if sv[-1] == 0 else float((sv[0] / sv[-1]) ** 2)
 
 
+def sign_ok(rule: str | None, value: float) -> bool:
+    """Whether ``value`` satisfies a sign rule ``">0"``, ``">=0"`` (None: no rule)."""
+    if rule == ">0":
+        return value > 0
+    if rule == ">=0":
+        return value >= 0
+    return True
+
+
 def plausibility(params: Sequence[Param], *, rules: Mapping[str, str],
                  jac: np.ndarray | None = None) -> tuple[str, ...]:
     """What makes a fit physically impossible or numerically undetermined.
@@ -198,10 +207,12 @@ def plausibility(params: Sequence[Param], *, rules: Mapping[str, str],
             findings.append(f"{p.name} = {p.value}: not a finite number")
             continue
         rule = rules.get(p.name)
-        if rule == ">0" and not p.value > 0:
+        if sign_ok(rule, p.value):
+            continue
+        if rule == ">0":
             findings.append(f"{p.name} = {p.value:.4g} {p.unit}: must be > 0 for a physical "
                             "drive")
-        elif rule == ">=0" and p.value < 0:
+        else:
             findings.append(f"{p.name} = {p.value:.4g} {p.unit}: has the wrong sign (must be "
                             ">= 0: friction opposes the motion)")
     if jac is not None:
