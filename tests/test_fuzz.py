@@ -19,9 +19,9 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_hostile_inputs import GOOD, tree
 
 from jointlab.cli import main
-from tests.test_hostile_inputs import GOOD, tree
 
 EXAMPLES = int(os.environ.get("JOINTLAB_FUZZ_EXAMPLES", "100"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None,

@@ -9,9 +9,9 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from test_hostile_inputs import project, rejected
 
 from jointlab.cli import main
-from tests.test_hostile_inputs import project, rejected
 
 GAINS = "[design.speed]\ngains = { k = 0.00312, i = 0.312 }\n"
 
