@@ -119,12 +119,10 @@ def check(project: str, identified: str | None, json_path: str | None, junit: st
 @click.option("--out", type=click.Path(file_okay=False), help="Folder with the JSON artifacts.")
 def report(project: str, out: str | None) -> None:
     """Re-render OUT/report.html from the JSON artifacts in OUT."""
-    from jointlab import pipeline
-    from jointlab.paths import check_output_dir
+    from jointlab import runner
 
     proj = _project(project)
-    check_output_dir(_out_dir(out, proj), artifacts=("report.html",))
-    path = pipeline.report(proj, out=_out_dir(out, proj), progress=_progress)
+    path = runner.report(proj, out=_out_dir(out, proj), progress=_progress)
     click.echo(f"wrote {path}")
 
 

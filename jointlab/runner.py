@@ -169,3 +169,20 @@ def check(project: Project, *, identified: str | None, json_path: str | None,
             check_output_file(Path(path), what=what, inputs=inputs)
     return pipeline.check(project, identified=identified, json_path=json_path, junit=junit,
                           progress=progress)
+
+
+def report(project: Project, *, out: Path, progress: Progress) -> Path:
+    """``jointlab report``: the artifacts in ``out`` are the user's input here (they may have
+    been edited or come from another version), so a structure the renderer cannot read is a
+    bad-input error, not a crash."""
+    from jointlab import pipeline
+    from jointlab.paths import check_output_dir
+    from sysid.errors import ArtifactError
+
+    check_output_dir(out, artifacts=("report.html",))
+    try:
+        return pipeline.report(project, out=out, progress=progress)
+    except (TypeError, KeyError, ValueError, AttributeError, IndexError) as exc:
+        raise ArtifactError(f"an artifact in {out} does not have the structure jointlab writes "
+                            f"({type(exc).__name__} while rendering); regenerate them with "
+                            f"jointlab run PROJECT --out {out}") from None

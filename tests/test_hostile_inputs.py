@@ -272,3 +272,15 @@ def test_missing_muscle_file_is_found_before_any_fit(tmp_path, capsys):
 def test_unwritable_out(tmp_path, capsys):
     proj = project(tmp_path)
     rejected(tmp_path, capsys, ["run", str(proj), "--out", "/proc/jointlab-out"], "--out")
+
+
+def test_report_on_a_malformed_artifact(tmp_path, capsys):
+    """``jointlab report`` reads artifacts a user may have edited: exit 2, not a crash."""
+    proj = project(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "provenance.json").write_text('{"logs": 5}')
+    rejected(tmp_path, capsys, ["report", str(proj), "--out", str(tmp_path / "out")],
+             "structure", "regenerate")
+    (tmp_path / "out" / "provenance.json").write_text('[1, 2]')
+    rejected(tmp_path, capsys, ["report", str(proj), "--out", str(tmp_path / "out")],
+             "provenance.json")
