@@ -177,11 +177,13 @@ def report(project: Project, *, out: Path, progress: Progress) -> Path:
     bad-input error, not a crash."""
     from jointlab import pipeline
     from jointlab.paths import check_output_dir
-    from sysid.errors import ArtifactError
+    from sysid.errors import ArtifactError, WorkbenchError
 
     check_output_dir(out, artifacts=("report.html",))
     try:
         return pipeline.report(project, out=out, progress=progress)
+    except WorkbenchError:  # already says what is wrong (some are ValueErrors too)
+        raise
     except (TypeError, KeyError, ValueError, AttributeError, IndexError) as exc:
         raise ArtifactError(f"an artifact in {out} does not have the structure jointlab writes "
                             f"({type(exc).__name__} while rendering); regenerate them with "
