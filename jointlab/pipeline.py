@@ -112,12 +112,15 @@ def _rel(path: Path, root: Path) -> str:
 # identify
 
 
-def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``)."""
+def identify(project: Project, *, out: Path, progress: Progress = _quiet,
+             loaded: dict[str, LoadedExperiment] | None = None) -> Path:
+    """Fit every experiment; writes ``out/identified.json`` (and ``out/provenance.json``).
+    ``loaded``: the logs already loaded by :func:`load_logs` (``run`` validates them first)."""
     from jointlab import identify_steps
+    from jointlab.identified import mark_plausibility, numerical_failures
 
     progress(f"identify: {project.name} ({len(project.experiments)} experiments)")
-    loaded = load_logs(project)
+    loaded = load_logs(project) if loaded is None else loaded
     missing = [f"{item.experiment.name} ({item.experiment.kind})" for item in loaded.values()
                if item.experiment.kind not in identify_steps.STEPS]
     if missing:
@@ -130,8 +133,9 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet) -> Pat
     for name in order:
         item = loaded[name]
         t0 = time.perf_counter()
-        results[name] = identify_steps.STEPS[item.experiment.kind](project, item, progress,
-                                                                   results)
+        with numerical_failures(f"the fit of experiment {name!r} ({item.experiment.kind})"):
+            results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
+                project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
     write_json(out / "provenance.json", provenance(project, loaded))
     return write_json(out / "identified.json", {name: results[name] for name in loaded})
@@ -152,10 +156,12 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
            progress: Progress = _quiet) -> Path:
     from jointlab import design_steps
 
-    ident = read_json(identified, what="identified file") if identified else None
-    if ident is None and (out / "identified.json").is_file():
-        ident = read_json(out / "identified.json", what="identified file")
-    result = design_steps.design(project, identified=ident, progress=progress)
+    if identified is None and (out / "identified.json").is_file():
+        identified = out / "identified.json"
+    ident = _read_identified(identified, project)
+    with numerical_failures("the design of the loops"):
+        result = design_steps.design(project, identified=ident, progress=progress,
+                                     identified_from=str(identified) if identified else None)
     return write_json(out / "design.json", result)
 
 
@@ -168,11 +174,28 @@ def check(project: Project, *, identified: str | Path | None = None,
     ``robust`` (:class:`jointlab.robust_steps.RobustOptions`) gates on the uncertainty."""
     from jointlab import design_steps
 
-    ident = read_json(identified, what="identified file") if identified else None
+    ident = _read_identified(identified, project)
     des = read_json(design, what="design file") if design else None
-    return design_steps.check(project, identified=ident, design=des, json_path=json_path,
-                              junit=junit, progress=progress, robust=robust,
-                              identified_from=str(identified) if identified else None)
+    with numerical_failures("the check of the loops"):
+        return design_steps.check(project, identified=ident, design=des, json_path=json_path,
+                                  junit=junit, progress=progress, robust=robust,
+                                  identified_from=str(identified) if identified else None)
+
+
+def numerical_failures(what: str):
+    from jointlab.identified import numerical_failures as guard
+
+    return guard(what)
+
+
+def _read_identified(path: str | Path | None, project: Project) -> dict | None:
+    """A validated identified.json (never silently dropped for the thesis values), or None."""
+    from jointlab.identified import validate_identified
+
+    if path is None:
+        return None
+    return validate_identified(read_json(path, what="identified file"), project,
+                               source=str(path))
 
 
 def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
@@ -182,61 +205,24 @@ def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
 
 
 def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json."""
-    from design.bio.analysis import run_bio_analyses
-    from design.muscle.analysis import run_muscle_analyses
+    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json.
+    The two run as separate worker processes (:mod:`jointlab.runner`)."""
     from design.muscle.config import default_muscle_config_path, load_muscle_config
+    from jointlab.paths import check_output_dir
+    from jointlab.runner import merge_muscle, muscle_tasks
+    from jointlab.workers import Workers
 
     config = load_muscle_config(muscle_file or default_muscle_config_path())
-    result = run_muscle_analyses(config, progress=progress).to_dict()
-    bio = run_bio_analyses(progress=progress).to_dict()
-    clash = sorted(set(result) & set(bio))
-    if clash:  # pragma: no cover - a programming error, not a user's
-        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
-    result.update(bio)
+    check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
+                     artifacts=("muscle.json",))
+    with Workers(muscle_tasks(config)) as workers:
+        result = merge_muscle(workers.result("muscle"), workers.result("bio"))
     return write_json(out / "muscle.json", result)
 
 
-def _stderr_progress(message: str) -> None:
-    import sys
-
-    print(f"  {message}", file=sys.stderr, flush=True)
-
-
 def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
-    """The whole pipeline; the report is written even when a check fails."""
-    from jointlab import stages
+    """The whole pipeline as one transaction (:func:`jointlab.runner.run`); the report is
+    written even when a check fails."""
+    from jointlab import runner
 
-    t0 = time.perf_counter()
-    plan = stages.plan(project)  # what the project's data supports (docs/stages.md)
-    for stage in plan.skipped:
-        progress(stage.line())
-    stages.write(plan, out)
-    # The muscle branch does not depend on the drive's identification: on a second core it runs
-    # beside identify → design (the machine this is built for has two).
-    pending = None
-    if plan.runs("muscle"):
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(max_workers=1)
-        pending = pool.submit(muscle, project.muscle, out=out, progress=_stderr_progress)
-    try:
-        if plan.runs("identify"):
-            identify(project, out=out, progress=progress)
-        if plan.runs("design"):
-            design(project, out=out, progress=progress)
-    finally:
-        if pending is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-    if pending is not None:
-        pending.result()  # re-raises a muscle-branch error here
-    status = CheckStatus(True, "no specs checked (skipped: " + ", ".join(
-        s.name for s in plan.skipped) + "; see stages.json and the report's Stages section)")
-    if plan.runs("check"):
-        ident = out / "identified.json"
-        status = check(project, identified=ident if ident.is_file() else None,
-                       json_path=out / "checks.json", junit=out / "checks.xml",
-                       design=out / "design.json", progress=progress)
-    path = report(project, out=out, progress=progress)
-    progress(f"done in {time.perf_counter() - t0:.1f} s: {path}")
-    return status
+    return runner.run(project, out=out, progress=progress)

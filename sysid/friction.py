@@ -404,15 +404,19 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     if set(units) - {"omega", "tau"}:
         raise DataError(f"plateaus_from_table: units may be given for 'omega' and 'tau', got "
                         f"{sorted(units)}")
+    line_of = lambda i: int(i) + 1  # noqa: E731 - a DataFrame's rows, 1-based
+    row_word = "rows"
     if isinstance(source, str | Path):
+        from sysid.csvread import open_table
+        from sysid.files import read_bytes
+
         path = Path(source)
-        if not path.exists():
-            raise DataError(f"friction table {path} does not exist; check the path")
-        try:
-            frame = pd.read_csv(path, comment="#")
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-            raise DataError(f"friction table {path} is not a readable CSV: {exc}") from None
-        name = str(path)
+        table = open_table(read_bytes(path, what="friction table", gunzip=True), path,
+                           what="friction table")
+        # the columns used, as floats; messages give the file's own line numbers
+        frame, line_of = table.read({c: c for c in table.header if c in cols.values()})
+        frame = frame.reindex(columns=list(table.header))
+        name, row_word = str(path), "lines"
     elif isinstance(source, pd.DataFrame):
         frame, name = source, "<table>"
     else:
@@ -449,7 +453,8 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
     if not ok.all():
         bad = np.flatnonzero(~ok)
         raise DataError(f"{name}: {bad.size} rows have NaN/non-numeric mean speed or torque "
-                        f"(rows {', '.join(str(int(b) + 1) for b in bad[:5])}); remove them")
+                        f"({row_word} {', '.join(str(line_of(b)) for b in bad[:5])}); remove "
+                        "them")
     n = column("n_samples")
     w_sd, tq_sd = column("omega_std", "omega"), column("tau_std", "tau")
     nn = n.astype(int) if n is not None and np.all(np.isfinite(n)) else None
@@ -484,6 +489,9 @@ PARAM_NAMES = {
     "coulomb_viscous_asym": ("F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg"),
     "stribeck": ("F_vd", "F_vs", "F_s", "omega_s"),
 }
+#: sign constraints: every friction level and viscous coefficient opposes the motion
+PLAUSIBLE = {"F_vl": ">=0", "F_vd": ">=0", "F_vs": ">=0", "F_vd_pos": ">=0", "F_vs_pos": ">=0",
+             "F_vd_neg": ">=0", "F_vs_neg": ">=0", "F_s": ">=0", "omega_s": ">0"}
 _UNIT_KIND = {"F_vl": "visc", "F_vd": "visc", "F_vs": "force", "F_vd_pos": "visc",
               "F_vs_pos": "force", "F_vd_neg": "visc", "F_vs_neg": "force", "F_s": "force",
               "omega_s": "speed"}
@@ -732,7 +740,7 @@ class FrictionFit:
 
         results = {m: self._result(r, w, tau, table, crit[m], runs[m], weighted, s_star)
                    for m, r in raw.items()}
-        selected, reason = self._select(crit, runs)
+        selected, reason = self._select(crit, runs, results)
 
         self.plateaus_ = table
         self.results_ = results
@@ -929,16 +937,22 @@ class FrictionFit:
             residual_rms={torque_name: float(np.sqrt(np.mean(r.resid ** 2)))},
             status=r.status, success=r.status == "converged", iterations=r.iterations,
             solve_time_s=r.time_s,
-            diagnostics=identifiability(params, r.cov) + r.notes, extra=_plain(extra))
+            diagnostics=identifiability(params, r.cov) + r.notes, extra=_plain(extra),
+        ).checked(rules=PLAUSIBLE,
+                  jac=_stribeck_jac(r.p, w) if r.model == "stribeck" else _design(r.model, w))
 
-    def _select(self, crit: Mapping[str, float], runs: Mapping[str, dict]) -> tuple[str, str]:
-        """Lowest criterion among the models whose residuals show no structure."""
+    def _select(self, crit: Mapping[str, float], runs: Mapping[str, dict],
+                results: Mapping[str, FitResult]) -> tuple[str, str]:
+        """Lowest criterion among the plausible models whose residuals show no structure."""
         def structured(m):
             p = runs[m]["p"]
             return p is not None and p < RUNS_ALPHA
 
-        clean = [m for m in crit if not structured(m)]
-        pool = clean or list(crit)
+        # a model with friction of the wrong sign or undetermined parameters is chosen only
+        # when no model is plausible (and then the entry is marked so: check fails on it)
+        candidates = [m for m in crit if results[m].plausible] or list(crit)
+        clean = [m for m in candidates if not structured(m)]
+        pool = clean or candidates
         best = min(pool, key=lambda m: crit[m])
         label = self.criterion.upper()
         parts = []

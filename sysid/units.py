@@ -180,6 +180,17 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value",
                             "encoder's resolution: add counts_per_rev = <counts per revolution> "
                             "to the experiment")
         src = src * (_UREG.turn / (counts_per_rev * _UREG.encoder_count)) ** power
+    try:
+        return _factor(src, dst, unit, si_unit, what)
+    except UnitError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - overflow or a pint failure on an odd unit
+        raise UnitError(f"{what}: unit {unit!r} cannot be converted to {si_unit!r} "
+                        f"({type(exc).__name__}); write a plain unit like 'rpm' or 'mN*m'"
+                        ) from None
+
+
+def _factor(src, dst, unit: str, si_unit: str, what: str) -> float:
     # Angles are dimensionless in pint's SI: rad and 1 share a dimension, which would let
     # "rad" stand for a duty cycle. pint's root units keep the radian, so compare its power too.
     mismatch = (f"{what}: unit {unit!r} has dimension {_dim_text(src)}, expected a unit "
