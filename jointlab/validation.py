@@ -175,8 +175,10 @@ def check_options(kind: str, options: dict[str, Any], *, where: str, file: Path)
                                        "value must be > 0 and at most 1e9")
 
 
-#: the [drive.params] the design and the fits read (docs/drive_model.md)
-DRIVE_PARAMS = ("J_m", "J_g", "J_l", "d_l", "k1", "k2", "k3", "d1", "d2", "F_vd", "F_vs", "k_fs")
+#: the [drive.params] the design and the fits read (docs/drive_model.md); ``inertia`` is the
+#: rigid axis's one inertia (model = "rigid", docs/design_rigid.md)
+DRIVE_PARAMS = ("J_m", "J_g", "J_l", "d_l", "k1", "k2", "k3", "d1", "d2", "F_vd", "F_vs", "k_fs",
+                "inertia")
 _PHYSICAL_MAX = 1e9
 
 

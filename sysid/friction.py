@@ -411,11 +411,11 @@ def plateaus_from_table(source: pd.DataFrame | str | Path, *,
         from sysid.files import read_bytes
 
         path = Path(source)
-        table = open_table(read_bytes(path, what="friction table", gunzip=True), path,
+        csv = open_table(read_bytes(path, what="friction table", gunzip=True), path,
                            what="friction table")
         # the columns used, as floats; messages give the file's own line numbers
-        frame, line_of = table.read({c: c for c in table.header if c in cols.values()})
-        frame = frame.reindex(columns=list(table.header))
+        frame, line_of = csv.read({c: c for c in csv.header if c in cols.values()})
+        frame = frame.reindex(columns=list(csv.header))
         name, row_word = str(path), "lines"
     elif isinstance(source, pd.DataFrame):
         frame, name = source, "<table>"

@@ -32,7 +32,9 @@ def _run(args, tmp_path, capsys):
 def _assert_everywhere(out, data, xml):
     rows = data["checks"]
     assert rows and all(all(k in r for k in KEYS) for r in rows)
-    header = out.out.splitlines()[0]
+    lines = out.out.splitlines()
+    assert lines[0].startswith("drive model checked:")  # the model line comes first
+    header = lines[1]
     assert "bound" in header and "P(pass)" in header and "method" in header
     for case in xml.iter("testcase"):
         names = {p.get("name") for p in case.iter("property")}
