@@ -43,6 +43,13 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
+from design.crossings import _split_points, level_crossings, magnitude_terms, phase_terms
+from design.realisation import (
+    COEFF_EPS,
+    HessenbergResponse,
+    boundary_backward_error,
+    tf_realisation,
+)
 from sysid.errors import DataError, SolverError
 
 __all__ = [
@@ -63,7 +70,6 @@ __all__ = [
 #: A pole is "on the boundary" when ``|Re p| <= POLE_TOL * max(|p|, 1)`` (continuous) or
 #: ``| |z| - 1 | <= POLE_TOL`` (discrete); such a pole makes the verdict "marginal", never stable.
 POLE_TOL = 1e-9
-_POINTS_PER_DECADE = 200
 _STEP_BLOCK = 4096
 _AXIS_SNAP = 1e-9
 
@@ -111,23 +117,26 @@ def _dataclass_dict(obj: Any) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Siso:
-    """A SISO loop in factored form ``L = gain * prod(x - zeros) / prod(x - poles)``.
+    """A SISO loop: its state space and its factored form ``L = gain * prod(x - zeros) /
+    prod(x - poles)``.
 
-    ``num``/``den`` are the polynomial coefficients of a TransferFunction input (highest power
-    first, zero padded to the same length) and None for a StateSpace input: the factored form
-    of a StateSpace comes from the state space itself (eigenvalues, invariant zeros), never
-    from its transfer-function polynomials, which are ill-conditioned for clustered roots
-    (see :func:`_ss_factored`).
+    Every loop is analysed as a state space; a TransferFunction input is first converted to a
+    balanced minimal realisation (:func:`design.realisation.tf_realisation`) and its
+    coefficients are kept in ``coeffs`` only to decide whether the verdict they imply is
+    determined by them (:func:`design.realisation.boundary_backward_error`). The factored form
+    comes from the state space itself (eigenvalues, invariant zeros, see :func:`_ss_factored`)
+    and gives the structure of the curves (monotone root terms, analytic phase unwrapping);
+    the values of ``L`` on the contour come from the Hessenberg form (``resp``).
     """
 
-    num: np.ndarray | None
-    den: np.ndarray | None
     dt: float | None         # None: continuous
-    ss: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None
+    ss: tuple[np.ndarray, np.ndarray, np.ndarray, float]
     zeros: np.ndarray
     poles: np.ndarray
     gain: float              # leading coefficient ratio (0 for L = 0)
     biproper: bool           # L(inf) = gain != 0 (as many finite zeros as poles)
+    resp: HessenbergResponse
+    coeffs: tuple[np.ndarray, np.ndarray] | None = None   # (num, den) of a TF input
 
     @property
     def discrete(self) -> bool:
@@ -213,16 +222,8 @@ def _ss_factored(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, dt: floa
     return zeros, poles, float(g.real)
 
 
-def _trim(c: np.ndarray, rtol: float) -> np.ndarray:
-    scale = np.max(np.abs(c)) if c.size else 0.0
-    if scale == 0.0:
-        return np.zeros(1)
-    idx = np.flatnonzero(np.abs(c) > rtol * scale)
-    return c[idx[0]:]
-
-
 def _as_siso(sys: Any, *, what: str) -> _Siso:
-    """Validate a python-control SISO system and put it into factored form."""
+    """Validate a python-control SISO system and put it into state-space and factored form."""
     if not isinstance(sys, (ct.TransferFunction, ct.StateSpace)):
         raise DataError(f"{what} must be a control.TransferFunction or control.StateSpace, "
                         f"got {type(sys).__name__}; build it with control.tf(num, den[, dt])")
@@ -234,33 +235,18 @@ def _as_siso(sys: Any, *, what: str) -> _Siso:
         raise DataError(f"{what} is discrete with an unspecified sample time (dt=True); "
                         f"give the sample time in seconds, e.g. control.tf(num, den, 0.001)")
     dt_f: float | None = None if (dt is None or dt == 0) else float(dt)
-    if isinstance(sys, ct.StateSpace):
-        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-        if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
-            raise DataError(f"{what} has non-finite state-space matrices")
-        d0 = float(D[0, 0])
-        zeros, poles, gain = _ss_factored(A, B, C, d0, dt_f)
-        return _Siso(num=None, den=None, dt=dt_f, ss=(A, B, C, d0), zeros=zeros, poles=poles,
-                     gain=gain, biproper=d0 != 0.0)
-    num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
-    den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
-    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-        raise DataError(f"{what} has non-finite coefficients: num={num.tolist()}, "
-                        f"den={den.tolist()}")
-    num = _trim(num, 0.0)
-    den = _trim(den, 0.0)
-    if not np.any(den):
-        raise DataError(f"{what} has a zero denominator")
-    if num.size > den.size and np.any(num):
-        raise DataError(f"{what} is improper (numerator degree {num.size - 1} > denominator "
-                        f"degree {den.size - 1}); add the controller's roll-off filter")
-    num_p = np.concatenate([np.zeros(den.size - num.size), num])
-    zeros = np.roots(num) if np.any(num) else np.zeros(0, dtype=complex)
-    poles = np.roots(den)
-    gain = float(num[0] / den[0]) if np.any(num) else 0.0
-    return _Siso(num=num_p, den=den, dt=dt_f, ss=None, zeros=np.asarray(zeros, complex),
-                 poles=np.asarray(poles, complex), gain=gain,
-                 biproper=bool(np.any(num)) and num.size == den.size)
+    coeffs = None
+    if isinstance(sys, ct.TransferFunction):
+        sys, num, den = tf_realisation(sys, what=what)
+        coeffs = (num, den)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
+        raise DataError(f"{what} has non-finite state-space matrices")
+    d0 = float(D[0, 0])
+    zeros, poles, gain = _ss_factored(A, B, C, d0, dt_f)
+    return _Siso(dt=dt_f, ss=(A, B, C, d0), zeros=zeros, poles=poles, gain=gain,
+                 biproper=d0 != 0.0 and gain != 0.0, resp=HessenbergResponse.of(A, B, C, d0),
+                 coeffs=coeffs)
 
 
 def _contour(w: np.ndarray, dt: float | None) -> np.ndarray:
@@ -314,13 +300,6 @@ def _phase(sys: _Siso, w: np.ndarray) -> np.ndarray:
     return base + _factor_angles(sys.zeros, w, sys.dt) - _factor_angles(sys.poles, w, sys.dt)
 
 
-def _eval_exact(num: np.ndarray, den: np.ndarray, x: complex) -> complex | None:
-    d = np.polyval(den, x)
-    if d == 0:
-        return None
-    return complex(np.polyval(num, x) / d)
-
-
 def _on_root(x: complex, roots: np.ndarray) -> bool:
     """True when ``x`` lies on one of ``roots`` (within the axis snap, relative)."""
     if roots.size == 0:
@@ -331,13 +310,10 @@ def _on_root(x: complex, roots: np.ndarray) -> bool:
 def _value(sys: _Siso, x: complex) -> complex | None:
     """``L(x)`` at a point of the contour; None at a pole.
 
-    A TransferFunction is evaluated exactly from its polynomials; a StateSpace from its
-    factored form (the one every other frequency-domain quantity uses), so that a pole on the
-    contour (an integrator at ``s = 0``/``z = 1``) is recognised as one rather than as a huge
-    value of a round-off polynomial.
+    Evaluated from the factored form (the one every other frequency-domain quantity uses),
+    so that a pole on the contour (an integrator at ``s = 0``/``z = 1``) is recognised as one
+    rather than as a huge value of a near-singular solve.
     """
-    if sys.num is not None and sys.den is not None:
-        return _eval_exact(sys.num, sys.den, x)
     if _on_root(x, sys.poles):
         return None
     if sys.gain == 0.0 or _on_root(x, sys.zeros):
@@ -350,19 +326,34 @@ def _value(sys: _Siso, x: complex) -> complex | None:
 # closed-loop poles and their classification
 # ---------------------------------------------------------------------------------------------
 def _cl_poles(sys: _Siso, k: float) -> np.ndarray | None:
-    """Closed-loop poles of 1 + k L = 0; None when the loop is ill-posed (1 + k D = 0)."""
-    if sys.ss is not None:
-        A, B, C, D = sys.ss
-        denom = 1.0 + k * D
-        if abs(denom) <= 1e-12 * max(1.0, abs(k * D)):
-            return None
-        if A.size == 0:
-            return np.zeros(0, dtype=complex)
-        return np.linalg.eigvals(A - (k / denom) * (B @ C)).astype(complex)
-    char = sys.den + k * sys.num
-    if abs(char[0]) <= 1e-12 * max(abs(sys.den[0]), abs(k * sys.num[0])):
+    """Closed-loop poles of 1 + k L = 0 (eigenvalues of ``A - k B C/(1 + k D)``); None when
+    the loop is ill-posed (1 + k D = 0)."""
+    A, B, C, D = sys.ss
+    denom = 1.0 + k * D
+    if abs(denom) <= 1e-12 * max(1.0, abs(k * D)):
         return None
-    return np.roots(char).astype(complex)
+    if A.size == 0:
+        return np.zeros(0, dtype=complex)
+    return np.linalg.eigvals(A - (k / denom) * (B @ C)).astype(complex)
+
+
+def _check_determined(sys: _Siso, k: float, poles: np.ndarray, what: str) -> None:
+    """For a TransferFunction input: refuse a verdict that its coefficients do not determine.
+
+    The closed-loop poles are the roots of ``den + k num``; when a relative perturbation of
+    those coefficients of :data:`design.realisation.COEFF_EPS` puts a root on the stability
+    boundary, the side of the boundary is round-off and the verdict would be a guess.
+    """
+    if sys.coeffs is None:
+        return
+    num, den = sys.coeffs
+    be = boundary_backward_error(den + k * num, poles, sys.dt)
+    if be < COEFF_EPS:
+        raise SolverError(
+            f"{what}: the transfer function is too ill-conditioned to decide stability at "
+            f"gain {k:.6g} (a relative change of {be:.2g} in the coefficients of 1 + L puts a "
+            f"closed-loop pole on the stability boundary; double precision resolves "
+            f"{COEFF_EPS:.2g}); pass the loop as a control.StateSpace instead of a TF")
 
 
 def classify_poles(poles: Sequence[complex], *, dt: float | None
@@ -407,41 +398,82 @@ def closed_loop_poles(L: Any) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # frequency grid and crossings
 # ---------------------------------------------------------------------------------------------
-def _equiv_s(r: complex, dt: float | None) -> complex | None:
-    if dt is None:
-        return r
-    if abs(r) < 1e-300:
-        return None
-    return complex(np.log(r) / dt)
+def _contour_range(sys: _Siso, roots: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Contour parameter range and the fixed starting grid (``t = omega`` continuous,
+    ``t = omega dt`` discrete). Built from the open-loop roots only, so it does not depend on
+    the loop gain; the crossing search (:mod:`design.crossings`) refines it."""
+    if sys.dt is None:
+        mags = np.abs(roots[np.abs(roots) > 1e-300])
+        lo, hi = (float(mags.min()) / 1e4, float(mags.max()) * 1e4) if mags.size else (1e-4, 1e4)
+        grid = np.geomspace(lo, hi, int(10 * math.log10(hi / lo)) + 2)
+        return lo, hi, grid
+    with np.errstate(divide="ignore"):
+        s_mag = np.abs(np.log(roots[np.abs(roots) > 1e-300].astype(complex)))
+    s_mag = s_mag[s_mag > 0]
+    lo = min(1e-6, float(s_mag.min()) / 1e4) if s_mag.size else 1e-6
+    lo = max(lo, 1e-13)
+    grid = np.concatenate([np.geomspace(lo, 0.01 * math.pi, int(10 * math.log10(
+        0.01 * math.pi / lo)) + 2), np.linspace(0.01 * math.pi, math.pi, 200)])
+    return lo, math.pi, grid
 
 
-def _grid(roots: np.ndarray, dt: float | None) -> np.ndarray:
-    s_roots = [s for s in (_equiv_s(r, dt) for r in roots) if s is not None]
-    mags = [abs(s) for s in s_roots if abs(s) > 1e-300]
-    top = math.pi / dt if dt is not None else None
-    if mags:
-        w_lo, w_hi = min(mags) / 1e3, max(mags) * 1e3
+def _crossings(sys: _Siso, kind: Literal["magnitude", "phase"], *, zeros=None, poles=None,
+               gain=None, target: float = 0.0) -> list[float]:
+    """Frequencies (rad/s) where ``log|L| = target`` (``magnitude``) or the unwrapped phase
+    meets ``-180 + k 360`` deg (``phase``); every one, by :func:`design.crossings.
+    level_crossings` (certified bracketing, Brent polishing)."""
+    zeros = sys.zeros if zeros is None else zeros
+    poles = sys.poles if poles is None else poles
+    gain = sys.gain if gain is None else gain
+    if gain == 0:
+        return []
+    discrete = sys.dt is not None
+    roots = np.concatenate([zeros, poles]).astype(complex)
+    signs = np.concatenate([np.ones(len(zeros)), -np.ones(len(poles))])
+    lo, hi, grid = _contour_range(sys, np.concatenate([sys.zeros, sys.poles]))
+    splits = _split_points(roots, discrete)
+    if kind == "magnitude":
+        const, period, tol = math.log(abs(gain)) - target, None, 1e-8
+        terms = lambda t: magnitude_terms(roots, t, discrete)          # noqa: E731
     else:
-        w_lo, w_hi = 1e-3, 1e3
-    if top is not None:
-        w_lo = min(w_lo, top * 1e-5)
-        w_hi = top
-    w_lo = min(w_lo, w_hi * 1e-6)
-    decades = math.log10(w_hi / w_lo)
-    parts = [np.logspace(math.log10(w_lo), math.log10(w_hi), int(decades * _POINTS_PER_DECADE) + 2)]
-    if top is not None:
-        parts.append(np.linspace(top / 4000.0, top, 4000))
-    offsets = np.concatenate([-np.geomspace(1e-3, 30.0, 40)[::-1], np.geomspace(1e-3, 30.0, 40)])
-    for s in s_roots:
-        w0 = abs(s.imag)
-        if w0 == 0.0 or abs(s.real) > 0.5 * abs(s):
-            continue
-        width = max(abs(s.real), 1e-9 * w0)
-        parts.append(w0 + width * offsets)
-    w = np.concatenate(parts)
-    w = w[(w >= w_lo) & (w <= w_hi)]
-    w = np.unique(w)
-    return w
+        const, period, tol = (-math.pi if gain < 0 else 0.0), 2 * math.pi, 1e-7
+        terms = lambda t: phase_terms(roots, t, discrete)              # noqa: E731
+    ts = level_crossings(terms, signs, const, lo=lo, hi=hi, grid=grid, splits=splits,
+                         period=period, tol=tol)
+    scale = sys.dt if discrete else 1.0
+    return [t / scale for t in ts]
+
+
+def _polish(sys: _Siso, om: float, kind: Literal["magnitude", "phase"]) -> float:
+    """Re-solve a crossing on the values of the state space (Hessenberg form) in a bracket
+    of 1e-6 relative around the factored-form root; keep the root where the state space
+    shows no sign change there (both agree to that accuracy)."""
+    def g(w: float) -> float:
+        x = 1j * w if sys.dt is None else complex(np.exp(1j * w * sys.dt))
+        v = complex(sys.resp(x)[0])
+        return math.log(abs(v)) if kind == "magnitude" else float(np.angle(-v))
+
+    if not (0.0 < om < sys.nyquist):
+        return om
+    a, b = om * (1 - 1e-6), min(om * (1 + 1e-6), sys.nyquist)
+    try:
+        ga, gb = g(a), g(b)
+    except (ValueError, OverflowError):
+        return om
+    if not (math.isfinite(ga) and math.isfinite(gb)) or ga * gb > 0:
+        return om
+    if kind == "phase" and max(abs(ga), abs(gb)) > 1.0:
+        return om
+    return float(brentq(g, a, b, xtol=1e-15 * b, rtol=1e-15))
+
+
+def _gain_crossings(sys: _Siso) -> list[float]:
+    return _merge([_polish(sys, om, "magnitude") for om in _crossings(sys, "magnitude")])
+
+
+def _phase_crossings(sys: _Siso) -> list[float]:
+    """Frequencies in (0, top] where the unwrapped phase meets -180 + 360 n (deg)."""
+    return _merge([_polish(sys, om, "phase") for om in _crossings(sys, "phase")])
 
 
 def _merge(values: list[float], rtol: float = 1e-9) -> list[float]:
@@ -451,65 +483,6 @@ def _merge(values: list[float], rtol: float = 1e-9) -> list[float]:
             continue
         out.append(v)
     return out
-
-
-def _refine(f, a: float, b: float) -> float:
-    return float(brentq(f, a, b, xtol=1e-15 * max(abs(a), abs(b)), rtol=1e-15, maxiter=300))
-
-
-def _gain_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
-    if sys.gain == 0:
-        return []
-    f = _log_abs(sys, w)
-    roots: list[float] = []
-
-    def fun(x: float) -> float:
-        return float(_log_abs(sys, np.array([x]))[0])
-
-    fa_all, fb_all = f[:-1], f[1:]
-    with np.errstate(invalid="ignore"):
-        cand = (np.isfinite(fa_all) & np.isfinite(fb_all)
-                & ((fa_all == 0.0) | (fa_all * fb_all < 0)))
-    for i in np.flatnonzero(cand):     # the sign changes of the grid, in order
-        fa, fb = f[i], f[i + 1]
-        if fa == 0.0:
-            roots.append(float(w[i]))
-        elif fa * fb < 0:
-            r = _refine(fun, float(w[i]), float(w[i + 1]))
-            if abs(fun(r)) < 1e-8:
-                roots.append(r)
-    if np.isfinite(f[-1]) and f[-1] == 0.0:
-        roots.append(float(w[-1]))
-    return _merge(roots)
-
-
-def _phase_crossings(sys: _Siso, w: np.ndarray) -> list[float]:
-    """Frequencies in (0, top] where the unwrapped phase meets -180 + 360 n (deg)."""
-    if sys.gain == 0:
-        return []
-    m = (np.degrees(_phase(sys, w)) + 180.0) / 360.0
-    roots: list[float] = []
-    with np.errstate(invalid="ignore"):
-        cand = np.ceil(np.minimum(m[:-1], m[1:])) <= np.floor(np.maximum(m[:-1], m[1:]))
-    for i in np.flatnonzero(cand):     # intervals that contain a -180 + 360 n line
-        lo, hi = min(m[i], m[i + 1]), max(m[i], m[i + 1])
-        for n in range(math.ceil(lo), math.floor(hi) + 1):
-            def fun(x: float, n: int = n) -> float:
-                return float(np.degrees(_phase(sys, np.array([x]))[0]) + 180.0 - 360.0 * n)
-
-            fa, fb = fun(float(w[i])), fun(float(w[i + 1]))
-            if fa == 0.0:
-                r = float(w[i])
-            elif fb == 0.0:
-                r = float(w[i + 1])
-            elif fa * fb < 0:
-                r = _refine(fun, float(w[i]), float(w[i + 1]))
-            else:
-                continue
-            # a phase jump (root on the contour) is not a crossing: require continuity
-            if abs(fun(r)) < 1e-6:
-                roots.append(r)
-    return _merge(roots)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -816,12 +789,12 @@ def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
 # ---------------------------------------------------------------------------------------------
 # the verdict
 # ---------------------------------------------------------------------------------------------
-def _critical_gains(sys: _Siso, w: np.ndarray) -> list[tuple[float, float, float]]:
-    """(omega, |L|, k*) of every phase crossover, including the exact contour ends."""
+def _critical_gains(sys: _Siso) -> list[tuple[float, float, float]]:
+    """(omega, |L|, k*) of every phase crossover, including the exact contour ends; |L| from
+    the state space."""
     out: list[tuple[float, float, float]] = []
-    ws = _phase_crossings(sys, w)
-    for om in ws:
-        mag = float(np.exp(_log_abs(sys, np.array([om]))[0]))
+    for om in _phase_crossings(sys):
+        mag = float(abs(sys.resp(_contour(np.array([om]), sys.dt))[0]))
         if 0.0 < mag < math.inf:
             out.append((om, mag, 1.0 / mag))
     # omega = 0: L(0) (z = 1) real; a negative value is a crossing at DC
@@ -874,14 +847,15 @@ def _db(x: float) -> float:
     return 20.0 * math.log10(x) if math.isfinite(x) else math.inf
 
 
-def _bandwidth(sys: _Siso, cl: np.ndarray, w: np.ndarray) -> float | None:
+def _bandwidth(sys: _Siso, cl: np.ndarray) -> float | None:
     """Lowest frequency where ``|T| = |T(0)|/sqrt(2)``, ``T = L/(1+L)`` (stable loops only).
 
     ``T`` is taken in factored form: the zeros of ``L``, the closed-loop poles ``cl``
     (eigenvalues) and the leading gain (``g`` for a strictly proper ``L``, ``g/(1+g)`` for a
-    biproper one). The DC value and the curve come from the same factored form; the old code
-    mixed a polynomial DC value with roots of the (ill-conditioned) closed-loop polynomial,
-    which put the 4 ms torque loop's bandwidth at 1e-5 rad/s.
+    biproper one); its crossing of the -3 dB level is found like every other crossing
+    (:func:`_crossings`). The old code mixed a polynomial DC value with roots of the
+    (ill-conditioned) closed-loop polynomial, which put the 4 ms torque loop's bandwidth at
+    1e-5 rad/s.
     """
     if sys.gain == 0:
         return None
@@ -894,21 +868,11 @@ def _bandwidth(sys: _Siso, cl: np.ndarray, w: np.ndarray) -> float | None:
     x0 = 0.0 if sys.dt is None else 1.0
     if _on_root(x0, sys.zeros) or _on_root(x0, cl):
         return None        # T(0) = 0, or a closed-loop pole at DC (not a stable loop)
-    zeros_t, poles_t = sys.zeros, cl
-    log_t0 = (math.log(abs(gain_t)) + float(np.sum(np.log(np.abs(x0 - zeros_t))))
-              - float(np.sum(np.log(np.abs(x0 - poles_t)))))
+    log_t0 = (math.log(abs(gain_t)) + float(np.sum(np.log(np.abs(x0 - sys.zeros))))
+              - float(np.sum(np.log(np.abs(x0 - cl)))))
     target = log_t0 - 0.5 * math.log(2.0)
-
-    def f(x):
-        return _log_abs(sys, np.atleast_1d(x), zeros=zeros_t, poles=poles_t, gain=gain_t) - target
-
-    vals = f(w)
-    below = np.flatnonzero(vals < 0)
-    if below.size == 0:
-        return math.inf
-    i = int(below[0])
-    lo = float(w[i - 1]) if i > 0 else 0.0     # f(0) = ln(2)/2 > 0 by construction
-    return _refine(lambda x: float(f(x)[0]), lo, float(w[i]))
+    roots = _crossings(sys, "magnitude", zeros=sys.zeros, poles=cl, gain=gain_t, target=target)
+    return roots[0] if roots else math.inf
 
 
 def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> LoopVerdict:
@@ -928,6 +892,8 @@ def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> 
         notes.append("ill-posed loop: 1 + L(inf) = 0; treated as unstable")
     else:
         status = classify_poles(cl, dt=sys.dt)
+        if status != "marginal":     # a pole on the boundary is the honest verdict there
+            _check_determined(sys, 1.0, cl, f"loop {name!r}")
     stable = status == "stable"
     # critical pole and stability degree
     if cl.size:
@@ -947,14 +913,15 @@ def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> 
         notes.append(f"closed loop {status}: {n_bad} pole(s) on or outside the stability "
                      f"boundary (critical pole {crit_pole}); margins are not meaningful")
 
-    roots_all = np.concatenate([sys.zeros, sys.poles, cl])
-    w = _grid(roots_all, sys.dt)
-
-    # gain crossovers
+    # gain crossovers: phase margin from the state-space value, unwrapped phase from the
+    # factored form
     gcs: list[GainCrossover] = []
-    for om in _gain_crossings(sys, w):
-        ph = math.degrees(float(_phase(sys, np.array([om]))[0]))
-        pm = ph + 180.0 - 360.0 * round((ph + 180.0) / 360.0)
+    for om in _gain_crossings(sys):
+        ph_f = math.degrees(float(_phase(sys, np.array([om]))[0]))
+        pm_f = ph_f + 180.0 - 360.0 * round((ph_f + 180.0) / 360.0)
+        pm = math.degrees(float(np.angle(-sys.resp(_contour(np.array([om]), sys.dt))[0])))
+        ph = ph_f + (pm - pm_f) if abs(pm - pm_f) < 90.0 else ph_f
+        pm = pm if abs(pm - pm_f) < 90.0 else pm_f
         dm = math.radians(pm % 360.0) / om if om > 0 else math.inf
         gcs.append(GainCrossover(omega_rad_s=om, phase_deg=ph, phase_margin_deg=pm,
                                  delay_margin_s=dm,
@@ -969,7 +936,7 @@ def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> 
         notes.append("|L| never crosses 1: phase margin and delay margin are infinite")
 
     # phase crossovers, labelled by closed-loop eigenvalue checks on both sides
-    pcs = _label_crossings(sys, _critical_gains(sys, w))
+    pcs = _label_crossings(sys, _critical_gains(sys))
     ups = [p for p in pcs if p.kind == "upper" and p.critical_gain > 1.0]
     lows = [p for p in pcs if p.kind == "lower" and p.critical_gain < 1.0]
     if ups:
@@ -987,9 +954,10 @@ def analyse_loop(L: Any, *, name: str = "loop", settling_band: float = 0.05) -> 
         notes.append(f"conditionally stable: the loop becomes unstable if the gain is lowered "
                      f"by a factor {gm_lo:.6g}")
 
-    bandwidth = _bandwidth(sys, cl, w) if stable else None
+    bandwidth = _bandwidth(sys, cl) if stable else None
     if stable:
-        T = ct.feedback(L, 1)
+        A, B, C, D = sys.ss
+        T = ct.feedback(ct.ss(A, B, C, [[D]], sys.dt or 0), 1)
         step = step_metrics(T, settling_band=settling_band)
     else:
         step = None

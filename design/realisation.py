@@ -1,0 +1,228 @@
+"""State-space realisations: transfer functions in, well-conditioned state spaces out.
+
+Every verdict in ``design`` works on a state space (python-control's working form). A transfer
+function given by a user is converted here, once:
+
+* :func:`tf_realisation` cancels common pole/zero pairs (``control.minreal`` on the TF), builds
+  the controllable canonical form (``scipy.signal.tf2ss``) and balances it with a diagonal
+  similarity (``scipy.linalg.matrix_balance``, LAPACK ``gebal``), which makes the eigenvalue
+  problem of the companion matrix backward stable in the polynomial's coefficients. It also
+  returns the *coefficient data* (num, den) so that callers can decide whether a verdict drawn
+  from them can be trusted (:func:`boundary_backward_error`).
+* :class:`HessenbergResponse` evaluates ``C (xI - A)^-1 B + D`` from an orthogonal Hessenberg
+  form ``A = Q H Q^T`` (``scipy.linalg.hessenberg``): the frequency response never goes through
+  polynomial coefficients.
+* :func:`state_space_dict` / :func:`state_space_from_dict` are the artifact form of a loop or a
+  plant in ``design.json``: ``A, B, C, D, dt`` and the input/output labels, with ``num``/``den``
+  only when they are well conditioned (``tf_condition`` states how well).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import control as ct
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from sysid.errors import DataError
+
+__all__ = [
+    "HessenbergResponse",
+    "boundary_backward_error",
+    "state_space_dict",
+    "state_space_from_dict",
+    "tf_condition",
+    "tf_realisation",
+]
+
+#: relative coefficient accuracy of double precision data, times a safety factor for the
+#: arithmetic of the root finder (Horner, balanced QR): a stability verdict drawn from
+#: coefficients is refused when a relative perturbation of this size moves a root onto the
+#: stability boundary.
+COEFF_EPS = 1e3 * np.finfo(float).eps
+#: ``tf_condition`` above which ``num``/``den`` are not published as a primary form
+TF_COND_MAX = 1e8
+
+
+def _discrete(dt: Any) -> float | None:
+    return None if (dt is None or dt == 0) else float(dt)
+
+
+def tf_realisation(sys: ct.TransferFunction, *, what: str
+                   ) -> tuple[ct.StateSpace, np.ndarray, np.ndarray]:
+    """Balanced minimal state space of a SISO transfer function, and its (num, den).
+
+    ``num``/``den`` are returned after cancellation, trimmed, ``num`` zero padded to the length
+    of ``den``. Raises :class:`DataError` for an improper or empty TF.
+    """
+    num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+    den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise DataError(f"{what} has non-finite coefficients: num={num.tolist()}, "
+                        f"den={den.tolist()}")
+    num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
+    if den.size == 0:
+        raise DataError(f"{what} has a zero denominator")
+    if num.size > den.size:
+        raise DataError(f"{what} is improper (numerator degree {num.size - 1} > denominator "
+                        f"degree {den.size - 1}); add the controller's roll-off filter")
+    dt = sys.dt
+    if num.size and den.size > 1:
+        # cancel common roots (python-control: pole/zero pairs within sqrt(eps) relative)
+        red = ct.minreal(ct.tf(num, den, dt if dt is not None else 0), verbose=False)
+        num = np.trim_zeros(np.asarray(red.num[0][0], float), "f")
+        den = np.trim_zeros(np.asarray(red.den[0][0], float), "f")
+    if num.size == 0:
+        num = np.zeros(1)
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    if den.size == 1:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        D = np.array([[num[-1] / den[0]]])
+    else:
+        with warnings.catch_warnings():    # the zero padding of num is intended
+            warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+            A, B, C, D = scipy.signal.tf2ss(num, den)
+        # diagonal similarity T^-1 A T; B -> T^-1 B, C -> C T
+        _, (scale, perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+        A = A * (1.0 / scale)[:, None] * scale[None, :]
+        B = B / scale[:, None]
+        C = C * scale[None, :]
+        del perm
+    ss = ct.ss(A, B, C, D, dt if dt is not None else 0)
+    return ss, num, den
+
+
+def _horner_abs(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``sum |c_k| |x|^k`` (the scale of a backward error in the coefficients)."""
+    return np.polyval(np.abs(c), np.abs(x))
+
+
+def boundary_backward_error(char: np.ndarray, poles: np.ndarray, dt: float | None) -> float:
+    """Smallest relative coefficient perturbation found that puts a root of ``char`` on the
+    stability boundary (imaginary axis, or unit circle when ``dt`` is set).
+
+    ``|char(x)| / sum_k |c_k| |x|^k`` is the backward error of ``x`` as a root; it is evaluated
+    at the boundary points nearest to every computed root and on a dense boundary grid. A value
+    below :data:`COEFF_EPS` means the coefficients do not determine on which side of the
+    boundary a root lies.
+    """
+    c = np.asarray(char, dtype=float)
+    if c.size <= 1:
+        return math.inf
+    p = np.asarray(poles, dtype=complex)
+    if dt is None:
+        mags = np.abs(p[np.abs(p) > 0])
+        lo, hi = (mags.min() / 10, mags.max() * 10) if mags.size else (1e-3, 1e3)
+        pts = np.concatenate([1j * p.imag, 1j * np.geomspace(lo, hi, 2000), [0.0]])
+    else:
+        ang = np.angle(p)
+        pts = np.exp(1j * np.concatenate([ang, np.linspace(0.0, math.pi, 4000)]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        be = np.abs(np.polyval(c, pts)) / _horner_abs(c, pts)
+    be = be[np.isfinite(be)]
+    return float(be.min()) if be.size else math.inf
+
+
+def tf_condition(sys: Any) -> float:
+    """Largest relative condition number of a pole or zero of ``sys`` with respect to the
+    coefficients of its transfer function: ``sum |c_k||r|^k / (|r| |p'(r)|)`` (inf for a
+    repeated root). 1 is perfect; ``1/eps`` means no digit of that root is determined."""
+    tf = ct.tf(sys) if isinstance(sys, ct.StateSpace) else sys
+    worst = 1.0
+    for poly in (np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)):
+        poly = np.trim_zeros(poly, "f")
+        if poly.size <= 1:
+            continue
+        r = np.roots(poly)
+        d = np.polyder(poly)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = _horner_abs(poly, r) / (np.maximum(np.abs(r), 1e-300)
+                                        * np.abs(np.polyval(d, r)))
+        k = np.where(np.abs(r) == 0, 1.0, k)
+        worst = max(worst, float(np.max(np.where(np.isfinite(k), k, np.inf))))
+    return worst
+
+
+@dataclass(frozen=True)
+class HessenbergResponse:
+    """``C (xI - A)^-1 B + D`` from ``A = Q H Q^T`` (``H`` upper Hessenberg, ``Q`` orthogonal).
+
+    Build with :meth:`of`; call with contour points ``x`` (``j omega`` or ``exp(j omega dt)``).
+    """
+
+    H: np.ndarray
+    b: np.ndarray     # Q^T B
+    c: np.ndarray     # C Q
+    d: float
+
+    @classmethod
+    def of(cls, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float) -> HessenbergResponse:
+        if A.shape[0] == 0:
+            return cls(H=A, b=np.zeros(0), c=np.zeros(0), d=float(D))
+        H, Q = scipy.linalg.hessenberg(A, calc_q=True)
+        return cls(H=H, b=(Q.T @ B[:, 0]), c=(C[0] @ Q), d=float(D))
+
+    def __call__(self, x: Any) -> np.ndarray:
+        x = np.atleast_1d(np.asarray(x, dtype=complex))
+        n = self.H.shape[0]
+        if n == 0:
+            return np.full(x.shape, complex(self.d))
+        M = x[:, None, None] * np.eye(n) - self.H[None, :, :]
+        with np.errstate(all="ignore"):
+            try:
+                v = np.linalg.solve(M, np.broadcast_to(self.b.astype(complex)[:, None],
+                                                       (x.size, n, 1)))[:, :, 0]
+            except np.linalg.LinAlgError:      # a contour point exactly on a pole
+                out = np.empty(x.size, complex)
+                for j, xj in enumerate(x):
+                    try:
+                        out[j] = self.c @ np.linalg.solve(xj * np.eye(n) - self.H, self.b)
+                    except np.linalg.LinAlgError:
+                        out[j] = complex(math.inf, 0.0)
+                return out + self.d
+        return v @ self.c + self.d
+
+
+def state_space_dict(sys: Any, *, inputs: list[str] | None = None,
+                     outputs: list[str] | None = None) -> dict[str, Any]:
+    """The artifact form of a SISO loop or plant: the state space as the primary form.
+
+    ``{"A", "B", "C", "D", "dt", "inputs", "outputs", "order", "tf_condition",
+    "tf_well_conditioned", "num", "den"}``; ``num``/``den`` (highest power first, monic
+    denominator) are present only when ``tf_well_conditioned`` (``tf_condition`` <=
+    :data:`TF_COND_MAX`), else None: the coefficients would not determine the roots.
+    """
+    ss = sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C, ss.D))
+    dt = _discrete(ss.dt)
+    cond = tf_condition(ss) if A.shape[0] else 1.0
+    ok = bool(cond <= TF_COND_MAX)
+    num = den = None
+    if ok:
+        tf = ct.tf(ss)
+        nn = np.asarray(tf.num[0][0], float)
+        dd = np.trim_zeros(np.asarray(tf.den[0][0], float), "f")
+        nn, dd = nn / dd[0], dd / dd[0]
+        nn = np.trim_zeros(np.where(np.abs(nn) < 1e-12 * np.max(np.abs(nn), initial=0.0),
+                                    0.0, nn), "f")
+        num, den = [float(v) for v in nn] or [0.0], [float(v) for v in dd]
+    return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
+            "dt": 0.0 if dt is None else dt,
+            "inputs": list(inputs or ss.input_labels), "outputs": list(outputs or ss.output_labels),
+            "order": int(A.shape[0]), "tf_condition": float(cond) if math.isfinite(cond)
+            else "inf", "tf_well_conditioned": ok, "num": num, "den": den}
+
+
+def state_space_from_dict(d: dict[str, Any]) -> ct.StateSpace:
+    """Inverse of :func:`state_space_dict` (a ``control.StateSpace``)."""
+    n = int(d.get("order", len(d["A"])))
+    A = np.asarray(d["A"], float).reshape(n, n)
+    B = np.asarray(d["B"], float).reshape(n, -1) if n else np.zeros((0, 1))
+    C = np.asarray(d["C"], float).reshape(-1, n) if n else np.zeros((1, 0))
+    D = np.asarray(d["D"], float).reshape(C.shape[0], B.shape[1])
+    return ct.ss(A, B, C, D, float(d.get("dt") or 0.0))
