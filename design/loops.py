@@ -45,6 +45,7 @@ from design.plant import (
     torque_plant,
 )
 from design.routh import pi_characteristic_polynomial, routh_table, stability_region
+from design.realisation import state_space_dict
 from design.stability import (
     LoopVerdict,
     SpecCheck,
@@ -322,11 +323,11 @@ class LoopResult:
         }
 
 
-def _open_loop_dict(Lc: Any, Ld: Any) -> dict[str, Any]:
-    nc, dc = tf_coefficients(Lc)
-    nd, dd = tf_coefficients(Ld)
-    return {"continuous": {"num": nc, "den": dc, "dt": 0.0},
-            "discrete": {"num": nd, "den": dd, "dt": float(Ld.dt)}}
+def _open_loop_dict(Lc: Any, Ld: Any, *, inp: str, out: str) -> dict[str, Any]:
+    """The open loops in their artifact form: the state space as the primary form
+    (:func:`design.realisation.state_space_dict`; num/den only where well conditioned)."""
+    return {tag: state_space_dict(L, inputs=[inp], outputs=[out])
+            for tag, L in (("continuous", Lc), ("discrete", Ld))}
 
 
 def freqresp(sys: Any, w: np.ndarray) -> np.ndarray:
@@ -541,9 +542,12 @@ def evaluate_speed(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = Speed
     }
     plant = {"name": "G_omega", "input": G.input_labels[0], "output": "omega_m",
              "load": "free", "order": int(G.nstates), **options.to_dict(),
-             "dt": spec.sample_time_s, "delay_samples": spec.delay_samples}
+             "dt": spec.sample_time_s, "delay_samples": spec.delay_samples,
+             "state_space": state_space_dict(G, inputs=[G.input_labels[0]],
+                                             outputs=["omega_m"])}
     return LoopResult(loop="speed", source=source, gains=gains.to_dict(), plant=plant,
-                      open_loop=_open_loop_dict(Lc, Ld), verdict_continuous=vc,
+                      open_loop=_open_loop_dict(Lc, Ld, inp="e_omega", out="omega_m"),
+                      verdict_continuous=vc,
                       verdict_discrete=vd, specs=tuple(checks), report=report)
 
 
@@ -630,8 +634,10 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
     num, den = tf_coefficients(G)
     char = pi_characteristic_polynomial(ct.tf(num, den))
     table = routh_table(char(gains.k, gains.i))
-    ks = np.unique(np.concatenate([np.logspace(0, 2, 13), [gains.k]]))
-    region = stability_region(char, ks, i_max=1e5, n_scan=64)
+    # the whole k range, small k included; the region comes from the closed-loop state space
+    # (exact crossing candidates along i, design.routh.stability_region), not the polynomial
+    ks = np.unique(np.concatenate([np.logspace(-1, 2, 19), [gains.k]]))
+    region = stability_region(G, ks, i_max=1e5)
     # eigenvalue cross-check at the nominal gains (closed loop from the state space)
     eig = np.linalg.eigvals(ct.feedback(ct.series(
         ct.ss([[0.0]], [[1.0]], [[gains.i]], [[gains.k]]), G), 1).A)
@@ -641,7 +647,8 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
             "region": region.to_dict(), "i_upper_at_k": json_plain(region.i_upper[j]),
             "eigenvalues_max_real": float(np.max(eig.real)),
             "eigenvalues_agree": bool((np.max(eig.real) < 0) == table.stable),
-            "plant": {"num": num, "den": den}}, char, float(region.i_upper[j])
+            "plant": state_space_dict(G, inputs=["omega_ref"], outputs=["tau_hat"])
+            }, char, float(region.i_upper[j])
 
 
 def fig_5_13_pair(model: DriveModel, speed: PIGains, gains: PIGains, *,
@@ -735,9 +742,11 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
     plant = {"name": "G_tau", "input": "omega_ref", "output": "tau_hat", "load": spec.load,
              "order": int(G.nstates), "closed_loop_order": int(G.nstates + 1),
              **options.to_dict(), "dt": spec.sample_time_s, "delay_samples": spec.delay_samples,
-             "speed_gains": speed.to_dict()}
+             "speed_gains": speed.to_dict(),
+             "state_space": state_space_dict(G, inputs=["omega_ref"], outputs=["tau_hat"])}
     return LoopResult(loop="torque", source=source, gains=gains.to_dict(), plant=plant,
-                      open_loop=_open_loop_dict(Lc, Ld), verdict_continuous=vc,
+                      open_loop=_open_loop_dict(Lc, Ld, inp="e_tau", out="tau_hat"),
+                      verdict_continuous=vc,
                       verdict_discrete=vd, specs=tuple(checks), report=report)
 
 

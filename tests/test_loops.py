@@ -71,19 +71,44 @@ def test_table_5_8_speed_gains_specs(speed_result):
         700 * M.motor.k_e / M.motor.V_supply, rel=1e-4)  # + R d_L/(N² k_t V) from d_L
 
 
-def test_reported_margins_equal_recomputation_from_num_den(speed_result, torque_result):
-    """python-control's margin() on the num/den written to design.json gives the same phase
-    margin and crossover as the verdict (0.1 deg / 0.1 %: interpolation of two methods)."""
+def _recompute_from_artifact(d):
+    """python-control on the state space written to design.json: stability from the
+    closed-loop eigenvalues, every (PM, crossover) pair from stability_margins(returnall) on
+    python-control's own frequency response of that state space (control.frd on 20 000 log
+    points up to Nyquist). stability_margins directly on a discrete system goes through its
+    transfer-function polynomials and, for the 1 ms speed loop, reports crossovers at 306.7
+    and 1913.6 rad/s where the state space has one at 213.7 rad/s."""
+    from design.realisation import state_space_from_dict
+
+    L = state_space_from_dict(d)
+    cl = np.linalg.eigvals(ct.feedback(L, 1).A)
+    stable = bool(np.all(np.abs(cl) < 1) if L.dt else np.all(cl.real < 0))
+    top = np.pi / L.dt if L.dt else 1e5
+    F = ct.frd(L, np.geomspace(1e-2, top * (1 - 1e-9), 20000))
+    _, pms, _, _, wgs, _ = ct.stability_margins(F, returnall=True)
+    return L, stable, np.atleast_1d(pms), np.atleast_1d(wgs)
+
+
+def test_reported_margins_equal_recomputation_from_state_space(speed_result, torque_result):
+    """Issue 11: every loop written to design.json is reproduced by python-control from its
+    state space (not from num/den, whose roots near z = 1 move by 5e-3 and gave 38.97 deg
+    instead of 55.14 deg on some BLAS builds). The verdict's smallest phase margin is one of
+    python-control's (PM, crossover) pairs: PM to 0.05 deg and crossover to 1e-4 relative
+    (python-control interpolates between grid points 0.09 % apart; ours are Brent roots of
+    the state-space response, so the difference is python-control's interpolation)."""
     for r in (speed_result, torque_result):
         ol = r.to_dict()["open_loop"]
         for tag, v in (("continuous", r.verdict_continuous), ("discrete", r.verdict_discrete)):
             d = ol[tag]
-            L = ct.tf(d["num"], d["den"], d["dt"] or 0)
-            gm, pm, wg, wp = ct.margin(L)
-            if tag == "discrete" and r.loop == "torque":
-                continue  # several crossovers; margin() picks another one (checked below)
-            assert pm == pytest.approx(v.phase_margin_deg, abs=0.1)
-            assert wp == pytest.approx(v.phase_margin_omega_rad_s, rel=1e-3)
+            assert d["order"] == len(d["A"]) and d["inputs"] and d["outputs"]
+            L, stable, pms, wgs = _recompute_from_artifact(d)
+            assert stable == v.stable
+            j = int(np.argmin(np.abs(wgs - v.phase_margin_omega_rad_s)))
+            assert wgs[j] == pytest.approx(v.phase_margin_omega_rad_s, rel=1e-4)
+            assert pms[j] == pytest.approx(v.phase_margin_deg, abs=0.05)
+            assert max(wgs) == pytest.approx(v.crossover_frequency_rad_s, rel=1e-4)
+            if not d["tf_well_conditioned"]:
+                assert d["num"] is None and d["den"] is None
 
 
 def test_designed_torque_pi_near_table_5_8():
