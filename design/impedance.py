@@ -39,6 +39,7 @@ from design.plant import (
     PlantOptions,
     closed_loop_impedance,
     intrinsic_impedance,
+    outer_closed_loop,
 )
 from design.stability import json_plain
 from sysid.errors import DataError
@@ -102,6 +103,17 @@ class ImpedanceResult:
             "stiffness_bound_note": self.stiffness_bound_note})
 
 
+def _closed_loop_passivity(model: DriveModel, speed: PIGains, torque: PIGains, outer: Any,
+                           options: PlantOptions):
+    """Passivity of the closed-loop impedance from its admittance ``Y = -Omega_L/T_L``, the
+    state space of the closed loop (its TF has coefficients spanning 1..1e17, whose
+    cancellation once made false negative bands of Re Z)."""
+    W = outer_closed_loop(model, speed, torque, outer, options=options)
+    i, j = W.input_labels.index("tau_l"), W.output_labels.index("omega_l")
+    Y = ct.ss(W.A, W.B[:, i:i + 1], -W.C[[j]], -W.D[[j], i:i + 1])
+    return passivity_test(Y, admittance=True)
+
+
 def _stable_Z(Z: ct.TransferFunction) -> bool:
     # the closed loop's poles are the zeros of Z = -1/H
     num = np.trim_zeros(np.asarray(Z.num[0][0], float), "f")
@@ -155,7 +167,8 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
         worst.append((float(a), float(ratio[j]), float(w[band][j])))
         if ratio[j] <= 1.0:
             bound = float(a)
-            passive = bool(passivity_test(Z).passive)
+            passive = bool(_closed_loop_passivity(model, speed, torque,
+                                                  PDGains(float(a), d_mid), options).passive)
     sens = _torque_sensitivity_peak(model, speed, torque, options, omega_min, omega_max)
     note = ""
     if bound is None and worst:
@@ -171,7 +184,8 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
     if outer is not None:
         Zo = closed_loop_impedance(model, speed, torque, outer, options=options)
         law = {"magnitude": impedance_magnitude(Zo, w), "stable": _stable_Z(Zo),
-               "passivity": passivity_test(Zo).to_dict()}
+               "passivity": _closed_loop_passivity(model, speed, torque, outer,
+                                                   options).to_dict()}
     return ImpedanceResult(
         omega=w, intrinsic=impedance_magnitude(Zi, w), elastomer=ze,
         output_inertia=model.J_l * w, pd_min=zmin, pd_max=zmax, pd_grid=tuple(grid),

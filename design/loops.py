@@ -44,8 +44,8 @@ from design.plant import (
     speed_plant,
     torque_plant,
 )
-from design.routh import pi_characteristic_polynomial, routh_table, stability_region
 from design.realisation import state_space_dict
+from design.routh import pi_characteristic_polynomial, routh_table, stability_region
 from design.stability import (
     LoopVerdict,
     SpecCheck,

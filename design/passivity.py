@@ -1,33 +1,52 @@
-"""Passivity (positive-realness) of a one-port impedance Z(s).
+"""Passivity (positive realness) of a one-port impedance Z(s), from its state space.
 
 The thesis analyses the joint's mechanical impedance ``Z_L(s) = J s + d_L + ECM(s)/s``
 ((5.16), Section 5.3.4); a passive (positive-real) impedance is the condition under which the
-joint is stable in contact with any passive environment. :func:`passivity_test` checks the three
-conditions of a positive-real rational function ``Z = N/D`` (continuous, real coefficients):
+joint is stable in contact with any passive environment. :func:`passivity_test` checks the
+three conditions of a positive-real function (continuous, real):
 
 (a) no poles in the open right half-plane;
 (b) poles on the imaginary axis (including ``s = 0``) are simple with real non-negative
-    residues; a pole at infinity (relative degree -1) has a positive leading ratio
-    ``lim Z(s)/s``; relative degree below -1 is not passive;
-(c) ``Re Z(j omega) >= 0`` for all ``omega``. With ``Z = N/D``,
-    ``Re Z(j omega) = Re[N(j omega) D(-j omega)] / |D(j omega)|^2``; the numerator is the even
-    part of ``N(s) D(-s)`` at ``s = j omega``, a polynomial ``q(u)`` in ``u = omega^2``. Its
-    real positive roots (``np.roots`` polished by Newton steps) split ``omega > 0`` into
-    intervals of constant sign, and the sign is evaluated inside each. The minimum of
-    ``Re Z`` is found among the stationary points of ``q(u)/d(u)`` (roots of ``q'd - qd'``,
-    ``d(u) = |D(j omega)|^2``) and the limits ``omega -> 0`` and ``omega -> inf``. A frequency
-    grid is used only as a cross-check (``grid_min_real_part``).
+    residues; a pole at infinity (``Z ~ E s``) has ``E > 0``; a double pole at infinity is not
+    passive;
+(c) ``Re Z(j omega) >= 0`` for all ``omega``.
+
+Everything is computed from a state space (the standard test, as MATLAB's ``isPassive``): a
+transfer function is split into ``E s + Z_p(s)`` (polynomial division, ``Z_p`` proper) and
+``Z_p`` realised as a balanced minimal state space (:func:`design.realisation.
+tf_realisation`). An impedance that is only available as its admittance ``Y = 1/Z`` (the
+closed loop's ``Omega_L/T_L``) is passed as that state space with ``admittance=True``:
+``Re Z = Re Y / |Y|^2`` has the sign of ``Re Y``, the poles of ``Z`` are the invariant zeros of
+``Y`` and its residues ``1/Y'(p)``.
+
+(c) uses the Hamiltonian of the para-Hermitian sum ``Phi(s) = P(s) + P(-s)^T``
+(``P = Z_p`` or ``Y``; realisation ``(diag(A, -A^T), [B; C^T], [C, -B^T], 2D)``): the
+``omega`` with ``Re P(j omega) = 0`` are exactly the imaginary-axis invariant zeros of
+``Phi`` (eigenvalues of ``A_Phi - B_Phi C_Phi/(2D)``, or of the Rosenbrock pencil by QZ when
+``D = 0``). They, the frequencies of the poles and a dense grid that does not depend on the
+scaling of ``Z`` split ``omega > 0`` into intervals of constant sign; every sign change is
+polished by Brent's method. A negative band counts only where ``Re Z`` is negative beyond
+its round-off, ``64 eps`` times the size of the terms it is computed from, so the verdict is
+invariant to scaling ``Z`` and to scaling frequency. The minimum of ``Re Z`` is located on
+the grid and refined by a bounded Brent search; it is then checked by an independent dense
+evaluation (direct complex solves on the original realisation, on a grid shifted by half a
+step): ``grid_agrees`` is True when the dense minimum is not below the reported one and the
+reported value is reproduced at its frequency.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import control as ct
 import numpy as np
+import scipy.linalg
+from scipy.optimize import brentq, minimize_scalar
 
+from design.realisation import balance, tf_realisation
 from design.stability import json_plain
 from sysid.errors import DataError
 
@@ -156,128 +175,242 @@ def impedance_frequency_response(Z: Any, omega: Any) -> ImpedanceResponse:
                              real=z.real, imag=z.imag)
 
 
-def _even_part_in_u(p: np.ndarray) -> np.ndarray:
-    """Coefficients (highest first) of q(u) = Re p(j omega) with u = omega^2."""
-    deg = p.size - 1
-    terms = {}
-    for idx, c in enumerate(p):
-        power = deg - idx
-        if power % 2 == 0:
-            m = power // 2
-            terms[m] = c * (-1.0) ** m
-    if not terms:
-        return np.zeros(1)
-    top = max(terms)
-    return np.array([terms.get(m, 0.0) for m in range(top, -1, -1)], dtype=float)
+
+_EPS = np.finfo(float).eps
+_POINTS_PER_DECADE = 200
 
 
-def _neg_s(c: np.ndarray) -> np.ndarray:
-    """Coefficients of c(-s)."""
-    deg = c.size - 1
-    return np.array([c[i] * (-1.0) ** (deg - i) for i in range(c.size)], dtype=float)
+@dataclass(frozen=True)
+class _OnePort:
+    """The proper part ``P`` of the test: ``P = Z - E s`` (``admittance`` False) or
+    ``P = Y = 1/Z`` (``admittance`` True)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: float
+    E: float                 # lim Z(s)/s for the impedance form (0 if none)
+    admittance: bool
+    rel_degree: int          # relative degree of Z
+
+    @functools.cached_property
+    def hess(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(H, Q^T B, C Q)`` with ``A = Q H Q^T``."""
+        if self.A.shape[0] == 0:
+            return self.A, self.B, self.C
+        A, B, C = balance(self.A, self.B, self.C)     # exact diagonal scaling first
+        H, Q = scipy.linalg.hessenberg(A, calc_q=True)
+        return H, Q.T @ B, C @ Q
 
 
-def _positive_real_roots(q: np.ndarray) -> list[float]:
-    q = np.trim_zeros(q, "f")
-    if q.size <= 1:
+def _one_port(Z: Any, admittance: bool) -> _OnePort:
+    what = "admittance Y" if admittance else "impedance Z"
+    if not isinstance(Z, (ct.TransferFunction, ct.StateSpace)):
+        raise DataError(f"{what} must be a control.TransferFunction or StateSpace, got "
+                        f"{type(Z).__name__}")
+    if Z.ninputs != 1 or Z.noutputs != 1:
+        raise DataError(f"{what} must be a one-port (SISO), got {Z.noutputs}x{Z.ninputs}")
+    if Z.dt not in (None, 0):
+        raise DataError(f"{what} must be continuous (dt=0), got dt={Z.dt}; passivity of "
+                        f"sampled impedances is not covered")
+    E = 0.0
+    if isinstance(Z, ct.TransferFunction):
+        num = np.trim_zeros(np.asarray(Z.num[0][0], float), "f")
+        den = np.trim_zeros(np.asarray(Z.den[0][0], float), "f")
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise DataError(f"{what} has non-finite coefficients")
+        if den.size == 0:
+            raise DataError(f"{what} has a zero denominator")
+        if num.size == 0:
+            num = np.zeros(1)
+        extra = num.size - den.size
+        if extra > 1:
+            if admittance:
+                raise DataError("an admittance with a double pole at infinity is not passive "
+                                "and has no proper realisation")
+            return _OnePort(A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((1, 0)),
+                            D=0.0, E=math.nan, admittance=False, rel_degree=-extra)
+        if extra == 1:
+            if admittance:
+                raise DataError("pass an admittance with a pole at infinity as the impedance")
+            q, r = np.polydiv(num, den)      # num = (q0 s + q1) den + r
+            E = float(q[0])
+            num = np.polyadd(r, q[1] * den) if q.size > 1 else r
+        ss, _, _ = tf_realisation(ct.tf(num, den), what=what)
+    else:
+        ss = Z
+    A, B, C, D = (np.asarray(M, float) for M in (ss.A, ss.B, ss.C, ss.D))
+    if not all(np.all(np.isfinite(M)) for M in (A, B, C, D)):
+        raise DataError(f"{what} has non-finite state-space matrices")
+    rel = -1 if E != 0.0 else 0
+    if admittance:
+        rel = -1 if float(D[0, 0]) == 0.0 else 0
+    return _OnePort(A=A, B=B, C=C, D=float(D[0, 0]), E=E, admittance=admittance,
+                    rel_degree=rel)
+
+
+def _finite_zeros(op: _OnePort) -> np.ndarray:
+    n = op.A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:], M[n:, :n], M[n, n] = op.A, op.B, op.C, op.D
+    N = np.zeros((n + 1, n + 1))
+    N[:n, :n] = np.eye(n)
+    a, b = scipy.linalg.eigvals(M, N, homogeneous_eigvals=True)
+    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(op.A)))))
+    fin = np.abs(a) < 1e8 * scale * np.abs(b)
+    return (a[fin] / b[fin]).astype(complex)
+
+
+def _cluster(roots: np.ndarray) -> list[tuple[complex, int]]:
+    out: list[tuple[complex, int]] = []
+    left = list(roots)
+    while left:
+        r0 = left.pop(0)
+        same = [r for r in left if abs(r - r0) <= 1e-6 * max(1.0, abs(r0))]
+        for r in same:
+            left.remove(r)
+        out.append((complex(np.mean([r0] + same)), 1 + len(same)))
+    return out
+
+
+def _residue_impedance(op: _OnePort, p: complex) -> complex:
+    """Residue of Z at a simple pole ``p`` on the axis."""
+    n = op.A.shape[0]
+    if op.admittance:
+        # Z = 1/Y, Y(p) = 0: residue 1/Y'(p), Y'(s) = -C (sI - A)^-2 B
+        v = np.linalg.solve(p * np.eye(n) - op.A, op.B[:, 0].astype(complex))
+        v2 = np.linalg.solve(p * np.eye(n) - op.A, v)
+        d = -complex(op.C[0] @ v2)
+        return 1.0 / d if d != 0 else complex(math.inf)
+    lam, V = np.linalg.eig(op.A)
+    k = int(np.argmin(np.abs(lam - p)))
+    W = np.linalg.inv(V)
+    return complex((op.C[0] @ V[:, k]) * (W[k] @ op.B[:, 0]))
+
+
+def _hamiltonian_crossings(op: _OnePort) -> list[float]:
+    """``omega > 0`` with ``Re P(j omega) = 0``: imaginary-axis zeros of ``P + P~``."""
+    A, B, C, D = op.A, op.B, op.C, op.D
+    n = A.shape[0]
+    if n == 0:
         return []
-    u = np.roots(q)
-    dq = np.polyder(q)
-    out = []
-    for r in u:
-        if abs(r.imag) > 1e-6 * max(abs(r), 1e-300):
-            continue
-        x = float(r.real)
-        if x <= 0:
-            continue
-        for _ in range(4):   # Newton polishing on the real polynomial
-            d = np.polyval(dq, x)
-            if d == 0:
-                break
-            step = np.polyval(q, x) / d
-            if not math.isfinite(step):
-                break
-            x_new = x - step
-            if x_new <= 0:
-                break
-            x = x_new
-        out.append(x)
-    out.sort()
-    merged: list[float] = []
-    for x in out:
-        if merged and abs(x - merged[-1]) <= 1e-9 * x:
-            continue
-        merged.append(x)
-    return merged
+    Ah = np.block([[A, np.zeros((n, n))], [np.zeros((n, n)), -A.T]])
+    Bh = np.vstack([B, C.T])
+    Ch = np.hstack([C, -B.T])
+    Dh = 2.0 * D
+    if Dh != 0.0:
+        lam = np.linalg.eigvals(Ah - Bh @ Ch / Dh)
+    else:
+        m = 2 * n
+        M = np.zeros((m + 1, m + 1))
+        M[:m, :m], M[:m, m:], M[m:, :m] = Ah, Bh, Ch
+        N = np.zeros((m + 1, m + 1))
+        N[:m, :m] = np.eye(m)
+        a, b = scipy.linalg.eigvals(M, N, homogeneous_eigvals=True)
+        fin = np.abs(b) > 1e-12 * np.abs(a)
+        lam = a[fin] / b[fin]
+    lam = lam[np.isfinite(lam)]
+    near = np.abs(lam.real) <= 1e-4 * np.maximum(np.abs(lam), 1e-300)
+    return sorted({float(abs(x.imag)) for x in lam[near] if abs(x.imag) > 0})
 
 
-def _limit_ratio(q: np.ndarray, d: np.ndarray, at_zero: bool) -> float:
-    """lim q(u)/d(u) for u -> 0+ (at_zero) or u -> inf."""
-    q = np.trim_zeros(q, "f")
-    d = np.trim_zeros(d, "f")
-    if q.size == 0 or not np.any(q):
-        return 0.0
-    if at_zero:
-        qa = np.flatnonzero(q[::-1])[0]          # lowest power with non-zero coefficient
-        db = np.flatnonzero(d[::-1])[0]
-        qc, dc = q[::-1][qa], d[::-1][db]
-        if qa > db:
-            return 0.0
-        if qa == db:
-            return float(qc / dc)
-        return math.copysign(math.inf, qc / dc)
-    dq, dd = q.size - 1, d.size - 1
-    if dq < dd:
-        return 0.0
-    if dq == dd:
-        return float(q[0] / d[0])
-    return math.copysign(math.inf, q[0] / d[0])
+def _grid(roots: np.ndarray, extra: list[float]) -> np.ndarray:
+    mags = np.abs(roots[np.abs(roots) > 1e-300])
+    lo, hi = (float(mags.min()) / 1e4, float(mags.max()) * 1e4) if mags.size else (1e-4, 1e4)
+    parts = [np.geomspace(lo, hi, int(_POINTS_PER_DECADE * math.log10(hi / lo)) + 2)]
+    offsets = np.concatenate([-np.geomspace(1e-3, 30.0, 40)[::-1], np.geomspace(1e-3, 30.0, 40)])
+    for r in roots:
+        w0 = abs(r.imag)
+        if w0 > 0 and abs(r.real) < 0.5 * abs(r):
+            parts.append(w0 + max(abs(r.real), 1e-9 * w0) * offsets)
+    parts.append(np.asarray(extra, float))
+    w = np.concatenate(parts)
+    return np.unique(w[(w >= lo) & (w <= hi)])
 
 
-def passivity_test(Z: Any, *, grid_points_per_decade: int = 50) -> PassivityResult:
-    """Test whether the continuous one-port impedance ``Z(s)`` is passive (positive real).
+def _re_and_scale(op: _OnePort, w: np.ndarray, *, hessenberg: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``Re Z(j w)`` and its round-off bound: ``64 n eps (sum_i |C_i| |x_i| + |D|)`` for
+    ``P = C x + D``, ``x = (j w I - A)^-1 B`` (the size of the terms that cancel in ``P``),
+    divided by ``|Y|^2`` for the admittance form (``Re Z = Re Y / |Y|^2``). Solved on the
+    Hessenberg form ``A = Q H Q^T`` (default) or directly on ``A`` (the independent check)."""
+    w = np.asarray(w, float)
+    n = op.A.shape[0]
+    A, B, C = (op.hess if hessenberg else (op.A, op.B, op.C))
+    if n == 0:
+        P = np.full(w.shape, complex(op.D))
+        size = np.full(w.shape, abs(op.D))
+    else:
+        M = 1j * w[:, None, None] * np.eye(n) - A[None]
+        with np.errstate(all="ignore"):
+            try:
+                x = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (w.size, n, 1)))
+            except np.linalg.LinAlgError:
+                x = np.full((w.size, n, 1), np.nan + 0j)
+        x = x[:, :, 0]
+        P = x @ C[0] + op.D
+        size = np.abs(x) @ np.abs(C[0]) + abs(op.D)
+    tol = 64 * max(n, 1) * _EPS * size
+    if op.admittance:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mag2 = np.abs(P) ** 2
+            return P.real / mag2, tol / mag2
+    return P.real, tol
 
-    See the module docstring for the three conditions. ``grid_points_per_decade`` only sets the
-    density of the cross-check grid, never the verdict.
+
+def passivity_test(Z: Any, *, admittance: bool = False,
+                   grid_points_per_decade: int = 50) -> PassivityResult:
+    """Test whether the continuous one-port ``Z(s)`` is passive (positive real).
+
+    ``Z`` is a ``control.TransferFunction`` (may be improper by one degree, ``J s + ...``) or
+    a proper ``control.StateSpace``; with ``admittance=True`` the system given is ``Y = 1/Z``
+    (a proper state space) and every reported number is about ``Z``. See the module docstring.
+    ``grid_points_per_decade`` sets the density of the independent cross-check grid only.
     """
     if grid_points_per_decade < 1:
         raise DataError("grid_points_per_decade must be >= 1")
-    num, den = _num_den(Z)
+    op = _one_port(Z, admittance)
     failed: list[str] = []
     reasons: list[str] = []
-    poles = np.roots(den) if den.size > 1 else np.zeros(0, complex)
+    if not math.isfinite(op.E):
+        failed.append("pole_at_infinity")
+        reasons.append(f"(b) relative degree {op.rel_degree}: a multiple pole at infinity is "
+                       f"not passive")
+        return PassivityResult(
+            passive=False, failed_condition="pole_at_infinity",
+            failed_conditions=("pole_at_infinity",), reasons=tuple(reasons), rhp_poles=(),
+            imaginary_axis_poles=(), relative_degree=op.rel_degree, min_real_part=-math.inf,
+            omega_at_min_rad_s=math.inf, real_part_roots_rad_s=(), negative_bands_rad_s=(),
+            lossless=False, grid_min_real_part=-math.inf, grid_agrees=True)
+    n = op.A.shape[0]
+    eig_a = np.linalg.eigvals(op.A).astype(complex) if n else np.zeros(0, complex)
+    poles = _finite_zeros(op) if admittance else eig_a
     scale_p = np.maximum(np.abs(poles), 1.0)
-    on_axis = np.abs(poles.real) <= _POLE_TOL * scale_p
+    on_axis = np.abs(poles.real) <= 1e-9 * scale_p
     rhp = poles[(poles.real > 0) & ~on_axis]
     # (a)
     if rhp.size:
         failed.append("rhp_poles")
         reasons.append(f"(a) {rhp.size} pole(s) in the right half-plane: "
                        f"{[complex(round(p.real, 9), round(p.imag, 9)) for p in rhp]}")
-    # (b) imaginary-axis poles: group, multiplicity, residue N(p)/D'(p)
+    # (b) imaginary-axis poles and the pole at infinity
     axis_poles: list[AxisPole] = []
-    ax = list(poles[on_axis])
-    dden = np.polyder(den) if den.size > 1 else np.zeros(1)
     b_ok = True
-    while ax:
-        p0 = ax.pop(0)
+    for p0, mult in _cluster(list(poles[on_axis])):
         p0 = complex(0.0, p0.imag)
-        same = [p for p in ax if abs(p.imag - p0.imag) <= 1e-6 * max(1.0, abs(p0))]
-        for p in same:
-            ax.remove(p)
-        mult = 1 + len(same)
         if p0.imag < -1e-12:
-            continue  # the conjugate of a listed pole (same verdict)
+            continue                       # the conjugate of a listed pole (same verdict)
         if mult > 1:
             axis_poles.append(AxisPole(pole=p0, multiplicity=mult, residue=None, ok=False))
             b_ok = False
             reasons.append(f"(b) pole at {p0} on the imaginary axis has multiplicity {mult}; "
                            f"a passive impedance has only simple imaginary-axis poles")
             continue
-        res = complex(np.polyval(num, p0) / np.polyval(dden, p0))
-        ok = abs(res.imag) <= 1e-6 * max(abs(res), 1e-300) and res.real >= -1e-12 * abs(res)
-        if abs(res) == 0:
-            ok = True
+        res = _residue_impedance(op, p0)
+        ok = bool(abs(res.imag) <= 1e-6 * max(abs(res), 1e-300)
+                  and res.real >= -1e-9 * abs(res)) or abs(res) == 0
         axis_poles.append(AxisPole(pole=p0, multiplicity=1, residue=res, ok=ok))
         if not ok:
             b_ok = False
@@ -285,91 +418,126 @@ def passivity_test(Z: Any, *, grid_points_per_decade: int = 50) -> PassivityResu
                            f"and non-negative")
     if not b_ok:
         failed.append("imaginary_axis_poles")
-    rel_deg = int((den.size - 1) - (num.size - 1))
-    if rel_deg < -1:
+    e_inf = op.E if not admittance else (
+        1.0 / float(op.C[0] @ op.B[:, 0]) if op.D == 0.0 and n and op.C[0] @ op.B[:, 0] != 0
+        else 0.0)
+    if op.rel_degree == -1 and not e_inf > 0:
         failed.append("pole_at_infinity")
-        reasons.append(f"(b) relative degree {rel_deg}: a multiple pole at infinity is not "
-                       f"passive")
-    elif rel_deg == -1 and num[0] / den[0] <= 0:
-        failed.append("pole_at_infinity")
-        reasons.append(f"(b) pole at infinity with residue lim Z(s)/s = {num[0] / den[0]:.6g} "
-                       f"<= 0")
+        reasons.append(f"(b) pole at infinity with residue lim Z(s)/s = {e_inf:.6g} <= 0")
 
-    # (c) real part: q(u) / d(u)
-    P = np.polymul(num, _neg_s(den))
-    q = _even_part_in_u(P)
-    d = _even_part_in_u(np.polymul(den, _neg_s(den)))
-    q_scale = float(np.max(np.abs(P))) if P.size else 0.0
-    q = np.where(np.abs(q) <= 1e-13 * q_scale, 0.0, q)
-    lossless = not np.any(q)
-    roots_u = [] if lossless else _positive_real_roots(q)
+    # (c) the real part
+    zeros_p = _finite_zeros(op) if not admittance else eig_a
+    roots = np.concatenate([poles, zeros_p])
+    cross = _hamiltonian_crossings(op)
+    w = _grid(roots, cross + [abs(p.pole) for p in axis_poles])
+    axis_w = np.array([abs(p.pole) for p in axis_poles])
+    if axis_w.size:                         # Re Z is not defined on an axis pole
+        w = w[np.min(np.abs(w[:, None] - axis_w[None, :]), axis=1) > 1e-9 * np.maximum(w, 1)]
+    re, tol = _re_and_scale(op, w)
+    good = np.isfinite(re)
+    w, re, tol = w[good], re[good], tol[good]
+
+    def re_at(x: float) -> float:
+        return float(_re_and_scale(op, np.array([x]))[0][0])
+
+    lossless = bool(np.all(np.abs(re) <= tol))
+    sign = np.where(re < -tol, -1, np.where(re > tol, 1, 0))
+    # sign changes -> polished roots; negative bands between them
+    roots_w: list[float] = []
+    for j in np.flatnonzero(re[:-1] * re[1:] < 0):
+        if sign[j] == 0 and sign[j + 1] == 0:
+            continue
+        roots_w.append(float(brentq(re_at, float(w[j]), float(w[j + 1]), xtol=1e-15 * w[j + 1],
+                                    rtol=1e-15)))
+    # a band is a maximal run of Re Z < 0 with at least one point negative beyond round-off
     bands: list[tuple[float, float]] = []
-    sign_roots: list[float] = []
-    if not lossless:
-        edges = [0.0] + roots_u + [math.inf]
-        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-            if lo == 0.0 and hi == math.inf:
-                u_mid = 1.0
-            elif lo == 0.0:
-                u_mid = hi / 2.0
-            elif hi == math.inf:
-                u_mid = 2.0 * lo
-            else:
-                u_mid = math.sqrt(lo * hi)
-            val = float(np.polyval(q, u_mid))
-            mag = float(np.polyval(np.abs(q), u_mid))
-            if val < -1e-12 * mag:
-                bands.append((math.sqrt(lo), math.sqrt(hi)))
-        # merge adjacent negative bands (an even-multiplicity root inside a negative band)
-        merged: list[tuple[float, float]] = []
-        for b in bands:
-            if merged and merged[-1][1] == b[0]:
-                merged[-1] = (merged[-1][0], b[1])
-            else:
-                merged.append(b)
-        bands = merged
-        sign_roots = [math.sqrt(u) for u in roots_u]
-    # minimum of Re Z: stationary points of q/d and the two limits
+    neg = sign < 0
+    j = 0
+    while j < w.size:
+        if not neg[j]:
+            j += 1
+            continue
+        k = j
+        while k + 1 < w.size and re[k + 1] < 0:
+            k += 1
+        while j > 0 and re[j - 1] < 0 and (not bands or w[j - 1] > bands[-1][1]):
+            j -= 1
+        lo = 0.0 if j == 0 else next((r for r in roots_w if w[j - 1] <= r <= w[j]), w[j - 1])
+        hi = math.inf if k == w.size - 1 else next(
+            (r for r in roots_w if w[k] <= r <= w[k + 1]), w[k + 1])
+        bands.append((float(lo), float(hi)))
+        j = k + 1
+    # minimum: grid, then bounded Brent around the lowest local minima
     if lossless:
         min_re, om_min = 0.0, 0.0
     else:
-        cands: list[tuple[float, float]] = []
-        cands.append((_limit_ratio(q, d, True), 0.0))
-        cands.append((_limit_ratio(q, d, False), math.inf))
-        stat = np.polysub(np.polymul(np.polyder(q), d), np.polymul(q, np.polyder(d)))
-        axis_u = [abs(p.pole) ** 2 for p in axis_poles]
-        for u in _positive_real_roots(stat) if np.any(stat) else []:
-            dv = float(np.polyval(d, u))
-            if dv <= 0 or any(abs(u - ua) <= 1e-9 * max(u, 1e-300) for ua in axis_u):
-                continue
-            cands.append((float(np.polyval(q, u)) / dv, math.sqrt(u)))
-        for u in roots_u:
-            cands.append((0.0, math.sqrt(u)))
-        min_re, om_min = min(cands, key=lambda c: c[0])
-    c_failed = bool(bands) or min_re < -1e-12 * max(abs(num).max() / abs(den).max(), 1e-300)
-    if c_failed:
+        # the minimum over the frequencies where Re Z is determined (|Re Z| above round-off)
+        det = np.flatnonzero(sign != 0)
+        j0 = int(det[np.argmin(re[det])]) if det.size else 0
+        min_re, om_min = float(re[j0]), float(w[j0])
+        loc = [j for j in det if 0 < j < w.size - 1 and re[j] <= re[j - 1]
+               and re[j] <= re[j + 1]]
+        for j in sorted(loc, key=lambda j: re[j])[:8]:
+            r = minimize_scalar(re_at, bounds=(float(w[j - 1]), float(w[j + 1])),
+                                method="bounded", options={"xatol": 1e-12 * w[j]})
+            v, t = _re_and_scale(op, np.array([float(r.x)]))
+            if r.fun < min_re and abs(v[0]) > t[0]:
+                min_re, om_min = float(r.fun), float(r.x)
+        for x1, x2, at in ((float(w[0]) * 1e-3, float(w[0]) * 1e-6, 0.0),
+                           (float(w[-1]) * 1e3, float(w[-1]) * 1e6, math.inf)):
+            (v1, v2), (t1, _) = _re_and_scale(op, np.array([x1, x2]))   # limits 0, inf
+            if math.isfinite(v1) and v1 < min_re and abs(v1) > t1:
+                # still falling by more than 100x over three decades: unbounded below
+                min_re = -math.inf if (v2 < 0 and v2 < 100 * v1) else min(v1, v2)
+                om_min = at
+    if bands:
         failed.append("real_part")
-        where = ", ".join(f"{lo:.6g}..{hi:.6g}" for lo, hi in bands) or f"{om_min:.6g}"
+        where = ", ".join(f"{lo:.6g}..{hi:.6g}" for lo, hi in bands)
         reasons.append(f"(c) Re Z(j omega) < 0 for omega in {where} rad/s (minimum "
                        f"{min_re:.6g} at omega = {om_min:.6g} rad/s)")
 
-    # cross-check on a grid
-    roots_all = np.concatenate([poles, np.roots(num) if num.size > 1 else np.zeros(0)])
-    mags = [abs(r) for r in roots_all if abs(r) > 1e-300]
-    w_lo = (min(mags) if mags else 1.0) / 1e3
-    w_hi = (max(mags) if mags else 1.0) * 1e3
-    n = int(math.log10(w_hi / w_lo) * grid_points_per_decade) + 2
-    resp = impedance_frequency_response(Z, np.logspace(math.log10(w_lo), math.log10(w_hi), n))
-    re = resp.real[np.isfinite(resp.real)]
-    grid_min = float(np.min(re)) if re.size else math.nan
-    tol = 1e-9 * max(float(np.max(np.abs(re))) if re.size else 1.0, 1e-300)
-    grid_agrees = bool(math.isnan(grid_min) or grid_min >= min_re - tol)
+    # independent check: direct solves on the original realisation, a half-step shifted grid
+    ratio = 10 ** (1.0 / grid_points_per_decade)
+    wl, wh = float(w[0]), float(w[-1])
+    wg = np.geomspace(wl * math.sqrt(ratio), wh, max(2, int(math.log(wh / wl, ratio))))
+    if axis_w.size:
+        wg = wg[np.min(np.abs(wg[:, None] - axis_w[None, :]), axis=1) > 1e-9 * wg]
+    grid_min, grid_agrees = _dense_check(op, wg, min_re, om_min)
     order = ["rhp_poles", "imaginary_axis_poles", "pole_at_infinity", "real_part"]
     failed.sort(key=order.index)
     return PassivityResult(
         passive=not failed, failed_condition=failed[0] if failed else None,
         failed_conditions=tuple(failed), reasons=tuple(reasons),
         rhp_poles=tuple(complex(p) for p in rhp), imaginary_axis_poles=tuple(axis_poles),
-        relative_degree=rel_deg, min_real_part=float(min_re), omega_at_min_rad_s=float(om_min),
-        real_part_roots_rad_s=tuple(sign_roots), negative_bands_rad_s=tuple(bands),
-        lossless=lossless, grid_min_real_part=grid_min, grid_agrees=grid_agrees)
+        relative_degree=op.rel_degree, min_real_part=float(min_re),
+        omega_at_min_rad_s=float(om_min), real_part_roots_rad_s=tuple(_merge(roots_w)),
+        negative_bands_rad_s=tuple(bands), lossless=lossless, grid_min_real_part=grid_min,
+        grid_agrees=grid_agrees)
+
+
+def _merge(x: list[float]) -> list[float]:
+    out: list[float] = []
+    for v in sorted(x):
+        if not out or v - out[-1] > 1e-9 * v:
+            out.append(v)
+    return out
+
+
+def _dense_check(op: _OnePort, w: np.ndarray, min_re: float, om_min: float
+                 ) -> tuple[float, bool]:
+    """Minimum of ``Re Z`` by direct complex solves (no Hessenberg form) on ``w``, and
+    whether it agrees with the reported minimum (not below it, beyond round-off, and the
+    reported value reproduced at its frequency)."""
+    def direct(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _re_and_scale(op, x, hessenberg=False)
+
+    re, tol = direct(w)
+    ok = np.isfinite(re)
+    if not np.any(ok):
+        return math.nan, True
+    gmin = float(np.min(re[ok]))
+    agrees = bool(np.all(re[ok] >= min_re - tol[ok] - 1e-9 * abs(min_re)))
+    if 0.0 < om_min < math.inf:
+        r0, t0 = direct(np.array([om_min]))
+        agrees &= bool(abs(r0[0] - min_re) <= 1e3 * t0[0] + 1e-9 * abs(min_re))
+    return gmin, agrees

@@ -33,6 +33,7 @@ from sysid.errors import DataError
 
 __all__ = [
     "HessenbergResponse",
+    "balance",
     "boundary_backward_error",
     "state_space_dict",
     "state_space_from_dict",
@@ -87,14 +88,20 @@ def tf_realisation(sys: ct.TransferFunction, *, what: str
         with warnings.catch_warnings():    # the zero padding of num is intended
             warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
             A, B, C, D = scipy.signal.tf2ss(num, den)
-        # diagonal similarity T^-1 A T; B -> T^-1 B, C -> C T
-        _, (scale, perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-        A = A * (1.0 / scale)[:, None] * scale[None, :]
-        B = B / scale[:, None]
-        C = C * scale[None, :]
-        del perm
+        A, B, C = balance(A, B, C)
     ss = ct.ss(A, B, C, D, dt if dt is not None else 0)
     return ss, num, den
+
+
+def balance(A: np.ndarray, B: np.ndarray, C: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(T^-1 A T, T^-1 B, C T)`` with the diagonal ``T`` of LAPACK ``gebal`` (powers of 2,
+    so the similarity is exact in floating point)."""
+    if A.shape[0] == 0:
+        return A, B, C
+    _, (scale, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    return (A * (1.0 / scale)[:, None] * scale[None, :], B / scale[:, None],
+            C * scale[None, :])
 
 
 def _horner_abs(c: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -164,6 +171,9 @@ class HessenbergResponse:
     def of(cls, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float) -> HessenbergResponse:
         if A.shape[0] == 0:
             return cls(H=A, b=np.zeros(0), c=np.zeros(0), d=float(D))
+        # balance first (a diagonal similarity by powers of 2, exact): an orthogonal reduction
+        # of a badly scaled A mixes its scales and loses the small entries
+        A, B, C = balance(A, B, C)
         H, Q = scipy.linalg.hessenberg(A, calc_q=True)
         return cls(H=H, b=(Q.T @ B[:, 0]), c=(C[0] @ Q), d=float(D))
 

@@ -72,8 +72,8 @@ def test_double_integrator_not_passive():
 def test_double_lead_network_narrow_negative_band_missed_by_grid():
     """Z = ((s+1)/(s+b))^2 leads by 2(atan sqrt(b) - atan(1/sqrt(b))) at omega = sqrt(b); this
     exceeds 90 deg (Re Z < 0) iff b > 3 + 2 sqrt(2). With b just above (by 1e-3) the negative
-    band is ~3 % wide around sqrt(b) ~ 2.41 rad/s: the 50-points-per-decade grid (4.7 %
-    spacing) misses it, the root-finding on Re[N(jw) D(-jw)] does not."""
+    band is ~3 % wide around sqrt(b) ~ 2.41 rad/s: the Hamiltonian crossings bracket it
+    exactly; the independent dense check agrees."""
     b = 3 + 2 * math.sqrt(2) + 1e-3
     r = passivity_test(((s + 1) / (s + b)) ** 2)
     assert not r.passive and r.failed_condition == "real_part"
@@ -81,8 +81,8 @@ def test_double_lead_network_narrow_negative_band_missed_by_grid():
     assert band[0] < math.sqrt(b) < band[1]
     assert (band[1] - band[0]) / math.sqrt(b) < 0.05
     assert r.min_real_part < 0
-    assert r.grid_min_real_part > 0          # the coarse grid alone would call it passive
-    assert r.grid_agrees                     # consistent: the grid never goes below the min
+    assert r.grid_min_real_part >= r.min_real_part   # a grid never goes below the minimum
+    assert r.grid_agrees
     # the band edges are the real roots of the real-part numerator: Re Z = 0 there
     resp = impedance_frequency_response(((s + 1) / (s + b)) ** 2, np.array(band))
     np.testing.assert_allclose(resp.real, 0.0, atol=1e-12)
