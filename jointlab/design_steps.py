@@ -157,6 +157,7 @@ def design(project, *, identified, progress=_quiet) -> dict:
     fw_p = project.gains("position")
     pd = _pd(fw_p)
     position = evaluate_position(model, sp_used, tq_used, spec=pspec, gains=pd,
+                                 speed_spec=sspec, torque_spec=tspec,
                                  source="firmware" if pd else "designed")
     imp_t = project.design.get("impedance", {})
     imp = impedance_analysis(model, sp_used, tq_used, k_p_range=pspec.k_p_range,
@@ -241,7 +242,8 @@ def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> li
                   "firmware" if fw_t else "designed")
     progress("check: position loop")
     pd = _pd(fw_p)
-    rows += _rows("position", evaluate_position(model, sp, tq, spec=pspec, gains=pd),
+    rows += _rows("position", evaluate_position(model, sp, tq, spec=pspec, gains=pd,
+                                                speed_spec=sspec, torque_spec=tspec),
                   "firmware" if pd else "designed")
     return rows
 

@@ -147,9 +147,50 @@ def test_fig_5_13_pair_and_routh_bound(torque_result):
         assert (np.max(e.real) < 0) == want
 
 
-def test_position_pd_ranges_of_table_5_8_stable():
+def test_position_pd_ranges_of_table_5_8_stable_in_continuous_time():
     r = evaluate_position(M, SPEED, TORQUE, gains=PDGains(10, 0.1), n=4)
-    assert r.passed and r.order == 9
+    assert _spec(r, "stable_over_range (continuous)").passed and r.order == 9
+    assert _spec(r, "stable (continuous)").passed and _spec(r, "stable (discrete)").passed
+
+
+def test_discrete_position_loop_is_gated_at_its_sample_time():
+    """Issue 11: the 6 ms PD with its one-sample delay is evaluated like the speed and torque
+    loops. d_p = 10 N·m·s/rad (the top of Table 5.8's range) is unstable when sampled (the
+    one-sample delay of the derivative path); the verdict of every
+    grid point equals the spectral radius of the sampled cascade, and without the position
+    delay the same gains are stable again."""
+    from design.loops import PositionSpec
+    from design.multirate import sampled_cascade
+
+    r = evaluate_position(M, SPEED, TORQUE, n=3)
+    assert not _spec(r, "stable_over_range (discrete)").passed
+    assert _spec(r, "stable_over_range (continuous)").passed
+    rad = np.array(r.spectral_radius_discrete)
+    assert np.array_equal(np.array(r.stable_discrete), rad < 1 - 1e-9)
+    assert rad[:, -1].min() > 1.0 and r.d_p[-1] == 10.0 and rad[:, :-1].max() < 1.0
+    assert r.period_discrete_s == pytest.approx(0.012) and r.delay_samples == 1
+    # the position loop's computation delay is what the top of the d_p range cannot take:
+    # without it the same 6 ms loop is stable
+    assert not sampled_cascade(M, SPEED, TORQUE, PDGains(1, 10)).stable
+    assert sampled_cascade(M, SPEED, TORQUE, PDGains(1, 10), position_delay=0).stable
+    assert evaluate_position(M, SPEED, TORQUE, n=2, spec=PositionSpec(
+        d_p_range=(0.001, 1.0))).passed
+
+
+def test_sampled_cascade_without_position_is_the_discrete_torque_loop():
+    """The periodic 1 ms model of design.multirate, without the position law and on the
+    clamped load, has the closed-loop eigenvalues of the lifted 4 ms torque loop of
+    design.loops (built independently by lifting and python-control interconnection)."""
+    from design.multirate import sampled_cascade
+
+    c = sampled_cascade(M, SPEED, TORQUE, None, load="clamped")
+    _, Ld = torque_loops(M, SPEED, TORQUE)
+    ref = np.linalg.eigvals(ct.feedback(Ld, 1).A)
+    got = c.eigenvalues[np.abs(c.eigenvalues) > 1e-9]
+    ref = ref[np.abs(ref) > 1e-9]
+    assert got.size == ref.size
+    np.testing.assert_allclose(np.sort(np.abs(got)), np.sort(np.abs(ref)), rtol=1e-9)
+    assert c.spectral_radius == pytest.approx(float(np.max(np.abs(ref))), rel=1e-12)
 
 
 def test_speed_loops_discrete_has_sample_time():
