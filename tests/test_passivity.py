@@ -135,3 +135,85 @@ def test_impedance_frequency_response_and_bad_input():
         passivity_test(ct.tf([1], [1, -0.5], 0.01))
     with pytest.raises(DataError):
         impedance_frequency_response(s + 1, [-1.0])
+
+
+# --- issue 11: passivity from the state space ------------------------------------------------
+@pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
+def test_constant_negative_real_part_is_not_passive_at_any_scale(scale):
+    """Z = (s^2 - 0.01 s + 1e12)/s = s - 0.01 + 1e12/s: Re Z(j w) = -0.01 at every w (the
+    polynomial test with an absolute threshold called it passive and lossless)."""
+    r = passivity_test(scale * (s**2 - 0.01 * s + 1e12) / s)
+    assert not r.passive and r.failed_conditions == ("real_part",) and not r.lossless
+    assert r.min_real_part == pytest.approx(-0.01 * scale, rel=1e-9)
+    assert r.negative_bands_rad_s == ((0.0, math.inf),)
+    assert r.grid_agrees
+    assert passivity_test(scale * (s**2 + 0.01 * s + 1e12) / s).passive
+
+
+@pytest.mark.parametrize("zscale", [1e-6, 1e6])
+@pytest.mark.parametrize("wscale", [1e-3, 1e3])
+def test_verdict_invariant_to_impedance_and_frequency_scaling(zscale, wscale):
+    """The double-lead network just beyond its passivity boundary (a 3 % band): scaling Z by
+    1e+-6 scales min Re Z, scaling frequency (s -> s/a) scales the band edges, nothing else."""
+    b = 3 + 2 * math.sqrt(2) + 1e-3
+    ref = passivity_test(((s + 1) / (s + b)) ** 2)
+    sa = s / wscale
+    r = passivity_test(zscale * ((sa + 1) / (sa + b)) ** 2)
+    assert r.passive == ref.passive is False
+    assert r.min_real_part == pytest.approx(zscale * ref.min_real_part, rel=1e-6)
+    assert r.omega_at_min_rad_s == pytest.approx(wscale * ref.omega_at_min_rad_s, rel=1e-5)
+    (band,), (band0,) = r.negative_bands_rad_s, ref.negative_bands_rad_s
+    np.testing.assert_allclose(band, np.array(band0) * wscale, rtol=1e-9)
+
+
+def _project_admittance(kp, dp):
+    from design.plant import PDGains, PIGains, outer_closed_loop
+    from sysid.models import DriveModel
+
+    W = outer_closed_loop(DriveModel.thesis(), PIGains(0.00312, 0.312), PIGains(10, 300),
+                          PDGains(kp, dp))
+    i, j = W.input_labels.index("tau_l"), W.output_labels.index("omega_l")
+    return ct.ss(W.A, W.B[:, i:i + 1], -W.C[[j]], -W.D[[j], i:i + 1])
+
+
+@pytest.mark.parametrize("kp,dp", [(0.001, 0.1), (10.0, 0.1), (100.0, 1.0)])
+def test_project_closed_loop_impedance_against_high_precision(kp, dp):
+    """The project's 8th-order closed-loop impedance Z = -T_L/Omega_L (coefficients of its
+    TF span 1..1e17): tested through the admittance state space. min Re Z and the band
+    edges are checked against 50-digit evaluation of the state space (mpmath); there is no
+    false negative band (the polynomial test reported Re Z < 0 above 454 rad/s where the
+    state space gives Re Z(j 621.9) = +6.45e-4)."""
+    import mpmath as mp
+
+    Y = _project_admittance(kp, dp)
+    r = passivity_test(Y, admittance=True)
+    mp.mp.dps = 50
+    A, B, C = (mp.matrix(np.asarray(M).tolist()) for M in (Y.A, Y.B, Y.C))
+    n = Y.nstates
+
+    def re_z(w):
+        y = (C * mp.lu_solve(mp.mpc(0, w) * mp.eye(n) - A, B))[0]
+        return float(mp.re(1 / y))
+
+    assert (re_z(621.9) > 0) == r.passive
+    assert r.grid_agrees
+    if r.omega_at_min_rad_s not in (0.0, math.inf):
+        assert re_z(r.omega_at_min_rad_s) == pytest.approx(r.min_real_part, rel=1e-8)
+        for x in (0.97, 1.03):
+            assert re_z(x * r.omega_at_min_rad_s) >= r.min_real_part
+    for lo, hi in r.negative_bands_rad_s:
+        for edge in (lo, hi):
+            if 0 < edge < math.inf:
+                assert abs(re_z(edge)) <= 1e-9 * max(abs(r.min_real_part), 1e-12)
+        assert re_z(math.sqrt(lo * hi)) < 0
+    assert r.passive == (kp < 50)
+
+
+def test_state_space_and_transfer_function_forms_agree():
+    """Z_L = J s + d_L + ECM/s (5.16) as a TF, and its proper part as a state space."""
+    Z = 4.3e-6 * s + 1e-3 + _ecm() / s
+    r_tf = passivity_test(Z)
+    r_ss = passivity_test(ct.ss(1e-3 + _ecm() / s))
+    assert r_tf.passive and r_ss.passive
+    assert r_tf.min_real_part == pytest.approx(r_ss.min_real_part, rel=1e-9)
+    assert r_tf.relative_degree == -1 and r_ss.relative_degree == 0

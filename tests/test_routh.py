@@ -195,3 +195,60 @@ def test_stability_region_bad_input():
         stability_region(char, [1.0], i_max=0.0)
     with pytest.raises(DataError, match="continuous"):
         pi_characteristic_polynomial(ct.tf([1], [1, -0.5], 0.001))
+
+
+def _eig_stable(G, k, i):
+    """Closed-loop eigenvalues of the PI k + i/s on G, built by python-control."""
+    C = ct.ss([[0.0]], [[1.0]], [[i]], [[k]])
+    e = np.linalg.eigvals(ct.feedback(ct.series(C, G), 1).A)
+    return bool(np.all(e.real < 0))
+
+
+def test_torque_plant_region_includes_small_k_and_equals_eigenvalues():
+    """Issue 11: the old scan started at i_max/64 and reported "no stable i" for k = 0.1, 1, 3
+    on the default torque plant. The region is exact from i = 0: at every k of a grid that
+    includes small k, the closed-loop eigenvalues are stable just below each reported bound
+    and unstable just above it, and stable at every probe inside the interval."""
+    from design.plant import PIGains, torque_plant
+    from sysid.models import DriveModel
+
+    G = torque_plant(DriveModel.thesis(), PIGains(0.00312, 0.312), load="clamped")
+    ks = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0]
+    region = stability_region(G, ks, i_max=1e5)
+    assert region.status == ("bounded",) * len(ks) and region.all_cross_checks_pass
+    for k, (iv,) in zip(ks, region.intervals, strict=True):
+        lo, hi = iv
+        assert lo == 0.0
+        assert _eig_stable(G, k, hi * (1 - 1e-6)) and not _eig_stable(G, k, hi * (1 + 1e-6))
+        for f in np.geomspace(1e-6, 0.999, 15):
+            assert _eig_stable(G, k, f * hi)
+    # small k: stable for i below a few hundred, as the eigenvalues show (not "none")
+    assert 200 < region.i_upper[0] < 300 and region.i_upper[2] < region.i_upper[3]
+
+
+def test_region_with_two_stable_intervals_is_found_whole():
+    """A plant whose stable i form two separate intervals for some k (hold-out: a lightly
+    damped resonance that the integral gain first destabilises, then re-stabilises) is
+    reported with both intervals; a dense eigenvalue scan over i agrees cell by cell."""
+    G = ct.ss((s**2 + 0.5 * s + 2) / ((s + 1) * (s**2 + 0.04 * s + 1)))
+    ks = [0.01, 0.2, 1.0, 5.0]
+    region = stability_region(G, ks, i_max=500.0)
+    assert [len(iv) for iv in region.intervals] == [2, 2, 2, 1]
+    assert not region.contiguous[0] and region.status[0] == "at_i_max"
+    for k, ivs in zip(ks, region.intervals, strict=True):
+        probe = np.geomspace(1e-6, 500.0, 600)
+        truth = np.array([_eig_stable(G, k, i) for i in probe])
+        mine = np.array([any(lo < i < hi for lo, hi in ivs) for i in probe])
+        # probes closer than 1e-6 relative to a bound may fall either way
+        edges = np.array([b for iv in ivs for b in iv if b > 0])
+        far = np.all(np.abs(probe[:, None] - edges[None, :]) > 1e-6 * probe[:, None], axis=1) \
+            if edges.size else np.ones(probe.size, bool)
+        assert np.array_equal(truth[far], mine[far]), (k, ivs)
+
+
+def test_region_from_polynomial_agrees_with_routh_in_every_cell():
+    char = pi_characteristic_polynomial(1 / ((s + 1) * (s + 2) * (s + 3)))
+    region = stability_region(char, [0.0, 0.5, 5.0, 30.0], i_max=40.0)
+    assert np.all(region.routh_agrees)
+    d = region.to_dict()
+    assert d["intervals"][0] == [[0.0, pytest.approx(10.0, rel=1e-9)]]
