@@ -27,12 +27,14 @@ sample_time_s = 0.004
 gains = {{ k = 10, i = {i_tau} }}
 [design.position]
 k_p_range = [0.001, 200]
-d_p_range = [0.001, 10]
+d_p_range = [0.001, {d_p_max}]
 sample_time_s = 0.006
 """
 # The specs Table 5.8's gains meet on this model (docs/design.md): speed crossover 207 rad/s,
 # torque overshoot 0.48/0.53 (type-2 loop), settling 0.59 s.
-HONEST = dict(speed_bw=220, torque_ts=0.7, torque_os=0.6, i_tau=300)
+# The sampled 6 ms PD with its one-sample delay is stable up to d_p ~ 3 N·m·s/rad, not up to
+# Table 5.8's 10 (issue 11; tests/test_loops.py).
+HONEST = dict(speed_bw=220, torque_ts=0.7, torque_os=0.6, i_tau=300, d_p_max=3)
 
 
 def _write(tmp_path, **kw):
@@ -48,7 +50,7 @@ def test_design_writes_design_json(tmp_path):
     assert (tmp_path / "out" / "design.json").stat().st_size < 2e6
     for loop in ("speed", "torque"):
         ol = d[loop]["open_loop"]
-        assert ol["discrete"]["dt"] > 0 and ol["continuous"]["den"][0] == 1.0
+        assert ol["discrete"]["dt"] > 0 and ol["continuous"]["A"]
         assert d[loop]["firmware"]["gains"]
     assert d["parameter_sources"]["J_m"] == "thesis"
 
@@ -134,3 +136,59 @@ def test_check_reuses_only_matching_design_json(tmp_path):
         rows = json.loads((tmp_path / "c.json").read_text())["checks"]
         assert rows[2]["note"] != "from design.json", path
         assert "check: design.json was made on other inputs; evaluating" in msgs
+
+
+def test_table_5_8_d_p_range_fails_the_sampled_position_loop(tmp_path, capsys):
+    """d_p up to 10 is stable in continuous time but not sampled at 6 ms with its delay."""
+    p = _write(tmp_path, d_p_max=10)
+    assert main(["check", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "position.stable_over_range (discrete)" in err
+    assert "position.stable_over_range (continuous)" not in err
+
+
+def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
+    """Issue 11: from the state space written to design.json alone, python-control's closed-
+    loop eigenvalues give the verdict's stability and its stability_margins (on
+    python-control's own frequency response of that state space, 20 000 log points up to
+    Nyquist) contain the verdict's phase margin (0.05 deg) at its crossover (1e-4 relative,
+    the interpolation of a 0.09 % grid), and its highest crossover. num/den are written only
+    where they are well conditioned."""
+    import control as ct
+    import numpy as np
+
+    from design.realisation import state_space_from_dict
+
+    p = _write(tmp_path)
+    assert main(["design", str(p), "--out", str(tmp_path / "out")]) == 0
+    d = json.loads((tmp_path / "out" / "design.json").read_text())
+    n = 0
+    for loop in ("speed", "torque"):
+        for entry in (d[loop], d[loop]["firmware"]):
+            ss_plant = state_space_from_dict(entry["plant"]["state_space"])
+            assert ss_plant.ninputs == 1 and entry["plant"]["state_space"]["inputs"]
+            for tag in ("continuous", "discrete"):
+                art, v = entry["open_loop"][tag], entry["verdict"][tag]
+                L = state_space_from_dict(art)
+                assert (L.dt or 0.0) == art["dt"]
+                e = np.linalg.eigvals(ct.feedback(L, 1).A)
+                assert bool(np.all(np.abs(e) < 1) if L.dt else np.all(e.real < 0)) \
+                    == v["stable"]
+                top = np.pi / L.dt if L.dt else 1e5
+                F = ct.frd(L, np.geomspace(1e-2, top * (1 - 1e-9), 20000))
+                _, pms, _, _, wgs, _ = ct.stability_margins(F, returnall=True)
+                pms, wgs = np.atleast_1d(pms), np.atleast_1d(wgs)
+                j = int(np.argmin(np.abs(wgs - v["phase_margin_omega_rad_s"])))
+                assert wgs[j] == pytest.approx(v["phase_margin_omega_rad_s"], rel=1e-4)
+                assert pms[j] == pytest.approx(v["phase_margin_deg"], abs=0.05)
+                assert max(wgs) == pytest.approx(v["crossover_frequency_rad_s"], rel=1e-4)
+                if art["tf_well_conditioned"]:
+                    tf = ct.tf(art["num"], art["den"], art["dt"])
+                    w = np.geomspace(1.0, top * 0.9, 50)
+                    np.testing.assert_allclose(
+                        ct.frequency_response(tf, w).magnitude.ravel(),
+                        ct.frequency_response(L, w).magnitude.ravel(), rtol=1e-6)
+                else:
+                    assert art["num"] is None and art["den"] is None
+                n += 1
+    assert n == 8
