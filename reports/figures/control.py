@@ -491,7 +491,26 @@ def draw_stability_region(ax, data: dict) -> None:
     imin = array(lo) if isinstance(lo, list) else [num(lo) or 0.0] * len(k)
     if len(imin) != len(k):
         imin = [0.0] * len(k)
-    ax.fill_between(k, imin, imax, color="#2e8b57", alpha=0.25, lw=0, label="stable")
+    ivs = data.get("intervals")
+    if isinstance(ivs, list) and len(ivs) == len(k) and any(
+            isinstance(row, list) and len(row) > 1 for row in ivs):
+        # several stable i-intervals at some k (design.routh.StabilityRegion.intervals)
+        def edge(row, m, e):
+            v = num(row[m][e]) if isinstance(row, list) and len(row) > m \
+                and isinstance(row[m], list) and len(row[m]) == 2 else None
+            return math.nan if v is None else v
+
+        # separate intervals are drawn per k (bars), not joined across k
+        unlabelled = True
+        for kk, row in zip(k, ivs, strict=True):
+            for m in range(len(row) if isinstance(row, list) else 0):
+                lo_m, hi_m = edge(row, m, 0), edge(row, m, 1)
+                if math.isfinite(lo_m) and math.isfinite(hi_m):
+                    ax.vlines(kk, lo_m, hi_m, color="#2e8b57", alpha=0.45, lw=5,
+                              label="stable" if unlabelled else None)
+                    unlabelled = False
+    else:
+        ax.fill_between(k, imin, imax, color="#2e8b57", alpha=0.25, lw=0, label="stable")
     ax.plot(k, imax, color="#2e8b57", lw=1.2)
     top = max((v for v in imax if math.isfinite(v)), default=None)
     if num(data.get("i_max")) is not None and (top is None or num(data["i_max"]) < 3 * top):
