@@ -16,11 +16,12 @@ On an interval ``[a, b]`` between those points the sum ``f`` therefore satisfies
 terms that rise/fall: exact bounds from two evaluations. :func:`level_crossings` splits the
 contour at the monotonicity points and on a fixed grid (which does not depend on the loop's gain),
 discards every interval whose bounds exclude all levels, bisects the rest until every term
-varies by at most :data:`RESOLUTION` rad (or nepers) on it, and then brackets each sign
-change and polishes it with :func:`scipy.optimize.brentq`. An interval that stays undecided
-without a sign change (the curve touches a level) is searched for an interior extremum beyond
-the level with a bounded Brent minimisation, which finds the double crossings of a phase that
-dips just below -180 deg between grid points. No crossing can hide between grid points.
+varies by at most :data:`RESOLUTION` rad (or nepers) on it, and polishes each sign change with
+:func:`scipy.optimize.brentq`. A resolved interval that can reach a level without a sign change
+at its ends is sampled at 10 points (every term is nearly linear on it) and, where the samples
+come within 1e-4 of the level, searched for an interior extremum beyond the level by a bounded
+Brent minimisation. This finds the double crossings of a phase that dips just below -180 deg
+between grid points. No crossing can hide between grid points.
 """
 
 from __future__ import annotations
@@ -177,15 +178,34 @@ def level_crossings(terms: Callable[[np.ndarray], np.ndarray], signs: np.ndarray
         fa, fb = np.concatenate([fa, fm]), np.concatenate([fm, fb])
         Ta, Tb = np.concatenate([Ta, Tm], axis=1), np.concatenate([Tm, Tb], axis=1)
         b = b2
-    # touching intervals: an interior extremum beyond the level means two crossings
-    for a0, b0, L in suspicious:
-        s = 1.0 if fun_scalar(a0, L) > 0 else -1.0
-        res = minimize_scalar(lambda x, s=s, L=L: s * fun_scalar(x, L), bounds=(a0, b0),
-                              method="bounded", options={"xatol": 1e-14 * b0})
-        xm = float(res.x)
-        if s * fun_scalar(xm, L) < 0:
-            roots.append(float(brentq(fun_scalar, a0, xm, args=(L,), xtol=1e-15 * b0)))
-            roots.append(float(brentq(fun_scalar, xm, b0, args=(L,), xtol=1e-15 * b0)))
+    # resolved intervals that reach a level without a sign change at their ends: sample them
+    # inside (every root term is nearly linear there, so a crossing-and-return shows between
+    # 9 samples); one whose samples come within 1e-4 of the level (the curve touches it) is
+    # searched for an interior extremum beyond the level by a bounded Brent minimisation
+    if suspicious:
+        sa = np.array([x[0] for x in suspicious])
+        sb = np.array([x[1] for x in suspicious])
+        sl = np.array([x[2] for x in suspicious])
+        frac = np.linspace(0.0, 1.0, 10)
+        X = sa[:, None] + (sb - sa)[:, None] * frac[None, :]
+        G = fval(X.ravel())[1].reshape(X.shape) - sl[:, None]
+        for q in range(len(suspicious)):
+            g, x, L = G[q], X[q], float(sl[q])
+            flips = np.flatnonzero((g[:-1] < 0) != (g[1:] < 0))
+            for f in flips:
+                roots.append(float(brentq(fun_scalar, float(x[f]), float(x[f + 1]), args=(L,),
+                                          xtol=1e-15 * float(x[f + 1]), rtol=1e-15)))
+            if flips.size or np.min(np.abs(g)) > 1e-4:
+                continue
+            sgn = 1.0 if g[0] > 0 else -1.0
+            res = minimize_scalar(lambda t, sgn=sgn, L=L: sgn * fun_scalar(t, L),
+                                  bounds=(float(x[0]), float(x[-1])), method="bounded",
+                                  options={"xatol": 1e-14 * float(x[-1])})
+            xm = float(res.x)
+            if sgn * fun_scalar(xm, L) < 0:
+                for lo_, hi_ in ((float(x[0]), xm), (xm, float(x[-1]))):
+                    roots.append(float(brentq(fun_scalar, lo_, hi_, args=(L,),
+                                              xtol=1e-15 * hi_)))
     out: list[float] = []
     for x in sorted(roots):
         v = fval(np.array([x]))[1][0]
