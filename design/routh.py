@@ -328,7 +328,7 @@ class StabilityRegion:
     and one in the RHP just outside (relative step 1e-4); True for rows without a boundary.
     ``max_real_part_at_boundary[j]`` is that right-most real part at ``i_upper`` (NaN without a
     boundary). ``routh_agrees[j]``: the Routh verdict equals the eigenvalue verdict in every
-    cell (True when no characteristic polynomial was given).
+    cell of ``i >= 1e-6 i_max`` (None when a plant, not a characteristic polynomial, was given).
     """
 
     k: np.ndarray
@@ -566,7 +566,7 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
     return StabilityRegion(k=ks, i_upper=i_up, status=tuple(status), contiguous=contiguous,
                            cross_check=check, max_real_part_at_boundary=max_re,
                            i_min=float(i_min), i_max=float(i_max), intervals=tuple(intervals),
-                           routh_agrees=agrees)
+                           routh_agrees=agrees if poly else None)
 
 
 def _polish_boundary(re_max, a: float, b: float, rtol: float) -> float:

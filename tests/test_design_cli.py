@@ -192,3 +192,14 @@ def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
                     assert art["num"] is None and art["den"] is None
                 n += 1
     assert n == 8
+    # the report's Routh region: small k included, each bound confirmed by the eigenvalues
+    # of the closed loop of the PI on the plant written next to it
+    routh = d["torque"]["report"]["routh"]
+    G = state_space_from_dict(routh["plant"])
+    reg = routh["region"]
+    assert min(reg["k"]) <= 0.1 and reg["status"][0] == "bounded"
+    for k, i_up in list(zip(reg["k"], reg["i_upper"], strict=True))[::6]:
+        for f, want in ((1 - 1e-6, True), (1 + 1e-6, False)):
+            C = ct.ss([[0.0]], [[1.0]], [[f * i_up]], [[k]])
+            e = np.linalg.eigvals(ct.feedback(ct.series(C, G), 1).A)
+            assert bool(np.all(e.real < 0)) == want, (k, i_up, f)
