@@ -191,3 +191,27 @@ def test_ill_conditioned_transfer_function_raises_instead_of_guessing():
             continue
         assert v.stable == analyse_loop(k * Ld).stable
     assert ref.stable
+
+
+def test_random_discrete_loops_against_eigenvalues_and_dense_evaluation():
+    """Hold-out discrete loops (seeded random, 1 ms, peak |L| = 1.5): stability equals the
+    closed-loop eigenvalues, a dense 100 000-point unit-circle evaluation shows no crossing
+    the verdict lacks, and every finite upper gain margin flips the eigenvalue verdict
+    between k*(1 - 1e-6) and k*(1 + 1e-6)."""
+    from design.loops import freqresp
+
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        n, dt = int(rng.integers(2, 7)), 1e-3
+        G = ct.drss(n, 1, 1)
+        G = ct.ss(G.A, G.B, G.C, 0.0, dt)
+        w = np.linspace(1e-3, np.pi / dt * (1 - 1e-9), 100001)
+        H = freqresp(G, w)
+        G = G * (1.5 / np.abs(H).max())
+        v = analyse_loop(G)
+        assert v.stable == _stable(G, 1.0)
+        dense = int(np.sum(np.diff(np.sign(np.abs(H) * 1.5 / np.abs(H).max() - 1)) != 0))
+        assert dense <= len(v.gain_crossovers)
+        if v.stable and math.isfinite(v.gain_margin_upper):
+            k = v.gain_margin_upper
+            assert _stable(G, k * (1 - 1e-6)) and not _stable(G, k * (1 + 1e-6))
