@@ -44,6 +44,7 @@ from design.plant import (
     speed_plant,
     torque_plant,
 )
+from design.realisation import state_space_dict
 from design.routh import pi_characteristic_polynomial, routh_table, stability_region
 from design.stability import (
     LoopVerdict,
@@ -252,11 +253,13 @@ class TorqueSpec:
 @dataclass(frozen=True)
 class PositionSpec:
     """Position PD ranges of Table 5.8 (``k_p`` 0.001…200 N·m/rad, ``d_p`` 0.001…10
-    N·m·s/rad) that must be stable, and the 6 ms sample time of Section 5.3.3."""
+    N·m·s/rad) that must be stable, the 6 ms sample time of Section 5.3.3 and the
+    computation delay of the sampled PD (samples of its own period)."""
 
     k_p_range: tuple[float, float] = (0.001, 200.0)
     d_p_range: tuple[float, float] = (0.001, 10.0)
     sample_time_s: float = 6e-3
+    delay_samples: int = 1
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any]) -> PositionSpec:
@@ -322,11 +325,11 @@ class LoopResult:
         }
 
 
-def _open_loop_dict(Lc: Any, Ld: Any) -> dict[str, Any]:
-    nc, dc = tf_coefficients(Lc)
-    nd, dd = tf_coefficients(Ld)
-    return {"continuous": {"num": nc, "den": dc, "dt": 0.0},
-            "discrete": {"num": nd, "den": dd, "dt": float(Ld.dt)}}
+def _open_loop_dict(Lc: Any, Ld: Any, *, inp: str, out: str) -> dict[str, Any]:
+    """The open loops in their artifact form: the state space as the primary form
+    (:func:`design.realisation.state_space_dict`; num/den only where well conditioned)."""
+    return {tag: state_space_dict(L, inputs=[inp], outputs=[out])
+            for tag, L in (("continuous", Lc), ("discrete", Ld))}
 
 
 def freqresp(sys: Any, w: np.ndarray) -> np.ndarray:
@@ -541,9 +544,12 @@ def evaluate_speed(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = Speed
     }
     plant = {"name": "G_omega", "input": G.input_labels[0], "output": "omega_m",
              "load": "free", "order": int(G.nstates), **options.to_dict(),
-             "dt": spec.sample_time_s, "delay_samples": spec.delay_samples}
+             "dt": spec.sample_time_s, "delay_samples": spec.delay_samples,
+             "state_space": state_space_dict(G, inputs=[G.input_labels[0]],
+                                             outputs=["omega_m"])}
     return LoopResult(loop="speed", source=source, gains=gains.to_dict(), plant=plant,
-                      open_loop=_open_loop_dict(Lc, Ld), verdict_continuous=vc,
+                      open_loop=_open_loop_dict(Lc, Ld, inp="e_omega", out="omega_m"),
+                      verdict_continuous=vc,
                       verdict_discrete=vd, specs=tuple(checks), report=report)
 
 
@@ -630,8 +636,10 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
     num, den = tf_coefficients(G)
     char = pi_characteristic_polynomial(ct.tf(num, den))
     table = routh_table(char(gains.k, gains.i))
-    ks = np.unique(np.concatenate([np.logspace(0, 2, 13), [gains.k]]))
-    region = stability_region(char, ks, i_max=1e5, n_scan=64)
+    # the whole k range, small k included; the region comes from the closed-loop state space
+    # (exact crossing candidates along i, design.routh.stability_region), not the polynomial
+    ks = np.unique(np.concatenate([np.logspace(-1, 2, 19), [gains.k]]))
+    region = stability_region(G, ks, i_max=1e5)
     # eigenvalue cross-check at the nominal gains (closed loop from the state space)
     eig = np.linalg.eigvals(ct.feedback(ct.series(
         ct.ss([[0.0]], [[1.0]], [[gains.i]], [[gains.k]]), G), 1).A)
@@ -641,7 +649,8 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
             "region": region.to_dict(), "i_upper_at_k": json_plain(region.i_upper[j]),
             "eigenvalues_max_real": float(np.max(eig.real)),
             "eigenvalues_agree": bool((np.max(eig.real) < 0) == table.stable),
-            "plant": {"num": num, "den": den}}, char, float(region.i_upper[j])
+            "plant": state_space_dict(G, inputs=["omega_ref"], outputs=["tau_hat"])
+            }, char, float(region.i_upper[j])
 
 
 def fig_5_13_pair(model: DriveModel, speed: PIGains, gains: PIGains, *,
@@ -735,9 +744,11 @@ def evaluate_torque(model: DriveModel, speed: PIGains, gains: PIGains, *,
     plant = {"name": "G_tau", "input": "omega_ref", "output": "tau_hat", "load": spec.load,
              "order": int(G.nstates), "closed_loop_order": int(G.nstates + 1),
              **options.to_dict(), "dt": spec.sample_time_s, "delay_samples": spec.delay_samples,
-             "speed_gains": speed.to_dict()}
+             "speed_gains": speed.to_dict(),
+             "state_space": state_space_dict(G, inputs=["omega_ref"], outputs=["tau_hat"])}
     return LoopResult(loop="torque", source=source, gains=gains.to_dict(), plant=plant,
-                      open_loop=_open_loop_dict(Lc, Ld), verdict_continuous=vc,
+                      open_loop=_open_loop_dict(Lc, Ld, inp="e_tau", out="tau_hat"),
+                      verdict_continuous=vc,
                       verdict_discrete=vd, specs=tuple(checks), report=report)
 
 
@@ -749,8 +760,12 @@ class PositionResult:
     """Stability of the PD position loop (eq. 5.12) over a log grid of the Table 5.8 ranges.
 
     ``stable[a][b]`` is the continuous closed-loop verdict (eigenvalues of the whole cascade)
-    at ``k_p[a]``, ``d_p[b]``; ``max_real_part`` the right-most pole there; ``specs`` include
-    ``stable_over_range`` and, for firmware gains, the verdict at those gains.
+    at ``k_p[a]``, ``d_p[b]``; ``max_real_part`` the right-most pole there.
+    ``stable_discrete[a][b]`` is the verdict of the sampled cascade (speed, torque and position
+    at their own rates with their computation delays, :func:`design.multirate.
+    sampled_cascade`) and ``spectral_radius_discrete`` its monodromy matrix's spectral radius
+    over the hyper-period ``period_discrete_s``. ``specs`` include ``stable_over_range`` in
+    both domains and, for firmware gains, the verdicts at those gains.
     """
 
     source: str
@@ -761,6 +776,11 @@ class PositionResult:
     max_real_part: tuple[tuple[float, ...], ...]
     order: int
     specs: tuple[SpecCheck, ...]
+    stable_discrete: tuple[tuple[bool, ...], ...] = ()
+    spectral_radius_discrete: tuple[tuple[float, ...], ...] = ()
+    sample_time_s: float | None = None
+    delay_samples: int | None = None
+    period_discrete_s: float | None = None
 
     @property
     def passed(self) -> bool:
@@ -771,6 +791,10 @@ class PositionResult:
                 "gains": json_plain(dict(self.gains)) if self.gains else None,
                 "k_p": list(self.k_p), "d_p": list(self.d_p), "stable": json_plain(self.stable),
                 "max_real_part": json_plain(self.max_real_part), "closed_loop_order": self.order,
+                "stable_discrete": json_plain(self.stable_discrete),
+                "spectral_radius_discrete": json_plain(self.spectral_radius_discrete),
+                "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
+                "period_discrete_s": self.period_discrete_s,
                 "specs": [s.to_dict() for s in self.specs], "passed": self.passed}
 
 
@@ -783,29 +807,60 @@ def _outer_max_re(model, speed, torque, g: PDGains, options) -> tuple[float, int
 def evaluate_position(model: DriveModel, speed: PIGains, torque: PIGains, *,
                       spec: PositionSpec = PositionSpec(), gains: PDGains | None = None,
                       options: PlantOptions = DEFAULT_OPTIONS, n: int = 9,
-                      source: str = "designed") -> PositionResult:
-    """Stable ``(k_p, d_p)`` over the ranges of ``spec`` (continuous cascade, free load)."""
+                      source: str = "designed", speed_spec: SpeedSpec = SpeedSpec(),
+                      torque_spec: TorqueSpec = TorqueSpec()) -> PositionResult:
+    """Stable ``(k_p, d_p)`` over the ranges of ``spec`` (free load): the continuous cascade
+    and the sampled one at ``spec.sample_time_s`` with ``spec.delay_samples`` (the speed and
+    torque loops at the rates and delays of ``speed_spec``/``torque_spec``), gated alike."""
+    from design.multirate import sampled_cascade
+
+    def sampled(g: PDGains):
+        return sampled_cascade(model, speed, torque, g, speed_dt=speed_spec.sample_time_s,
+                               torque_dt=torque_spec.sample_time_s,
+                               position_dt=spec.sample_time_s,
+                               speed_delay=speed_spec.delay_samples,
+                               torque_delay=torque_spec.delay_samples,
+                               position_delay=spec.delay_samples, load="free",
+                               options=options)
+
     kp = np.logspace(math.log10(spec.k_p_range[0]), math.log10(spec.k_p_range[1]), n)
     dp = np.logspace(math.log10(spec.d_p_range[0]), math.log10(spec.d_p_range[1]), n)
-    stab, mre = [], []
+    stab, mre, stab_d, rad_d = [], [], [], []
     order = 0
+    period = None
     for a in kp:
-        row_s, row_m = [], []
+        row_s, row_m, row_sd, row_r = [], [], [], []
         for b in dp:
-            m, order = _outer_max_re(model, speed, torque, PDGains(float(a), float(b)), options)
+            g = PDGains(float(a), float(b))
+            m, order = _outer_max_re(model, speed, torque, g, options)
             row_m.append(m)
             row_s.append(bool(m < -1e-9))
+            c = sampled(g)
+            period = c.period_s
+            row_sd.append(c.stable)
+            row_r.append(c.spectral_radius)
         stab.append(tuple(row_s))
         mre.append(tuple(row_m))
-    allst = all(all(r) for r in stab)
-    n_bad = sum(not x for r in stab for x in r)
-    checks = [check_spec("stable_over_range (continuous)", required=True, achieved=allst,
-                         kind="equal", note=f"{n_bad} of {n * n} grid points unstable; "
-                         f"k_p {spec.k_p_range}, d_p {spec.d_p_range}")]
+        stab_d.append(tuple(row_sd))
+        rad_d.append(tuple(row_r))
+    checks = []
+    for tag, grid in (("continuous", stab), ("discrete", stab_d)):
+        n_bad = sum(not x for r in grid for x in r)
+        checks.append(check_spec(f"stable_over_range ({tag})", required=True,
+                                 achieved=n_bad == 0, kind="equal",
+                                 note=f"{n_bad} of {n * n} grid points unstable; "
+                                 f"k_p {spec.k_p_range}, d_p {spec.d_p_range}"
+                                 + (f"; sampled at {spec.sample_time_s:g} s with "
+                                    f"{spec.delay_samples} sample(s) delay"
+                                    if tag == "discrete" else "")))
     if gains is not None:
         m, _ = _outer_max_re(model, speed, torque, gains, options)
         checks.append(check_spec("stable (continuous)", required=True, achieved=bool(m < -1e-9),
                                  kind="equal", note=f"right-most pole real part {m:.4g}"))
+        c = sampled(gains)
+        checks.append(check_spec("stable (discrete)", required=True, achieved=c.stable,
+                                 kind="equal", note=f"spectral radius {c.spectral_radius:.9g} "
+                                 f"over {c.period_s:g} s"))
         for name, v, rng_ in (("k_p_in_range", gains.k_p, spec.k_p_range),
                               ("d_p_in_range", gains.d_p, spec.d_p_range)):
             checks.append(check_spec(name, required=tuple(rng_), achieved=v, kind="range",
@@ -813,4 +868,7 @@ def evaluate_position(model: DriveModel, speed: PIGains, torque: PIGains, *,
     return PositionResult(source=source, gains=gains.to_dict() if gains else None,
                           k_p=tuple(float(x) for x in kp), d_p=tuple(float(x) for x in dp),
                           stable=tuple(stab), max_real_part=tuple(mre), order=order,
-                          specs=tuple(checks))
+                          specs=tuple(checks), stable_discrete=tuple(stab_d),
+                          spectral_radius_discrete=tuple(rad_d),
+                          sample_time_s=float(spec.sample_time_s),
+                          delay_samples=int(spec.delay_samples), period_discrete_s=period)

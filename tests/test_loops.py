@@ -71,19 +71,44 @@ def test_table_5_8_speed_gains_specs(speed_result):
         700 * M.motor.k_e / M.motor.V_supply, rel=1e-4)  # + R d_L/(N² k_t V) from d_L
 
 
-def test_reported_margins_equal_recomputation_from_num_den(speed_result, torque_result):
-    """python-control's margin() on the num/den written to design.json gives the same phase
-    margin and crossover as the verdict (0.1 deg / 0.1 %: interpolation of two methods)."""
+def _recompute_from_artifact(d):
+    """python-control on the state space written to design.json: stability from the
+    closed-loop eigenvalues, every (PM, crossover) pair from stability_margins(returnall) on
+    python-control's own frequency response of that state space (control.frd on 20 000 log
+    points up to Nyquist). stability_margins directly on a discrete system goes through its
+    transfer-function polynomials and, for the 1 ms speed loop, reports crossovers at 306.7
+    and 1913.6 rad/s where the state space has one at 213.7 rad/s."""
+    from design.realisation import state_space_from_dict
+
+    L = state_space_from_dict(d)
+    cl = np.linalg.eigvals(ct.feedback(L, 1).A)
+    stable = bool(np.all(np.abs(cl) < 1) if L.dt else np.all(cl.real < 0))
+    top = np.pi / L.dt if L.dt else 1e5
+    F = ct.frd(L, np.geomspace(1e-2, top * (1 - 1e-9), 20000))
+    _, pms, _, _, wgs, _ = ct.stability_margins(F, returnall=True)
+    return L, stable, np.atleast_1d(pms), np.atleast_1d(wgs)
+
+
+def test_reported_margins_equal_recomputation_from_state_space(speed_result, torque_result):
+    """Issue 11: every loop written to design.json is reproduced by python-control from its
+    state space (not from num/den, whose roots near z = 1 move by 5e-3 and gave 38.97 deg
+    instead of 55.14 deg on some BLAS builds). The verdict's smallest phase margin is one of
+    python-control's (PM, crossover) pairs: PM to 0.05 deg and crossover to 1e-4 relative
+    (python-control interpolates between grid points 0.09 % apart; ours are Brent roots of
+    the state-space response, so the difference is python-control's interpolation)."""
     for r in (speed_result, torque_result):
         ol = r.to_dict()["open_loop"]
         for tag, v in (("continuous", r.verdict_continuous), ("discrete", r.verdict_discrete)):
             d = ol[tag]
-            L = ct.tf(d["num"], d["den"], d["dt"] or 0)
-            gm, pm, wg, wp = ct.margin(L)
-            if tag == "discrete" and r.loop == "torque":
-                continue  # several crossovers; margin() picks another one (checked below)
-            assert pm == pytest.approx(v.phase_margin_deg, abs=0.1)
-            assert wp == pytest.approx(v.phase_margin_omega_rad_s, rel=1e-3)
+            assert d["order"] == len(d["A"]) and d["inputs"] and d["outputs"]
+            L, stable, pms, wgs = _recompute_from_artifact(d)
+            assert stable == v.stable
+            j = int(np.argmin(np.abs(wgs - v.phase_margin_omega_rad_s)))
+            assert wgs[j] == pytest.approx(v.phase_margin_omega_rad_s, rel=1e-4)
+            assert pms[j] == pytest.approx(v.phase_margin_deg, abs=0.05)
+            assert max(wgs) == pytest.approx(v.crossover_frequency_rad_s, rel=1e-4)
+            if not d["tf_well_conditioned"]:
+                assert d["num"] is None and d["den"] is None
 
 
 def test_designed_torque_pi_near_table_5_8():
@@ -122,9 +147,50 @@ def test_fig_5_13_pair_and_routh_bound(torque_result):
         assert (np.max(e.real) < 0) == want
 
 
-def test_position_pd_ranges_of_table_5_8_stable():
+def test_position_pd_ranges_of_table_5_8_stable_in_continuous_time():
     r = evaluate_position(M, SPEED, TORQUE, gains=PDGains(10, 0.1), n=4)
-    assert r.passed and r.order == 9
+    assert _spec(r, "stable_over_range (continuous)").passed and r.order == 9
+    assert _spec(r, "stable (continuous)").passed and _spec(r, "stable (discrete)").passed
+
+
+def test_discrete_position_loop_is_gated_at_its_sample_time():
+    """Issue 11: the 6 ms PD with its one-sample delay is evaluated like the speed and torque
+    loops. d_p = 10 N·m·s/rad (the top of Table 5.8's range) is unstable when sampled (the
+    one-sample delay of the derivative path); the verdict of every
+    grid point equals the spectral radius of the sampled cascade, and without the position
+    delay the same gains are stable again."""
+    from design.loops import PositionSpec
+    from design.multirate import sampled_cascade
+
+    r = evaluate_position(M, SPEED, TORQUE, n=3)
+    assert not _spec(r, "stable_over_range (discrete)").passed
+    assert _spec(r, "stable_over_range (continuous)").passed
+    rad = np.array(r.spectral_radius_discrete)
+    assert np.array_equal(np.array(r.stable_discrete), rad < 1 - 1e-9)
+    assert rad[:, -1].min() > 1.0 and r.d_p[-1] == 10.0 and rad[:, :-1].max() < 1.0
+    assert r.period_discrete_s == pytest.approx(0.012) and r.delay_samples == 1
+    # the position loop's computation delay is what the top of the d_p range cannot take:
+    # without it the same 6 ms loop is stable
+    assert not sampled_cascade(M, SPEED, TORQUE, PDGains(1, 10)).stable
+    assert sampled_cascade(M, SPEED, TORQUE, PDGains(1, 10), position_delay=0).stable
+    assert evaluate_position(M, SPEED, TORQUE, n=2, spec=PositionSpec(
+        d_p_range=(0.001, 1.0))).passed
+
+
+def test_sampled_cascade_without_position_is_the_discrete_torque_loop():
+    """The periodic 1 ms model of design.multirate, without the position law and on the
+    clamped load, has the closed-loop eigenvalues of the lifted 4 ms torque loop of
+    design.loops (built independently by lifting and python-control interconnection)."""
+    from design.multirate import sampled_cascade
+
+    c = sampled_cascade(M, SPEED, TORQUE, None, load="clamped")
+    _, Ld = torque_loops(M, SPEED, TORQUE)
+    ref = np.linalg.eigvals(ct.feedback(Ld, 1).A)
+    got = c.eigenvalues[np.abs(c.eigenvalues) > 1e-9]
+    ref = ref[np.abs(ref) > 1e-9]
+    assert got.size == ref.size
+    np.testing.assert_allclose(np.sort(np.abs(got)), np.sort(np.abs(ref)), rtol=1e-9)
+    assert c.spectral_radius == pytest.approx(float(np.max(np.abs(ref))), rel=1e-12)
 
 
 def test_speed_loops_discrete_has_sample_time():
