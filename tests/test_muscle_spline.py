@@ -44,8 +44,11 @@ def test_table_2_6_coefficients_from_table_2_5_knots():
 
 @pytest.mark.parametrize("m", [4, 6, 8, 10])
 def test_knot_optimiser_matches_or_beats_table_2_5(m):
-    fit = fit_knots(m, n_random=6, seed=[4, 6, 8, 10].index(m))
+    fit = fit_knots(m, n_random=3, seed=[4, 6, 8, 10].index(m))
+    # the RMS of the table's own knots, and (m >= 6) the printed LMS column of Table 2.5
     assert fit.rms <= fit.rms_table_2_5
+    if m >= 6:
+        assert fit.rms <= TABLE_2_5[m][1]
     assert 1.0 in fit.knots and len(fit.knots) == m - 1
     assert all(0.25 < k < 1.75 for k in fit.knots)
     assert np.all(np.diff(fit.knots) > 0)
@@ -58,3 +61,41 @@ def test_bad_knots_raise():
         SplineCurve.clamped([1.0, 0.8])
     with pytest.raises(WorkbenchError, match="even"):
         fit_knots(5)
+
+
+def _rms(knots):
+    x = np.linspace(0.25, 1.75, 1000)
+    xs = np.concatenate([[0.25], knots, [1.75]])
+    return float(np.sqrt(np.mean((gaussian_x(x) - clamped_spline_values(xs, x)) ** 2)))
+
+
+def test_m4_with_l0_kept_is_the_exhaustive_optimum_above_the_printed_value():
+    """Table 2.5, m = 4: with L0 a knot only two knots are free, so a dense grid over both (and
+    over the splits with both knots on one side) gives the global optimum of eq. (2.26). The
+    optimiser reaches it; it is 0.04117, above the printed 0.040926, which no two knots around
+    L0 reach under this RMS (docs/muscles.md, ambiguity 5)."""
+    fit = fit_knots(4, n_random=3)
+    g = np.linspace(0.26, 1.74, 149)
+    grid_best = min(_rms(sorted([a, 1.0, b])) for a in g for b in g
+                    if abs(a - 1) > 5e-3 and abs(b - 1) > 5e-3 and abs(a - b) > 5e-3)
+    assert fit.rms <= grid_best + 1e-9
+    assert fit.rms == pytest.approx(0.0411672, abs=2e-7)
+    assert fit.rms > TABLE_2_5[4][1]
+
+
+def test_eq_2_26_with_every_knot_free_beats_the_printed_table_for_m4_and_m6():
+    """Eq. (2.26) minimises over all m - 1 knots in (0.25, 1.75): with L0 free as well, m = 4
+    reaches 0.03604 and beats the printed 0.040926 (m >= 6 beat it with L0 kept already)."""
+    for m in (4, 6):
+        fit = fit_knots(m, n_random=3, keep_l0=False)
+        assert not fit.keep_l0 and len(fit.knots) == m - 1
+        assert fit.rms <= TABLE_2_5[m][1]
+        assert _rms(fit.knots) == pytest.approx(fit.rms, rel=1e-10)
+    assert fit_knots(4, n_random=3, keep_l0=False).rms == pytest.approx(0.0360440, abs=2e-7)
+
+
+def test_table_knots_are_among_the_starts():
+    """A start at Table 2.5's own knots never ends worse than those knots (m = 8, whose table
+    split 3 left / 3 right is inside the searched splits)."""
+    fit = fit_knots(8, n_random=0, hops=0)
+    assert fit.rms <= _rms(list(TABLE_2_5[8][0]))

@@ -7,8 +7,11 @@ free (Table 2.5 itself puts 3 of m = 8's 7 knots left and 4 right). Table 2.5's 
 root-mean-square of those residuals (its own knots give 0.0414, 0.00564, 0.00367, 0.00205).
 
 Knots are parametrised by softmax gaps inside each half ([0.25, 1] and [1, 1.75]), which keeps them
-ordered and inside the domain; scipy's ``least_squares`` solves from several seeded starts
-(uniform spacing plus random ones) for every split, and the best fit is kept.
+ordered and inside the domain. The search is global (multistart from the uniform knots, Table 2.5's
+own knots and seeded random ones, then monotonic basin hopping) for every split; the best fit is
+kept. With L0 kept as a knot, m = 4 cannot reach the printed 0.040926: the exhaustive optimum of
+the two free knots is 0.041170 (tests/test_muscle_spline.py); eq. (2.26) read literally (all knots
+free, ``keep_l0=False``) gives 0.0360 and beats every printed value.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_banded
 from scipy.optimize import least_squares
 
 from design.muscle.curves import (
@@ -41,6 +45,7 @@ class KnotFit:
     n_left: int
     starts: int
     evaluations: int
+    keep_l0: bool = True
 
     @property
     def spline(self) -> SplineCurve:
@@ -52,7 +57,9 @@ class KnotFit:
                 "rms_printed_table_2_5": self.rms_printed_table_2_5,
                 "knots_table_2_5": list(self.knots_table_2_5), "n_left": self.n_left,
                 "starts": self.starts, "evaluations": self.evaluations,
-                "beats_table_2_5": self.rms <= self.rms_table_2_5}
+                "keep_l0": self.keep_l0,
+                "beats_table_2_5": self.rms <= self.rms_table_2_5,
+                "beats_printed_table_2_5": self.rms <= self.rms_printed_table_2_5}
 
 
 def _softmax_points(z, lo, hi):
@@ -62,15 +69,53 @@ def _softmax_points(z, lo, hi):
     return lo + (hi - lo) * np.cumsum(gaps)[:-1]
 
 
-def _knots(z, n_left, n_right):
-    left = _softmax_points(z[: n_left + 1], SPLINE_X0, 1.0) if n_left else np.empty(0)
-    right = _softmax_points(z[n_left + 1:], 1.0, SPLINE_XM) if n_right else np.empty(0)
-    return np.concatenate([left, [1.0], right])
-
-
 def _inverse_softmax(points, lo, hi):
     edges = np.concatenate([[lo], points, [hi]])
     return np.log(np.diff(edges))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How the free numbers z map to the interior knots: with L0 kept, softmax gaps inside each
+    half ([0.25, 1] with ``n_left`` knots, [1, 1.75] with ``n_right``); without, one softmax over
+    the whole domain (``n_left = -1``)."""
+
+    n_left: int
+    n_right: int
+
+    @property
+    def keep_l0(self) -> bool:
+        return self.n_left >= 0
+
+    @property
+    def size(self) -> int:
+        if not self.keep_l0:
+            return self.n_right + 1
+        return (self.n_left + 1 if self.n_left else 0) + (self.n_right + 1 if self.n_right else 0)
+
+    def knots(self, z) -> np.ndarray:
+        if not self.keep_l0:
+            return _softmax_points(z, SPLINE_X0, SPLINE_XM)
+        nl = self.n_left
+        left = _softmax_points(z[: nl + 1], SPLINE_X0, 1.0) if nl else np.empty(0)
+        right = _softmax_points(z[nl + 1:], 1.0, SPLINE_XM) if self.n_right else np.empty(0)
+        return np.concatenate([left, [1.0], right])
+
+    def z_of(self, knots) -> np.ndarray | None:
+        """The z of given knots, or None when they do not fit this layout."""
+        k = np.asarray(knots, dtype=float)
+        if not self.keep_l0:
+            return _inverse_softmax(k, SPLINE_X0, SPLINE_XM) if k.size == self.n_right else None
+        left, right = k[k < 1.0], k[k > 1.0]
+        if (left.size != self.n_left or right.size != self.n_right
+                or not np.any(np.isclose(k, 1.0))):
+            return None
+        parts = []
+        if self.n_left:
+            parts.append(_inverse_softmax(left, SPLINE_X0, 1.0))
+        if self.n_right:
+            parts.append(_inverse_softmax(right, 1.0, SPLINE_XM))
+        return np.concatenate(parts)
 
 
 def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -82,15 +127,17 @@ def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     ys = gaussian_x(xs)
     h = np.diff(xs)
     n = xs.size
-    a = np.zeros((n, n))
-    rhs = np.zeros(n)
     d = np.diff(ys) / h
-    a[0, 0], a[0, 1], rhs[0] = 2 * h[0], h[0], 6 * d[0]
-    a[-1, -2], a[-1, -1], rhs[-1] = h[-1], 2 * h[-1], -6 * d[-1]
-    for i in range(1, n - 1):
-        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6 * (d[i] - d[i - 1])
-    mom = np.linalg.solve(a, rhs)
+    # the tridiagonal moment equations in banded form (rows: super, main, sub diagonal)
+    ab = np.zeros((3, n))
+    ab[0, 1:] = h
+    ab[2, :-1] = h
+    ab[1, 0], ab[1, -1] = 2 * h[0], 2 * h[-1]
+    ab[1, 1:-1] = 2 * (h[:-1] + h[1:])
+    rhs = np.empty(n)
+    rhs[0], rhs[-1] = 6 * d[0], -6 * d[-1]
+    rhs[1:-1] = 6 * np.diff(d)
+    mom = solve_banded((1, 1), ab, rhs, check_finite=False)
     i = np.clip(np.searchsorted(xs, x, side="right") - 1, 0, n - 2)
     t = x - xs[i]
     b = d - h * (2 * mom[:-1] + mom[1:]) / 6
@@ -98,61 +145,90 @@ def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: int = 1,
-              seed: int = 0, max_nfev: int = 3000) -> KnotFit:
+              seed: int = 0, max_nfev: int = 3000, keep_l0: bool = True, hops: int = 4
+              ) -> KnotFit:
     """Knots minimising eq. (2.26) for ``m`` subintervals (m even, >= 2).
 
-    ``split_spread``: how far from the symmetric split (m/2 - 1 knots left of L0) the number of
-    knots left of L0 may go; every split is solved from a uniform and ``n_random`` seeded starts.
+    ``keep_l0``: L0 (x = 1) is one of the knots, as in every row of Table 2.5; ``split_spread``
+    says how far from the symmetric split (m/2 - 1 knots left of L0) the number of knots left of
+    L0 may go. ``keep_l0=False`` is eq. (2.26) read literally: all m - 1 knots free in
+    (0.25, 1.75).
+
+    Global strategy: every layout (split) is solved by Levenberg-Marquardt from the uniform
+    knots, Table 2.5's own knots (when they fit the layout) and ``n_random`` seeded random
+    starts; then ``hops`` rounds of monotonic basin hopping (a random jump of the softmax
+    variables, a local solve, kept when better) from the best point found.
+    The inner problem needs no search: the clamped spline through the Gaussian at given knots is
+    one tridiagonal solve (:func:`clamped_spline_values`).
     """
     if m < 2 or m % 2:
         raise WorkbenchError(f"m must be an even number >= 2 (Section 2.3.3), found {m}")
     rng = np.random.default_rng(seed)
     x = np.linspace(SPLINE_X0, SPLINE_XM, n_points)
     y = gaussian_x(x)
-    best = None
-    evaluations = 0
-    starts = 0
+    table_knots, printed = TABLE_2_5.get(m, ((), float("nan")))
     half = m // 2 - 1
-    for n_left in range(max(0, half - split_spread), min(m - 2, half + split_spread) + 1):
-        n_right = m - 2 - n_left
-        n_z = (n_left + 1 if n_left else 0) + (n_right + 1 if n_right else 0)
+    if keep_l0:
+        layouts = [_Layout(n_left, m - 2 - n_left) for n_left in
+                   range(max(0, half - split_spread), min(m - 2, half + split_spread) + 1)]
+    else:
+        layouts = [_Layout(-1, m - 1)]
+    evaluations = starts = 0
 
-        def resid(z, n_left=n_left, n_right=n_right):
-            xs = np.concatenate([[SPLINE_X0], _knots(z, n_left, n_right), [SPLINE_XM]])
+    def local(z0, lay):
+        """Levenberg-Marquardt from ``z0`` in layout ``lay``: (rms, z)."""
+        nonlocal evaluations, starts
+
+        def resid(z):
+            xs = np.concatenate([[SPLINE_X0], lay.knots(z), [SPLINE_XM]])
             if np.any(np.diff(xs) <= 1e-6):
                 return np.full(n_points, 1.0)
             return y - clamped_spline_values(xs, x)
 
-        z0s = [np.zeros(n_z)] + [rng.normal(scale=0.7, size=n_z) for _ in range(n_random)]
+        if lay.size == 0:  # m = 2 with L0 kept: nothing to choose
+            return float(np.sqrt(np.mean(resid(z0) ** 2))), z0
+        starts += 1
+        try:
+            sol = least_squares(resid, z0, method="lm", xtol=1e-12, ftol=1e-14,
+                                max_nfev=max_nfev)
+        except ValueError as exc:  # pragma: no cover - scipy input errors
+            raise SolverError(f"knot fit m = {m} failed: {exc}") from None
+        evaluations += sol.nfev
+        return float(np.sqrt(np.mean(resid(sol.x) ** 2))), sol.x
+
+    best = None
+    for lay in layouts:
+        z0s = [np.zeros(lay.size)]
+        z_table = lay.z_of(table_knots) if table_knots and lay.size else None
+        if z_table is not None:
+            z0s.append(z_table)
+        if lay.size:
+            z0s += [rng.normal(scale=0.7, size=lay.size) for _ in range(n_random)]
         for z0 in z0s:
-            if n_z == 0:
-                continue
-            starts += 1
-            try:
-                sol = least_squares(resid, z0, method="lm", xtol=1e-12, ftol=1e-14,
-                                    max_nfev=max_nfev)
-            except ValueError as exc:  # pragma: no cover - scipy input errors
-                raise SolverError(f"knot fit m = {m} failed: {exc}") from None
-            evaluations += sol.nfev
-            knots = _knots(sol.x, n_left, n_right)
-            rms = float(np.sqrt(np.mean(resid(sol.x) ** 2)))
+            rms, z = local(z0, lay)
             if best is None or rms < best[0]:
-                best = (rms, knots, n_left)
+                best = (rms, z, lay)
+    # basin hopping from the best point (monotonic: a jump is kept only when it improves)
+    for _ in range(hops if best is not None and best[2].size else 0):
+        rms, z = local(best[1] + rng.normal(scale=0.5, size=best[2].size), best[2])
+        if rms < best[0]:
+            best = (rms, z, best[2])
     if best is None:
         raise SolverError(f"knot fit m = {m}: no start succeeded")
-    rms, knots, n_left = best
-    table_knots, printed = TABLE_2_5.get(m, ((), float("nan")))
+    rms, z, lay = best
+    knots = lay.knots(z)
     rms_table = (SplineCurve.clamped(table_knots).rms_error(n_points=n_points)
                  if table_knots else float("nan"))
     return KnotFit(m=m, knots=tuple(float(k) for k in knots), rms=rms,
                    rms_table_2_5=float(rms_table), rms_printed_table_2_5=float(printed),
-                   knots_table_2_5=tuple(table_knots), n_left=int(n_left), starts=starts,
-                   evaluations=int(evaluations))
+                   knots_table_2_5=tuple(table_knots),
+                   n_left=int(np.sum(np.asarray(knots) < 1.0)), starts=starts,
+                   evaluations=int(evaluations), keep_l0=bool(keep_l0))
 
 
 def fit_all(ms=(4, 6, 8, 10), *, n_points: int = 1000, n_random: int = 8, split_spread: int = 1,
-            seed: int = 0) -> tuple[KnotFit, ...]:
+            seed: int = 0, keep_l0: bool = True, hops: int = 4) -> tuple[KnotFit, ...]:
     """:func:`fit_knots` for every m of Table 2.5."""
     return tuple(fit_knots(m, n_points=n_points, n_random=n_random, split_spread=split_spread,
-                           seed=seed + i)
+                           seed=seed + i, keep_l0=keep_l0, hops=hops)
                  for i, m in enumerate(ms))
