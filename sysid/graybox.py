@@ -433,20 +433,19 @@ class TwoMassSimulator:
                            + np.outer(self.dGam[j][:, 1], friction[:-1]))
             if j == _F_VS:
                 W[:, a, 1:] += np.outer(self.Gam[:, 1], np.where(stick, 0.0, friction)[:-1])
-        all_rows = rows if self.iw in rows else rows + [self.iw]
-        S = self.run(W, rows=all_rows)
         ks = np.flatnonzero(stick)
         if ks.size:
+            # the sticking steps' ∂f from the speed row of the uncorrected recursion, then their
+            # friction impulses added to the drive: one more pass for the requested rows only
+            # (the recursion is linear in its drive)
             H = self._impulse_at(ks[:, None] - ks[None, :])  # h at every pair's lag
-            sw = S[all_rows.index(self.iw)]
+            sw = self.run(W, rows=[self.iw])[0]
             C = np.zeros((len(params), ks.size))
             for i, k in enumerate(ks):
                 val = sw[:, k + 1] + C[:, :i] @ H[i, :i]
                 C[:, i] = -val / self.b
-            d = np.zeros((X.shape[0], len(params), n))
-            d[:, :, ks + 1] = self.Gam[:, 1][:, None, None] * C[None]
-            S = S + self.run(d, rows=all_rows)
-        return S[[all_rows.index(r) for r in rows]]
+            W[:, :, ks + 1] += self.Gam[:, 1][:, None, None] * C[None]
+        return self.run(W, rows=rows)
 
 
 @dataclass(frozen=True)
@@ -678,6 +677,10 @@ class GrayboxFit:
 
         lam = lam0.copy()
         status, success = "converged", True
+        # what the next pass's first evaluation needs, computed already: the start's simulation
+        # and Jacobian (identifiability), then the end of pass 1 (its Jacobian re-weighted)
+        carry = {"z": np.log(lam0[free]), "sims": sims0, "jac": J0[:, free],
+                 "weights": dict(weights)}
         for _pass in range(2):
             cache: dict = {}
 
@@ -702,6 +705,9 @@ class GrayboxFit:
 
             def jac(zf, weights=weights, evaluate=evaluate, cache=cache):
                 nonlocal njev
+                zj, Jc = cache.get("jac", (None, None))
+                if zj is not None and np.array_equal(zj, zf):
+                    return Jc
                 njev += 1
                 J = self._jacobian(evaluate(zf), records, outs, weights, free)
                 cache["jac"] = (np.array(zf), J)
@@ -711,6 +717,9 @@ class GrayboxFit:
             lb = np.log(lo_b[free])
             ub = np.log(hi_b[free])
             z0 = np.clip(z0, lb + 1e-12, ub - 1e-12)
+            if carry is not None and np.allclose(carry["z"], z0, rtol=0.0, atol=1e-12):
+                cache.update(z=np.array(z0), sims=carry["sims"], jac=(np.array(z0), self._reweight(
+                    carry["jac"], records, outs, carry["weights"], weights)))
             try:
                 sol = scipy.optimize.least_squares(fun, z0, jac=jac, bounds=(lb, ub),
                                                    method="trf", x_scale="jac",
@@ -729,6 +738,10 @@ class GrayboxFit:
             status = "converged" if success else f"stopped: {sol.message}"
             # re-weight by the residual RMS of each output (its noise scale)
             sims = evaluate(sol.x)
+            zj, Jc = cache.get("jac", (None, None))
+            carry = (None if zj is None or not np.array_equal(zj, sol.x) else
+                     {"z": np.log(full(sol.x)[free]), "sims": sims, "jac": Jc,
+                      "weights": dict(weights)})
             res = self._residuals(sims, records, outs, weights)
             acc = {o: [] for o in outs}
             pos = 0
@@ -876,6 +889,15 @@ class GrayboxFit:
             iterations=nfev, solve_time_s=solve_time, diagnostics=tuple(diagnostics),
             extra=extra)
         return self
+
+    @staticmethod
+    def _reweight(J: np.ndarray, records: Sequence[_Record], outs: Sequence[str], old: Mapping,
+                  new: Mapping) -> np.ndarray:
+        """A Jacobian of :meth:`_jacobian` computed with the weights ``old``, for ``new`` (its
+        rows of output o scale with the weight of o)."""
+        scale = np.concatenate([np.full(rec.tau.size, new[o] / old[o])
+                                for rec in records for o in outs])
+        return J * scale[:, None]
 
     def _clusters(self, records: Sequence[_Record], outs: Sequence[str]) -> list[np.ndarray]:
         """Row indices (all outputs) of each block of ``position_window_s`` (1 s when the
