@@ -184,9 +184,15 @@ def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _q
     from design.muscle.analysis import run_muscle_analyses
     from design.muscle.config import default_muscle_config_path, load_muscle_config
 
-    config = load_muscle_config(muscle_file or default_muscle_config_path())
-    result = run_muscle_analyses(config, progress=progress).to_dict()
-    bio = run_bio_analyses(progress=progress).to_dict()
+    from jointlab.cache import cached
+    from sysid.results import plain
+
+    path = Path(muscle_file or default_muscle_config_path())
+    config = load_muscle_config(path)  # validated even when the result is cached
+    # content-keyed (muscle file bytes, code version): jointlab/cache.py
+    result = cached("muscle", path.read_bytes(),
+                    lambda: plain(run_muscle_analyses(config, progress=progress).to_dict()))
+    bio = cached("bio", b"", lambda: plain(run_bio_analyses(progress=progress).to_dict()))
     clash = sorted(set(result) & set(bio))
     if clash:  # pragma: no cover - a programming error, not a user's
         raise RuntimeError(f"muscle.json keys produced twice: {clash}")

@@ -8,6 +8,12 @@ from pathlib import Path
 # One BLAS thread, as the CLI uses (jointlab/cli.py): on 2 cores BLAS threads on small matrices
 # only contend. Before numpy is imported; a setting from the environment wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# the analysis cache (jointlab/cache.py) of a test session lives in its own temporary directory,
+# never in the user's ~/.cache
+if "JOINTLAB_CACHE_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["JOINTLAB_CACHE_DIR"] = tempfile.mkdtemp(prefix="jointlab-test-cache-")
 
 import matplotlib
 import pytest
