@@ -19,7 +19,7 @@ from pathlib import PurePath
 
 from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
 
-from reports.sections import Builder
+from reports.sections import Builder, report_workers
 from reports.sections import design as design_section
 from reports.sections import footer as footer_section
 from reports.sections import identification as identification_section
@@ -52,12 +52,13 @@ def project_name(artifacts: dict) -> str:
 
 
 def render_report(artifacts: dict, *, command: str, title: str | None = None,
-                  rendered_at: str | None = None) -> str:
+                  rendered_at: str | None = None, workers: int | None = None) -> str:
     """The report as one HTML string.
 
     ``command`` is the command line shown in the reproducibility footer; ``title`` defaults to
     the project name found in the artifacts; ``rendered_at`` (ISO date) defaults to now — pass
-    it to make the output byte-for-byte reproducible.
+    it to make the output byte-for-byte reproducible. ``workers``: processes drawing the
+    figures (default :func:`reports.sections.report_workers`); the output does not depend on it.
     """
     unknown = sorted(set(artifacts) - set(ARTIFACTS))
     if unknown:
@@ -71,6 +72,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
         design_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
+    b.render(workers=report_workers() if workers is None else workers)
     name = title or project_name(artifacts)
     not_run = [s.title for s in sections if not s.available]
     return environment().get_template("report.html").render(

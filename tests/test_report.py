@@ -307,6 +307,16 @@ def test_rendering_is_deterministic(artifacts, html):
     assert again == html
 
 
+def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
+    """Figures drawn in forked worker processes (reports.sections.Builder.render) give the same
+    HTML byte for byte as drawn in this process, and problems keep their order."""
+    args = dict(command="jointlab report project.toml --out out",
+                rendered_at="2026-01-02T03:04:05+00:00")
+    one = render_report(copy.deepcopy(artifacts), workers=1, **args)
+    two = render_report(copy.deepcopy(artifacts), workers=2, **args)
+    assert one == two == html
+
+
 def test_routh_table_and_region_come_from_design_routh(html, artifacts):
     """s^3 + 30 s^2 + 600 s + 12000 (k_tau = 10, i_tau = 300): no sign change, stable; the
     region's boundary is the analytic i_max(k) = 30 (5 + k) (rtol 1e-6: bisection to 1e-10)."""
@@ -348,6 +358,7 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
     }
     html = render_report(broken, command="c", rendered_at="x")
     assert html.count('class="missing"') >= 6
+    assert render_report(broken, command="c", rendered_at="x", workers=2) == html
     assert "0 of 1 checks passed, 1 without a verdict" in html
 
 

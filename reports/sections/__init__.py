@@ -44,28 +44,95 @@ class Section:
 
 
 class Builder:
-    """Makes blocks; numbers figures so that SVG element ids stay unique on the page."""
+    """Makes blocks; numbers figures so that SVG element ids stay unique on the page.
+
+    Figures are *deferred*: :meth:`figure` returns a placeholder block at once and
+    :meth:`render` draws every figure afterwards, in ``workers`` forked processes when there
+    are enough of them (each figure is an independent matplotlib ``Figure`` with a fixed id
+    prefix and hash salt, so the SVG is the same byte for byte whichever process draws it),
+    and fills the placeholders in place, in order.
+    """
 
     def __init__(self):
         self.n_figures = 0
         self.problems: list[str] = []
+        self._pending: list[tuple[dict, Callable, dict]] = []
 
     def figure(self, draw: Callable, data, *, caption: str, figure: str | None = None,
                nrows: int = 1, ncols: int = 1, size=(6.4, 3.4), sharex=False) -> dict:
-        """A figure block, or a ``missing`` block saying why it is not available."""
+        """A figure block, or a ``missing`` block saying why it is not available (filled in by
+        :meth:`render`)."""
         self.n_figures += 1
-        label = f"{figure}: " if figure else ""
-        try:
-            svg = render_svg(lambda axes: draw(axes if nrows * ncols > 1 else axes[0], data),
-                             nrows=nrows, ncols=ncols, size=size, sharex=sharex,
-                             prefix=f"f{self.n_figures}")
-        except NoData as exc:
-            return missing(f"{label}{caption} — not available ({exc}).")
-        except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError) as exc:
-            self.problems.append(f"{caption}: {type(exc).__name__}: {exc}")
-            return missing(f"{label}{caption} — could not be drawn from the artifact "
-                           f"({type(exc).__name__}: {exc}).")
-        return {"type": "figure", "svg": Markup(svg), "caption": caption, "figure": figure}
+        block = {"type": "pending", "caption": caption, "figure": figure}
+        job = dict(draw=draw, data=data, nrows=nrows, ncols=ncols, size=size, sharex=sharex,
+                   prefix=f"f{self.n_figures}")
+        self._pending.append((block, job))
+        return block
+
+    def render(self, *, workers: int = 1) -> None:
+        """Draw every pending figure (``workers`` > 1: in that many forked processes)."""
+        pending, self._pending = self._pending, []
+        outcomes = _draw_all([job for _block, job in pending], workers)
+        for (block, _job), (kind, text) in zip(pending, outcomes, strict=True):
+            caption, figure = block["caption"], block["figure"]
+            label = f"{figure}: " if figure else ""
+            block.clear()
+            if kind == "svg":
+                block.update(type="figure", svg=Markup(text), caption=caption, figure=figure)
+            elif kind == "nodata":
+                block.update(missing(f"{label}{caption} — not available ({text})."))
+            else:
+                self.problems.append(f"{caption}: {text}")
+                block.update(missing(f"{label}{caption} — could not be drawn from the artifact "
+                                     f"({text})."))
+
+
+#: the jobs of the render in progress, inherited by forked workers (nothing is pickled but the
+#: index and the SVG text)
+_JOBS: list[dict] = []
+
+
+def _draw(i: int) -> tuple[str, str]:
+    job = _JOBS[i]
+    draw, data, n = job["draw"], job["data"], job["nrows"] * job["ncols"]
+    try:
+        return "svg", render_svg(lambda axes: draw(axes if n > 1 else axes[0], data),
+                                 nrows=job["nrows"], ncols=job["ncols"], size=job["size"],
+                                 sharex=job["sharex"], prefix=job["prefix"])
+    except NoData as exc:
+        return "nodata", str(exc)
+    except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError) as exc:
+        return "problem", f"{type(exc).__name__}: {exc}"
+
+
+def _draw_all(jobs: list[dict], workers: int) -> list[tuple[str, str]]:
+    global _JOBS
+    _JOBS = jobs
+    try:
+        if workers > 1 and len(jobs) > 2 * workers:
+            import multiprocessing
+
+            try:
+                ctx = multiprocessing.get_context("fork")
+            except ValueError:  # pragma: no cover - platforms without fork
+                ctx = None
+            if ctx is not None:
+                with ctx.Pool(workers) as pool:
+                    return pool.map(_draw, range(len(jobs)), chunksize=1)
+        return [_draw(i) for i in range(len(jobs))]
+    finally:
+        _JOBS = []
+
+
+def report_workers() -> int:
+    """Processes drawing the report's figures: ``$JOINTLAB_REPORT_WORKERS``, else the number of
+    CPUs (at most 4)."""
+    import os
+
+    env = os.environ.get("JOINTLAB_REPORT_WORKERS", "").strip()
+    if env.isdigit() and int(env) >= 1:
+        return int(env)
+    return max(1, min(4, os.cpu_count() or 1))
 
 
 def missing(text: str) -> dict:
