@@ -5,8 +5,9 @@ and write the same artifacts, in the same call:
 
 1. *sequential* (the baseline): identify, design, muscle (+ bio-inspired analyses), check and
    report one after another in one process, with the analysis cache off
-   (``JOINTLAB_CACHE=off``): what a run cost before any of this work. Its stage times show where
-   the time goes.
+   (``JOINTLAB_CACHE=off``) and the report's figures drawn in one process
+   (``JOINTLAB_REPORT_WORKERS=1``): what a run cost before any of this work. Its stage times
+   show where the time goes.
 2. ``jointlab run`` (:func:`jointlab.pipeline.run`) with an empty analysis cache (a first run:
    the muscle branch computes and stores, jointlab/cache.py);
 3. ``jointlab run`` again with that cache warm (every later run on the same code and muscle
@@ -15,7 +16,8 @@ and write the same artifacts, in the same call:
 The cache lives in a temporary directory of this call (``JOINTLAB_CACHE_DIR``), so the user's
 cache is neither used nor touched. BLAS runs on one thread. Last line: ``speedup: X wall_s: Y``
 with Y the wall time of the warm ``jointlab run`` and X the sequential baseline's time over Y;
-the cold run's figures are printed on the line before.
+the cold run's figures are printed above it. CPU seconds (this process and its children) are
+printed beside the wall-clock ones: on a loaded machine they show what the work itself costs.
 
     python bench/pipeline.py
 """
@@ -32,6 +34,13 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from jointlab import pipeline  # noqa: E402
+
+
+def cpu() -> float:
+    """CPU seconds of this process and of its finished children (the run's muscle branch and
+    report workers): on a loaded machine the wall clock follows the other jobs, this does not."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def sequential(project, out: Path) -> dict[str, float]:
@@ -51,10 +60,10 @@ def sequential(project, out: Path) -> dict[str, float]:
     return times
 
 
-def timed_run(project, out: Path) -> tuple[float, bool]:
-    t0 = time.perf_counter()
+def timed_run(project, out: Path) -> tuple[float, float, bool]:
+    t0, c0 = time.perf_counter(), cpu()
     status = pipeline.run(project, out=out)
-    return time.perf_counter() - t0, status.passed
+    return time.perf_counter() - t0, cpu() - c0, status.passed
 
 
 def main() -> None:
@@ -65,16 +74,21 @@ def main() -> None:
         tmp = Path(tmp)
         os.environ["JOINTLAB_CACHE_DIR"] = str(tmp / "cache")
         os.environ["JOINTLAB_CACHE"] = "off"
+        os.environ["JOINTLAB_REPORT_WORKERS"] = "1"
+        c0 = cpu()
         stages = sequential(project, tmp / "baseline")
+        c_base = cpu() - c0
+        del os.environ["JOINTLAB_REPORT_WORKERS"]
         base = sum(stages.values())
-        print("sequential (cache off): " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items())
-              + f"; total {base:.1f} s")
+        print("sequential (cache off, report on one process): "
+              + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items())
+              + f"; total {base:.1f} s wall, {c_base:.1f} s CPU")
         os.environ["JOINTLAB_CACHE"] = "on"
-        cold, ok_cold = timed_run(project, tmp / "cold")
-        print(f"jointlab run, empty cache: {cold:.1f} s (speedup {base / cold:.2f}); checks "
-              f"{'passed' if ok_cold else 'FAILED'}")
-        warm, ok_warm = timed_run(project, tmp / "warm")
-        print(f"jointlab run, warm cache: {warm:.1f} s; checks "
+        cold, c_cold, ok_cold = timed_run(project, tmp / "cold")
+        print(f"jointlab run, empty cache: {cold:.1f} s wall (speedup {base / cold:.2f}), "
+              f"{c_cold:.1f} s CPU; checks {'passed' if ok_cold else 'FAILED'}")
+        warm, c_warm, ok_warm = timed_run(project, tmp / "warm")
+        print(f"jointlab run, warm cache: {warm:.1f} s wall, {c_warm:.1f} s CPU; checks "
               f"{'passed' if ok_warm else 'FAILED'}")
         same = ((tmp / "cold" / "muscle.json").read_bytes()
                 == (tmp / "warm" / "muscle.json").read_bytes())
