@@ -17,10 +17,10 @@ difference of the noisy position.
 Estimator: :class:`sysid.graybox.GrayboxFit` with the motor position as its output and absolute
 positions (``position_window_s=None``), which under this noise model is the maximum-likelihood
 estimator (least squares of white Gaussian errors); same start as ``bench/identify.py`` for the
-fitted parameters (CAD inertia of Table 5.4, Table 5.6 friction), J_g and J_l at their true values (they are
-held by the identifiability step: not visible through N = 100). ``--shipped`` also runs the
-shipped configuration (windowed position increments and the differentiated speed as outputs)
-on the same records, to show what it gives up.
+fitted parameters (CAD inertia of Table 5.4, Table 5.6 friction), J_g and J_l at their true
+values (they are held by the identifiability step: not visible through N = 100).
+``--shipped`` also runs the shipped configuration (windowed position increments and the
+differentiated speed as outputs) on the same records, to show what it gives up.
 
 Bound: the Fisher information at the truth, ``F = JᵀJ/σ²`` with J the exact sensitivities
 ``∂θ_m/∂ln λ`` of the free parameters (:meth:`TwoMassSimulator.sensitivities`), CRB = F⁻¹,

@@ -50,13 +50,13 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-
 from identify_peers import (  # noqa: E402
     Problem,
     casadi_single_shooting,
     solve_ivp_fd,
     zoh_fd,
 )
+
 from jointlab.synthetic import truth  # noqa: E402
 from sysid.data import Log  # noqa: E402
 from sysid.graybox import PARAMS, GrayboxFit  # noqa: E402

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.integrate
 import scipy.optimize
 
-from sysid.graybox import _F_VS, PARAMS, drive_with
+from sysid.graybox import _F_VS, drive_with
 
 #: speed scale of the baseline's smoothed Coulomb friction tanh(ω/SMOOTH) (rad/s)
 SMOOTH_RAD_S = 0.01
@@ -171,7 +171,7 @@ def _two_pass(prob: Problem, make, trace: Trace, **kw):
 
 
 def solve_ivp_fd(prob: Problem, cap_s: float) -> PeerResult:
-    rec, free = prob.rec, prob.free
+    rec = prob.rec
     tau, dt = rec.tau, rec.dt
     n = tau.size
     t_grid = np.arange(n) * dt
@@ -355,7 +355,8 @@ def casadi_single_shooting(prob: Problem, fit, cap_s: float, *, jit: bool = Fals
     w = [prob.weights["theta_m"], prob.weights["omega_m"]]
     mismatch = float(np.max(np.abs(np.asarray(res_f(prob.z0, w)).ravel()
                                    - prob.residuals(sims[0].y["theta_m"], prob.weights))))
-    return PeerResult("casadi-ss+gn" + ("-jit" if jit else ""), "casadi single shooting (Taylor-12 scaling-and-squaring "
+    return PeerResult("casadi-ss+gn" + ("-jit" if jit else ""),
+                      "casadi single shooting (Taylor-12 scaling-and-squaring "
                       "ZOH, mapaccum of the stick-slip step), exact forward-AD Jacobian, "
                       "Gauss-Newton = least_squares TRF", elapsed, lam_hat, ok, msg, trace,
                       trace.evaluations, setup_s=setup_s, map_mismatch=mismatch)

@@ -45,8 +45,8 @@ from design.muscle.config import load_muscle_config
 from design.muscle.optimal import (
     ACCEPTABLE,
     LOWER,
-    UPPER,
     TABLE_3_5,
+    UPPER,
     GridEvaluator,
     exact_surfaces,
     region_angles,

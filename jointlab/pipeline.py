@@ -183,7 +183,6 @@ def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _q
     from design.bio.analysis import run_bio_analyses
     from design.muscle.analysis import run_muscle_analyses
     from design.muscle.config import default_muscle_config_path, load_muscle_config
-
     from jointlab.cache import cached
     from sysid.results import plain
 
