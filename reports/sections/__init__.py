@@ -117,8 +117,13 @@ def _draw_all(jobs: list[dict], workers: int) -> list[tuple[str, str]]:
             except ValueError:  # pragma: no cover - platforms without fork
                 ctx = None
             if ctx is not None:
-                with ctx.Pool(workers) as pool:
-                    return pool.map(_draw, range(len(jobs)), chunksize=1)
+                try:
+                    pool = ctx.Pool(workers)
+                except (AssertionError, OSError):  # e.g. inside a daemonic worker: draw here
+                    pool = None
+                if pool is not None:
+                    with pool:
+                        return pool.map(_draw, range(len(jobs)), chunksize=1)
         return [_draw(i) for i in range(len(jobs))]
     finally:
         _JOBS = []
