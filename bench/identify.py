@@ -31,8 +31,8 @@ with the project's criterion :meth:`GrayboxFit.cost` (the project's final weight
 time to reach a cost within 0.1 % of the project's is measured for every peer alike. Per peer:
 ``peer NAME: time_s T cost C converged yes|no time_to_our_cost_s T2`` (``T2`` is ``never`` when
 the peer never got there). Last line ``speedup: X cost_ratio: Y``: X is the smallest over the
-peers of ``T2 / (project time)`` (a peer that never reaches the cost counts with its full time,
-which makes X a lower bound for it), Y the project's cost over the best peer cost. BLAS runs on
+peers of ``T2 / (project time)`` (a peer that never reaches the cost has T2 = ∞; the line before
+names it with its time to its own end), Y the project's cost over the best peer cost. BLAS runs on
 one thread, so these are one-core numbers for everyone.
 
     python bench/identify.py [--seconds 100] [--cap 900] [--baseline-cap 300] [--given-weights]
@@ -47,6 +47,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> None:
             ("zoh+fd", lambda: zoh_fd(prob, fit, args.cap)),
             ("casadi-ss+gn", lambda: casadi_single_shooting(prob, fit, args.cap))]
     target = cost_ours * (1 + TOLERANCE)
-    ratios, costs = [], []
+    ratios, costs, never = [], [], []
     for name, run in runs:
         if name in skip:
             continue
@@ -124,7 +125,10 @@ def main(argv: list[str] | None = None) -> None:
         cost = fit.cost(res.lam)  # the project's criterion on the peer's answer
         t2 = res.trace.time_to(fit.cost, target)
         costs.append(cost)
-        ratios.append((t2 if t2 is not None else res.time_s) / t_ours)
+        if t2 is not None:
+            ratios.append(t2 / t_ours)
+        else:  # never reached our cost: an infinite time to it
+            never.append(f"{name} ({res.time_s / t_ours:.3g}x our time to its own end)")
         extra = [f"{res.evaluations} evaluations", res.message]
         if res.setup_s:
             extra.append(f"set-up {res.setup_s:.1f} s")
@@ -135,9 +139,12 @@ def main(argv: list[str] | None = None) -> None:
               f"{'never' if t2 is None else f'{t2:.3f}'}")
         print(f"    settings: {res.settings}; " + "; ".join(extra)
               + f"; full-convergence ratio {res.time_s / t_ours:.3g}")
-    if not ratios:
+    if not costs:
         raise SystemExit("error: every peer was skipped; run at least one")
-    print(f"speedup: {min(ratios):.3g} cost_ratio: {cost_ours / min(costs):.6g}")
+    if never:
+        print("never reached our cost: " + ", ".join(never))
+    print(f"speedup: {min(ratios, default=math.inf):.3g} cost_ratio: "
+          f"{cost_ours / min(costs):.6g}")
 
 
 if __name__ == "__main__":

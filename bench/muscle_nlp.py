@@ -23,10 +23,11 @@ Every peer's improvements (of its own objective) are time-stamped on its own clo
 afterwards with the grid E off the clock; ``time_to_our_objective_s`` is the first time a peer
 held a setup within 0.1 % of the NLP's grid E (``never`` if it did not). Per peer:
 ``peer NAME: time_s T objective E converged yes|no time_to_our_objective_s T2``. Last line:
-``speedup: X objective_ratio: Y``: X the smallest over the peers of T2 / (NLP time), a peer that
-never got there counting with its full time (a lower bound for it); Y the NLP's grid E over the
-best peer's. CPU times are printed beside the wall-clock ones: on a shared machine they show what
-one core needs.
+``speedup: X objective_ratio: Y``: X the smallest over the peers of T2 / (NLP time) — a peer that
+never got there has T2 = ∞ (``inf`` when none did; the line before says how long each took to its
+own, worse, end); Y the NLP's grid E over the best peer's. CPU times are printed beside the
+wall-clock ones (and ``speedup_cpu`` before the last line): on a shared machine they show what one
+core needs.
 
     python bench/muscle_nlp.py [--budget 300] [--n-angles 7] [--seed 0] [--local slsqp]
 """
@@ -34,6 +35,7 @@ one core needs.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import time
@@ -122,9 +124,16 @@ def main(argv=None) -> None:
               f"{_seconds(p['t2'])}")
         print(f"    {p['detail']}; CPU {p['cpu']:.2f} s")
         print(f"    setup {split(p['x'])}")
-    x = min((p["t2"] if p["t2"] is not None else p["time"]) / t_nlp for p in peers)
-    # the same on CPU time (one core each; on a loaded machine wall-clock ratios are noisy)
-    x_cpu = min((p["c2"] if p["c2"] is not None else p["cpu"]) / c_nlp for p in peers)
+    # a peer that never reached the NLP's objective has an infinite time to it; its time to its
+    # own (worse) convergence is printed for the record
+    never = [p for p in peers if p["t2"] is None]
+    if never:
+        print("never reached our objective: " + ", ".join(
+            f"{p['name']} (own convergence/cap after {p['time'] / t_nlp:.3g}x our wall time, "
+            f"{p['cpu'] / c_nlp:.3g}x our CPU time, objective {p['objective']:.4f})"
+            for p in never))
+    x = min((p["t2"] / t_nlp for p in peers if p["t2"] is not None), default=math.inf)
+    x_cpu = min((p["c2"] / c_nlp for p in peers if p["c2"] is not None), default=math.inf)
     print(f"speedup_cpu: {x_cpu:.3g}")
     best = min(p["objective"] for p in peers)
     ratio = e_nlp / best if best > 0 else float("inf")
