@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
 from scipy.optimize import least_squares
 
 from design.muscle.curves import (
@@ -128,16 +127,14 @@ def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     h = np.diff(xs)
     n = xs.size
     d = np.diff(ys) / h
-    # the tridiagonal moment equations in banded form (rows: super, main, sub diagonal)
-    ab = np.zeros((3, n))
-    ab[0, 1:] = h
-    ab[2, :-1] = h
-    ab[1, 0], ab[1, -1] = 2 * h[0], 2 * h[-1]
-    ab[1, 1:-1] = 2 * (h[:-1] + h[1:])
-    rhs = np.empty(n)
-    rhs[0], rhs[-1] = 6 * d[0], -6 * d[-1]
-    rhs[1:-1] = 6 * np.diff(d)
-    mom = solve_banded((1, 1), ab, rhs, check_finite=False)
+    a = np.zeros((n, n))
+    rhs = np.zeros(n)
+    a[0, 0], a[0, 1], rhs[0] = 2 * h[0], h[0], 6 * d[0]
+    a[-1, -2], a[-1, -1], rhs[-1] = h[-1], 2 * h[-1], -6 * d[-1]
+    for i in range(1, n - 1):
+        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6 * (d[i] - d[i - 1])
+    mom = np.linalg.solve(a, rhs)
     i = np.clip(np.searchsorted(xs, x, side="right") - 1, 0, n - 2)
     t = x - xs[i]
     b = d - h * (2 * mom[:-1] + mom[1:]) / 6
