@@ -212,10 +212,11 @@ def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _q
     from jointlab.runner import merge_muscle, muscle_tasks
     from jointlab.workers import Workers
 
-    config = load_muscle_config(muscle_file or default_muscle_config_path())
+    path = Path(muscle_file or default_muscle_config_path())
+    config = load_muscle_config(path)  # validated even when the result is cached
     check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
                      artifacts=("muscle.json",))
-    with Workers(muscle_tasks(config)) as workers:
+    with Workers(muscle_tasks(config, path)) as workers:
         result = merge_muscle(workers.result("muscle"), workers.result("bio"))
     return write_json(out / "muscle.json", result)
 

@@ -62,16 +62,23 @@ def preflight(project: Project):
 # the three tasks (module level: they run in spawned processes)
 
 
-def muscle_task(config) -> dict:
+def muscle_task(config, key: bytes) -> dict:
+    """The muscle analyses, content-keyed on the muscle file's bytes (:mod:`jointlab.cache`)."""
     from design.muscle.analysis import run_muscle_analyses
+    from jointlab.cache import cached
+    from sysid.results import plain
 
-    return run_muscle_analyses(config, progress=stderr_progress).to_dict()
+    return cached("muscle", key,
+                  lambda: plain(run_muscle_analyses(config, progress=stderr_progress).to_dict()))
 
 
 def bio_task() -> dict:
+    """The bio-inspired analyses: they depend on the code only (:mod:`jointlab.cache`)."""
     from design.bio.analysis import run_bio_analyses
+    from jointlab.cache import cached
+    from sysid.results import plain
 
-    return run_bio_analyses(progress=stderr_progress).to_dict()
+    return cached("bio", b"", lambda: plain(run_bio_analyses(progress=stderr_progress).to_dict()))
 
 
 def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool]):
@@ -102,8 +109,10 @@ def merge_muscle(muscle: dict, bio: dict) -> dict:
     return {**muscle, **bio}
 
 
-def muscle_tasks(config) -> list[Task]:
-    return [Task("muscle", muscle_task, (config,)), Task("bio", bio_task)]
+def muscle_tasks(config, muscle_file: Path) -> list[Task]:
+    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache."""
+    return [Task("muscle", muscle_task, (config, muscle_file.read_bytes())),
+            Task("bio", bio_task)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -122,7 +131,7 @@ def run(project: Project, *, out: Path, progress: Progress):
     config = preflight(project) if plan.runs("muscle") else None
     runs = {s.name: plan.runs(s.name) for s in plan.stages}
     with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
-            Workers(muscle_tasks(config) if config is not None else []) as workers:
+            Workers(muscle_tasks(config, project.muscle) if config is not None else []) as workers:
         progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
         stages.write(plan, tx.path)
         loaded = pipeline.load_logs(project)
