@@ -146,13 +146,43 @@ def datasets() -> None:
 
 @datasets.command("generate")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
-              help="Folder to write into [default: the bundled datasets/thesis_drive].")
-def datasets_generate(out: str | None) -> None:
+              help="Folder to write into [default: the bundled datasets/thesis_drive; "
+              "with --fleet: fleet-N-S].")
+@click.option("--fleet", "fleet_n", type=click.IntRange(min=4), default=None,
+              help="Write a synthetic fleet of N drives with planted faults (docs/fleet.md).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the synthetic fleet.")
+def datasets_generate(out: str | None, fleet_n: int | None, seed: int) -> None:
     """Regenerate the bundled synthetic logs from the drive twin, deterministically."""
     from jointlab import synthetic
 
+    if fleet_n is not None:
+        from jointlab.synthetic_fleet import generate_fleet
+
+        folder = Path(out) if out else Path(f"fleet-{fleet_n}-{seed}")
+        written = generate_fleet(folder, n=fleet_n, seed=seed, progress=_progress)
+        click.echo(f"wrote {len(written)} files to {folder} (fleet file {folder / 'fleet.toml'})")
+        return
     written = synthetic.generate(Path(out) if out else None, progress=_progress)
     click.echo(f"wrote {len(written)} files to {written[0].parent if written else out}")
+
+
+@cli.command()
+@click.argument("fleet_file", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder "
+              "[default: out/<fleet name>].")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+              help="A running dask.distributed scheduler [default: a local cluster].")
+def fleet(fleet_file: str, out: str | None, scheduler: str | None) -> None:
+    """Identify and check every drive of FLEET_FILE on Dask; exit 1 if a drive is not accepted."""
+    from jointlab.fleet.run import run_fleet
+
+    result = run_fleet(fleet_file, out=Path(out) if out else None, scheduler=scheduler,
+                       progress=_progress)
+    if not result.passed:
+        raise CheckFailed(f"fleet {result.fleet.name}: {result.summary} "
+                          f"(see {result.out / 'fleet.html'})")
+    click.echo(result.summary)
 
 
 def main(argv: list[str] | None = None) -> int:

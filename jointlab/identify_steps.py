@@ -180,7 +180,7 @@ def _friction_start(project: Project, earlier: dict) -> tuple[dict, str]:
 
     for exp in project.experiments.values():
         entry = earlier.get(exp.name)
-        if exp.kind == "friction_steps" and exp.options.get("format", "log") == "log" \
+        if exp.kind == "friction_steps" and exp.options.get("format") != "plateaus" \
                 and entry is not None and "coulomb_viscous" in entry["models"]:
             params = entry["models"]["coulomb_viscous"]["params"]
             vals = {name: params[name]["value"] for name in ("F_vd", "F_vs")}

@@ -15,6 +15,7 @@ from typing import Any
 from sysid.config import check_keys, get_number, get_str, get_table, read_toml, suggest
 from sysid.data import KINDS, NAN_POLICIES, SIGNALS, Log, load_log
 from sysid.errors import ProjectError
+from sysid.formats import FORMATS
 
 TOP_KEYS = ("name", "description", "drive", "experiments", "design", "muscle", "report")
 DRIVE_KEYS = ("motion", "model", "gear_ratio", "motor", "params")
@@ -22,10 +23,10 @@ MOTOR_KEYS = ("k_t", "R", "L", "V_supply", "i_max", "omega_max")
 DRIVE_MODELS = ("rigid", "two_mass", "three_mass")
 
 COMMON_EXPERIMENT_KEYS = ("kind", "file", "validation", "columns", "units", "nan_policy",
-                          "sampling_tolerance", "resample", "description")
+                          "sampling_tolerance", "resample", "description", "format")
 # Kind-specific settings; their meaning is documented with each fitter.
 KIND_KEYS: dict[str, tuple[str, ...]] = {
-    "friction_steps": ("models", "criterion", "robust", "format", "select"),
+    "friction_steps": ("models", "criterion", "robust", "select"),
     "gearbox_clamp": ("models", "select", "gear_ratio"),
     "stiffness": ("models", "select", "offset"),
     "elastomer": ("start", "validation_band_rad_s"),
@@ -104,7 +105,7 @@ class Project:
                         units=experiment.units, k_t=self.drive.motor.k_t,
                         motion=self.drive.motion, nan_policy=experiment.nan_policy,
                         sampling_tolerance=experiment.sampling_tolerance,
-                        resample=experiment.resample)
+                        resample=experiment.resample, format=experiment.options.get("format"))
 
     def gains(self, loop: str) -> dict[str, float] | None:
         """The firmware gains written in ``[design.<loop>] gains = {...}``, if any."""
@@ -202,7 +203,10 @@ def _experiment(name: str, table: Any, file: Path) -> Experiment:
     resample = table.get("resample", False)
     if not isinstance(resample, bool):
         raise ProjectError(f"{file}: {where}.resample must be true or false, found {resample!r}")
-    options = {k: table[k] for k in KIND_KEYS[kind] if k in table}
+    options = {k: table[k] for k in KIND_KEYS[kind] + ("format",) if k in table}
+    # the log format (docs/formats.md); "plateaus" is a friction_steps plateau table
+    formats = ("log", *FORMATS) + (("plateaus",) if kind == "friction_steps" else ())
+    get_str(table, "format", where=where, file=file, choices=formats)
     for key in ("start", "controller"):
         if key in options:
             sub = get_table(table, key, where=where, file=file)

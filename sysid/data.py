@@ -25,6 +25,7 @@ import pandas as pd
 
 from sysid.config import suggest
 from sysid.errors import DataError, UnitError
+from sysid.formats import detect_format, frame_arrays, read_table
 from sysid.units import scale_to_si
 
 # name -> (rotary SI unit, linear SI unit, meaning)
@@ -173,7 +174,8 @@ class Log:
 def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None = None,
              units: Mapping[str, str] | None = None, k_t: float | None = None,
              motion: str = "rotary", nan_policy: str = "raise",
-             sampling_tolerance: float = 0.05, resample: bool = False) -> Log:
+             sampling_tolerance: float = 0.05, resample: bool = False,
+             format: str | None = None) -> Log:
     """Load and validate one log for an experiment of ``kind``.
 
     ``columns`` maps canonical names to the file's column names (a canonical name absent from it
@@ -181,7 +183,8 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
     it is not the SI unit. ``k_t`` (N·m/A) converts a current ``i_m`` into ``tau_m`` when the log
     has no torque column. ``sampling_tolerance`` is the allowed spread of the sampling interval,
     (max − min)/median; ``resample`` puts a log whose spread exceeds it onto a uniform grid at the
-    median interval by linear interpolation (and says so in ``warnings``).
+    median interval by linear interpolation (and says so in ``warnings``). ``format`` is one of
+    :data:`sysid.formats.FORMATS` (default: by extension; binary formats: docs/formats.md).
     """
     path = Path(path)
     columns = dict(columns or {})
@@ -199,14 +202,19 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
                             f"canonical signals: {', '.join(SIGNALS)}")
 
     raw = _read_bytes(path)
-    text = _decode(raw, path)
-    body, first_line = _strip_comments(text)
-    delimiter, decimal = _dialect(body, path)
-    header, rows = _split_rows(body, path, delimiter, first_line)
-
     required, optional = KINDS[kind]
-    wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
-    frame = _numeric_frame(header, rows, wanted, path, decimal, first_line)
+    fmt = detect_format(path, format)
+    if fmt == "csv":
+        text = _decode(raw, path)
+        body, first_line = _strip_comments(text)
+        delimiter, decimal = _dialect(body, path)
+        header, rows = _split_rows(body, path, delimiter, first_line)
+        wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
+        frame = _numeric_frame(header, rows, wanted, path, decimal, first_line)
+    else:  # binary formats give numbers already; "line" i + 1 is sample i + 1
+        table, first_line = read_table(path, raw, fmt), 0
+        wanted = _select_signals(list(table), columns, required, optional, path, kind, k_t)
+        frame = pd.DataFrame(frame_arrays(path, table, wanted))
 
     warnings: list[str] = []
     line_of = _line_mapper(first_line)

@@ -1,0 +1,276 @@
+"""``jointlab fleet``: every drive identified and checked as one Dask task, then the fleet view.
+
+1. The fleet file and its template project are validated (exit 2 on a bad one).
+2. Each drive's task key is the hash of its inputs (:func:`jointlab.fleet.task.cache_key`); a
+   drive whose stored result has the same key is not recomputed.
+3. The others run on a ``LocalCluster`` (one single-threaded worker process per core) or on the
+   cluster at ``--scheduler``; each result is stored atomically as it arrives, so an
+   interrupted fleet resumes where it stopped.
+4. Acceptance, outliers and control charts are computed over all drives, and ``fleet.parquet``,
+   ``fleet.csv``, ``fleet.json`` and ``fleet.html`` are written (atomically).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from jointlab.artifacts import write_json, write_text
+from jointlab.fleet import stats
+from jointlab.fleet.config import Fleet, load_fleet
+from jointlab.fleet.task import DriveResult, DriveTask, cached, make_task, run_drive, store
+from sysid.config import suggest
+from sysid.errors import ProjectError
+
+Progress = Callable[[str], None]
+DRIVES = "drives"
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class FleetRun:
+    """What a fleet run did: ``computed`` names the drives whose task ran (the others came
+    from the store), ``passed`` is True when every drive was accepted."""
+
+    fleet: Fleet
+    out: Path
+    tasks: tuple[DriveTask, ...]
+    results: tuple[DriveResult, ...]
+    computed: tuple[str, ...]
+    passed: bool
+    summary: str
+    elapsed_s: float
+
+
+def plan(fleet: Fleet, out: Path, *, command: str) -> tuple[list[DriveTask], list[DriveResult]]:
+    """The tasks of the fleet and the stored results that are still valid (by key)."""
+    tasks = [make_task(fleet.project, d.folder, d.name, command=command) for d in fleet.drives]
+    hits = [cached(t, out / DRIVES / t.name) for t in tasks]
+    return tasks, hits
+
+
+def run_fleet(path: str | Path, *, out: Path | None = None, scheduler: str | None = None,
+              n_workers: int | None = None, progress: Progress = _quiet) -> FleetRun:
+    t0 = time.perf_counter()
+    fleet = load_fleet(path)
+    out = Path(out) if out else Path("out") / fleet.name
+    command = " ".join(shlex.quote(a) for a in sys.argv) if sys.argv and sys.argv[0] else \
+        "jointlab fleet"
+    tasks, hits = plan(fleet, out, command=command)
+    todo = [t for t, h in zip(tasks, hits, strict=True) if h is None]
+    progress(f"fleet {fleet.name}: {len(tasks)} drives, {len(tasks) - len(todo)} unchanged "
+             f"(stored), {len(todo)} to identify")
+    fresh = compute(todo, out, scheduler=scheduler, n_workers=n_workers, progress=progress)
+    by_name = {t.name: h for t, h in zip(tasks, hits, strict=True) if h is not None}
+    by_name.update({r.name: r for r in fresh})
+    results = tuple(by_name[t.name] for t in tasks)
+    passed, summary = write_outputs(fleet, out, results, computed={t.name for t in todo},
+                                    elapsed_s=time.perf_counter() - t0)
+    progress(f"fleet: {summary}; wrote {out / 'fleet.html'} in "
+             f"{time.perf_counter() - t0:.1f} s")
+    return FleetRun(fleet=fleet, out=out, tasks=tuple(tasks), results=results,
+                    computed=tuple(t.name for t in todo), passed=passed, summary=summary,
+                    elapsed_s=time.perf_counter() - t0)
+
+
+def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_workers: int | None,
+            progress: Progress) -> list[DriveResult]:
+    """Run ``tasks`` on Dask, storing each result as it completes."""
+    if not tasks:
+        return []
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = client = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError) as exc:
+                raise ProjectError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
+                                   f"({exc}); start one with dask scheduler and dask worker, "
+                                   "or leave --scheduler out for a local cluster") from None
+        else:
+            n = n_workers or min(len(tasks), os.cpu_count() or 1)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+            client = Client(cluster)
+        where = scheduler or f"a local cluster of {len(client.scheduler_info()['workers'])} " \
+                             "worker(s)"
+        progress(f"fleet: identifying {len(tasks)} drive(s) on {where}")
+        futures = client.map(run_drive, tasks, key=[f"drive-{t.name}-{t.key[:16]}"
+                                                    for t in tasks], pure=False, retries=1)
+        results = []
+        for i, fut in enumerate(as_completed(futures), start=1):
+            res: DriveResult = fut.result()
+            store(res, out / DRIVES / res.name)
+            results.append(res)
+            state = "identified" if res.status == "ok" else f"error: {res.error}"
+            progress(f"fleet: [{i}/{len(tasks)}] {res.name} {state} ({res.elapsed_s:.1f} s)")
+        return results
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def sequential(tasks: list[DriveTask], out: Path, *, progress: Progress = _quiet
+               ) -> list[DriveResult]:
+    """The same tasks one after another in this process (the benchmark's baseline)."""
+    results = []
+    for i, task in enumerate(tasks, start=1):
+        res = run_drive(task)
+        store(res, out / DRIVES / res.name)
+        results.append(res)
+        progress(f"fleet: [{i}/{len(tasks)}] {res.name} {res.status}")
+    return results
+
+
+# ---------------------------------------------------------------------------------------------
+# outputs
+
+
+def validate_names(fleet: Fleet, results: tuple[DriveResult, ...]) -> None:
+    """Acceptance limits must name parameters and checks that the drives have (exit 2)."""
+    ok = [r for r in results if r.status == "ok"]
+    if not ok:
+        return
+    params = sorted({n for r in ok for n in stats.drive_params(r.identified)})
+    for name in fleet.param_limits:
+        if name not in params:
+            raise ProjectError(f"{fleet.path}: [acceptance.params.{name!r}]: no drive has a "
+                               f"parameter {name}{suggest(name, params)} (identified: "
+                               f"{', '.join(params)})")
+    checks = sorted({f"{c['loop']}.{c['name']}" for r in ok for c in r.checks["checks"]})
+    for name in fleet.outlier_params:
+        if name not in params:
+            raise ProjectError(f"{fleet.path}: [outliers].params: no drive has a parameter "
+                               f"{name}{suggest(name, params)}")
+    named = list(fleet.check_limits) + (list(fleet.specs) if isinstance(fleet.specs, tuple)
+                                        else [])
+    for name in named:
+        if name not in checks:
+            raise ProjectError(f"{fleet.path}: [acceptance.checks]: no spec {name!r}"
+                               f"{suggest(name, checks)} (specs: {', '.join(checks)})")
+
+
+def fleet_table(fleet: Fleet, results: tuple[DriveResult, ...],
+                verdicts: dict[str, list[str]], outl: stats.Outliers | None) -> pd.DataFrame:
+    """One row per drive, in production order: metadata, verdict, parameters ± standard
+    error, check values and verdicts, outlier distance."""
+    rows = []
+    for drive, res in zip(fleet.drives, results, strict=True):
+        reasons = verdicts[res.name]
+        row = {"drive": drive.name, "serial": drive.serial, "batch": drive.batch,
+               "date": drive.date,
+               "status": "error" if res.status != "ok" else "fail" if reasons else "pass",
+               "accepted": not reasons, "reason": "; ".join(reasons), "error": res.error,
+               "key": res.key,
+               "mahalanobis_d2": outl.d2.get(res.name, math.nan) if outl else math.nan,
+               "outlier": bool(outl and res.name in outl.flagged)}
+        if res.status == "ok":
+            for name, p in stats.drive_params(res.identified).items():
+                row[name] = p.value
+                row[f"{name}.stderr"] = math.nan if p.stderr is None else float(p.stderr)
+            for c in res.checks["checks"]:
+                key = f"check.{c['loop']}.{c['name']}"
+                a = c["achieved"]
+                row[key] = float(a) if isinstance(a, int | float) else math.nan
+                row[f"{key}.pass"] = bool(c["pass"])
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    for col in frame.columns:
+        if col.endswith(".pass"):
+            frame[col] = frame[col].astype("boolean")
+    return frame
+
+
+def write_outputs(fleet: Fleet, out: Path, results: tuple[DriveResult, ...], *,
+                  computed: set[str], elapsed_s: float) -> tuple[bool, str]:
+    from reports.fleet import render_fleet
+
+    validate_names(fleet, results)
+    nominal = stats.nominal_values(results)
+    verdicts = {r.name: stats.acceptance(r, fleet, nominal) for r in results}
+    outl = stats.outliers(results, fleet.outlier_quantile, fleet.outlier_params)
+    table = fleet_table(fleet, results, verdicts, outl)
+    charts = control_charts(fleet, table, frozenset(outl.flagged) if outl else frozenset())
+    n_err = int((table["status"] == "error").sum())
+    n_fail = int((table["status"] == "fail").sum())
+    n = len(table)
+    passed = n_err == 0 and n_fail == 0
+    summary = (f"all {n} drives accepted" if passed else
+               f"{n - n_fail - n_err} of {n} drives accepted, {n_fail} failed acceptance, "
+               f"{n_err} could not be identified")
+    out.mkdir(parents=True, exist_ok=True)
+    _write_parquet(table, out / "fleet.parquet")
+    write_text(out / "fleet.csv", table.to_csv(index=False, lineterminator="\n"))
+    data = {
+        "fleet": fleet.name, "file": str(fleet.path), "project": str(fleet.project.path),
+        "passed": passed, "summary": summary, "n_drives": n, "n_failed": n_fail,
+        "n_errors": n_err,
+        "drives": [{"drive": r["drive"], "serial": r["serial"], "batch": r["batch"],
+                    "date": r["date"], "status": r["status"], "reasons": verdicts[r["drive"]],
+                    "outlier": r["outlier"], "mahalanobis_d2": r["mahalanobis_d2"],
+                    "computed": r["drive"] in computed,
+                    "report": f"{DRIVES}/{r['drive']}/report.html"
+                    if r["status"] != "error" else None}
+                   for r in table.to_dict("records")],
+        "nominal": nominal,
+        "limits": {"params": {k: v.to_dict() for k, v in fleet.param_limits.items()},
+                   "specs": fleet.specs if isinstance(fleet.specs, str) else list(fleet.specs),
+                   "checks": {k: v.to_dict() for k, v in fleet.check_limits.items()}},
+        "outliers": outl.to_dict() if outl else None,
+        "drift": {"settings": fleet.drift.to_dict(), "order": fleet.order,
+                  "charts": [c.to_dict() for c in charts]},
+        "computed": sorted(computed), "elapsed_s": elapsed_s,
+    }
+    write_json(out / "fleet.json", data)
+    write_text(out / "fleet.html", render_fleet(fleet=fleet, table=table, data=data,
+                                                charts=charts, outliers=outl))
+    return passed, summary
+
+
+def control_charts(fleet: Fleet, table: pd.DataFrame, skip: frozenset[str]
+                   ) -> list[stats.Chart]:
+    """A drift chart for every parameter with an acceptance limit (else every identified
+    parameter), drives in serial or date order."""
+    ok = table[table["status"] != "error"]
+    ok = ok.sort_values(["date", "serial"] if fleet.order == "date" else ["serial"],
+                        kind="stable")
+    params = list(fleet.param_limits) or [c for c in table.columns if c.count(".") == 1
+                                          and f"{c}.stderr" in table.columns]
+    charts = []
+    for p in params:
+        if p not in ok.columns:
+            continue
+        sub = ok[ok[p].notna()]
+        chart = stats.control_chart(p, list(sub["drive"]), list(sub[p]), fleet.drift,
+                                    skip=skip)
+        if chart is not None:
+            charts.append(chart)
+    return charts
+
+
+def _write_parquet(table: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        table.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+__all__ = ["run_fleet", "FleetRun", "plan", "compute", "sequential", "write_outputs"]
