@@ -192,7 +192,7 @@ def _mcap(path: Path, raw: bytes) -> dict[str, np.ndarray]:
                 log_time_order=True):
             topic = channel.topic
             counts[topic] = counts.get(topic, 0) + 1
-            columns.setdefault(f"{topic}/log_time", []).append(message.log_time * 1e-9)
+            columns.setdefault(f"{topic}/log_time", []).append(message.log_time / 1e9)
             for field, value in _flatten(decoded):
                 columns.setdefault(f"{topic}/{field}", []).append(value)
     except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
