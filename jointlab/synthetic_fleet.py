@@ -66,11 +66,14 @@ def _friction(model: DriveModel, rng):
 
 
 def _clamp(model: DriveModel, rng):
-    """Section 5.2.1 in short: one 0.25 Hz torque sine with the gearbox output clamped."""
+    """Section 5.2.1 in short: one 0.25 Hz torque sine with the gearbox output clamped. The
+    rig's motor encoder has 20 bits: at 16 the torsion quantum θ_m/N (9.6e-7 rad) times k_fs1
+    is half the torque noise, and the quantised regressor scatters k_fs1, k_fs3 by twice their
+    σ̂ (errors in variables)."""
     amp, f = 1.05 * 8.0 / model.N, 0.25
     sim = simulate(model, duration=4.0, tau_m=lambda t: amp * np.sin(2 * np.pi * f * t),
                    environment=Environment.clamped(at="gearbox"),
-                   sensors=Sensors(encoder_bits=16, current_noise_std=CURRENT_NOISE), rng=rng)
+                   sensors=Sensors(encoder_bits=20, current_noise_std=CURRENT_NOISE), rng=rng)
     frame = sim.to_frame(extras=True)[["t", "theta_m", "theta_g", "tau_l"]].copy()
     frame["tau_l"] += rng.normal(0.0, TORQUE_NOISE, len(frame))
     return frame
@@ -245,7 +248,8 @@ def truth_params(model: DriveModel) -> dict[str, float]:
     """The fleet's parameter names (``experiment.param``) -> the drive's true value."""
     return {"friction.F_vd": model.friction.F_vd, "friction.F_vs": model.friction.F_vs,
             "gearbox.k_fs1": model.gearbox.k_fs1,
-            **{f"graybox.{k}": getattr(model, k) for k in ("J_m", "J_g", "J_l")}, "gearbox.k_fs3": model.gearbox.k_fs3,
+            **{f"graybox.{k}": getattr(model, k) for k in ("J_m", "J_g", "J_l")},
+            "gearbox.k_fs3": model.gearbox.k_fs3,
             **{f"elastomer.{k}": getattr(model.ecm, k) for k in ("k1", "k2", "k3", "d1", "d2")}}
 
 

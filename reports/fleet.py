@@ -17,6 +17,7 @@ from markupsafe import Markup
 from reports.figures import render_svg as _render_svg
 from reports.html import environment
 
+
 def render_svg(draw, **kw) -> Markup:
     """Our own drawing code's SVG (matplotlib escapes its text), marked safe for the template."""
     return Markup(_render_svg(draw, **kw))
@@ -151,8 +152,8 @@ def render_fleet(*, fleet, table, data: dict, charts, outliers) -> str:
                      "text": out_text, "missing": "no outlier statistics"})
     chart_figs = [{"svg": _charts(charts), "number": next(number),
                    "caption": f"Control charts in {fleet.order} order, {charts[0].method} "
-                              "(centre and σ from the fleet's median and MAD; outlier drives "
-                              "drawn but not counted). Drift alarms: "
+                              "(centre and σ: median and MAD of the first half of the line; "
+                              "outlier drives drawn but not counted). Drift alarms: "
                               + ("; ".join(f"{c.param}: {', '.join(c.alarms)}"
                                            for c in charts if c.alarms) or "none") + "."}
                   ] if charts else []

@@ -188,7 +188,7 @@ def _mcap(path: Path, raw: bytes) -> dict[str, np.ndarray]:
     counts: dict[str, int] = {}
     try:
         reader = make_reader(io.BytesIO(raw), decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(
                 log_time_order=True):
             topic = channel.topic
             counts[topic] = counts.get(topic, 0) + 1

@@ -144,7 +144,8 @@ def load_fleet(path: str | Path) -> Fleet:
                            f"\"experiment.parameter\" names, found {oparams!r}")
     return Fleet(name=name, path=path, project=project, drives=drives,
                  param_limits=param_limits, specs=specs, check_limits=check_limits,
-                 outlier_quantile=quantile, outlier_params=tuple(oparams), drift=_drift(data, path), order=order,
+                 outlier_quantile=quantile, outlier_params=tuple(oparams),
+                 drift=_drift(data, path), order=order,
                  description=get_str(data, "description", where="", file=path, default=""))
 
 

@@ -3,9 +3,9 @@
 Outliers. A drive's estimate is its true parameter plus its own identification error, so its
 deviation from the fleet centre ``r_i = ln θ_i − m`` has covariance ``B + Σ_i``: the
 between-drive spread ``B`` plus the drive's own covariance ``Σ_i`` (from its fits, in
-log-parameters). The centre ``m`` and the diagonal ``B`` (the variance less the mean own
-variance, floored at zero) start from the median and (1.4826·MAD)² and are re-estimated from
-the drives within 4σ, per parameter (:func:`fleet_spread`). The distance
+log-parameters). The centre ``m`` and the diagonal ``B`` start from the median and
+(1.4826·MAD)² less the median own variance and are re-estimated from the drives within 4σ, per
+parameter, by the Paule–Mandel random-effects estimator (:func:`fleet_spread`). The distance
 ``d_i² = r_iᵀ (B + Σ_i)⁻¹ r_i`` is χ²(p) for a drive of the fleet; above the ``quantile`` it is
 flagged. A noisy drive has a large Σ_i and is not flagged for its noise; a precise drive far
 from the others is.
@@ -13,7 +13,8 @@ from the others is.
 Drift. The control charts take each parameter in serial (or date) order. EWMA: ``z_t = λ x_t +
 (1 − λ) z_{t−1}`` from the centre, limits ``m ± L σ √(λ/(2−λ)(1−(1−λ)^{2t}))`` (Montgomery,
 *Introduction to Statistical Quality Control*, 2009, §9.2); tabular CUSUM: ``C± = max(0, C± ±
-(x − m)/σ − k)``, signalled at ``h``. σ is the fleet's robust spread of the parameter.
+(x − m)/σ − k)``, signalled at ``h``. ``m`` and σ are the median and 1.4826·MAD of the first
+half of the drives in production order (phase I), outliers left out.
 """
 
 from __future__ import annotations
@@ -142,9 +143,30 @@ def fleet_spread(x: np.ndarray, own: np.ndarray) -> tuple[np.ndarray, np.ndarray
         for j in range(x.shape[1]):
             k = keep[:, j]
             if k.sum() >= 3:
-                centre[j] = x[k, j].mean()
-                between[j] = max(x[k, j].var(ddof=1) - own[k, j].mean(), 0.0)
+                between[j], centre[j] = paule_mandel(x[k, j], own[k, j])
     return centre, between
+
+
+def paule_mandel(x: np.ndarray, s2: np.ndarray) -> tuple[float, float]:
+    """Between-unit variance B and weighted mean of estimates ``x`` with own variances ``s2``:
+    the B at which ``Σ wᵢ (xᵢ − x̄_w)² = n − 1``, ``wᵢ = 1/(B + s2ᵢ)`` (Paule and Mandel,
+    J. Res. NBS 87, 1982; the random-effects estimator of meta-analysis). Unlike
+    var(x) − mean(s2), one drive with a large own variance gets a small weight instead of
+    cancelling the spread of the others."""
+    def q(b: float) -> tuple[float, float]:
+        w = 1.0 / (b + s2)
+        mu = float((w * x).sum() / w.sum())
+        return float((w * (x - mu) ** 2).sum()) - (x.size - 1), mu
+
+    q0, mu = q(0.0)
+    if q0 <= 0 or not np.all(s2 > 0):
+        return (0.0, mu) if q0 <= 0 else (float(np.var(x, ddof=1)), float(np.mean(x)))
+    lo, hi = 0.0, float(np.var(x) * x.size + s2.max())
+    for _ in range(100):  # Q(B) decreases monotonically in B
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if q(mid)[0] > 0 else (lo, mid)
+    b = 0.5 * (lo + hi)
+    return b, q(b)[1]
 
 
 def _d2(resid: np.ndarray, between: np.ndarray, own: np.ndarray) -> float:
@@ -182,8 +204,11 @@ def control_chart(param: str, drives: Sequence[str], values: Sequence[float],
     use = np.array([d not in skip for d in drives], bool)
     if use.sum() < 4:
         return None
-    centre = float(np.median(x[use]))
-    sigma = (float(MAD_SCALE * np.median(np.abs(x[use] - centre))) or float(np.std(x[use]))
+    # phase I: the centre and σ come from the first half of the line (at least 4 drives), so
+    # that a shift in the second half is measured against where the line started
+    base = x[use][:max(4, int(use.sum()) // 2)]
+    centre = float(np.median(base))
+    sigma = (float(MAD_SCALE * np.median(np.abs(base - centre))) or float(np.std(x[use]))
              or 1.0)
     if drift.method == "ewma":
         lam, z = drift.lam, centre
