@@ -249,6 +249,7 @@ def truth_params(model: DriveModel) -> dict[str, float]:
     return {"friction.F_vd": model.friction.F_vd, "friction.F_vs": model.friction.F_vs,
             "gearbox.k_fs1": model.gearbox.k_fs1,
             **{f"graybox.{k}": getattr(model, k) for k in ("J_m", "J_g", "J_l")},
+            "graybox.F_vd": model.friction.F_vd, "graybox.F_vs": model.friction.F_vs,
             "gearbox.k_fs3": model.gearbox.k_fs3,
             **{f"elastomer.{k}": getattr(model.ecm, k) for k in ("k1", "k2", "k3", "d1", "d2")}}
 

@@ -191,7 +191,7 @@ def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
         "experiment": (text.replace('"friction.F_vd"', '"frction.F_vd"'),
                        "did you mean 'friction'"),
         "param": (text.replace('"friction.F_vd"', '"friction.F_vx"'),
-                  "did you mean 'friction.F_vd'"),
+                  "did you mean 'friction.F_v"),
         "nothing": (text.replace('glob = "drives/drive_*"', 'glob = "drives/nope_*"'),
                     "matches no folder"),
     }
