@@ -110,6 +110,19 @@ def _charts(charts) -> str:
             if alarm.any():
                 ax.plot(x[alarm], np.array(chart.statistic)[alarm], "s", color="#c0392b",
                         ms=5, label="drift alarm")
+            if ewma and chart.skipped:
+                # outliers would squash the chart: clip them to the edge as triangles
+                keep = ~np.isin(np.array(chart.drives), chart.skipped)
+                vals = np.r_[np.array(chart.values)[keep], chart.lower, chart.upper]
+                pad = 0.1 * (vals.max() - vals.min())
+                lo, hi = vals.min() - pad, vals.max() + pad
+                ax.set_ylim(lo, hi)
+                for i in np.flatnonzero(~keep):
+                    v = chart.values[i]
+                    ax.plot(x[i], min(max(v, lo), hi), "^" if v > hi else "v" if v < lo
+                            else "o", color=OUTLIER, ms=6, clip_on=False,
+                            label="outlier (not counted)" if i == np.flatnonzero(~keep)[0]
+                            else None)
             ax.set_xticks(x, list(chart.drives), rotation=60, ha="right", fontsize=7)
             ax.set_ylabel(chart.param, fontsize=8)
             ax.legend(loc="best", fontsize=6.5)

@@ -270,3 +270,15 @@ def test_fleet_html_in_browser(fleet):
     assert marked == set(_by_fault(fleet, "friction_3x") + _by_fault(fleet, "soft_elastomer"))
     assert len(facts["links"]) == N_DRIVES - 1
     assert shot.stat().st_size > 10_000
+
+
+def test_datasets_generate_fleet_cli(tmp_path, capsys):
+    assert main(["datasets", "generate", "--fleet", "3", "--out", str(tmp_path / "x")]) == 2
+    assert "--fleet" in capsys.readouterr().err
+    assert main(["datasets", "generate", "--fleet", "4", "--seed", "3",
+                 "--out", str(tmp_path / "f")]) == 0
+    f = load_fleet(tmp_path / "f" / "fleet.toml")
+    assert [d.name for d in f.drives] == [f"drive_{i:02d}" for i in range(1, 5)]
+    faults = [json.loads((d.folder / "truth.json").read_text())["fault"] for d in f.drives]
+    assert sorted(x for x in faults if x) == ["corrupt_log", "friction_3x", "soft_elastomer"]
+    assert {d.batch for d in f.drives} and all(d.date.startswith("2026-12-") for d in f.drives)

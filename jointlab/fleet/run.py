@@ -96,7 +96,7 @@ def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_worke
         if scheduler:
             try:
                 client = Client(scheduler, timeout="20s")
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, ValueError) as exc:
                 raise ProjectError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
                                    f"({exc}); start one with dask scheduler and dask worker, "
                                    "or leave --scheduler out for a local cluster") from None
@@ -110,9 +110,17 @@ def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_worke
         progress(f"fleet: identifying {len(tasks)} drive(s) on {where}")
         futures = client.map(run_drive, tasks, key=[f"drive-{t.name}-{t.key[:16]}"
                                                     for t in tasks], pure=False, retries=1)
+        task_of = {fut.key: task for fut, task in zip(futures, tasks, strict=True)}
         results = []
         for i, fut in enumerate(as_completed(futures), start=1):
-            res: DriveResult = fut.result()
+            try:
+                res: DriveResult = fut.result()
+            except Exception as exc:  # the task was lost (a worker died twice): not stored
+                task = task_of[fut.key]
+                res = DriveResult(name=task.name, key=task.key, status="error",
+                                  error=f"the task failed on the cluster "
+                                  f"({type(exc).__name__}: {exc}); rerun the fleet",
+                                  cacheable=False)
             store(res, out / DRIVES / res.name)
             results.append(res)
             state = "identified" if res.status == "ok" else f"error: {res.error}"

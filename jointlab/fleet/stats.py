@@ -188,12 +188,15 @@ class Chart:
     upper: tuple[float, ...]
     alarms: tuple[str, ...]
     method: str
+    #: drives drawn but not counted (the outliers)
+    skipped: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         return {"param": self.param, "drives": list(self.drives), "values": list(self.values),
                 "centre": self.centre, "sigma": self.sigma, "statistic": list(self.statistic),
                 "lower": list(self.lower), "upper": list(self.upper),
-                "alarms": list(self.alarms), "method": self.method}
+                "alarms": list(self.alarms), "method": self.method,
+                "skipped": list(self.skipped)}
 
 
 def control_chart(param: str, drives: Sequence[str], values: Sequence[float],
@@ -240,7 +243,8 @@ def control_chart(param: str, drives: Sequence[str], values: Sequence[float],
         method = f"tabular CUSUM k = {drift.k:g}σ, h = {drift.h:g}σ"
     return Chart(param=param, drives=tuple(drives), values=tuple(map(float, x)), centre=centre,
                  sigma=sigma, statistic=tuple(map(float, stat)), lower=tuple(map(float, lo)),
-                 upper=tuple(map(float, hi)), alarms=tuple(alarms), method=method)
+                 upper=tuple(map(float, hi)), alarms=tuple(alarms), method=method,
+                 skipped=tuple(d for d in drives if d in skip))
 
 
 def nominal_values(results: Sequence[DriveResult]) -> dict[str, float]:
