@@ -39,6 +39,11 @@ def _warm() -> str:
 
 
 def main() -> None:
+    import builtins
+    import functools
+
+    print = functools.partial(builtins.print, flush=True)  # noqa: A001 - progress as it runs
+
     from dask.distributed import Client, LocalCluster
 
     from jointlab.fleet.config import load_fleet
