@@ -44,10 +44,11 @@ def main() -> None:
 
     print = functools.partial(builtins.print, flush=True)  # noqa: A001 - progress as it runs
 
+    import dask
     from dask.distributed import Client, LocalCluster
 
     from jointlab.fleet.config import load_fleet
-    from jointlab.fleet.run import DRIVES, plan, run_fleet, sequential
+    from jointlab.fleet.run import DRIVES, WORKER_CONFIG, plan, run_fleet, sequential
     from jointlab.fleet.task import run_drive, store
     from jointlab.synthetic_fleet import generate_fleet
 
@@ -73,8 +74,9 @@ def main() -> None:
         print(f"sequential_s: {seq:.2f} ({seq / len(tasks):.2f} s per drive)")
 
         t = time.perf_counter()
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+        with dask.config.set(WORKER_CONFIG):  # as jointlab fleet's own cluster
+            cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                   processes=True, dashboard_address=None, silence_logs=40)
         client = Client(cluster)
         client.run(_warm)
         start = time.perf_counter() - t

@@ -125,7 +125,8 @@ def test_real_dask_cluster_gives_identical_fleet_parquet(fleet, tmp_path):
     """A `dask scheduler` and a `dask worker` (2 processes) on 127.0.0.1, started here and
     torn down in the finally block."""
     port = _free_port()
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
+               DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED="False")  # docs/fleet.md
     procs = []
     try:
         procs.append(subprocess.Popen([_dask(), "scheduler", "--host", "127.0.0.1",

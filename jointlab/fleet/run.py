@@ -32,6 +32,10 @@ from sysid.errors import ProjectError
 
 Progress = Callable[[str], None]
 DRIVES = "drives"
+#: Dask settings of the local workers: the statistical profiler samples the task thread's
+#: stack every 10 ms and doubles the time of these Python-heavy tasks (measured; for an
+#: external cluster start the workers with DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False)
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 def _quiet(_: str) -> None:
@@ -89,6 +93,7 @@ def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_worke
     """Run ``tasks`` on Dask, storing each result as it completes."""
     if not tasks:
         return []
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = client = None
@@ -102,8 +107,9 @@ def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_worke
                                    "or leave --scheduler out for a local cluster") from None
         else:
             n = n_workers or min(len(tasks), os.cpu_count() or 1)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
+            with dask.config.set(WORKER_CONFIG):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=40)
             client = Client(cluster)
         where = scheduler or f"a local cluster of {len(client.scheduler_info()['workers'])} " \
                              "worker(s)"
