@@ -17,6 +17,7 @@ import os
 import shlex
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,7 +108,9 @@ def compute(tasks: list[DriveTask], out: Path, *, scheduler: str | None, n_worke
                                    "or leave --scheduler out for a local cluster") from None
         else:
             n = n_workers or min(len(tasks), os.cpu_count() or 1)
-            with dask.config.set(WORKER_CONFIG):
+            with dask.config.set(WORKER_CONFIG), warnings.catch_warnings():
+                # a busy default HTTP port (another cluster on the machine) moves to a free one
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=40)
             client = Client(cluster)
