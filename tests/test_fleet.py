@@ -215,7 +215,7 @@ def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
 def test_fleet_html_in_browser(fleet):
     """fleet.html in headless Chromium: no errors, figures with a size, the acceptance table
     failures first, the outlier drives marked; a screenshot is kept."""
-    from test_report_browser import DevTools, _chromium
+    from test_report_browser import DevTools, _chromium, open_page
 
     exe = _chromium()
     report = fleet["out"] / "fleet.html"
@@ -223,17 +223,8 @@ def test_fleet_html_in_browser(fleet):
     with tempfile.TemporaryDirectory(prefix="jointlab-chromium-") as ud:
         dt = DevTools(exe, ud)
         try:
-            target = dt.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-            session = dt.send("Target.attachToTarget", {"targetId": target,
-                                                        "flatten": True})["sessionId"]
-            for domain in ("Page", "Runtime", "Log"):
-                dt.send(f"{domain}.enable", session=session)
-            dt.send("Emulation.setDeviceMetricsOverride", {"width": 1100, "height": 900,
-                                                           "deviceScaleFactor": 1,
-                                                           "mobile": False}, session=session)
-            dt.send("Page.navigate", {"url": report.resolve().as_uri()}, session=session)
-            dt.wait_event("Page.loadEventFired")
-            facts = dt.send("Runtime.evaluate", {"returnByValue": True, "expression": """(() => {
+            session, evaluate = open_page(dt, report)
+            facts = evaluate("""(() => {
               const size = e => { const r = e.getBoundingClientRect();
                                   return [r.width, r.height]; };
               const rows = [...document.querySelectorAll('#acceptance-table tbody tr')];
@@ -248,7 +239,7 @@ def test_fleet_html_in_browser(fleet):
                 scripts: document.querySelectorAll('script').length,
                 height: document.documentElement.scrollHeight,
               };
-            })()"""}, session=session)["result"]["value"]
+            })()""")
             dt.send("Emulation.setDeviceMetricsOverride", {
                 "width": 1100, "height": min(int(facts["height"]), 16000),
                 "deviceScaleFactor": 1, "mobile": False}, session=session)

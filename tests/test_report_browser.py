@@ -127,30 +127,36 @@ class DevTools:
         os.close(self._r)
 
 
+def open_page(dt: DevTools, page: Path):
+    """A new 1100×900 tab of ``dt`` showing ``page``: (session id, evaluate(expression))."""
+    target = dt.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+    session = dt.send("Target.attachToTarget", {"targetId": target,
+                                                "flatten": True})["sessionId"]
+    for domain in ("Page", "Runtime", "Log"):
+        dt.send(f"{domain}.enable", session=session)
+    dt.send("Emulation.setDeviceMetricsOverride", {"width": 1100, "height": 900,
+                                                   "deviceScaleFactor": 1,
+                                                   "mobile": False}, session=session)
+    dt.send("Page.navigate", {"url": page.resolve().as_uri()}, session=session)
+    dt.wait_event("Page.loadEventFired")
+
+    def evaluate(expr):
+        res = dt.send("Runtime.evaluate", {"expression": expr, "returnByValue": True},
+                      session=session)
+        if "exceptionDetails" in res:
+            raise RuntimeError(f"evaluation failed: {res['exceptionDetails']}")
+        return res["result"].get("value")
+
+    return session, evaluate
+
+
 def inspect_report(report: Path, screenshot: Path) -> dict:
     """Open ``report`` in headless Chromium; return what the assertions need."""
     exe = _chromium()
     with tempfile.TemporaryDirectory(prefix="jointlab-chromium-") as ud:
         dt = DevTools(exe, ud)
         try:
-            target = dt.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-            session = dt.send("Target.attachToTarget", {"targetId": target,
-                                                        "flatten": True})["sessionId"]
-            for domain in ("Page", "Runtime", "Log"):
-                dt.send(f"{domain}.enable", session=session)
-            dt.send("Emulation.setDeviceMetricsOverride", {"width": 1100, "height": 900,
-                                                           "deviceScaleFactor": 1,
-                                                           "mobile": False}, session=session)
-            dt.send("Page.navigate", {"url": report.resolve().as_uri()}, session=session)
-            dt.wait_event("Page.loadEventFired")
-
-            def evaluate(expr):
-                res = dt.send("Runtime.evaluate", {"expression": expr, "returnByValue": True},
-                              session=session)
-                if "exceptionDetails" in res:
-                    raise RuntimeError(f"evaluation failed: {res['exceptionDetails']}")
-                return res["result"].get("value")
-
+            session, evaluate = open_page(dt, report)
             facts = evaluate("""(() => {
               const size = e => { const r = e.getBoundingClientRect();
                                   return [r.width, r.height]; };
