@@ -139,8 +139,8 @@ def check_options(kind: str, options: dict[str, Any], *, where: str, file: Path)
             known = _models_of(kind)
             if value not in known:
                 fail(key, f"give one of {', '.join(known)}")
-        elif key in ("select", "criterion", "format"):
-            choices = {"criterion": ("bic", "aic", "aicc"), "format": ("log", "plateaus")}
+        elif key in ("select", "criterion"):  # format: checked with the formats (project.py)
+            choices = {"criterion": ("bic", "aic", "aicc")}
             if not isinstance(value, str) or (key in choices and value not in choices[key]):
                 fail(key, "give one of " + ", ".join(choices.get(key, ("a fitted model name",))))
             if key == "select" and "models" in options and value not in options["models"]:

@@ -23,6 +23,7 @@ from sysid.config import suggest
 from sysid.csvread import open_table
 from sysid.errors import DataError, UnitError
 from sysid.files import read_bytes
+from sysid.formats import detect_format, frame_arrays, read_table
 from sysid.units import hint_problem, scale_to_si
 
 # name -> (rotary SI unit, linear SI unit, meaning)
@@ -173,7 +174,8 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
              motion: str = "rotary", nan_policy: str = "raise",
              sampling_tolerance: float = 0.05, resample: bool = False,
              counts_per_rev: float | Mapping[str, float] | None = None,
-             experiment: str | None = None) -> Log:
+             experiment: str | None = None,
+             format: str | None = None) -> Log:
     """Load and validate one log for an experiment of ``kind``.
 
     ``columns`` maps canonical names to the file's column names (a canonical name absent from it
@@ -185,7 +187,8 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
     (one number, or one per signal) converts encoder ``counts``; ``experiment`` is the project
     table ("[experiments.friction]") that messages tell the user to edit. A column whose name
     announces a unit (``defl_deg``, ``speed [rpm]``) must have that unit in ``units``
-    (:func:`sysid.units.hint_problem`).
+    (:func:`sysid.units.hint_problem`). ``format`` is one of
+    :data:`sysid.formats.FORMATS` (default: by extension; binary formats: docs/formats.md).
     """
     path = Path(path)
     columns = dict(columns or {})
@@ -204,13 +207,22 @@ def load_log(path: str | Path, *, kind: str, columns: Mapping[str, str] | None =
 
     raw = read_bytes(path, what="log file", gunzip=True)
     sha256 = hashlib.sha256(raw).hexdigest()
-    table = open_table(raw, path)
-    header = list(table.header)
-
     required, optional = KINDS[kind]
-    wanted = _select_signals(header, columns, required, optional, path, kind, k_t)
-    frame, line_of = table.read(wanted)
-    del table, raw  # the text is not needed any more (a 10 M-row log: 400 MB)
+    fmt = detect_format(path, format)
+    if fmt == "csv":
+        table = open_table(raw, path)
+        wanted = _select_signals(list(table.header), columns, required, optional, path, kind,
+                                 k_t)
+        frame, line_of = table.read(wanted)
+        del table, raw  # the text is not needed any more (a 10 M-row log: 400 MB)
+    else:  # binary formats give numbers already; "line" i + 1 is sample i + 1
+        table = read_table(path, raw, fmt)
+        wanted = _select_signals(list(table), columns, required, optional, path, kind, k_t)
+        frame = pd.DataFrame(frame_arrays(path, table, wanted))
+        del table, raw
+
+        def line_of(i: int) -> int:
+            return 1 + int(i)
 
     warnings: list[str] = []
     frame, line_of = _apply_nan_policy(frame, path, nan_policy, line_of, warnings)

@@ -267,6 +267,9 @@ _PER_SECOND = ("deg", "rad", "mrad", "rev", "counts", "mm", "um")
 
 
 _BRACKET = re.compile(r"[\[(]([^\[\]()]+)[\])]")
+# what a unit in brackets looks like: it starts with a letter, % or °; "data(:,1)" (a MATLAB
+# matrix column) or "x(2)" (an index) announce no unit
+_UNITLIKE = re.compile(r"[A-Za-z%°µ][\w%°µ/*·^.\- ]*")
 
 
 def unit_hint(column: str) -> tuple[str, str] | None:
@@ -276,7 +279,7 @@ def unit_hint(column: str) -> tuple[str, str] | None:
     pint) or from the last ``_``/``-``/space separated token (``defl_deg``, ``speed_RPM``,
     ``torque_mNm``; case does not matter), also ``<angle>_s`` and ``<angle>_per_s`` for speeds.
     """
-    brackets = _BRACKET.findall(column)
+    brackets = [b for b in _BRACKET.findall(column) if _UNITLIKE.fullmatch(b.strip())]
     if brackets:
         text = brackets[-1].strip()
         try:

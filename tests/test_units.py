@@ -262,3 +262,12 @@ def test_scaled_unit_reads_a_torque_in_percent_of_nominal(tmp_path):
     for bad in ("-9.84e-5 N*m", "0 N*m"):
         with pytest.raises(UnitError, match="factor > 0"):
             scale_to_si(bad, "N*m")
+
+
+@pytest.mark.parametrize("column", ["data(:,1)", "x(2)", "log[3]", "q(:, 2)"])
+def test_index_brackets_are_not_unit_hints(column):
+    """A MATLAB matrix column ``data(:,1)`` or an index ``x(2)`` announces no unit (found when the
+    .mat reader met the unit-hint rule)."""
+    from sysid.units import unit_hint
+
+    assert unit_hint(column) is None
