@@ -99,3 +99,43 @@ def test_table_knots_are_among_the_starts():
     split 3 left / 3 right is inside the searched splits)."""
     fit = fit_knots(8, n_random=0, hops=0)
     assert fit.rms <= _rms(list(TABLE_2_5[8][0]))
+
+
+def test_rounding_band_of_a_linear_metric_is_exact():
+    """Independent truth: for metric = sum of the knots the band is value ± (free knots) · 5e-4
+    (L0 = 1 stays fixed)."""
+    from design.muscle.spline_evidence import rounding_band
+
+    b = rounding_band(lambda k: float(np.sum(k)), [0.4, 1.0, 1.6])
+    assert b.value == pytest.approx(3.0)
+    assert (b.low, b.high) == (pytest.approx(3.0 - 1e-3), pytest.approx(3.0 + 1e-3))
+
+
+def test_table_2_6_fixes_the_unrounded_m6_knots():
+    """Table 2.6's 24 coefficients (2 decimals) are reproduced by the clamped spline on knots that
+    round to Table 2.5's m = 6 row; the fit's largest residual, 0.0109, is about two half-units of
+    the printed last digit (rms 0.0042 against 0.0029 for pure rounding)."""
+    from design.muscle.spline_evidence import knots_from_table_2_6
+
+    t = knots_from_table_2_6()
+    assert np.max(np.abs(np.array(t.knots) - TABLE_2_5[6][0])) < 5e-4
+    assert t.max_coefficient_residual < 0.011
+    assert t.rms_coefficient_residual < 0.005
+
+
+def test_printed_lms_column_against_our_rms():
+    """docs/muscles.md, ambiguity 5: under our RMS (1000 points incl. ends) the printed LMS value
+    of m = 6, 8, 10 lies inside the range the RMS takes over the 3-decimal rounding of their
+    knots, and m = 4's does not (its range starts 1.04 % above it). At the unrounded m = 6 knots
+    recovered from Table 2.6 (1-sigma 4e-6) our RMS is 0.96 % above the printed value too."""
+    from design.muscle.spline_evidence import knots_from_table_2_6, rounding_band
+
+    def ours(k):
+        return SplineCurve.clamped(k).rms_error(n_points=1000)
+
+    bands = {m: rounding_band(ours, TABLE_2_5[m][0]) for m in TABLE_2_5}
+    for m in (6, 8, 10):
+        assert bands[m].contains(TABLE_2_5[m][1])
+    assert bands[4].low / TABLE_2_5[4][1] == pytest.approx(1.0104, abs=2e-4)
+    at_2_6 = ours(knots_from_table_2_6().knots) / TABLE_2_5[6][1]
+    assert at_2_6 == pytest.approx(1.0096, abs=3e-4)
