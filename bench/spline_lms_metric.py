@@ -133,7 +133,7 @@ def main():
     for label, kw in CANDIDATES.items():
         f = metric(**kw)
         cells, ok = [], True
-        for m, (knots, printed) in TABLE_2_5.items():
+        for knots, printed in TABLE_2_5.values():
             b = rounding_band(f, knots)
             inside = b.contains(printed)
             ok &= inside
@@ -141,9 +141,10 @@ def main():
                          + ("*" if inside else " "))
         # m = 6 at the Table 2.6 knots, +-3 sigma box
         b6 = rounding_band(f, t26.knots, half_unit=float(3 * sig.max()))
-        in6 = b6.contains(TABLE_2_5[6][1])
+        p6 = TABLE_2_5[6][1]
+        in6 = b6.contains(p6)
         ok &= in6
-        cells.append(f"{b6.value / TABLE_2_5[6][1]:.4f}±{(b6.high - b6.low) / 2 / TABLE_2_5[6][1]:.4f}"
+        cells.append(f"{b6.value / p6:.4f}±{(b6.high - b6.low) / 2 / p6:.4f}"
                      + ("*" if in6 else " "))
         n_ok += ok
         print(f"{label:40s} " + " ".join(f"{c:>22s}" for c in cells) + ("  ALL" if ok else ""))

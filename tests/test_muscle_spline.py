@@ -96,7 +96,7 @@ def test_eq_2_26_with_every_knot_free_beats_the_printed_table_for_m4_and_m6():
 
 def test_table_knots_are_among_the_starts():
     """A start at Table 2.5's own knots never ends worse than those knots (m = 8, whose table
-    split 3 left / 3 right is inside the searched splits)."""
+    split 2 left / 4 right is inside the searched splits)."""
     fit = fit_knots(8, n_random=0, hops=0)
     assert fit.rms <= _rms(list(TABLE_2_5[8][0]))
 

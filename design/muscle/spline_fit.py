@@ -3,14 +3,16 @@
 For m subintervals of [0.25, 1.75] (in x = L / L0) the m - 1 interior knots of the clamped cubic
 spline through the Gaussian (w = 0.5) are chosen to minimise the sum of squared residuals over
 n = 1000 uniform points (eq. 2.26). L0 (x = 1) is kept as a knot; how many knots lie left of it is
-free (Table 2.5 itself puts 3 of m = 8's 7 knots left and 4 right). Table 2.5's "LMS error" is the
-root-mean-square of those residuals (its own knots give 0.0414, 0.00564, 0.00367, 0.00205).
+free (Table 2.5 itself puts 2 of m = 8's 7 knots left of L0 and 4 right). We report the
+root-mean-square of those residuals (Table 2.5's own knots give 0.0414, 0.00564, 0.00367,
+0.00205); it reproduces the printed "LMS error" of m = 6, 8, 10 within the rounding of their knots
+but not m = 4's, and no other reading tried does (docs/muscles.md, ambiguity 5).
 
 Knots are parametrised by softmax gaps inside each half ([0.25, 1] and [1, 1.75]), which keeps them
 ordered and inside the domain. The search is global (multistart from the uniform knots, Table 2.5's
 own knots and seeded random ones, then monotonic basin hopping) for every split; the best fit is
 kept. With L0 kept as a knot, m = 4 cannot reach the printed 0.040926: the exhaustive optimum of
-the two free knots is 0.041170 (tests/test_muscle_spline.py); eq. (2.26) read literally (all knots
+the two free knots is 0.041167 (tests/test_muscle_spline.py); eq. (2.26) read literally (all knots
 free, ``keep_l0=False``) gives 0.0360 and beats every printed value.
 """
 
