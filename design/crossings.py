@@ -91,6 +91,23 @@ def _bisect_point(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(geo, np.sqrt(np.maximum(a, 1e-300) * b), 0.5 * (a + b))
 
 
+def _root(fun, a: float, b: float, level: float) -> float:
+    """Brent's root of ``fun(x, level)`` on [a, b], bracketed by the vectorised evaluation.
+
+    The scalar evaluation can disagree with the vectorised one in sign at an end: a phase of
+    exactly ±π at the Nyquist edge reads as +π in one and −π in the other. The end nearer the
+    level is then the candidate; every candidate is verified afterwards (and dropped if it is
+    not a crossing), so this never invents one.
+    """
+    fa, fb = fun(a, level), fun(b, level)
+    if fa == 0.0 or (fa < 0) == (fb < 0):
+        return a if abs(fa) <= abs(fb) else b
+    if fb == 0.0:
+        return b
+    return float(brentq(fun, a, b, args=(level,), xtol=1e-15 * max(abs(a), abs(b)),
+                        rtol=1e-15, maxiter=200))
+
+
 def level_crossings(terms: Callable[[np.ndarray], np.ndarray], signs: np.ndarray, const: float,
                     *, lo: float, hi: float, grid: np.ndarray, splits: list[float],
                     period: float | None, tol: float) -> list[float]:
@@ -161,9 +178,7 @@ def level_crossings(terms: Callable[[np.ndarray], np.ndarray], signs: np.ndarray
                     if ga == 0.0:
                         roots.append(float(a[j]))
                         continue
-                    x = float(brentq(fun_scalar, float(a[j]), float(b[j]), args=(L,),
-                                     xtol=1e-15 * abs(float(b[j])), rtol=1e-15, maxiter=200))
-                    roots.append(x)
+                    roots.append(_root(fun_scalar, float(a[j]), float(b[j]), L))
                 else:
                     suspicious.append((float(a[j]), float(b[j]), L))
         go = keep & ~final
@@ -193,8 +208,7 @@ def level_crossings(terms: Callable[[np.ndarray], np.ndarray], signs: np.ndarray
             g, x, L = G[q], X[q], float(sl[q])
             flips = np.flatnonzero((g[:-1] < 0) != (g[1:] < 0))
             for f in flips:
-                roots.append(float(brentq(fun_scalar, float(x[f]), float(x[f + 1]), args=(L,),
-                                          xtol=1e-15 * float(x[f + 1]), rtol=1e-15)))
+                roots.append(_root(fun_scalar, float(x[f]), float(x[f + 1]), L))
             if flips.size or np.min(np.abs(g)) > 1e-4:
                 continue
             sgn = 1.0 if g[0] > 0 else -1.0
@@ -204,8 +218,7 @@ def level_crossings(terms: Callable[[np.ndarray], np.ndarray], signs: np.ndarray
             xm = float(res.x)
             if sgn * fun_scalar(xm, L) < 0:
                 for lo_, hi_ in ((float(x[0]), xm), (xm, float(x[-1]))):
-                    roots.append(float(brentq(fun_scalar, lo_, hi_, args=(L,),
-                                              xtol=1e-15 * hi_)))
+                    roots.append(_root(fun_scalar, lo_, hi_, L))
     out: list[float] = []
     for x in sorted(roots):
         v = fval(np.array([x]))[1][0]

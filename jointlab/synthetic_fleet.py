@@ -169,7 +169,7 @@ gains = { k = 10, i = 300 }          # Table 5.8
 
 [design.position]
 k_p_range = [0.001, 200]
-d_p_range = [0.001, 10]
+d_p_range = [0.001, 3]       # thesis: 10; sampled at 6 ms with its delay, d_p > 3.16 is unstable
 sample_time_s = 0.006
 """
 

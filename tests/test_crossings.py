@@ -203,6 +203,9 @@ def test_random_discrete_loops_against_eigenvalues_and_dense_evaluation():
     rng = np.random.default_rng(7)
     for _ in range(12):
         n, dt = int(rng.integers(2, 7)), 1e-3
+        # ct.drss draws from numpy's global generator: seed it, or the loops depend on the
+        # tests run before (a loop with a phase of ±π at Nyquist once came up that way)
+        np.random.seed(int(rng.integers(2**31)))
         G = ct.drss(n, 1, 1)
         G = ct.ss(G.A, G.B, G.C, 0.0, dt)
         w = np.linspace(1e-3, np.pi / dt * (1 - 1e-9), 100001)

@@ -69,7 +69,9 @@ def test_corrupt_log_is_an_error_with_its_file_and_line(fleet):
     assert row["status"] == "error"
     path = fleet["root"] / "fleet" / "drives" / bad / "friction.csv"
     assert str(path) in row["error"]
-    assert f"line {truth['corrupt_line']}" in row["error"] and "#VALUE!" in row["error"]
+    # the file's line, and no cell content (messages quote no file content: docs/robustness.md)
+    assert f"line {truth['corrupt_line']}" in row["error"] and "non-numeric" in row["error"]
+    assert "#VALUE!" not in row["error"]
     assert [s for s in fleet["table"]["status"] if s == "error"] == ["error"]
 
 

@@ -47,7 +47,8 @@ def interrupt_run(tmp_path, marker: str, sig: int):
     (out / "identified.json").write_text('{"from": "an earlier run"}\n')
     (out / "notes.txt").write_text("the user's own file\n")
     before, siblings = snapshot(out), sorted(os.listdir(tmp_path))
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    # no analysis cache: a cached bio branch would finish before the marker is ever printed
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", JOINTLAB_CACHE="off")
     proc = subprocess.Popen([sys.executable, "-m", "jointlab.cli", "run", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
