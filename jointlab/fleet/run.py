@@ -36,7 +36,15 @@ DRIVES = "drives"
 #: Dask settings of the local workers: the statistical profiler samples the task thread's
 #: stack every 10 ms and doubles the time of these Python-heavy tasks (measured; for an
 #: external cluster start the workers with DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False)
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 # Dask's nanny sets MALLOC_TRIM_THRESHOLD_, which makes glibc fix its mmap
+                 # threshold at 128 KiB: every large numpy temporary is then a fresh mmap and its
+                 # page faults (the fits ran ~1.6x slower in a worker than in the main process)
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                 # the event-loop health tick (every 20 ms) and the system monitor take the GIL
+                 # from the task thread; a drive takes seconds, so coarser checks cost nothing
+                 "distributed.admin.tick.interval": "500ms",
+                 "distributed.admin.system-monitor.interval": "2s"}
 
 
 def _quiet(_: str) -> None:

@@ -147,7 +147,9 @@ def run_drive(task: DriveTask) -> DriveResult:
             pipeline.check(project, identified=out / "identified.json",
                            json_path=out / "checks.json")
             artifacts = read_artifacts(out)
-            html = render_report(artifacts, command=task.command, title=task.name)
+            # one process per drive: the fleet is parallel across drives, so the report's own
+            # figure pool would only oversubscribe the cores (and a Dask worker cannot fork one)
+            html = render_report(artifacts, command=task.command, title=task.name, workers=1)
         return DriveResult(name=task.name, key=key, status="ok",
                            identified=artifacts["identified"], checks=artifacts["checks"],
                            provenance=_portable(artifacts["provenance"]), report_html=html,
