@@ -23,10 +23,6 @@ STAGES: tuple[StageName, ...] = ("identify", "design", "check", "muscle", "repor
 INERTIA_KINDS = ("idim", "graybox")
 #: ``[drive.params]`` keys that give a rigid axis its inertia
 INERTIA_PARAMS = ("inertia", "J_m")
-#: artifacts each stage writes (removed when the stage is skipped)
-ARTIFACTS: dict[str, tuple[str, ...]] = {
-    "identify": ("identified.json", "provenance.json"), "design": ("design.json",),
-    "check": ("checks.json", "checks.xml"), "muscle": ("muscle.json",), "report": ()}
 
 _WHAT = {"friction_steps": "friction", "gearbox_clamp": "gearbox stiffness",
          "stiffness": "spring stiffness", "elastomer": "elastomer coupling (ECM)",
@@ -141,8 +137,6 @@ def plan(project) -> StagePlan:
 
 
 def write(plan_: StagePlan, out: Path) -> Path:
-    """``out/stages.json``, after removing what skipped stages left from an earlier run."""
-    for stage in plan_.skipped:
-        for name in ARTIFACTS[stage.name]:
-            (Path(out) / name).unlink(missing_ok=True)
+    """``out/stages.json``. What skipped stages left from an earlier run is removed when the
+    run's transaction commits (:data:`jointlab.transaction.RUN_ARTIFACTS`)."""
     return write_json(Path(out) / "stages.json", plan_.to_dict())
