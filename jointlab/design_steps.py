@@ -271,12 +271,11 @@ def _reusable_rows(design_data: Any, inputs: dict, fw: dict) -> list[dict] | Non
 
 def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> list[dict]:
     rows: list[dict] = []
+    sp, tq = _check_gains(model, sspec, tspec, fw_s, fw_t)
     progress("check: speed loop")
-    sp = _pi(fw_s, PIGains(0, 0)) if fw_s else design_speed(model, spec=sspec)
     rows += _rows("speed", evaluate_speed(model, sp, spec=sspec, with_report=False),
                   "firmware" if fw_s else "designed")
     progress("check: torque loop")
-    tq = _pi(fw_t, PIGains(0, 0)) if fw_t else design_torque(model, sp, spec=tspec)
     rows += _rows("torque", evaluate_torque(model, sp, tq, spec=tspec, speed_spec=sspec,
                                             with_report=False),
                   "firmware" if fw_t else "designed")
