@@ -41,9 +41,9 @@ from design.plant import (
     intrinsic_impedance,
     outer_closed_loop,
 )
-from design.stability import json_plain
 from sysid.errors import DataError
 from sysid.models import DriveModel
+from sysid.serial import plain
 
 __all__ = ["ImpedanceResult", "impedance_analysis", "impedance_magnitude", "ecm_impedance"]
 
@@ -85,7 +85,7 @@ class ImpedanceResult:
     stiffness_bound_note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return json_plain({
+        return plain({
             "omega": self.omega, "intrinsic": self.intrinsic, "elastomer": self.elastomer,
             "output_inertia": self.output_inertia, "pd_min": self.pd_min, "pd_max": self.pd_max,
             "pd_grid": [{"k_p": a, "d_p": b, "stable": c} for a, b, c in self.pd_grid],

@@ -47,8 +47,8 @@ import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
 from design.realisation import balance, tf_realisation
-from design.stability import json_plain
 from sysid.errors import DataError
+from sysid.serial import plain
 
 __all__ = [
     "AxisPole",
@@ -93,8 +93,8 @@ class AxisPole:
     ok: bool
 
     def to_dict(self) -> dict[str, Any]:
-        return {"pole": json_plain(self.pole), "multiplicity": self.multiplicity,
-                "residue": json_plain(self.residue), "ok": self.ok}
+        return {"pole": plain(self.pole), "multiplicity": self.multiplicity,
+                "residue": plain(self.residue), "ok": self.ok}
 
 
 @dataclass(frozen=True)
@@ -132,15 +132,15 @@ class PassivityResult:
         return {
             "passive": self.passive, "failed_condition": self.failed_condition,
             "failed_conditions": list(self.failed_conditions), "reasons": list(self.reasons),
-            "rhp_poles": json_plain(self.rhp_poles),
+            "rhp_poles": plain(self.rhp_poles),
             "imaginary_axis_poles": [p.to_dict() for p in self.imaginary_axis_poles],
             "relative_degree": self.relative_degree,
-            "min_real_part": json_plain(self.min_real_part),
-            "omega_at_min_rad_s": json_plain(self.omega_at_min_rad_s),
-            "real_part_roots_rad_s": json_plain(self.real_part_roots_rad_s),
-            "negative_bands_rad_s": json_plain(self.negative_bands_rad_s),
+            "min_real_part": plain(self.min_real_part),
+            "omega_at_min_rad_s": plain(self.omega_at_min_rad_s),
+            "real_part_roots_rad_s": plain(self.real_part_roots_rad_s),
+            "negative_bands_rad_s": plain(self.negative_bands_rad_s),
             "lossless": self.lossless,
-            "grid_min_real_part": json_plain(self.grid_min_real_part),
+            "grid_min_real_part": plain(self.grid_min_real_part),
             "grid_agrees": self.grid_agrees,
         }
 
@@ -157,9 +157,9 @@ class ImpedanceResponse:
     imag: np.ndarray
 
     def to_dict(self) -> dict[str, Any]:
-        return {"omega": json_plain(self.omega), "magnitude": json_plain(self.magnitude),
-                "phase_deg": json_plain(self.phase_deg), "real": json_plain(self.real),
-                "imag": json_plain(self.imag)}
+        return {"omega": plain(self.omega), "magnitude": plain(self.magnitude),
+                "phase_deg": plain(self.phase_deg), "real": plain(self.real),
+                "imag": plain(self.imag)}
 
 
 def impedance_frequency_response(Z: Any, omega: Any) -> ImpedanceResponse:

@@ -41,8 +41,9 @@ from design.loops import (
     zoh_with_speed_estimate,
 )
 from design.plant import PIGains
-from design.stability import LoopVerdict, SpecCheck, analyse_loop, check_spec, json_plain
+from design.stability import LoopVerdict, SpecCheck, analyse_loop, check_spec
 from sysid.errors import DataError
+from sysid.serial import plain
 
 __all__ = ["RigidAxis", "RigidSpec", "RigidDesign", "speed_loops", "position_loops",
            "design_speed_pi", "design_position_p", "evaluate_speed", "evaluate_position",
@@ -121,7 +122,7 @@ class RigidSpec:
                             f"(speed_zero_ratio > 1), got {self.speed_zero_ratio!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        return json_plain(dict(self.__dict__))
+        return plain(dict(self.__dict__))
 
 
 # ---------------------------------------------------------------------------------------------

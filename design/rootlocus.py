@@ -21,8 +21,8 @@ import control as ct
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from design.stability import json_plain
 from sysid.errors import DataError
+from sysid.serial import plain
 
 __all__ = ["RootLocus", "root_locus", "forbidden_real_part"]
 
@@ -45,11 +45,11 @@ class RootLocus:
     open_loop_zeros: np.ndarray
 
     def to_dict(self) -> dict[str, Any]:
-        return {"gains": json_plain(self.gains),
-                "branches_real": json_plain(self.branches.real),
-                "branches_imag": json_plain(self.branches.imag),
-                "open_loop_poles": json_plain(self.open_loop_poles),
-                "open_loop_zeros": json_plain(self.open_loop_zeros)}
+        return {"gains": plain(self.gains),
+                "branches_real": plain(self.branches.real),
+                "branches_imag": plain(self.branches.imag),
+                "open_loop_poles": plain(self.open_loop_poles),
+                "open_loop_zeros": plain(self.open_loop_zeros)}
 
 
 def root_locus(L: Any, *, gains: Any) -> RootLocus:

@@ -37,8 +37,8 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
-from design.stability import json_plain
 from sysid.errors import DataError
+from sysid.serial import plain
 
 __all__ = [
     "RouthSpecialCase",
@@ -66,7 +66,7 @@ class RouthSpecialCase:
     auxiliary: tuple[float, ...] | None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "power": self.power, "auxiliary": json_plain(self.auxiliary)}
+        return {"kind": self.kind, "power": self.power, "auxiliary": plain(self.auxiliary)}
 
 
 @dataclass(frozen=True)
@@ -107,11 +107,11 @@ class RouthTable:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "coefficients": json_plain(self.coefficients), "degree": self.degree,
-            "powers": list(self.powers), "rows": json_plain(self.rows),
-            "first_column": json_plain(self.first_column), "sign_changes": self.sign_changes,
+            "coefficients": plain(self.coefficients), "degree": self.degree,
+            "powers": list(self.powers), "rows": plain(self.rows),
+            "first_column": plain(self.first_column), "sign_changes": self.sign_changes,
             "rhp_roots": self.rhp_roots,
-            "imaginary_axis_roots": json_plain(self.imaginary_axis_roots),
+            "imaginary_axis_roots": plain(self.imaginary_axis_roots),
             "status": self.status, "stable": self.stable, "marginal": self.marginal,
             "special_cases": [c.to_dict() for c in self.special_cases],
             "epsilon": self.epsilon, "epsilon_consistent": self.epsilon_consistent,
@@ -347,13 +347,13 @@ class StabilityRegion:
         return bool(np.all(self.cross_check))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"k": json_plain(self.k), "i_upper": json_plain(self.i_upper),
-                "status": list(self.status), "contiguous": json_plain(self.contiguous),
-                "cross_check": json_plain(self.cross_check),
-                "max_real_part_at_boundary": json_plain(self.max_real_part_at_boundary),
+        return {"k": plain(self.k), "i_upper": plain(self.i_upper),
+                "status": list(self.status), "contiguous": plain(self.contiguous),
+                "cross_check": plain(self.cross_check),
+                "max_real_part_at_boundary": plain(self.max_real_part_at_boundary),
                 "i_min": self.i_min, "i_max": self.i_max,
-                "intervals": json_plain(self.intervals),
-                "routh_agrees": json_plain(self.routh_agrees),
+                "intervals": plain(self.intervals),
+                "routh_agrees": plain(self.routh_agrees),
                 "all_cross_checks_pass": self.all_cross_checks_pass}
 
 

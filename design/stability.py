@@ -51,6 +51,7 @@ from design.realisation import (
     tf_realisation,
 )
 from sysid.errors import DataError, SolverError
+from sysid.serial import plain
 
 __all__ = [
     "GainCrossover",
@@ -63,7 +64,6 @@ __all__ = [
     "check_spec",
     "classify_poles",
     "closed_loop_poles",
-    "json_plain",
     "step_metrics",
 ]
 
@@ -74,42 +74,8 @@ _STEP_BLOCK = 4096
 _AXIS_SNAP = 1e-9
 
 
-# ---------------------------------------------------------------------------------------------
-# JSON-plain conversion
-# ---------------------------------------------------------------------------------------------
-def json_plain(value: Any) -> Any:
-    """Convert ``value`` to JSON-plain python values.
-
-    Complex numbers become ``[re, im]``; ``inf``/``-inf`` become the strings ``"inf"``/``"-inf"``;
-    NaN becomes ``None``; numpy scalars and arrays become python numbers and lists; objects with a
-    ``to_dict`` method are converted with it.
-    """
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return v
-    if isinstance(value, (complex, np.complexfloating)):
-        return [json_plain(float(value.real)), json_plain(float(value.imag))]
-    if hasattr(value, "to_dict"):
-        return value.to_dict()
-    if isinstance(value, dict):
-        return {str(k): json_plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [json_plain(v) for v in value]
-    raise TypeError(f"cannot convert {type(value).__name__} to JSON")
-
-
 def _dataclass_dict(obj: Any) -> dict[str, Any]:
-    return {f.name: json_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -640,8 +606,8 @@ class SpecCheck:
     note: str
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self.kind, "required": json_plain(self.required),
-                "achieved": json_plain(self.achieved), "pass": bool(self.passed),
+        return {"name": self.name, "kind": self.kind, "required": plain(self.required),
+                "achieved": plain(self.achieved), "pass": bool(self.passed),
                 "unit": self.unit, "note": self.note}
 
 

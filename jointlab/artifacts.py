@@ -10,7 +10,7 @@ from typing import Any
 
 from sysid.errors import ArtifactError
 from sysid.files import read_bytes
-from sysid.results import plain
+from sysid.serial import plain
 
 
 def write_text(path: str | Path, text: str) -> Path:

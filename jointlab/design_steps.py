@@ -28,7 +28,7 @@ from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
 from sysid.errors import ArtifactError, ProjectError
 from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
-from sysid.results import plain
+from sysid.serial import plain
 
 _ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
 _DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")

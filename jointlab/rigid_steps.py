@@ -196,6 +196,6 @@ def check_rows(project, *, identified, design_data=None, progress=_quiet
 def _plain(value):
     import json
 
-    from sysid.results import plain
+    from sysid.serial import plain
 
     return json.loads(json.dumps(plain(value), allow_nan=False))

@@ -26,7 +26,7 @@ from design.plant import DEFAULT_OPTIONS, PIGains
 from design.robust import linearised, montecarlo, worstcase
 from design.robust.loops import LoopSetup, evaluate
 from design.robust.uncertainty import uncertain_model
-from design.stability import json_plain
+from sysid.serial import plain
 
 #: the box half-width of the identified parameters, in standard deviations (log scale)
 BOX_SIGMA = 3.0
@@ -197,11 +197,11 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
             bound, method = _wc_bound(r, wc, ks, setup)
         else:
             bound, method = _mc_bound(r, x, c), f"monte_carlo(n={options.samples}, c={c:g})"
-        new.update(bound=json_plain(bound), p_pass=p_pass, method=method,
+        new.update(bound=plain(bound), p_pass=p_pass, method=method,
                    **{"pass": _bound_passes(r, bound, c)})
         out_rows.append(new)
     data = _artifact(um, lin, mc, wc, ks, box, rows, setup, options)
-    data["checks"] = json_plain(out_rows)
+    data["checks"] = plain(out_rows)
     data["routh_region"] = routh_band(um, setup, mc.values[:24])
     nom = evaluate([um.nominal], setup, bode=_BODE)
     for key, entry in data["bode"].items():
@@ -234,7 +234,7 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # a k with no stable i: all NaN
         lo, hi = np.nanmin(curves[1:], axis=0), np.nanmax(curves[1:], axis=0)
-    return json_plain({"k": ks, "nominal": curves[0], "band_min": lo,
+    return plain({"k": ks, "nominal": curves[0], "band_min": lo,
                        "band_max": hi, "n_drives": len(rows) - 1,
                        "gains": setup.torque.to_dict()})
 
@@ -286,7 +286,7 @@ def _artifact(um, lin, mc, wc, ks, box, rows, setup, options) -> dict[str, Any]:
             bode[f"{loop}.{tag}"] = {"omega": w[:n].tolist(),
                                      **{s: mc.bode[f"{k}.{s}"].tolist() for s in
                                         ("mag_min", "mag_max", "phase_min", "phase_max")}}
-    return json_plain({
+    return plain({
         "confidence": c, "mode": "worst_case" if options.worst_case else "confidence",
         "uncertainty": um.to_dict(),
         "monte_carlo": {"samples": options.samples, "seed": options.seed,

@@ -66,7 +66,7 @@ def muscle_task(config, key: bytes) -> dict:
     """The muscle analyses, content-keyed on the muscle file's bytes (:mod:`jointlab.cache`)."""
     from design.muscle.analysis import run_muscle_analyses
     from jointlab.cache import cached
-    from sysid.results import plain
+    from sysid.serial import plain
 
     return cached("muscle", key,
                   lambda: plain(run_muscle_analyses(config, progress=stderr_progress).to_dict()))
@@ -76,7 +76,7 @@ def bio_task() -> dict:
     """The bio-inspired analyses: they depend on the code only (:mod:`jointlab.cache`)."""
     from design.bio.analysis import run_bio_analyses
     from jointlab.cache import cached
-    from sysid.results import plain
+    from sysid.serial import plain
 
     return cached("bio", b"", lambda: plain(run_bio_analyses(progress=stderr_progress).to_dict()))
 

@@ -38,7 +38,8 @@ import numpy as np
 from sysid.data import Log
 from sysid.errors import DataError
 from sysid.idim import process_axis
-from sysid.results import FitResult, plain
+from sysid.results import FitResult
+from sysid.serial import plain
 
 __all__ = ["EMPSSimulation", "EMPS_GTAU", "EMPS_KP", "EMPS_KV", "PUBLISHED_SIMULATION_ERRORS",
            "relative_error_percent", "simulate_emps"]

@@ -45,7 +45,7 @@ from scipy import optimize, stats
 from sysid.data import Log
 from sysid.errors import DataError, NotFittedError, SolverError, UnitError
 from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, identifiability
-from sysid.results import plain as _plain
+from sysid.serial import plain as _plain
 from sysid.units import hint_problem, scale_to_si
 
 MODELS = ("viscous", "coulomb_viscous", "coulomb_viscous_asym", "stribeck")

@@ -35,7 +35,7 @@ from sysid.results import (
     identifiability,
     newey_west_covariance,
 )
-from sysid.results import plain as _plain
+from sysid.serial import plain as _plain
 
 MODELS = ("linear", "cubic")
 #: sign constraint: the (initial) stiffness is positive; the cubic term may soften or stiffen

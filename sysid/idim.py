@@ -39,7 +39,8 @@ import numpy as np
 
 from sysid.data import Log
 from sysid.errors import DataError, NotFittedError
-from sysid.results import FitResult, Param, fit_percent, identifiability, plain
+from sysid.results import FitResult, Param, fit_percent, identifiability
+from sysid.serial import plain
 from sysid.signal import butter_filtfilt, decimate_matlab, diffcent
 
 __all__ = ["IDIMFit", "ProcessedAxis", "MODELS", "process_axis", "regressor"]

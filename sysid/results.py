@@ -15,31 +15,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sysid.errors import WorkbenchError
+from sysid.serial import plain
 
 #: |correlation| above which two parameters are reported as practically not separable
 CORRELATION_LIMIT = 0.95
 #: relative standard error above which a parameter is reported as poorly determined
 RELATIVE_STDERR_LIMIT = 0.5
-
-
-def plain(value):
-    """JSON-plain copy of ``value``: numpy scalars/arrays to floats/lists, NaN/inf to None."""
-    if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, list | tuple):
-        return [plain(v) for v in value]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, complex | np.complexfloating):
-        return [plain(value.real), plain(value.imag)]
-    return value
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:

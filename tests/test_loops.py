@@ -240,9 +240,9 @@ def test_freqresp_equals_python_control():
 def test_fig_5_13_in_the_report_equals_the_recomputed_pair():
     """evaluate_torque reuses its own verdicts for the 'nominal' row of Fig. 5.13; the rows
     equal fig_5_13_pair's, which recomputes every loop."""
-    from design.stability import json_plain
+    from sysid.serial import plain
 
     r = evaluate_torque(M, SPEED, TORQUE)
     i_up = r.report["routh"]["i_upper_at_k"]
-    assert json_plain(r.report["fig_5_13"]) == json_plain(
+    assert plain(r.report["fig_5_13"]) == plain(
         fig_5_13_pair(M, SPEED, TORQUE, i_upper=i_up))

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.results import plain  # the one JSON-plain converter; the bio modules import it here
+from sysid.serial import plain  # the one JSON-plain converter; the bio modules import it here
 
 #: Points kept per time series in the JSON artifacts.
 MAX_POINTS = 400

@@ -44,7 +44,7 @@ from design.muscle.optimal import (
     torque_edges,
 )
 from design.muscle.spline_fit import fit_all
-from sysid.results import plain as _plain
+from sysid.serial import plain as _plain
 
 
 @dataclass(frozen=True)
