@@ -51,10 +51,10 @@ from design.stability import (
     SpecCheck,
     analyse_loop,
     check_spec,
-    json_plain,
 )
 from sysid.errors import DataError, ProjectError
 from sysid.models import ECM, DriveModel
+from sysid.serial import plain
 from sysid.simulate import zoh
 
 __all__ = [
@@ -217,7 +217,7 @@ class SpeedSpec:
             "zero_rad_s", "sample_time_s", "max_speed_rad_s", "speed_step_rad_s")})
 
     def to_dict(self) -> dict[str, Any]:
-        return json_plain(self.__dict__)
+        return plain(self.__dict__)
 
 
 @dataclass(frozen=True)
@@ -247,7 +247,7 @@ class TorqueSpec:
         return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
-        return json_plain(self.__dict__)
+        return plain(self.__dict__)
 
 
 @dataclass(frozen=True)
@@ -269,7 +269,7 @@ class PositionSpec:
                    sample_time_s=float(table.get("sample_time_s", d.sample_time_s)))
 
     def to_dict(self) -> dict[str, Any]:
-        return json_plain(self.__dict__)
+        return plain(self.__dict__)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -315,13 +315,13 @@ class LoopResult:
     def to_dict(self) -> dict[str, Any]:
         vc, vd = self.verdict_continuous, self.verdict_discrete
         return {
-            "loop": self.loop, "source": self.source, "gains": json_plain(dict(self.gains)),
-            "plant": json_plain(dict(self.plant)), "open_loop": json_plain(dict(self.open_loop)),
-            "closed_loop_poles": {"continuous": json_plain(vc.closed_loop_poles),
-                                  "discrete": json_plain(vd.closed_loop_poles)},
+            "loop": self.loop, "source": self.source, "gains": plain(dict(self.gains)),
+            "plant": plain(dict(self.plant)), "open_loop": plain(dict(self.open_loop)),
+            "closed_loop_poles": {"continuous": plain(vc.closed_loop_poles),
+                                  "discrete": plain(vd.closed_loop_poles)},
             "verdict": {"continuous": vc.to_dict(), "discrete": vd.to_dict()},
             "specs": [s.to_dict() for s in self.specs], "passed": self.passed,
-            "report": json_plain(dict(self.report)),
+            "report": plain(dict(self.report)),
         }
 
 
@@ -646,7 +646,7 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
     j = int(np.flatnonzero(np.isclose(region.k, gains.k))[0])
     return {"characteristic_polynomial": [float(c) for c in char(gains.k, gains.i)],
             "degree": int(len(char(gains.k, gains.i)) - 1), "table": table.to_dict(),
-            "region": region.to_dict(), "i_upper_at_k": json_plain(region.i_upper[j]),
+            "region": region.to_dict(), "i_upper_at_k": plain(region.i_upper[j]),
             "eigenvalues_max_real": float(np.max(eig.real)),
             "eigenvalues_agree": bool((np.max(eig.real) < 0) == table.stable),
             "plant": state_space_dict(G, inputs=["omega_ref"], outputs=["tau_hat"])
@@ -788,11 +788,11 @@ class PositionResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"loop": "position", "source": self.source,
-                "gains": json_plain(dict(self.gains)) if self.gains else None,
-                "k_p": list(self.k_p), "d_p": list(self.d_p), "stable": json_plain(self.stable),
-                "max_real_part": json_plain(self.max_real_part), "closed_loop_order": self.order,
-                "stable_discrete": json_plain(self.stable_discrete),
-                "spectral_radius_discrete": json_plain(self.spectral_radius_discrete),
+                "gains": plain(dict(self.gains)) if self.gains else None,
+                "k_p": list(self.k_p), "d_p": list(self.d_p), "stable": plain(self.stable),
+                "max_real_part": plain(self.max_real_part), "closed_loop_order": self.order,
+                "stable_discrete": plain(self.stable_discrete),
+                "spectral_radius_discrete": plain(self.spectral_radius_discrete),
                 "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
                 "period_discrete_s": self.period_discrete_s,
                 "specs": [s.to_dict() for s in self.specs], "passed": self.passed}
