@@ -36,7 +36,7 @@ def _umask() -> int:
 
 
 def write_json(path: str | Path, data: Any) -> Path:
-    """JSON-plain ``data`` (numpy values converted, NaN/inf as null) written atomically."""
+    """``data`` written atomically as JSON under the one rule of :func:`sysid.serial.plain`."""
     return write_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
 
 

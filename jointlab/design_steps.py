@@ -39,7 +39,7 @@ def _quiet(_: str) -> None:
     pass
 
 
-def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel, dict]:
+def drive_model_for_design(project, identified) -> tuple[DriveModel, dict]:
     """The DriveModel the design uses and where each parameter came from.
 
     Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
@@ -69,24 +69,12 @@ def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel
     for k, v in project.drive.params.items():
         if k in values:
             values[k], sources[k] = float(v), "project"
-    for exp_name, entry in (identified or {}).items():
-        if not isinstance(entry, dict) or "selected" not in entry:
-            continue
-        sel = entry["selected"]
-        name = sel.get("model") if isinstance(sel, dict) else sel
-        model_entry = entry.get("models", {}).get(name)
-        if not isinstance(model_entry, dict):
-            raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
-                                f"{name!r}, which is not among its models")
-        from jointlab.rigid_steps import with_direction_means
+    from jointlab.rigid_steps import with_direction_means
 
-        params = with_direction_means(model_entry.get("params", {}))
-        for k, p in params.items():
+    for exp_name, exp in (identified.items() if identified is not None else ()):
+        for k, v in with_direction_means(exp.selected_fit.values).items():
             key = "k_fs" if k in ("k_fs", "k_fs1") else k
-            if key in values:
-                v = p.get("value") if isinstance(p, dict) else p
-                if v is None:
-                    continue
+            if key in values and v is not None:
                 values[key], sources[key] = float(v), f"identified:{exp_name}"
     model = DriveModel(
         N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
@@ -149,17 +137,14 @@ def gain_sources(project) -> dict[str, str]:
     return out
 
 
-def plausibility_rows(identified: dict | None) -> list[dict]:
+def plausibility_rows(identified) -> list[dict]:
     """One failing check row per experiment whose selected fit is marked ``plausible: false``
     (sign, conditioning: sysid.results.plausibility): the gate does not pass on it."""
     rows = []
-    for name, entry in (identified or {}).items():
-        sel = entry["selected"]
-        model = sel["model"] if isinstance(sel, dict) else sel
-        fit = entry["models"][model]
-        if fit.get("plausible", True) is False or entry.get("plausible", True) is False:
-            why = "; ".join(fit.get("plausibility") or entry.get("plausibility") or []) or \
-                "marked implausible"
+    for name, entry in (identified.items() if identified is not None else ()):
+        fit, model = entry.selected_fit, entry.selected.model
+        if not fit.plausible or not entry.plausible:
+            why = "; ".join(fit.plausibility or entry.plausibility) or "marked implausible"
             rows.append({"loop": "identification", "name": f"{name}.plausible",
                          "required": True, "achieved": False, "pass": False, "unit": "",
                          "kind": "plausible fit", "source": f"identified:{name}",

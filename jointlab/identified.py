@@ -15,7 +15,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from sysid.errors import ArtifactError
+from sysid.errors import ArtifactError, WorkbenchError
+from sysid.identified import IdentifiedArtifact
 from sysid.results import sign_ok
 
 #: design parameters and the sign they must have: ">0" or ">=0"
@@ -43,11 +44,19 @@ def selected_model(entry: dict) -> str:
     return sel["model"] if isinstance(sel, dict) else sel
 
 
-def validate_identified(data: Any, project, *, source: str) -> dict:
-    """``data`` if it is a valid identified.json for ``project``, else ArtifactError."""
+def validate_identified(data: Any, project, *, source: str) -> IdentifiedArtifact:
+    """``data`` (identified.json content) read into an :class:`IdentifiedArtifact` if it is a
+    valid identified.json for ``project``, else ArtifactError naming the key."""
     if not isinstance(data, dict):
         raise _fail(source, "the top level", f"is a JSON {type(data).__name__}, expected an "
-                    "object {experiment: entry}")
+                    "object {artifact, version, experiments}")
+    try:  # the kind and format version first: a file of another version is not picked apart
+        IdentifiedArtifact.from_dict({**data, "experiments": {}})
+    except ArtifactError as exc:
+        raise ArtifactError(f"identified file {source}: {exc}") from None
+    if not isinstance(data.get("experiments"), dict):
+        raise _fail(source, "experiments", "must be an object {experiment: entry}")
+    artifact, data = data, data["experiments"]
     experiments = dict(project.experiments)
     for name in data:
         if name not in experiments:
@@ -59,7 +68,11 @@ def validate_identified(data: Any, project, *, source: str) -> dict:
             raise _fail(source, repr(name), f"is missing: the project's experiment {name!r} "
                         "has no entry")
         _check_entry(data[name], name, exp.kind, source)
-    return data
+    try:
+        return IdentifiedArtifact.from_dict(artifact)
+    except (ArtifactError, WorkbenchError) as exc:
+        raise ArtifactError(f"identified file {source}: {exc}; regenerate it with jointlab "
+                            "identify PROJECT") from None
 
 
 def _check_entry(entry: Any, name: str, kind: str, source: str) -> None:

@@ -137,8 +137,12 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
             results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
                 project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
+    from sysid.identified import ExperimentResult, IdentifiedArtifact
+
     write_json(out / "provenance.json", provenance(project, loaded))
-    return write_json(out / "identified.json", {name: results[name] for name in loaded})
+    artifact = IdentifiedArtifact(experiments={name: ExperimentResult.from_dict(results[name])
+                                               for name in loaded})
+    return write_json(out / "identified.json", artifact.to_dict())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -188,7 +192,7 @@ def numerical_failures(what: str):
     return guard(what)
 
 
-def _read_identified(path: str | Path | None, project: Project) -> dict | None:
+def _read_identified(path: str | Path | None, project: Project):
     """A validated identified.json (never silently dropped for the thesis values), or None."""
     from jointlab.identified import validate_identified
 

@@ -27,6 +27,12 @@ def read_artifacts(out: Path) -> dict:
                 raise ArtifactError(f"artifact {path} holds a JSON {type(data).__name__}, "
                                     "expected an object; regenerate it")
             found[name] = data
+    if "identified" in found:  # typed and version-checked; the sections still take the
+        # experiments' JSON until they draw the objects (issue 13, in progress)
+        from sysid.identified import IdentifiedArtifact
+
+        IdentifiedArtifact.from_dict(found["identified"])
+        found["identified"] = found["identified"]["experiments"]
     return found
 
 

@@ -51,16 +51,14 @@ def _directional(params: dict, name: str) -> float | None:
     return None if pos is None or neg is None else 0.5 * (pos + neg)
 
 
-def _selected_params(entry: Any) -> dict:
-    if not isinstance(entry, dict) or "selected" not in entry:
+def _selected_params(identified, name: str) -> dict[str, float]:
+    """The selected fit's values of experiment ``name`` ({} when it was not identified)."""
+    if identified is None or name not in identified.experiments:
         return {}
-    sel = entry["selected"]
-    name = sel.get("model") if isinstance(sel, dict) else sel
-    model = entry.get("models", {}).get(name)
-    return model.get("params", {}) if isinstance(model, dict) else {}
+    return identified[name].selected_fit.values
 
 
-def rigid_axis(project, identified: dict | None) -> tuple[RigidAxis, dict[str, str], float, str]:
+def rigid_axis(project, identified) -> tuple[RigidAxis, dict[str, str], float, str]:
     """The rigid axis, each parameter's source, the sample time and where it came from."""
     why_not = rigid_design_reason(project)
     if why_not:
@@ -80,7 +78,7 @@ def rigid_axis(project, identified: dict | None) -> tuple[RigidAxis, dict[str, s
             values[key], sources[key] = float(prm[name]), "project"
     inertia_exp = None
     for exp in project.experiments.values():
-        params = _selected_params((identified or {}).get(exp.name))
+        params = _selected_params(identified, exp.name)
         if not params:
             continue
         src = f"identified:{exp.name}"
@@ -115,9 +113,9 @@ def _sample_time(project, identified, inertia_exp: str | None) -> tuple[float, s
     if "sample_time_s" in speed:
         return float(speed["sample_time_s"]), "[design.speed].sample_time_s"
     if inertia_exp is not None:
-        entry = (identified or {}).get(inertia_exp, {})
-        if isinstance(entry, dict) and entry.get("sample_time_s"):
-            return float(entry["sample_time_s"]), f"the log of experiment {inertia_exp!r}"
+        dt = identified[inertia_exp].details.get("sample_time_s") if identified else None
+        if dt:
+            return float(dt), f"the log of experiment {inertia_exp!r}"
         exp = project.experiments[inertia_exp]
         log = project.load(exp, exp.files[0])
         return float(log.sample_time), f"the log of experiment {inertia_exp!r}"

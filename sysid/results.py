@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sysid.errors import WorkbenchError
-from sysid.serial import plain
+from sysid.serial import Record, plain
 
 #: |correlation| above which two parameters are reported as practically not separable
 CORRELATION_LIMIT = 0.95
@@ -34,7 +34,7 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
 
 
 @dataclass(frozen=True)
-class Param:
+class Param(Record):
     """One fitted parameter. ``stderr`` is None when it could not be estimated."""
 
     name: str
@@ -59,13 +59,10 @@ class Param:
             return None
         return abs(self.stderr / self.value)
 
-    def to_dict(self) -> dict:
-        return plain({"value": self.value, "stderr": self.stderr, "unit": self.unit,
-                      "lower": self.lower, "upper": self.upper, "at_bound": self.at_bound})
 
 
 @dataclass(frozen=True)
-class FitResult:
+class FitResult(Record):
     """Outcome of one model fit.
 
     ``fit_percent`` maps output names to the NRMSE fit on the estimation data; ``validation`` is a
@@ -114,27 +111,29 @@ class FitResult:
             corr = cov / np.outer(sd, sd)
         return corr
 
+    #: written for readers of the JSON, recomputed from ``covariance`` on reading
+    _derived_keys = frozenset({"correlation"})
+
     def to_dict(self) -> dict:
-        corr = self.correlation
-        return plain({
-            "model": self.model,
-            "params": {p.name: p.to_dict() for p in self.params},
-            "cost": self.cost,
-            "n_samples": self.n_samples,
-            "covariance": self.covariance,
-            "correlation": corr,
-            "fit_percent": dict(self.fit_percent),
-            "residual_rms": dict(self.residual_rms),
-            "status": self.status,
-            "success": self.success,
-            "iterations": self.iterations,
-            "solve_time_s": self.solve_time_s,
-            "diagnostics": list(self.diagnostics),
-            "validation": list(self.validation),
-            "extra": dict(self.extra),
-            "plausible": self.plausible,
-            "plausibility": list(self.plausibility),
-        })
+        """JSON-plain, with ``params`` as ``{name: {value, stderr, unit, ...}}`` and the
+        derived ``correlation``."""
+        out = super().to_dict()
+        out["params"] = {p.name: {k: v for k, v in p.to_dict().items() if k != "name"}
+                         for p in self.params}
+        out["correlation"] = plain(self.correlation)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> FitResult:
+        from sysid.errors import ArtifactError
+
+        params = data.get("params") if isinstance(data, Mapping) else None
+        if not isinstance(params, Mapping):
+            raise ArtifactError("FitResult.params: expected an object {parameter: {value, ...}}")
+        body = dict(data)
+        body["params"] = [{"name": name, **p} if isinstance(p, Mapping) else p
+                          for name, p in params.items()]
+        return super().from_dict(body)
 
     def checked(self, *, rules: Mapping[str, str], jac: np.ndarray | None = None
                 ) -> FitResult:

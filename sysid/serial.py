@@ -135,7 +135,7 @@ def decode(tp: Any, data: Any, *, what: str = "value") -> Any:
         if not isinstance(data, str):
             raise ArtifactError(f"{what}: expected a string, got {data!r}"[:200])
         return data
-    if origin in (tuple, list, Sequence) or tp in (tuple, list):
+    if origin in (tuple, list, Sequence) or tp in (tuple, list, Sequence):
         if not isinstance(data, list):
             raise ArtifactError(f"{what}: expected a list, got {type(data).__name__}")
         if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
@@ -148,7 +148,7 @@ def decode(tp: Any, data: Any, *, what: str = "value") -> Any:
         item = args[0] if args else Any
         seq = [decode(item, v, what=f"{what}[{i}]") for i, v in enumerate(data)]
         return tuple(seq) if (origin is tuple or tp is tuple) else seq
-    if origin in (dict, Mapping) or tp is dict:
+    if origin in (dict, Mapping) or tp in (dict, Mapping):
         if not isinstance(data, dict):
             raise ArtifactError(f"{what}: expected an object, got {type(data).__name__}")
         vt = args[1] if len(args) == 2 else Any
@@ -224,8 +224,9 @@ class Artifact(Record):
             raise ArtifactError(f"{cls.ARTIFACT}.json: expected a JSON object")
         kind, version = data.get("artifact"), data.get("version")
         if kind != cls.ARTIFACT:
-            raise ArtifactError(f"this is not a {cls.ARTIFACT}.json (its artifact field is "
-                                f"{kind!r}); give the {cls.ARTIFACT}.json that jointlab wrote")
+            raise ArtifactError(f"this file is not a jointlab {cls.ARTIFACT}.json (its artifact "
+                                f"field is {kind!r}); give the {cls.ARTIFACT}.json that "
+                                "jointlab wrote")
         if version != cls.VERSION:
             age = "an older" if isinstance(version, int) and version < cls.VERSION else "a newer"
             raise ArtifactError(

@@ -13,13 +13,16 @@ import pytest
 from jointlab.fleet.config import Drift, Limit
 from jointlab.fleet.stats import control_chart, fleet_spread, limit_reason, outliers
 from jointlab.fleet.task import DriveResult
+from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+from sysid.results import FitResult, Param
 
 
 def _drive(name: str, values: dict[str, float], rel_se: dict[str, float]) -> DriveResult:
-    params = {k: {"value": v, "stderr": rel_se[k] * v, "unit": "1"} for k, v in values.items()}
-    ident = {"exp": {"selected": {"model": "m"}, "models": {"m": {"params": params,
-                                                                   "covariance": None}}}}
-    return DriveResult(name=name, key="k", status="ok", identified=ident)
+    params = tuple(Param(k, v, "1", stderr=rel_se[k] * v) for k, v in values.items())
+    ident = IdentifiedArtifact({"exp": ExperimentResult(
+        "friction_steps", {"m": FitResult("m", params, cost=0.0, n_samples=1)},
+        Selection("m", "test"))})
+    return DriveResult(name=name, key="k", status="ok", identified=ident.to_dict())
 
 
 def _fleet(rng, n=14, spread=0.03):

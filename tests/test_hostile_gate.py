@@ -25,14 +25,25 @@ def identified(tmp_path_factory):
     return root, json.loads((root / "out" / "identified.json").read_text())
 
 
+def _experiments(change):
+    """A mutation of identified.json's ``experiments`` object (the rest kept)."""
+    return lambda d: {**d, "experiments": change(d["experiments"])}
+
+
 @pytest.mark.parametrize("mutate,needle", [
     (lambda d: [1, 2], "JSON list"),
-    (lambda d: {"nonexistent": 1, **d}, "'nonexistent'"),
-    (lambda d: {}, "'friction' is missing"),
-    (lambda d: {"friction": {"kind": "friction_steps", "models": 5}}, "friction.selected"),
-    (lambda d: {"friction": {**d["friction"], "models": 5}}, "friction.models"),
-    (lambda d: {"friction": {**d["friction"], "kind": "graybox"}}, "friction.kind"),
-    (lambda d: {"friction": {**d["friction"], "selected": {"model": "magic"}}},
+    (lambda d: {k: v for k, v in d.items() if k != "version"}, "format version None"),
+    (lambda d: {**d, "version": 0}, "an older format"),
+    (lambda d: {**d, "version": 99}, "a newer format"),
+    (lambda d: {**d, "artifact": "design"}, "not a jointlab identified.json"),
+    (_experiments(lambda e: {"nonexistent": 1, **e}), "'nonexistent'"),
+    (_experiments(lambda e: {}), "'friction' is missing"),
+    (_experiments(lambda e: {"friction": {"kind": "friction_steps", "models": 5}}),
+     "friction.selected"),
+    (_experiments(lambda e: {"friction": {**e["friction"], "models": 5}}), "friction.models"),
+    (_experiments(lambda e: {"friction": {**e["friction"], "kind": "graybox"}}),
+     "friction.kind"),
+    (_experiments(lambda e: {"friction": {**e["friction"], "selected": {"model": "magic"}}}),
      "friction.selected.model"),
     (lambda d: _set_value(d, "coulomb_viscous", "F_vs", "0.1"), "F_vs.value"),
     (lambda d: _set_value(d, "coulomb_viscous", "F_vs", -0.5), "violates F_vs >= 0"),
@@ -49,8 +60,8 @@ def test_malformed_or_mismatching_identified_is_exit_2(identified, tmp_path, cap
 
 
 def _set_value(d, model, name, value):
-    d["friction"]["selected"] = {"model": model, "reason": "test"}
-    d["friction"]["models"][model]["params"][name]["value"] = value
+    d["experiments"]["friction"]["selected"] = {"model": model, "reason": "test"}
+    d["experiments"]["friction"]["models"][model]["params"][name]["value"] = value
     return d
 
 
@@ -63,12 +74,12 @@ def test_identified_values_are_used_and_their_source_recorded(identified, tmp_pa
     out = tmp_path / "out"
     assert main(["design", str(proj), "--identified", str(path), "--out", str(out)]) == 0
     design = json.loads((out / "design.json").read_text())
-    sel = data["friction"]["selected"]["model"]
+    sel = data["experiments"]["friction"]["selected"]["model"]
     assert design["identified_from"] == str(path)
     if sel == "coulomb_viscous":
         assert design["parameter_sources"]["F_vs"] == "identified:friction"
         assert design["drive"]["friction"]["F_vs"] == pytest.approx(
-            data["friction"]["models"][sel]["params"]["F_vs"]["value"])
+            data["experiments"]["friction"]["models"][sel]["params"]["F_vs"]["value"])
     assert design["parameter_sources"]["J_m"] == "thesis"
     assert design["gain_sources"]["speed"].startswith("firmware")
     capsys.readouterr()
@@ -96,12 +107,12 @@ def test_implausible_fit_fails_the_check_and_heads_the_report(identified, tmp_pa
     proj = project(tmp_path, extra="")
     proj.write_text(proj.read_text() + GAINS)
     data = json.loads(json.dumps(data))
-    sel = data["friction"]["selected"]["model"]
+    sel = data["experiments"]["friction"]["selected"]["model"]
     why = "the normal matrix JᵀJ has condition number 1e+20 (test)"
-    data["friction"]["models"][sel]["plausible"] = False
-    data["friction"]["models"][sel]["plausibility"] = [why]
-    data["friction"]["plausible"] = False
-    data["friction"]["plausibility"] = [why]
+    data["experiments"]["friction"]["models"][sel]["plausible"] = False
+    data["experiments"]["friction"]["models"][sel]["plausibility"] = [why]
+    data["experiments"]["friction"]["plausible"] = False
+    data["experiments"]["friction"]["plausibility"] = [why]
     path = tmp_path / "identified.json"
     path.write_text(json.dumps(data))
     rc = main(["check", str(proj), "--identified", str(path), "--junit", str(tmp_path / "c.xml")])
@@ -112,7 +123,7 @@ def test_implausible_fit_fails_the_check_and_heads_the_report(identified, tmp_pa
 
     from reports.html import render_report
 
-    html = render_report({"identified": data}, command="test", rendered_at="2026-01-01")
+    html = render_report({"identified": data["experiments"]}, command="test", rendered_at="2026-01-01")
     banner = html.index("physically implausible identification")
     assert 'class="summary fail"' in html[banner - 200:banner]
     assert banner < html.find("Provenance") or html.find("Provenance") < 0

@@ -24,7 +24,7 @@ BUNDLED = REPO / "datasets" / "thesis_drive"
 def identified(tmp_path_factory):
     out = tmp_path_factory.mktemp("identify")
     assert main(["identify", str(BUNDLED / "project.toml"), "--out", str(out)]) == 0
-    return json.loads((out / "identified.json").read_text())
+    return json.loads((out / "identified.json").read_text())["experiments"]
 
 
 def truth(log: str) -> dict:

@@ -444,7 +444,14 @@ class _Project:
 def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
     from jointlab.report_steps import render
 
-    (tmp_path / "identified.json").write_text(json.dumps(artifacts["identified"]))
+    from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+    from sysid.results import FitResult, Param
+
+    fit = FitResult("viscous", (Param("F_vl", 3.5e-4, "N*m*s/rad", stderr=1e-6),), cost=1.0,
+                    n_samples=16)
+    ident = IdentifiedArtifact({"friction": ExperimentResult(
+        "friction_steps", {"viscous": fit}, Selection("viscous", "the only model"))})
+    (tmp_path / "identified.json").write_text(json.dumps(ident.to_dict()))
     (tmp_path / "checks.json").write_text(json.dumps(artifacts["checks"]))
     messages = []
     path = render(_Project(), out=tmp_path, progress=messages.append)

@@ -4,7 +4,6 @@ dense eigenvalue sampling of the box, and the delta method against the Monte Car
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import json
 
@@ -19,6 +18,7 @@ from design.robust.uncertainty import uncertain_model
 from design.stability import analyse_loop
 from jointlab import pipeline
 from jointlab.design_steps import _specs, drive_model_for_design
+from sysid.identified import IdentifiedArtifact
 
 PM = "speed.continuous.phase_margin_deg"
 
@@ -28,7 +28,7 @@ def identified(tmp_path_factory):
     """identified.json of the default project (its bundled logs)."""
     out = tmp_path_factory.mktemp("ident")
     path = pipeline.identify(pipeline.load(None), out=out)
-    return json.loads(path.read_text())
+    return IdentifiedArtifact.from_dict(json.loads(path.read_text()))
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +113,8 @@ def test_unstable_draws_fail_every_number(problem):
 def _scaled(identified, factor, *, free_held=True):
     """identified.json with every standard error × factor; the held J_g, J_l get a small
     standard error instead of their interval (so that all spread scales)."""
-    d = copy.deepcopy(identified)
-    for entry in d.values():
+    d = identified.to_dict()
+    for entry in d["experiments"].values():
         fit = entry["models"][entry["selected"]["model"]]
         held = fit.get("extra", {}).get("held", [])
         for name, p in fit["params"].items():
@@ -124,7 +124,7 @@ def _scaled(identified, factor, *, free_held=True):
                 p["stderr"] *= factor
         if free_held:
             fit.get("extra", {})["held"] = []
-    return d
+    return IdentifiedArtifact.from_dict(d)
 
 
 def _pm_interval(problem, ident, n=120):

@@ -138,10 +138,14 @@ def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
     f = tmp_path / "p.toml"
     f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
                  'file = "m.csv"\n', encoding="utf-8")
-    params = {"F_vd_pos": {"value": 1e-4}, "F_vd_neg": {"value": 3e-4},
-              "F_vs_pos": {"value": 2e-3}, "F_vs_neg": {"value": 4e-3}}
-    ident = {"fr": {"kind": "friction_steps", "selected": {"model": "coulomb_viscous_asym"},
-                    "models": {"coulomb_viscous_asym": {"params": params}}}}
+    from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+    from sysid.results import FitResult, Param
+
+    values = {"F_vd_pos": 1e-4, "F_vd_neg": 3e-4, "F_vs_pos": 2e-3, "F_vs_neg": 4e-3}
+    fit = FitResult("coulomb_viscous_asym", tuple(Param(n, v, "") for n, v in values.items()),
+                    cost=0.0, n_samples=4)
+    ident = IdentifiedArtifact({"fr": ExperimentResult(
+        "friction_steps", {"coulomb_viscous_asym": fit}, Selection("coulomb_viscous_asym", "t"))})
     model, sources = drive_model_for_design(load_project(f), ident)
     assert model.friction.F_vd == pytest.approx(2e-4) and model.friction.F_vs == pytest.approx(3e-3)
     assert sources["F_vd"] == sources["F_vs"] == "identified:fr"

@@ -33,7 +33,9 @@ from typing import Any, Literal
 import numpy as np
 
 from sysid.errors import ArtifactError
+from sysid.identified import IdentifiedArtifact
 from sysid.models import DriveModel, LinearGearbox
+from sysid.results import FitResult
 
 #: the drive-model parameters a check depends on and where they live in a DriveModel
 PARAMETERS = ("J_m", "J_g", "J_l", "d_l", "k1", "k2", "k3", "d1", "d2", "F_vd", "F_vs", "k_fs")
@@ -166,15 +168,11 @@ def with_values(model: DriveModel, values: Mapping[str, float]) -> DriveModel:
     return dataclasses.replace(model, **top)
 
 
-def _selected(identified: Mapping, exp: str) -> dict:
-    entry = identified.get(exp)
-    try:
-        sel = entry["selected"]
-        name = sel.get("model") if isinstance(sel, dict) else sel
-        return entry["models"][name]
-    except (KeyError, TypeError, AttributeError):
-        raise ArtifactError(f"identified.json: experiment {exp!r} has no selected model; "
-                            "rerun jointlab identify") from None
+def _selected(identified: IdentifiedArtifact, exp: str) -> FitResult:
+    if exp not in identified.experiments:
+        raise ArtifactError(f"identified.json: there is no experiment {exp!r}; rerun "
+                            "jointlab identify")
+    return identified[exp].selected_fit
 
 
 def _param_key(params: Mapping, name: str) -> str | None:
@@ -189,10 +187,9 @@ def _finite(x) -> float | None:
 
 
 def uncertain_model(nominal: DriveModel, sources: Mapping[str, str],
-                    identified: Mapping | None, *,
+                    identified: IdentifiedArtifact | None, *,
                     stderr_scale: float = 1.0) -> UncertainModel:
-    """The uncertain model around ``nominal`` from the fits of ``identified`` (identified.json
-    content) that the design used (``sources[name] = "identified:<experiment>"``).
+    """The uncertain model around ``nominal`` from the fits of ``identified`` that the design used (``sources[name] = "identified:<experiment>"``).
     ``stderr_scale`` multiplies every standard error (a what-if; 1 in the gate)."""
     values = {"J_m": nominal.J_m, "J_g": nominal.J_g, "J_l": nominal.J_l, "d_l": nominal.d_l,
               **{k: getattr(nominal.ecm, k) for k in _ECM},
@@ -211,15 +208,15 @@ def uncertain_model(nominal: DriveModel, sources: Mapping[str, str],
             continue
         exp = src.split(":", 1)[1]
         fit = _selected(identified, exp)
-        key = _param_key(fit.get("params", {}), name)
+        key = _param_key(fit.values, name)
         if key is None:
             params.append(UncertainParameter(name, v, "", src, "fixed",
                                              note=f"{exp} fit has no parameter {name!r}"))
             continue
-        p = fit["params"][key]
-        held = name in (fit.get("extra", {}) or {}).get("held", [])
-        se, lo, hi = _finite(p.get("stderr")), _finite(p.get("lower")), _finite(p.get("upper"))
-        unit = str(p.get("unit", ""))
+        p = fit[key]
+        held = name in (fit.extra or {}).get("held", [])
+        se, lo, hi = _finite(p.stderr), _finite(p.lower), _finite(p.upper)
+        unit = p.unit
         if held or se is None:
             why = "held: not identifiable" if held else "no standard error"
             if lo is not None and hi is not None and lo < hi and lo > 0:
@@ -243,15 +240,15 @@ def uncertain_model(nominal: DriveModel, sources: Mapping[str, str],
     return UncertainModel(nominal=nominal, parameters=tuple(params), correlations=correlations)
 
 
-def _correlation(fit: Mapping, names: Sequence[str]) -> np.ndarray:
+def _correlation(fit: FitResult, names: Sequence[str]) -> np.ndarray:
     """The fit's correlation between ``names`` (identity where the covariance is missing)."""
-    keys = list(fit.get("params", {}))
-    cov = fit.get("covariance")
+    keys = [p.name for p in fit.params]
+    cov = fit.covariance
     n = len(names)
-    if not isinstance(cov, list) or len(cov) != len(keys):
+    if cov is None or len(cov) != len(keys):
         return np.eye(n)
-    C = np.array([[math.nan if x is None else float(x) for x in row] for row in cov])
-    idx = [keys.index(_param_key(fit["params"], nm)) for nm in names]
+    C = np.array(cov, float)
+    idx = [keys.index(_param_key(fit.values, nm)) for nm in names]
     S = C[np.ix_(idx, idx)]
     d = np.sqrt(np.diag(S))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -28,6 +28,7 @@ from scipy.special import chdtri
 
 from jointlab.fleet.config import Drift, Fleet, Limit
 from jointlab.fleet.task import DriveResult
+from sysid.identified import IdentifiedArtifact
 
 MAD_SCALE = 1.4826
 #: re-estimations of the fleet centre and spread from the drives within REJECT_SIGMA
@@ -43,12 +44,12 @@ class ParamValue:
 
 
 def drive_params(identified: Mapping) -> dict[str, ParamValue]:
-    """``experiment.param`` -> value of the selected model of every experiment."""
+    """``experiment.param`` -> value of the selected model of every experiment
+    (``identified``: one drive's identified.json content)."""
     out = {}
-    for exp, entry in identified.items():
-        model = entry["models"][entry["selected"]["model"]]
-        for name, p in model["params"].items():
-            out[f"{exp}.{name}"] = ParamValue(float(p["value"]), p.get("stderr"), p["unit"])
+    for exp, entry in IdentifiedArtifact.from_dict(identified).items():
+        for p in entry.selected_fit.params:
+            out[f"{exp}.{p.name}"] = ParamValue(p.value, p.stderr, p.unit)
     return out
 
 
@@ -58,16 +59,15 @@ def drive_covariance(identified: Mapping, names: Sequence[str]) -> np.ndarray:
     n = len(names)
     cov = np.zeros((n, n))
     index = {name: i for i, name in enumerate(names)}
-    for exp, entry in identified.items():
-        model = entry["models"][entry["selected"]["model"]]
-        pnames = list(model["params"])
-        values = np.array([model["params"][p]["value"] for p in pnames], float)
-        se = np.array([model["params"][p]["stderr"] if model["params"][p]["stderr"] is not None
-                       else np.nan for p in pnames], float)
-        full = model.get("covariance")
+    for exp, entry in IdentifiedArtifact.from_dict(identified).items():
+        fit = entry.selected_fit
+        pnames = [p.name for p in fit.params]
+        values = np.array([p.value for p in fit.params], float)
+        se = np.array([np.nan if p.stderr is None else p.stderr for p in fit.params], float)
+        full = fit.covariance
         c = np.diag(se ** 2)
         if full is not None:
-            arr = np.array([[np.nan if x is None else x for x in row] for row in full], float)
+            arr = np.array(full, float)
             if arr.shape == (len(pnames), len(pnames)) and np.allclose(
                     np.sqrt(np.abs(np.diag(arr))), se, rtol=1e-3, equal_nan=True):
                 c = arr

@@ -147,11 +147,13 @@ def run_drive(task: DriveTask) -> DriveResult:
             pipeline.check(project, identified=out / "identified.json",
                            json_path=out / "checks.json")
             artifacts = read_artifacts(out)
+            identified = read_json(out / "identified.json", what="identified")
             # one process per drive: the fleet is parallel across drives, so the report's own
             # figure pool would only oversubscribe the cores (and a Dask worker cannot fork one)
             html = render_report(artifacts, command=task.command, title=task.name, workers=1)
         return DriveResult(name=task.name, key=key, status="ok",
-                           identified=artifacts["identified"], checks=artifacts["checks"],
+                           identified=identified,
+                           checks=artifacts["checks"],
                            provenance=_portable(artifacts["provenance"]), report_html=html,
                            elapsed_s=time.perf_counter() - t0)
     except WorkbenchError as exc:
