@@ -26,7 +26,7 @@ from design.loops import (
 from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
 from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
-from sysid.errors import ArtifactError, ProjectError
+from sysid.errors import ProjectError
 from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
 from sysid.serial import plain
 

@@ -443,7 +443,6 @@ class _Project:
 
 def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
     from jointlab.report_steps import render
-
     from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
     from sysid.results import FitResult, Param
 

@@ -189,7 +189,8 @@ def _finite(x) -> float | None:
 def uncertain_model(nominal: DriveModel, sources: Mapping[str, str],
                     identified: IdentifiedArtifact | None, *,
                     stderr_scale: float = 1.0) -> UncertainModel:
-    """The uncertain model around ``nominal`` from the fits of ``identified`` that the design used (``sources[name] = "identified:<experiment>"``).
+    """The uncertain model around ``nominal`` from the fits of ``identified`` that the design
+    used (``sources[name] = "identified:<experiment>"``).
     ``stderr_scale`` multiplies every standard error (a what-if; 1 in the gate)."""
     values = {"J_m": nominal.J_m, "J_g": nominal.J_g, "J_l": nominal.J_l, "d_l": nominal.d_l,
               **{k: getattr(nominal.ecm, k) for k in _ECM},
