@@ -6,7 +6,8 @@ The public analysis API (``docs/api.md``)::
 """
 
 from design.passivity import PassivityResult, passivity_test
-from design.routh import RouthTable, StabilityRegion, routh_table, stability_region
+from design.routh import RouthTable, routh_table
+from design.routh_region import StabilityRegion, stability_region
 from design.stability import LoopVerdict, analyse_loop
 
 __all__ = [

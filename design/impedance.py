@@ -24,14 +24,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from design.passivity import passivity_test
+from design.passivity import PassivityResult, passivity_test
 from design.plant import (
     DEFAULT_OPTIONS,
     PDGains,
@@ -43,7 +43,7 @@ from design.plant import (
 )
 from sysid.errors import DataError
 from sysid.models import DriveModel
-from sysid.serial import plain
+from sysid.serial import Record, plain
 
 __all__ = ["ImpedanceResult", "impedance_analysis", "impedance_magnitude", "ecm_impedance"]
 
@@ -60,47 +60,38 @@ def impedance_magnitude(Z: ct.TransferFunction, omega: np.ndarray) -> np.ndarray
 
 
 @dataclass(frozen=True)
-class ImpedanceResult:
+class PdGridPoint(Record):
+    """One PD gain pair of the envelope grid and whether its closed loop is stable."""
+
+    k_p: float
+    d_p: float
+    stable: bool
+
+
+@dataclass(frozen=True)
+class ImpedanceResult(Record):
     """Impedance data of Section 5.3.4 (all magnitudes in N·m·s/rad on ``omega`` rad/s)."""
 
-    omega: np.ndarray
-    intrinsic: np.ndarray
-    elastomer: np.ndarray
-    output_inertia: np.ndarray
-    pd_min: np.ndarray
-    pd_max: np.ndarray
-    pd_grid: tuple[tuple[float, float, bool], ...]
+    omega: tuple[float, ...]
+    intrinsic: tuple[float, ...]
+    elastomer: tuple[float, ...]
+    output_inertia: tuple[float, ...]
+    pd_min: tuple[float, ...]
+    pd_max: tuple[float, ...]
+    pd_grid: tuple[PdGridPoint, ...]
     controllable_up_to_rad_s: float | None
     stiffness_bound_k_p: float | None
     stiffness_bound_passive: bool | None
     elastomer_static_stiffness: float
-    passivity_elastomer: dict[str, Any]
-    passivity_intrinsic: dict[str, Any]
-    outer_law: dict[str, Any] | None
+    passivity_elastomer: PassivityResult
+    passivity_intrinsic: PassivityResult
+    outer_law: Mapping[str, Any] | None
     stiffness_bound_ratio_smallest_k_p: float | None = None
     stiffness_bound_ratio_omega_rad_s: float | None = None
     stiffness_bound_best_ratio: float | None = None
     stiffness_bound_best_k_p: float | None = None
-    torque_sensitivity_peak: dict[str, float] | None = None
+    torque_sensitivity_peak: Mapping[str, float] | None = None
     stiffness_bound_note: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return plain({
-            "omega": self.omega, "intrinsic": self.intrinsic, "elastomer": self.elastomer,
-            "output_inertia": self.output_inertia, "pd_min": self.pd_min, "pd_max": self.pd_max,
-            "pd_grid": [{"k_p": a, "d_p": b, "stable": c} for a, b, c in self.pd_grid],
-            "controllable_up_to_rad_s": self.controllable_up_to_rad_s,
-            "stiffness_bound_k_p": self.stiffness_bound_k_p,
-            "stiffness_bound_passive": self.stiffness_bound_passive,
-            "elastomer_static_stiffness": self.elastomer_static_stiffness,
-            "passivity_elastomer": self.passivity_elastomer,
-            "passivity_intrinsic": self.passivity_intrinsic, "outer_law": self.outer_law,
-            "stiffness_bound_ratio_smallest_k_p": self.stiffness_bound_ratio_smallest_k_p,
-            "stiffness_bound_ratio_omega_rad_s": self.stiffness_bound_ratio_omega_rad_s,
-            "stiffness_bound_best_ratio": self.stiffness_bound_best_ratio,
-            "stiffness_bound_best_k_p": self.stiffness_bound_best_k_p,
-            "torque_sensitivity_peak": self.torque_sensitivity_peak,
-            "stiffness_bound_note": self.stiffness_bound_note})
 
 
 def _closed_loop_passivity(model: DriveModel, speed: PIGains, torque: PIGains, outer: Any,
@@ -112,6 +103,10 @@ def _closed_loop_passivity(model: DriveModel, speed: PIGains, torque: PIGains, o
     i, j = W.input_labels.index("tau_l"), W.output_labels.index("omega_l")
     Y = ct.ss(W.A, W.B[:, i:i + 1], -W.C[[j]], -W.D[[j], i:i + 1])
     return passivity_test(Y, admittance=True)
+
+
+def _floats(x: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(x, float).reshape(-1))
 
 
 def _stable_Z(Z: ct.TransferFunction) -> bool:
@@ -187,12 +182,14 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
                "passivity": _closed_loop_passivity(model, speed, torque, outer,
                                                    options).to_dict()}
     return ImpedanceResult(
-        omega=w, intrinsic=impedance_magnitude(Zi, w), elastomer=ze,
-        output_inertia=model.J_l * w, pd_min=zmin, pd_max=zmax, pd_grid=tuple(grid),
+        omega=_floats(w), intrinsic=_floats(impedance_magnitude(Zi, w)), elastomer=_floats(ze),
+        output_inertia=_floats(model.J_l * w), pd_min=_floats(zmin), pd_max=_floats(zmax),
+        pd_grid=tuple(PdGridPoint(k_p=float(a), d_p=float(b), stable=bool(c))
+                      for a, b, c in grid),
         controllable_up_to_rad_s=ctrl, stiffness_bound_k_p=bound,
         stiffness_bound_passive=passive, elastomer_static_stiffness=model.ecm.static_stiffness,
-        passivity_elastomer=passivity_test(Ze).to_dict(),
-        passivity_intrinsic=passivity_test(Zi).to_dict(), outer_law=law,
+        passivity_elastomer=passivity_test(Ze),
+        passivity_intrinsic=passivity_test(Zi), outer_law=plain(law),
         stiffness_bound_ratio_smallest_k_p=worst[0][1] if worst else None,
         stiffness_bound_ratio_omega_rad_s=worst[0][2] if worst else None,
         stiffness_bound_best_ratio=best[1] if best else None,
@@ -206,8 +203,8 @@ def _torque_sensitivity_peak(model: DriveModel, speed: PIGains, torque: PIGains,
     """``max |S_tau(j omega)|`` of the clamped-load torque loop ``L = (k + i/s) G_tau`` on a
     dense log grid (40 points per decade, refined by a parabola through the peak's
     neighbours in log omega), with its frequency."""
-    from design.loops import freqresp
     from design.plant import torque_plant
+    from design.responses import freqresp
 
     n = int(40 * math.log10(omega_max / omega_min)) + 2
     w = np.logspace(math.log10(omega_min), math.log10(omega_max), n)

@@ -28,6 +28,13 @@ import control as ct
 import numpy as np
 
 from design.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, drive_block
+from design.sampled import (
+    close_discrete_speed_loop,
+    delay,
+    discrete_ecm,
+    discrete_pi,
+    zoh_with_speed_estimate,
+)
 from sysid.errors import ProjectError
 from sysid.models import DriveModel
 
@@ -44,8 +51,6 @@ def _ratio(T: float, base: float, what: str) -> int:
 
 def _law_with_delay(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, d: int, T: float
                     ) -> tuple[np.ndarray, ...]:
-    from design.loops import delay
-
     s = ct.series(ct.ss(A, B, C, D, T), delay(d, T))
     return tuple(np.atleast_2d(np.asarray(M, float)) for M in (s.A, s.B, s.C, s.D))
 
@@ -80,13 +85,6 @@ def _inner_parts(model: DriveModel, speed: PIGains, torque: PIGains, speed_dt: f
     """The parts that do not depend on the position gains (cached: the range scan evaluates
     81 PD gains on them): the closed 1 ms speed loop, the Tustin ECM and the torque PI with
     its delay, as read-only matrices."""
-    from design.loops import (
-        close_discrete_speed_loop,
-        discrete_ecm,
-        discrete_pi,
-        zoh_with_speed_estimate,
-    )
-
     outs = ("omega_m", "theta_s") + (("theta_l",) if load == "free" else ())
     blk = drive_block(model, load=load, options=options, outputs=outs)
     Hd = zoh_with_speed_estimate(blk, speed_dt, sampled_rows=tuple(range(1, len(outs))))

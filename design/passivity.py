@@ -48,7 +48,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from design.realisation import balance, tf_realisation
 from sysid.errors import DataError
-from sysid.serial import plain
+from sysid.serial import Record, plain
 
 __all__ = [
     "AxisPole",
@@ -84,7 +84,7 @@ def _num_den(Z: Any, what: str = "impedance Z") -> tuple[np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
-class AxisPole:
+class AxisPole(Record):
     """A pole on the imaginary axis: its location, multiplicity, residue and verdict."""
 
     pole: complex
@@ -92,13 +92,10 @@ class AxisPole:
     residue: complex | None
     ok: bool
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"pole": plain(self.pole), "multiplicity": self.multiplicity,
-                "residue": plain(self.residue), "ok": self.ok}
 
 
 @dataclass(frozen=True)
-class PassivityResult:
+class PassivityResult(Record):
     """Result of :func:`passivity_test`.
 
     ``passive`` is True only if (a), (b) and (c) all hold. ``failed_condition`` is the first
@@ -127,22 +124,6 @@ class PassivityResult:
     lossless: bool
     grid_min_real_part: float
     grid_agrees: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "passive": self.passive, "failed_condition": self.failed_condition,
-            "failed_conditions": list(self.failed_conditions), "reasons": list(self.reasons),
-            "rhp_poles": plain(self.rhp_poles),
-            "imaginary_axis_poles": [p.to_dict() for p in self.imaginary_axis_poles],
-            "relative_degree": self.relative_degree,
-            "min_real_part": plain(self.min_real_part),
-            "omega_at_min_rad_s": plain(self.omega_at_min_rad_s),
-            "real_part_roots_rad_s": plain(self.real_part_roots_rad_s),
-            "negative_bands_rad_s": plain(self.negative_bands_rad_s),
-            "lossless": self.lossless,
-            "grid_min_real_part": plain(self.grid_min_real_part),
-            "grid_agrees": self.grid_agrees,
-        }
 
 
 @dataclass(frozen=True)

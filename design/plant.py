@@ -46,6 +46,7 @@ import scipy.signal
 
 from sysid.errors import DataError, ProjectError
 from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.serial import Record
 
 __all__ = [
     "PIGains",
@@ -74,7 +75,7 @@ _DRIVE_OUTPUTS = ("omega_m", "theta_m", "theta_s", "tau_s", "theta_l", "omega_l"
 
 
 @dataclass(frozen=True)
-class PIGains:
+class PIGains(Record):
     """PI gains ``C(s) = k + i/s`` (eqs. 5.10, 5.11); the zero is at ``i/k`` rad/s."""
 
     k: float
@@ -92,12 +93,10 @@ class PIGains:
     def zero_rad_s(self) -> float:
         return self.i / self.k if self.k > 0 else math.inf
 
-    def to_dict(self) -> dict[str, float]:
-        return {"k": self.k, "i": self.i}
 
 
 @dataclass(frozen=True)
-class PDGains:
+class PDGains(Record):
     """Position PD of eq. (5.12): ``tau_des = k_p (theta_ref - theta_l) - d_p omega_l``.
 
     ``k_p`` is the virtual spring (N·m/rad), ``d_p`` the virtual damper (N·m·s/rad).
@@ -114,12 +113,10 @@ class PDGains:
         object.__setattr__(self, "k_p", float(self.k_p))
         object.__setattr__(self, "d_p", float(self.d_p))
 
-    def to_dict(self) -> dict[str, float]:
-        return {"k_p": self.k_p, "d_p": self.d_p}
 
 
 @dataclass(frozen=True)
-class PlantOptions:
+class PlantOptions(Record):
     """How the drive is modelled for the design (docs/design.md, "Plant choices").
 
     ``actuation``: ``"duty"`` (default; the speed-PI output scales the duty cycle, Section
@@ -140,10 +137,6 @@ class PlantOptions:
         if not (math.isfinite(self.J_extra) and self.J_extra >= 0):
             raise DataError(f"J_extra must be finite and >= 0, got {self.J_extra!r}")
 
-    def to_dict(self) -> dict:
-        return {"actuation": self.actuation, "electrics": bool(self.electrics),
-                "friction_compensated": bool(self.friction_compensated),
-                "J_extra": float(self.J_extra)}
 
 
 

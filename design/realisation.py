@@ -12,9 +12,12 @@ function given by a user is converted here, once:
 * :class:`HessenbergResponse` evaluates ``C (xI - A)^-1 B + D`` from an orthogonal Hessenberg
   form ``A = Q H Q^T`` (``scipy.linalg.hessenberg``): the frequency response never goes through
   polynomial coefficients.
-* :func:`state_space_dict` / :func:`state_space_from_dict` are the artifact form of a loop or a
-  plant in ``design.json``: ``A, B, C, D, dt`` and the input/output labels, with ``num``/``den``
-  only when they are well conditioned (``tf_condition`` states how well).
+* :class:`StateSpaceData` (made by :func:`state_space_dict`, read by
+  :func:`state_space_from_dict`) is the artifact form of a loop or a plant in ``design.json``:
+  ``A, B, C, D, dt`` and the input/output labels, with ``num``/``den`` only when they are well
+  conditioned (``tf_condition`` states how well).
+
+May import numpy, scipy, python-control and :mod:`sysid` (errors, serial).
 """
 
 from __future__ import annotations
@@ -30,9 +33,11 @@ import scipy.linalg
 import scipy.signal
 
 from sysid.errors import DataError
+from sysid.serial import Record
 
 __all__ = [
     "HessenbergResponse",
+    "StateSpaceData",
     "balance",
     "boundary_backward_error",
     "state_space_dict",
@@ -198,15 +203,44 @@ class HessenbergResponse:
         return v @ self.c + self.d
 
 
-def state_space_dict(sys: Any, *, inputs: list[str] | None = None,
-                     outputs: list[str] | None = None) -> dict[str, Any]:
+Matrix = tuple[tuple[float, ...], ...]
+
+
+def _matrix(M: Any) -> Matrix:
+    return tuple(tuple(float(v) for v in row) for row in np.atleast_2d(np.asarray(M, float)))
+
+
+@dataclass(frozen=True)
+class StateSpaceData(Record):
     """The artifact form of a SISO loop or plant: the state space as the primary form.
 
-    ``{"A", "B", "C", "D", "dt", "inputs", "outputs", "order", "tf_condition",
-    "tf_well_conditioned", "num", "den"}``; ``num``/``den`` (highest power first, monic
-    denominator) are present only when ``tf_well_conditioned`` (``tf_condition`` <=
-    :data:`TF_COND_MAX`), else None: the coefficients would not determine the roots.
+    ``A, B, C, D`` (rows of floats), ``dt`` (0 for continuous), the input/output labels, the
+    ``order``, and ``num``/``den`` (highest power first, monic denominator) only when
+    ``tf_well_conditioned`` (``tf_condition`` <= :data:`TF_COND_MAX`), else None: the
+    coefficients would not determine the roots.
     """
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    dt: float
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    order: int
+    tf_condition: float
+    tf_well_conditioned: bool
+    num: tuple[float, ...] | None
+    den: tuple[float, ...] | None
+
+    def state_space(self) -> ct.StateSpace:
+        """The ``control.StateSpace`` this data describes."""
+        return state_space_from_dict(self.to_dict())
+
+
+def state_space_dict(sys: Any, *, inputs: list[str] | None = None,
+                     outputs: list[str] | None = None) -> StateSpaceData:
+    """:class:`StateSpaceData` of a SISO loop or plant (its ``to_dict()`` is the JSON form)."""
     ss = sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)
     A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C, ss.D))
     dt = _discrete(ss.dt)
@@ -220,16 +254,18 @@ def state_space_dict(sys: Any, *, inputs: list[str] | None = None,
         nn, dd = nn / dd[0], dd / dd[0]
         nn = np.trim_zeros(np.where(np.abs(nn) < 1e-12 * np.max(np.abs(nn), initial=0.0),
                                     0.0, nn), "f")
-        num, den = [float(v) for v in nn] or [0.0], [float(v) for v in dd]
-    return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
-            "dt": 0.0 if dt is None else dt,
-            "inputs": list(inputs or ss.input_labels), "outputs": list(outputs or ss.output_labels),
-            "order": int(A.shape[0]), "tf_condition": float(cond) if math.isfinite(cond)
-            else "inf", "tf_well_conditioned": ok, "num": num, "den": den}
+        num, den = tuple(float(v) for v in nn) or (0.0,), tuple(float(v) for v in dd)
+    return StateSpaceData(
+        A=_matrix(A) if A.size else (), B=_matrix(B) if B.size else (),
+        C=_matrix(C) if C.size else (), D=_matrix(D),
+        dt=0.0 if dt is None else float(dt),
+        inputs=tuple(inputs or ss.input_labels), outputs=tuple(outputs or ss.output_labels),
+        order=int(A.shape[0]), tf_condition=float(cond), tf_well_conditioned=ok,
+        num=num, den=den)
 
 
 def state_space_from_dict(d: dict[str, Any]) -> ct.StateSpace:
-    """Inverse of :func:`state_space_dict` (a ``control.StateSpace``)."""
+    """A ``control.StateSpace`` from the JSON form of :class:`StateSpaceData`."""
     n = int(d.get("order", len(d["A"])))
     A = np.asarray(d["A"], float).reshape(n, n)
     B = np.asarray(d["B"], float).reshape(n, -1) if n else np.zeros((0, 1))

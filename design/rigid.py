@@ -26,24 +26,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import control as ct
 import numpy as np
 
-from design.loops import (
-    LoopResult,
-    _bode,  # the Bode data of the report, one implementation
-    delay,
-    discrete_pi,
-    freqresp,
-    tf_coefficients,
-    zoh_with_speed_estimate,
-)
+from design.loopresult import CurvesReport, LoopResult, TransferData, VerdictPair
 from design.plant import PIGains
-from design.stability import LoopVerdict, SpecCheck, analyse_loop, check_spec
+from design.responses import BodePair, StepCurve, StepPair, bode_curve, freqresp, tf_coefficients
+from design.sampled import delay, discrete_pi, zoh_with_speed_estimate
+from design.speccheck import SpecCheck, check_spec
+from design.stability import LoopVerdict, analyse_loop
 from sysid.errors import DataError
-from sysid.serial import plain
+from sysid.serial import Record
 
 __all__ = ["RigidAxis", "RigidSpec", "RigidDesign", "speed_loops", "position_loops",
            "design_speed_pi", "design_position_p", "evaluate_speed", "evaluate_position",
@@ -56,7 +51,7 @@ UNITS = {"rotary": {"inertia": "kg·m²", "viscous": "N·m·s/rad", "coulomb": "
 
 
 @dataclass(frozen=True)
-class RigidAxis:
+class RigidAxis(Record):
     """A rigid axis: inertia ``J`` (> 0), viscous friction ``F_v`` (>= 0) and Coulomb friction
     ``F_c`` (>= 0; reported, a constant disturbance in the linearised loop)."""
 
@@ -91,14 +86,15 @@ class RigidAxis:
         blk = self.block()
         return ct.ss(blk.A[:1, :1], blk.B[:1], [[1.0]], [[0.0]])
 
+    _derived_keys: ClassVar[frozenset[str]] = frozenset({"type", "units", "pole_rad_s"})
+
     def to_dict(self) -> dict[str, Any]:
-        return {"type": "rigid", "inertia": self.inertia, "viscous": self.viscous,
-                "coulomb": self.coulomb, "motion": self.motion, "units": UNITS[self.motion],
+        return {"type": "rigid", **super().to_dict(), "units": UNITS[self.motion],
                 "pole_rad_s": self.pole_rad_s}
 
 
 @dataclass(frozen=True)
-class RigidSpec:
+class RigidSpec(Record):
     """Design targets and checks of the rigid loops (``[design.speed]``/``[design.position]``)."""
 
     sample_time_s: float
@@ -120,9 +116,6 @@ class RigidSpec:
         if self.speed_zero_ratio <= 1:
             raise DataError("rigid design: the PI zero must lie below the crossover "
                             f"(speed_zero_ratio > 1), got {self.speed_zero_ratio!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return plain(dict(self.__dict__))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -242,11 +235,10 @@ def _checks(vc: LoopVerdict, vd: LoopVerdict, pm_min: float, gm_min_db: float
     return out
 
 
-def _report(Lc, Ld, vc: LoopVerdict, vd: LoopVerdict, T: float) -> dict[str, Any]:
+def _report(Lc, Ld, vc: LoopVerdict, vd: LoopVerdict, T: float) -> CurvesReport:
     lo = 0.01 * min((g.omega_rad_s for g in vc.gain_crossovers), default=1.0)
     w = np.logspace(math.log10(lo), math.log10(math.pi / T) + 0.3, 300)
-    out: dict[str, Any] = {"bode": {"continuous": _bode(Lc, w), "discrete": _bode(Ld, w)}}
-    step = {}
+    step: dict[str, StepCurve | None] = {"continuous": None, "discrete": None}
     for tag, L, v in (("continuous", Lc, vc), ("discrete", Ld, vd)):
         if v.stable and v.step is not None:
             t_end = 2.0 * max(v.step.settling_time_s, 10 * T)
@@ -255,17 +247,17 @@ def _report(Lc, Ld, vc: LoopVerdict, vd: LoopVerdict, T: float) -> dict[str, Any
                  else np.linspace(0.0, t_end, 300))
             y = np.asarray(ct.step_response(Tcl, T=t).outputs).reshape(-1)
             s = max(1, t.size // 300)
-            step[tag] = {"t": t[::s], "y": y[::s]}
-    if step:
-        out["step"] = step
-    return out
+            step[tag] = StepCurve(t=tuple(float(x) for x in t[::s]),
+                                  y=tuple(float(x) for x in y[::s]))
+    return CurvesReport(bode=BodePair(continuous=bode_curve(Lc, w), discrete=bode_curve(Ld, w)),
+                        step=StepPair(**step) if any(step.values()) else None)
 
 
-def _open_loop(Lc, Ld) -> dict[str, Any]:
+def _open_loop(Lc, Ld) -> dict[str, TransferData]:
     nc, dc = tf_coefficients(Lc)
     nd, dd = tf_coefficients(Ld)
-    return {"continuous": {"num": nc, "den": dc, "dt": 0.0},
-            "discrete": {"num": nd, "den": dd, "dt": float(Ld.dt)}}
+    return {"continuous": TransferData(num=tuple(nc), den=tuple(dc), dt=0.0),
+            "discrete": TransferData(num=tuple(nd), den=tuple(dd), dt=float(Ld.dt))}
 
 
 def evaluate_speed(axis: RigidAxis, gains: PIGains, spec: RigidSpec, *,
@@ -275,12 +267,12 @@ def evaluate_speed(axis: RigidAxis, gains: PIGains, spec: RigidSpec, *,
     vc = analyse_loop(Lc, name="rigid speed (continuous)")
     vd = analyse_loop(Ld, name="rigid speed (discrete)")
     plant = {"name": "G = 1/(J s + F_v)", "input": "u", "output": "omega",
-             "num": [1.0], "den": [axis.inertia, axis.viscous], "dt": spec.sample_time_s,
+             "num": (1.0,), "den": (axis.inertia, axis.viscous), "dt": spec.sample_time_s,
              "delay_samples": spec.delay_samples, "speed_estimate": "backward difference",
              "friction_linearised": "Coulomb friction at a non-zero operating speed: slope 0, "
              f"a constant disturbance of {axis.coulomb:.4g} rejected by the integrator"}
     return LoopResult(loop="rigid_speed", source=source, gains=gains.to_dict(), plant=plant,
-                      open_loop=_open_loop(Lc, Ld), verdict_continuous=vc, verdict_discrete=vd,
+                      open_loop=_open_loop(Lc, Ld), verdict=VerdictPair(continuous=vc, discrete=vd),
                       specs=tuple(_checks(vc, vd, spec.speed_phase_margin_deg,
                                           spec.gain_margin_min_db)),
                       report=_report(Lc, Ld, vc, vd, spec.sample_time_s))
@@ -298,15 +290,15 @@ def evaluate_position(axis: RigidAxis, speed: PIGains, k_p: float, spec: RigidSp
              "output": "theta", "speed_gains": speed.to_dict(), "dt": spec.sample_time_s,
              "delay_samples": spec.delay_samples}
     return LoopResult(loop="rigid_position", source=source, gains={"k_p": float(k_p)},
-                      plant=plant, open_loop=_open_loop(Lc, Ld), verdict_continuous=vc,
-                      verdict_discrete=vd,
+                      plant=plant, open_loop=_open_loop(Lc, Ld),
+                      verdict=VerdictPair(continuous=vc, discrete=vd),
                       specs=tuple(_checks(vc, vd, spec.position_phase_margin_deg,
                                           spec.gain_margin_min_db)),
                       report=_report(Lc, Ld, vc, vd, spec.sample_time_s))
 
 
 @dataclass(frozen=True)
-class RigidDesign:
+class RigidDesign(Record):
     """The rigid axis, the specs, and the speed and position verdicts (designed gains or the
     firmware's given ones)."""
 
@@ -316,8 +308,16 @@ class RigidDesign:
     position: LoopResult
 
     def to_dict(self) -> dict[str, Any]:
-        return {"axis": self.axis.to_dict(), "spec": self.spec.to_dict(),
-                "rigid_speed": self.speed.to_dict(), "rigid_position": self.position.to_dict()}
+        d = super().to_dict()
+        # the loops under the names the report and design.json use for them
+        return {"axis": d["axis"], "spec": d["spec"], "rigid_speed": d["speed"],
+                "rigid_position": d["position"]}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RigidDesign:
+        return super().from_dict({"axis": data.get("axis"), "spec": data.get("spec"),
+                                  "speed": data.get("rigid_speed"),
+                                  "position": data.get("rigid_position")})
 
 
 def design_rigid(axis: RigidAxis, spec: RigidSpec, *,

@@ -2,7 +2,9 @@
 
 Compute only (figures are drawn in ``reports/``): :func:`root_locus` returns the closed-loop
 poles of ``g L`` for a sweep of the loop-gain multiplier ``g`` as branches ordered by
-continuity; :func:`forbidden_real_part` the real-part bound of the forbidden area.
+continuity (:class:`RootLocus`, stored in design.json and drawn by the report as it is);
+:func:`forbidden_real_part` the real-part bound of the forbidden area. May import numpy, scipy,
+python-control and :mod:`sysid`.
 
 Forbidden region. A closed-loop pole ``p`` contributes ``e^{Re(p) t}`` to the step response;
 the 5 % settling time of footnote 6 needs the slowest such term below 5 % at ``t_s``:
@@ -22,7 +24,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from sysid.errors import DataError
-from sysid.serial import plain
+from sysid.serial import Record
 
 __all__ = ["RootLocus", "root_locus", "forbidden_real_part"]
 
@@ -35,21 +37,16 @@ def forbidden_real_part(settling_time_s: float, *, band: float = 0.05) -> float:
 
 
 @dataclass(frozen=True)
-class RootLocus:
+class RootLocus(Record):
     """``branches[j][m]`` is the ``j``-th closed-loop pole at gain multiplier ``gains[m]``
-    (branches matched by nearest continuation); ``open_loop_poles``/``zeros`` of ``L``."""
+    (branches matched by nearest continuation); ``open_loop_poles``/``zeros`` of ``L``; ``dt``
+    the sample time of a discrete loop (None: continuous)."""
 
-    gains: np.ndarray
-    branches: np.ndarray
-    open_loop_poles: np.ndarray
-    open_loop_zeros: np.ndarray
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"gains": plain(self.gains),
-                "branches_real": plain(self.branches.real),
-                "branches_imag": plain(self.branches.imag),
-                "open_loop_poles": plain(self.open_loop_poles),
-                "open_loop_zeros": plain(self.open_loop_zeros)}
+    gains: tuple[float, ...]
+    branches: tuple[tuple[complex, ...], ...]
+    open_loop_poles: tuple[complex, ...]
+    open_loop_zeros: tuple[complex, ...]
+    dt: float | None = None
 
 
 def root_locus(L: Any, *, gains: Any) -> RootLocus:
@@ -72,5 +69,9 @@ def root_locus(L: Any, *, gains: Any) -> RootLocus:
             p = p[col]
         rows.append(p)
         prev = p
-    return RootLocus(gains=g, branches=np.array(rows).T, open_loop_poles=ct.poles(sys),
-                     open_loop_zeros=ct.zeros(sys))
+    branches = np.array(rows).T
+    return RootLocus(gains=tuple(float(x) for x in g),
+                     branches=tuple(tuple(complex(z) for z in b) for b in branches),
+                     open_loop_poles=tuple(complex(z) for z in ct.poles(sys)),
+                     open_loop_zeros=tuple(complex(z) for z in ct.zeros(sys)),
+                     dt=float(sys.dt) if sys.dt not in (None, 0) else None)

@@ -3,8 +3,9 @@
 The thesis checks the seventh-order denominator of the torque loop ``W_tau(s)`` with the
 Routh-Hurwitz criterion and finds that, for a given ``k_tau``, stability limits the integral gain
 ``i_tau`` (Section 5.3.2, Fig. 5.13, Table 5.8). :func:`routh_table` builds the table for any
-real polynomial; :func:`stability_region` returns, for each proportional gain ``k``, the largest
-integral gain ``i`` for which the closed loop is stable, cross-checked against ``np.roots``.
+real polynomial (:class:`RouthTable`), :func:`routh_stable` its verdict alone; the (k, i)
+stability region built on it lives in :mod:`design.routh_region`. May import numpy and
+:mod:`sysid`.
 
 Numerics (see ``docs/stability.md``):
 
@@ -28,31 +29,20 @@ the first column always means a root on or right of the imaginary axis.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-import control as ct
 import numpy as np
-import scipy.linalg
-from scipy.optimize import brentq
 
 from sysid.errors import DataError
-from sysid.serial import plain
+from sysid.serial import Record
 
-__all__ = [
-    "RouthSpecialCase",
-    "RouthTable",
-    "StabilityRegion",
-    "pi_characteristic_polynomial",
-    "routh_stable",
-    "routh_table",
-    "stability_region",
-]
+__all__ = ["RouthSpecialCase", "RouthTable", "routh_stable", "routh_table"]
 
 
 @dataclass(frozen=True)
-class RouthSpecialCase:
+class RouthSpecialCase(Record):
     """A special case met while building the table.
 
     ``kind`` is ``"epsilon"`` (zero first element of the row of power ``power``, replaced by
@@ -65,12 +55,9 @@ class RouthSpecialCase:
     power: int
     auxiliary: tuple[float, ...] | None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "power": self.power, "auxiliary": plain(self.auxiliary)}
-
 
 @dataclass(frozen=True)
-class RouthTable:
+class RouthTable(Record):
     """The Routh array of a polynomial and its verdict.
 
     ``coefficients`` are the input coefficients (highest power first, leading zeros removed);
@@ -105,18 +92,10 @@ class RouthTable:
     def marginal(self) -> bool:
         return self.status == "marginal"
 
+    _derived_keys: ClassVar[frozenset[str]] = frozenset({"stable", "marginal"})
+
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "coefficients": plain(self.coefficients), "degree": self.degree,
-            "powers": list(self.powers), "rows": plain(self.rows),
-            "first_column": plain(self.first_column), "sign_changes": self.sign_changes,
-            "rhp_roots": self.rhp_roots,
-            "imaginary_axis_roots": plain(self.imaginary_axis_roots),
-            "status": self.status, "stable": self.stable, "marginal": self.marginal,
-            "special_cases": [c.to_dict() for c in self.special_cases],
-            "epsilon": self.epsilon, "epsilon_consistent": self.epsilon_consistent,
-            "rhp_roots_from": self.rhp_roots_from,
-        }
+        return {**super().to_dict(), "stable": self.stable, "marginal": self.marginal}
 
 
 def _clean_coeffs(coeffs: Sequence[float], what: str) -> np.ndarray:
@@ -311,52 +290,6 @@ def routh_table(coeffs: Sequence[float], *, epsilon: float = 1e-6,
                       epsilon_consistent=consistent, rhp_roots_from=source)
 
 
-# ---------------------------------------------------------------------------------------------
-# stability region in (k, i)
-# ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class StabilityRegion:
-    """For each ``k[j]`` the stable integral gains ``i`` in ``(i_min, i_max]``.
-
-    ``intervals[j]`` lists every stable interval ``(lo, hi)`` (open; ``hi = i_max`` when the
-    loop is still stable at ``i_max``). ``i_upper[j]`` is the top of the highest one;
-    ``status[j]``: ``"bounded"`` (a boundary below ``i_max``), ``"at_i_max"`` (stable up to
-    ``i_max``), ``"none"`` (no stable ``i``; ``i_upper`` NaN, ``None`` in JSON).
-    ``contiguous[j]`` is False when there are several stable intervals. ``cross_check[j]``:
-    every boundary has the right-most closed-loop eigenvalue on the imaginary axis
-    (``|max Re| <= 1e-6 max(1, |pole|)``), all eigenvalues in the LHP just inside the interval
-    and one in the RHP just outside (relative step 1e-4); True for rows without a boundary.
-    ``max_real_part_at_boundary[j]`` is that right-most real part at ``i_upper`` (NaN without a
-    boundary). ``routh_agrees[j]``: the Routh verdict equals the eigenvalue verdict in every
-    cell of ``i >= 1e-6 i_max`` (None when a plant, not a characteristic polynomial, was given).
-    """
-
-    k: np.ndarray
-    i_upper: np.ndarray
-    status: tuple[str, ...]
-    contiguous: np.ndarray
-    cross_check: np.ndarray
-    max_real_part_at_boundary: np.ndarray
-    i_min: float
-    i_max: float
-    intervals: tuple[tuple[tuple[float, float], ...], ...] = ()
-    routh_agrees: np.ndarray | None = None
-
-    @property
-    def all_cross_checks_pass(self) -> bool:
-        return bool(np.all(self.cross_check))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"k": plain(self.k), "i_upper": plain(self.i_upper),
-                "status": list(self.status), "contiguous": plain(self.contiguous),
-                "cross_check": plain(self.cross_check),
-                "max_real_part_at_boundary": plain(self.max_real_part_at_boundary),
-                "i_min": self.i_min, "i_max": self.i_max,
-                "intervals": plain(self.intervals),
-                "routh_agrees": plain(self.routh_agrees),
-                "all_cross_checks_pass": self.all_cross_checks_pass}
-
-
 def routh_stable(coeffs: Sequence[float], *, zero_tol: float = 1e-10) -> bool:
     """``routh_table(coeffs).stable``, without building the table object.
 
@@ -395,223 +328,3 @@ def routh_stable(coeffs: Sequence[float], *, zero_tol: float = 1e-10) -> bool:
         m = max(abs(x) for x in new)
         a, b = b, ([x / m for x in new] if m > 0 else new)
     return True   # pragma: no cover - the loop returns at i == n
-
-
-def _affine_from_poly(fn: Callable[[float, float], Sequence[float]], k: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """``A(i) = A0 + i A1``: the companion matrix of ``fn(k, i)`` (affine in ``i`` with a
-    leading coefficient that does not depend on ``i``, as for a PI on a proper plant)."""
-    c0 = np.asarray(fn(k, 0.0), dtype=float)
-    c1 = np.asarray(fn(k, 1.0), dtype=float) - c0
-    c2 = np.asarray(fn(k, 2.0), dtype=float) - c0
-    if c0.shape != c1.shape or not np.allclose(c2, 2 * c1, rtol=1e-9, atol=1e-12 * np.max(
-            np.abs(c2), initial=1.0)):
-        raise DataError("char_poly_fn(k, i) must be affine in i (a PI controller's "
-                        "characteristic polynomial)")
-    if c0[0] == 0 or c1[0] != 0:
-        raise DataError("the leading coefficient of char_poly_fn(k, i) must be non-zero and "
-                        "independent of i")
-    n = c0.size - 1
-    A0, A1 = np.zeros((n, n)), np.zeros((n, n))
-    A0[0, :], A1[0, :] = -c0[1:] / c0[0], -c1[1:] / c0[0]
-    A0[1:, :-1] = np.eye(n - 1)
-    return A0, A1
-
-
-def _affine_from_plant(G: Any, k: float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed loop of ``C = k + i/s`` on the plant ``G``, state ``[x; integral of e]``:
-    ``A(i) = A0 + i A1`` with ``alpha = 1/(1 + k D)``."""
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (G.A, G.B, G.C, G.D))
-    d = float(D[0, 0])
-    if abs(1.0 + k * d) <= 1e-12:
-        raise DataError(f"the PI loop is ill-posed at k = {k:g} (1 + k D = 0)")
-    al = 1.0 / (1.0 + k * d)
-    n = A.shape[0]
-    A0, A1 = np.zeros((n + 1, n + 1)), np.zeros((n + 1, n + 1))
-    A0[:n, :n] = A - al * k * (B @ C)
-    A0[n, :n] = -al * C[0]
-    A1[:n, n] = al * B[:, 0]
-    A1[n, n] = -al * d
-    return A0, A1
-
-
-def _crossing_candidates(A0: np.ndarray, A1: np.ndarray) -> np.ndarray:
-    """Gains ``i`` at which two eigenvalues of ``A0 + i A1`` sum to zero (a real eigenvalue
-    through 0 or a pair through the imaginary axis): the real finite eigenvalues of the pencil
-    ``(A0 (+) A0, -(A1 (+) A1))`` of the Kronecker sums. Near-real ones are kept too (a spare
-    candidate only splits a cell)."""
-    n = A0.shape[0]
-    eye = np.eye(n)
-    K0 = np.kron(A0, eye) + np.kron(eye, A0)
-    K1 = np.kron(A1, eye) + np.kron(eye, A1)
-    with np.errstate(all="ignore"):
-        try:
-            lam = scipy.linalg.eigvals(K0, -K1)
-        except (np.linalg.LinAlgError, ValueError):
-            return np.zeros(0)
-    lam = lam[np.isfinite(lam)]
-    lam = lam[np.abs(lam.imag) <= 1e-3 * np.maximum(np.abs(lam), 1e-300)]
-    return np.unique(lam.real[lam.real > 0])
-
-
-def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
-                     i_min: float = 0.0, n_scan: int = 200, rtol: float = 1e-10
-                     ) -> StabilityRegion:
-    """Stable integral gains ``i`` in ``(i_min, i_max]`` of a PI loop for each ``k``.
-
-    ``system`` is the plant ``G`` (a continuous ``control.StateSpace`` or TF, the PI
-    ``k + i/s`` in negative unity feedback; the working form) or a characteristic polynomial
-    ``char_poly_fn(k, i)`` (see :func:`pi_characteristic_polynomial`), which is then realised
-    by its companion matrix and also checked with :func:`routh_stable` in every cell.
-
-    Exact along ``i``: the closed-loop matrix is affine, ``A(i) = A0 + i A1``, so every ``i``
-    where an eigenvalue can cross the imaginary axis is a real eigenvalue of the Kronecker-sum
-    pencil (:func:`_crossing_candidates`, the guardian map of the Hurwitz matrices). Those
-    candidates, plus ``n_scan`` logarithmic points from ``1e-12 i_max`` (``i = 0`` itself puts
-    the controller's integrator on the axis), split ``(i_min, i_max]`` into cells of constant
-    verdict; each cell is classified by its closed-loop eigenvalues and each boundary polished
-    by Brent's method on the right-most real part to ``rtol``.
-    """
-    if not (math.isfinite(i_max) and math.isfinite(i_min) and i_max > i_min >= 0.0):
-        raise DataError(f"need finite 0 <= i_min < i_max, got i_min={i_min!r}, "
-                        f"i_max={i_max!r}")
-    if n_scan < 2:
-        raise DataError(f"n_scan must be at least 2, got {n_scan!r}")
-    ks = np.asarray(k_values, dtype=float).reshape(-1)
-    if ks.size == 0 or not np.all(np.isfinite(ks)):
-        raise DataError(f"k_values must be finite numbers, got {k_values!r}")
-    poly = callable(system) and not isinstance(system, (ct.TransferFunction, ct.StateSpace))
-    if not poly:
-        if not isinstance(system, (ct.TransferFunction, ct.StateSpace)):
-            raise DataError(f"system must be a plant (control.StateSpace or TransferFunction)"
-                            f" or char_poly_fn(k, i), got {type(system).__name__}")
-        if system.ninputs != 1 or system.noutputs != 1 or system.dt not in (None, 0):
-            raise DataError("stability_region needs a continuous SISO plant")
-        G = system if isinstance(system, ct.StateSpace) else _tf_as_ss(system)
-    lo_scan = max(i_min, i_max * 1e-12)
-    scan = np.geomspace(lo_scan, i_max, n_scan)
-    i_up = np.full(ks.size, np.nan)
-    status: list[str] = []
-    contiguous = np.ones(ks.size, dtype=bool)
-    check = np.ones(ks.size, dtype=bool)
-    max_re = np.full(ks.size, np.nan)
-    agrees = np.ones(ks.size, dtype=bool)
-    intervals: list[tuple[tuple[float, float], ...]] = []
-    for j, k in enumerate(ks):
-        A0, A1 = _affine_from_poly(system, float(k)) if poly else _affine_from_plant(G, float(k))
-
-        def re_max(i: float, A0=A0, A1=A1) -> tuple[float, float]:
-            e = np.linalg.eigvals(A0 + i * A1)
-            m = int(np.argmax(e.real))
-            return float(e.real[m]), float(abs(e[m]))
-
-        def stable(i: float, A0=A0, A1=A1) -> bool:
-            # strictly left of the axis by more than the round-off of the eigenvalues
-            # (64 eps ||A||): a pole ~ -c i for small i is resolved down to i ~ 1e-12 i_max
-            M = A0 + i * A1
-            e = np.linalg.eigvals(M)
-            return bool(np.all(e.real < -64 * np.finfo(float).eps * np.linalg.norm(M, 1)))
-
-        cand = _crossing_candidates(A0, A1)
-        pts = np.unique(np.concatenate([[i_min], scan, cand[(cand > i_min) & (cand < i_max)],
-                                        [i_max]]))
-        pts = pts[np.concatenate([[True], np.diff(pts) > 1e-9 * pts[1:]])]
-        mids = np.where(pts[:-1] > 0, np.sqrt(pts[:-1] * pts[1:]), 0.5 * (pts[:-1] + pts[1:]))
-        cell = np.array([stable(float(m)) for m in mids])
-        if i_min == 0.0:
-            # the controller's integrator pole -> 0 as i -> 0+: leading cells whose right-most
-            # eigenvalue is that vanishing pole take the verdict of the first resolved cell
-            lead = 0
-            while lead < cell.size and not cell[lead] and abs(re_max(float(mids[lead]))[0]) \
-                    <= 1e-6 and mids[lead] <= 1e-6 * i_max:
-                lead += 1
-            if 0 < lead < cell.size and cell[lead]:
-                cell[:lead] = True
-        cell_top = np.append(cell[1:], False)
-        if poly:   # Routh's relative cancellation test does not resolve i < 1e-6 i_max
-            agrees[j] = all(routh_stable(system(float(k), float(m))) == c
-                            for m, c in zip(mids, cell, strict=True) if m >= 1e-6 * i_max)
-        bounds: list[tuple[float, float]] = []
-        start = None
-        for c_idx, c in enumerate(cell):
-            if c and start is None:
-                start = float(pts[c_idx]) if c_idx == 0 else _polish_boundary(
-                    re_max, float(mids[c_idx - 1]), float(mids[c_idx]), rtol)
-            if c and not cell_top[c_idx]:
-                end = float(pts[-1]) if c_idx == len(cell) - 1 else _polish_boundary(
-                    re_max, float(mids[c_idx]), float(mids[c_idx + 1]), rtol)
-                bounds.append((start, end))
-                start = None
-        intervals.append(tuple(bounds))
-        if not bounds:
-            status.append("none")
-            continue
-        contiguous[j] = len(bounds) == 1
-        top = bounds[-1][1]
-        i_up[j] = top
-        edges = [b for iv in bounds for b in iv if i_min < b < i_max]
-        ok = True
-        for b in edges:
-            re_b, mag_b = re_max(b)
-            inside = any(lo < b * (1 - 1e-4) < hi or lo < b * (1 + 1e-4) < hi
-                         for lo, hi in bounds)
-            below, above = stable(b * (1 - 1e-4)), stable(b * (1 + 1e-4))
-            ok &= bool(abs(re_b) <= 1e-6 * max(1.0, mag_b) and inside and below != above)
-        check[j] = ok
-        if top >= i_max:
-            status.append("at_i_max")
-        else:
-            status.append("bounded")
-            max_re[j] = re_max(top)[0]
-    return StabilityRegion(k=ks, i_upper=i_up, status=tuple(status), contiguous=contiguous,
-                           cross_check=check, max_real_part_at_boundary=max_re,
-                           i_min=float(i_min), i_max=float(i_max), intervals=tuple(intervals),
-                           routh_agrees=agrees if poly else None)
-
-
-def _polish_boundary(re_max, a: float, b: float, rtol: float) -> float:
-    """The ``i`` in ``[a, b]`` where the right-most eigenvalue crosses the imaginary axis."""
-    fa, fb = re_max(a)[0], re_max(b)[0]
-    if fa == 0.0:
-        return a
-    if fb == 0.0 or fa * fb > 0:
-        return b if fb == 0.0 else 0.5 * (a + b)
-    return float(brentq(lambda x: re_max(x)[0], a, b, xtol=rtol * b, rtol=max(rtol, 1e-15)))
-
-
-def _tf_as_ss(G: Any) -> ct.StateSpace:
-    from design.realisation import tf_realisation
-
-    return tf_realisation(G, what="plant G")[0]
-
-
-def pi_characteristic_polynomial(G: Any) -> Callable[[float, float], np.ndarray]:
-    """``char(k, i)`` of the unity feedback loop of a continuous plant ``G = num/den`` with the
-    PI controller ``C = k + i/s`` (thesis (5.10)/(5.11)): ``den*s + (k*s + i)*num``.
-    """
-    if not isinstance(G, (ct.TransferFunction, ct.StateSpace)):
-        raise DataError(f"G must be a control.TransferFunction, got {type(G).__name__}")
-    if G.ninputs != 1 or G.noutputs != 1:
-        raise DataError("G must be SISO")
-    if G.dt not in (None, 0):
-        raise DataError(f"G must be continuous for the s-domain PI polynomial, got dt={G.dt}; "
-                        f"use design.stability.analyse_loop for discrete loops")
-    tf = ct.tf(G) if isinstance(G, ct.StateSpace) else G
-    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
-    den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")
-    if num.size == 0:
-        num = np.zeros(1)
-    # den*s + (k s + i)*num with the vectors laid out once: the region scans call this a few
-    # thousand times (np.polymul/np.polyadd cost ~0.2 ms a call in their poly1d wrappers)
-    size = max(den.size, num.size) + 1
-    den_s = np.zeros(size)
-    den_s[size - den.size - 1:size - 1] = den
-    n_k = np.zeros(size)
-    n_k[size - num.size - 1:size - 1] = num       # num * s
-    n_i = np.zeros(size)
-    n_i[size - num.size:] = num                   # num * 1
-
-    def char(k: float, i: float) -> np.ndarray:
-        return den_s + (float(k) * n_k + float(i) * n_i)
-
-    return char

@@ -12,18 +12,19 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-from design.impedance import impedance_analysis
-from design.loops import (
-    PositionSpec,
-    SpeedSpec,
-    TorqueSpec,
-    design_speed,
-    design_torque,
-    evaluate_position,
-    evaluate_speed,
-    evaluate_torque,
+from design.artifacts import (
+    CheckInputs,
+    CheckRow,
+    ChecksArtifact,
+    DesignArtifact,
+    LoopDesign,
+    LoopSpecs,
 )
+from design.impedance import impedance_analysis
+from design.loops import design_speed, design_torque, evaluate_speed, evaluate_torque
 from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
+from design.position import evaluate_position
+from design.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
 from sysid.errors import ArtifactError, ProjectError
@@ -114,8 +115,8 @@ def _pd(fw_p: dict | None) -> PDGains | None:
     return PDGains(float(fw_p.get("k_p", 10.0)), float(fw_p.get("d_p", 0.1))) if fw_p else None
 
 
-def check_inputs(project, model: DriveModel) -> dict:
-    """Everything the spec verdicts of ``check`` depend on, JSON-plain: the drive model (after
+def check_inputs(project, model: DriveModel) -> CheckInputs:
+    """Everything the spec verdicts of ``check`` depend on: the drive model (after
     identification), the plant options, the three spec tables and the project's gains, plus
     the jointlab version (the algorithms). design.json stores it as ``check_inputs``; a check
     that is handed that design.json reuses its evaluations only when this matches exactly."""
@@ -126,12 +127,13 @@ def check_inputs(project, model: DriveModel) -> dict:
         ver = version("jointlab")
     except PackageNotFoundError:  # pragma: no cover - the package is installed editable
         ver = "unknown"
-    data = {"jointlab": ver, "drive": model.to_dict(), "plant_options": DEFAULT_OPTIONS.to_dict(),
-            "specs": {"speed": sspec.to_dict(), "torque": tspec.to_dict(),
-                      "position": pspec.to_dict()},
-            "gains": {loop: project.gains(loop) or None
-                      for loop in ("speed", "torque", "position")}}
-    return json.loads(json.dumps(plain(data), allow_nan=False))
+    gains = {}
+    for loop in ("speed", "torque", "position"):
+        g = project.gains(loop)
+        gains[loop] = {k: float(v) for k, v in g.items()} if g else None
+    return CheckInputs(jointlab=ver, drive=json.loads(json.dumps(plain(model.to_dict()))),
+                       plant_options=DEFAULT_OPTIONS,
+                       specs=LoopSpecs(speed=sspec, torque=tspec, position=pspec), gains=gains)
 
 
 def gain_sources(project) -> dict[str, str]:
@@ -149,7 +151,7 @@ def gain_sources(project) -> dict[str, str]:
     return out
 
 
-def plausibility_rows(identified: dict | None) -> list[dict]:
+def plausibility_rows(identified: dict | None) -> list[CheckRow]:
     """One failing check row per experiment whose selected fit is marked ``plausible: false``
     (sign, conditioning: sysid.results.plausibility): the gate does not pass on it."""
     rows = []
@@ -160,16 +162,17 @@ def plausibility_rows(identified: dict | None) -> list[dict]:
         if fit.get("plausible", True) is False or entry.get("plausible", True) is False:
             why = "; ".join(fit.get("plausibility") or entry.get("plausibility") or []) or \
                 "marked implausible"
-            rows.append({"loop": "identification", "name": f"{name}.plausible",
-                         "required": True, "achieved": False, "pass": False, "unit": "",
-                         "kind": "plausible fit", "source": f"identified:{name}",
-                         "note": f"{name} ({model}): {why}"})
+            rows.append(CheckRow(loop="identification", name=f"{name}.plausible",
+                                 required=True, achieved=False, passed=False, unit="",
+                                 kind="plausible fit", source=f"identified:{name}",
+                                 note=f"{name} ({model}): {why}"))
     return rows
 
 
-def design(project, *, identified, progress=_quiet, identified_from: str | None = None) -> dict:
+def design(project, *, identified, progress=_quiet, identified_from: str | None = None
+           ) -> DesignArtifact:
     """Design the speed and torque PI, check the PD ranges and the impedance; the firmware
-    gains of the project (if any) are evaluated too. Returns the design.json content."""
+    gains of the project (if any) are evaluated too. Returns design.json."""
     if project.drive.model == "rigid":  # no cascade: the rigid axis's loops
         from jointlab import rigid_steps
 
@@ -214,32 +217,24 @@ def design(project, *, identified, progress=_quiet, identified_from: str | None 
             model, cascade=Cascade(k_omega=sp_used.k, i_omega=sp_used.i, k_tau=tq_used.k,
                                    i_tau=tq_used.i),
             k_p_range=tuple(pspec.k_p_range), d_p_range=tuple(pspec.d_p_range)).to_dict()
-    out: dict[str, Any] = {
-        "project": project.name, "drive": model.to_dict(), "parameter_sources": sources,
-        "identified": identified is not None, "identified_from": identified_from,
-        "gain_sources": gain_sources(project), "plant_options": DEFAULT_OPTIONS.to_dict(),
-        "speed": {**speed.to_dict(), "firmware": speed_fw.to_dict() if speed_fw else None},
-        "torque": {**torque.to_dict(), "firmware": torque_fw.to_dict() if torque_fw else None},
-        "position": position.to_dict(), "impedance": imp.to_dict(),
-        "impedance_comparison": comparison,
-        "check_inputs": check_inputs(project, model),
-    }
+    out = DesignArtifact(
+        project=project.name, drive=json.loads(json.dumps(plain(model.to_dict()))),
+        parameter_sources=sources, identified=identified is not None,
+        identified_from=identified_from, gain_sources=gain_sources(project),
+        plant_options=DEFAULT_OPTIONS, speed=LoopDesign.of(speed, speed_fw),
+        torque=LoopDesign.of(torque, torque_fw), position=position, impedance=imp,
+        impedance_comparison=None if comparison is None else json.loads(json.dumps(comparison)),
+        check_inputs=check_inputs(project, model))
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out
 
 
-def _rows(loop: str, result, source: str) -> list[dict]:
-    return _spec_rows(loop, [s.to_dict() for s in result.specs], source)
+def _rows(loop: str, result, source: str) -> list[CheckRow]:
+    return [CheckRow.of(loop, s, source) for s in result.specs]
 
 
-def _spec_rows(loop: str, specs: list[dict], source: str) -> list[dict]:
-    """Check rows from SpecCheck.to_dict() entries (fresh, or read back from design.json)."""
-    return [{"loop": loop, "name": s["name"], "required": s["required"],
-             "achieved": s["achieved"], "pass": bool(s["pass"]), "unit": s["unit"],
-             "kind": s["kind"], "source": source, "note": s["note"]} for s in specs]
-
-
-def _reusable_rows(design_data: Any, inputs: dict, fw: dict) -> list[dict] | None:
+def _reusable_rows(design_data: DesignArtifact | None, inputs: CheckInputs, fw: dict
+                   ) -> list[CheckRow] | None:
     """The check rows from a design.json made on the same inputs, or None.
 
     design.json holds every evaluation ``check`` needs: the speed and torque loops with the
@@ -248,29 +243,24 @@ def _reusable_rows(design_data: Any, inputs: dict, fw: dict) -> list[dict] | Non
     position loop evaluated on the gains the check uses. Anything missing or different
     (another model, spec, gain or jointlab version) means None: recompute.
     """
-    if not isinstance(design_data, dict) or design_data.get("check_inputs") != inputs:
+    if not isinstance(design_data, DesignArtifact) or design_data.check_inputs != inputs:
         return None
-    rows: list[dict] = []
-    try:
-        for loop in ("speed", "torque"):
-            entry = design_data[loop]
-            result = entry["firmware"] if fw[loop] else entry
-            if not isinstance(result, dict) or result.get("source") != (
-                    "firmware" if fw[loop] else "designed"):
-                return None
-            rows += _spec_rows(loop, result["specs"], result["source"])
-        pos = design_data["position"]
-        pos_source = "firmware" if fw["position"] else "designed"
-        if pos.get("source") != pos_source:
+    rows: list[CheckRow] = []
+    for loop in ("speed", "torque"):
+        entry = getattr(design_data, loop)
+        result = entry.firmware if (entry is not None and fw[loop]) else entry
+        if result is None or result.source != ("firmware" if fw[loop] else "designed"):
             return None
-        rows += _spec_rows("position", pos["specs"], pos_source)
-    except (KeyError, TypeError):
+        rows += _rows(loop, result, result.source)
+    pos = design_data.position
+    pos_source = "firmware" if fw["position"] else "designed"
+    if pos is None or pos.source != pos_source:
         return None
-    return rows
+    return rows + _rows("position", pos, pos_source)
 
 
-def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> list[dict]:
-    rows: list[dict] = []
+def _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress) -> list[CheckRow]:
+    rows: list[CheckRow] = []
     sp, tq = _check_gains(model, sspec, tspec, fw_s, fw_t)
     progress("check: speed loop")
     rows += _rows("speed", evaluate_speed(model, sp, spec=sspec, with_report=False),
@@ -344,7 +334,8 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
         from jointlab import rigid_steps
 
         rows, sources = rigid_steps.check_rows(project, identified=identified,
-                                               design_data=design, progress=progress)
+                                               design_data=None if design is None else
+                                               _design_artifact(design), progress=progress)
         rows = plausibility_rows(identified) + rows
         return _status(project, rows, model_line(sources, identified_from), json_path, junit,
                        sources=sources, identified_from=identified_from)
@@ -353,6 +344,7 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     fw_s, fw_t, fw_p = (project.gains(loop) for loop in ("speed", "torque", "position"))
     rows = None
     if design is not None:
+        design = _design_artifact(design)
         rows = _reusable_rows(design, check_inputs(project, model),
                               {"speed": fw_s, "torque": fw_t, "position": fw_p})
         progress("check: reusing the evaluations of design.json" if rows is not None else
@@ -364,22 +356,34 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     if robust is not None and robust.active:
         from jointlab import robust_steps
 
-        rows, robust_data = robust_steps.apply(
-            rows, model=model, sources=sources, identified=identified,
+        robust_rows, robust_data = robust_steps.apply(
+            [r.to_dict() for r in rows], model=model, sources=sources, identified=identified,
             setup=robust_steps.setup_for(project, (sspec, tspec, pspec), _check_gains(
                 model, sspec, tspec, fw_s, fw_t)), options=robust, progress=progress)
+        rows = [CheckRow.from_dict(r) for r in robust_rows]
     return _status(project, rows, model_line(sources, identified_from), json_path, junit,
                    sources=sources, identified_from=identified_from, robust_data=robust_data)
 
 
-def _status(project, rows: list[dict], model: str, json_path, junit, *,
+def _design_artifact(design) -> DesignArtifact | None:
+    """design.json content as its object; None (recompute) when it is not one this jointlab
+    reads (another format version: the check then evaluates afresh)."""
+    if isinstance(design, DesignArtifact):
+        return design
+    try:
+        return DesignArtifact.from_dict(design)
+    except ArtifactError:
+        return None
+
+
+def _status(project, rows: list[CheckRow], model: str, json_path, junit, *,
             sources: dict[str, str], identified_from: str | None,
             robust_data: dict | None = None) -> CheckStatus:
-    failed = [r for r in rows if not r["pass"]]
+    failed = [r for r in rows if not r.passed]
     gsrc = gain_sources(project)
-    data = {"project": project.name, "passed": not failed, "n_failed": len(failed),
-            "drive_model": model, "identified_from": identified_from,
-            "parameter_sources": sources, "gain_sources": gsrc, "checks": rows}
+    data = ChecksArtifact(project=project.name, passed=not failed, n_failed=len(failed),
+                          drive_model=model, identified_from=identified_from,
+                          parameter_sources=sources, gain_sources=gsrc, checks=tuple(rows))
     if json_path:
         if robust_data is not None:
             write_json(Path(json_path).with_name("robust.json"), robust_data)
@@ -391,15 +395,15 @@ def _status(project, rows: list[dict], model: str, json_path, junit, *,
         header += f"  {'bound':>20} {'P(pass)':>7} method"
     lines = [model, header, "-" * len(header)]
     for r in rows:
-        line = (f"{r['loop']:<9} {r['name']:<34} {_fmt(r['required']):>18} "
-                f"{_fmt(r['achieved']):>12} {r['unit']:<10} "
-                f"{'PASS' if r['pass'] else 'FAIL':<6}")
+        line = (f"{r.loop:<9} {r.name:<34} {_fmt(r.required):>18} "
+                f"{_fmt(r.achieved):>12} {r.unit:<10} "
+                f"{'PASS' if r.passed else 'FAIL':<6}")
         if robust_data is not None:
-            pp = "-" if r["p_pass"] is None else f"{r['p_pass']:.3f}"
-            line += f" {_fmt(r['bound']):>20} {pp:>7} {r['method']}"
+            pp = "-" if r.p_pass is None else f"{r.p_pass:.3f}"
+            line += f" {_fmt(r.bound):>20} {pp:>7} {r.method}"
         lines.append(line.rstrip())
     if failed:
-        names = ", ".join(f"{r['loop']}.{r['name']}" for r in failed)
+        names = ", ".join(f"{r.loop}.{r.name}" for r in failed)
         summary = f"{len(failed)} of {len(rows)} specs failed: {names} ({model})"
     else:
         summary = f"all {len(rows)} specs passed"
@@ -413,24 +417,25 @@ def _check_gains(model, sspec, tspec, fw_s, fw_t) -> tuple[PIGains, PIGains]:
     return sp, tq
 
 
-def _junit(rows: list[dict], sources: dict[str, str]) -> str:
+def _junit(rows: list[CheckRow], sources: dict[str, str]) -> str:
     suite = ET.Element("testsuite", name="jointlab check", tests=str(len(rows)),
-                       failures=str(sum(not r["pass"] for r in rows)), errors="0")
+                       failures=str(sum(not r.passed for r in rows)), errors="0")
     for r in rows:
-        case = ET.SubElement(suite, "testcase", classname=r["loop"], name=r["name"])
+        case = ET.SubElement(suite, "testcase", classname=r.loop, name=r.name)
         # every testcase says which gains it tested: a reader of one case must not assume
-        source = sources.get(r["loop"], r["source"])
+        source = sources.get(r.loop, r.source)
         props = ET.SubElement(case, "properties")
-        ET.SubElement(props, "property", name="gain_source", value=r["source"])
-        if "method" in r:   # the robust gate (docs/robust.md)
+        ET.SubElement(props, "property", name="gain_source", value=r.source)
+        if r.method is not None:   # the robust gate (docs/robust.md)
             for key in ("nominal", "bound", "p_pass", "method"):
-                ET.SubElement(props, "property", name=key, value=json.dumps(plain(r[key])))
-        if not r["pass"]:
+                ET.SubElement(props, "property", name=key,
+                              value=json.dumps(plain(getattr(r, key))))
+        if not r.passed:
             f = ET.SubElement(case, "failure", message=(
-                f"{r['loop']}.{r['name']}: required {_fmt(r['required'])} ({r['kind']}), "
-                f"achieved {_fmt(r['achieved'])} {r['unit']} [{r['source']}]"
-                + (f", bound {_fmt(r['bound'])} by {r['method']}" if "method" in r else "")))
-            f.text = r["note"] or ""
-        label = "gains" if r["loop"] in sources else "source"
+                f"{r.loop}.{r.name}: required {_fmt(r.required)} ({r.kind}), "
+                f"achieved {_fmt(r.achieved)} {r.unit} [{r.source}]"
+                + (f", bound {_fmt(r.bound)} by {r.method}" if r.method is not None else "")))
+            f.text = r.note or ""
+        label = "gains" if r.loop in sources else "source"
         ET.SubElement(case, "system-out").text = f"{label}: {source}"
     return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from design.artifacts import CheckRow, DesignArtifact, RigidCheckInputs
 from design.rigid import RigidAxis, RigidSpec, design_rigid
 from jointlab.stages import INERTIA_KINDS, rigid_design_reason
 from sysid.errors import ProjectError
@@ -148,12 +149,13 @@ def _firmware(project) -> tuple[dict | None, float | None]:
     return speed, None
 
 
-def inputs(project, axis: RigidAxis, spec: RigidSpec) -> dict:
+def inputs(project, axis: RigidAxis, spec: RigidSpec) -> RigidCheckInputs:
     speed, k_p = _firmware(project)
-    return {"axis": axis.to_dict(), "spec": spec.to_dict(), "speed_gains": speed, "k_p": k_p}
+    return RigidCheckInputs(axis=axis, spec=spec, k_p=k_p, speed_gains=None if speed is None
+                            else {k: float(v) for k, v in speed.items()})
 
 
-def design(project, *, identified, progress=_quiet) -> dict:
+def design(project, *, identified, progress=_quiet) -> DesignArtifact:
     """design.json of a rigid axis."""
     t0 = time.perf_counter()
     axis, sources, dt, dt_src = rigid_axis(project, identified)
@@ -162,40 +164,27 @@ def design(project, *, identified, progress=_quiet) -> dict:
     progress(f"design: rigid axis J = {axis.inertia:.6g}, F_v = {axis.viscous:.6g}, "
              f"T = {dt:g} s ({dt_src})")
     result = design_rigid(axis, spec, speed_gains=speed, k_p=k_p)
-    out = {"project": project.name, "kind": "rigid", "drive": axis.to_dict(),
-           "parameter_sources": {**sources, "sample_time_s": dt_src},
-           "identified": identified is not None, "spec": spec.to_dict(),
-           "rigid_speed": result.speed.to_dict(), "rigid_position": result.position.to_dict(),
-           "check_inputs": _plain(inputs(project, axis, spec))}
+    out = DesignArtifact(project=project.name, kind="rigid", drive=axis.to_dict(),
+                         parameter_sources={**sources, "sample_time_s": dt_src},
+                         identified=identified is not None, spec=spec,
+                         rigid_speed=result.speed, rigid_position=result.position,
+                         check_inputs=inputs(project, axis, spec))
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out
 
 
-def check_rows(project, *, identified, design_data=None, progress=_quiet
-               ) -> tuple[list[dict], dict[str, str]]:
+def check_rows(project, *, identified, design_data: DesignArtifact | None = None,
+               progress=_quiet) -> tuple[list[CheckRow], dict[str, str]]:
     """The check rows of the rigid loops (reusing design.json made on the same inputs)."""
     axis, sources, dt, dt_src = rigid_axis(project, identified)
     spec = rigid_spec(project, dt)
     data = design_data
-    if not (isinstance(data, dict) and data.get("kind") == "rigid"
-            and data.get("check_inputs") == _plain(inputs(project, axis, spec))):
+    if not (isinstance(data, DesignArtifact) and data.kind == "rigid"
+            and data.check_inputs == inputs(project, axis, spec)):
         progress("check: rigid speed and position loops")
         data = design(project, identified=identified)
     else:
         progress("check: reusing the evaluations of design.json")
-    rows = []
-    for loop in ("rigid_speed", "rigid_position"):
-        res = data[loop]
-        for s in res["specs"]:
-            rows.append({"loop": loop, "name": s["name"], "required": s["required"],
-                         "achieved": s["achieved"], "pass": bool(s["pass"]), "unit": s["unit"],
-                         "kind": s["kind"], "source": res["source"], "note": s["note"]})
+    rows = [CheckRow.of(name, s, res.source) for name, res in data.loops.items()
+            for s in res.specs]
     return rows, sources
-
-
-def _plain(value):
-    import json
-
-    from sysid.serial import plain
-
-    return json.loads(json.dumps(plain(value), allow_nan=False))

@@ -219,7 +219,7 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     import scipy.signal
 
     from design.robust.loops import torque_loops
-    from design.routh import pi_characteristic_polynomial, stability_region
+    from design.routh_region import pi_characteristic_polynomial, stability_region
 
     ks = np.unique(np.concatenate([np.logspace(0, 2, 13), [setup.torque.k]]))
     rows = np.vstack([um.nominal_values, draws])
@@ -229,7 +229,8 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     for j in range(len(rows)):
         num, den = scipy.signal.ss2tf(A[j], B[j], C[j], D[j])
         char = pi_characteristic_polynomial(ct.tf(num[0], den))
-        curves.append(stability_region(char, ks, i_max=1e5, n_scan=48).i_upper)
+        curves.append([np.nan if v is None else v    # no stable i: None
+                       for v in stability_region(char, ks, i_max=1e5, n_scan=48).i_upper])
     curves = np.array(curves, float)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # a k with no stable i: all NaN

@@ -23,8 +23,8 @@ def result():
 
 
 def test_envelopes_and_intrinsic(result):
-    assert np.all(result.pd_min <= result.pd_max)
-    assert result.passivity_intrinsic["passive"] and result.passivity_elastomer["passive"]
+    assert np.all(np.asarray(result.pd_min) <= np.asarray(result.pd_max))
+    assert result.passivity_intrinsic.passive and result.passivity_elastomer.passive
     # Fig. 5.14b: the PD range spans decades at low frequency and closes at high frequency
     assert result.pd_max[0] / result.pd_min[0] > 1e3
     assert result.pd_max[-1] / result.pd_min[-1] < 1.1

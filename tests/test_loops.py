@@ -5,19 +5,18 @@ import numpy as np
 import pytest
 
 from design.loops import (
-    SpeedSpec,
-    TorqueSpec,
     design_speed,
     design_torque,
-    evaluate_position,
     evaluate_speed,
     evaluate_torque,
     fig_5_13_pair,
-    freqresp,
     speed_loops,
     torque_loops,
 )
 from design.plant import PDGains, PIGains
+from design.position import evaluate_position
+from design.responses import freqresp
+from design.specs import SpeedSpec, TorqueSpec
 from design.stability import analyse_loop
 from sysid.models import DriveModel
 
@@ -120,10 +119,10 @@ def test_designed_torque_pi_near_table_5_8():
 
 
 def test_torque_routh_agrees_with_eigenvalues(torque_result):
-    routh = torque_result.report["routh"]
-    assert routh["degree"] == 7
-    assert routh["table"]["stable"] and routh["eigenvalues_agree"]
-    assert routh["region"]["all_cross_checks_pass"]
+    routh = torque_result.report.routh
+    assert routh.degree == 7
+    assert routh.table.stable and routh.eigenvalues_agree
+    assert routh.region.all_cross_checks_pass
 
 
 def test_torque_loop_overshoot_is_unavoidable(torque_result):
@@ -134,12 +133,12 @@ def test_torque_loop_overshoot_is_unavoidable(torque_result):
 
 
 def test_fig_5_13_pair_and_routh_bound(torque_result):
-    i_up = torque_result.report["routh"]["i_upper_at_k"]
+    i_up = torque_result.report.routh.i_upper_at_k
     rows = fig_5_13_pair(M, SPEED, TORQUE, i_upper=i_up)
-    assert rows[0]["continuous"]["stable"] and rows[0]["discrete"]["stable"]
+    assert rows[0].continuous.stable and rows[0].discrete.stable
     # doubling i_tau stays stable on this model (the thesis found it unstable)
-    assert rows[1]["continuous"]["stable"]
-    assert not rows[2]["continuous"]["stable"] and not rows[2]["discrete"]["stable"]
+    assert rows[1].continuous.stable
+    assert not rows[2].continuous.stable and not rows[2].discrete.stable
     # eigenvalues just below/above the bound
     for f, want in ((0.99, True), (1.01, False)):
         Lc, _ = torque_loops(M, SPEED, PIGains(10, f * i_up))
@@ -159,7 +158,7 @@ def test_discrete_position_loop_is_gated_at_its_sample_time():
     one-sample delay of the derivative path); the verdict of every
     grid point equals the spectral radius of the sampled cascade, and without the position
     delay the same gains are stable again."""
-    from design.loops import PositionSpec
+    from design.specs import PositionSpec
     from design.multirate import sampled_cascade
 
     r = evaluate_position(M, SPEED, TORQUE, n=3)
@@ -243,6 +242,6 @@ def test_fig_5_13_in_the_report_equals_the_recomputed_pair():
     from sysid.serial import plain
 
     r = evaluate_torque(M, SPEED, TORQUE)
-    i_up = r.report["routh"]["i_upper_at_k"]
-    assert plain(r.report["fig_5_13"]) == plain(
+    i_up = r.report.routh.i_upper_at_k
+    assert plain(r.report.fig_5_13) == plain(
         fig_5_13_pair(M, SPEED, TORQUE, i_upper=i_up))

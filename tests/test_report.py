@@ -47,7 +47,8 @@ def _tf_dict(sys) -> dict:
 
 
 def _loop(L, Ld, *, name, specs, gains, cases=()):
-    from design.stability import analyse_loop, check_loop_specs
+    from design.stability import analyse_loop
+    from loop_specs import check_loop_specs
 
     v = analyse_loop(L, name=name)
     vd = analyse_loop(Ld, name=f"{name} (discrete)")
@@ -145,7 +146,8 @@ def make_artifacts(rng) -> dict:
                    cases=[{"label": "doubled i_tau (unstable)", "open_loop": _tf_dict(L2),
                            "verdict": v2.to_dict(), "closed_loop_poles": [
                                [float(p.real), float(p.imag)] for p in v2.closed_loop_poles]}])
-    from design.routh import routh_table, stability_region
+    from design.routh import routh_table
+    from design.routh_region import stability_region
 
     def char_poly(k, i):  # closed-loop denominator of the torque fixture loop
         return [1.0, 30.0, 200.0 + 40.0 * k, 40.0 * i]

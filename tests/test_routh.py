@@ -10,12 +10,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from design.routh import (
-    pi_characteristic_polynomial,
-    routh_stable,
-    routh_table,
-    stability_region,
-)
+from design.routh import routh_stable, routh_table
+from design.routh_region import pi_characteristic_polynomial, stability_region
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -183,7 +179,7 @@ def test_stability_region_no_stable_i_and_unbounded():
     char = pi_characteristic_polynomial(1 / ((s + 1) * (s + 2) * (s + 3)))
     region = stability_region(char, [60.0, 80.0], i_max=10.0)
     assert region.status == ("none", "none")
-    assert np.all(np.isnan(region.i_upper))
+    assert region.i_upper == (None, None)
     assert region.to_dict()["i_upper"] == [None, None]
     first = stability_region(pi_characteristic_polynomial(1 / (s + 1)), [1.0], i_max=1e3)
     assert first.status == ("at_i_max",) and first.i_upper[0] == 1e3

@@ -17,13 +17,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from design.stability import (
-    analyse_loop,
-    check_loop_specs,
-    check_spec,
-    closed_loop_poles,
-    step_metrics,
-)
+from design.siso import closed_loop_poles
+from design.speccheck import check_spec
+from design.stability import analyse_loop
+from design.stepmetrics import step_metrics
+from loop_specs import check_loop_specs
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -343,7 +341,7 @@ def test_discrete_bandwidth_with_poles_and_zeros_clustered_at_z_1():
 def test_state_space_factored_form_matches_direct_evaluation():
     """The factored form of a StateSpace (eigenvalues, Rosenbrock-pencil zeros, gain) equals
     C (xI - A)^-1 B + D on the contour (1e-9: a few ulps times the condition of the solve)."""
-    from design.stability import _as_siso, _log_abs, _phase
+    from design.siso import _as_siso, _log_abs, _phase
 
     L = _clustered_discrete_integrator_loop()
     sys_ = _as_siso(L, what="L")
@@ -367,7 +365,7 @@ def test_state_space_factored_form_matches_direct_evaluation():
 def test_fast_step_response_equals_python_control():
     """The blocked recursion of step_metrics equals python-control's step_response sample by
     sample (continuous and discrete; 1e-12 relative: round-off of the block products)."""
-    from design.stability import _step_samples
+    from design.stepmetrics import _step_samples
 
     rng = np.random.default_rng(3)
     for dt in (0.0, 2e-3):

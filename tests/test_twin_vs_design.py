@@ -34,7 +34,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from design.loops import SpeedSpec, evaluate_speed, speed_loops
+from design.loops import evaluate_speed, speed_loops
+from design.specs import SpeedSpec
 from design.plant import PIGains, speed_plant
 from sysid.errors import ProjectError
 from sysid.models import CoulombViscousFriction, DriveModel

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.loops import SpeedSpec, TorqueSpec
 from design.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
 from design.robust import lti
 from design.robust.verdicts import frequency_response, loop_metrics
+from design.specs import SpeedSpec, TorqueSpec
 from sysid.models import DriveModel
 
 

@@ -1,0 +1,100 @@
+"""The loop specs of the cascade, as the project file's ``[design.<loop>]`` tables give them
+(docs/interface.md; defaults: the thesis's Table 5.8 and Sections 5.3.1-5.3.3).
+
+Holds :class:`SpeedSpec`, :class:`TorqueSpec` and :class:`PositionSpec` (records: design.json
+stores them). May import :mod:`sysid.serial` only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from sysid.serial import Record
+
+__all__ = ["SpeedSpec", "TorqueSpec", "PositionSpec"]
+
+
+def _get(table: Mapping[str, Any], key: str, default: Any) -> Any:
+    v = table.get(key, default)
+    return default if v is None else v
+
+
+def _range(v: Any) -> tuple[float, float]:
+    lo, hi = v
+    return float(lo), float(hi)
+
+
+@dataclass(frozen=True)
+class SpeedSpec(Record):
+    """Speed-loop specs of Section 5.3.1 (defaults: the thesis's values).
+
+    ``speed_step_rad_s`` is the reference step of the initial-value check ``k ω_step <= u_max``
+    (30 rad/s: the step of Fig. 5.12); ``max_speed_rad_s`` that of the final-value check
+    ``ω_max/G_ω(0) <= u_max`` (700 rad/s, Table 5.8 footnote 8). ``delay_samples`` is the
+    computation delay of the discrete loop.
+    """
+
+    phase_margin_deg: float = 45.0
+    overshoot_max: float = 0.20
+    settling_time_max_s: float = 0.100
+    bandwidth_max_rad_s: float = 200.0
+    zero_rad_s: float = 100.0
+    sample_time_s: float = 1e-3
+    max_speed_rad_s: float = 700.0
+    speed_step_rad_s: float = 30.0
+    delay_samples: int = 1
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any]) -> SpeedSpec:
+        d = cls()
+        return cls(**{f: float(_get(table, f, getattr(d, f))) for f in (
+            "phase_margin_deg", "overshoot_max", "settling_time_max_s", "bandwidth_max_rad_s",
+            "zero_rad_s", "sample_time_s", "max_speed_rad_s", "speed_step_rad_s")})
+
+
+@dataclass(frozen=True)
+class TorqueSpec(Record):
+    """Torque-loop specs of Section 5.3.2: ``-3 dB`` bandwidth ``bandwidth_rad_s`` within
+    ``±bandwidth_tolerance`` (relative), settling time, overshoot, optional phase margin, the
+    load case the loop is designed on and the 4 ms sample time (4x the speed loop)."""
+
+    bandwidth_rad_s: float = 30.0
+    bandwidth_tolerance: float = 0.2
+    settling_time_max_s: float = 0.5
+    overshoot_max: float = 0.0
+    phase_margin_deg: float | None = None
+    sample_time_s: float = 4e-3
+    load: str = "clamped"
+    delay_samples: int = 1
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any]) -> TorqueSpec:
+        d = cls()
+        kw: dict[str, Any] = {f: float(_get(table, f, getattr(d, f))) for f in (
+            "bandwidth_rad_s", "bandwidth_tolerance", "settling_time_max_s", "overshoot_max",
+            "sample_time_s")}
+        if table.get("phase_margin_deg") is not None:
+            kw["phase_margin_deg"] = float(table["phase_margin_deg"])
+        kw["load"] = str(table.get("load", d.load))
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class PositionSpec(Record):
+    """Position PD ranges of Table 5.8 (``k_p`` 0.001…200 N·m/rad, ``d_p`` 0.001…10
+    N·m·s/rad) that must be stable, the 6 ms sample time of Section 5.3.3 and the
+    computation delay of the sampled PD (samples of its own period)."""
+
+    k_p_range: tuple[float, float] = (0.001, 200.0)
+    d_p_range: tuple[float, float] = (0.001, 10.0)
+    sample_time_s: float = 6e-3
+    delay_samples: int = 1
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any]) -> PositionSpec:
+        d = cls()
+        return cls(k_p_range=_range(table.get("k_p_range", d.k_p_range)),
+                   d_p_range=_range(table.get("d_p_range", d.d_p_range)),
+                   sample_time_s=float(table.get("sample_time_s", d.sample_time_s)))
