@@ -12,6 +12,7 @@ written. May import the design result modules and :mod:`sysid.serial`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
@@ -43,7 +44,7 @@ class LoopDesign(LoopResult):
 
     @classmethod
     def of(cls, designed: LoopResult, firmware: LoopResult | None) -> LoopDesign:
-        return cls(**{f: getattr(designed, f) for f in designed.__dataclass_fields__},
+        return cls(**{f.name: getattr(designed, f.name) for f in dataclasses.fields(designed)},
                    firmware=firmware)
 
 
@@ -162,7 +163,7 @@ class CheckRow(Record):
 
     def to_dict(self) -> dict[str, Any]:
         d = super().to_dict()
-        if self.method is None:   # a nominal gate: no robust columns
+        if all(getattr(self, k) is None for k in self._robust):   # a nominal gate
             d = {k: v for k, v in d.items() if k not in self._robust}
         return {k if k != "passed" else "pass": v for k, v in d.items()}
 

@@ -139,11 +139,12 @@ class TorqueReport(Record):
 
 @dataclass(frozen=True)
 class CurvesReport(Record):
-    """The report data of a loop without anything particular to draw: Bode and step curves
-    (the rigid axis's loops)."""
+    """The report data of a loop without anything particular to draw: Bode and step curves and
+    the root locus (the rigid axis's loops)."""
 
     bode: BodePair
     step: StepPair | None = None
+    root_locus: RootLocus | None = None
 
 
 @dataclass(frozen=True)

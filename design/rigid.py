@@ -34,6 +34,7 @@ import numpy as np
 from design.loopresult import CurvesReport, LoopResult, TransferData, VerdictPair
 from design.plant import PIGains
 from design.responses import BodePair, StepCurve, StepPair, bode_curve, freqresp, tf_coefficients
+from design.rootlocus import root_locus
 from design.sampled import delay, discrete_pi, zoh_with_speed_estimate
 from design.speccheck import SpecCheck, check_spec
 from design.stability import LoopVerdict, analyse_loop
@@ -250,7 +251,8 @@ def _report(Lc, Ld, vc: LoopVerdict, vd: LoopVerdict, T: float) -> CurvesReport:
             step[tag] = StepCurve(t=tuple(float(x) for x in t[::s]),
                                   y=tuple(float(x) for x in y[::s]))
     return CurvesReport(bode=BodePair(continuous=bode_curve(Lc, w), discrete=bode_curve(Ld, w)),
-                        step=StepPair(**step) if any(step.values()) else None)
+                        step=StepPair(**step) if any(step.values()) else None,
+                        root_locus=root_locus(Lc, gains=np.logspace(-2, 2, 120)))
 
 
 def _open_loop(Lc, Ld) -> dict[str, TransferData]:

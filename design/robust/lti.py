@@ -4,12 +4,21 @@ The same operations as python-control's ``series``/``feedback``/``c2d`` on one s
 for stacks of matrices so that thousands of draws cost a few numpy calls instead of thousands
 of python-control objects. A batch system is ``(A, B, C, D)`` with shapes ``(b, n, n)``,
 ``(b, n, 1)``, ``(b, 1, n)``, ``(b, 1, 1)`` (SISO; a few helpers take more outputs).
+
+The controller blocks have no batched twin: the gains and the sample time are the same for every
+drive of a batch, so :func:`discrete_pi` and :func:`delay` are THE discrete PI and delay of
+:mod:`design.sampled`, repeated along the batch axis (one set of equations). What is batched is
+the plant, which differs per drive. May import numpy, scipy, :mod:`design.sampled` and
+:mod:`design.plant`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+
+from design import sampled
+from design.plant import PIGains
 
 Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -62,19 +71,24 @@ def tustin(sys: Batch, dt: float) -> Batch:
     return ad, bd, cd, dd
 
 
+def _repeat(sys, b: int) -> Batch:
+    """A python-control StateSpace repeated ``b`` times (a state-less one as 0-state arrays)."""
+    n = sys.nstates
+    A = np.asarray(sys.A, float).reshape(n, n)
+    B = np.asarray(sys.B, float).reshape(n, 1)
+    C = np.asarray(sys.C, float).reshape(1, n)
+    return const(A, B, C, np.asarray(sys.D, float).reshape(1, 1), b)
+
+
 def delay(n: int, dt: float, b: int) -> Batch:
-    """``z^-n`` for every row (as :func:`design.loops.delay`)."""
-    A = np.eye(n, k=-1)
-    B = np.zeros((n, 1))
-    C = np.zeros((1, n))
-    if n:
-        B[0, 0], C[0, -1] = 1.0, 1.0
-    return const(A, B, C, np.ones((1, 1)) * (n == 0), b)
+    """``z^-n`` for every row: :func:`design.sampled.delay` itself, repeated."""
+    return _repeat(sampled.delay(n, dt), b)
 
 
 def discrete_pi(k: float, i: float, dt: float, b: int) -> Batch:
-    """Backward-Euler PI (as :func:`design.loops.discrete_pi`)."""
-    return const([[1.0]], [[i * dt]], [[1.0]], [[k + i * dt]], b)
+    """The backward-Euler PI for every row: THE discrete PI (:func:`design.sampled.discrete_pi`)
+    itself, repeated (the gains are the same for every drive of a batch)."""
+    return _repeat(sampled.discrete_pi(PIGains(k, i), dt), b)
 
 
 def continuous_pi(k: float, i: float, b: int) -> Batch:

@@ -1,22 +1,22 @@
 """The verdict table: every spec and check, pass/fail, required and achieved with units.
 
-Rows come from ``checks.json`` (``checks: [{loop, name, required, achieved, pass, unit,
-kind}]``); without it, from the ``specs`` of every loop in ``design.json``.
+Rows are the :class:`design.artifacts.CheckRow` objects of checks.json; without it, the specs
+of every loop of design.json. May import :mod:`design.artifacts` and :mod:`reports.sections`.
 """
 
 from __future__ import annotations
 
+from design.artifacts import CheckRow, ChecksArtifact, DesignArtifact
 from reports.sections import Section, cell, fmt, note, status_cell, table
+from sysid.errors import ArtifactError
 
 _KIND = {"max": "≤ ", "min": "≥ ", "equal": "= ", "range": ""}
 
 
 def required_text(req, kind, unit) -> str:
     """``≤ 0.2 s``, ``≥ 45 deg``, ``[0, 1] rad`` …"""
-    if isinstance(req, list | tuple) and len(req) == 2 and kind in (None, "range"):
+    if isinstance(req, tuple) and len(req) == 2 and kind == "range":
         text = f"[{fmt(req[0])}, {fmt(req[1])}]"
-    elif isinstance(req, dict) and {"min", "max"} <= req.keys():
-        text = f"[{fmt(req['min'])}, {fmt(req['max'])}]"
     else:
         text = _KIND.get(kind or "", "") + fmt(req)
     return f"{text} {unit}".strip() if unit and unit != "1" else text
@@ -27,18 +27,28 @@ def achieved_text(value, unit) -> str:
     return f"{text} {unit}".strip() if unit and unit != "1" and value is not None else text
 
 
-def rows_from(artifacts: dict) -> tuple[list[dict], str]:
-    checks = artifacts.get("checks")
-    if isinstance(checks, dict) and isinstance(checks.get("checks"), list):
-        return [c for c in checks["checks"] if isinstance(c, dict)], "checks.json"
-    design = artifacts.get("design")
-    rows = []
-    if isinstance(design, dict):
-        for loop, data in design.items():
-            if isinstance(data, dict) and isinstance(data.get("specs"), list):
-                rows += [dict(s, loop=s.get("loop", loop)) for s in data["specs"]
-                         if isinstance(s, dict)]
+def rows_from(artifacts: dict) -> tuple[list[CheckRow], str]:
+    """The check rows of checks.json, else the spec rows of every loop of design.json (each
+    artifact read once into its object)."""
+    checks = _read(ChecksArtifact, artifacts.get("checks"))
+    if checks is not None:
+        return list(checks.checks), "checks.json"
+    design = _read(DesignArtifact, artifacts.get("design"))
+    rows = [] if design is None else [CheckRow.of(name, s, loop.source)
+                                      for name, loop in design.loops.items()
+                                      for s in loop.specs]
     return rows, "design.json"
+
+
+def _read(cls, data):
+    """``data`` (an artifact's parsed JSON, or its object) as ``cls``; None when missing or
+    not readable (the section then says what is missing)."""
+    if data is None or isinstance(data, cls):
+        return data
+    try:
+        return cls.from_dict(data)
+    except ArtifactError:
+        return None
 
 
 def implausible(artifacts: dict) -> list[str]:
@@ -62,10 +72,10 @@ def section(artifacts: dict) -> Section:
         sec.blocks.append({"type": "summary", "level": "fail",
                            "text": "physically implausible identification — "
                                    + " | ".join(bad_fits)})
-    checks = artifacts.get("checks")
-    if isinstance(checks, dict) and isinstance(checks.get("gain_sources"), dict):
+    checks = _read(ChecksArtifact, artifacts.get("checks"))
+    if checks is not None and checks.gain_sources:
         sec.blocks.append(note("Gains checked: " + "; ".join(
-            f"{loop}: {src}" for loop, src in checks["gain_sources"].items()) + ".", "info"))
+            f"{loop}: {src}" for loop, src in checks.gain_sources.items()) + ".", "info"))
     rows, source = rows_from(artifacts)
     if not rows:
         sec.available = False
@@ -73,23 +83,16 @@ def section(artifacts: dict) -> Section:
                                "in design.json were found. Run `jointlab check PROJECT` (or "
                                "`jointlab run`) to produce them.", "warning"))
         return sec
-    n_fail = sum(1 for r in rows if r.get("pass") is False)
-    n_na = sum(1 for r in rows if r.get("pass") not in (True, False))
-    summary = (f"{len(rows) - n_fail - n_na} of {len(rows)} checks passed"
-               + (f", {n_fail} FAILED" if n_fail else "")
-               + (f", {n_na} without a verdict" if n_na else "") + f" (from {source}).")
+    n_fail = sum(1 for r in rows if not r.passed)
+    summary = (f"{len(rows) - n_fail} of {len(rows)} checks passed"
+               + (f", {n_fail} FAILED" if n_fail else "") + f" (from {source}).")
     sec.blocks.append({"type": "summary", "text": summary,
                        "level": "fail" if n_fail else "pass"})
-    body = []
-    with_source = any(r.get("source") for r in rows)
-    for r in rows:
-        unit = r.get("unit") or ""
-        body.append([status_cell(r.get("pass")), fmt(r.get("loop", ""))]
-                    + ([fmt(r.get("source") or "")] if with_source else [])
-                    + [fmt(r.get("name", "")),
-                       cell(required_text(r.get("required"), r.get("kind"), unit), "num"),
-                       cell(achieved_text(r.get("achieved"), unit), "num"),
-                       fmt(r.get("note", "")) if r.get("note") else ""])
+    with_source = any(r.source for r in rows)
+    body = [[status_cell(r.passed), fmt(r.loop)] + ([fmt(r.source)] if with_source else [])
+            + [fmt(r.name), cell(required_text(r.required, r.kind, r.unit), "num"),
+               cell(achieved_text(r.achieved, r.unit), "num"), fmt(r.note) if r.note else ""]
+            for r in rows]
     tab = table(["result", "loop"] + (["gains"] if with_source else [])
                 + ["check", "required", "achieved", "note"], body,
                 "Every spec and check, with required and achieved values"

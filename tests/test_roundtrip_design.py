@@ -1,0 +1,143 @@
+"""``X.from_dict(x.to_dict()) == x`` for every result record of the drive's loop design and
+verdicts (docs/interface.md, "Numbers in the artifacts"), through JSON text: hypothesis builds
+each type from its field annotations (floats without NaN, inf allowed); and the design.json and
+checks.json of a real default run read back into their objects and write the identical JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from collections.abc import Mapping, Sequence
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from design import (
+    artifacts,
+    impedance,
+    loopresult,
+    passivity,
+    plant,
+    position,
+    realisation,
+    responses,
+    rigid,
+    rootlocus,
+    routh,
+    routh_region,
+    speccheck,
+    specs,
+    stability,
+    stepmetrics,
+)
+from sysid.errors import WorkbenchError
+from sysid.serial import Record
+
+MODULES = (artifacts, impedance, loopresult, passivity, plant, position, realisation, responses,
+           rigid, rootlocus, routh, routh_region, speccheck, specs, stability, stepmetrics)
+
+#: every Record defined in the loop-design modules (found, not listed: a new one is covered)
+RECORDS = sorted({obj for m in MODULES for obj in vars(m).values()
+                  if isinstance(obj, type) and issubclass(obj, Record) and obj.__module__ ==
+                  m.__name__ and dataclasses.is_dataclass(obj)}, key=lambda c: c.__name__)
+
+_JSON_LEAF = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                       st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=4))
+# a string that reads back as a number under the inf rule is not a label anyone writes
+_TEXT = st.text(max_size=6).filter(lambda s: s not in ("inf", "-inf"))
+
+
+def _strategy(tp):
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if tp is typing.Any:
+        return _JSON_LEAF
+    if origin is typing.Union or origin is types.UnionType:
+        return st.one_of(*(_strategy(a) for a in args))
+    if origin is typing.Literal:
+        return st.sampled_from(args)
+    if tp is type(None):
+        return st.none()
+    if tp is float:
+        return st.floats(allow_nan=False)
+    if tp is complex:
+        return st.complex_numbers(allow_nan=False)
+    if tp is bool:
+        return st.booleans()
+    if tp is int:
+        return st.integers(-10**6, 10**6)
+    if tp is str:
+        return _TEXT
+    if origin in (tuple, Sequence):
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            return st.tuples(*(_strategy(a) for a in args))
+        return st.lists(_strategy(args[0]), max_size=3).map(tuple)
+    if origin in (dict, Mapping):
+        return st.dictionaries(_TEXT, _strategy(args[1]), max_size=2)
+    if isinstance(tp, type) and issubclass(tp, Record):
+        return _record(tp)
+    raise TypeError(f"no strategy for {tp!r}")
+
+
+@st.composite
+def _build(draw, cls):
+    hints = typing.get_type_hints(cls)
+    kw = {f.name: draw(_strategy(hints[f.name])) for f in dataclasses.fields(cls) if f.init}
+    try:
+        return cls(**kw)
+    except WorkbenchError:   # a value the type's own validation rejects (e.g. a gain < 0)
+        return None
+
+
+_CACHE: dict[type, st.SearchStrategy] = {}
+
+
+def _record(cls):
+    if cls not in _CACHE:
+        _CACHE[cls] = st.deferred(lambda: _build(cls).filter(lambda x: x is not None))
+    return _CACHE[cls]
+
+
+def test_every_record_type_is_found():
+    names = {c.__name__ for c in RECORDS}
+    assert {"LoopVerdict", "LoopResult", "PositionResult", "DesignArtifact", "ChecksArtifact",
+            "RouthTable", "StabilityRegion", "RootLocus", "ImpedanceResult", "RigidDesign",
+            "SpecCheck", "CheckRow", "StateSpaceData", "PassivityResult"} <= names
+
+
+@pytest.mark.parametrize("cls", RECORDS, ids=lambda c: c.__name__)
+def test_round_trip_through_json(cls):
+    @settings(max_examples=25, deadline=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
+                                     HealthCheck.data_too_large])
+    @given(_record(cls))
+    def check(x):
+        text = json.dumps(x.to_dict(), allow_nan=False)
+        y = cls.from_dict(json.loads(text))
+        assert y == x
+        assert json.dumps(y.to_dict(), allow_nan=False) == text
+
+    check()
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    """design.json and checks.json of ``jointlab run`` on the default project."""
+    from jointlab.cli import main
+
+    out = tmp_path_factory.mktemp("run")
+    code = main(["run", "--out", str(out)])
+    assert code in (0, 1)
+    return out
+
+
+@pytest.mark.parametrize(("name", "cls"), [("design.json", artifacts.DesignArtifact),
+                                           ("checks.json", artifacts.ChecksArtifact)])
+def test_real_artifacts_read_back_and_write_identical_json(default_run, name, cls):
+    text = (default_run / name).read_text()
+    data = json.loads(text)
+    obj = cls.from_dict(data)
+    assert json.loads(json.dumps(obj.to_dict(), allow_nan=False)) == data
+    assert cls.from_dict(json.loads(json.dumps(obj.to_dict()))) == obj
