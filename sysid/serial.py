@@ -102,6 +102,8 @@ def decode(tp: Any, data: Any, *, what: str = "value") -> Any:
         if data is None and type(None) in args:
             return None
         options = [a for a in args if a is not type(None)]
+        if len(options) == 1:   # Optional[X]: X's own error says what is wrong
+            return decode(options[0], data, what=what)
         errors = []
         for a in options:
             try:

@@ -86,7 +86,7 @@ def _design_and_check(tmp_path, **kw):
     from jointlab.pipeline import load
 
     project = load(_write(tmp_path, **kw))
-    d = json.loads(json.dumps(design_steps.design(project, identified=None)))
+    d = json.loads(json.dumps(design_steps.design(project, identified=None).to_dict()))
     return project, d
 
 

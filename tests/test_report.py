@@ -1,18 +1,17 @@
 """The HTML design report (reports/, jointlab/report_steps.py).
 
 The fixture artifacts are built the way the pipeline builds them where the producers exist:
-friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus, loop verdicts and specs by
-:func:`design.stability.analyse_loop` / :func:`check_loop_specs` on python-control loops with
-the Table 5.8 gains; the pieces whose producers are still being written (ECM loops, gray-box
-validation records, impedance, muscles) are small analytic dicts in the documented shapes
-(docs/report.md).
+friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus; design.json and
+checks.json are those of the real default run (tests/data/report_artifacts.json, written by
+jointlab.design_steps as design.artifacts objects), with a user string injected into the project
+name and one check; the other pieces (ECM loops, gray-box validation records, muscles) are small
+analytic dicts in the documented shapes (docs/report.md).
 """
 
 from __future__ import annotations
 
 import copy
 import json
-import math
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -28,54 +27,15 @@ from reports.html import render_report
 
 EVIL = "<script>alert(1)</script>"
 
-# Table 5.8 speed-loop gains and a first-order motor side G_w = 1/(J s + F_vd) with the
-# Table 5.7 inertia/viscous friction (eq. (5.10) shape)
-J_M, F_VD, K_W, I_W = 18.64e-6, 1.49e-4, 0.00312, 0.312
-# torque loop: PI (eq. (5.11)) with k_tau = 10, i_tau = 300 (Table 5.8) on P = 40/((s+10)(s+20)).
-# Closed-loop denominator s^3 + 30 s^2 + (200 + 40 k) s + 40 i: Routh-Hurwitz stable iff
-# i < 30 (5 + k), i.e. i_max(10) = 450, so the doubled integral gain 600 is unstable (Fig. 5.13).
-K_T, I_T = 10.0, 300.0
-
-
-def _tf_dict(sys) -> dict:
-    num, den = control.tfdata(sys)
-    out = {"num": [float(x) for x in np.atleast_1d(num[0][0])],
-           "den": [float(x) for x in np.atleast_1d(den[0][0])]}
-    if sys.dt:
-        out["dt"] = float(sys.dt)
-    return out
-
-
-def _loop(L, Ld, *, name, specs, gains, cases=()):
-    from design.stability import analyse_loop
-    from loop_specs import check_loop_specs
-
-    v = analyse_loop(L, name=name)
-    vd = analyse_loop(Ld, name=f"{name} (discrete)")
-    T = control.feedback(L, 1)
-    Td = control.feedback(Ld, 1)
-    tmax = 5 * (v.step.settling_time_s if v.step else 1.0)
-    t = np.linspace(0, tmax, 400)
-    _, y = control.step_response(T, t)
-    td = np.arange(0, tmax, Ld.dt)
-    _, yd = control.step_response(Td, td)
-    checks = check_loop_specs(v, **specs)
-    return {
-        "gains": gains, "open_loop": _tf_dict(L), "open_loop_discrete": _tf_dict(Ld),
-        "closed_loop_poles": [[float(p.real), float(p.imag)] for p in v.closed_loop_poles],
-        "verdict": v.to_dict(), "verdict_discrete": vd.to_dict(),
-        "specs": [c.to_dict() for c in checks],
-        "step": {"t": t.tolist(), "y": np.ravel(y).tolist()},
-        "step_discrete": {"t": td.tolist(), "y": np.ravel(yd).tolist(), "dt": Ld.dt},
-        "cases": list(cases),
-    }
+REAL = Path(__file__).with_name("data") / "report_artifacts.json"
+# Table 5.7's viscous friction of the motor (the synthetic friction plateaus)
+F_VD = 1.49e-4
 
 
 def make_artifacts(rng) -> dict:
     """A full artifact set (all five JSON files) with an evil experiment and column name."""
     from sysid.friction import FrictionFit, PlateauTable
 
-    s = control.tf("s")
     # ---- friction: synthetic plateaus around the Table 5.7 Coulomb/viscous values ---------
     w = np.array([-30, -25, -20, -15, -10, -7, -5, -3, 3, 5, 7, 10, 15, 20, 25, 30], float)
     tau = F_VD * w + 4.3e-3 * np.sign(w) + rng.normal(0, 1e-4, w.size)
@@ -129,46 +89,13 @@ def make_artifacts(rng) -> dict:
                    "fit_percent": {"theta_m": 97.0}, "status": "converged"}},
                "validation": val}
     identified = {"friction": friction, EVIL: ecm, "graybox": graybox}
-    # ---- loops ----------------------------------------------------------------------------
-    Lw = (K_W * s + I_W) / (s * (J_M * s + F_VD))
-    speed = _loop(Lw, control.c2d(Lw, 0.001, "tustin"), name="speed",
-                  specs={"phase_margin_min_deg": 45, "overshoot_max": 0.2,
-                         "settling_time_max_s": 0.1},
-                  gains={"k_w": K_W, "i_w": I_W})
-    P = 40 / ((s + 10) * (s + 20))
-    Lt = (K_T * s + I_T) / s * P
-    L2 = (K_T * s + 2 * I_T) / s * P
-    from design.stability import analyse_loop
-    v2 = analyse_loop(L2, name="doubled")
-    torque = _loop(Lt, control.c2d(Lt, 0.004, "tustin"), name="torque",
-                   specs={"settling_time_max_s": 0.5, "overshoot_max": 0.0},
-                   gains={"k_tau": K_T, "i_tau": I_T},
-                   cases=[{"label": "doubled i_tau (unstable)", "open_loop": _tf_dict(L2),
-                           "verdict": v2.to_dict(), "closed_loop_poles": [
-                               [float(p.real), float(p.imag)] for p in v2.closed_loop_poles]}])
-    from design.routh import routh_table
-    from design.routh_region import stability_region
-
-    def char_poly(k, i):  # closed-loop denominator of the torque fixture loop
-        return [1.0, 30.0, 200.0 + 40.0 * k, 40.0 * i]
-
-    torque["routh"] = routh_table(char_poly(K_T, I_T)).to_dict()
-    region = stability_region(char_poly, np.linspace(0.5, 20, 40), i_max=1000.0).to_dict()
-    region.update(design={"k": K_T, "i": I_T, "stable": True},
-                  points=[{"k": K_T, "i": 2 * I_T, "stable": False, "label": "doubled i_tau"}])
-    torque["stability_region"] = region
-    wz = np.logspace(-1, 3, 80)
-    z_int = np.abs(4.3e-6 * 1j * wz + 1e-3 + 4.0 / (1j * wz))   # eq. (5.16)
-    design = {"speed": speed, "torque": torque, "impedance": {
-        "omega": wz.tolist(),
-        "envelopes": [{"label": "PD position control", "lower": (0.5 * z_int).tolist(),
-                       "upper": (20 * z_int).tolist()}],
-        "lines": [{"label": "output inertia", "y": (4.3e-6 * wz).tolist()}],
-        "passivity_bound": {"value": 1e-3, "label": "passivity bound (friction)"}}}
-    checks = [dict(c, loop=loop) for loop in ("speed", "torque")
-              for c in design[loop]["specs"]]
+    # ---- design and checks: the real default run's, a user string in a check and the name ---
+    real = json.loads(REAL.read_text(encoding="utf-8"))
+    design = real["design"]
+    checks = list(real["checks"]["checks"])
     checks.append({"loop": "position", "name": f"k_p range {EVIL}", "required": [0.001, 200],
-                   "achieved": 250.0, "pass": False, "unit": "N*m/rad", "kind": "range"})
+                   "achieved": 250.0, "pass": False, "unit": "N*m/rad", "kind": "range",
+                   "source": "firmware", "note": ""})
     n_failed = sum(1 for c in checks if not c["pass"])
     # ---- muscles ---------------------------------------------------------------------------
     alpha = np.linspace(-1.5, 1.5, 121)
@@ -210,8 +137,8 @@ def make_artifacts(rng) -> dict:
         "date": "2026-01-02T03:04:05+00:00",
     }
     return {"provenance": provenance, "identified": identified, "design": design,
-            "checks": {"project": f"thesis-drive {EVIL}", "passed": n_failed == 0,
-                       "n_failed": n_failed, "checks": checks},
+            "checks": dict(real["checks"], project=f"thesis-drive {EVIL}", passed=n_failed == 0,
+                           n_failed=n_failed, checks=checks),
             "muscle": muscle}
 
 
@@ -271,7 +198,8 @@ def test_verdict_table_is_on_top_with_counts_and_text_labels(html, artifacts):
     assert table.count('class="pass">PASS<') == n_pass
     assert table.count('class="fail">FAIL<') == len(checks) - n_pass
     # required and achieved with units: the speed phase margin spec (>= 45 deg)
-    pm = next(c for c in checks if c["loop"] == "speed" and c["name"] == "phase_margin")
+    pm = next(c for c in checks if c["loop"] == "speed"
+              and c["name"] == "phase_margin (continuous)")
     assert "≥ 45 deg" in table and f"{pm['achieved']:.4g} deg" in table
 
 
@@ -298,7 +226,7 @@ def test_element_ids_are_unique_across_inline_svgs(html):
 def test_thesis_figure_numbers_label_the_reproduced_figures(html):
     for label in ("Fig. 5.6(b)", "Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.7(a)", "Fig. 5.7(b)",
                   "Fig. 5.11", "Fig. 5.12(b)", "Fig. 5.13 (left)", "Fig. 5.13 (right)",
-                  "Fig. 5.14", "Fig. 2.7", "Fig. 2.14", "Fig. 3.11(b)"):
+                  "Fig. 5.14(a)", "Fig. 5.14(b)", "Fig. 2.7", "Fig. 2.14", "Fig. 3.11(b)"):
         assert f'<span class="fignum">{label}</span>' in html, label
     assert 'class="missing"' not in html  # every fixture piece was drawable
 
@@ -320,17 +248,24 @@ def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
 
 
 def test_routh_table_and_region_come_from_design_routh(html, artifacts):
-    """s^3 + 30 s^2 + 600 s + 12000 (k_tau = 10, i_tau = 300): no sign change, stable; the
-    region's boundary is the analytic i_max(k) = 30 (5 + k) (rtol 1e-6: bisection to 1e-10)."""
+    """The Routh table drawn is the stored one of the torque loop's characteristic polynomial
+    (Section 5.3.2); the stored region's boundary is where the closed loop of the stored plant
+    (state space) loses stability: eigenvalues just below it stable, just above unstable."""
+    from design.artifacts import DesignArtifact
+
+    torque = DesignArtifact.from_dict(artifacts["design"]).torque
+    table, region = torque.report.routh.table, torque.report.routh.region
     routh = html[html.index("Routh table of the torque"):]
     routh = routh[:routh.index("</table>")]
-    assert "0 sign change(s) in the first column — stable" in routh
-    rows = artifacts["design"]["torque"]["routh"]["rows"]
+    assert f"{table.sign_changes} sign change(s) in the first column — {table.status}" in routh
     cells = re.findall(r'<td class="num[^"]*">([^<]*)</td>', routh)
-    assert cells[0] == f"{rows[0][0]:.4g}" and cells[2] == f"{rows[1][0]:.4g}"
-    region = artifacts["design"]["torque"]["stability_region"]
-    k = np.asarray(region["k"])
-    np.testing.assert_allclose(region["i_upper"], 30 * (5 + k), rtol=1e-6)
+    assert cells[0] == f"{table.rows[0][0]:.4g}"
+    G = torque.report.routh.plant.state_space()
+    for k, i_up in list(zip(region.k, region.i_upper, strict=True))[::6]:
+        for f, stable in ((0.99, True), (1.01, False)):
+            pi = control.ss([[0.0]], [[1.0]], [[f * i_up]], [[k]])
+            e = np.linalg.eigvals(control.feedback(control.series(pi, G), 1).A)
+            assert (np.max(e.real) < 0) == stable, (k, i_up, f)
 
 
 def test_sections_say_plainly_what_was_not_run(artifacts):
@@ -359,9 +294,11 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
         "provenance": {"logs": [{"columns": [1]}, 5]},
     }
     html = render_report(broken, command="c", rendered_at="x")
-    assert html.count('class="missing"') >= 6
+    assert html.count('class="missing"') >= 4
     assert render_report(broken, command="c", rendered_at="x", workers=2) == html
-    assert "0 of 1 checks passed, 1 without a verdict" in html
+    # design.json and checks.json are read into their objects: one line says what is wrong
+    assert "design.json cannot be read: this is not a design.json" in html
+    assert "No spec checks are available" in html
 
 
 def test_unknown_artifact_name_is_rejected():
@@ -379,25 +316,15 @@ def test_svg_text_from_user_strings_is_escaped_by_matplotlib():
     assert svg.startswith("<svg") and 'id="t-' in svg and "<?xml" not in svg
 
 
-def test_frequency_response_of_stored_tf_matches_the_analytic_one():
-    """|L(jω)| of L = (k s + i)/(s (J s + F)) (speed loop, Table 5.8 gains) in closed form;
-    the discrete curve stops short of Nyquist."""
-    w = np.logspace(0, 4, 50)
-    _, db, ph = cfig.freq_response({"num": [K_W, I_W], "den": [J_M, F_VD, 0.0], "dt": None}, w)
-    exact = np.abs((K_W * 1j * w + I_W) / (1j * w * (J_M * 1j * w + F_VD)))
-    np.testing.assert_allclose(db, 20 * np.log10(exact), rtol=1e-12)  # same formula, fp only
-    np.testing.assert_allclose(ph[-1], -90.0, atol=1.0)  # PI zero and motor pole: -90 at HF
-    wd, _, _ = cfig.freq_response({"num": [1.0, 1.0], "den": [1.0, -0.5], "dt": 0.01})
-    assert wd.max() <= 0.9 * math.pi / 0.01 + 1e-9
-
-
 def test_bode_marks_the_verdicts_phase_margin(artifacts):
     """The marked φ_M is the design step's number, which agrees with python-control's margin
-    for this stable loop (tolerance 0.05 deg: the annotation is rounded to 0.1 deg)."""
-    loop = artifacts["design"]["speed"]
-    pm = loop["verdict"]["phase_margin_deg"]
-    L = control.tf(loop["open_loop"]["num"], loop["open_loop"]["den"])
-    _, pm_ctrl, _, _ = control.margin(L)
+    on the stored open loop (the continuous speed loop; 0.05 deg: the annotation is rounded to
+    0.1 deg)."""
+    from design.artifacts import DesignArtifact
+
+    loop = DesignArtifact.from_dict(artifacts["design"]).speed
+    pm = loop.verdict.continuous.phase_margin_deg
+    _, pm_ctrl, _, _ = control.margin(loop.open_loop["continuous"].state_space())
     assert abs(pm - pm_ctrl) < 0.05
     svg = render_svg(lambda axes: cfig.draw_bode(axes, loop), nrows=2, prefix="b")
     assert f"φ_M = {pm:.1f}°" in svg
@@ -414,12 +341,32 @@ def test_friction_figure_draws_the_real_fit(artifacts):
 
 @pytest.mark.parametrize("draw, nrows", [
     (ifig.draw_friction, 1), (ifig.draw_stiffness, 1), (ifig.draw_hysteresis, 1),
-    (ifig.draw_frequency_response, 2), (ifig.draw_validation, 2), (cfig.draw_bode, 2),
-    (cfig.draw_root_locus, 1), (cfig.draw_step, 1), (cfig.draw_stability_region, 1),
-    (cfig.draw_impedance, 1)])
+    (ifig.draw_frequency_response, 2), (ifig.draw_validation, 2)])
 def test_drawers_raise_nodata_on_empty_input(draw, nrows):
     with pytest.raises(NoData):
         render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
+
+
+def test_control_drawers_raise_nodata_without_stored_curves(artifacts):
+    """A loop evaluated without report data (``with_report=False``) has no curves: the figure
+    says so instead of recomputing them."""
+    import dataclasses
+
+    from design.artifacts import DesignArtifact
+    from design.routh_region import StabilityRegion
+
+    loop = dataclasses.replace(DesignArtifact.from_dict(artifacts["design"]).speed, report=None,
+                               firmware=None)
+    for draw, nrows in ((cfig.draw_bode, 2), (cfig.draw_root_locus, 1), (cfig.draw_step, 1)):
+        with pytest.raises(NoData):
+            render_svg(lambda axes, d=draw, n=nrows: d(axes if n > 1 else axes[0], loop),
+                       nrows=nrows)
+    empty = StabilityRegion(k=(), i_upper=(), status=(), contiguous=(), cross_check=(),
+                            max_real_part_at_boundary=(), i_min=0.0, i_max=1.0)
+    with pytest.raises(NoData):
+        render_svg(lambda axes: cfig.draw_stability_region(axes[0], cfig.RegionPlot(empty)))
+    with pytest.raises(NoData):
+        render_svg(lambda axes: cfig.draw_impedance(axes[0], cfig.ImpedancePlot(omega=())))
 
 
 @pytest.mark.parametrize("name, nrows", [
@@ -431,9 +378,6 @@ def test_muscle_drawers_raise_nodata_on_empty_input(name, nrows):
     draw = getattr(mfig, name)
     with pytest.raises(NoData):
         render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
-    with pytest.raises(NoData):
-        render_svg(lambda axes: cfig.draw_gain_grid(axes[0], {"k_p": [1, 2], "d_p": [1],
-                                                              "max_real_part": [[0.1]]}))
 
 
 # ---- the report step -----------------------------------------------------------------------
@@ -502,9 +446,6 @@ def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
 # tests/data/report_artifacts.json is the output of `jointlab run` on the default project
 # (design.loops, design.bio, design.muscle, sysid.elastomer as they write today), trimmed by
 # tests/data/trim_artifacts.py: long arrays resampled to 20 points, structure unchanged.
-
-REAL = Path(__file__).with_name("data") / "report_artifacts.json"
-
 
 @pytest.fixture(scope="module")
 def real():
@@ -634,13 +575,13 @@ def test_real_provenance_is_one_mapping_row_per_file(real, real_html):
 
 
 def test_real_bode_draws_the_stored_arrays(real):
-    """With report.bode stored, the Bode curves are those arrays, not re-evaluations."""
+    """The Bode curves are the arrays the design stored (report.bode), not re-evaluations."""
     import matplotlib
     from matplotlib.figure import Figure
 
-    from reports.sections.design import normalise_loop
+    from design.artifacts import DesignArtifact
 
-    loop = normalise_loop(real["design"]["speed"])
+    loop = DesignArtifact.from_dict(real["design"]).speed
     with matplotlib.rc_context({"svg.fonttype": "none"}):
         axes = Figure().subplots(2, 1)
         cfig.draw_bode(axes, loop)
@@ -650,27 +591,24 @@ def test_real_bode_draws_the_stored_arrays(real):
     np.testing.assert_array_equal(line.get_ydata(), stored["magnitude_db"])
 
 
-def test_discrete_bode_drops_frequencies_where_the_polynomials_lose_precision():
-    """L(z) = 1e-6 (z + 1) / (z − 1)(z − r)^7, r = 0.9995 (an integrator and clustered slow
-    poles, the torque loop's situation): at small ω·dt the expanded denominator cancels to
-    |p| ~ 1e-22 of its coefficients and polyval is noise. The kept points must match the
-    factored form to 0.01 dB / 0.1° (accuracy bound 1e-3 relative ≈ 0.009 dB), and the curve
-    must not start below the frequency where the bound is violated."""
-    dt, r = 0.004, 0.9995
-    den = np.poly([1.0] + [r] * 7)
-    num = 1e-6 * np.array([1.0, 1.0])
-    w_all = np.logspace(-3, math.log10(0.9 * math.pi / dt), 400)
-    w, db, ph = cfig.freq_response({"num": num, "den": den, "dt": dt}, w_all)
-    z = np.exp(1j * w * dt)
-    exact = 1e-6 * (z + 1) / ((z - 1) * (z - r) ** 7)
-    np.testing.assert_allclose(db, 20 * np.log10(np.abs(exact)), atol=0.01)
-    ref = np.degrees(np.unwrap(np.angle(exact)))
-    np.testing.assert_allclose(ph - 360 * np.round((ph[0] - ref[0]) / 360), ref, atol=0.1)
-    assert w[0] > w_all[0]  # the lowest frequencies were dropped ...
-    zl = np.exp(1j * w_all[:5] * dt)  # ... because polyval is wrong there by far more
-    naive = np.polyval(num, zl) / np.polyval(den, zl)
-    exact_l = 1e-6 * (zl + 1) / ((zl - 1) * (zl - r) ** 7)
-    assert np.max(np.abs(20 * np.log10(np.abs(naive / exact_l)))) > 1.0
+def test_real_root_locus_draws_the_stored_branches(real):
+    """The root locus is the design's (design.rootlocus: branches by continuation), for the
+    speed loop too: the report has no root-locus algorithm of its own."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from design.artifacts import DesignArtifact
+
+    for name in ("speed", "torque"):
+        loop = getattr(DesignArtifact.from_dict(real["design"]), name)
+        with matplotlib.rc_context({"svg.fonttype": "none"}):
+            ax = Figure().subplots()
+            cfig.draw_root_locus(ax, loop)
+        branches = loop.report.root_locus.branches
+        drawn = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"][:len(branches)]
+        for ln, b in zip(drawn, branches, strict=True):
+            np.testing.assert_array_equal(ln.get_xdata(), [z.real for z in b])
+            np.testing.assert_array_equal(ln.get_ydata(), [z.imag for z in b])
 
 
 def test_margin_marks_sit_on_the_drawn_phase_branch():
@@ -713,17 +651,15 @@ def test_heatmap_draws_the_angle_by_torque_grid_unchanged():
     np.testing.assert_array_equal(arr.filled(np.nan)[[0, 2]], [[0.1, 0.4], [0.3, 0.6]])
 
 
-def test_malformed_design_loops_shape_gives_not_available_instead_of_crashing(real):
-    """design.loops' nested shape with wrong types in every piece must not crash the report."""
+def test_malformed_design_json_gives_one_clear_line_instead_of_crashing(real):
+    """design.json is read into its object: a piece of the wrong type is named in one line
+    (the section is marked not available), never a crash or a half-drawn section."""
     design = copy.deepcopy(real["design"])
     design["speed"]["verdict"] = {"continuous": [], "discrete": {"status": 3}}
-    design["speed"]["firmware"] = "x"
-    design["speed"]["report"] = {"bode": {"continuous": {"omega": [1, 2], "magnitude_db": [1]}},
-                                 "step": {"continuous": 5}, "root_locus": {"branches_real": 1}}
-    design["torque"]["report"]["routh"] = {"table": {"rows": "x"}, "region": {"k": "y"}}
-    design["torque"]["report"]["fig_5_13"] = [1, {"gains": 2}]
-    design["position"]["max_real_part"] = [[None]]
-    design["impedance_comparison"] = {"omega": [1, 2], "bio_min": [1], "thesis": 3}
     html = render_report({"design": design}, command="c", rendered_at="x")
     assert "Rendering problems" not in html
-    assert html.count('class="missing"') >= 3
+    assert "design.json cannot be read: VerdictPair.continuous: expected an object for " \
+        "LoopVerdict, got list" in html
+    newer = dict(real["design"], version=99)
+    html = render_report({"design": newer}, command="c", rendered_at="x")
+    assert "design.json has format version 99, a newer format" in html

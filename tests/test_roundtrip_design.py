@@ -81,10 +81,33 @@ def _strategy(tp):
     raise TypeError(f"no strategy for {tp!r}")
 
 
+_POSITIVE = st.floats(min_value=1e-9, max_value=1e9)
+_ANGLE = st.floats(min_value=1.0, max_value=89.0)
+#: fields whose type admits values the record's own validation rejects: valid values only
+OVERRIDES = {
+    (plant.PlantOptions, "actuation"): st.sampled_from(plant.ACTUATIONS),
+    (plant.PlantOptions, "J_extra"): st.floats(min_value=0.0, max_value=1e3),
+    (plant.PIGains, "k"): st.floats(min_value=0.0, max_value=1e6),
+    (plant.PIGains, "i"): st.floats(min_value=0.0, max_value=1e6),
+    (plant.PDGains, "k_p"): st.floats(min_value=0.0, max_value=1e6),
+    (plant.PDGains, "d_p"): st.floats(min_value=0.0, max_value=1e6),
+    (rigid.RigidAxis, "inertia"): _POSITIVE,
+    (rigid.RigidAxis, "viscous"): st.floats(min_value=0.0, max_value=1e6),
+    (rigid.RigidAxis, "coulomb"): st.floats(min_value=0.0, max_value=1e6),
+    (rigid.RigidAxis, "motion"): st.sampled_from(sorted(rigid.UNITS)),
+    (rigid.RigidSpec, "sample_time_s"): _POSITIVE,
+    (rigid.RigidSpec, "speed_phase_margin_deg"): _ANGLE,
+    (rigid.RigidSpec, "position_phase_margin_deg"): _ANGLE,
+    (rigid.RigidSpec, "speed_zero_ratio"): st.floats(min_value=1.5, max_value=100.0),
+}
+
+
 @st.composite
 def _build(draw, cls):
     hints = typing.get_type_hints(cls)
-    kw = {f.name: draw(_strategy(hints[f.name])) for f in dataclasses.fields(cls) if f.init}
+    kw = {f.name: draw(OVERRIDES[cls, f.name] if (cls, f.name) in OVERRIDES
+                       else _strategy(hints[f.name]))
+          for f in dataclasses.fields(cls) if f.init}
     try:
         return cls(**kw)
     except WorkbenchError:   # a value the type's own validation rejects (e.g. a gain < 0)
@@ -111,7 +134,7 @@ def test_every_record_type_is_found():
 def test_round_trip_through_json(cls):
     @settings(max_examples=25, deadline=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
-                                     HealthCheck.data_too_large])
+                                     HealthCheck.data_too_large, HealthCheck.large_base_example])
     @given(_record(cls))
     def check(x):
         text = json.dumps(x.to_dict(), allow_nan=False)
