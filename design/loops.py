@@ -309,7 +309,7 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
     char = pi_characteristic_polynomial(ct.tf(num, den))
     table = routh_table(char(gains.k, gains.i))
     # the whole k range, small k included; the region comes from the closed-loop state space
-    # (exact crossing candidates along i, design.routh.stability_region), not the polynomial
+    # (exact crossing candidates along i, design.routh_region.stability_region), not the polynomial
     ks = np.unique(np.concatenate([np.logspace(-1, 2, 19), [gains.k]]))
     region = stability_region(G, ks, i_max=1e5)
     # eigenvalue cross-check at the nominal gains (closed loop from the state space)

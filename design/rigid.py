@@ -11,7 +11,7 @@ rejects; it does not enter the loop dynamics (stated in the result as ``friction
 
 The firmware model is the one of :mod:`design.loops` for the cascade: a ZOH plant at the
 sample time ``T`` of the log, the speed estimated by the backward difference of the position
-(:func:`design.loops.zoh_with_speed_estimate`), a backward-Euler PI and a computation delay of
+(:func:`design.sampled.zoh_with_speed_estimate`), a backward-Euler PI and a computation delay of
 ``delay_samples`` periods (default one). Position P: ``omega_ref = k_p (theta_ref - theta)``
 computed at the same instant as the speed PI, so it adds no delay of its own.
 

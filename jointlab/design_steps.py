@@ -356,11 +356,10 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     if robust is not None and robust.active:
         from jointlab import robust_steps
 
-        robust_rows, robust_data = robust_steps.apply(
-            [r.to_dict() for r in rows], model=model, sources=sources, identified=identified,
+        rows, robust_data = robust_steps.apply(
+            rows, model=model, sources=sources, identified=identified,
             setup=robust_steps.setup_for(project, (sspec, tspec, pspec), _check_gains(
                 model, sspec, tspec, fw_s, fw_t)), options=robust, progress=progress)
-        rows = [CheckRow.from_dict(r) for r in robust_rows]
     return _status(project, rows, model_line(sources, identified_from), json_path, junit,
                    sources=sources, identified_from=identified_from, robust_data=robust_data)
 

@@ -12,6 +12,7 @@ worst value over the box. The three methods and the data of the report go to ``r
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import math
 import re
 import shutil
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from design.artifacts import CheckRow
 from design.plant import DEFAULT_OPTIONS, PIGains
 from design.robust import linearised, montecarlo, worstcase
 from design.robust.loops import LoopSetup, evaluate
@@ -77,35 +79,35 @@ _METRIC = {"phase_margin": "phase_margin_deg", "overshoot": "overshoot",
            "bandwidth": "bandwidth_rad_s", "stable": "stability_degree"}
 
 
-def _row_key(row: dict) -> str | None:
+def _row_key(row: CheckRow) -> str | None:
     """The verdict key of a speed/torque check row (None: not a sampled loop number)."""
-    m = _ROW.match(row["name"])
-    if row["loop"] not in ("speed", "torque") or not m:
+    m = _ROW.match(row.name)
+    if row.loop not in ("speed", "torque") or not m:
         return None
     base, tag = m["base"], m["tag"]
     if base == "routh_hurwitz":
-        return f"{row['loop']}.continuous.stability_degree"
+        return f"{row.loop}.continuous.stability_degree"
     if base in _METRIC and tag:
-        return f"{row['loop']}.{tag}.{_METRIC[base]}"
+        return f"{row.loop}.{tag}.{_METRIC[base]}"
     return None
 
 
-def _per_draw(row: dict, metrics: dict, setup: LoopSetup) -> np.ndarray | None:
+def _per_draw(row: CheckRow, metrics: dict, setup: LoopSetup) -> np.ndarray | None:
     """The achieved value of ``row`` for every draw (stability rows: True/False)."""
     key = _row_key(row)
     if key is not None:
         v = np.asarray(metrics[key], float)
         return v > 0 if key.endswith("stability_degree") else v
-    if row["loop"] == "speed" and row["name"] == "control_signal_final":
+    if row.loop == "speed" and row.name == "control_signal_final":
         return setup.speed_spec.max_speed_rad_s / np.asarray(metrics["speed.plant_dc_gain"])
-    if row["loop"] == "speed" and row["name"] == "control_signal_initial":
+    if row.loop == "speed" and row.name == "control_signal_initial":
         n = len(next(iter(metrics.values())))
         return np.full(n, setup.speed.k * setup.speed_spec.speed_step_rad_s)
     return None
 
 
-def _passes(row: dict, x: np.ndarray) -> np.ndarray:
-    req, kind = row["required"], row["kind"]
+def _passes(row: CheckRow, x: np.ndarray) -> np.ndarray:
+    req, kind = row.required, row.kind
     with np.errstate(invalid="ignore"):
         if kind == "equal":
             return x == req
@@ -124,19 +126,19 @@ def quantile(x: np.ndarray, q: float, worst: float) -> float:
     return float(np.quantile(x, q, method="inverted_cdf"))
 
 
-def _mc_bound(row: dict, x: np.ndarray, c: float):
-    kind = row["kind"]
+def _mc_bound(row: CheckRow, x: np.ndarray, c: float):
+    kind = row.kind
     if kind == "equal":
         return float(np.mean(x))
     if kind == "min":
         return quantile(x, 1 - c, -math.inf)
     if kind == "max":
         return quantile(x, c, math.inf)
-    return [quantile(x, 1 - c, -math.inf), quantile(x, c, math.inf)]
+    return (quantile(x, 1 - c, -math.inf), quantile(x, c, math.inf))
 
 
-def _bound_passes(row: dict, bound, c: float) -> bool:
-    kind, req = row["kind"], row["required"]
+def _bound_passes(row: CheckRow, bound, c: float) -> bool:
+    kind, req = row.kind, row.required
     if bound is None:
         return False
     if kind == "equal":
@@ -146,14 +148,24 @@ def _bound_passes(row: dict, bound, c: float) -> bool:
     return bool(bound >= req) if kind == "min" else bool(bound <= req)
 
 
+def _bound_value(bound):
+    """A bound as a check row holds it: a flag, a float (NaN: undefined, None) or a range."""
+    if isinstance(bound, bool | np.bool_):
+        return bool(bound)
+    if isinstance(bound, tuple):
+        return tuple(float(b) for b in bound)
+    b = float(bound)
+    return None if math.isnan(b) else b
+
+
 def setup_for(project, specs, gains: tuple[PIGains, PIGains]) -> LoopSetup:
     sspec, tspec, _ = specs
     return LoopSetup(speed=gains[0], torque=gains[1], speed_spec=sspec, torque_spec=tspec,
                      options=DEFAULT_OPTIONS)
 
 
-def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
-          options: RobustOptions, progress) -> tuple[list[dict], dict]:
+def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
+          options: RobustOptions, progress) -> tuple[list[CheckRow], dict]:
     """The robust rows and the robust.json content."""
     t0 = time.perf_counter()
     um = uncertain_model(model, sources, identified)
@@ -173,8 +185,8 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
             k = _row_key(r)
             if k is None:
                 continue
-            kinds = (("min", "max") if r["kind"] == "range" else
-                     ("min",) if r["kind"] in ("min", "equal") else ("max",))
+            kinds = (("min", "max") if r.kind == "range" else
+                     ("min",) if r.kind in ("min", "equal") else ("max",))
             keys += [(k, kind) for kind in kinds if (k, kind) not in keys]
         wc = worstcase.worst_values(um, setup, box, keys)
         progress("robust: Kharitonov / edge theorem on the continuous torque loop")
@@ -182,12 +194,11 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
     out_rows = []
     for r in rows:
         x = _per_draw(r, mc.metrics, setup)
-        new = dict(r, nominal=r["achieved"], nominal_pass=r["pass"])
         if x is None:
-            new.update(bound=r["achieved"], p_pass=None, method="nominal",
-                       note=(r["note"] + "; " if r["note"] else "") +
-                       "not sampled: checked on the nominal model only")
-            out_rows.append(new)
+            out_rows.append(dataclasses.replace(
+                r, nominal=r.achieved, nominal_pass=r.passed, bound=r.achieved, method="nominal",
+                note=(r.note + "; " if r.note else "") +
+                "not sampled: checked on the nominal model only"))
             continue
         p_pass = float(np.mean(_passes(r, x)))
         if _row_key(r) is None and bool(np.all(x == x[0])):
@@ -197,11 +208,11 @@ def apply(rows: list[dict], *, model, sources, identified, setup: LoopSetup,
             bound, method = _wc_bound(r, wc, ks, setup)
         else:
             bound, method = _mc_bound(r, x, c), f"monte_carlo(n={options.samples}, c={c:g})"
-        new.update(bound=plain(bound), p_pass=p_pass, method=method,
-                   **{"pass": _bound_passes(r, bound, c)})
-        out_rows.append(new)
+        out_rows.append(dataclasses.replace(
+            r, nominal=r.achieved, nominal_pass=r.passed, bound=_bound_value(bound),
+            p_pass=p_pass, method=method, passed=_bound_passes(r, bound, c)))
     data = _artifact(um, lin, mc, wc, ks, box, rows, setup, options)
-    data["checks"] = plain(out_rows)
+    data["checks"] = [r.to_dict() for r in out_rows]
     data["routh_region"] = routh_band(um, setup, mc.values[:24])
     nom = evaluate([um.nominal], setup, bode=_BODE)
     for key, entry in data["bode"].items():
@@ -240,19 +251,19 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
                        "gains": setup.torque.to_dict()})
 
 
-def _wc_bound(r: dict, wc: dict, ks: dict, setup: LoopSetup):
+def _wc_bound(r: CheckRow, wc: dict, ks: dict, setup: LoopSetup):
     key = _row_key(r)
     method = "worst_case(vertices+optimisation)"
     if key is None:                    # control_signal_final: the smallest G_omega(0)
         return setup.speed_spec.max_speed_rad_s / wc["speed.plant_dc_gain|min"].value, method
-    if r["kind"] == "equal":
+    if r.kind == "equal":
         if key == "torque.continuous.stability_degree":
             return ks["verdict"] != "unstable in the box", ks["method"]
         v = wc[key + "|min"].value
         return bool(np.isfinite(v) and v > 0), method
-    if r["kind"] == "range":
-        return [wc[key + "|min"].value, wc[key + "|max"].value], method
-    return wc[key + ("|min" if r["kind"] == "min" else "|max")].value, method
+    if r.kind == "range":
+        return (wc[key + "|min"].value, wc[key + "|max"].value), method
+    return wc[key + ("|min" if r.kind == "min" else "|max")].value, method
 
 
 def _artifact(um, lin, mc, wc, ks, box, rows, setup, options) -> dict[str, Any]:

@@ -158,8 +158,8 @@ def test_discrete_position_loop_is_gated_at_its_sample_time():
     one-sample delay of the derivative path); the verdict of every
     grid point equals the spectral radius of the sampled cascade, and without the position
     delay the same gains are stable again."""
-    from design.specs import PositionSpec
     from design.multirate import sampled_cascade
+    from design.specs import PositionSpec
 
     r = evaluate_position(M, SPEED, TORQUE, n=3)
     assert not _spec(r, "stable_over_range (discrete)").passed
@@ -227,7 +227,7 @@ def test_torque_bandwidth_spec_uses_the_verdict(torque_result):
 
 
 def test_freqresp_equals_python_control():
-    """The batched solve of design.loops.freqresp equals control.frequency_response (1e-10
+    """The batched solve of design.responses.freqresp equals control.frequency_response (1e-10
     relative: the same LU solves, different order of operations)."""
     for L in torque_loops(M, SPEED, TORQUE) + speed_loops(M, SPEED):
         top = np.pi / L.dt if L.dt else 1e4

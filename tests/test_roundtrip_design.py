@@ -33,11 +33,13 @@ from design import (
     stability,
     stepmetrics,
 )
+from design.robust import uncertainty
 from sysid.errors import WorkbenchError
 from sysid.serial import Record
 
 MODULES = (artifacts, impedance, loopresult, passivity, plant, position, realisation, responses,
-           rigid, rootlocus, routh, routh_region, speccheck, specs, stability, stepmetrics)
+           rigid, rootlocus, routh, routh_region, speccheck, specs, stability, stepmetrics,
+           uncertainty)
 
 #: every Record defined in the loop-design modules (found, not listed: a new one is covered)
 RECORDS = sorted({obj for m in MODULES for obj in vars(m).values()

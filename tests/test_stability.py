@@ -16,12 +16,12 @@ import warnings
 import control as ct
 import numpy as np
 import pytest
+from loop_specs import check_loop_specs
 
 from design.siso import closed_loop_poles
 from design.speccheck import check_spec
 from design.stability import analyse_loop
 from design.stepmetrics import step_metrics
-from loop_specs import check_loop_specs
 from sysid.errors import DataError
 
 s = ct.tf("s")

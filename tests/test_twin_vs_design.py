@@ -35,8 +35,8 @@ import numpy as np
 import pytest
 
 from design.loops import evaluate_speed, speed_loops
-from design.specs import SpeedSpec
 from design.plant import PIGains, speed_plant
+from design.specs import SpeedSpec
 from sysid.errors import ProjectError
 from sysid.models import CoulombViscousFriction, DriveModel
 from sysid.simulate import Cascade, Sensors, simulate_cascade
@@ -62,7 +62,7 @@ def _step_twin(model: DriveModel, *, cascade: Cascade, sensors: Sensors = EXACT,
 
 def _metrics(y: np.ndarray, target: float, band: float = 0.05) -> tuple[float, float]:
     """Overshoot and settling time of a sampled step response starting at its step instant,
-    with the conventions of :func:`design.stability.step_metrics` for discrete systems
+    with the conventions of :func:`design.stepmetrics.step_metrics` for discrete systems
     (settling time = the sample after the last one outside the band)."""
     yn = y / target
     outside = np.flatnonzero(np.abs(yn - 1.0) > band)

@@ -97,7 +97,7 @@ def continuous_pi(k: float, i: float, b: int) -> Batch:
 
 def zoh_with_speed_estimate(A, B, C, D, dt: float, *, omega_row: int = 0,
                             sampled_rows: tuple[int, ...] = ()) -> Batch:
-    """:func:`design.loops.zoh_with_speed_estimate` for a batch (first input column used)."""
+    """:func:`design.sampled.zoh_with_speed_estimate` for a batch (first input column used)."""
     b, n = A.shape[0], A.shape[1]
     Aa = np.zeros((b, n + 1, n + 1))
     Aa[:, :n, :n] = A
@@ -118,7 +118,7 @@ def zoh_with_speed_estimate(A, B, C, D, dt: float, *, omega_row: int = 0,
 
 def close_discrete_speed_loop(plant: Batch, k: float, i: float, dt: float,
                               delay_samples: int) -> Batch:
-    """:func:`design.loops.close_discrete_speed_loop` for a batch: input ``omega_ref``, the
+    """:func:`design.sampled.close_discrete_speed_loop` for a batch: input ``omega_ref``, the
     plant's outputs kept (feedback on output 0, which has no feed-through)."""
     Ap, Bp, Cp, Dp = plant
     b = Ap.shape[0]

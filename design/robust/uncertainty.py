@@ -34,6 +34,7 @@ import numpy as np
 
 from sysid.errors import ArtifactError
 from sysid.models import DriveModel, LinearGearbox
+from sysid.serial import Record
 
 #: the drive-model parameters a check depends on and where they live in a DriveModel
 PARAMETERS = ("J_m", "J_g", "J_l", "d_l", "k1", "k2", "k3", "d1", "d2", "F_vd", "F_vs", "k_fs")
@@ -44,7 +45,7 @@ Distribution = Literal["lognormal", "uniform", "fixed"]
 
 
 @dataclass(frozen=True)
-class UncertainParameter:
+class UncertainParameter(Record):
     """One parameter: its nominal value, its law and where both come from.
 
     ``distribution``: ``"lognormal"`` (``stderr`` from the fit; ``group`` names the fit whose
@@ -71,9 +72,6 @@ class UncertainParameter:
         if self.distribution == "uniform":
             return float(self.lower), float(self.upper)
         return self.nominal, self.nominal
-
-    def to_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from design.robust import lti
-from design.stability import POLE_TOL
+from design.siso import POLE_TOL
 
 _PPD = 200          # grid points per decade (as analyse_loop)
 _BISECT = 40

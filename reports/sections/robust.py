@@ -1,7 +1,14 @@
-"""The robust section: the check under the identification's uncertainty (robust.json)."""
+"""The robust section: the check under the identification's uncertainty (robust.json).
+
+The gated rows are :class:`design.artifacts.CheckRow` objects (as in checks.json); the rest of
+robust.json (uncertainty, Monte Carlo, worst case, bands) is read as the JSON that
+jointlab.robust_steps writes (not yet a typed artifact). May import :mod:`design.artifacts`,
+:mod:`reports.figures.robust` and :mod:`reports.sections`.
+"""
 
 from __future__ import annotations
 
+from design.artifacts import CheckRow
 from reports.figures.robust import draw_bode_band, draw_histograms, draw_routh_band
 from reports.sections import Section, fmt, items, note, table
 
@@ -22,12 +29,12 @@ def section(artifacts: dict, b) -> Section:
         f"Mode {data.get('mode')}, confidence {fmt(data.get('confidence'))}; Monte Carlo "
         f"{mc.get('samples')} draws (seed {mc.get('seed')}) on {mc.get('scheduler')} in "
         f"{fmt(mc.get('wall_time_s'), 3)} s."))
-    rows = data.get("checks") or []
+    rows = [CheckRow.from_dict(r) for r in data.get("checks") or []]
     s.blocks.append(table(
         ["loop", "spec", "required", "nominal", "bound", "P(pass)", "method", "result"],
-        [[r["loop"], r["name"], fmt(r["required"]), fmt(r["nominal"]), fmt(r["bound"]),
-          fmt(r["p_pass"]), r["method"],
-          {"text": "PASS" if r["pass"] else "FAIL", "class": "pass" if r["pass"] else "fail"}]
+        [[r.loop, r.name, fmt(r.required), fmt(r.nominal), fmt(r.bound), fmt(r.p_pass),
+          r.method, {"text": "PASS" if r.passed else "FAIL",
+                     "class": "pass" if r.passed else "fail"}]
          for r in rows], caption="P(stable) and P(pass) per spec, and the gated bound"))
     unc = data.get("uncertainty", {})
     s.blocks.append(table(
