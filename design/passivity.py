@@ -48,7 +48,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from design.realisation import balance, tf_realisation
 from sysid.errors import DataError
-from sysid.serial import Record, plain
+from sysid.serial import Record
 
 __all__ = [
     "AxisPole",
@@ -127,20 +127,15 @@ class PassivityResult(Record):
 
 
 @dataclass(frozen=True)
-class ImpedanceResponse:
+class ImpedanceResponse(Record):
     """Frequency response of an impedance: ``omega`` (rad/s), ``magnitude`` (|Z|),
     ``phase_deg`` (principal value, deg), ``real`` and ``imag`` parts."""
 
-    omega: np.ndarray
-    magnitude: np.ndarray
-    phase_deg: np.ndarray
-    real: np.ndarray
-    imag: np.ndarray
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"omega": plain(self.omega), "magnitude": plain(self.magnitude),
-                "phase_deg": plain(self.phase_deg), "real": plain(self.real),
-                "imag": plain(self.imag)}
+    omega: tuple[float, ...]
+    magnitude: tuple[float, ...]
+    phase_deg: tuple[float, ...]
+    real: tuple[float, ...]
+    imag: tuple[float, ...]
 
 
 def impedance_frequency_response(Z: Any, omega: Any) -> ImpedanceResponse:
@@ -152,8 +147,12 @@ def impedance_frequency_response(Z: Any, omega: Any) -> ImpedanceResponse:
     s = 1j * w
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.polyval(num, s) / np.polyval(den, s)
-    return ImpedanceResponse(omega=w, magnitude=np.abs(z), phase_deg=np.degrees(np.angle(z)),
-                             real=z.real, imag=z.imag)
+    def floats(x):
+        return tuple(float(v) for v in x)
+
+    return ImpedanceResponse(omega=floats(w), magnitude=floats(np.abs(z)),
+                             phase_deg=floats(np.degrees(np.angle(z))), real=floats(z.real),
+                             imag=floats(z.imag))
 
 
 
