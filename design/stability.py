@@ -25,9 +25,12 @@ through ``k*`` destabilises the loop, ``lower`` when lowering it through ``k*`` 
 The settling time follows footnote 6 of Section 5.3.1 of the thesis: the time after which the
 response stays within 5 % of its steady-state value.
 
-JSON encoding (``to_dict``): complex numbers become ``[re, im]`` pairs; infinite floats become the
-strings ``"inf"``/``"-inf"`` (``float("inf")`` parses them back); undefined quantities are
-``None`` and are documented per field. NaN never appears.
+Holds the verdict records (:class:`GainCrossover`, :class:`PhaseCrossover`,
+:class:`LoopVerdict`, each a :class:`sysid.serial.Record`: JSON by the one converter, complex as
+``[re, im]``, inf as ``"inf"``, undefined quantities ``None`` as documented per field) and
+:func:`analyse_loop`. The factored loop and its crossings are :mod:`design.siso`, the step
+metrics :mod:`design.stepmetrics`, a spec check :mod:`design.speccheck`. May import numpy,
+python-control, those three modules and :mod:`sysid`.
 """
 
 from __future__ import annotations
