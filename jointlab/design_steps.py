@@ -27,7 +27,7 @@ from design.position import evaluate_position
 from design.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
-from sysid.errors import ArtifactError, ProjectError
+from sysid.errors import ArtifactError, ProjectError, WorkbenchError
 from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
 from sysid.serial import plain
 
@@ -371,7 +371,7 @@ def _design_artifact(design) -> DesignArtifact | None:
         return design
     try:
         return DesignArtifact.from_dict(design)
-    except ArtifactError:
+    except WorkbenchError:   # another version or kind, or a value a record refuses
         return None
 
 

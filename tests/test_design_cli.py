@@ -203,3 +203,22 @@ def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
             C = ct.ss([[0.0]], [[1.0]], [[f * i_up]], [[k]])
             e = np.linalg.eigvals(ct.feedback(ct.series(C, G), 1).A)
             assert bool(np.all(e.real < 0)) == want, (k, i_up, f)
+
+
+def test_check_recomputes_when_design_json_is_of_another_version_or_refused(tmp_path):
+    """design.json is read into its object (design.artifacts.DesignArtifact): a file of another
+    format version, or with a value a record refuses (an unknown actuation), is not reused; the
+    check evaluates afresh and gives the same rows as without it."""
+    from jointlab import design_steps
+
+    project, d = _design_and_check(tmp_path)
+    fresh = design_steps.check(project, identified=None, json_path=tmp_path / "fresh.json")
+    refused = json.loads(json.dumps(d))
+    refused["check_inputs"]["plant_options"]["actuation"] = "magic"
+    for tag, other in (("version", dict(d, version=2)), ("refused", refused)):
+        msgs = []
+        st = design_steps.check(project, identified=None, design=other, progress=msgs.append,
+                                json_path=tmp_path / f"{tag}.json")
+        assert "check: design.json was made on other inputs; evaluating" in msgs
+        assert st == fresh
+        assert (tmp_path / f"{tag}.json").read_bytes() == (tmp_path / "fresh.json").read_bytes()

@@ -161,8 +161,10 @@ def default_run(tmp_path_factory):
 @pytest.mark.parametrize(("name", "cls"), [("design.json", artifacts.DesignArtifact),
                                            ("checks.json", artifacts.ChecksArtifact)])
 def test_real_artifacts_read_back_and_write_identical_json(default_run, name, cls):
+    from jointlab.artifacts import write_json
+
     text = (default_run / name).read_text()
-    data = json.loads(text)
-    obj = cls.from_dict(data)
-    assert json.loads(json.dumps(obj.to_dict(), allow_nan=False)) == data
-    assert cls.from_dict(json.loads(json.dumps(obj.to_dict()))) == obj
+    obj = cls.from_dict(json.loads(text))
+    again = write_json(default_run / f"again_{name}", obj)   # as the pipeline writes it
+    assert again.read_text() == text
+    assert cls.from_dict(json.loads(again.read_text())) == obj

@@ -42,7 +42,7 @@ from reports.sections.design_tables import (
     specs_table,
     verdict_table,
 )
-from sysid.errors import ArtifactError
+from sysid.errors import WorkbenchError
 
 #: thesis figures reproduced for the loops of the reference cascade (Section 5.3)
 THESIS_FIGURES = {("speed", "bode"): "Fig. 5.11", ("speed", "step"): "Fig. 5.12(b)",
@@ -193,7 +193,7 @@ def section(artifacts: dict, b: Builder) -> Section:
         return sec
     try:
         design = data if isinstance(data, DesignArtifact) else DesignArtifact.from_dict(data)
-    except ArtifactError as exc:
+    except WorkbenchError as exc:   # ArtifactError, or a value a record refuses
         sec.available = False
         sec.blocks.append(note(f"design.json cannot be read: {exc}", "warning"))
         return sec

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from design.artifacts import CheckRow, ChecksArtifact, DesignArtifact
 from reports.sections import Section, cell, fmt, note, status_cell, table
-from sysid.errors import ArtifactError
+from sysid.errors import WorkbenchError
 
 _KIND = {"max": "≤ ", "min": "≥ ", "equal": "= ", "range": ""}
 
@@ -47,7 +47,7 @@ def _read(cls, data):
         return data
     try:
         return cls.from_dict(data)
-    except ArtifactError:
+    except WorkbenchError:
         return None
 
 
