@@ -1,8 +1,9 @@
 """Content-keyed cache of the analyses that do not depend on the project.
 
 The muscle analyses (Chapters 2–3) depend only on the muscle file and the code; the bio-inspired
-analyses (Chapters 3–5) only on the code. Their JSON-plain results are stored under a key that
-hashes exactly those inputs, so a repeated ``jointlab run`` / ``jointlab muscle`` reads them
+analyses (Chapters 3–5) only on the code. Their result records (:class:`sysid.serial.Record`) are
+stored as ``to_dict()`` under a key that hashes exactly those inputs and read back with the
+record type's ``from_dict()``, so a repeated ``jointlab run`` / ``jointlab muscle`` reads them
 instead of recomputing them (≈ 10–20 s of CPU), and any change to what they depend on misses.
 
 * **Key.** SHA-256 of: the kind (``muscle`` / ``bio``), the bytes of the muscle file (muscle
@@ -14,7 +15,7 @@ instead of recomputing them (≈ 10–20 s of CPU), and any change to what they 
   ``~/.cache/jointlab``; one ``<kind>-<key>.json`` file per entry. ``JOINTLAB_CACHE=off``
   (or ``0``/``no``) disables reading and writing.
 * **Safety.** Entries are written atomically (temporary file + rename); an unreadable or
-  malformed entry is ignored and recomputed; at most :data:`MAX_ENTRIES` entries per kind are
+  malformed entry (bad JSON, or one ``from_dict`` rejects) is ignored and recomputed; at most :data:`MAX_ENTRIES` entries per kind are
   kept (the least recently used are removed). A cache that cannot be written (read-only home)
   only costs the recomputation.
 """
@@ -29,7 +30,10 @@ import tempfile
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TypeVar
+
+from sysid.errors import ArtifactError
+from sysid.serial import Record
 
 __all__ = ["cache_dir", "cached", "code_version", "enabled", "MAX_ENTRIES"]
 
@@ -78,26 +82,28 @@ def _key(kind: str, inputs: bytes) -> str:
     return h.hexdigest()[:32]
 
 
-def cached(kind: str, inputs: bytes, compute: Callable[[], dict[str, Any]]) -> dict[str, Any]:
-    """``compute()`` (a JSON-plain dict), or its stored value for the same ``kind``, ``inputs``
-    and code version."""
+R = TypeVar("R", bound=Record)
+
+
+def cached(kind: str, inputs: bytes, compute: Callable[[], R], record: type[R]) -> R:
+    """``compute()`` (a ``record``), or the ``record`` stored for the same ``kind``, ``inputs``
+    and code version (read back with ``record.from_dict``)."""
     if not enabled():
         return compute()
     root = cache_dir()
     path = root / f"{kind}-{_key(kind, inputs)}.json"
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if isinstance(data, dict):
-            os.utime(path)  # recently used
-            return data
-    except (OSError, ValueError):
+        value = record.from_dict(json.loads(path.read_text(encoding="utf-8")))
+        os.utime(path)  # recently used
+        return value
+    except (OSError, ValueError, ArtifactError, TypeError, KeyError):
         pass
     result = compute()
     try:
         root.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{kind}-", suffix=".tmp")
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(result, f, allow_nan=False)
+            json.dump(result.to_dict(), f, allow_nan=False)
         os.replace(tmp, path)
         _prune(root, kind)
     except (OSError, TypeError, ValueError):

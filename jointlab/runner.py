@@ -62,23 +62,23 @@ def preflight(project: Project):
 # the three tasks (module level: they run in spawned processes)
 
 
-def muscle_task(config, key: bytes) -> dict:
-    """The muscle analyses, content-keyed on the muscle file's bytes (:mod:`jointlab.cache`)."""
-    from design.muscle.analysis import run_muscle_analyses
+def muscle_task(config, key: bytes):
+    """The muscle analyses (a MuscleAnalysis), content-keyed on the muscle file's bytes
+    (:mod:`jointlab.cache`)."""
+    from design.muscle.analysis import MuscleAnalysis, run_muscle_analyses
     from jointlab.cache import cached
-    from sysid.serial import plain
 
-    return cached("muscle", key,
-                  lambda: plain(run_muscle_analyses(config, progress=stderr_progress).to_dict()))
+    return cached("muscle", key, lambda: run_muscle_analyses(config, progress=stderr_progress),
+                  MuscleAnalysis)
 
 
-def bio_task() -> dict:
-    """The bio-inspired analyses: they depend on the code only (:mod:`jointlab.cache`)."""
-    from design.bio.analysis import run_bio_analyses
+def bio_task():
+    """The bio-inspired analyses (a BioAnalysis): they depend on the code only
+    (:mod:`jointlab.cache`)."""
+    from design.bio.analysis import BioAnalysis, run_bio_analyses
     from jointlab.cache import cached
-    from sysid.serial import plain
 
-    return cached("bio", b"", lambda: plain(run_bio_analyses(progress=stderr_progress).to_dict()))
+    return cached("bio", b"", lambda: run_bio_analyses(progress=stderr_progress), BioAnalysis)
 
 
 def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool]):
@@ -101,12 +101,11 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool])
                           design=out / "design.json", progress=stderr_progress)
 
 
-def merge_muscle(muscle: dict, bio: dict) -> dict:
+def merge_muscle(muscle, bio):
     """muscle.json: the muscle analyses and the bio-inspired ones side by side."""
-    clash = sorted(set(muscle) & set(bio))
-    if clash:  # pragma: no cover - a programming error, not a user's
-        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
-    return {**muscle, **bio}
+    from design.bio.artifact import MuscleArtifact
+
+    return MuscleArtifact(muscle=muscle, bio=bio)
 
 
 def muscle_tasks(config, muscle_file: Path) -> list[Task]:

@@ -1,12 +1,15 @@
-"""Every bio-inspired study for ``muscle.json`` (and the impedance comparison for ``design.json``).
+"""Every bio-inspired study in one run: :class:`BioAnalysis`, the bio half of ``muscle.json``
+(:class:`design.bio.artifact.MuscleArtifact`).
 
 :func:`run_bio_analyses` runs Sections 3.2/3.4 (Figs. 3.2, 3.3, 3.8, 3.9, 3.13, 3.17),
 Section 4.1 (Table 4.1, Fig. 4.2), Section 4.3 (Fig. 4.9) and Section 5.4 (Figs. 5.16-5.22 on the
-drive twin). Its ``to_dict()`` is merged at the top level of ``muscle.json``: ``table_4_1``
-(``a2_low``, ``a2_high``), ``fig_4_9`` (``stiffness_slow_load_mean``,
-``stiffness_fast_load_mean``, ``stiffness_reference``) and ``bio`` with every figure's series,
-claims, integrator and step. :func:`design.bio.impedance.impedance_comparison` gives
-``design.json``'s ``impedance_comparison``.
+drive twin). Its JSON form also carries, derived and read-only, every figure's claims
+(``claims``, ``claims_holding``, ``claims_total``), the ``not_reproduced`` list and the
+``figures`` list. :func:`design.bio.impedance.impedance_comparison` gives ``design.json``'s
+``impedance_comparison``.
+
+May import: the other modules of :mod:`design.bio`, :mod:`sysid.models`, :mod:`sysid.simulate`,
+:mod:`sysid.serial`.
 """
 
 from __future__ import annotations
@@ -16,22 +19,24 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from design.bio.common import Claim, plain
+from design.bio.common import Claim
 from design.bio.drive import DriveExperimentConfig, DriveExperiments, drive_experiments
 from design.bio.elbow import (
     Fig49Config,
     Fig49Result,
+    WindowReading,
     simulate_fig_4_9,
     window_unit_sensitivity,
 )
 from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
 from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
 from sysid.models import DriveModel
+from sysid.serial import Record, plain
 from sysid.simulate import Cascade
 
 
 @dataclass(frozen=True)
-class BioConfig:
+class BioConfig(Record):
     """Settings of :func:`run_bio_analyses` (defaults reproduce the thesis's scenarios)."""
 
     stability: StabilityConfig = field(default_factory=StabilityConfig)
@@ -42,16 +47,19 @@ class BioConfig:
     include_drive: bool = True
     include_sensitivity: bool = True
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"stability": self.stability.to_dict(), "fig_4_9": self.fig_4_9.to_dict(),
-                "drive": self.drive.to_dict(), "surface_angles": self.surface_angles,
-                "include_chapter_3": self.include_chapter_3,
-                "include_drive": self.include_drive,
-                "include_sensitivity": self.include_sensitivity}
+
+@dataclass(frozen=True)
+class Missed:
+    """One thesis result this implementation does not reproduce: its text, its number when
+    it has one, and the reason (empty when the text says it)."""
+
+    text: str
+    claim: Claim | None
+    reason: str
 
 
 @dataclass(frozen=True)
-class BioAnalysis:
+class BioAnalysis(Record):
     """All bio-inspired results; ``claims`` gathers every figure's claims."""
 
     config: BioConfig
@@ -59,8 +67,11 @@ class BioAnalysis:
     fig_4_9: Fig49Result
     chapter_3: TorqueStiffnessStudy | None
     drive: DriveExperiments | None
-    timings_s: dict
-    fig_4_9_sensitivity: dict | None = None
+    timings_s: dict[str, float]
+    fig_4_9_window_unit_sensitivity: dict[str, WindowReading] | None = None
+
+    _derived_keys = frozenset({"figures", "claims", "claims_holding", "claims_total",
+                               "not_reproduced"})
 
     @property
     def claims(self) -> tuple[Claim, ...]:
@@ -75,43 +86,33 @@ class BioAnalysis:
             out += list(self.drive.claims)
         return tuple(out)
 
-    def not_reproduced(self) -> list[dict]:
+    @property
+    def not_reproduced(self) -> tuple[Missed, ...]:
         """Thesis statements this model does not reproduce, with the number and the reason."""
-        out = [{"claim": text, "reason": "see text"} for text in self.stability.not_reproduced]
-        out += [dict(c.to_dict(), reason=why) for c, why in self.fig_4_9.not_reproduced]
+        nrs = list(self.fig_4_9.not_reproduced)
         if self.drive is not None:
             for r in self.drive.runs:
-                out += [dict(c.to_dict(), reason=why) for c, why in r.not_reproduced]
-            out += [dict(c.to_dict(), reason=why) for c, why in self.drive.not_reproduced]
-        return out
+                nrs += list(r.not_reproduced)
+            nrs += list(self.drive.not_reproduced)
+        return (tuple(Missed(text, None, "") for text in self.stability.not_reproduced)
+                + tuple(Missed(n.claim.claim, n.claim, n.reason) for n in nrs))
 
-    def figures(self) -> list[str]:
+    @property
+    def figures(self) -> tuple[str, ...]:
         figs = ["Table 4.1", self.stability.figure, self.fig_4_9.figure]
         if self.chapter_3 is not None:
             figs += [r.figure for r in self.chapter_3.runs] + [self.chapter_3.surfaces.figure]
         if self.drive is not None:
             figs += [r.figure for r in self.drive.runs]
-        return figs
+        return tuple(figs)
 
     def to_dict(self) -> dict[str, Any]:
         claims = [c.to_dict() for c in self.claims]
-        return plain({
-            "table_4_1": self.stability.table_4_1(),
-            "fig_4_9": self.fig_4_9.fig_4_9(),
-            "bio": {
-                "config": self.config.to_dict(),
-                "figures": self.figures(),
-                "stability": self.stability.to_dict(),
-                "fig_4_9": self.fig_4_9.to_dict(),
-                "fig_4_9_window_unit_sensitivity": self.fig_4_9_sensitivity,
-                "chapter_3": None if self.chapter_3 is None else self.chapter_3.to_dict(),
-                "drive": None if self.drive is None else self.drive.to_dict(),
-                "claims": claims,
+        missed = [{**(m.claim.to_dict() if m.claim else {"claim": m.text}), "reason": m.reason}
+                  for m in self.not_reproduced]
+        return {**super().to_dict(), "figures": list(self.figures), "claims": claims,
                 "claims_holding": sum(1 for c in claims if c["holds"]),
-                "claims_total": len(claims),
-                "not_reproduced": self.not_reproduced(),
-                "timings_s": self.timings_s,
-            }})
+                "claims_total": len(claims), "not_reproduced": plain(missed)}
 
 
 def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel | None = None,
@@ -153,7 +154,7 @@ def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel
                                 cascade=cascade)
         timings["drive"] = time.perf_counter() - t0
     return BioAnalysis(config=cfg, stability=stab, fig_4_9=f49, chapter_3=ch3, drive=drv,
-                       timings_s=timings, fig_4_9_sensitivity=sens)
+                       timings_s=timings, fig_4_9_window_unit_sensitivity=sens)
 
 
-__all__ = ["BioConfig", "BioAnalysis", "run_bio_analyses"]
+__all__ = ["BioConfig", "BioAnalysis", "Missed", "run_bio_analyses"]

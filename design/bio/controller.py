@@ -40,18 +40,18 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Literal
 
-from design.bio.common import plain
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.model import MuscleSet, elbow
 from sysid.errors import WorkbenchError
+from sysid.serial import Record
 
 Profile = float | Callable[[float], float]
 
 
 @dataclass(frozen=True)
-class BioGains:
+class BioGains(Record):
     """Table 4.2 (and K_CNS = 3 N·m/rad of Section 4.3)."""
 
     c_p: float = 0.05
@@ -63,7 +63,8 @@ class BioGains:
     c_s: float = 0.25
     window_s: float = 0.5
     tau_load_min: float = 1e-6
-    inhibition: str = "spindle"  # "spindle" (sign of a_ms) or "error" (sign of e_alpha, printed)
+    #: "spindle" (I from the sign of a_ms) or "error" (the sign of e_alpha, as printed)
+    inhibition: Literal["spindle", "error"] = "spindle"
     integrator_limit: float = 1.0
     window_time_unit_s: float = 1e-3
 
@@ -77,9 +78,6 @@ class BioGains:
         if self.inhibition not in ("spindle", "error"):
             raise WorkbenchError(f"BioGains: inhibition must be 'spindle' or 'error', got "
                                  f"{self.inhibition!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return plain(dict(self.__dict__))
 
 
 @dataclass(frozen=True, slots=True)

@@ -34,15 +34,19 @@ from typing import Any
 
 import numpy as np
 
-from design.bio.common import Claim, Integrator, Series, plain
+from design.bio.common import Claim, Integrator, NotReproduced, Series
 from design.bio.controller import BioController, BioGains
 from design.muscle.model import MuscleSet, elbow
 from sysid.models import DriveModel
+from sysid.serial import Record, plain
 from sysid.simulate import Cascade, Environment, Measurements, Sensors, simulate_cascade
+
+#: A run's metrics: numbers, or numbers per joint angle (keys like "+0.4").
+Metrics = dict[str, float | dict[str, float]]
 
 
 @dataclass(frozen=True)
-class DriveExperimentConfig:
+class DriveExperimentConfig(Record):
     """Shared settings of the Chapter 5 experiments."""
 
     duration: float = 10.0
@@ -63,9 +67,6 @@ class DriveExperimentConfig:
     pulses_at: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0)
     gto_threshold: float = 0.3
     encoder_bits: int = 12
-
-    def to_dict(self) -> dict[str, Any]:
-        return plain(dict(self.__dict__))
 
     def steps(self, t: float) -> float:
         k = int(math.floor(t / self.step_duration))
@@ -118,25 +119,17 @@ class SwitchedPDLaw:
 
 
 @dataclass(frozen=True)
-class DriveRun:
+class DriveRun(Record):
     """One experiment: figure, controller, disturbance, series, metrics and claims."""
 
     figure: str
     controller: str
     disturbance: str
     series: tuple[Series, ...]
-    metrics: dict
+    metrics: Metrics
     claims: tuple[Claim, ...]
     integrator: Integrator
-    not_reproduced: tuple[tuple[Claim, str], ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"figure": self.figure, "controller": self.controller,
-                "disturbance": self.disturbance, "series": [s.to_dict() for s in self.series],
-                "metrics": plain(self.metrics), "claims": [c.to_dict() for c in self.claims],
-                "not_reproduced": [dict(c.to_dict(), reason=why)
-                                   for c, why in self.not_reproduced],
-                "integrator": self.integrator.to_dict()}
+    not_reproduced: tuple[NotReproduced, ...] = ()
 
 
 _INTEGRATOR = Integrator("exact ZOH discretisation of the drive twin (sysid.simulate), "
@@ -281,8 +274,9 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
             Claim(f"{fig}: after the switch the stiffness rises towards K_des = 25 "
                   "(|mean K - 25| / 25)", abs(k_after - cfg.k_high) / cfg.k_high, 0.3, "<"),
         )
-        missed = ((Claim(f"{fig}: with K_des = 25 the lever reacts faster (rise-time ratio "
-                         "after/before)", after / before, 1.0, "<"),
+        missed = (NotReproduced(Claim(f"{fig}: with K_des = 25 the lever reacts faster "
+                                      "(rise-time ratio after/before)", after / before, 1.0,
+                                      "<"),
                    "with the elbow muscles (Table 2.3, eq. 2.14) full co-activation gives "
                    f"{k_full['-0.4']:.1f} N·m/rad at -0.4 rad and {k_full['+0.4']:.1f} N·m/rad "
                    f"at +0.4 rad (with a net torque of {tau_full['+0.4']:.1f} N·m there), so "
@@ -309,21 +303,17 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
 
 
 @dataclass(frozen=True)
-class DriveExperiments:
-    """Figs. 5.16-5.22 and the cross-experiment claims (adaptation against the disturbance)."""
+class DriveExperiments(Record):
+    """Figs. 5.16-5.22 and the cross-experiment claims (adaptation against the disturbance).
+
+    ``cascade`` is :meth:`sysid.simulate.Cascade.to_dict` of the cascade the runs used (a
+    sysid object, kept in its own JSON form)."""
 
     config: DriveExperimentConfig
     runs: tuple[DriveRun, ...]
     claims: tuple[Claim, ...]
-    cascade: dict = field(default_factory=dict)
-    not_reproduced: tuple[tuple[Claim, str], ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"config": self.config.to_dict(), "cascade": plain(self.cascade),
-                "runs": [r.to_dict() for r in self.runs],
-                "claims": [c.to_dict() for c in self.claims],
-                "not_reproduced": [dict(c.to_dict(), reason=why)
-                                   for c, why in self.not_reproduced]}
+    cascade: dict[str, Any] = field(default_factory=dict)
+    not_reproduced: tuple[NotReproduced, ...] = ()
 
 
 def drive_experiments(model: DriveModel | None = None, *,
@@ -346,14 +336,14 @@ def drive_experiments(model: DriveModel | None = None, *,
         Claim("Fig. 5.22: the impulses raise the stiffness (max K / K_CNS)", kp / cfg.k_low,
               1.5, ">"),
     )
-    missed = ((Claim("Fig. 5.20: under the slow disturbance the stiffness stays low (mean K / "
-                     "K_CNS)", ks / cfg.k_low, 2.5, "<"),
+    missed = (NotReproduced(Claim("Fig. 5.20: under the slow disturbance the stiffness stays "
+                                  "low (mean K / K_CNS)", ks / cfg.k_low, 2.5, "<"),
                "on the drive the compliant set point (eq. 4.3) is followed through the torque "
                "loop (bandwidth about 30 rad/s) and the GTO signal -tau_hat also carries the "
                "lever's inertial torque, so e_alpha and with it K_S (milliseconds reading of "
                "eq. 4.8) grow under the 4 rad/s load as well"),)
     return DriveExperiments(config=cfg, runs=tuple(runs), claims=claims,
-                            cascade=casc.to_dict(), not_reproduced=missed)
+                            cascade=plain(casc.to_dict()), not_reproduced=missed)
 
 
 __all__ = ["DriveExperimentConfig", "BioDriveLaw", "SwitchedPDLaw", "DriveRun",

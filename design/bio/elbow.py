@@ -22,19 +22,19 @@ including the obstacle's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from design.bio.common import Claim, Integrator, Series, plain
+from design.bio.common import Claim, Integrator, NotReproduced, Series, rk4_step
 from design.bio.controller import BioController, BioGains
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.model import MuscleSet, elbow
+from sysid.serial import Record
 
 
 @dataclass(frozen=True)
-class Fig49Config:
+class Fig49Config(Record):
     """Scenario settings (module docstring); every value has the thesis's or a stated choice."""
 
     duration: float = 20.0
@@ -74,40 +74,41 @@ class Fig49Config:
             return -self.obstacle_k_x * lever * lever * (alpha - self.obstacle_alpha)
         return 0.0
 
-    def to_dict(self) -> dict[str, Any]:
-        return plain(dict(self.__dict__))
+
+@dataclass(frozen=True)
+class PhaseMean(Record):
+    """Stiffness and error over one phase ``t = (start, end)`` of the Fig. 4.9 scenario."""
+
+    t: tuple[float, float]
+    k_comp: float
+    k_comp_max: float
+    k_des: float
+    abs_e_alpha_mean: float
 
 
 @dataclass(frozen=True)
-class Fig49Result:
+class Fig49Result(Record):
     """Fig. 4.9: series, phase means and claims."""
 
     config: Fig49Config
     gains: BioGains
     series: tuple[Series, ...]
-    phase_means: dict
+    phase_means: dict[str, PhaseMean]
     claims: tuple[Claim, ...]
     integrator: Integrator
     figure: str = "Fig. 4.9"
-    not_reproduced: tuple[tuple[Claim, str], ...] = ()
+    not_reproduced: tuple[NotReproduced, ...] = ()
 
     def fig_4_9(self) -> dict[str, float]:
-        return {"stiffness_slow_load_mean": self.phase_means["slow_load"]["k_comp"],
-                "stiffness_fast_load_mean": self.phase_means["fast_load"]["k_comp"],
+        """The acceptance numbers of Fig. 4.9 (``muscle.json``'s ``fig_4_9``)."""
+        pm = self.phase_means
+        return {"stiffness_slow_load_mean": pm["slow_load"].k_comp,
+                "stiffness_fast_load_mean": pm["fast_load"].k_comp,
                 "stiffness_reference": self.config.k_ref,
-                "stiffness_collision_mean": self.phase_means["collision"]["k_comp"],
-                "stiffness_pulses_max": self.phase_means["pulses"]["k_comp_max"],
-                "desired_stiffness_slow_load_mean": self.phase_means["slow_load"]["k_des"],
-                "desired_stiffness_fast_load_mean": self.phase_means["fast_load"]["k_des"]}
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"figure": self.figure, "config": self.config.to_dict(),
-                "gains": self.gains.to_dict(), "series": [s.to_dict() for s in self.series],
-                "phase_means": plain(self.phase_means), "summary": self.fig_4_9(),
-                "claims": [c.to_dict() for c in self.claims],
-                "not_reproduced": [dict(c.to_dict(), reason=why)
-                                   for c, why in self.not_reproduced],
-                "integrator": self.integrator.to_dict()}
+                "stiffness_collision_mean": pm["collision"].k_comp,
+                "stiffness_pulses_max": pm["pulses"].k_comp_max,
+                "desired_stiffness_slow_load_mean": pm["slow_load"].k_des,
+                "desired_stiffness_fast_load_mean": pm["fast_load"].k_des}
 
 
 def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | None = None,
@@ -140,12 +141,7 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
                          ("a1", out.a1), ("a2", out.a2), ("tau_net", out.tau_net),
                          ("e_alpha", out.e_alpha)):
             rec[key][i] = val
-        k1x, k1v = v, acc(t, x, v, a)
-        k2x, k2v = v + 0.5 * h * k1v, acc(t + 0.5 * h, x + 0.5 * h * k1x, v + 0.5 * h * k1v, a)
-        k3x, k3v = v + 0.5 * h * k2v, acc(t + 0.5 * h, x + 0.5 * h * k2x, v + 0.5 * h * k2v, a)
-        k4x, k4v = v + h * k3v, acc(t + h, x + h * k3x, v + h * k3v, a)
-        x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        x, v = rk4_step(lambda tt, xx, vv, a=a: (vv, acc(tt, xx, vv, a)), t, x, v, h)
 
     def window(lo, hi):
         return (t_arr >= lo) & (t_arr < hi)
@@ -156,15 +152,16 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     means = {}
     for name, (lo, hi) in phases.items():
         m = window(lo, hi)
-        means[name] = {"t": [lo, hi], "k_comp": float(rec["k_comp"][m].mean()),
-                       "k_comp_max": float(rec["k_comp"][m].max()),
-                       "k_des": float(rec["k_des"][m].mean()),
-                       "abs_e_alpha_mean": float(np.abs(rec["e_alpha"][m]).mean())}
+        means[name] = PhaseMean(t=(float(lo), float(hi)),
+                                k_comp=float(rec["k_comp"][m].mean()),
+                                k_comp_max=float(rec["k_comp"][m].max()),
+                                k_des=float(rec["k_des"][m].mean()),
+                                abs_e_alpha_mean=float(np.abs(rec["e_alpha"][m]).mean()))
     # position error against the set point without the compliant offset (tracking)
     pre = window(1.0, 2.0)
     hold = window(7.0, 8.0)
     k_ref = cfg.k_ref
-    slow, fast = means["slow_load"]["k_comp"], means["fast_load"]["k_comp"]
+    slow, fast = means["slow_load"].k_comp, means["fast_load"].k_comp
     claims = (
         Claim("Fig. 4.9: under the slow load (4 rad/s) the stiffness stays low: mean K / K_ref "
               "(the steady position offset at -0.3 rad alone feeds K_S about 1.8 N·m/rad)",
@@ -172,9 +169,9 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
         Claim("Fig. 4.9: the fast load (40 rad/s) raises the stiffness: mean K fast / slow",
               fast / slow, 2.0, ">"),
         Claim("Fig. 4.9: the collision raises the stiffness: mean K (2-4 s) / K_ref",
-              means["collision"]["k_comp"] / k_ref, 1.2, ">"),
+              means["collision"].k_comp / k_ref, 1.2, ">"),
         Claim("Fig. 4.9: the pulses raise the stiffness: max K (16-20 s) / K_ref",
-              means["pulses"]["k_comp_max"] / k_ref, 1.5, ">"),
+              means["pulses"].k_comp_max / k_ref, 1.5, ">"),
         Claim("Fig. 4.9: the obstacle holds the lever near -0.1 rad (max alpha in 2.2-4 s, rad)",
               float(rec["alpha"][window(2.2, 4.0)].max()), cfg.obstacle_alpha + 0.05, "<"),
         Claim("Fig. 4.9: position held at -0.3 rad before the loads (max |alpha + 0.3|, 7-8 s)",
@@ -185,13 +182,14 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     )
     fast_m = window(*cfg.fast_load[:2])
     fast_offset = float(np.abs(rec["alpha"][fast_m].mean() - cfg.alpha_hold))
-    missed = ((Claim("Fig. 4.9: the raised stiffness reduces the disturbance on the position "
-                     "under the fast load (|mean alpha - alpha_des|, 12-16 s, rad)",
-                     fast_offset, 0.05, "<"),
-               "K_des rises to about 36 N·m/rad, above the 20-21 N·m/rad the elbow muscles give "
-               "near -0.3..0 rad: both activations saturate (Renshaw cell), the reciprocal part "
-               "loses its authority and the lever drifts to the full co-activation equilibrium "
-               "near 0 rad (the 40 rad/s oscillation itself stays within about ±0.06 rad)"),)
+    missed = (NotReproduced(Claim("Fig. 4.9: the raised stiffness reduces the disturbance on "
+                                  "the position under the fast load (|mean alpha - alpha_des|, "
+                                  "12-16 s, rad)", fast_offset, 0.05, "<"),
+                            "K_des rises to about 36 N·m/rad, above the 20-21 N·m/rad the elbow "
+                            "muscles give near -0.3..0 rad: both activations saturate (Renshaw "
+                            "cell), the reciprocal part loses its authority and the lever drifts "
+                            "to the full co-activation equilibrium near 0 rad (the 40 rad/s "
+                            "oscillation itself stays within about ±0.06 rad)"),)
     units = {"alpha": "rad", "omega": "rad/s", "alpha_des": "rad", "tau_ext": "N·m",
              "k_comp": "N·m/rad", "k_des": "N·m/rad", "a1": "1", "a2": "1", "tau_net": "N·m",
              "e_alpha": "rad"}
@@ -208,23 +206,34 @@ WINDOW_READINGS = {"milliseconds (default)": 1e-3, "seconds": 1.0,
                    "seconds, e_alpha in degrees": 1.0 / math.degrees(1.0)}
 
 
+@dataclass(frozen=True)
+class WindowReading(Record):
+    """Fig. 4.9's phase stiffness under one reading of eq. (4.8)'s window integral."""
+
+    window_time_unit_s: float
+    stiffness_slow_load_mean: float
+    stiffness_fast_load_mean: float
+    stiffness_collision_mean: float
+    stiffness_pulses_max: float
+    fast_load_position_offset_rad: float
+
+
 def window_unit_sensitivity(*, config: Fig49Config | None = None,
-                            gains: BioGains | None = None) -> dict[str, Any]:
+                            gains: BioGains | None = None) -> dict[str, WindowReading]:
     """Fig. 4.9's phase stiffness under the three readings of eq. (4.8) (docs/bio_control.md)."""
     base = gains or BioGains()
     out = {}
     for label, unit in WINDOW_READINGS.items():
-        g = BioGains(**{**base.__dict__, "window_time_unit_s": unit})
-        r = simulate_fig_4_9(config=config, gains=g)
+        r = simulate_fig_4_9(config=config, gains=replace(base, window_time_unit_s=unit))
         pm = r.phase_means
-        out[label] = {"window_time_unit_s": unit,
-                      "stiffness_slow_load_mean": pm["slow_load"]["k_comp"],
-                      "stiffness_fast_load_mean": pm["fast_load"]["k_comp"],
-                      "stiffness_collision_mean": pm["collision"]["k_comp"],
-                      "stiffness_pulses_max": pm["pulses"]["k_comp_max"],
-                      "fast_load_position_offset_rad": r.not_reproduced[0][0].value}
-    return plain(out)
+        out[label] = WindowReading(
+            window_time_unit_s=unit, stiffness_slow_load_mean=pm["slow_load"].k_comp,
+            stiffness_fast_load_mean=pm["fast_load"].k_comp,
+            stiffness_collision_mean=pm["collision"].k_comp,
+            stiffness_pulses_max=pm["pulses"].k_comp_max,
+            fast_load_position_offset_rad=r.not_reproduced[0].claim.value)
+    return out
 
 
-__all__ = ["Fig49Config", "Fig49Result", "simulate_fig_4_9", "window_unit_sensitivity",
-           "WINDOW_READINGS"]
+__all__ = ["Fig49Config", "Fig49Result", "PhaseMean", "WindowReading", "simulate_fig_4_9",
+           "window_unit_sensitivity", "WINDOW_READINGS"]

@@ -41,13 +41,12 @@ Definitions (docs/bio_control.md, "Fig. 5.14"):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from design.bio.common import plain
 from design.bio.controller import BioGains
 from design.bio.fastmuscle import LinearisedJoint
 from design.impedance import ecm_impedance, impedance_magnitude
@@ -62,6 +61,7 @@ from design.plant import (
 )
 from sysid.errors import DataError
 from sysid.models import DriveModel
+from sysid.serial import Record, plain
 from sysid.simulate import Cascade
 
 #: The thesis's numbers (Section 5.3.4).
@@ -115,6 +115,10 @@ def bio_muscle_stiffness(setup: MuscleSet, *, alpha0: float, coactivation: float
     return float(lin.coefficients(alpha0, 0.0).stiffness((coactivation, coactivation)))
 
 
+def _floats(values) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(values, dtype=float))
+
+
 def _stable(Z: ct.TransferFunction) -> bool:
     num = np.trim_zeros(np.asarray(Z.num[0][0], float), "f")
     r = np.roots(num)
@@ -129,44 +133,81 @@ def _first_band_end(mask: np.ndarray, w: np.ndarray) -> float | None:
 
 
 @dataclass(frozen=True)
-class ImpedanceComparison:
-    """Fig. 5.14: envelopes (|Z| in N·m·s/rad on ``omega`` rad/s) and the two frequencies."""
+class PDGridPoint(Record):
+    """One PD gain pair of the envelope grid and whether its loop is stable."""
 
-    omega: np.ndarray
-    pd_min: np.ndarray
-    pd_max: np.ndarray
-    bio_min: np.ndarray
-    bio_max: np.ndarray
-    elbow_min: np.ndarray
-    elbow_max: np.ndarray
-    elastomer: np.ndarray
+    k_p: float
+    d_p: float
+    stable: bool
+
+
+@dataclass(frozen=True)
+class BioGridPoint(Record):
+    """One co-activation of the bio-inspired envelope: the linearised gains, K_des, stability."""
+
+    coactivation: float
+    K_c: float
+    B_c: float
+    K_des: float
+    stable: bool
+
+
+@dataclass(frozen=True)
+class ImpedanceSettings(Record):
+    """The settings of :func:`impedance_comparison`; ``cascade`` is
+    :meth:`sysid.simulate.Cascade.to_dict` (a sysid object, in its own JSON form)."""
+
+    alpha0: float
+    lever_inertia: float
+    coactivations: tuple[float, ...]
+    k_p_range: tuple[float, float]
+    d_p_range: tuple[float, float]
+    n_kp: int
+    n_dp: int
+    actuation: str
+    cascade: dict[str, Any]
+
+
+#: How the two frequencies of Fig. 5.14 are defined (module docstring).
+DEFINITIONS = {
+    "pd_above_bio_until_rad_s": "highest grid frequency up to which max|Z_PD| > max|Z_bio| at "
+    "every lower grid frequency",
+    "bio_controllable_until_rad_s": "highest grid frequency where max|Z_bio| / min|Z_bio| over "
+    "the co-activation range exceeds 3 dB (sqrt 2)"}
+METHOD = ("linearised continuous-time cascade (python-control), bio-inspired law linearised "
+          "around alpha0 per co-activation")
+
+
+@dataclass(frozen=True)
+class ImpedanceComparison(Record):
+    """Fig. 5.14: envelopes (|Z| in N·m·s/rad on ``omega`` rad/s) and the two frequencies.
+
+    ``method``, ``thesis`` (60 and 300 rad/s) and ``definitions`` are derived, read-only keys
+    of the JSON form."""
+
+    omega: tuple[float, ...]
+    pd_min: tuple[float, ...]
+    pd_max: tuple[float, ...]
+    bio_min: tuple[float, ...]
+    bio_max: tuple[float, ...]
+    elbow_min: tuple[float, ...]
+    elbow_max: tuple[float, ...]
+    elastomer_passivity_bound: tuple[float, ...]
     pd_above_bio_until_rad_s: float | None
     bio_controllable_until_rad_s: float | None
-    pd_grid: tuple[dict, ...]
-    bio_grid: tuple[dict, ...]
+    pd_grid: tuple[PDGridPoint, ...]
+    bio_grid: tuple[BioGridPoint, ...]
     bio_below_elastomer_until_rad_s: float | None
-    settings: dict = field(default_factory=dict)
+    settings: ImpedanceSettings | None = None
     figure: str = "Fig. 5.14"
 
+    _derived_keys = frozenset({"method", "thesis", "definitions"})
+
     def to_dict(self) -> dict[str, Any]:
-        return plain({
-            "figure": self.figure, "method": "linearised continuous-time cascade "
-            "(python-control), bio-inspired law linearised around alpha0 per co-activation",
-            "omega": self.omega, "pd_min": self.pd_min, "pd_max": self.pd_max,
-            "bio_min": self.bio_min, "bio_max": self.bio_max, "elbow_min": self.elbow_min,
-            "elbow_max": self.elbow_max, "elastomer_passivity_bound": self.elastomer,
-            "pd_above_bio_until_rad_s": self.pd_above_bio_until_rad_s,
-            "bio_controllable_until_rad_s": self.bio_controllable_until_rad_s,
-            "thesis": {"pd_above_bio_until_rad_s": THESIS_PD_ABOVE_BIO_UNTIL,
-                       "bio_controllable_until_rad_s": THESIS_BIO_CONTROLLABLE_UNTIL},
-            "definitions": {
-                "pd_above_bio_until_rad_s": "highest grid frequency up to which max|Z_PD| > "
-                "max|Z_bio| at every lower grid frequency",
-                "bio_controllable_until_rad_s": "highest grid frequency where max|Z_bio| / "
-                "min|Z_bio| over the co-activation range exceeds 3 dB (sqrt 2)"},
-            "bio_below_elastomer_until_rad_s": self.bio_below_elastomer_until_rad_s,
-            "pd_grid": list(self.pd_grid), "bio_grid": list(self.bio_grid),
-            "settings": self.settings})
+        return {**super().to_dict(), "method": METHOD,
+                "thesis": {"pd_above_bio_until_rad_s": THESIS_PD_ABOVE_BIO_UNTIL,
+                           "bio_controllable_until_rad_s": THESIS_BIO_CONTROLLABLE_UNTIL},
+                "definitions": dict(DEFINITIONS)}
 
 
 def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = None,
@@ -205,7 +246,7 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
             Z = closed_loop_impedance(drive_model, speed, torque, PDGains(float(kp), float(dp)),
                                       options=opts)
             ok = _stable(Z)
-            pd_grid.append({"k_p": float(kp), "d_p": float(dp), "stable": ok})
+            pd_grid.append(PDGridPoint(k_p=float(kp), d_p=float(dp), stable=ok))
             if ok:
                 pd_mags.append(impedance_magnitude(Z, w))
     if not pd_mags:
@@ -218,8 +259,8 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
         Z = bio_closed_loop_impedance(drive_model, speed, torque, K_c=Kc, B_c=Bc, k_des=kd,
                                       options=opts)
         ok = _stable(Z)
-        bio_grid.append({"coactivation": float(c), "K_c": Kc, "B_c": Bc, "K_des": kd,
-                         "stable": ok})
+        bio_grid.append(BioGridPoint(coactivation=float(c), K_c=Kc, B_c=Bc, K_des=kd,
+                                     stable=ok))
         # the elbow without the drive: J s + B_c + K_eff / s, the GTO offset in statics
         # turning K_c into K_c K_des / (K_c + K_des)
         elbow_mags.append(np.abs(J * s + Bc + Kc * kd / (Kc + kd) / s))
@@ -233,17 +274,21 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
     ze = impedance_magnitude(ecm_impedance(drive_model), w)
     big = np.flatnonzero(bio_max / bio_min > math.sqrt(2))
     return ImpedanceComparison(
-        omega=w, pd_min=pd_min, pd_max=pd_max, bio_min=bio_min, bio_max=bio_max,
-        elbow_min=E.min(axis=0), elbow_max=E.max(axis=0), elastomer=ze,
+        omega=_floats(w), pd_min=_floats(pd_min), pd_max=_floats(pd_max),
+        bio_min=_floats(bio_min), bio_max=_floats(bio_max), elbow_min=_floats(E.min(axis=0)),
+        elbow_max=_floats(E.max(axis=0)), elastomer_passivity_bound=_floats(ze),
         pd_above_bio_until_rad_s=_first_band_end(pd_max > bio_max, w),
         bio_controllable_until_rad_s=float(w[big[-1]]) if big.size else None,
         pd_grid=tuple(pd_grid), bio_grid=tuple(bio_grid),
         bio_below_elastomer_until_rad_s=_first_band_end(bio_max <= ze, w),
-        settings={"alpha0": alpha0, "lever_inertia": float(lever_inertia),
-                  "coactivations": [float(c) for c in coactivations],
-                  "k_p_range": list(k_p_range), "d_p_range": list(d_p_range),
-                  "n_kp": n_kp, "n_dp": n_dp, "actuation": actuation, "cascade": casc.to_dict()})
+        settings=ImpedanceSettings(
+            alpha0=float(alpha0), lever_inertia=float(lever_inertia),
+            coactivations=tuple(float(c) for c in coactivations),
+            k_p_range=(float(k_p_range[0]), float(k_p_range[1])),
+            d_p_range=(float(d_p_range[0]), float(d_p_range[1])), n_kp=int(n_kp),
+            n_dp=int(n_dp), actuation=actuation, cascade=plain(casc.to_dict())))
 
 
-__all__ = ["ImpedanceComparison", "impedance_comparison", "bio_linear_gains",
+__all__ = ["BioGridPoint", "ImpedanceComparison", "ImpedanceSettings", "PDGridPoint",
+           "impedance_comparison", "bio_linear_gains",
            "THESIS_PD_ABOVE_BIO_UNTIL", "THESIS_BIO_CONTROLLABLE_UNTIL"]

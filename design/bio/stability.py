@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from design.bio.common import Claim, Integrator, Series, plain
+from design.bio.common import Claim, Integrator, Series, rk4_step
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.model import G_ACC, MuscleSet, elbow
 from sysid.errors import WorkbenchError
+from sysid.serial import Record
 
 #: Table 4.1.
 TABLE_4_1 = {"alpha0": 0.5, "omega0": 5.0, "alpha_eq": -0.4, "M_L": 3.0, "F_L": -15.0,
@@ -44,7 +45,7 @@ IMPULSE_START = 2.0
 
 
 @dataclass(frozen=True)
-class StabilityConfig:
+class StabilityConfig(Record):
     """Table 4.1 settings and the integrator; ``include_load_weight`` adds M_L g l sin α."""
 
     alpha_eq: float = TABLE_4_1["alpha_eq"]
@@ -58,9 +59,6 @@ class StabilityConfig:
     duration: float = 5.0
     dt: float = 1e-3
     include_load_weight: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        return plain(self.__dict__)
 
 
 class LoadedElbow:
@@ -107,7 +105,7 @@ def solve_a2(a1: float, *, system: LoadedElbow | None = None) -> float:
 
 
 @dataclass(frozen=True)
-class Linearisation:
+class Linearisation(Record):
     """Jacobian of (α, ω)' at the equilibrium and its eigenvalues, for each side of the
     force-velocity kink at ω = 0 (``lengthening``: ω → 0 from the side where M2 lengthens)."""
 
@@ -119,18 +117,19 @@ class Linearisation:
     eigenvalues_plus: tuple[complex, ...]
     eigenvalues_minus: tuple[complex, ...]
 
+    _derived_keys = frozenset({"stable"})
+
     @property
     def stable(self) -> bool:
         return all(e.real < 0 for e in self.eigenvalues_plus + self.eigenvalues_minus)
 
+    @property
+    def decay_rate(self) -> float:
+        """Slowest decay rate -max Re(λ) over both sides of the force-velocity kink (1/s)."""
+        return -max(e.real for e in self.eigenvalues_plus + self.eigenvalues_minus)
+
     def to_dict(self) -> dict[str, Any]:
-        def cx(v):
-            return [[float(e.real), float(e.imag)] for e in v]
-        return {"a1": self.a1, "a2": self.a2, "stiffness_N_m_per_rad": self.stiffness,
-                "viscosity_omega_pos": self.viscosity_plus,
-                "viscosity_omega_neg": self.viscosity_minus,
-                "eigenvalues_omega_pos": cx(self.eigenvalues_plus),
-                "eigenvalues_omega_neg": cx(self.eigenvalues_minus), "stable": self.stable}
+        return {**super().to_dict(), "stable": self.stable}
 
 
 def linearise(a1: float, a2: float, *, system: LoadedElbow | None = None, h: float = 1e-7
@@ -168,19 +167,15 @@ def rk4_run(system: LoadedElbow, a, *, tau_extra=None):
     al[0], om[0] = cfg.alpha0, cfg.omega0
     h = cfg.dt
     for i in range(n):
-        x, v = al[i], om[i]
+        # the extra torque is held at its mid-step value over the step
         te = 0.0 if tau_extra is None else tau_extra(t[i] + 0.5 * h)
-        k1 = system.rhs(x, v, a, te)
-        k2 = system.rhs(x + 0.5 * h * k1[0], v + 0.5 * h * k1[1], a, te)
-        k3 = system.rhs(x + 0.5 * h * k2[0], v + 0.5 * h * k2[1], a, te)
-        k4 = system.rhs(x + h * k3[0], v + h * k3[1], a, te)
-        al[i + 1] = x + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        om[i + 1] = v + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        al[i + 1], om[i + 1] = rk4_step(lambda _t, x, v, te=te: system.rhs(x, v, a, te),
+                                        t[i], al[i], om[i], h)
     return t, al, om
 
 
 @dataclass(frozen=True)
-class ImpulseRun:
+class ImpulseRun(Record):
     """One run of Fig. 4.2: activations, trajectory, stiffness (eq. 2.14) and metrics."""
 
     label: str
@@ -192,17 +187,9 @@ class ImpulseRun:
     final_deviation: float
     deviation_before_impulse: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"label": self.label, "a1": self.a1, "a2": self.a2,
-                "linearisation": self.linearisation.to_dict(),
-                "series": [s.to_dict() for s in self.series],
-                "max_deviation_after_impulse_rad": self.max_deviation_after_impulse,
-                "final_deviation_rad": self.final_deviation,
-                "deviation_just_before_impulse_rad": self.deviation_before_impulse}
-
 
 @dataclass(frozen=True)
-class StabilityAnalysis:
+class StabilityAnalysis(Record):
     """Section 4.1: Table 4.1's a2 next to ours, the two runs of Fig. 4.2 and the claims."""
 
     config: StabilityConfig
@@ -231,19 +218,6 @@ class StabilityAnalysis:
     def table_4_1(self) -> dict[str, float]:
         return {"a2_low": self.a2_low, "a2_high": self.a2_high,
                 "a2_low_thesis": self.a2_low_thesis, "a2_high_thesis": self.a2_high_thesis}
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"figure": self.figure, "table": self.table, "config": self.config.to_dict(),
-                "table_4_1": self.table_4_1(), "sign_convention": self.sign_convention,
-                "not_reproduced": list(self.not_reproduced),
-                "runs": [r.to_dict() for r in self.runs],
-                "claims": [c.to_dict() for c in self.claims],
-                "integrator": self.integrator.to_dict()}
-
-
-def _decay(lin: Linearisation) -> float:
-    """Slowest decay rate -max Re(λ) over both sides of the force-velocity kink (1/s)."""
-    return -max(e.real for e in lin.eigenvalues_plus + lin.eigenvalues_minus)
 
 
 def stability_analysis(*, config: StabilityConfig | None = None,
@@ -287,7 +261,7 @@ def stability_analysis(*, config: StabilityConfig | None = None,
         Claim("Fig. 4.2: high co-activation is stiffer (K_high / K_low)",
               high.linearisation.stiffness / low.linearisation.stiffness, 2.0, ">"),
         Claim("Fig. 4.2: high co-activation damps faster (decay rate -max Re(eig), high/low)",
-              _decay(high.linearisation) / _decay(low.linearisation), 5.0, ">"),
+              high.linearisation.decay_rate / low.linearisation.decay_rate, 5.0, ">"),
         Claim("Fig. 4.2: the impulse perturbs the high-activation lever less (ratio of max "
               "deviations after 2 s, high/low)",
               high.max_deviation_after_impulse / low.max_deviation_after_impulse, 1.0, "<"),

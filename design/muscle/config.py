@@ -6,16 +6,17 @@ Unknown keys are rejected by name with a did-you-mean (``sysid.config``); every 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from sysid.config import check_keys, get_number, get_str, get_table, read_toml
 from sysid.errors import ProjectError
+from sysid.serial import Record
 
 
 @dataclass(frozen=True)
-class CurvesConfig:
+class CurvesConfig(Record):
     alpha_min: float = -1.0471975511965976
     alpha_max: float = 1.0
     n_points: int = 121
@@ -24,7 +25,7 @@ class CurvesConfig:
 
 
 @dataclass(frozen=True)
-class SplineConfig:
+class SplineConfig(Record):
     m: tuple[int, ...] = (4, 6, 8, 10)
     n_points: int = 1000
     random_starts: int = 3
@@ -33,23 +34,23 @@ class SplineConfig:
 
 
 @dataclass(frozen=True)
-class NodesConfig:
+class NodesConfig(Record):
     ratio: float = 1.5
     n_grid: int = 4001
 
 
 @dataclass(frozen=True)
-class NodePredictionConfig:
+class NodePredictionConfig(Record):
     c1_values: int = 4
     w_values: int = 3
     l_off_values: int = 11
     n_grid: int = 1001
-    spline: str = "fitted"
+    spline: Literal["fitted", "table_2_5", "table_2_6"] = "fitted"
     spline_m: int = 6
 
 
 @dataclass(frozen=True)
-class OptimalSetupConfig:
+class OptimalSetupConfig(Record):
     n_angles: int = 7
     smoothing: float = 0.01
     random_starts: int = 3
@@ -68,7 +69,7 @@ class OptimalSetupConfig:
 
 
 @dataclass(frozen=True)
-class MuscleConfig:
+class MuscleConfig(Record):
     """Settings of :func:`design.muscle.analysis.run_muscle_analyses`."""
 
     curves: CurvesConfig = field(default_factory=CurvesConfig)
@@ -77,11 +78,6 @@ class MuscleConfig:
     node_prediction: NodePredictionConfig = field(default_factory=NodePredictionConfig)
     optimal_setup: OptimalSetupConfig = field(default_factory=OptimalSetupConfig)
     source: str = "<defaults>"
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        return {k: ({kk: (list(vv) if isinstance(vv, tuple) else vv) for kk, vv in v.items()}
-                    if isinstance(v, dict) else v) for k, v in d.items()}
 
 
 def default_muscle_config_path() -> Path:

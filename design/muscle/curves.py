@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from design.muscle.ops import NP
 from sysid.errors import WorkbenchError
+from sysid.serial import Record
 
 #: c = ln(0.05) of eq. (2.2): the Gaussian is 0.05 at ``L0 (1 ± w)``.
 GAUSS_C = math.log(0.05)
@@ -61,10 +63,10 @@ def gaussian_x(x, ops=NP):
 
 
 @dataclass(frozen=True)
-class QuadraticCurve:
+class QuadraticCurve(Record):
     """Quadratic active force-length curve, eq. (2.3)/(2.9)."""
 
-    name: str = "quadratic"
+    name: Literal["quadratic"] = "quadratic"
 
     def value(self, dl, w, ops=NP):
         u = dl / w
@@ -75,15 +77,12 @@ class QuadraticCurve:
         u = dl / w
         return ops.where(ops.abs(u) < 1.0, -2.0 * u / w, 0.0 * u)
 
-    def to_dict(self) -> dict:
-        return {"name": self.name}
-
 
 @dataclass(frozen=True)
-class GaussianCurve:
+class GaussianCurve(Record):
     """Gaussian active force-length curve, eq. (2.2)/(2.8), ``c = ln(0.05)``."""
 
-    name: str = "gaussian"
+    name: Literal["gaussian"] = "gaussian"
 
     def value(self, dl, w, ops=NP):
         u = dl / w
@@ -94,12 +93,9 @@ class GaussianCurve:
         u = dl / w
         return 3.0 * GAUSS_C * u * ops.abs(u) / w * ops.exp(GAUSS_C * ops.abs(u) ** 3)
 
-    def to_dict(self) -> dict:
-        return {"name": self.name}
-
 
 @dataclass(frozen=True)
-class SplineCurve:
+class SplineCurve(Record):
     """Cubic spline approximation of the Gaussian, eqs. (2.27)/(2.28).
 
     ``breaks`` are the m + 1 knots in x = L / L0 (from 0.25 to 1.75), ``coefficients`` the m rows
@@ -111,7 +107,7 @@ class SplineCurve:
 
     breaks: tuple[float, ...]
     coefficients: tuple[tuple[float, float, float, float], ...]
-    name: str = "spline"
+    name: Literal["spline"] = "spline"
 
     # construction -------------------------------------------------------------------------
     @classmethod
@@ -190,10 +186,6 @@ class SplineCurve:
         x = np.linspace(SPLINE_X0, SPLINE_XM, n_points)
         r = gaussian_x(x) - self.value_x(x)
         return float(np.sqrt(np.mean(r * r)))
-
-    def to_dict(self) -> dict:
-        return {"name": self.name, "breaks": list(self.breaks),
-                "coefficients": [list(c) for c in self.coefficients]}
 
 
 def passive_force(dl, k_p, ops=NP):

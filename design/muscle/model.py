@@ -38,6 +38,7 @@ from design.muscle.curves import (
 )
 from design.muscle.ops import CA, NP
 from sysid.errors import WorkbenchError
+from sysid.serial import Record
 
 Curve = QuadraticCurve | GaussianCurve | SplineCurve
 
@@ -46,7 +47,7 @@ G_ACC = 9.81
 
 
 @dataclass(frozen=True)
-class Muscle:
+class Muscle(Record):
     """One Hill-type muscle (eq. 2.1) and the side of the joint it pulls on.
 
     Units follow the setup: metres and newtons for the elbow (Table 2.3), arbitrary units for the
@@ -105,11 +106,6 @@ class Muscle:
             self.side * r)
         return (min(a, b), max(a, b))
 
-    def to_dict(self) -> dict:
-        return {"name": self.name, "side": self.side, "L_off": self.L_off, "w_L0": self.w_L0,
-                "F_max": self.F_max, "K_p": self.K_p, "V_max": self.V_max, "N_n": self.N_n,
-                "K_v": self.K_v, "curve": self.curve.to_dict()}
-
 
 @dataclass(frozen=True)
 class SymbolicJoint:
@@ -122,7 +118,7 @@ class SymbolicJoint:
 
 
 @dataclass(frozen=True)
-class MuscleSet:
+class MuscleSet(Record):
     """Muscles on a pulley of radius ``r`` and the lever of Table 2.2 (eqs. 2.6-2.13).
 
     ``J``, ``M`` and ``l`` only enter :meth:`dynamics` (eq. 2.11).
@@ -257,10 +253,6 @@ class MuscleSet:
             stiffness=ca.Function("stiffness", [alpha, omega, a], [k]),
             viscosity=ca.Function("viscosity", [alpha, omega, a], [b]),
         )
-
-    def to_dict(self) -> dict:
-        return {"r": self.r, "J": self.J, "M": self.M, "l": self.l, "g": self.g,
-                "muscles": [m.to_dict() for m in self.muscles]}
 
 
 def evaluate_symbolic(fun: ca.Function, alpha, omega, activations) -> np.ndarray:

@@ -21,24 +21,22 @@ import numpy as np
 from design.muscle.curves import GaussianCurve, QuadraticCurve, SplineCurve
 from design.muscle.model import MuscleSet
 from sysid.errors import WorkbenchError
+from sysid.serial import Record
 
 # --- regions -------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class Segment:
+class Segment(Record):
     """An angular interval and the muscles (0-based indices) active in it."""
 
     lo: float
     hi: float
     active: tuple[int, ...]
 
-    def to_dict(self) -> dict:
-        return {"lo": self.lo, "hi": self.hi, "active": list(self.active)}
-
 
 @dataclass(frozen=True)
-class Regions:
+class Regions(Record):
     """Region borders of fig. 2.10 / 3.4(b): every muscle's active range, the segments between
     consecutive borders labelled by their active muscles, and region 1 (all muscles active)."""
 
@@ -46,15 +44,11 @@ class Regions:
     segments: tuple[Segment, ...]
     region_1: tuple[float, float] | None
 
-    def to_dict(self) -> dict:
-        return {"active_ranges": [list(r) for r in self.active_ranges],
-                "segments": [s.to_dict() for s in self.segments],
-                "region_1": list(self.region_1) if self.region_1 else None}
-
 
 def regions(setup: MuscleSet) -> Regions:
     """Borders ``α = (±w_L0 - L_off) / (side r)`` of every active range and the segments."""
     ranges = tuple(setup.active_ranges())
+    r1 = setup.region_1()
     borders = sorted({b for rng in ranges for b in rng})
     segs = []
     for lo, hi in itertools.pairwise(borders):
@@ -63,22 +57,20 @@ def regions(setup: MuscleSet) -> Regions:
         if act:
             segs.append(Segment(lo=float(lo), hi=float(hi), active=act))
     return Regions(active_ranges=tuple((float(a), float(b)) for a, b in ranges),
-                   segments=tuple(segs), region_1=setup.region_1())
+                   segments=tuple(segs),
+                   region_1=None if r1 is None else (float(r1[0]), float(r1[1])))
 
 
 # --- analytic nodes, quadratic curve -------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class Node:
+class Node(Record):
     """A stiffness node: region number (1, 2, 3 as in Section 2.3.2), angle, existence."""
 
     region: int
     alpha: float
     exists: bool
-
-    def to_dict(self) -> dict:
-        return {"region": self.region, "alpha": self.alpha, "exists": self.exists}
 
 
 def _two(setup: MuscleSet):
@@ -235,7 +227,30 @@ TABLE_2_7 = {"c1": (0.1, 1.5), "w1": (0.3, 1.0), "w2": (0.3, 1.0), "l1": (-1.5, 
 
 
 @dataclass(frozen=True)
-class NodePrediction:
+class NodeError(Record):
+    """Mean |α_pred - α_Gauss| (rad) of one node (region 1, 2 or 3) over ``pairs`` pairs; None
+    when no pair exists."""
+
+    node: int
+    pairs: int
+    mean_error: float | None
+
+
+@dataclass(frozen=True)
+class OwnPairs(Record):
+    """The node prediction errors over every node each predictor has (not only the common
+    cells)."""
+
+    mean_error_quadratic: float
+    mean_error_spline: float
+    pairs_quadratic: int
+    pairs_spline: int
+    per_node_quadratic: tuple[NodeError, ...]
+    per_node_spline: tuple[NodeError, ...]
+
+
+@dataclass(frozen=True)
+class NodePrediction(Record):
     """Node prediction errors of the quadratic and spline curves against the Gaussian nodes.
 
     ``mean_error_*`` is the mean |α_pred - α_Gauss| (rad) over the ``pairs_common`` (combination,
@@ -246,26 +261,16 @@ class NodePrediction:
     """
 
     combinations: int
-    grid_sizes: dict
+    grid_sizes: dict[str, int]
     mean_error_quadratic: float
     mean_error_spline: float
     ratio: float
     pairs_common: int
-    per_node_quadratic: list
-    per_node_spline: list
-    own_pairs: dict
+    per_node_quadratic: tuple[NodeError, ...]
+    per_node_spline: tuple[NodeError, ...]
+    own_pairs: OwnPairs
     fraction_spline_below_0_1: float
     spline: str
-
-    def to_dict(self) -> dict:
-        return {"combinations": self.combinations, "grid_sizes": dict(self.grid_sizes),
-                "mean_error_quadratic": self.mean_error_quadratic,
-                "mean_error_spline": self.mean_error_spline, "ratio": self.ratio,
-                "pairs_common": self.pairs_common, "own_pairs": dict(self.own_pairs),
-                "per_node_quadratic": list(self.per_node_quadratic),
-                "per_node_spline": list(self.per_node_spline),
-                "fraction_spline_below_0_1": self.fraction_spline_below_0_1,
-                "spline": self.spline}
 
 
 def _label_two(x, w1, w2, l1, l2):
@@ -354,21 +359,22 @@ def node_prediction_study(spline: SplineCurve, *, n_c1: int = 4, n_w: int = 3, n
     mq, ms = float(np.mean(allcq)), float(np.mean(allcs))
 
     def per_node(per):
-        return [{"node": k, "pairs": len(v), "mean_error": float(np.mean(v)) if v else None}
-                for k, v in per.items()]
+        return tuple(NodeError(node=k, pairs=len(v), mean_error=float(np.mean(v)) if v else None)
+                     for k, v in per.items())
 
     return NodePrediction(
         combinations=int(n), grid_sizes={"c1": n_c1, "w_L0": n_w, "L_off": n_loff},
         mean_error_quadratic=mq, mean_error_spline=ms, ratio=mq / ms,
         pairs_common=int(allcq.size),
         per_node_quadratic=per_node(cq), per_node_spline=per_node(cs),
-        own_pairs={"mean_error_quadratic": float(np.mean(allq)),
-                   "mean_error_spline": float(np.mean(alls)),
-                   "pairs_quadratic": int(allq.size), "pairs_spline": int(alls.size),
-                   "per_node_quadratic": per_node(eq), "per_node_spline": per_node(es)},
+        own_pairs=OwnPairs(mean_error_quadratic=float(np.mean(allq)),
+                           mean_error_spline=float(np.mean(alls)),
+                           pairs_quadratic=int(allq.size), pairs_spline=int(alls.size),
+                           per_node_quadratic=per_node(eq), per_node_spline=per_node(es)),
         fraction_spline_below_0_1=float(np.mean(alls < 0.1)), spline=spline_label)
 
 
-__all__ = ["Node", "NodePrediction", "Regions", "Segment", "all_active_node_quadratic",
+__all__ = ["Node", "NodeError", "NodePrediction", "OwnPairs", "Regions", "Segment",
+           "all_active_node_quadratic",
            "find_nodes", "find_roots", "node_1_exists_eq_2_22", "node_eq_3_1",
            "node_prediction_study", "regions", "two_muscle_nodes_quadratic", "QuadraticCurve"]

@@ -1,29 +1,16 @@
-"""The four-muscle optimal setup (thesis Section 3.3, Tables 3.4 and 3.5, fig. 3.11).
-
-Setup: four muscles on a pulley of radius r = 1, sides +1, -1, +1, -1 (eqs. 3.1, 3.4), F_max = 1,
-the quadratic curve (eq. 3.4/3.5), ω = 0. The 12 parameters are ``L_off``, ``w_L0`` and ``K_p`` per
-muscle within Table 3.4's bounds. For every joint angle α_j of region 1 = [-π/2, π/2] and every
-torque bin k of width 0.1 in [-2, 2]:
-
-* ``S_max,jk`` / ``S_min,jk``: the largest / smallest stiffness of any activation pattern
-  a ∈ [0, 1]^4 whose net torque lies in bin k;
-* ``E = Σ_jk over reachable bins [ |clip(S_max) - 1| + clip(S_min) ]``, ``clip`` to [0, 1]
-  (the objective of Section 3.3; bins no activation can reach drop out).
-
-At ω = 0 torque and stiffness are *linear* in the activations, so for fixed parameters S_max and
-S_min are small linear programs: their optimum is a vertex of the box cut by the bin's two
-hyperplanes. :func:`exact_surfaces` enumerates those vertices (16 corners and the edge points where
-torque equals a bin edge), which gives the exact E for continuous activations.
-:func:`grid_surfaces` is the thesis's brute force (activations in steps of 0.1, 11^4 patterns).
+"""The four-muscle optimal setup NLP (thesis Section 3.3, Tables 3.4 and 3.5, fig. 3.11).
 
 :func:`solve_optimal_setup` is the casadi/IPOPT NLP over the 12 parameters *and* the max/min
-activation patterns of every (angle, bin); see docs/muscles.md for the formulation and smoothing.
+activation patterns of every (angle, torque bin), multi-started, with a grid and an eps
+continuation; the objective E and the exact surfaces it is judged by are in
+:mod:`design.muscle.surfaces`; see docs/muscles.md for the formulation and smoothing.
+
+May import: casadi, numpy, :mod:`design.muscle.ops`, :mod:`design.muscle.surfaces`,
+:mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
 import time
 from dataclasses import dataclass, field, replace
 
@@ -31,200 +18,26 @@ import casadi as ca
 import numpy as np
 
 from design.muscle.ops import CA, smooth_pos
+from design.muscle.surfaces import (
+    LOWER,
+    SIDES,
+    START_TABLE_3_4,
+    TABLE_3_5,
+    UPPER,
+    SetupParams,
+    exact_surfaces,
+    muscle_tables,
+    region_angles,
+    torque_edges,
+)
 from sysid.errors import SolverError, WorkbenchError
-
-SIDES = np.array([1.0, -1.0, 1.0, -1.0])
-#: Table 3.4: bounds (low, upp) and the starting value of each parameter kind.
-TABLE_3_4 = {"L_off": (-math.pi, math.pi, 0.0), "w_L0": (0.5, 2 * math.pi, 1.0),
-             "K_p": (0.0, 2.0, 1.0)}
-LOWER = np.array([TABLE_3_4["L_off"][0]] * 4 + [TABLE_3_4["w_L0"][0]] * 4
-                 + [TABLE_3_4["K_p"][0]] * 4)
-UPPER = np.array([TABLE_3_4["L_off"][1]] * 4 + [TABLE_3_4["w_L0"][1]] * 4
-                 + [TABLE_3_4["K_p"][1]] * 4)
-START_TABLE_3_4 = np.array([TABLE_3_4["L_off"][2]] * 4 + [TABLE_3_4["w_L0"][2]] * 4
-                           + [TABLE_3_4["K_p"][2]] * 4)
-#: Table 3.5: the thesis's optimal setup.
-TABLE_3_5 = np.array([-math.pi / 2] * 4 + [math.pi, math.pi, 2 * math.pi, 2 * math.pi]
-                     + [0.0] * 4)
-REGION_1 = (-math.pi / 2, math.pi / 2)
-
-
-def torque_edges(*, width: float = 0.1, lo: float = -2.0, hi: float = 2.0) -> np.ndarray:
-    """Bin edges of the Section 3.3 torque bins (40 bins of 0.1 in [-2, 2])."""
-    n = int(round((hi - lo) / width))
-    return lo + width * np.arange(n + 1)
-
-
-def region_angles(n: int) -> np.ndarray:
-    """``n`` joint angles spanning region 1 = [-π/2, π/2] (end points included)."""
-    return np.linspace(*REGION_1, n)
-
-
-def split(x) -> dict:
-    x = np.asarray(x, dtype=float)
-    return {"L_off": x[0:4].tolist(), "w_L0": x[4:8].tolist(), "K_p": x[8:12].tolist()}
-
-
-# --- per-muscle tables (exact model, numpy) --------------------------------------------------
-
-def muscle_tables(x, angles):
-    """Per angle (rows) and muscle (columns) the full-activation active torque ``t`` and
-    stiffness ``k``, plus the passive torque ``tp`` and stiffness ``kp`` (r = 1, F_max = 1)."""
-    x = np.asarray(x, dtype=float)
-    loff, w, kp = x[0:4], x[4:8], x[8:12]
-    dl = SIDES[None, :] * np.asarray(angles)[:, None] + loff[None, :]
-    u = dl / w
-    inside = np.abs(u) < 1.0
-    t = -SIDES * np.where(inside, 1.0 - u * u, 0.0)
-    k = np.where(inside, -2.0 * u / w, 0.0)
-    pos = np.maximum(dl, 0.0)
-    tp = np.sum(-SIDES * kp * pos**2, axis=1)
-    kpas = np.sum(2.0 * kp * pos, axis=1)
-    return t, k, tp, kpas
-
-
-_CORNERS = np.array(list(itertools.product((0.0, 1.0), repeat=4)))
-
-
-@dataclass(frozen=True)
-class Surfaces:
-    """Max/min stiffness per (angle, torque bin); ``reachable`` marks bins some pattern reaches.
-    ``a_max``/``a_min`` (angles x bins x 4) are the activation patterns attaining them."""
-
-    angles: np.ndarray
-    edges: np.ndarray
-    s_max: np.ndarray
-    s_min: np.ndarray
-    reachable: np.ndarray
-    a_max: np.ndarray | None = None
-    a_min: np.ndarray | None = None
-
-    @property
-    def objective(self) -> float:
-        return objective_value(self.s_max, self.s_min, self.reachable)
-
-    def objective_with(self, unreachable_penalty: float = 0.0) -> float:
-        """E with every unreachable bin charged ``unreachable_penalty`` (0: the thesis's E)."""
-        return self.objective + unreachable_penalty * float(np.sum(~self.reachable))
-
-    def to_dict(self) -> dict:
-        def grid(v):
-            return [[float(v[j, b]) if self.reachable[j, b] else None
-                     for b in range(v.shape[1])] for j in range(v.shape[0])]
-        return {"angles": self.angles.tolist(),
-                "torque_centres": (0.5 * (self.edges[1:] + self.edges[:-1])).round(10).tolist(),
-                "s_max": grid(self.s_max), "s_min": grid(self.s_min),
-                "reachable_bins": int(self.reachable.sum()), "objective": self.objective}
-
-
-def objective_value(s_max, s_min, reachable) -> float:
-    """E of Section 3.3 over reachable bins, S clipped to [0, 1]."""
-    smax = np.clip(s_max, 0.0, 1.0)
-    smin = np.clip(s_min, 0.0, 1.0)
-    return float(np.sum(np.where(reachable, (1.0 - smax) + smin, 0.0)))
-
-
-def exact_surfaces(x, angles, edges, *, patterns: bool = False) -> Surfaces:
-    """Exact S_max/S_min for continuous activations by LP-vertex enumeration."""
-    t, k, tp, kp = muscle_tables(x, angles)
-    nj, nb = len(angles), len(edges) - 1
-    lo_e, hi_e = edges[:-1], edges[1:]
-    # corners: (J, 16)
-    tau_c = t @ _CORNERS.T + tp[:, None]
-    k_c = k @ _CORNERS.T + kp[:, None]
-    cand_tau_ok = [(tau_c[:, :, None] >= lo_e[None, None, :])
-                   & (tau_c[:, :, None] <= hi_e[None, None, :])]       # (J, 16, B)
-    cand_k = [np.broadcast_to(k_c[:, :, None], (nj, 16, nb))]
-    cand_a = [np.broadcast_to(_CORNERS[None, :, None, :], (nj, 16, nb, 4))]
-    # edges of the box: coordinate i free, the others at a corner, torque at a bin edge
-    for i in range(4):
-        others = _CORNERS[_CORNERS[:, i] == 0]                               # (8, 4)
-        base_tau = others @ t.T + tp[None, :]                                 # (8, J)
-        base_k = others @ k.T + kp[None, :]
-        ti = t[:, i]                                                          # (J,)
-        for bound in (lo_e, hi_e):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ai = (bound[None, None, :] - base_tau[:, :, None]) / ti[None, :, None]
-            ok = (ai >= 0.0) & (ai <= 1.0) & (ti[None, :, None] != 0.0)       # (8, J, B)
-            ai = np.where(ok, ai, 0.0)
-            kk = base_k[:, :, None] + ai * k[None, :, i, None]
-            cand_tau_ok.append(np.transpose(ok, (1, 0, 2)))
-            cand_k.append(np.transpose(kk, (1, 0, 2)))
-            if patterns:
-                a = np.broadcast_to(others[:, None, None, :], (8, nj, nb, 4)).copy()
-                a[..., i] = ai
-                cand_a.append(np.transpose(a, (1, 0, 2, 3)))
-    ok = np.concatenate(cand_tau_ok, axis=1)                                  # (J, C, B)
-    kk = np.concatenate(cand_k, axis=1)
-    reach = ok.any(axis=1)
-    kmax = np.where(ok, kk, -np.inf)
-    kmin = np.where(ok, kk, np.inf)
-    s_max = kmax.max(axis=1)
-    s_min = kmin.min(axis=1)
-    a_max = a_min = None
-    if patterns:
-        aa = np.concatenate(cand_a, axis=1)                                   # (J, C, B, 4)
-        imax = kmax.argmax(axis=1)
-        imin = kmin.argmin(axis=1)
-        jj, bb = np.meshgrid(np.arange(nj), np.arange(nb), indexing="ij")
-        a_max = aa[jj, imax, bb]
-        a_min = aa[jj, imin, bb]
-    s_max = np.where(reach, s_max, 0.0)
-    s_min = np.where(reach, s_min, 0.0)
-    return Surfaces(angles=np.asarray(angles), edges=edges, s_max=s_max, s_min=s_min,
-                    reachable=reach, a_max=a_max, a_min=a_min)
-
-
-def max_stiffness_at_torque(x, alpha: float, torque: float) -> float:
-    """Largest stiffness of any a ∈ [0, 1]^4 with net torque exactly ``torque`` at ``alpha``
-    (for Table 3.5 at α = 0, τ = 0 this is 2/π + 2/(4π) = 2.5/π, fig. 3.11)."""
-    s = exact_surfaces(x, np.array([alpha]), np.array([torque, torque]))
-    if not s.reachable[0, 0]:
-        raise WorkbenchError(f"torque {torque} is not reachable at alpha = {alpha}")
-    return float(s.s_max[0, 0])
-
-
-class GridEvaluator:
-    """The thesis's brute force: all 11^4 activation patterns (step 0.1) at every angle."""
-
-    def __init__(self, angles, edges, *, step: float = 0.1):
-        levels = np.round(np.arange(0.0, 1.0 + 1e-9, step), 12)
-        self.patterns = np.array(list(itertools.product(levels, repeat=4)))
-        self.angles = np.asarray(angles, dtype=float)
-        self.edges = np.asarray(edges, dtype=float)
-        self.step = step
-
-    def surfaces(self, x) -> Surfaces:
-        t, k, tp, kp = muscle_tables(x, self.angles)
-        tau = self.patterns @ t.T + tp[None, :]                # (N, J)
-        kk = self.patterns @ k.T + kp[None, :]
-        nb = len(self.edges) - 1
-        width = self.edges[1] - self.edges[0]
-        b = np.floor((tau - self.edges[0]) / width + 1e-9).astype(int)
-        inside = (b >= 0) & (b < nb)
-        j = np.broadcast_to(np.arange(len(self.angles))[None, :], tau.shape)
-        idx = (j * nb + b)[inside]
-        kv = kk[inside]
-        s_max = np.full(len(self.angles) * nb, -np.inf)
-        s_min = np.full(len(self.angles) * nb, np.inf)
-        np.maximum.at(s_max, idx, kv)
-        np.minimum.at(s_min, idx, kv)
-        reach = np.isfinite(s_max)
-        shape = (len(self.angles), nb)
-        return Surfaces(angles=self.angles, edges=self.edges,
-                        s_max=np.where(reach, s_max, 0.0).reshape(shape),
-                        s_min=np.where(reach, s_min, 0.0).reshape(shape),
-                        reachable=reach.reshape(shape))
-
-    def objective(self, x, *, unreachable_penalty: float = 0.0) -> float:
-        return self.surfaces(x).objective_with(unreachable_penalty)
-
+from sysid.serial import Record
 
 # --- the NLP -----------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class StartResult:
+class StartResult(Record):
     """One IPOPT solve: its origin, smoothing, status, iterations, time and objectives."""
 
     label: str
@@ -234,14 +47,8 @@ class StartResult:
     solve_time_s: float
     nlp_objective: float
     exact_objective: float
-    params: list
+    params: SetupParams
     smoothing: float = 0.01
-
-    def to_dict(self) -> dict:
-        return {"label": self.label, "status": self.status, "success": self.success,
-                "iterations": self.iterations, "solve_time_s": self.solve_time_s,
-                "nlp_objective": self.nlp_objective, "exact_objective": self.exact_objective,
-                "smoothing": self.smoothing, "params": split(self.params)}
 
 
 @dataclass(frozen=True)
@@ -264,10 +71,23 @@ class NLPIterate:
 
 
 @dataclass(frozen=True)
-class OptimalSetup:
+class Screening(Record):
+    """The seeded draws of :func:`screen_starts`: how many, the best and median exact E, the
+    exact E of each named extra start (Tables 3.4, 3.5) and the time taken."""
+
+    n_screen: int
+    n_best: int
+    best: float | None
+    median: float | None
+    exact_objective: dict[str, float]
+    time_s: float
+
+
+@dataclass(frozen=True)
+class OptimalSetup(Record):
     """Result of :func:`solve_optimal_setup` (best exact objective over every solve)."""
 
-    params: list
+    params: SetupParams
     objective: float
     nlp_objective: float
     status: str
@@ -281,25 +101,11 @@ class OptimalSetup:
     smoothing_study: tuple[StartResult, ...] = field(default_factory=tuple)
     unreachable_penalty: float = 0.0
     continuation: tuple[StartResult, ...] = field(default_factory=tuple)
-    screening: dict = field(default_factory=dict)
+    screening: Screening | None = None
     coarse: tuple[StartResult, ...] = field(default_factory=tuple)
     coarse_angles: int = 0
     build_time_s: float = 0.0
     total_time_s: float = 0.0
-
-    def to_dict(self) -> dict:
-        return {**split(self.params), "objective": self.objective,
-                "nlp_objective": self.nlp_objective, "status": self.status,
-                "iterations": self.iterations, "solve_time_s": self.solve_time_s,
-                "smoothing": self.smoothing, "n_angles": self.n_angles, "n_bins": self.n_bins,
-                "best_start": self.best_start, "unreachable_penalty": self.unreachable_penalty,
-                "build_time_s": self.build_time_s, "total_time_s": self.total_time_s,
-                "screening": dict(self.screening),
-                "coarse_angles": self.coarse_angles,
-                "coarse": [s.to_dict() for s in self.coarse],
-                "starts": [s.to_dict() for s in self.starts],
-                "continuation": [s.to_dict() for s in self.continuation],
-                "smoothing_study": [s.to_dict() for s in self.smoothing_study]}
 
 
 def _pos_upper(z, eps):
@@ -487,7 +293,7 @@ class OptimalSetupNLP:
                           success=bool(stats.get("success", False)),
                           iterations=int(stats.get("iter_count", -1)),
                           solve_time_s=float(elapsed), nlp_objective=float(sol["f"]),
-                          exact_objective=float(exact), params=params.tolist(),
+                          exact_objective=float(exact), params=SetupParams.of(params),
                           smoothing=float(eps))
         return res, it
 
@@ -519,25 +325,25 @@ USABLE = ACCEPTABLE | {"Maximum_Iterations_Exceeded"}
 
 
 def screen_starts(angles, edges, *, n_screen: int, n_best: int, seed: int = 0,
-                  unreachable_penalty: float = 0.0, extra=()) -> tuple[list, dict]:
+                  unreachable_penalty: float = 0.0, extra=()) -> tuple[list, Screening]:
     """The ``n_best`` lowest-exact-E setups of ``n_screen`` seeded uniform draws inside Table
     3.4's bounds (0.5 ms each), and each ``(label, params)`` of ``extra`` with its exact E (for
     the report). Returns ``[(label, params, E), ...]`` best first and a summary."""
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    out, summary = [], {"n_screen": int(n_screen) if n_best > 0 else 0, "n_best": int(n_best)}
+    out, best, median = [], None, None
     if n_best > 0:
         cand = LOWER + (UPPER - LOWER) * rng.uniform(size=(max(n_screen, n_best), 12))
         e = np.array([exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)
                       for x in cand])
         order = np.argsort(e, kind="stable")
         out = [(f"screened_{i}", cand[i], float(e[i])) for i in order[:n_best]]
-        summary.update(best=float(e[order[0]]), median=float(np.median(e)))
-    for label, x in extra:
-        summary[f"exact_objective_{label}"] = float(
-            exact_surfaces(x, angles, edges).objective_with(unreachable_penalty))
-    summary["time_s"] = time.perf_counter() - t0
-    return out, summary
+        best, median = float(e[order[0]]), float(np.median(e))
+    extra_e = {label: float(exact_surfaces(x, angles, edges).objective_with(unreachable_penalty))
+               for label, x in extra}
+    return out, Screening(n_screen=int(n_screen) if n_best > 0 else 0, n_best=int(n_best),
+                          best=best, median=median, exact_objective=extra_e,
+                          time_s=time.perf_counter() - t0)
 
 
 def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int = 2,
@@ -605,13 +411,13 @@ def solve_optimal_setup(*, n_angles: int = 7, eps: float = 0.01, n_random: int =
             if res.status not in USABLE:
                 continue
             # exact E on the full grid, so that coarse answers compare with the full solves
-            fine = exact_surfaces(np.array(res.params), angles, edges).objective_with(
+            fine = exact_surfaces(res.params.vector, angles, edges).objective_with(
                 unreachable_penalty)
             coarse_results.append((replace(res, exact_objective=float(fine)), label))
         if not coarse_results:
             raise SolverError("no start of the coarse Section 3.3 NLP converged")
         ranked = sorted(coarse_results, key=lambda r: r[0].exact_objective)[:max(1, refine_best)]
-        starts = [(f"{label} via {coarse_angles} angles", np.array(r.params))
+        starts = [(f"{label} via {coarse_angles} angles", r.params.vector)
                   for r, label in ranked]
     results, iterates = [], []
     for label, x0 in starts:

@@ -17,13 +17,14 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from design.muscle.curves import TABLE_2_5, TABLE_2_6, SplineCurve
+from sysid.serial import Record
 
 #: Half a unit of the last printed knot decimal (Table 2.5: 3 decimals).
 KNOT_HALF_UNIT = 5e-4
 
 
 @dataclass(frozen=True)
-class Band:
+class Band(Record):
     """A metric at the printed knots and its range over the knots' rounding box."""
 
     value: float
@@ -53,7 +54,7 @@ def rounding_band(metric: Callable[[np.ndarray], float], knots: Sequence[float],
 
 
 @dataclass(frozen=True)
-class Table26Knots:
+class Table26Knots(Record):
     """Interior m = 6 knots whose clamped spline best reproduces Table 2.6 (least squares over
     the 24 printed coefficients)."""
 

@@ -31,10 +31,11 @@ from design.muscle.curves import (
     gaussian_x,
 )
 from sysid.errors import SolverError, WorkbenchError
+from sysid.serial import Record
 
 
 @dataclass(frozen=True)
-class KnotFit:
+class KnotFit(Record):
     """Optimal interior knots for one m, with the RMS error and Table 2.5's reference."""
 
     m: int
@@ -48,19 +49,25 @@ class KnotFit:
     evaluations: int
     keep_l0: bool = True
 
+    _derived_keys = frozenset({"beats_table_2_5", "beats_printed_table_2_5"})
+
     @property
     def spline(self) -> SplineCurve:
         return SplineCurve.clamped(self.knots)
 
+    @property
+    def beats_table_2_5(self) -> bool:
+        """Our knots' RMS error is no larger than that of Table 2.5's printed knots."""
+        return self.rms <= self.rms_table_2_5
+
+    @property
+    def beats_printed_table_2_5(self) -> bool:
+        """Our RMS error is no larger than Table 2.5's printed "LMS error"."""
+        return self.rms <= self.rms_printed_table_2_5
+
     def to_dict(self) -> dict:
-        return {"m": self.m, "knots": list(self.knots), "rms": self.rms,
-                "rms_table_2_5": self.rms_table_2_5,
-                "rms_printed_table_2_5": self.rms_printed_table_2_5,
-                "knots_table_2_5": list(self.knots_table_2_5), "n_left": self.n_left,
-                "starts": self.starts, "evaluations": self.evaluations,
-                "keep_l0": self.keep_l0,
-                "beats_table_2_5": self.rms <= self.rms_table_2_5,
-                "beats_printed_table_2_5": self.rms <= self.rms_printed_table_2_5}
+        return {**super().to_dict(), "beats_table_2_5": self.beats_table_2_5,
+                "beats_printed_table_2_5": self.beats_printed_table_2_5}
 
 
 def _softmax_points(z, lo, hi):

@@ -1,0 +1,317 @@
+"""The clamped pulley joint of thesis Sections 3.2 and 3.4: its setups, the algebraic loop, the
+activation distributions, the inverse model, the batched simulation and the run record.
+
+Every study here holds the joint angle (the thesis's "high inertia" lever of J = 1000, which
+moved 0.001-0.002 rad in 6 s, is taken as exactly clamped) at ω = 0, where torque and stiffness
+are affine in the activations (:mod:`design.bio.fastmuscle`). Controllers are continuous PI/P
+laws integrated by forward Euler at a fixed step; their proportional parts act on the torque and
+stiffness produced by the activations they send (Simulink's algebraic loop), which is solved at
+every step by a batched Newton iteration on the controller outputs (finite-difference Jacobian;
+the maps are piecewise linear so it converges in a few iterations; the largest residual is
+reported).
+
+Controllers (choices in docs/bio_control.md, "Chapter 3"):
+
+* torque PI: ``u_τ = c_p,τ e_τ + c_i,τ ∫ e_τ`` (signed); the positive part activates the muscle
+  that pulls in the positive direction (M2 of a pair, M4 of four), the negative part the other
+  (M1, M3): the reciprocal activation of Fig. 3.1 / 3.6 (``φ``). The printed law applies the
+  PI to |e_τ|, whose integral can only grow; we take |·| of the PI output instead;
+* stiffness PI: ``u_k = c_p,k e_k + c_i,k ∫ e_k`` (signed, as printed), the same on both
+  stiffness muscles (co-activation); K_comp by the closed forms (eqs. 2.16, 3.5);
+* node controller (Section 3.2.3): ``a_n = (c_p,n |e_k| + c_i,n ∫|e_k|) ε_node,j`` added to the
+  muscle j with the largest ``|∂α_node,1/∂a_j|`` (eq. 3.3 of eq. 3.1), the second best when j is
+  saturated in the desired direction; the selection is latched when the node controller starts
+  and changed only on saturation; at α = α_node (the tie of the ε rule) ε = +1;
+* activation overflow (Fig. 3.14): stiffness overflow above 1 (or below 0) is passed to both
+  torque muscles as far as they have room (so the pair's torque is kept: Fig. 3.17's torque
+  responses are "identical"), torque overflow above 1 to the stiffness muscle on the same side;
+* inverse model (eqs. 3.4-3.13): ``[a_k, a_τ] = Q^{-1} [K_des/(-2 r² F_max), τ_des/(r F_max)]``
+  with Q1 for τ_des >= 0 (M4) and Q2 otherwise (M3); open loop (Fig. 3.15) or added to the PI
+  outputs (closed loop, Fig. 3.16), then the overflow.
+
+Figures: :mod:`design.bio.torque_stiffness` (Figs. 3.2, 3.3, 3.8, 3.9) and
+:mod:`design.bio.strategies` (Figs. 3.13, 3.17) build on this module.
+
+May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.fastmuscle`,
+:mod:`design.muscle`, :class:`design.plant.PIGains`, :mod:`sysid.errors`, :mod:`sysid.serial`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from design.bio.common import Claim, Integrator, Series
+from design.bio.fastmuscle import LinearisedJoint
+from design.muscle.model import MuscleSet, four_muscle_setup, two_muscle_setup
+from design.muscle.optimal import TABLE_3_5
+from design.plant import PIGains
+from sysid.errors import SolverError
+from sysid.serial import Record
+
+#: Table 3.1 (two muscles, P control).
+TABLE_3_1 = {"r": 1.0, "J": 1000.0, "c_tau": 30.0, "c_k": 5.0}
+#: Table 3.3 (four muscles, PI control and node controller).
+TABLE_3_3 = {"r": 1.0, "J": 1000.0, "c_p_tau": 0.8, "c_i_tau": 20.0, "c_p_k": 1.0,
+             "c_i_k": 5.0, "c_p_n": 0.2, "c_i_n": 5.0}
+#: Table 3.6 per strategy: (c_p_tau, c_i_tau, c_p_k, c_i_k).
+TABLE_3_6 = {"basic": (0.5, 0.2, 0.9, 1.0), "overflow": (0.5, 2.0, 1.0, 3.0),
+             "inverse": (0.5, 2.0, 1.0, 3.0)}
+#: Table 3.2 muscle parameters.
+TABLE_3_2 = {"no_node": {"L_off": (0.0, -0.025, 0.0, 0.0), "w_L0": (0.5, 0.5, 0.8, 1.0)},
+             "node": {"L_off": (0.0, 0.0, -0.025, 0.0), "w_L0": (0.5, 0.8, 0.5, 1.0)}}
+#: Table 2.4 "No node occurrence" pre-stretch of M2 (the defaults of two_muscle_setup are the
+#: "Node occurrence" column).
+L_OFF_2_NO_NODE = -0.3
+
+
+def two_muscle_no_node() -> MuscleSet:
+    """Table 2.4, column "No node occurrence"."""
+    return two_muscle_setup(L_off=(0.0, L_OFF_2_NO_NODE))
+
+
+def two_muscle_node() -> MuscleSet:
+    """Table 2.4, column "Node occurrence"."""
+    return two_muscle_setup()
+
+
+def four_muscle_node() -> MuscleSet:
+    """Table 3.2, column "Node occurrence" (K_p = 2, F_max = 1)."""
+    p = TABLE_3_2["node"]
+    return four_muscle_setup(L_off=p["L_off"], w_L0=p["w_L0"], K_p=(2.0,) * 4)
+
+
+def optimal_setup() -> MuscleSet:
+    """Table 3.5: the optimal four-muscle setup (K_p = 0)."""
+    x = TABLE_3_5
+    return four_muscle_setup(L_off=x[0:4], w_L0=x[4:8], K_p=x[8:12])
+
+
+# --- algebraic loop ------------------------------------------------------------------------------
+
+def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
+                 tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7
+                 ) -> tuple[np.ndarray, float]:
+    """Solve ``u = fun(u)`` for a batch (rows) of m unknowns by Newton's method on
+    ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|)."""
+    u = np.array(u0, dtype=float)
+    nb, m = u.shape
+    eye = np.eye(m)
+    res = np.inf
+    for it in range(max_iter):
+        g = u - fun(u)
+        res = float(np.max(np.abs(g)))
+        if res < tol:
+            return u, res
+        jac = np.empty((nb, m, m))
+        for j in range(m):
+            du = u + h * eye[j]
+            jac[:, :, j] = ((du - fun(du)) - g) / h
+        try:
+            step = np.linalg.solve(jac, g[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            step = g
+        u = u - (step if it < max_iter // 2 else 0.5 * step)
+    g = u - fun(u)
+    return u, float(np.max(np.abs(g)))
+
+
+# --- activation distributions ------------------------------------------------------------------
+
+def _clip(a):
+    return np.clip(a, 0.0, 1.0)
+
+
+def distribute_pair(u_tau, u_k):
+    """Two muscles (Fig. 3.1): a_i = sat(a_k + reciprocal part), M2 for u_τ > 0."""
+    a1 = _clip(u_k + np.maximum(-u_tau, 0.0))
+    a2 = _clip(u_k + np.maximum(u_tau, 0.0))
+    return np.stack([a1, a2], axis=-1)
+
+
+def distribute_dedicated(u_tau, u_k):
+    """Four muscles, dedicated pairs (Fig. 3.6 without node control): M1 = M2 = sat(u_k),
+    M3 = sat(-u_τ)_+, M4 = sat(u_τ)_+."""
+    ak = _clip(u_k)
+    return np.stack([ak, ak, _clip(np.maximum(-u_tau, 0.0)), _clip(np.maximum(u_tau, 0.0))],
+                    axis=-1)
+
+
+def distribute_overflow(u_tau, u_k):
+    """Activation overflow (Fig. 3.14) on the dedicated pairs.
+
+    Stiffness overflow (u_k > 1) is added to both torque muscles, as far as the more activated
+    one has room (so the pair's torque is kept); a negative stiffness command (u_k < 0) is taken
+    from both torque muscles as far as the less activated one allows. Torque overflow (a torque
+    muscle above 1) goes to the stiffness muscle on the same side (M3 → M1, M4 → M2)."""
+    a3 = np.maximum(-u_tau, 0.0)
+    a4 = np.maximum(u_tau, 0.0)
+    hi = np.maximum(a3, a4)
+    lo = np.minimum(a3, a4)
+    spill = np.where(u_k > 1.0, np.minimum(u_k - 1.0, np.maximum(1.0 - hi, 0.0)),
+                     np.where(u_k < 0.0, np.maximum(u_k, -lo), 0.0))
+    ak = _clip(u_k)
+    a3 = a3 + spill
+    a4 = a4 + spill
+    a1 = ak + np.maximum(a3 - 1.0, 0.0)
+    a2 = ak + np.maximum(a4 - 1.0, 0.0)
+    return np.stack([_clip(a1), _clip(a2), _clip(a3), _clip(a4)], axis=-1)
+
+
+def inverse_model(setup: MuscleSet, alpha, tau_des, k_des):
+    """Eqs. (3.4)-(3.13): feed-forward ``(a_k, signed a_τ)`` for the optimal-type setup
+    (four muscles, common F_max, quadratic curve). Returns arrays broadcast over the inputs;
+    zero where Q1/Q2 is singular (at α = ±π/2 a muscle of the optimal setup reaches the end of
+    its active range)."""
+    alpha, tau_des, k_des = np.broadcast_arrays(np.asarray(alpha, float),
+                                                np.asarray(tau_des, float),
+                                                np.asarray(k_des, float))
+    r = setup.r
+    fmax = setup.muscles[0].F_max
+    ka, fl = [], []
+    for m in setup.muscles:
+        d = m.L_off + m.side * r * alpha
+        inside = m.w_L0 - np.abs(d) > 0
+        ka.append(np.where(inside, d / m.w_L0**2, 0.0))                  # k_a,i (eq. 3.5)
+        fl.append(np.where(inside, 1.0 - (d / m.w_L0) ** 2, 0.0))        # F_Laq,i (eq. 2.3)
+    b1 = k_des / (-2.0 * r * r * fmax)
+    b2 = tau_des / (r * fmax)
+    pos = tau_des >= 0
+    q11 = ka[0] + ka[1]
+    q21 = fl[1] - fl[0]
+    q12 = np.where(pos, ka[3], ka[2])                                     # eqs. (3.10), (3.13)
+    q22 = np.where(pos, fl[3], -fl[2])
+    det = q11 * q22 - q12 * q21
+    singular = np.abs(det) < 1e-12
+    safe = np.where(singular, 1.0, det)
+    # where Q is singular (a muscle leaves its active range at the ends of region 1) the
+    # inverse model gives no feed-forward
+    a_k = np.where(singular, 0.0, (q22 * b1 - q12 * b2) / safe)
+    a_t = np.where(singular, 0.0, (-q21 * b1 + q11 * b2) / safe)
+    return a_k, np.where(pos, a_t, -a_t)
+
+
+#: Anti-windup: every PI integrator is clamped so that ``c_i ∫e`` stays within ± this value
+#: (an activation command beyond [-2, 2] changes nothing even with overflow).
+INTEGRATOR_LIMIT = 2.0
+
+
+# --- batched clamped-lever simulation --------------------------------------------------------
+
+@dataclass(frozen=True)
+class TorqueStiffnessGains:
+    """The two PI loops of the clamped joint, ``C(s) = k + i/s`` each (:class:`PIGains`): the
+    torque loop (``c_p,τ``, ``c_i,τ``) and the stiffness loop (``c_p,k``, ``c_i,k``); P-only when
+    ``i`` is 0 (Tables 3.1, 3.3, 3.6)."""
+
+    torque: PIGains
+    stiffness: PIGains
+
+    @classmethod
+    def of(cls, c_p_tau: float, c_i_tau: float, c_p_k: float, c_i_k: float
+           ) -> TorqueStiffnessGains:
+        """From the thesis's table layout ``(c_p,τ, c_i,τ, c_p,k, c_i,k)``."""
+        return cls(torque=PIGains(c_p_tau, c_i_tau), stiffness=PIGains(c_p_k, c_i_k))
+
+
+def simulate_clamped(setup: MuscleSet, alpha, tau_des, k_des, *, gains: TorqueStiffnessGains,
+                     distribution: str, duration: float, dt: float,
+                     t_torque_on: float = 0.0, t_stiffness_on: float = 0.0,
+                     feedforward: str = "none", record: bool = False,
+                     integrator_limit: float = INTEGRATOR_LIMIT) -> dict[str, Any]:
+    """Batch of clamped runs (one per element of the broadcast ``alpha``, ``tau_des``,
+    ``k_des``). ``distribution``: "pair", "dedicated" or "overflow"; ``feedforward``: "none",
+    "open_loop" (inverse model only, no feedback) or "closed_loop" (inverse model + PI).
+    Returns final torque/stiffness/activations and, with ``record``, the time series."""
+    alpha, tau_des, k_des = (np.atleast_1d(v).astype(float) for v in
+                             np.broadcast_arrays(alpha, tau_des, k_des))
+    lin = LinearisedJoint(setup)
+    T, K, tp, kp = lin.static_coefficients(alpha)
+    dist = {"pair": distribute_pair, "dedicated": distribute_dedicated,
+            "overflow": distribute_overflow}[distribution]
+    if feedforward != "none":
+        ak_ff, at_ff = inverse_model(setup, alpha, tau_des, k_des)
+    else:
+        ak_ff = at_ff = np.zeros_like(alpha)
+    fb = 0.0 if feedforward == "open_loop" else 1.0
+    gt, gk = gains.torque, gains.stiffness
+    n = int(round(duration / dt))
+    z_t = np.zeros_like(alpha)
+    z_k = np.zeros_like(alpha)
+    u = np.zeros((alpha.size, 2))
+    worst = 0.0
+    rec = {"t": [], "tau": [], "k": [], "a": []} if record else None
+    a = dist(u[:, 0], u[:, 1])
+    for i in range(n + 1):
+        t = i * dt
+        on_t = 1.0 if t >= t_torque_on else 0.0
+        on_k = 1.0 if t >= t_stiffness_on else 0.0
+
+        def controller(uu, on_t=on_t, on_k=on_k, z_t=z_t, z_k=z_k):
+            a_ = dist(uu[:, 0], uu[:, 1])
+            e_t = tau_des - (np.einsum("bi,bi->b", T, a_) + tp)
+            e_k = k_des - (np.einsum("bi,bi->b", K, a_) + kp)
+            ut = on_t * (at_ff + fb * (gt.k * e_t + gt.i * z_t))
+            uk = on_k * (ak_ff + fb * (gk.k * e_k + gk.i * z_k))
+            return np.stack([ut, uk], axis=-1)
+
+        u, res = newton_solve(controller, u)
+        worst = max(worst, res)
+        a = dist(u[:, 0], u[:, 1])
+        tau = np.einsum("bi,bi->b", T, a) + tp
+        kk = np.einsum("bi,bi->b", K, a) + kp
+        if record:
+            rec["t"].append(t)
+            rec["tau"].append(tau.copy())
+            rec["k"].append(kk.copy())
+            rec["a"].append(a.copy())
+        z_t = z_t + on_t * (tau_des - tau) * dt
+        z_k = z_k + on_k * (k_des - kk) * dt
+        if gt.i > 0:
+            z_t = np.clip(z_t, -integrator_limit / gt.i, integrator_limit / gt.i)
+        if gk.i > 0:
+            z_k = np.clip(z_k, -integrator_limit / gk.i, integrator_limit / gk.i)
+    if worst > 1e-6:
+        raise SolverError(f"algebraic loop not solved (max residual {worst:.3g}); reduce dt or "
+                          "check the gains")
+    out = {"tau": tau, "k": kk, "a": a, "residual": worst}
+    if record:
+        out["series"] = {k: np.array(v) for k, v in rec.items()}
+    return out
+
+
+# --- the run record ---------------------------------------------------------------------------
+
+#: Final values of a run: numbers, a node muscle index (None: none chosen) or activations.
+Final = dict[str, int | float | tuple[float, ...] | None]
+
+
+@dataclass(frozen=True)
+class ControlRun(Record):
+    """One clamped-joint figure: series, final values and claims."""
+
+    figure: str
+    description: str
+    targets: dict[str, float]
+    final: Final
+    series: tuple[Series, ...]
+    claims: tuple[Claim, ...]
+    integrator: Integrator
+
+
+def euler_newton(dt: float) -> Integrator:
+    """The integrator of every clamped-joint run."""
+    return Integrator("forward Euler on the controller integrators, algebraic loop by Newton",
+                      dt)
+
+
+def run_series(t, tau, k, a, names=None):
+    out = [Series.of("torque", "1", t, tau), Series.of("stiffness", "1", t, k)]
+    for i in range(a.shape[1]):
+        out.append(Series.of(names[i] if names else f"a{i + 1}", "1", t, a[:, i]))
+    return tuple(out)
+
+
