@@ -52,10 +52,11 @@ def test_adaptation_on_the_drive(experiments):
 def test_not_reproduced_are_reported_with_numbers(experiments):
     d = experiments.to_dict()
     json.dumps(d)
-    missed = [m for r in d["runs"] for m in r["not_reproduced"]] + d["not_reproduced"]
-    assert {m["claim"].split(":")[0] for m in missed} == {"Fig. 5.19", "Fig. 5.20"}
+    missed = [m for r in experiments.runs for m in r.not_reproduced] + list(
+        experiments.not_reproduced)
+    assert {m.claim.claim.split(":")[0] for m in missed} == {"Fig. 5.19", "Fig. 5.20"}
     for m in missed:
-        assert m["holds"] is False and m["reason"]
+        assert m.claim.holds is False and m.reason
     figs = [r["figure"] for r in d["runs"]]
     assert figs == ["Fig. 5.16", "Fig. 5.17", "Fig. 5.18", "Fig. 5.19", "Fig. 5.20",
                     "Fig. 5.21", "Fig. 5.22"]

@@ -4,9 +4,9 @@
 import numpy as np
 import pytest
 
+from design.bio.clamped import four_muscle_node, optimal_setup
 from design.bio.controller import solve_coactivation
 from design.bio.fastmuscle import LinearisedJoint
-from design.bio.torque_stiffness import four_muscle_node, optimal_setup
 from design.muscle.curves import GaussianCurve
 from design.muscle.model import elbow, stiffness_eq_3_5
 from sysid.errors import WorkbenchError

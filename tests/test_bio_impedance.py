@@ -3,6 +3,7 @@ without the drive, with the elastomer passivity bound."""
 
 import json
 import math
+import types
 
 import numpy as np
 import pytest
@@ -41,6 +42,7 @@ def test_artifact_keys_and_thesis_numbers(comp):
 
 
 def test_envelope_ordering_and_definitions(comp):
+    comp = _arrays(comp)
     w = comp.omega
     assert np.all(comp.pd_max >= comp.pd_min) and np.all(comp.bio_max >= comp.bio_min)
     # definitions: PD max above bio max at every grid frequency up to the reported one
@@ -50,9 +52,16 @@ def test_envelope_ordering_and_definitions(comp):
     ratio = comp.bio_max / comp.bio_min
     assert ratio[w == g][0] > math.sqrt(2) and np.all(ratio[w > g] <= math.sqrt(2))
     # at high frequency every envelope is the load-side inertia J s (within 1 %)
-    J = DriveModel.thesis().J_l + comp.settings["lever_inertia"]
+    J = DriveModel.thesis().J_l + comp.settings.lever_inertia
     np.testing.assert_allclose(comp.bio_max[-1], J * w[-1], rtol=0.01)
     np.testing.assert_allclose(comp.pd_max[-1], J * w[-1], rtol=0.01)
+
+
+def _arrays(comp):
+    """The comparison's curves as numpy arrays (the record holds tuples)."""
+    keys = ("omega", "pd_min", "pd_max", "bio_min", "bio_max", "elbow_min", "elbow_max")
+    return types.SimpleNamespace(**{**comp.__dict__, **{k: np.array(getattr(comp, k))
+                                                        for k in keys}})
 
 
 def test_bio_linear_gains_reflex_and_muscles():
@@ -70,6 +79,7 @@ def test_bio_linear_gains_reflex_and_muscles():
 
 def test_elbow_model_without_drive(comp):
     """Elbow envelope: |J s + B + K_eff/s| follows 1/ω at low frequency (stiffness-dominated)."""
+    comp = _arrays(comp)
     w = comp.omega
     lo = w < 1.0
     slope = np.polyfit(np.log(w[lo]), np.log(comp.elbow_max[lo]), 1)[0]

@@ -6,19 +6,20 @@ import math
 import numpy as np
 import pytest
 
-from design.bio.torque_stiffness import (
+from design.bio.clamped import (
     distribute_overflow,
     four_muscle_node,
     inverse_model,
     newton_solve,
+    optimal_setup,
+)
+from design.bio.strategies import response_time_comparison, strategy_surfaces
+from design.bio.torque_stiffness import (
     node_control_runs,
     node_gradient,
     node_position,
     node_sign,
-    optimal_setup,
-    response_time_comparison,
     select_node_muscle,
-    strategy_surfaces,
     two_muscle_runs,
 )
 from design.muscle.model import stiffness_eq_3_5
@@ -139,10 +140,11 @@ def test_fig_3_13_surfaces():
     """Optimal max stiffness peak 2/π + 2/(4π) = 0.796 (fig. 3.11, 'almost 0.8'); the basic
     controller peaks lower (thesis 0.68 against 0.8; here 0.65)."""
     s = strategy_surfaces(n_angles=9)
-    assert s.peaks["optimal"] == pytest.approx(2 / math.pi + 2 / (4 * math.pi), abs=1e-9)
+    assert s.peak_max_stiffness["optimal"] == pytest.approx(2 / math.pi + 2 / (4 * math.pi),
+                                                            abs=1e-9)
     for c in s.claims:
         assert c.holds, c.to_dict()
-    assert 0.55 < s.peaks["basic"] < 0.75
+    assert 0.55 < s.peak_max_stiffness["basic"] < 0.75
     d = s.to_dict()
     assert set(d["strategies"]) == {"basic", "overflow", "inverse_open_loop",
                                     "inverse_closed_loop"}

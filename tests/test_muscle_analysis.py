@@ -38,8 +38,8 @@ def _check_contract(d):
     assert d["nlp"]["status"] and d["nlp"]["iterations"] > 0
     check = d["closed_form_check"]
     assert check["eq_2_14"] < 1e-10 and check["eq_3_5"] < 1e-12
-    assert all(check[c]["stiffness_max_abs_diff"] < 1e-10 for c in ("quadratic", "gaussian",
-                                                                    "spline"))
+    assert all(check["curves"][c]["stiffness_max_abs_diff"] < 1e-10
+               for c in ("quadratic", "gaussian", "spline"))
 
 
 def test_small_run_writes_the_contract_keys():

@@ -28,7 +28,7 @@ from design.muscle.model import (
     stiffness_eq_3_5,
     viscosity_eq_2_15_as_printed,
 )
-from design.muscle.optimal import TABLE_3_5
+from design.muscle.surfaces import TABLE_3_5
 from sysid.errors import WorkbenchError
 
 CURVES = [QuadraticCurve(), GaussianCurve(), SplineCurve.clamped(TABLE_2_5[6][0])]

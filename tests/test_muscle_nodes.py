@@ -18,7 +18,7 @@ from design.muscle.nodes import (
     regions,
     two_muscle_nodes_quadratic,
 )
-from design.muscle.optimal import TABLE_3_5
+from design.muscle.surfaces import TABLE_3_5
 
 
 def test_table_2_4_node_at_0_05_for_ratio_1_5_eq_2_21():

@@ -8,21 +8,18 @@ import pytest
 from scipy.optimize import linprog
 
 from design.muscle.model import four_muscle_setup
-from design.muscle.optimal import (
-    ACCEPTABLE,
+from design.muscle.optimal import ACCEPTABLE, OptimalSetupNLP, screen_starts, solve_optimal_setup
+from design.muscle.surfaces import (
     LOWER,
     SIDES,
     START_TABLE_3_4,
     TABLE_3_5,
     UPPER,
     GridEvaluator,
-    OptimalSetupNLP,
     exact_surfaces,
     max_stiffness_at_torque,
     muscle_tables,
     region_angles,
-    screen_starts,
-    solve_optimal_setup,
     torque_edges,
 )
 
@@ -101,7 +98,7 @@ def test_nlp_improves_the_table_3_4_start_and_reports_status():
     assert res.status in ACCEPTABLE or res.status == "Maximum_Iterations_Exceeded"
     assert res.iterations > 0 and res.solve_time_s > 0
     assert res.exact_objective < start_e
-    p = np.array(res.params)
+    p = res.params.vector
     assert np.all(p >= LOWER - 1e-12) and np.all(p <= UPPER + 1e-12)
     # the activations the NLP returns respect [0, 1]
     acts = it.activations
@@ -116,7 +113,7 @@ def test_solve_optimal_setup_result_is_json_plain():
                             include_table_3_4_start=True, max_iter=60)
     d = r.to_dict()
     json.dumps(d, allow_nan=False)
-    assert len(d["L_off"]) == 4 and d["n_bins"] == 40 and d["starts"][0]["label"]
+    assert len(d["params"]["L_off"]) == 4 and d["n_bins"] == 40 and d["starts"][0]["label"]
 
 
 def test_lifted_quantities_are_the_exact_muscle_tables_as_eps_vanishes():
@@ -171,11 +168,11 @@ def test_screening_ranks_by_exact_objective_and_reports_the_table_starts():
                                     extra=(("table_3_4_start", START_TABLE_3_4),
                                            ("table_3_5", TABLE_3_5)))
     e = [s[2] for s in starts]
-    assert e == sorted(e) and len(e) == 3 and summary["best"] == e[0]
+    assert e == sorted(e) and len(e) == 3 and summary.best == e[0]
     assert e[0] == pytest.approx(exact_surfaces(starts[0][1], ang, edges).objective_with(1.0))
-    assert summary["exact_objective_table_3_5"] == pytest.approx(175.528, abs=1e-3)
-    assert summary["exact_objective_table_3_4_start"] == pytest.approx(278.0, abs=1e-9)
-    assert e[0] < summary["exact_objective_table_3_4_start"]
+    assert summary.exact_objective["table_3_5"] == pytest.approx(175.528, abs=1e-3)
+    assert summary.exact_objective["table_3_4_start"] == pytest.approx(278.0, abs=1e-9)
+    assert e[0] < summary.exact_objective["table_3_4_start"]
 
 
 def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
@@ -190,7 +187,7 @@ def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
     assert d["screening"]["n_screen"] == 400 and d["build_time_s"] > 0
     assert d["smoothing_study"][0]["smoothing"] == 0.1
     assert r.objective == pytest.approx(
-        exact_surfaces(np.array(r.params), region_angles(3), torque_edges()).objective_with(1.0),
+        exact_surfaces(r.params.vector, region_angles(3), torque_edges()).objective_with(1.0),
         abs=1e-9)
 
 
@@ -204,7 +201,7 @@ def test_coarse_first_solves_are_ranked_on_the_full_grid():
     assert r.coarse_angles == 2 and len(r.coarse) == 2 and len(r.starts) == 1
     for c in r.coarse:
         assert c.exact_objective == pytest.approx(
-            exact_surfaces(np.array(c.params), ang, edges).objective_with(1.0), abs=1e-9)
+            exact_surfaces(c.params.vector, ang, edges).objective_with(1.0), abs=1e-9)
     best_coarse = min(r.coarse, key=lambda c: c.exact_objective)
     assert r.starts[0].label == best_coarse.label.replace("(2 angles)", "via 2 angles")
     # the full solve starts from the coarse answer and ends near it (84.58 against 84.53 here)
