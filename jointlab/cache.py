@@ -16,8 +16,8 @@ instead of recomputing them (≈ 10–20 s of CPU), and any change to what they 
   (or ``0``/``no``) disables reading and writing.
 * **Safety.** Entries are written atomically (temporary file + rename); an unreadable or
   malformed entry (bad JSON, or one ``from_dict`` rejects) is ignored and recomputed; at most
-  :data:`MAX_ENTRIES` entries per kind are kept (the least recently used are removed). A cache that cannot be written (read-only home)
-  only costs the recomputation.
+  :data:`MAX_ENTRIES` entries per kind are kept (the least recently used are removed). A cache
+  that cannot be written (read-only home) only costs the recomputation.
 """
 
 from __future__ import annotations
