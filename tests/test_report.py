@@ -168,30 +168,9 @@ def make_artifacts(rng) -> dict:
     checks.append({"loop": "position", "name": f"k_p range {EVIL}", "required": [0.001, 200],
                    "achieved": 250.0, "pass": False, "unit": "N*m/rad", "kind": "range"})
     n_failed = sum(1 for c in checks if not c["pass"])
-    # ---- muscles ---------------------------------------------------------------------------
-    alpha = np.linspace(-1.5, 1.5, 121)
-    muscle = {
-        "curves": {"stiffness": {"figure": "Fig. 2.7", "title": "joint stiffness, a1 = a2",
-                                 "xlabel": "α [rad]", "ylabel": "K [N·m/rad]",
-                                 "series": [{"x": alpha.tolist(),
-                                             "y": (a * 35 * (1 - alpha ** 2 / 2.25)).tolist(),
-                                             "label": f"a = {a}"} for a in (0.25, 0.5, 1.0)],
-                                 "nodes": [0.0]}},
-        "spline_knots": [{"m": 4, "rms": 0.0414, "rms_table_2_5": 0.0414},
-                         {"m": 8, "rms": 0.00205, "rms_table_2_5": 0.00205}],
-        "node_prediction": {"combinations": 1000, "ratio": 12.5,
-                            "per_node_quadratic": [{"node": "1", "mean_error": 0.12},
-                                                   {"node": "2", "mean_error": 0.05}],
-                            "per_node_spline": [{"node": "1", "mean_error": 0.01},
-                                                {"node": "2", "mean_error": None}]},
-        "optimal_setup": {"status": "Solve_Succeeded", "iterations": 41, "objective": 0.731,
-                          "L_off": [0.01, -0.01, 0.02, -0.02]},
-        "surfaces": {"max_stiffness": {"figure": "Fig. 3.11(b)", "x": alpha[::10].tolist(),
-                                       "y": [-1.0, 0.0, 1.0], "xlabel": "α [rad]",
-                                       "ylabel": "τ [N·m]", "zlabel": "K_max",
-                                       "z": [(10 + a + 3 * np.cos(alpha[::10])).tolist()
-                                             for a in (-1, 0, 1)]}},
-    }
+    # ---- muscles: the typed muscle.json of a real run (trimmed), design.bio.artifact -------
+    muscle = json.loads((Path(__file__).with_name("data") / "report_artifacts.json").read_text(
+        encoding="utf-8"))["muscle"]
     provenance = {
         "project": "/data/thesis-drive/project.toml",
         "project_text": f'name = "thesis-drive"\n# {EVIL}\n[drive]\ngear_ratio = 100\n',
@@ -296,7 +275,7 @@ def test_element_ids_are_unique_across_inline_svgs(html):
 def test_thesis_figure_numbers_label_the_reproduced_figures(html):
     for label in ("Fig. 5.6(b)", "Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.7(a)", "Fig. 5.7(b)",
                   "Fig. 5.11", "Fig. 5.12(b)", "Fig. 5.13 (left)", "Fig. 5.13 (right)",
-                  "Fig. 5.14", "Fig. 2.7", "Fig. 2.14", "Fig. 3.11(b)"):
+                  "Fig. 5.14", "Fig. 2.7", "Fig. 2.14", "Fig. 3.11"):
         assert f'<span class="fignum">{label}</span>' in html, label
     assert 'class="missing"' not in html  # every fixture piece was drawable
 
@@ -420,15 +399,30 @@ def test_drawers_raise_nodata_on_empty_input(draw, nrows):
         render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
 
 
+def _empty_muscle_inputs():
+    """Each muscle drawer's input with nothing in it (the result objects, empty)."""
+    from design.muscle.analysis import ElbowCurves
+    from design.muscle.nodes import Regions
+    from reports.figures import muscle as mfig
+
+    ec = ElbowCurves(alpha=(), omega=0.0, force_full_activation={}, coactivation=(),
+                     stiffness=(), net_torque=(), viscosity=(), viscosity_eq_2_15_as_printed=(),
+                     regions=Regions(active_ranges=(), segments=(), region_1=None))
+    return {"draw_angle_curves": mfig.AngleCurves(ec, "stiffness", "K"), "draw_forces": ec,
+            "draw_regions": (mfig.RegionSetup("x", ec.regions),),
+            "draw_heatmaps": mfig.Heatmaps((), (), (), 1),
+            "draw_series_panels": mfig.Panels(()), "draw_phase_portraits": ()}
+
+
 @pytest.mark.parametrize("name, nrows", [
     ("draw_angle_curves", 1), ("draw_forces", 1), ("draw_regions", 1), ("draw_heatmaps", 2),
     ("draw_series_panels", 2), ("draw_phase_portraits", 2)])
 def test_muscle_drawers_raise_nodata_on_empty_input(name, nrows):
     from reports.figures import muscle as mfig
 
-    draw = getattr(mfig, name)
+    draw, data = getattr(mfig, name), _empty_muscle_inputs()[name]
     with pytest.raises(NoData):
-        render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], {}), nrows=nrows)
+        render_svg(lambda axes: draw(axes if nrows > 1 else axes[0], data), nrows=nrows)
     with pytest.raises(NoData):
         render_svg(lambda axes: cfig.draw_gain_grid(axes[0], {"k_p": [1, 2], "d_p": [1],
                                                               "max_real_part": [[0.1]]}))
@@ -614,7 +608,7 @@ def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real
     assert _row(acc, "Table 4.1: a2 for a1 = 1")[:2] == [f"{t41['a2_high']:.3g}", "0.98"]
     assert "≈ 4×" in acc and "0.796" in acc and "0.68" in acc
     spline = _table_after(sec, "Table 2.5: cubic-spline")
-    for k in real["muscle"]["spline_knots"]:
+    for k in real["muscle"]["muscle"]["spline_knots"]:
         assert f"<td class=\"num\">{k['m']}</td>" in spline
     # the raw tables are collapsed at the end, after every figure
     assert sec.index("All tables of muscle.json") > sec.rindex('class="fignum"')
@@ -699,12 +693,12 @@ def test_heatmap_draws_the_angle_by_torque_grid_unchanged():
 
     from reports.figures import muscle as mfig
 
-    grid = [[0.1, None, 0.3], [0.4, 0.5, 0.6]]  # 2 angles × 3 torques
+    grid = ((0.1, None, 0.3), (0.4, 0.5, 0.6))  # 2 angles × 3 torques
     with matplotlib.rc_context({"svg.fonttype": "none"}):
         fig = Figure()
         axes = list(fig.subplots(1, 1, squeeze=False).ravel())
-        mfig.draw_heatmaps(axes, {"x": [-1.0, 1.0], "y": [-0.5, 0.0, 0.5],
-                                  "panels": [{"title": "max", "z": grid}], "ncols": 1})
+        mfig.draw_heatmaps(axes, mfig.Heatmaps((-1.0, 1.0), (-0.5, 0.0, 0.5),
+                                               (("max", grid),), 1))
     mesh = axes[0].collections[0]
     arr = np.ma.masked_invalid(mesh.get_array().reshape(3, 2))
     assert arr.mask[1, 0] and not arr.mask[1, 1]
