@@ -44,17 +44,15 @@ import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
 from design.muscle.config import load_muscle_config
-from design.muscle.optimal import (
-    ACCEPTABLE,
+from design.muscle.optimal import ACCEPTABLE, screen_starts, solve_optimal_setup
+from design.muscle.surfaces import (
     LOWER,
     TABLE_3_5,
     UPPER,
     GridEvaluator,
+    SetupParams,
     exact_surfaces,
     region_angles,
-    screen_starts,
-    solve_optimal_setup,
-    split,
     torque_edges,
 )
 
@@ -105,7 +103,7 @@ def main(argv=None) -> None:
                               refine_best=oc.refine_best, continuation=oc.continuation,
                               smoothing_study=(), unreachable_penalty=upen)
     t_nlp, c_nlp = time.perf_counter() - t0, time.process_time() - c0
-    e_nlp = grid.objective(np.asarray(opt.params), unreachable_penalty=upen)
+    e_nlp = grid.objective(opt.params.vector, unreachable_penalty=upen)
     solves = len(opt.coarse) + len(opt.starts) + len(opt.continuation)
     print(f"ours: time_s {t_nlp:.3f} objective {e_nlp:.4f} converged "
           f"{'yes' if opt.status in ACCEPTABLE else 'no'} (status {opt.status})")
@@ -113,7 +111,7 @@ def main(argv=None) -> None:
           f"(CPU {c_nlp:.2f} s; exact {opt.objective:.4f}; {solves} solves, "
           f"build {opt.build_time_s:.2f} s; "
           f"best start {opt.best_start}, final eps {opt.smoothing:g}, status {opt.status})")
-    print(f"         setup {split(opt.params)}")
+    print(f"         setup {opt.params}")
 
     target = e_nlp * (1 + TOLERANCE)
     peers = [grid_local(args, grid, angles, upen, target, oc),
@@ -123,7 +121,7 @@ def main(argv=None) -> None:
               f"converged {'yes' if p['converged'] else 'no'} time_to_our_objective_s "
               f"{_seconds(p['t2'])}")
         print(f"    {p['detail']}; CPU {p['cpu']:.2f} s")
-        print(f"    setup {split(p['x'])}")
+        print(f"    setup {SetupParams.of(p['x'])}")
     # a peer that never reached the NLP's objective has an infinite time to it; its time to its
     # own (worse) convergence is printed for the record
     never = [p for p in peers if p["t2"] is None]

@@ -24,7 +24,7 @@ def test_fig_4_9_adaptation_numbers(fig):
     s = fig.fig_4_9()
     assert s["stiffness_fast_load_mean"] > 2 * s["stiffness_slow_load_mean"]
     assert s["stiffness_reference"] == 3.0
-    assert fig.phase_means["hold"].k_comp == pytest.approx(3.0, rel=0.01)
+    assert fig.phase_means.hold.k_comp == pytest.approx(3.0, rel=0.01)
     assert s["stiffness_collision_mean"] > 2 * s["stiffness_reference"]
 
 

@@ -1,10 +1,18 @@
 """The content-keyed analysis cache (jointlab/cache.py): hits, misses, invalidation, safety."""
 
 import json
+from dataclasses import dataclass
 
 import pytest
 
 from jointlab import cache
+from sysid.serial import Record
+
+
+@dataclass(frozen=True)
+class Result(Record):
+    value: int
+    x: tuple[float | None, ...]
 
 
 @pytest.fixture
@@ -19,27 +27,27 @@ def counter():
 
     def compute():
         calls.append(1)
-        return {"value": len(calls), "x": [1.5, None]}
+        return Result(value=len(calls), x=(1.5, None))
     return compute, calls
 
 
 def test_second_call_reads_the_stored_result(store):
     compute, calls = counter()
-    first = cache.cached("muscle", b"file bytes", compute)
-    second = cache.cached("muscle", b"file bytes", compute)
-    assert first == second == {"value": 1, "x": [1.5, None]}
+    first = cache.cached("muscle", b"file bytes", compute, Result)
+    second = cache.cached("muscle", b"file bytes", compute, Result)
+    assert first == second == Result(value=1, x=(1.5, None))
     assert len(calls) == 1
     assert len(list(store.glob("muscle-*.json"))) == 1
 
 
 def test_other_inputs_kind_or_code_version_miss(store, monkeypatch):
     compute, calls = counter()
-    cache.cached("muscle", b"a", compute)
-    cache.cached("muscle", b"b", compute)       # another muscle file
-    cache.cached("bio", b"a", compute)          # another kind
+    cache.cached("muscle", b"a", compute, Result)
+    cache.cached("muscle", b"b", compute, Result)       # another muscle file
+    cache.cached("bio", b"a", compute, Result)          # another kind
     assert len(calls) == 3
     monkeypatch.setattr(cache, "code_version", lambda: "edited source")
-    cache.cached("muscle", b"a", compute)       # the code changed
+    cache.cached("muscle", b"a", compute, Result)       # the code changed
     assert len(calls) == 4
 
 
@@ -50,18 +58,18 @@ def test_code_version_follows_the_sources():
 
 def test_corrupt_entry_is_recomputed_and_replaced(store):
     compute, calls = counter()
-    cache.cached("bio", b"", compute)
+    cache.cached("bio", b"", compute, Result)
     (entry,) = store.glob("bio-*.json")
     entry.write_text("{not json", encoding="utf-8")
-    assert cache.cached("bio", b"", compute) == {"value": 2, "x": [1.5, None]}
+    assert cache.cached("bio", b"", compute, Result) == Result(value=2, x=(1.5, None))
     assert json.loads(entry.read_text(encoding="utf-8"))["value"] == 2
 
 
 def test_disabled_cache_neither_reads_nor_writes(store, monkeypatch):
     monkeypatch.setenv("JOINTLAB_CACHE", "off")
     compute, calls = counter()
-    cache.cached("bio", b"", compute)
-    cache.cached("bio", b"", compute)
+    cache.cached("bio", b"", compute, Result)
+    cache.cached("bio", b"", compute, Result)
     assert len(calls) == 2 and not store.exists()
 
 
@@ -70,14 +78,24 @@ def test_unwritable_location_only_costs_the_recomputation(tmp_path, monkeypatch)
     blocker.write_text("x")
     monkeypatch.setenv("JOINTLAB_CACHE_DIR", str(blocker / "sub"))
     compute, calls = counter()
-    assert cache.cached("bio", b"", compute)["value"] == 1
-    assert cache.cached("bio", b"", compute)["value"] == 2
+    assert cache.cached("bio", b"", compute, Result).value == 1
+    assert cache.cached("bio", b"", compute, Result).value == 2
+
+
+def test_entry_of_another_shape_is_recomputed(store):
+    """An entry that from_dict rejects (written by an older format) is not returned."""
+    compute, calls = counter()
+    cache.cached("bio", b"", compute, Result)
+    (entry,) = store.glob("bio-*.json")
+    entry.write_text(json.dumps({"value": 1, "old_key": 2}), encoding="utf-8")
+    assert cache.cached("bio", b"", compute, Result) == Result(value=2, x=(1.5, None))
+    assert len(calls) == 2
 
 
 def test_old_entries_are_pruned(store):
     compute, _ = counter()
     for i in range(cache.MAX_ENTRIES + 3):
-        cache.cached("muscle", str(i).encode(), compute)
+        cache.cached("muscle", str(i).encode(), compute, Result)
     assert len(list(store.glob("muscle-*.json"))) == cache.MAX_ENTRIES
 
 

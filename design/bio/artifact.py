@@ -17,7 +17,7 @@ from typing import Any
 
 from design.bio.analysis import BioAnalysis
 from design.muscle.analysis import MuscleAnalysis
-from sysid.serial import Artifact
+from sysid.serial import Artifact, plain
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,8 @@ class MuscleArtifact(Artifact):
     _derived_keys = frozenset({"table_4_1", "fig_4_9"})
 
     def to_dict(self) -> dict[str, Any]:
-        return {**super().to_dict(), "table_4_1": self.bio.stability.table_4_1(),
-                "fig_4_9": self.bio.fig_4_9.fig_4_9()}
+        return {**super().to_dict(), "table_4_1": plain(self.bio.stability.table_4_1()),
+                "fig_4_9": plain(self.bio.fig_4_9.fig_4_9())}
 
 
 __all__ = ["MuscleArtifact"]

@@ -87,13 +87,25 @@ class PhaseMean(Record):
 
 
 @dataclass(frozen=True)
+class Fig49Phases(Record):
+    """The phases of the Fig. 4.9 scenario (module docstring), one :class:`PhaseMean` each."""
+
+    free_tracking: PhaseMean
+    collision: PhaseMean
+    hold: PhaseMean
+    slow_load: PhaseMean
+    fast_load: PhaseMean
+    pulses: PhaseMean
+
+
+@dataclass(frozen=True)
 class Fig49Result(Record):
     """Fig. 4.9: series, phase means and claims."""
 
     config: Fig49Config
     gains: BioGains
     series: tuple[Series, ...]
-    phase_means: dict[str, PhaseMean]
+    phase_means: Fig49Phases
     claims: tuple[Claim, ...]
     integrator: Integrator
     figure: str = "Fig. 4.9"
@@ -102,13 +114,13 @@ class Fig49Result(Record):
     def fig_4_9(self) -> dict[str, float]:
         """The acceptance numbers of Fig. 4.9 (``muscle.json``'s ``fig_4_9``)."""
         pm = self.phase_means
-        return {"stiffness_slow_load_mean": pm["slow_load"].k_comp,
-                "stiffness_fast_load_mean": pm["fast_load"].k_comp,
+        return {"stiffness_slow_load_mean": pm.slow_load.k_comp,
+                "stiffness_fast_load_mean": pm.fast_load.k_comp,
                 "stiffness_reference": self.config.k_ref,
-                "stiffness_collision_mean": pm["collision"].k_comp,
-                "stiffness_pulses_max": pm["pulses"].k_comp_max,
-                "desired_stiffness_slow_load_mean": pm["slow_load"].k_des,
-                "desired_stiffness_fast_load_mean": pm["fast_load"].k_des}
+                "stiffness_collision_mean": pm.collision.k_comp,
+                "stiffness_pulses_max": pm.pulses.k_comp_max,
+                "desired_stiffness_slow_load_mean": pm.slow_load.k_des,
+                "desired_stiffness_fast_load_mean": pm.fast_load.k_des}
 
 
 def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | None = None,
@@ -149,19 +161,20 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     phases = {"free_tracking": (0.0, 2.0), "collision": cfg.obstacle_window,
               "hold": (6.0, 8.0), "slow_load": cfg.slow_load[:2],
               "fast_load": cfg.fast_load[:2], "pulses": (16.0, 20.0)}
-    means = {}
+    phase = {}
     for name, (lo, hi) in phases.items():
         m = window(lo, hi)
-        means[name] = PhaseMean(t=(float(lo), float(hi)),
+        phase[name] = PhaseMean(t=(float(lo), float(hi)),
                                 k_comp=float(rec["k_comp"][m].mean()),
                                 k_comp_max=float(rec["k_comp"][m].max()),
                                 k_des=float(rec["k_des"][m].mean()),
                                 abs_e_alpha_mean=float(np.abs(rec["e_alpha"][m]).mean()))
+    means = Fig49Phases(**phase)
     # position error against the set point without the compliant offset (tracking)
     pre = window(1.0, 2.0)
     hold = window(7.0, 8.0)
     k_ref = cfg.k_ref
-    slow, fast = means["slow_load"].k_comp, means["fast_load"].k_comp
+    slow, fast = means.slow_load.k_comp, means.fast_load.k_comp
     claims = (
         Claim("Fig. 4.9: under the slow load (4 rad/s) the stiffness stays low: mean K / K_ref "
               "(the steady position offset at -0.3 rad alone feeds K_S about 1.8 N·m/rad)",
@@ -169,9 +182,9 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
         Claim("Fig. 4.9: the fast load (40 rad/s) raises the stiffness: mean K fast / slow",
               fast / slow, 2.0, ">"),
         Claim("Fig. 4.9: the collision raises the stiffness: mean K (2-4 s) / K_ref",
-              means["collision"].k_comp / k_ref, 1.2, ">"),
+              means.collision.k_comp / k_ref, 1.2, ">"),
         Claim("Fig. 4.9: the pulses raise the stiffness: max K (16-20 s) / K_ref",
-              means["pulses"].k_comp_max / k_ref, 1.5, ">"),
+              means.pulses.k_comp_max / k_ref, 1.5, ">"),
         Claim("Fig. 4.9: the obstacle holds the lever near -0.1 rad (max alpha in 2.2-4 s, rad)",
               float(rec["alpha"][window(2.2, 4.0)].max()), cfg.obstacle_alpha + 0.05, "<"),
         Claim("Fig. 4.9: position held at -0.3 rad before the loads (max |alpha + 0.3|, 7-8 s)",
@@ -227,10 +240,10 @@ def window_unit_sensitivity(*, config: Fig49Config | None = None,
         r = simulate_fig_4_9(config=config, gains=replace(base, window_time_unit_s=unit))
         pm = r.phase_means
         out[label] = WindowReading(
-            window_time_unit_s=unit, stiffness_slow_load_mean=pm["slow_load"].k_comp,
-            stiffness_fast_load_mean=pm["fast_load"].k_comp,
-            stiffness_collision_mean=pm["collision"].k_comp,
-            stiffness_pulses_max=pm["pulses"].k_comp_max,
+            window_time_unit_s=unit, stiffness_slow_load_mean=pm.slow_load.k_comp,
+            stiffness_fast_load_mean=pm.fast_load.k_comp,
+            stiffness_collision_mean=pm.collision.k_comp,
+            stiffness_pulses_max=pm.pulses.k_comp_max,
             fast_load_position_offset_rad=r.not_reproduced[0].claim.value)
     return out
 
