@@ -32,6 +32,9 @@ Choices where the thesis is open (docs/bio_control.md, "Section 4.2"):
    of Fig. 4.9 and the adaptation would be invisible. ``window_time_unit_s`` sets the unit.
 6. The stiffness integrator is clamped so that ``c_i,K ∫ e_k`` stays in [-1, 1] (activations
    live in [0, 1]; without it the integrator winds up when K_des is unreachable).
+
+May import: :mod:`design.bio.fastmuscle`, :mod:`design.muscle.model`, :mod:`sysid.errors`,
+:mod:`sysid.serial`.
 """
 
 from __future__ import annotations

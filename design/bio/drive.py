@@ -23,6 +23,9 @@ Disturbances, applied by "a user" in the thesis (Fig. 5.15), are taken
 from Fig. 4.9: 2 N·m at 4 rad/s (slow), 2 N·m at 40 rad/s (fast), -5 N·m pulses of 20 ms.
 The twin's ``tau_l`` opposes positive load motion, so a torque ``d(t)`` on the lever is
 ``tau_l = -d(t)``.
+
+May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.controller`,
+:mod:`design.muscle.model`, :mod:`sysid.models`, :mod:`sysid.simulate`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

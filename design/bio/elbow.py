@@ -17,6 +17,9 @@ Scenario (Section 4.3, Fig. 4.8), with the choices the text leaves open (docs/bi
 Gravity is left out (the forearm moves in a horizontal plane), so that the GTO signal τ_L of
 eqs. (4.3)/(4.8) is the disturbance alone; the GTO measures every external torque on the lever,
 including the obstacle's.
+
+May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.controller`,
+:mod:`design.bio.fastmuscle`, :mod:`design.muscle.model`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@ affine form lets every study solve that loop exactly instead of inserting a one-
 :class:`LinearisedJoint` evaluates the coefficients with plain ``math`` for scalars (per-step
 loops) and with numpy for arrays (batches of clamped-lever runs). It is checked against
 :class:`~design.muscle.model.MuscleSet` in ``tests/test_bio_fastmuscle.py``.
+
+May import: numpy, :mod:`design.muscle.curves`, :mod:`design.muscle.model`, :mod:`sysid.errors`.
 """
 
 from __future__ import annotations

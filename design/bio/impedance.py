@@ -36,6 +36,9 @@ Definitions (docs/bio_control.md, "Fig. 5.14"):
 * ``bio_controllable_until_rad_s``: the highest grid frequency where the bio-inspired max/min
   envelopes differ by more than 3 dB (|Z_max| / |Z_min| > √2), the criterion of
   :mod:`design.impedance` for PD.
+
+May import: python-control, numpy, :mod:`design.bio.controller`, :mod:`design.bio.fastmuscle`,
+:mod:`design.impedance`, :mod:`design.plant`, :mod:`design.muscle.model`, :mod:`sysid`.
 """
 
 from __future__ import annotations

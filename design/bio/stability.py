@@ -20,6 +20,9 @@ in the positive direction (away from the flexor's pull).
 
 Integrator: classical RK4 with a fixed step of 1 ms (the force-velocity kink at ω = 0 makes the
 right-hand side only piecewise smooth; 1 ms against the slowest time constant ≥ 50 ms).
+
+May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.fastmuscle`,
+:mod:`design.muscle.model`, :mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

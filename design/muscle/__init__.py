@@ -8,6 +8,8 @@ Public entry points::
     from design.muscle import QuadraticCurve, GaussianCurve, SplineCurve
     from design.muscle.config import load_muscle_config, default_muscle_config_path
     from design.muscle.analysis import run_muscle_analyses
+
+May import: the modules of :mod:`design.muscle` it re-exports as the package's entry points.
 """
 
 from design.muscle.curves import GaussianCurve, QuadraticCurve, SplineCurve

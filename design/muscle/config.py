@@ -2,6 +2,8 @@
 
 Unknown keys are rejected by name with a did-you-mean (``sysid.config``); every error is a
 :class:`~sysid.errors.ProjectError` naming the file and the key path.
+
+May import: :mod:`sysid.config`, :mod:`sysid.errors`, :mod:`sysid.serial` (never :mod:`jointlab`).
 """
 
 from __future__ import annotations

@@ -13,6 +13,8 @@ Active force-length curves (normalised, maximum 1 at ``dl = 0``):
   ``x = L/L0 = 1 + dl/(2 w)`` on ``[0.25, 1.75]``, zero outside; Table 2.6 holds its coefficients
 
 Passive curve eq. (2.4)/(2.10) and force-velocity curve eq. (2.5) are plain functions.
+
+May import: numpy, scipy, :mod:`design.muscle.ops`, :mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

@@ -16,6 +16,9 @@ All methods are numpy-vectorised: ``alpha``, ``alpha_dot`` and every activation 
 together. :meth:`MuscleSet.symbolic` builds casadi functions from the *same* code (the curves are
 written against :mod:`design.muscle.ops`) and gives stiffness and viscosity by automatic
 differentiation.
+
+May import: casadi, numpy, :mod:`design.muscle.curves`, :mod:`design.muscle.ops`,
+:mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

@@ -8,6 +8,9 @@ of ``g(α) = Σ p_i ∂K/∂a_i(α)`` (the passive stiffness does not depend on 
 Regions (fig. 2.10, 3.4(b)) are taken from the quadratic curve for every curve (footnote 4 of
 Section 2.3.1): muscle i is *active* where ``|ΔL_eff,i| < w_L0,i``. For two muscles region 1 is
 where both are active, region 2 where only muscle 1 is, region 3 where only muscle 2 is.
+
+May import: numpy, :mod:`design.muscle.curves`, :mod:`design.muscle.model`, :mod:`sysid.errors`,
+:mod:`sysid.serial`.
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@
 Every muscle curve in :mod:`design.muscle.curves` is written once, against an ``ops`` object,
 and evaluated by numpy (vectorised arrays) or casadi (symbolic ``SX``/``MX`` expressions for
 automatic derivatives and NLPs). This keeps one definition of each curve (eqs. 2.2-2.10, 2.27).
+
+May import: casadi and numpy only (every curve module imports it).
 """
 
 from __future__ import annotations

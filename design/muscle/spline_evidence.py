@@ -6,6 +6,8 @@ within the range it takes over the rounding box (every knot other than L0 within
 decimals; they fix the unrounded m = 6 knots far tighter than Table 2.5 does:
 :func:`knots_from_table_2_6`. ``bench/spline_lms_metric.py`` uses both to test candidate
 readings of the "LMS error" column (docs/muscles.md, ambiguity 5).
+
+May import: numpy, scipy, :mod:`design.muscle.curves`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations

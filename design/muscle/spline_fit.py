@@ -14,6 +14,8 @@ own knots and seeded random ones, then monotonic basin hopping) for every split;
 kept. With L0 kept as a knot, m = 4 cannot reach the printed 0.040926: the exhaustive optimum of
 the two free knots is 0.041167 (tests/test_muscle_spline.py); eq. (2.26) read literally (all knots
 free, ``keep_l0=False``) gives 0.0360 and beats every printed value.
+
+May import: numpy, scipy, :mod:`design.muscle.curves`, :mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations
