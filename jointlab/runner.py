@@ -21,12 +21,19 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from jointlab.project import Project
 from jointlab.transaction import OutputTransaction
 from jointlab.workers import Task, Workers
 from sysid.errors import ProjectError
 from sysid.files import SMALL_FILE_LIMIT, check_regular_file
+
+if TYPE_CHECKING:  # the analyses are imported in the worker processes only
+    from design.bio.analysis import BioAnalysis
+    from design.bio.artifact import MuscleArtifact
+    from design.muscle.analysis import MuscleAnalysis
+    from design.muscle.config import MuscleConfig
 
 Progress = Callable[[str], None]
 
@@ -62,7 +69,7 @@ def preflight(project: Project):
 # the three tasks (module level: they run in spawned processes)
 
 
-def muscle_task(config, key: bytes):
+def muscle_task(config: MuscleConfig, key: bytes) -> MuscleAnalysis:
     """The muscle analyses (a MuscleAnalysis), content-keyed on the muscle file's bytes
     (:mod:`jointlab.cache`)."""
     from design.muscle.analysis import MuscleAnalysis, run_muscle_analyses
@@ -72,7 +79,7 @@ def muscle_task(config, key: bytes):
                   MuscleAnalysis)
 
 
-def bio_task():
+def bio_task() -> BioAnalysis:
     """The bio-inspired analyses (a BioAnalysis): they depend on the code only
     (:mod:`jointlab.cache`)."""
     from design.bio.analysis import BioAnalysis, run_bio_analyses
@@ -101,8 +108,9 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool])
                           design=out / "design.json", progress=stderr_progress)
 
 
-def merge_muscle(muscle, bio):
-    """muscle.json: the muscle analyses and the bio-inspired ones side by side."""
+def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
+    """muscle.json: the muscle analyses and the bio-inspired ones side by side (its
+    ``to_dict()`` is what ``write_json`` writes)."""
     from design.bio.artifact import MuscleArtifact
 
     return MuscleArtifact(muscle=muscle, bio=bio)
