@@ -21,12 +21,19 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from jointlab.project import Project
 from jointlab.transaction import OutputTransaction
 from jointlab.workers import Task, Workers
 from sysid.errors import ProjectError
 from sysid.files import SMALL_FILE_LIMIT, check_regular_file
+
+if TYPE_CHECKING:  # the analyses are imported in the worker processes only
+    from design.bio.analysis import BioAnalysis
+    from design.bio.artifact import MuscleArtifact
+    from design.muscle.analysis import MuscleAnalysis
+    from design.muscle.config import MuscleConfig
 
 Progress = Callable[[str], None]
 
@@ -62,23 +69,23 @@ def preflight(project: Project):
 # the three tasks (module level: they run in spawned processes)
 
 
-def muscle_task(config, key: bytes) -> dict:
-    """The muscle analyses, content-keyed on the muscle file's bytes (:mod:`jointlab.cache`)."""
-    from design.muscle.analysis import run_muscle_analyses
+def muscle_task(config: MuscleConfig, key: bytes) -> MuscleAnalysis:
+    """The muscle analyses (a MuscleAnalysis), content-keyed on the muscle file's bytes
+    (:mod:`jointlab.cache`)."""
+    from design.muscle.analysis import MuscleAnalysis, run_muscle_analyses
     from jointlab.cache import cached
-    from sysid.serial import plain
 
-    return cached("muscle", key,
-                  lambda: plain(run_muscle_analyses(config, progress=stderr_progress).to_dict()))
+    return cached("muscle", key, lambda: run_muscle_analyses(config, progress=stderr_progress),
+                  MuscleAnalysis)
 
 
-def bio_task() -> dict:
-    """The bio-inspired analyses: they depend on the code only (:mod:`jointlab.cache`)."""
-    from design.bio.analysis import run_bio_analyses
+def bio_task() -> BioAnalysis:
+    """The bio-inspired analyses (a BioAnalysis): they depend on the code only
+    (:mod:`jointlab.cache`)."""
+    from design.bio.analysis import BioAnalysis, run_bio_analyses
     from jointlab.cache import cached
-    from sysid.serial import plain
 
-    return cached("bio", b"", lambda: plain(run_bio_analyses(progress=stderr_progress).to_dict()))
+    return cached("bio", b"", lambda: run_bio_analyses(progress=stderr_progress), BioAnalysis)
 
 
 def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool]):
@@ -101,12 +108,12 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool])
                           design=out / "design.json", progress=stderr_progress)
 
 
-def merge_muscle(muscle: dict, bio: dict) -> dict:
-    """muscle.json: the muscle analyses and the bio-inspired ones side by side."""
-    clash = sorted(set(muscle) & set(bio))
-    if clash:  # pragma: no cover - a programming error, not a user's
-        raise RuntimeError(f"muscle.json keys produced twice: {clash}")
-    return {**muscle, **bio}
+def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
+    """muscle.json: the muscle analyses and the bio-inspired ones side by side (its
+    ``to_dict()`` is what ``write_json`` writes)."""
+    from design.bio.artifact import MuscleArtifact
+
+    return MuscleArtifact(muscle=muscle, bio=bio)
 
 
 def muscle_tasks(config, muscle_file: Path) -> list[Task]:

@@ -42,6 +42,8 @@ def main(folder: str) -> None:
         path = Path(folder) / f"{name}.json"
         if path.is_file():
             out[name] = trim(json.loads(path.read_text()))
+    if "experiments" in out.get("identified", {}):  # as jointlab.report_steps hands it on
+        out["identified"] = out["identified"]["experiments"]
     if "provenance" in out:
         out["provenance"]["project_text"] = out["provenance"].get("project_text", "")[:400]
     target = Path(__file__).with_name("report_artifacts.json")
