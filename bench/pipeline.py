@@ -8,7 +8,7 @@ and write the same artifacts, in the same call:
    (``JOINTLAB_CACHE=off``) and the report's figures drawn in one process
    (``JOINTLAB_REPORT_WORKERS=1``): what a run cost before any of this work. Its stage times
    show where the time goes.
-2. ``jointlab run`` (:func:`jointlab.pipeline.run`) with an empty analysis cache (a first run:
+2. ``jointlab run`` (:func:`jointlab.runner.run`) with an empty analysis cache (a first run:
    the muscle branch computes and stores, jointlab/cache.py);
 3. ``jointlab run`` again with that cache warm (every later run on the same code and muscle
    file: the project-independent analyses are read, not recomputed).
@@ -33,7 +33,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from jointlab import pipeline  # noqa: E402
+from jointlab import pipeline, runner  # noqa: E402
 
 
 def cpu() -> float:
@@ -48,7 +48,7 @@ def sequential(project, out: Path) -> dict[str, float]:
     for name, step in (
         ("identify", lambda: pipeline.identify(project, out=out)),
         ("design", lambda: pipeline.design(project, out=out)),
-        ("muscle+bio", lambda: pipeline.muscle(project.muscle, out=out)),
+        ("muscle+bio", lambda: runner.muscle(project.muscle, out=out)),
         ("check", lambda: pipeline.check(project, identified=out / "identified.json",
                                          json_path=out / "checks.json",
                                          junit=out / "checks.xml")),
@@ -62,7 +62,7 @@ def sequential(project, out: Path) -> dict[str, float]:
 
 def timed_run(project, out: Path) -> tuple[float, float, bool]:
     t0, c0 = time.perf_counter(), cpu()
-    status = pipeline.run(project, out=out)
+    status = runner.run(project, out=out)
     return time.perf_counter() - t0, cpu() - c0, status.passed
 
 

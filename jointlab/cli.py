@@ -60,10 +60,10 @@ def cli() -> None:
               "[default: out/<project name>].")
 def run(project: str | None, out: str | None) -> None:
     """Identify → design → check → report, on the default project when PROJECT is omitted."""
-    from jointlab import pipeline
+    from jointlab import runner
 
     proj = _project(project)
-    status = pipeline.run(proj, out=_out_dir(out, proj), progress=_progress)
+    status = runner.run(proj, out=_out_dir(out, proj), progress=_progress)
     if not status.passed:
         raise CheckFailed(status.summary)
     click.echo(status.summary)
@@ -128,8 +128,7 @@ def check(project: str, identified: str | None, json_path: str | None, junit: st
     if identified is None and earlier.is_file():
         identified = str(earlier)
     if robust.active and identified is None:
-        from jointlab.robust_steps import identified_for
-        identified = identified_for(proj, _out_dir(None, proj), progress=_progress)
+        identified = runner.identified_for(proj, _out_dir(None, proj), progress=_progress)
     status = runner.check(proj, identified=identified, json_path=json_path, junit=junit,
                           progress=_progress, robust=robust if robust.active else None)
     click.echo(status.table)
@@ -155,9 +154,9 @@ def report(project: str, out: str | None) -> None:
               help="Output folder [default: out/muscle].")
 def muscle(muscle_file: str | None, out: str | None) -> None:
     """Muscle analyses and the four-muscle NLP; writes OUT/muscle.json."""
-    from jointlab import pipeline
+    from jointlab import runner
 
-    path = pipeline.muscle(muscle_file, out=Path(out) if out else Path("out") / "muscle",
+    path = runner.muscle(muscle_file, out=Path(out) if out else Path("out") / "muscle",
                            progress=_progress)
     click.echo(f"wrote {path}")
 

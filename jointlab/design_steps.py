@@ -5,7 +5,6 @@ this module maps the project file and identified.json onto them (docs/design.md,
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 import xml.etree.ElementTree as ET
@@ -25,77 +24,15 @@ from design.loops import (
 )
 from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
 from jointlab.artifacts import write_json, write_text
-from jointlab.pipeline import CheckStatus
-from sysid.errors import ArtifactError, ProjectError
-from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
+from jointlab.design_model import design_linearisation, drive_model_for_design
+from jointlab.status import CheckStatus
+from sysid.errors import ProjectError
+from sysid.models import DriveModel
 from sysid.serial import plain
-
-_ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
-_DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
-_FRICTION_KEYS = ("F_vd", "F_vs")
 
 
 def _quiet(_: str) -> None:
     pass
-
-
-def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel, dict]:
-    """The DriveModel the design uses and where each parameter came from.
-
-    Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
-    ``[drive.params]`` <- the ``selected`` model of each experiment in identified.json (graybox
-    J_m/J_g/J_l/F_vd/F_vs, elastomer k1..d2, friction F_vd/F_vs, gearbox k_fs). Later sources
-    win; ``sources[name]`` is ``"thesis"``, ``"project"`` or ``"identified:<experiment>"``.
-    """
-    values: dict[str, float] = {}
-    sources: dict[str, str] = {}
-    base = DriveModel.thesis(model=project.drive.model)
-    for k in _DRIVE_KEYS:
-        values[k], sources[k] = getattr(base, k), "thesis"
-    for k in _ECM_KEYS:
-        values[k], sources[k] = getattr(base.ecm, k), "thesis"
-    for k in _FRICTION_KEYS:
-        values[k], sources[k] = getattr(base.friction, k), "thesis"
-    values["k_fs"], sources["k_fs"] = base.gearbox.stiffness, "thesis"
-    values["N"], sources["N"] = float(project.drive.gear_ratio), "project"
-    motor_kw = {}
-    for f in dataclasses.fields(Motor):
-        v = getattr(project.drive.motor, f.name, None)
-        if v is not None:
-            motor_kw[f.name] = float(v)
-            sources[f"motor.{f.name}"] = "project"
-        else:
-            sources[f"motor.{f.name}"] = "thesis"
-    for k, v in project.drive.params.items():
-        if k in values:
-            values[k], sources[k] = float(v), "project"
-    for exp_name, entry in (identified or {}).items():
-        if not isinstance(entry, dict) or "selected" not in entry:
-            continue
-        sel = entry["selected"]
-        name = sel.get("model") if isinstance(sel, dict) else sel
-        model_entry = entry.get("models", {}).get(name)
-        if not isinstance(model_entry, dict):
-            raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
-                                f"{name!r}, which is not among its models")
-        from jointlab.rigid_steps import with_direction_means
-
-        params = with_direction_means(model_entry.get("params", {}))
-        for k, p in params.items():
-            key = "k_fs" if k in ("k_fs", "k_fs1") else k
-            if key in values:
-                v = p.get("value") if isinstance(p, dict) else p
-                if v is None:
-                    continue
-                values[key], sources[key] = float(v), f"identified:{exp_name}"
-    model = DriveModel(
-        N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
-        d_l=values["d_l"],
-        friction=CoulombViscousFriction(F_vd=values["F_vd"], F_vs=values["F_vs"]),
-        ecm=ECM(**{k: values[k] for k in _ECM_KEYS}),
-        gearbox=LinearGearbox(k_fs=values["k_fs"]), motor=Motor(**motor_kw),
-        model=project.drive.model)
-    return model, sources
 
 
 def _specs(project):
@@ -223,6 +160,7 @@ def design(project, *, identified, progress=_quiet, identified_from: str | None 
         "position": position.to_dict(), "impedance": imp.to_dict(),
         "impedance_comparison": comparison,
         "check_inputs": check_inputs(project, model),
+        "friction_linearisation": design_linearisation(model, sspec).to_dict(),
     }
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out

@@ -9,17 +9,15 @@ from __future__ import annotations
 import hashlib
 import platform
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
 from jointlab.artifacts import read_json, write_json
 from jointlab.project import Experiment, Project, load_project
+from jointlab.status import CheckStatus, Progress
 from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
-
-Progress = Callable[[str], None]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PROJECT = REPO_ROOT / "datasets" / "thesis_drive" / "project.toml"
@@ -145,13 +143,6 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
 # design, check, report, muscle
 
 
-@dataclass(frozen=True)
-class CheckStatus:
-    passed: bool
-    summary: str
-    table: str = ""
-
-
 def design(project: Project, *, out: Path, identified: str | Path | None = None,
            progress: Progress = _quiet) -> Path:
     from jointlab import design_steps
@@ -202,28 +193,3 @@ def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
     from jointlab import report_steps
 
     return report_steps.render(project, out=out, progress=progress)
-
-
-def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json.
-    The two run as separate worker processes (:mod:`jointlab.runner`)."""
-    from design.muscle.config import default_muscle_config_path, load_muscle_config
-    from jointlab.paths import check_output_dir
-    from jointlab.runner import merge_muscle, muscle_tasks
-    from jointlab.workers import Workers
-
-    path = Path(muscle_file or default_muscle_config_path())
-    config = load_muscle_config(path)  # validated even when the result is cached
-    check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
-                     artifacts=("muscle.json",))
-    with Workers(muscle_tasks(config, path)) as workers:
-        result = merge_muscle(workers.result("muscle"), workers.result("bio"))
-    return write_json(out / "muscle.json", result)
-
-
-def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
-    """The whole pipeline as one transaction (:func:`jointlab.runner.run`); the report is
-    written even when a check fails."""
-    from jointlab import runner
-
-    return runner.run(project, out=out, progress=progress)

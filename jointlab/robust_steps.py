@@ -11,10 +11,8 @@ worst value over the box. The three methods and the data of the report go to ``r
 
 from __future__ import annotations
 
-import atexit
 import math
 import re
-import shutil
 import time
 import warnings
 from dataclasses import dataclass
@@ -50,25 +48,6 @@ class RobustOptions:
     @property
     def level(self) -> float:
         return 0.95 if self.confidence is None else float(self.confidence)
-
-
-def identified_for(project, out, *, progress) -> str:
-    """The identified.json the robust gate uses when none is given: ``OUT/identified.json`` of
-    an earlier ``jointlab identify``/``run``, else the project's logs are identified now into
-    a temporary folder (the uncertainty of the gate is that of the identification)."""
-    import tempfile
-    from pathlib import Path
-
-    from jointlab import pipeline
-
-    path = Path(out) / "identified.json"
-    if path.is_file():
-        progress(f"robust: using {path}")
-        return str(path)
-    progress("robust: no identified.json given; identifying from the project's logs")
-    tmp = Path(tempfile.mkdtemp(prefix="jointlab-robust-"))
-    atexit.register(shutil.rmtree, tmp, ignore_errors=True)   # nothing left behind
-    return str(pipeline.identify(project, out=tmp, progress=progress))
 
 
 _ROW = re.compile(r"^(?P<base>[a-z_]+)(?: \((?P<tag>continuous|discrete)\))?$")

@@ -19,16 +19,14 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 from jointlab.project import Project
+from jointlab.status import CheckStatus, Progress, quiet
 from jointlab.transaction import OutputTransaction
 from jointlab.workers import Task, Workers
 from sysid.errors import ProjectError
 from sysid.files import SMALL_FILE_LIMIT, check_regular_file
-
-Progress = Callable[[str], None]
 
 
 def stderr_progress(message: str) -> None:
@@ -93,7 +91,7 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool])
         pipeline.design(project, out=out, progress=stderr_progress)
     if not runs["check"]:
         skipped = ", ".join(name for name, on in runs.items() if not on)
-        return pipeline.CheckStatus(True, f"no specs checked (skipped: {skipped}; see "
+        return CheckStatus(True, f"no specs checked (skipped: {skipped}; see "
                                           "stages.json and the report's Stages section)")
     ident = out / "identified.json"
     return pipeline.check(project, identified=ident if ident.is_file() else None,
@@ -118,7 +116,7 @@ def muscle_tasks(config, muscle_file: Path) -> list[Task]:
 # --------------------------------------------------------------------------------------------
 
 
-def run(project: Project, *, out: Path, progress: Progress):
+def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStatus:
     """The whole pipeline as one transaction; returns the CheckStatus (report written even
     when a check fails)."""
     from jointlab import pipeline, stages
@@ -161,6 +159,42 @@ def identify(project: Project, *, out: Path, progress: Progress) -> Path:
         pipeline.identify(project, out=tx.path, progress=progress)
         tx.commit()
     return out / "identified.json"
+
+
+def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = quiet) -> Path:
+    """``jointlab muscle``: virtual muscles (Chapters 2–3) and bio-inspired control (Chapters
+    3–5) into muscle.json; the two run as separate worker processes."""
+    from design.muscle.config import default_muscle_config_path, load_muscle_config
+    from jointlab.artifacts import write_json
+    from jointlab.paths import check_output_dir
+
+    path = Path(muscle_file or default_muscle_config_path())
+    config = load_muscle_config(path)  # validated even when the result is cached
+    check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
+                     artifacts=("muscle.json",))
+    with Workers(muscle_tasks(config, path)) as workers:
+        result = merge_muscle(workers.result("muscle"), workers.result("bio"))
+    return write_json(out / "muscle.json", result)
+
+
+def identified_for(project: Project, out, *, progress: Progress) -> str:
+    """The identified.json the robust gate uses when none is given: ``OUT/identified.json`` of
+    an earlier ``jointlab identify``/``run``, else the project's logs are identified now into
+    a temporary folder (the uncertainty of the gate is that of the identification)."""
+    import atexit
+    import shutil
+    import tempfile
+
+    from jointlab import pipeline
+
+    path = Path(out) / "identified.json"
+    if path.is_file():
+        progress(f"robust: using {path}")
+        return str(path)
+    progress("robust: no identified.json given; identifying from the project's logs")
+    tmp = Path(tempfile.mkdtemp(prefix="jointlab-robust-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)   # nothing left behind
+    return str(pipeline.identify(project, out=tmp, progress=progress))
 
 
 def preflight_logs_only(project: Project) -> None:

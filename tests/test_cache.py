@@ -84,10 +84,10 @@ def test_old_entries_are_pruned(store):
 def test_muscle_stage_writes_the_same_artifact_from_the_cache(store, tmp_path):
     """jointlab muscle: a cold run (computes and stores) and a warm run (reads) write the same
     muscle.json byte for byte."""
-    from jointlab import pipeline
+    from jointlab import runner
 
-    cold = pipeline.muscle(None, out=tmp_path / "cold").read_bytes()
+    cold = runner.muscle(None, out=tmp_path / "cold").read_bytes()
     assert len(list(store.glob("muscle-*.json"))) == 1
     assert len(list(store.glob("bio-*.json"))) == 1
-    warm = pipeline.muscle(None, out=tmp_path / "warm").read_bytes()
+    warm = runner.muscle(None, out=tmp_path / "warm").read_bytes()
     assert cold == warm

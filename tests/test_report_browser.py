@@ -11,7 +11,7 @@ the folder).
 
 Integrator hook: :func:`test_default_project_report_in_browser` runs the real pipeline on the
 default project and checks its ``report.html`` the same way; it skips with "default project
-pipeline not available" while :func:`jointlab.pipeline.run` raises ``NotAvailable``.
+pipeline not available" while :func:`jointlab.runner.run` raises ``NotAvailable``.
 """
 
 from __future__ import annotations
@@ -265,7 +265,7 @@ def test_real_artifacts_report_in_browser(tmp_path):
 def test_default_project_report_in_browser(tmp_path):
     """Integrator hook: ``jointlab run`` on the default project, then its report.html."""
     _chromium()
-    from jointlab import pipeline
+    from jointlab import pipeline, runner
     from sysid.errors import ProjectError
 
     try:
@@ -274,7 +274,7 @@ def test_default_project_report_in_browser(tmp_path):
         pytest.skip(f"default project pipeline not available: {exc}")
     out = tmp_path / "out" / project.name
     try:
-        pipeline.run(project, out=out)
+        runner.run(project, out=out)
     except pipeline.NotAvailable as exc:
         pytest.skip(f"default project pipeline not available: {exc}")
     check_report_in_browser(out / "report.html",

@@ -131,9 +131,10 @@ def test_check_without_identification_says_catalogue(tmp_path, capsys, monkeypat
 
 
 def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
-    """A selected coulomb_viscous_asym model (F_vd_pos/neg, F_vs_pos/neg) gives the cascade's
-    symmetric F_vd, F_vs as the means of the two directions (it was silently dropped)."""
-    from jointlab.design_steps import drive_model_for_design
+    """A selected coulomb_viscous_asym model (F_vd_pos/neg, F_vs_pos/neg) is the cascade's
+    friction model itself, its Coulomb levels per direction (it was silently dropped, then
+    averaged); every parameter is sourced from the experiment."""
+    from jointlab.design_model import drive_model_for_design
 
     f = tmp_path / "p.toml"
     f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
@@ -143,5 +144,6 @@ def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
     ident = {"fr": {"kind": "friction_steps", "selected": {"model": "coulomb_viscous_asym"},
                     "models": {"coulomb_viscous_asym": {"params": params}}}}
     model, sources = drive_model_for_design(load_project(f), ident)
-    assert model.friction.F_vd == pytest.approx(2e-4) and model.friction.F_vs == pytest.approx(3e-3)
-    assert sources["F_vd"] == sources["F_vs"] == "identified:fr"
+    assert model.friction.stick_band() == pytest.approx((-4e-3, 2e-3))
+    assert model.friction.torque(10.0) > 2e-3 and model.friction.torque(-10.0) < -4e-3
+    assert {k: sources[k] for k in params} == dict.fromkeys(params, "identified:fr")

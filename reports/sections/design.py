@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from design.friction_linearisation import FrictionLinearisation
 from reports.figures import array, num
 from reports.figures import control as fig
 from reports.figures.generic import draw_plot_spec, is_plot_spec
@@ -25,6 +26,7 @@ from reports.sections import (
     status_cell,
     table,
 )
+from reports.sections.friction_linearisation import friction_linearisation_block
 from reports.sections.verdicts import achieved_text, required_text
 
 #: thesis figures reproduced for the loops of the reference cascade (Section 5.3)
@@ -464,6 +466,9 @@ def section(artifacts: dict, b: Builder) -> Section:
         return sec
     if isinstance(design.get("drive"), dict):
         sec.blocks.append(drive_table(design))
+    if design.get("friction_linearisation") is not None:  # hook: the friction used (r-pipeline)
+        sec.blocks.append(friction_linearisation_block(
+            FrictionLinearisation.from_dict(design["friction_linearisation"])))
     loops = {k: v for k, v in design.items() if is_loop(v)}
     for name, loop in loops.items():
         sec.blocks += loop_blocks(name, loop, b)
@@ -480,7 +485,7 @@ def section(artifacts: dict, b: Builder) -> Section:
     if any(k in extras for k in TOP_LEVEL):
         sec.blocks += piece_blocks("drive", extras, b)
     shown = {"drive", "parameter_sources", "project", "identified", "plant_options",
-             "impedance_comparison", "impedance"}
+             "impedance_comparison", "impedance", "friction_linearisation"}
     others = [k for k in extras if k not in TOP_LEVEL and k not in shown]
     if others:
         sec.blocks.append(note("design.json also holds " + ", ".join(map(str, others)) +

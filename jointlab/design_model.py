@@ -1,0 +1,169 @@
+"""The drive model the design and the check use, and where each of its parameters came from.
+
+Holds :func:`drive_model_for_design` (thesis defaults ← the project's ``[drive]`` tables ← the
+selected model of each identified experiment) and :func:`design_linearisation` (the selected
+friction model linearised at the speed-loop design's operating speed, recorded in design.json
+as ``friction_linearisation``; docs/design.md, "The friction the design uses").
+
+The friction is the model identification SELECTED, not its Coulomb-viscous shadow: an
+experiment whose selected model is a friction model (``friction_steps``, ``idim``) sets the
+drive's friction model and all its parameters; a later experiment that identifies parameters
+of the same name within another model (the gray-box fit's ``F_vd``, ``F_vs`` of eq. 5.9)
+refines them, as for every other parameter ("later sources win").
+
+May import: :mod:`sysid`, :mod:`design` (the linearisation record), the standard library.
+Nothing of :mod:`jointlab` but the project object it is handed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from design.friction_linearisation import FrictionLinearisation, linearise
+from sysid.errors import ArtifactError
+from sysid.models import (
+    ECM,
+    AsymmetricFriction,
+    DriveModel,
+    LinearGearbox,
+    Motor,
+    friction_from_dict,
+)
+
+__all__ = ["FRICTION_MODELS", "drive_model_for_design", "design_linearisation",
+           "friction_model", "OPERATING_POINT_REASON"]
+
+_ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
+_DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
+
+#: the friction models identification can select (identified.json's model names)
+FRICTION_MODELS = ("viscous", "coulomb_viscous", "coulomb_viscous_asym", "stribeck")
+
+#: why the linearisation is taken at the speed step of the speed-loop design
+OPERATING_POINT_REASON = (
+    "the motor-speed step the speed loop is designed and verified at ([design.speed]."
+    "speed_step_rad_s; Section 5.3.1, Fig. 5.12: 30 rad/s), the speed at which the "
+    "feed-forward S_v,ff has to cancel the friction")
+
+
+def friction_model(name: str, params: dict[str, float]):
+    """The sysid friction model ``name`` (identified.json's model name) with ``params`` (those
+    the model has; an identified ``inertia`` or ``offset`` of an IDIM fit is not friction)."""
+    if name == "coulomb_viscous_asym":
+        try:
+            return friction_from_dict({"type": name, **_fields_of(name, params)})
+        except ArtifactError:
+            # Pre-merge bridge: until r-sysid's unified coulomb_viscous_asym class is in
+            # sysid.models, the asymmetric class there has one viscous coefficient; the mean of
+            # the two directions is used (exact when F_vd_pos = F_vd_neg). Delete at merge.
+            return AsymmetricFriction(
+                F_vd=0.5 * (params["F_vd_pos"] + params["F_vd_neg"]),
+                F_vs_pos=params["F_vs_pos"], F_vs_neg=params["F_vs_neg"])
+    return friction_from_dict({"type": name, **_fields_of(name, params)})
+
+
+def _fields_of(name: str, params: dict[str, float]) -> dict[str, float]:
+    from sysid.models import _FRICTIONS  # the registry by kind (one per friction class)
+
+    cls = _FRICTIONS.get(name)
+    if cls is None:
+        return dict(params)
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in params.items() if k in names}
+
+
+def _selected(exp_name: str, entry: Any) -> tuple[str, dict[str, float]] | None:
+    """(selected model name, {parameter: value}) of one identified experiment, or None."""
+    if not isinstance(entry, dict) or "selected" not in entry:
+        return None
+    sel = entry["selected"]
+    name = sel.get("model") if isinstance(sel, dict) else sel
+    model_entry = entry.get("models", {}).get(name)
+    if not isinstance(model_entry, dict):
+        raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
+                            f"{name!r}, which is not among its models")
+    values = {}
+    for k, p in model_entry.get("params", {}).items():
+        v = p.get("value") if isinstance(p, dict) else p
+        if v is not None:
+            values[k] = float(v)
+    return name, values
+
+
+def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel, dict]:
+    """The DriveModel the design uses and where each parameter came from.
+
+    Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
+    ``[drive.params]`` <- the ``selected`` model of each experiment in identified.json (graybox
+    J_m/J_g/J_l/F_vd/F_vs, elastomer k1..d2, the selected friction model, gearbox k_fs). Later
+    sources win; ``sources[name]`` is ``"thesis"``, ``"project"`` or ``"identified:<experiment>"``
+    for every parameter of the model (the friction's by the names of the selected model).
+    """
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+    base = DriveModel.thesis(model=project.drive.model)
+    for k in _DRIVE_KEYS:
+        values[k], sources[k] = getattr(base, k), "thesis"
+    for k in _ECM_KEYS:
+        values[k], sources[k] = getattr(base.ecm, k), "thesis"
+    friction_name = "coulomb_viscous"
+    fparams = {k: float(v) for k, v in base.friction.to_dict().items() if k != "type"}
+    fsources = dict.fromkeys(fparams, "thesis")
+    values["k_fs"], sources["k_fs"] = base.gearbox.stiffness, "thesis"
+    values["N"], sources["N"] = float(project.drive.gear_ratio), "project"
+    motor_kw = {}
+    for f in dataclasses.fields(Motor):
+        v = getattr(project.drive.motor, f.name, None)
+        if v is not None:
+            motor_kw[f.name] = float(v)
+            sources[f"motor.{f.name}"] = "project"
+        else:
+            sources[f"motor.{f.name}"] = "thesis"
+    for k, v in project.drive.params.items():
+        if k in values:
+            values[k], sources[k] = float(v), "project"
+        elif k in fparams:
+            fparams[k], fsources[k] = float(v), "project"
+    for exp_name, entry in (identified or {}).items():
+        found = _selected(exp_name, entry)
+        if found is None:
+            continue
+        name, params = found
+        src = f"identified:{exp_name}"
+        if name in FRICTION_MODELS:   # the selected friction model, whole
+            friction_name = name
+            fparams = _fields_of(name, params) if name != "coulomb_viscous_asym" else {
+                k: params[k] for k in ("F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg")}
+            fsources = dict.fromkeys(fparams, src)
+            continue
+        for k, v in params.items():
+            key = "k_fs" if k in ("k_fs", "k_fs1") else k
+            if key in values:
+                values[key], sources[key] = v, src
+            elif key in fparams:  # e.g. the gray-box fit's F_vd, F_vs (eq. 5.9)
+                fparams[key], fsources[key] = v, src
+    sources.update(fsources)
+    model = DriveModel(
+        N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
+        d_l=values["d_l"], friction=friction_model(friction_name, fparams),
+        ecm=ECM(**{k: values[k] for k in _ECM_KEYS}),
+        gearbox=LinearGearbox(k_fs=values["k_fs"]), motor=Motor(**motor_kw),
+        model=project.drive.model)
+    return model, _ordered(sources)
+
+
+def _ordered(sources: dict[str, str]) -> dict[str, str]:
+    """Drive, ECM, friction, gearbox, N, motor: the order design.json has always listed."""
+    head = [k for k in (*_DRIVE_KEYS, *_ECM_KEYS) if k in sources]
+    motor = [k for k in sources if k.startswith("motor.")]
+    tail = ["k_fs", "N"]
+    rest = [k for k in sources if k not in head and k not in motor and k not in tail]
+    return {k: sources[k] for k in (*head, *rest, *tail, *motor)}
+
+
+def design_linearisation(model: DriveModel, speed_spec) -> FrictionLinearisation:
+    """The design model's friction linearised at the speed step of ``speed_spec``
+    (:class:`design.loops.SpeedSpec`), with the reason for that operating point."""
+    return linearise(model.friction, omega_op=float(speed_spec.speed_step_rad_s),
+                     reason=OPERATING_POINT_REASON)
