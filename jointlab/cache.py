@@ -24,12 +24,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import platform
 import tempfile
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
+
+from sysid.versions import versions
 
 __all__ = ["cache_dir", "cached", "code_version", "enabled", "MAX_ENTRIES"]
 
@@ -61,11 +62,7 @@ def code_version() -> str:
     for path in [*files, Path(__file__).resolve()]:
         h.update(str(path.relative_to(_ROOT)).encode())
         h.update(path.read_bytes())
-    import casadi
-    import numpy
-    import scipy
-    for name, ver in (("python", platform.python_version()), ("numpy", numpy.__version__),
-                      ("scipy", scipy.__version__), ("casadi", casadi.__version__)):
+    for name, ver in versions(("numpy", "scipy", "casadi")).items():
         h.update(f"{name}={ver}".encode())
     return h.hexdigest()
 

@@ -29,6 +29,7 @@ from jointlab.status import CheckStatus
 from sysid.errors import ProjectError
 from sysid.models import DriveModel
 from sysid.serial import plain
+from sysid.versions import version_of
 
 
 def _quiet(_: str) -> None:
@@ -56,14 +57,9 @@ def check_inputs(project, model: DriveModel) -> dict:
     identification), the plant options, the three spec tables and the project's gains, plus
     the jointlab version (the algorithms). design.json stores it as ``check_inputs``; a check
     that is handed that design.json reuses its evaluations only when this matches exactly."""
-    from importlib.metadata import PackageNotFoundError, version
-
     sspec, tspec, pspec = _specs(project)
-    try:
-        ver = version("jointlab")
-    except PackageNotFoundError:  # pragma: no cover - the package is installed editable
-        ver = "unknown"
-    data = {"jointlab": ver, "drive": model.to_dict(), "plant_options": DEFAULT_OPTIONS.to_dict(),
+    data = {"jointlab": version_of("jointlab"), "drive": model.to_dict(),
+            "plant_options": DEFAULT_OPTIONS.to_dict(),
             "specs": {"speed": sspec.to_dict(), "torque": tspec.to_dict(),
                       "position": pspec.to_dict()},
             "gains": {loop: project.gains(loop) or None

@@ -7,7 +7,6 @@ Every step reads what it needs through validated loaders and writes atomically
 from __future__ import annotations
 
 import hashlib
-import platform
 import time
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -18,6 +17,7 @@ from jointlab.project import Experiment, Project, load_project
 from jointlab.status import CheckStatus, Progress
 from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
+from sysid.versions import versions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PROJECT = REPO_ROOT / "datasets" / "thesis_drive" / "project.toml"
@@ -39,20 +39,6 @@ def load(path: str | Path | None) -> Project:
                                "PROJECT file or run from a jointlab checkout")
         path = DEFAULT_PROJECT
     return load_project(path)
-
-
-def versions() -> dict[str, str]:
-    """jointlab and dependency versions for the reproducibility footer."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for dist in ("jointlab", "numpy", "scipy", "pandas", "control", "casadi", "matplotlib",
-                 "jinja2", "pint", "click"):
-        try:
-            out[dist] = version(dist)
-        except PackageNotFoundError:  # pragma: no cover
-            out[dist] = "not installed"
-    return out
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from pathlib import Path
 from jointlab.artifacts import read_json, write_json, write_text
 from jointlab.project import Project, load_project
 from sysid.errors import ArtifactError, ProjectError, WorkbenchError
+from sysid.versions import version_of
 
 #: bump when the stored result's layout or meaning changes: old results are recomputed
 CACHE_SCHEMA = 1
@@ -27,12 +28,7 @@ RESULT = "result.json"
 
 
 def jointlab_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("jointlab")
-    except PackageNotFoundError:  # pragma: no cover - installed editable in practice
-        return "unknown"
+    return version_of("jointlab")
 
 
 @dataclass(frozen=True)

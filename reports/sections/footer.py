@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from reports.sections import fmt
+from sysid.versions import REPORT_DISTRIBUTIONS, versions
 
 
 def footer(artifacts: dict, *, command: str, rendered_at: str) -> dict:
@@ -21,12 +22,4 @@ def footer(artifacts: dict, *, command: str, rendered_at: str) -> dict:
 
 
 def renderer_versions() -> list[tuple[str, str]]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = []
-    for dist in ("jointlab", "matplotlib", "jinja2"):
-        try:
-            out.append((dist, version(dist)))
-        except PackageNotFoundError:  # pragma: no cover
-            out.append((dist, "not installed"))
-    return out
+    return list(versions(REPORT_DISTRIBUTIONS, python=False).items())
