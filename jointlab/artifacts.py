@@ -1,4 +1,7 @@
-"""Writing artifacts atomically: a run that fails leaves no half-written file behind."""
+"""Writing artifacts atomically: a run that fails leaves no half-written file behind.
+
+May import: :mod:`sysid` (errors, files, serial) and the standard library.
+"""
 
 from __future__ import annotations
 

@@ -2,6 +2,9 @@
 
 Exit status: 0 all good, 1 a spec check failed, 2 bad input or a failed solver — reported as one
 ``error: ...`` line on stderr with no traceback.
+
+May import: every jointlab module (it is the top layer), :mod:`sysid.errors`; the work is
+imported inside each command so that ``--help`` stays fast.
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ the speeds in rpm and the motor current in A. The CSV text (``%.9g``) is the mas
 other file holds the float64 values parsed from it, and the MCAP log times are the exact
 nanoseconds of its time stamps, so all six give the same log and the same fit
 (``datasets/formats/project.toml``, tests/test_formats.py).
+
+May import: :mod:`jointlab.synthetic`, :mod:`jointlab.synthetic_fleet`, :mod:`sysid`.
 """
 
 from __future__ import annotations

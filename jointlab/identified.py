@@ -6,6 +6,8 @@ never checked). The rules follow what ``jointlab identify`` writes: one entry pe
 the project, of the same kind, each with its fitted ``models`` (``params.<name>.value`` finite
 numbers) and a ``selected`` model among them. A selected parameter that the design uses must
 have the sign its physics demands (inertia, stiffness, damping > 0; friction levels >= 0).
+
+May import: :mod:`sysid` (errors, results).
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@ special file, and that does not overwrite or lie inside one of the run's inputs.
 
 A run that would only fail when it writes its first artifact, minutes in, fails here instead,
 with the path and the fix (issue 12).
+
+May import: :mod:`sysid` (errors, files).
 """
 
 from __future__ import annotations

@@ -2,6 +2,11 @@
 
 Every step reads what it needs through validated loaders and writes atomically
 (:mod:`jointlab.artifacts`); a failing step leaves no half-written artifact.
+
+The stage layer: the ``*_steps`` modules do the work, :mod:`jointlab.runner` wraps these
+functions in transactions. May import: the stages (``*_steps``), :mod:`jointlab.project`,
+:mod:`jointlab.identified`, :mod:`jointlab.artifacts`, :mod:`jointlab.status`, :mod:`sysid`;
+never :mod:`jointlab.runner` or :mod:`jointlab.cli` (they sit above it).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from jointlab.project import Experiment, Project, load_project
 from jointlab.status import CheckStatus, Progress
 from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
+from sysid.run_artifacts import LogProvenance, ProvenanceArtifact
 from sysid.versions import versions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -63,26 +69,27 @@ def load_logs(project: Project) -> dict[str, LoadedExperiment]:
     return loaded
 
 
-def provenance(project: Project, loaded: dict[str, LoadedExperiment]) -> dict:
-    """Files, hashes, samples, units and loader warnings, for the report."""
+def provenance(project: Project, loaded: dict[str, LoadedExperiment]) -> ProvenanceArtifact:
+    """Files, hashes, samples, units and loader warnings, for the report (provenance.json)."""
     logs = []
     for item in loaded.values():
         exp = item.experiment
         if not item.logs:  # a plateau table: name and hash it
             for path in exp.files:
-                logs.append({"experiment": exp.name, "role": "estimation",
-                             "file": _rel(path, project.root), "kind": exp.kind,
-                             "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-                             "format": "plateau table", "warnings": []})
+                logs.append(LogProvenance(
+                    experiment=exp.name, role="estimation", file=_rel(path, project.root),
+                    kind=exp.kind, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+                    format="plateau table"))
         for role, group in (("estimation", item.logs), ("validation", item.validation)):
             for log in group:
                 entry = log.provenance()
                 entry.update(experiment=exp.name, role=role,
                              file=_rel(Path(log.source), project.root))
-                logs.append(entry)
-    return {"project": str(project.path), "project_text": project.path.read_text(
-        encoding="utf-8"), "logs": logs, "versions": versions(),
-        "date": datetime.now(UTC).isoformat(timespec="seconds")}
+                logs.append(LogProvenance.from_dict(entry))
+    return ProvenanceArtifact(project=str(project.path),
+                              project_text=project.path.read_text(encoding="utf-8"),
+                              logs=tuple(logs), versions=versions(),
+                              date=datetime.now(UTC).isoformat(timespec="seconds"))
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -121,7 +128,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
             results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
                 project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
-    write_json(out / "provenance.json", provenance(project, loaded))
+    write_json(out / "provenance.json", provenance(project, loaded).to_dict())
     return write_json(out / "identified.json", {name: results[name] for name in loaded})
 
 

@@ -3,6 +3,8 @@
 Every key is checked: an unknown key is rejected by name with a suggestion, an unknown experiment
 kind lists the known ones, and every error names the file and the key path. Paths inside the
 project are relative to the project file.
+
+May import: :mod:`jointlab.validation`, :mod:`sysid` (config, data, errors, files, formats).
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
 """Report step: render ``report.html`` from the JSON artifacts in the output folder.
 
 The report reads only the artifacts (``provenance.json``, ``identified.json``, ``design.json``,
-``checks.json``, ``muscle.json``); it never recomputes. Absent artifacts are said plainly in the
-report; when none is there, :class:`sysid.errors.ArtifactError` tells the user what to run.
+``checks.json``, ``muscle.json``, ``stages.json``, ``robust.json``), each once, into its typed
+object (:func:`reports.artifacts.typed`); it never recomputes. Absent artifacts are said plainly
+in the report; when none is there, :class:`sysid.errors.ArtifactError` tells the user what to
+run. May import: :mod:`jointlab.artifacts`, :mod:`reports`, :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -12,12 +14,13 @@ import sys
 from pathlib import Path
 
 from jointlab.artifacts import read_json, write_text
-from reports.html import ARTIFACTS, render_report
+from reports.artifacts import ARTIFACTS, typed
+from reports.html import render_report
 from sysid.errors import ArtifactError
 
 
-def read_artifacts(out: Path) -> dict:
-    """The artifacts present in ``out`` (name → parsed JSON); unreadable ones raise."""
+def read_json_artifacts(out: Path) -> dict[str, dict]:
+    """The artifacts present in ``out`` as parsed JSON (name → object); unreadable ones raise."""
     found = {}
     for name in ARTIFACTS:
         path = out / f"{name}.json"
@@ -28,6 +31,16 @@ def read_artifacts(out: Path) -> dict:
                                     "expected an object; regenerate it")
             found[name] = data
     return found
+
+
+def read_artifacts(out: Path) -> dict:
+    """The artifacts present in ``out``, each read once into its typed object (name → object;
+    those whose type is not connected yet stay parsed JSON)."""
+    raw = read_json_artifacts(out)
+    try:
+        return typed(raw)
+    except ArtifactError as exc:
+        raise ArtifactError(f"{out}: {exc}") from None
 
 
 def render(project, *, out, progress) -> Path:

@@ -13,6 +13,10 @@
 
 Any error, SIGINT or SIGTERM on the way stops every worker (:mod:`jointlab.workers`) and removes
 the temporary folder: ``--out`` is as it was before the run.
+
+May import: :mod:`jointlab.pipeline` and everything below it, :mod:`jointlab.transaction`,
+:mod:`jointlab.workers`, :mod:`jointlab.stages`, :mod:`jointlab.cache`, :mod:`design` (the
+muscle and bio analyses), :mod:`sysid`; never :mod:`jointlab.cli`.
 """
 
 from __future__ import annotations

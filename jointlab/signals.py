@@ -6,6 +6,8 @@ stop the worker processes (:mod:`jointlab.workers`) and remove the run's tempora
 ``KeyboardInterrupt``, so that click does not turn it into its generic "Aborted!" and no library
 swallows it with ``except Exception``. After the first signal further ones are ignored: the
 cleanup is short and bounded and must not itself be interrupted.
+
+May import: the standard library only.
 """
 
 from __future__ import annotations

@@ -13,6 +13,8 @@ that lies within round-off of a rounding boundary, which then moves by one step.
 reproduces on any machine is therefore every value to one unit in its 8th digit and every
 sidecar field but the byte hash (``tests/test_synthetic.py``). 8 digits lie far below every
 sensor's resolution and noise (12-bit encoder 1.5e-3 rad, current 0.01 A, torque 0.01 N·m).
+
+May import: :mod:`jointlab.artifacts`, :mod:`sysid` (data, models, simulate).
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ planted faults: ``friction_3x`` (F_vd, F_vs × 3: a bearing running dry), ``soft
 (k1 × 0.7: a soft elastomer batch) and ``corrupt_log`` (a spreadsheet error value written into
 one line of its friction log). The records are short end-of-line versions of the thesis
 experiments (Sections 5.1.2, 5.2.1, 5.2.2) so that a drive identifies in seconds.
+
+May import: :mod:`jointlab.synthetic`, :mod:`jointlab.artifacts`, :mod:`sysid`.
 """
 
 from __future__ import annotations

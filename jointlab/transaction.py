@@ -7,6 +7,8 @@ artifact replaces its old version by ``os.replace`` and the artifacts of an earl
 this run does not write (e.g. ``muscle.json`` of a project that had a muscle file) are removed,
 so that ``--out`` always holds one consistent run. SIGINT and SIGTERM are held back while the
 moves run. Folders above ``--out`` that the run had to create are removed again on failure.
+
+May import: :mod:`jointlab.paths`, :mod:`sysid.errors`.
 """
 
 from __future__ import annotations

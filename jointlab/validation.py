@@ -3,6 +3,8 @@ specs (issue 12). A value outside its range would otherwise reach the design as 
 default, a non-finite matrix or an exception far from the key that caused it.
 
 Every rule states itself in its message, with the key path and the fix.
+
+May import: :mod:`jointlab.identified`, :mod:`sysid`.
 """
 
 from __future__ import annotations

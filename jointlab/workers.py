@@ -7,6 +7,8 @@ one message (its result or its exception) over its own pipe, and is stopped with
 SIGKILL, by :meth:`Workers.shutdown` — which ``with`` always calls. The parent only ever waits
 with a timeout, so a signal handler in the parent runs within a fraction of a second. A worker
 whose parent is gone (killed with SIGKILL) exits by itself.
+
+May import: the standard library only.
 """
 
 from __future__ import annotations

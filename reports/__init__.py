@@ -3,6 +3,9 @@
 * :func:`reports.html.render_report` — the report from the JSON artifacts (never recomputes).
 * :mod:`reports.figures` — ``draw_<thing>(ax, data)`` functions and :func:`render_svg`.
 * :mod:`reports.sections` — one module per section, artifact → blocks.
+
+May import: :mod:`reports.html` (lazily). The package imports :mod:`sysid` and :mod:`design`,
+never :mod:`jointlab`.
 """
 
 from __future__ import annotations

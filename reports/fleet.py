@@ -4,6 +4,8 @@ JavaScript, autoescaped Jinja2), from the fleet table and statistics of :mod:`jo
 Sections: the acceptance table (errors, then failures, then passes; outliers marked), the
 per-parameter distributions with their limits, the Mahalanobis distances against their χ²
 limit, and the control charts with the drift statistic (EWMA or CUSUM, stated in the caption).
+
+May import: :mod:`reports.figures`, :mod:`reports.html` (the Jinja2 environment).
 """
 
 from __future__ import annotations

@@ -1,15 +1,19 @@
 """The self-contained HTML design report: Jinja2 templates with autoescape, inline SVG figures,
 inline CSS with a print stylesheet, no network, no JavaScript.
 
-``artifacts`` maps artifact names to their parsed JSON (any may be missing or None):
-``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``. The report reads
-only these (it never recomputes a result) and says plainly what was not run.
+``artifacts`` maps artifact names to their parsed JSON or to the objects read from it (any may be
+missing or None): ``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``,
+``robust``. :func:`reports.artifacts.typed` reads each once into its type; the sections draw the
+objects. The report reads only these (it never recomputes a result) and says plainly what was
+not run.
 
 Escaping: the Jinja2 environment autoescapes every ``.html`` template; all user strings
 (project name and text, experiment, file and column names, model names, notes) reach the
 template as plain ``str`` and are escaped. The only :class:`markupsafe.Markup` values are the
 SVG strings made by :func:`reports.figures.render_svg` from our own drawing code, whose text
 matplotlib's SVG backend escapes itself.
+
+May import: :mod:`reports.artifacts`, :mod:`reports.sections` (every section), Jinja2.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import PurePath
 
 from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
 
+from reports.artifacts import ARTIFACTS, typed
 from reports.sections import Builder, report_workers
 from reports.sections import design as design_section
 from reports.sections import footer as footer_section
@@ -29,7 +34,7 @@ from reports.sections import robust as robust_section
 from reports.sections import stages as stages_section
 from reports.sections import verdicts as verdicts_section
 
-ARTIFACTS = ("provenance", "identified", "design", "checks", "muscle", "stages", "robust")
+__all__ = ["ARTIFACTS", "environment", "project_name", "render_report"]
 
 
 def environment() -> Environment:
@@ -48,8 +53,8 @@ def project_name(artifacts: dict) -> str:
     if isinstance(checks, dict) and checks.get("project"):
         return str(checks["project"])
     prov = artifacts.get("provenance")
-    if isinstance(prov, dict) and prov.get("project"):
-        return PurePath(str(prov["project"])).parent.name or str(prov["project"])
+    if prov is not None and prov.project:
+        return PurePath(prov.project).parent.name or prov.project
     return "jointlab project"
 
 
@@ -62,25 +67,24 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     it to make the output byte-for-byte reproducible. ``workers``: processes drawing the
     figures (default :func:`reports.sections.report_workers`); the output does not depend on it.
     """
-    unknown = sorted(set(artifacts) - set(ARTIFACTS))
-    if unknown:
-        raise ValueError(f"unknown artifact names {unknown}; known: {', '.join(ARTIFACTS)}")
+    artifacts = typed(artifacts)
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
     b = Builder()
     sections = [
-        stages_section.section(artifacts),
+        stages_section.section(artifacts.get("stages"), artifacts.get("identified")),
         verdicts_section.section(artifacts),
-        provenance_section.section(artifacts),
+        provenance_section.section(artifacts.get("provenance")),
         identification_section.section(artifacts, b),
         design_section.section(artifacts, b),
         robust_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
     b.render(workers=report_workers() if workers is None else workers)
-    stages_section.mark_skipped(sections, artifacts)
+    stages_section.mark_skipped(sections, artifacts.get("stages"))
     name = title or project_name(artifacts)
     not_run = [s.title for s in sections if not s.available]
     return environment().get_template("report.html").render(
         title=name, sections=sections, not_run=not_run,
-        footer=footer_section.footer(artifacts, command=command, rendered_at=rendered_at),
+        footer=footer_section.footer(artifacts.get("provenance"), present=artifacts,
+                                     command=command, rendered_at=rendered_at),
         problems=b.problems, n_figures=b.n_figures)

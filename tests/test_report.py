@@ -193,6 +193,7 @@ def make_artifacts(rng) -> dict:
                                              for a in (-1, 0, 1)]}},
     }
     provenance = {
+        "artifact": "provenance", "version": 1,
         "project": "/data/thesis-drive/project.toml",
         "project_text": f'name = "thesis-drive"\n# {EVIL}\n[drive]\ngear_ratio = 100\n',
         "logs": [{"experiment": "friction", "role": "estimation", "file": "friction_steps.csv",
@@ -354,12 +355,27 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
                    "impedance": {"omega": [1, 2], "envelopes": [{"lower": [1]}]}},
         "checks": {"checks": [{"name": "odd", "pass": None}]},
         "muscle": {"surfaces": {"s": {"x": [1], "y": [1], "z": [[None]]}}, "n": 3},
-        "provenance": {"logs": [{"columns": [1]}, 5]},
     }
     html = render_report(broken, command="c", rendered_at="x")
     assert html.count('class="missing"') >= 6
     assert render_report(broken, command="c", rendered_at="x", workers=2) == html
     assert "0 of 1 checks passed, 1 without a verdict" in html
+
+
+@pytest.mark.parametrize("name,bad", [
+    ("provenance", {"artifact": "provenance", "version": 1, "logs": [{"columns": [1]}, 5]}),
+    ("provenance", {"project": "p", "logs": []}),            # no artifact/version: older
+    ("stages", {"artifact": "stages", "version": 2, "stages": [], "design_kind": None}),
+    ("stages", {"artifact": "design", "version": 1}),
+])
+def test_a_typed_artifact_of_another_shape_or_version_is_a_clear_error(name, bad):
+    """Typed artifacts are read once at the boundary: a wrong shape, kind or version is an
+    ArtifactError naming the artifact (``jointlab report`` exits 2 with it), not a figure that
+    silently goes missing."""
+    from sysid.errors import ArtifactError
+
+    with pytest.raises(ArtifactError, match=name):
+        render_report({name: bad}, command="c", rendered_at="x")
 
 
 def test_unknown_artifact_name_is_rejected():
@@ -562,18 +578,19 @@ def test_real_position_loop_shows_its_grid_verdict(real, real_html):
 
 def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
     """Every figure the artifacts hold data for is drawn (the issue's list: ECM loops,
-    step responses, Fig. 5.14, the muscle and bio figures); only Fig. 5.7 is missing."""
-    for label in ("Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.6(b)", "Fig. 5.11", "Fig. 5.12(b)",
+    step responses, Fig. 5.7 (the gray-box record now stores its validation time series),
+    Fig. 5.14, the muscle and bio figures); none is missing, and design.json's check_inputs
+    (specs and gains, but the check's cache key) is not drawn as a loop."""
+    for label in ("Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.6(b)", "Fig. 5.7(a)", "Fig. 5.7(b)",
+                  "Fig. 5.11", "Fig. 5.12(b)",
                   "Fig. 5.13 (left)", "Fig. 5.13 (right)", "Fig. 5.14(a)", "Fig. 5.14(b)",
                   "Fig. 2.6", "Fig. 2.7", "Fig. 2.8", "Fig. 2.9", "Fig. 2.10", "Fig. 2.14",
                   "Fig. 3.11", "Fig. 3.13", "Fig. 3.2", "Fig. 3.3", "Fig. 3.8", "Fig. 3.9",
                   "Fig. 4.2", "Fig. 4.9", "Fig. 5.16", "Fig. 5.17", "Fig. 5.18", "Fig. 5.19",
                   "Fig. 5.20", "Fig. 5.21", "Fig. 5.22"):
         assert f'<span class="fignum">{label}</span>' in real_html, label
-    missing = re.findall(r'class="missing">([^<]*)', real_html)
-    assert len(missing) == 1 and missing[0].startswith("Fig. 5.7")
-    # the gray-box record lacks time series: the message names the keys the figure needs
-    assert "&#34;signals&#34;" in missing[0] and "&#34;t&#34;" in missing[0]
+    assert re.findall(r'class="missing">([^<]*)', real_html) == []
+    assert "check_inputs loop" not in real_html
     assert "render-problems" not in real_html
 
 

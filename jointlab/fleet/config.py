@@ -3,6 +3,8 @@
 Every key is checked as in project files (:mod:`sysid.config`): an unknown key is rejected by
 name with a did-you-mean, and every error names the fleet file and the key path. Paths are
 relative to the fleet file.
+
+May import: :mod:`jointlab.project`, :mod:`sysid` (config, errors).
 """
 
 from __future__ import annotations

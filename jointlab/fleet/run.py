@@ -8,6 +8,9 @@
    interrupted fleet resumes where it stopped.
 4. Acceptance, outliers and control charts are computed over all drives, and ``fleet.parquet``,
    ``fleet.csv``, ``fleet.json`` and ``fleet.html`` are written (atomically).
+
+May import: :mod:`jointlab.fleet`, :mod:`jointlab.artifacts`, :mod:`reports.fleet`,
+:mod:`sysid`.
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@ Drift. The control charts take each parameter in serial (or date) order. EWMA: `
 *Introduction to Statistical Quality Control*, 2009, §9.2); tabular CUSUM: ``C± = max(0, C± ±
 (x − m)/σ − k)``, signalled at ``h``. ``m`` and σ are the median and 1.4826·MAD of the first
 half of the drives in production order (phase I), outliers left out.
+
+May import: :mod:`jointlab.fleet` (config, task), numpy/scipy.
 """
 
 from __future__ import annotations

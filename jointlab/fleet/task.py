@@ -5,6 +5,9 @@ log files and the jointlab version) returning a :class:`DriveResult`; it runs as
 on any worker that sees the same paths (a shared filesystem) and writes nothing but a temporary
 folder. The client stores the result (:func:`store`), atomically per drive, under the task's
 :func:`cache_key`; a rerun reuses every stored result whose key still matches (:func:`cached`).
+
+May import: :mod:`jointlab.pipeline` (the stage layer), :mod:`jointlab.report_steps`,
+:mod:`jointlab.project`, :mod:`jointlab.artifacts`, :mod:`reports.html`, :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -126,7 +129,7 @@ def drive_project(template: Project, folder: Path) -> Project:
 def run_drive(task: DriveTask) -> DriveResult:
     """Identify and check one drive (the existing pipeline steps), in a temporary folder."""
     from jointlab import pipeline
-    from jointlab.report_steps import read_artifacts
+    from jointlab.report_steps import read_json_artifacts
     from reports.html import render_report
 
     t0 = time.perf_counter()
@@ -142,7 +145,7 @@ def run_drive(task: DriveTask) -> DriveResult:
             pipeline.identify(project, out=out)
             pipeline.check(project, identified=out / "identified.json",
                            json_path=out / "checks.json")
-            artifacts = read_artifacts(out)
+            artifacts = read_json_artifacts(out)   # stored as JSON; the report types them
             # one process per drive: the fleet is parallel across drives, so the report's own
             # figure pool would only oversubscribe the cores (and a Dask worker cannot fork one)
             html = render_report(artifacts, command=task.command, title=task.name, workers=1)

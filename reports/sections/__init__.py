@@ -18,6 +18,9 @@ A block is a small dict that the template renders generically:
 Only ``svg`` is :class:`markupsafe.Markup` (made by :func:`reports.figures.render_svg` from our
 own drawing code); every other string — names, file names, columns, project text — is plain
 text and autoescaped by Jinja2.
+
+May import: :mod:`reports.figures`, markupsafe; a section module imports this one, its
+figures module and the :mod:`sysid`/:mod:`design` types it draws.
 """
 
 from __future__ import annotations

@@ -469,7 +469,8 @@ def section(artifacts: dict, b: Builder) -> Section:
     if design.get("friction_linearisation") is not None:  # hook: the friction used (r-pipeline)
         sec.blocks.append(friction_linearisation_block(
             FrictionLinearisation.from_dict(design["friction_linearisation"])))
-    loops = {k: v for k, v in design.items() if is_loop(v)}
+    # check_inputs holds specs and gains too, but is the check's cache key, not a loop
+    loops = {k: v for k, v in design.items() if is_loop(v) and k != "check_inputs"}
     for name, loop in loops.items():
         sec.blocks += loop_blocks(name, loop, b)
     extras = {k: v for k, v in design.items() if k not in loops}
@@ -485,7 +486,7 @@ def section(artifacts: dict, b: Builder) -> Section:
     if any(k in extras for k in TOP_LEVEL):
         sec.blocks += piece_blocks("drive", extras, b)
     shown = {"drive", "parameter_sources", "project", "identified", "plant_options",
-             "impedance_comparison", "impedance", "friction_linearisation"}
+             "impedance_comparison", "impedance", "friction_linearisation", "check_inputs"}
     others = [k for k in extras if k not in TOP_LEVEL and k not in shown]
     if others:
         sec.blocks.append(note("design.json also holds " + ", ".join(map(str, others)) +

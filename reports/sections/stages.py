@@ -1,9 +1,14 @@
 """The "Stages" section: which stages ran, which were skipped and why (``stages.json``), and
-what was identified (one row per experiment of ``identified.json``)."""
+what was identified (one row per experiment of ``identified.json``).
+
+Draws a :class:`sysid.run_artifacts.StagePlan` (or None: not made by ``jointlab run``) and the
+identified artifact. May import: :mod:`reports.sections`, :mod:`sysid`.
+"""
 
 from __future__ import annotations
 
 from reports.sections import Section, cell, fmt, items, note, table
+from sysid.run_artifacts import StagePlan
 
 #: report section id -> the stage whose artifact it shows
 SECTION_STAGE = {"identification": "identify", "provenance": "identify", "design": "design",
@@ -33,27 +38,22 @@ def _identified_rows(identified: dict) -> list[list]:
     return rows
 
 
-def section(artifacts: dict) -> Section:
+def section(plan: StagePlan | None, identified) -> Section:
     sec = Section("stages", "Stages")
-    plan = artifacts.get("stages")
-    if not isinstance(plan, dict) or not isinstance(plan.get("stages"), list):
+    if plan is None:
         sec.available = False
         sec.blocks.append(note("stages.json was not found: this output folder was not made by "
                                "`jointlab run`, so which stages ran is not recorded."))
     else:
-        rows = [[cell("RUN" if s.get("status") == "run" else "SKIPPED",
-                      "pass" if s.get("status") == "run" else "na"),
-                 fmt(s.get("name", "")), fmt(s.get("reason", ""))]
-                for s in plan["stages"] if isinstance(s, dict)]
+        rows = [[cell("RUN" if s.run else "SKIPPED", "pass" if s.run else "na"), fmt(s.name),
+                 fmt(s.reason)] for s in plan.stages]
         tab = table(["status", "stage", "why"], rows, "The stages of `jointlab run`: each runs "
                     "when the project has what it needs, else it is skipped with what to add")
         tab["id"] = "stage-table"
         sec.blocks.append(tab)
-        skipped = [f"{s.get('name')}: {s.get('reason')}" for s in plan["stages"]
-                   if isinstance(s, dict) and s.get("status") != "run"]
-        if skipped:
-            sec.blocks.append(items(skipped, "Skipped stages and what to add"))
-    identified = artifacts.get("identified")
+        if plan.skipped:
+            sec.blocks.append(items([f"{s.name}: {s.reason}" for s in plan.skipped],
+                                    "Skipped stages and what to add"))
     if isinstance(identified, dict) and identified:
         sec.blocks.append(table(["experiment", "kind", "selected model", "parameters"],
                                 _identified_rows(identified), "What was identified (selected "
@@ -63,14 +63,12 @@ def section(artifacts: dict) -> Section:
     return sec
 
 
-def mark_skipped(sections: list[Section], artifacts: dict) -> None:
+def mark_skipped(sections: list[Section], plan: StagePlan | None) -> None:
     """A section whose stage ``jointlab run`` skipped says so, with the reason, instead of
     asking for the artifact to be made (its title gets " (skipped)")."""
-    plan = artifacts.get("stages")
-    if not isinstance(plan, dict):
+    if plan is None:
         return
-    skipped = {s.get("name"): s.get("reason", "") for s in plan.get("stages") or []
-               if isinstance(s, dict) and s.get("status") == "skipped"}
+    skipped = {s.name: s.reason for s in plan.skipped}
     for sec in sections:
         stage = SECTION_STAGE.get(sec.id)
         if not sec.available and stage in skipped:

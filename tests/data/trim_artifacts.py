@@ -4,7 +4,7 @@ default project, trimmed to a small fixture with the same structure.
 Every list of numbers (or of lists) longer than ``N`` is resampled to ``N`` entries by the same
 index rule, so arrays that belong together (ω with |L| and phase, t with y, a grid with its
 axes) stay aligned; lists of records (claims, specs) and short lists (coefficients, poles) are
-kept whole. Usage::
+kept whole; absolute paths inside the repository become relative to it. Usage::
 
     python tests/data/trim_artifacts.py OUT_DIR_OF_JOINTLAB_RUN
 """
@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 N = 20
+REPO_PREFIX = str(Path(__file__).resolve().parents[2]) + "/"
 NAMES = ("provenance", "identified", "design", "checks", "muscle")
 
 
@@ -33,6 +34,8 @@ def trim(value, n: int = N, *, curve: bool = False):
         return [trim(v, n, curve=curve or long) for v in value]
     if isinstance(value, float) and curve:
         return float(f"{value:.4g}")
+    if isinstance(value, str) and value.startswith(REPO_PREFIX):
+        return value[len(REPO_PREFIX):]   # the fixture names files relative to the repository
     return value
 
 

@@ -1,0 +1,56 @@
+"""The report's boundary: each JSON artifact read ONCE into its typed object.
+
+:data:`TYPES` names the type of each artifact the report draws; :func:`typed` turns the parsed
+JSON of each into that object with the type's ``from_dict`` (a wrong kind, version or shape is a
+clear :class:`sysid.errors.ArtifactError`), and passes through what is already an object. The
+sections then draw from the objects. An artifact whose type is not connected yet
+(``TYPES[name] is None``) reaches its section as the parsed JSON dict, unchanged.
+
+May import: :mod:`sysid`, :mod:`design` (the artifact types). Never :mod:`jointlab`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from sysid.errors import ArtifactError
+from sysid.run_artifacts import ProvenanceArtifact, StagePlan
+
+__all__ = ["ARTIFACTS", "TYPES", "typed"]
+
+#: artifact name (the file is ``<name>.json``) -> its type; None: read as the JSON dict.
+#: Hook points, connected by the lead at merge: design -> the DesignArtifact and checks -> the
+#: ChecksArtifact (r-loops, design/), muscle -> the MuscleArtifact (r-muscle, design/muscle/),
+#: identified -> sysid.identified.IdentifiedArtifact.
+TYPES: dict[str, type | None] = {
+    "provenance": ProvenanceArtifact,
+    "identified": None,
+    "design": None,
+    "checks": None,
+    "muscle": None,
+    "stages": StagePlan,
+    "robust": None,
+}
+ARTIFACTS: tuple[str, ...] = tuple(TYPES)
+
+
+def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
+    """``{name: object}``: each parsed artifact read into its type (objects pass through)."""
+    unknown = sorted(set(artifacts) - set(TYPES))
+    if unknown:
+        raise ValueError(f"unknown artifact names {unknown}; known: {', '.join(ARTIFACTS)}")
+    out: dict[str, Any] = {}
+    for name, value in artifacts.items():
+        cls = TYPES[name]
+        if cls is None or value is None or isinstance(value, cls):  # dispatch: JSON or object
+            out[name] = value
+        else:
+            try:
+                out[name] = cls.from_dict(value)
+            except ArtifactError as exc:
+                text = str(exc)
+                raise ArtifactError(text if text.startswith(f"{name}.json") else
+                                    f"{name}.json: {text}; regenerate it with jointlab run"
+                                    ) from None
+    return out
