@@ -40,7 +40,7 @@ def read_artifacts(out: Path) -> dict:
     try:
         return typed(raw)
     except ArtifactError as exc:
-        raise ArtifactError(f"{out}: {exc}") from None
+        raise ArtifactError(f"{out}/{exc}") from None
 
 
 def render(project, *, out, progress) -> Path:

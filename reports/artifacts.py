@@ -49,8 +49,7 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
             try:
                 out[name] = cls.from_dict(value)
             except ArtifactError as exc:
-                text = str(exc)
-                raise ArtifactError(text if text.startswith(f"{name}.json") else
-                                    f"{name}.json: {text}; regenerate it with jointlab run"
+                raise ArtifactError(f"{name}.json does not have the structure this jointlab "
+                                    f"writes ({exc}); regenerate it with jointlab run"
                                     ) from None
     return out
