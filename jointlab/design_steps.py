@@ -82,17 +82,14 @@ def gain_sources(project) -> dict[str, str]:
     return out
 
 
-def plausibility_rows(identified: dict | None) -> list[dict]:
+def plausibility_rows(identified) -> list[dict]:
     """One failing check row per experiment whose selected fit is marked ``plausible: false``
     (sign, conditioning: sysid.results.plausibility): the gate does not pass on it."""
     rows = []
-    for name, entry in (identified or {}).items():
-        sel = entry["selected"]
-        model = sel["model"] if isinstance(sel, dict) else sel
-        fit = entry["models"][model]
-        if fit.get("plausible", True) is False or entry.get("plausible", True) is False:
-            why = "; ".join(fit.get("plausibility") or entry.get("plausibility") or []) or \
-                "marked implausible"
+    for name, entry in (identified.items() if identified is not None else ()):
+        fit, model = entry.selected_fit, entry.selected.model
+        if not fit.plausible or not entry.plausible:
+            why = "; ".join(fit.plausibility or entry.plausibility) or "marked implausible"
             rows.append({"loop": "identification", "name": f"{name}.plausible",
                          "required": True, "achieved": False, "pass": False, "unit": "",
                          "kind": "plausible fit", "source": f"identified:{name}",
