@@ -18,10 +18,11 @@ Nothing of :mod:`jointlab` but the project object it is handed.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import math
 
 from design.friction_linearisation import FrictionLinearisation, linearise
 from sysid.errors import ArtifactError
+from sysid.identified import ExperimentResult, IdentifiedArtifact
 from sysid.models import (
     ECM,
     AsymmetricFriction,
@@ -73,25 +74,15 @@ def _fields_of(name: str, params: dict[str, float]) -> dict[str, float]:
     return {k: v for k, v in params.items() if k in names}
 
 
-def _selected(exp_name: str, entry: Any) -> tuple[str, dict[str, float]] | None:
-    """(selected model name, {parameter: value}) of one identified experiment, or None."""
-    if not isinstance(entry, dict) or "selected" not in entry:
-        return None
-    sel = entry["selected"]
-    name = sel.get("model") if isinstance(sel, dict) else sel
-    model_entry = entry.get("models", {}).get(name)
-    if not isinstance(model_entry, dict):
-        raise ArtifactError(f"identified.json: experiment {exp_name!r} selects model "
-                            f"{name!r}, which is not among its models")
-    values = {}
-    for k, p in model_entry.get("params", {}).items():
-        v = p.get("value") if isinstance(p, dict) else p
-        if v is not None:
-            values[k] = float(v)
-    return name, values
+def _selected(exp: ExperimentResult) -> tuple[str, dict[str, float]]:
+    """(selected model name, {parameter: value}) of one identified experiment (a parameter
+    that could not be estimated, NaN, is left out: the earlier source stands)."""
+    return exp.selected.model, {k: float(v) for k, v in exp.selected_fit.values.items()
+                                if v is not None and math.isfinite(v)}
 
 
-def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel, dict]:
+def drive_model_for_design(project, identified: IdentifiedArtifact | None
+                           ) -> tuple[DriveModel, dict]:
     """The DriveModel the design uses and where each parameter came from.
 
     Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
@@ -125,11 +116,8 @@ def drive_model_for_design(project, identified: dict | None) -> tuple[DriveModel
             values[k], sources[k] = float(v), "project"
         elif k in fparams:
             fparams[k], fsources[k] = float(v), "project"
-    for exp_name, entry in (identified or {}).items():
-        found = _selected(exp_name, entry)
-        if found is None:
-            continue
-        name, params = found
+    for exp_name, exp in (identified.items() if identified is not None else ()):
+        name, params = _selected(exp)
         src = f"identified:{exp_name}"
         if name in FRICTION_MODELS:   # the selected friction model, whole
             friction_name = name

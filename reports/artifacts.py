@@ -15,17 +15,17 @@ from collections.abc import Mapping
 from typing import Any
 
 from sysid.errors import ArtifactError
+from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import ProvenanceArtifact, StagePlan
 
-__all__ = ["ARTIFACTS", "TYPES", "typed"]
+__all__ = ["ARTIFACTS", "TYPES", "typed", "json_view"]
 
 #: artifact name (the file is ``<name>.json``) -> its type; None: read as the JSON dict.
 #: Hook points, connected by the lead at merge: design -> the DesignArtifact and checks -> the
-#: ChecksArtifact (r-loops, design/), muscle -> the MuscleArtifact (r-muscle, design/muscle/),
-#: identified -> sysid.identified.IdentifiedArtifact.
+#: ChecksArtifact (r-loops, design/), muscle -> the MuscleArtifact (r-muscle, design/muscle/).
 TYPES: dict[str, type | None] = {
     "provenance": ProvenanceArtifact,
-    "identified": None,
+    "identified": IdentifiedArtifact,
     "design": None,
     "checks": None,
     "muscle": None,
@@ -53,3 +53,14 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
                                     f"writes ({exc}); regenerate it with jointlab run"
                                     ) from None
     return out
+
+
+def json_view(artifacts: Mapping[str, Any]) -> dict[str, Any]:
+    """Hook for the sections that still read identified.json's experiments as JSON (the
+    identification section, the verdicts' plausibility line): ``artifacts`` with
+    ``identified`` as ``{experiment: entry}``, written from the object. It goes when those
+    sections draw :class:`sysid.identified.IdentifiedArtifact` (issue 13, r-sysid/r-loops)."""
+    ident = artifacts.get("identified")
+    if ident is None:
+        return dict(artifacts)
+    return {**artifacts, "identified": ident.to_dict()["experiments"]}

@@ -23,7 +23,7 @@ from pathlib import PurePath
 
 from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
 
-from reports.artifacts import ARTIFACTS, typed
+from reports.artifacts import ARTIFACTS, json_view, typed
 from reports.sections import Builder, report_workers
 from reports.sections import design as design_section
 from reports.sections import footer as footer_section
@@ -70,11 +70,12 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     artifacts = typed(artifacts)
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
     b = Builder()
+    as_json = json_view(artifacts)   # for the sections that do not draw the objects yet
     sections = [
         stages_section.section(artifacts.get("stages"), artifacts.get("identified")),
-        verdicts_section.section(artifacts),
+        verdicts_section.section(as_json),
         provenance_section.section(artifacts.get("provenance")),
-        identification_section.section(artifacts, b),
+        identification_section.section(as_json, b),
         design_section.section(artifacts, b),
         robust_section.section(artifacts, b),
         muscle_section.section(artifacts, b),

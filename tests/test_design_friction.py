@@ -24,7 +24,9 @@ from design.friction_linearisation import (
     linearise,
 )
 from jointlab.cli import main
+from reports.sections import fmt
 from sysid import models as sm
+from sysid.identified import IdentifiedArtifact
 from sysid.models import (
     CoulombViscousFriction,
     StribeckFriction,
@@ -86,13 +88,14 @@ def designs(tmp_path_factory):
 
 
 def _identified_params(ident, name):
-    return {k: p["value"] for k, p in ident["fr"]["models"][name]["params"].items()}
+    exp = IdentifiedArtifact.from_dict(ident)["fr"]
+    assert exp.selected.model == name
+    return exp.selected_fit.values
 
 
 @pytest.mark.parametrize("select", list(TRUTH))
 def test_design_json_carries_the_selected_friction_model(designs, select):
     design, ident, _ = designs[select]
-    assert ident["fr"]["selected"]["model"] == select
     friction = friction_from_dict(design["drive"]["friction"])
     assert friction_kind(friction) == select
     lin = FrictionLinearisation.from_dict(design["friction_linearisation"])
@@ -153,10 +156,20 @@ def test_asymmetric_slopes_are_the_identified_per_direction_viscous_terms(design
     assert lin.negative.slope == pytest.approx(p["F_vd_neg"], rel=1e-9)
 
 
-def test_the_report_shows_the_friction_the_design_used(designs):
-    _, _, html = designs["stribeck"]
-    assert "Friction used by the design: stribeck" in html
-    assert "linearised at ω_op = ±30 rad/s" in html
+@pytest.mark.parametrize("select", list(TRUTH))
+def test_the_report_shows_the_friction_the_design_used(designs, select):
+    """The design section's linearisation table names the selected model and has the tangent
+    at +ω_op and -ω_op (an odd model says its negative line mirrors the positive one)."""
+    design, _, html = designs[select]
+    lin = FrictionLinearisation.from_dict(design["friction_linearisation"])
+    caption = html.index(f"Friction used by the design: {select} (")
+    assert "linearised at ω_op = ±30 rad/s" in html[caption:caption + 2000]
+    table = html[caption:html.index("</table>", caption)]
+    assert "slope dτ/dω [N·m·s/rad]" in table and "offset [N·m]" in table
+    for line in lin.lines():
+        assert f"<td>{line.omega:+g}</td><td class=\"num\">{fmt(line.torque)}</td>" in table
+    assert ("odd model" in table) == (lin.negative is None)
+    assert (lin.negative is not None) == (select == "coulomb_viscous_asym")
 
 
 def test_stribeck_slope_is_analytic():

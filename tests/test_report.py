@@ -102,6 +102,7 @@ def make_artifacts(rng) -> dict:
                       "upper": 10, "at_bound": False}},
                "correlation": [[1.0, 0.97], [0.97, 1.0]], "fit_percent": {"tau_l": 93.2},
                "residual_rms": {"tau_l": 0.004}, "status": "converged", "n_samples": 400,
+               "cost": 0.0032,
                "diagnostics": ["k1 and d1: correlation +0.970 — only a combination of them is "
                                "determined"],
                "extra": {"loops": loops, "frequency_response": {
@@ -125,9 +126,11 @@ def make_artifacts(rng) -> dict:
                "models": {"two_mass": {"model": "two_mass", "params": {
                    "J_m": {"value": 18.64e-6, "stderr": 2e-7, "unit": "kg*m^2",
                            "lower": 12e-6, "upper": 19e-6, "at_bound": True}},
-                   "fit_percent": {"theta_m": 97.0}, "status": "converged"}},
+                   "fit_percent": {"theta_m": 97.0}, "status": "converged", "cost": 0.9,
+                   "n_samples": 300}},
                "validation": val}
-    identified = {"friction": friction, EVIL: ecm, "graybox": graybox}
+    identified = {"artifact": "identified", "version": 1,
+                  "experiments": {"friction": friction, EVIL: ecm, "graybox": graybox}}
     # ---- loops ----------------------------------------------------------------------------
     Lw = (K_W * s + I_W) / (s * (J_M * s + F_VD))
     speed = _loop(Lw, control.c2d(Lw, 0.001, "tustin"), name="speed",
@@ -333,7 +336,8 @@ def test_routh_table_and_region_come_from_design_routh(html, artifacts):
 
 
 def test_sections_say_plainly_what_was_not_run(artifacts):
-    only = {"identified": {"friction": artifacts["identified"]["friction"]}}
+    friction = artifacts["identified"]["experiments"]["friction"]
+    only = {"identified": {**artifacts["identified"], "experiments": {"friction": friction}}}
     html = render_report(only, command="jointlab report p.toml", rendered_at="x")
     for text in ("design.json was not found", "provenance.json was not found",
                  "muscle.json was not found", "No spec checks are available"):
@@ -342,14 +346,29 @@ def test_sections_say_plainly_what_was_not_run(artifacts):
 
 
 def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
-    """Producers' keys are not settled: wrong types and missing keys must not crash."""
+    """Producers' keys are not settled: wrong types and missing keys must not crash. The
+    typed identified.json is well-formed here (a malformed one is a clear error, below); what
+    each kind adds beside the fits (plateaus, validation runs, loops) is not typed."""
+
+    def fit(model, values, **extra):
+        return {"model": model, "params": {k: {"value": v, "unit": ""} for k, v in values.items()},
+                "cost": 0.0, "n_samples": 2, **extra}
+
+    def only(model):
+        return {"model": model, "reason": "the only model"}
+
+    identified = {"artifact": "identified", "version": 1, "experiments": {
+        "friction": {"kind": "friction_steps", "selected": only("viscous"),
+                     "models": {"viscous": fit("viscous", {"F_vl": 1e-3},
+                                               extra={"plateau_omega": [1, "a"]})},
+                     "plateaus": {"omega": [1, 2], "tau": [1]}},
+        "g": {"kind": "graybox", "selected": only("two_mass"),
+              "models": {"two_mass": fit("two_mass", {"J_m": 1e-5})},
+              "validation": [{"t": [0, 1], "signals": {"a": 3}}]},
+        "e": {"kind": "elastomer", "selected": only("ecm"),
+              "models": {"ecm": fit("ecm", {"k1": 1.0}, extra={"loops": "nope"})}}}}
     broken = {
-        "identified": {"friction": {"kind": "friction_steps", "models": {"viscous": {
-            "params": {"F_vl": {"value": "x"}}, "extra": {"plateau_omega": [1, "a"]}}},
-            "plateaus": {"omega": [1, 2], "tau": [1]}},
-            "g": {"kind": "graybox", "validation": [{"t": [0, 1], "signals": {"a": 3}}]},
-            "e": {"kind": "elastomer", "models": {"ecm": {"extra": {"loops": "nope"}}}},
-            "z": [1, 2]},
+        "identified": identified,
         "design": {"speed": {"open_loop": {"num": [1], "den": [0]}, "verdict": [],
                              "specs": [1, {"name": "x"}], "step": {"t": [0, 1], "y": [0]}},
                    "impedance": {"omega": [1, 2], "envelopes": [{"lower": [1]}]}},
@@ -367,6 +386,8 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
     ("provenance", {"project": "p", "logs": []}),            # no artifact/version: older
     ("stages", {"artifact": "stages", "version": 2, "stages": [], "design_kind": None}),
     ("stages", {"artifact": "design", "version": 1}),
+    ("identified", {"artifact": "identified", "version": 1, "experiments": {"z": [1, 2]}}),
+    ("identified", {"friction": {"kind": "friction_steps"}}),   # the format before version 1
 ])
 def test_a_typed_artifact_of_another_shape_or_version_is_a_clear_error(name, bad):
     """Typed artifacts are read once at the boundary: a wrong shape, kind or version is an
@@ -420,7 +441,7 @@ def test_bode_marks_the_verdicts_phase_margin(artifacts):
 def test_friction_figure_draws_the_real_fit(artifacts):
     """The FrictionFit on Table 5.7-like plateaus selects coulomb_viscous (eq. (5.9)) and the
     figure marks it as selected."""
-    entry = artifacts["identified"]["friction"]
+    entry = artifacts["identified"]["experiments"]["friction"]
     assert entry["selected"]["model"] == "coulomb_viscous"
     svg = render_svg(lambda axes: ifig.draw_friction(axes[0], entry), prefix="fr")
     assert "coulomb_viscous (selected)" in svg and "plateau means (5.7)" in svg
@@ -459,7 +480,6 @@ class _Project:
 
 def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
     from jointlab.report_steps import render
-
     from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
     from sysid.results import FitResult, Param
 
@@ -603,8 +623,8 @@ def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
 
 def test_real_ecm_hysteresis_loops_come_from_sysid_elastomer_keys(real):
     """sysid.elastomer stores extra.loops = [{file, t, theta_s, tau_measured, tau_model}]."""
-    loops = ifig.hysteresis_loops(real["identified"]["elastomer"])
-    raw = real["identified"]["elastomer"]["models"]["ecm"]["extra"]["loops"]
+    loops = ifig.hysteresis_loops(real["identified"]["experiments"]["elastomer"])
+    raw = real["identified"]["experiments"]["elastomer"]["models"]["ecm"]["extra"]["loops"]
     assert [lp["label"] for lp in loops] == [r["file"] for r in raw]
     assert loops[0]["y"] == raw[0]["tau_measured"] and loops[0]["y_hat"] == raw[0]["tau_model"]
 

@@ -137,10 +137,11 @@ def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
     from jointlab.design_model import drive_model_for_design
 
     f = tmp_path / "p.toml"
-    f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
-                 'file = "m.csv"\n', encoding="utf-8")
     from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
     from sysid.results import FitResult, Param
+
+    f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
+                 'file = "m.csv"\n', encoding="utf-8")
 
     values = {"F_vd_pos": 1e-4, "F_vd_neg": 3e-4, "F_vs_pos": 2e-3, "F_vs_neg": 4e-3}
     fit = FitResult("coulomb_viscous_asym", tuple(Param(n, v, "") for n, v in values.items()),
@@ -150,4 +151,4 @@ def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
     model, sources = drive_model_for_design(load_project(f), ident)
     assert model.friction.stick_band() == pytest.approx((-4e-3, 2e-3))
     assert model.friction.torque(10.0) > 2e-3 and model.friction.torque(-10.0) < -4e-3
-    assert {k: sources[k] for k in params} == dict.fromkeys(params, "identified:fr")
+    assert {k: sources[k] for k in values} == dict.fromkeys(values, "identified:fr")

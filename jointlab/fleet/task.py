@@ -150,7 +150,7 @@ def run_drive(task: DriveTask) -> DriveResult:
             # figure pool would only oversubscribe the cores (and a Dask worker cannot fork one)
             html = render_report(artifacts, command=task.command, title=task.name, workers=1)
         return DriveResult(name=task.name, key=key, status="ok",
-                           identified=identified,
+                           identified=artifacts["identified"],
                            checks=artifacts["checks"],
                            provenance=_portable(artifacts["provenance"]), report_html=html,
                            elapsed_s=time.perf_counter() - t0)

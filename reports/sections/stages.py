@@ -2,12 +2,14 @@
 what was identified (one row per experiment of ``identified.json``).
 
 Draws a :class:`sysid.run_artifacts.StagePlan` (or None: not made by ``jointlab run``) and the
-identified artifact. May import: :mod:`reports.sections`, :mod:`sysid`.
+:class:`sysid.identified.IdentifiedArtifact` (or None). May import: :mod:`reports.sections`,
+:mod:`sysid`.
 """
 
 from __future__ import annotations
 
 from reports.sections import Section, cell, fmt, items, note, table
+from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import StagePlan
 
 #: report section id -> the stage whose artifact it shows
@@ -18,27 +20,19 @@ SECTION_STAGE = {"identification": "identify", "provenance": "identify", "design
 _MAX_PARAMS = 6
 
 
-def _identified_rows(identified: dict) -> list[list]:
+def _identified_rows(identified: IdentifiedArtifact) -> list[list]:
     rows = []
-    for name, entry in identified.items():
-        if not isinstance(entry, dict):
-            continue
-        sel = entry.get("selected")
-        model = sel.get("model") if isinstance(sel, dict) else sel
-        params = ((entry.get("models") or {}).get(model) or {}).get("params") or {}
-        shown = []
-        for pname, p in list(params.items())[:_MAX_PARAMS]:
-            value = p.get("value") if isinstance(p, dict) else p
-            unit = p.get("unit", "") if isinstance(p, dict) else ""
-            shown.append(f"{pname} = {fmt(value)}" + (f" {unit}" if unit else ""))
+    for name, exp in identified.items():
+        params = exp.selected_fit.params
+        shown = [f"{p.name} = {fmt(p.value)}" + (f" {p.unit}" if p.unit else "")
+                 for p in params[:_MAX_PARAMS]]
         if len(params) > _MAX_PARAMS:
             shown.append(f"… ({len(params) - _MAX_PARAMS} more)")
-        rows.append([fmt(name), fmt(entry.get("kind", "")), fmt(model or "—"),
-                     "; ".join(shown) or "—"])
+        rows.append([fmt(name), fmt(exp.kind), fmt(exp.selected.model), "; ".join(shown) or "—"])
     return rows
 
 
-def section(plan: StagePlan | None, identified) -> Section:
+def section(plan: StagePlan | None, identified: IdentifiedArtifact | None) -> Section:
     sec = Section("stages", "Stages")
     if plan is None:
         sec.available = False
@@ -54,7 +48,7 @@ def section(plan: StagePlan | None, identified) -> Section:
         if plan.skipped:
             sec.blocks.append(items([f"{s.name}: {s.reason}" for s in plan.skipped],
                                     "Skipped stages and what to add"))
-    if isinstance(identified, dict) and identified:
+    if identified is not None and identified.experiments:
         sec.blocks.append(table(["experiment", "kind", "selected model", "parameters"],
                                 _identified_rows(identified), "What was identified (selected "
                                 "model of each experiment; details under Identification)"))
