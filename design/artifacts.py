@@ -17,6 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+from design.friction_linearisation import FrictionLinearisation
 from design.impedance import ImpedanceResult
 from design.loopresult import LoopResult
 from design.plant import PlantOptions
@@ -113,11 +114,13 @@ class DesignArtifact(Artifact):
     spec: RigidSpec | None = None
     rigid_speed: LoopResult | None = None
     rigid_position: LoopResult | None = None
+    #: the selected friction model linearised at the speed step (Section 5.3.1); a cascade's
+    friction_linearisation: FrictionLinearisation | None = None
 
     #: absent from the JSON when None (they belong to the other kind of drive)
     _by_kind: ClassVar[frozenset[str]] = frozenset({
         "kind", "plant_options", "speed", "torque", "position", "impedance", "spec",
-        "rigid_speed", "rigid_position", "gain_sources"})
+        "rigid_speed", "rigid_position", "gain_sources", "friction_linearisation"})
 
     def to_dict(self) -> dict[str, Any]:
         return _drop_none(super().to_dict(), self._by_kind)

@@ -5,7 +5,6 @@ this module maps the project file and identified.json onto them (docs/design.md,
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 import xml.etree.ElementTree as ET
@@ -26,65 +25,16 @@ from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
 from design.position import evaluate_position
 from design.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
-from jointlab.pipeline import CheckStatus
+from jointlab.design_model import design_linearisation, drive_model_for_design
+from jointlab.status import CheckStatus
 from sysid.errors import ArtifactError, ProjectError, WorkbenchError
-from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
+from sysid.models import DriveModel
 from sysid.serial import plain
-
-_ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
-_DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
-_FRICTION_KEYS = ("F_vd", "F_vs")
+from sysid.versions import version_of
 
 
 def _quiet(_: str) -> None:
     pass
-
-
-def drive_model_for_design(project, identified) -> tuple[DriveModel, dict]:
-    """The DriveModel the design uses and where each parameter came from.
-
-    Thesis defaults (``DriveModel.thesis()``) <- project ``[drive]``, ``[drive.motor]``,
-    ``[drive.params]`` <- the ``selected`` model of each experiment in identified.json (graybox
-    J_m/J_g/J_l/F_vd/F_vs, elastomer k1..d2, friction F_vd/F_vs, gearbox k_fs). Later sources
-    win; ``sources[name]`` is ``"thesis"``, ``"project"`` or ``"identified:<experiment>"``.
-    """
-    values: dict[str, float] = {}
-    sources: dict[str, str] = {}
-    base = DriveModel.thesis(model=project.drive.model)
-    for k in _DRIVE_KEYS:
-        values[k], sources[k] = getattr(base, k), "thesis"
-    for k in _ECM_KEYS:
-        values[k], sources[k] = getattr(base.ecm, k), "thesis"
-    for k in _FRICTION_KEYS:
-        values[k], sources[k] = getattr(base.friction, k), "thesis"
-    values["k_fs"], sources["k_fs"] = base.gearbox.stiffness, "thesis"
-    values["N"], sources["N"] = float(project.drive.gear_ratio), "project"
-    motor_kw = {}
-    for f in dataclasses.fields(Motor):
-        v = getattr(project.drive.motor, f.name, None)
-        if v is not None:
-            motor_kw[f.name] = float(v)
-            sources[f"motor.{f.name}"] = "project"
-        else:
-            sources[f"motor.{f.name}"] = "thesis"
-    for k, v in project.drive.params.items():
-        if k in values:
-            values[k], sources[k] = float(v), "project"
-    from jointlab.rigid_steps import with_direction_means
-
-    for exp_name, exp in (identified.items() if identified is not None else ()):
-        for k, v in with_direction_means(exp.selected_fit.values).items():
-            key = "k_fs" if k in ("k_fs", "k_fs1") else k
-            if key in values and v is not None:
-                values[key], sources[key] = float(v), f"identified:{exp_name}"
-    model = DriveModel(
-        N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
-        d_l=values["d_l"],
-        friction=CoulombViscousFriction(F_vd=values["F_vd"], F_vs=values["F_vs"]),
-        ecm=ECM(**{k: values[k] for k in _ECM_KEYS}),
-        gearbox=LinearGearbox(k_fs=values["k_fs"]), motor=Motor(**motor_kw),
-        model=project.drive.model)
-    return model, sources
 
 
 def _specs(project):
@@ -108,18 +58,13 @@ def check_inputs(project, model: DriveModel) -> CheckInputs:
     identification), the plant options, the three spec tables and the project's gains, plus
     the jointlab version (the algorithms). design.json stores it as ``check_inputs``; a check
     that is handed that design.json reuses its evaluations only when this matches exactly."""
-    from importlib.metadata import PackageNotFoundError, version
-
     sspec, tspec, pspec = _specs(project)
-    try:
-        ver = version("jointlab")
-    except PackageNotFoundError:  # pragma: no cover - the package is installed editable
-        ver = "unknown"
     gains = {}
     for loop in ("speed", "torque", "position"):
         g = project.gains(loop)
         gains[loop] = {k: float(v) for k, v in g.items()} if g else None
-    return CheckInputs(jointlab=ver, drive=json.loads(json.dumps(plain(model.to_dict()))),
+    return CheckInputs(jointlab=version_of("jointlab"),
+                       drive=json.loads(json.dumps(plain(model.to_dict()))),
                        plant_options=DEFAULT_OPTIONS,
                        specs=LoopSpecs(speed=sspec, torque=tspec, position=pspec), gains=gains)
 
@@ -209,7 +154,8 @@ def design(project, *, identified, progress=_quiet, identified_from: str | None 
         plant_options=DEFAULT_OPTIONS, speed=LoopDesign.of(speed, speed_fw),
         torque=LoopDesign.of(torque, torque_fw), position=position, impedance=imp,
         impedance_comparison=None if comparison is None else json.loads(json.dumps(comparison)),
-        check_inputs=check_inputs(project, model))
+        check_inputs=check_inputs(project, model),
+        friction_linearisation=design_linearisation(model, sspec))
     progress(f"design: done in {time.perf_counter() - t0:.1f} s")
     return out
 

@@ -2,24 +2,28 @@
 
 Every step reads what it needs through validated loaders and writes atomically
 (:mod:`jointlab.artifacts`); a failing step leaves no half-written artifact.
+
+The stage layer: the ``*_steps`` modules do the work, :mod:`jointlab.runner` wraps these
+functions in transactions. May import: the stages (``*_steps``), :mod:`jointlab.project`,
+:mod:`jointlab.identified`, :mod:`jointlab.artifacts`, :mod:`jointlab.status`, :mod:`sysid`;
+never :mod:`jointlab.runner` or :mod:`jointlab.cli` (they sit above it).
 """
 
 from __future__ import annotations
 
 import hashlib
-import platform
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
 from jointlab.artifacts import read_json, write_json
 from jointlab.project import Experiment, Project, load_project
+from jointlab.status import CheckStatus, Progress
 from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
-
-Progress = Callable[[str], None]
+from sysid.run_artifacts import LogProvenance, ProvenanceArtifact
+from sysid.versions import versions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PROJECT = REPO_ROOT / "datasets" / "thesis_drive" / "project.toml"
@@ -41,20 +45,6 @@ def load(path: str | Path | None) -> Project:
                                "PROJECT file or run from a jointlab checkout")
         path = DEFAULT_PROJECT
     return load_project(path)
-
-
-def versions() -> dict[str, str]:
-    """jointlab and dependency versions for the reproducibility footer."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for dist in ("jointlab", "numpy", "scipy", "pandas", "control", "casadi", "matplotlib",
-                 "jinja2", "pint", "click"):
-        try:
-            out[dist] = version(dist)
-        except PackageNotFoundError:  # pragma: no cover
-            out[dist] = "not installed"
-    return out
 
 
 @dataclass(frozen=True)
@@ -79,26 +69,27 @@ def load_logs(project: Project) -> dict[str, LoadedExperiment]:
     return loaded
 
 
-def provenance(project: Project, loaded: dict[str, LoadedExperiment]) -> dict:
-    """Files, hashes, samples, units and loader warnings, for the report."""
+def provenance(project: Project, loaded: dict[str, LoadedExperiment]) -> ProvenanceArtifact:
+    """Files, hashes, samples, units and loader warnings, for the report (provenance.json)."""
     logs = []
     for item in loaded.values():
         exp = item.experiment
         if not item.logs:  # a plateau table: name and hash it
             for path in exp.files:
-                logs.append({"experiment": exp.name, "role": "estimation",
-                             "file": _rel(path, project.root), "kind": exp.kind,
-                             "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-                             "format": "plateau table", "warnings": []})
+                logs.append(LogProvenance(
+                    experiment=exp.name, role="estimation", file=_rel(path, project.root),
+                    kind=exp.kind, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+                    format="plateau table"))
         for role, group in (("estimation", item.logs), ("validation", item.validation)):
             for log in group:
                 entry = log.provenance()
                 entry.update(experiment=exp.name, role=role,
                              file=_rel(Path(log.source), project.root))
-                logs.append(entry)
-    return {"project": str(project.path), "project_text": project.path.read_text(
-        encoding="utf-8"), "logs": logs, "versions": versions(),
-        "date": datetime.now(UTC).isoformat(timespec="seconds")}
+                logs.append(LogProvenance.from_dict(entry))
+    return ProvenanceArtifact(project=str(project.path),
+                              project_text=project.path.read_text(encoding="utf-8"),
+                              logs=tuple(logs), versions=versions(),
+                              date=datetime.now(UTC).isoformat(timespec="seconds"))
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -139,7 +130,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
     from sysid.identified import ExperimentResult, IdentifiedArtifact
 
-    write_json(out / "provenance.json", provenance(project, loaded))
+    write_json(out / "provenance.json", provenance(project, loaded).to_dict())
     artifact = IdentifiedArtifact(experiments={name: ExperimentResult.from_dict(results[name])
                                                for name in loaded})
     return write_json(out / "identified.json", artifact.to_dict())
@@ -147,13 +138,6 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
 
 # ---------------------------------------------------------------------------------------------
 # design, check, report, muscle
-
-
-@dataclass(frozen=True)
-class CheckStatus:
-    passed: bool
-    summary: str
-    table: str = ""
 
 
 def design(project: Project, *, out: Path, identified: str | Path | None = None,
@@ -206,28 +190,3 @@ def report(project: Project, *, out: Path, progress: Progress = _quiet) -> Path:
     from jointlab import report_steps
 
     return report_steps.render(project, out=out, progress=progress)
-
-
-def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = _quiet) -> Path:
-    """Virtual muscles (Chapters 2–3) and bio-inspired control (Chapters 3–5): muscle.json.
-    The two run as separate worker processes (:mod:`jointlab.runner`)."""
-    from design.muscle.config import default_muscle_config_path, load_muscle_config
-    from jointlab.paths import check_output_dir
-    from jointlab.runner import merge_muscle, muscle_tasks
-    from jointlab.workers import Workers
-
-    path = Path(muscle_file or default_muscle_config_path())
-    config = load_muscle_config(path)  # validated even when the result is cached
-    check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
-                     artifacts=("muscle.json",))
-    with Workers(muscle_tasks(config, path)) as workers:
-        result = merge_muscle(workers.result("muscle"), workers.result("bio"))
-    return write_json(out / "muscle.json", result)
-
-
-def run(project: Project, *, out: Path, progress: Progress = _quiet) -> CheckStatus:
-    """The whole pipeline as one transaction (:func:`jointlab.runner.run`); the report is
-    written even when a check fails."""
-    from jointlab import runner
-
-    return runner.run(project, out=out, progress=progress)

@@ -5,6 +5,9 @@ log files and the jointlab version) returning a :class:`DriveResult`; it runs as
 on any worker that sees the same paths (a shared filesystem) and writes nothing but a temporary
 folder. The client stores the result (:func:`store`), atomically per drive, under the task's
 :func:`cache_key`; a rerun reuses every stored result whose key still matches (:func:`cached`).
+
+May import: :mod:`jointlab.pipeline` (the stage layer), :mod:`jointlab.report_steps`,
+:mod:`jointlab.project`, :mod:`jointlab.artifacts`, :mod:`reports.html`, :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 from jointlab.artifacts import read_json, write_json, write_text
 from jointlab.project import Project, load_project
 from sysid.errors import ArtifactError, ProjectError, WorkbenchError
+from sysid.versions import version_of
 
 #: bump when the stored result's layout or meaning changes: old results are recomputed
 CACHE_SCHEMA = 1
@@ -27,12 +31,7 @@ RESULT = "result.json"
 
 
 def jointlab_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("jointlab")
-    except PackageNotFoundError:  # pragma: no cover - installed editable in practice
-        return "unknown"
+    return version_of("jointlab")
 
 
 @dataclass(frozen=True)
@@ -130,7 +129,7 @@ def drive_project(template: Project, folder: Path) -> Project:
 def run_drive(task: DriveTask) -> DriveResult:
     """Identify and check one drive (the existing pipeline steps), in a temporary folder."""
     from jointlab import pipeline
-    from jointlab.report_steps import read_artifacts
+    from jointlab.report_steps import read_json_artifacts
     from reports.html import render_report
 
     t0 = time.perf_counter()
@@ -146,13 +145,12 @@ def run_drive(task: DriveTask) -> DriveResult:
             pipeline.identify(project, out=out)
             pipeline.check(project, identified=out / "identified.json",
                            json_path=out / "checks.json")
-            artifacts = read_artifacts(out)
-            identified = read_json(out / "identified.json", what="identified")
+            artifacts = read_json_artifacts(out)   # stored as JSON; the report types them
             # one process per drive: the fleet is parallel across drives, so the report's own
             # figure pool would only oversubscribe the cores (and a Dask worker cannot fork one)
             html = render_report(artifacts, command=task.command, title=task.name, workers=1)
         return DriveResult(name=task.name, key=key, status="ok",
-                           identified=identified,
+                           identified=artifacts["identified"],
                            checks=artifacts["checks"],
                            provenance=_portable(artifacts["provenance"]), report_html=html,
                            elapsed_s=time.perf_counter() - t0)

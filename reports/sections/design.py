@@ -42,6 +42,7 @@ from reports.sections.design_tables import (
     specs_table,
     verdict_table,
 )
+from reports.sections.friction_linearisation import friction_linearisation_block
 from sysid.errors import WorkbenchError
 
 #: thesis figures reproduced for the loops of the reference cascade (Section 5.3)
@@ -50,7 +51,7 @@ THESIS_FIGURES = {("speed", "bode"): "Fig. 5.11", ("speed", "step"): "Fig. 5.12(
                   ("torque", "root_locus"): "Fig. 5.13 (right)"}
 #: the parts of design.json the section draws (the others are named in a closing note)
 SHOWN = {"drive", "parameter_sources", "project", "identified", "plant_options",
-         "impedance_comparison", "impedance"}
+         "impedance_comparison", "impedance", "friction_linearisation"}
 
 
 def loop_blocks(name: str, loop: LoopResult, b: Builder) -> list[dict]:
@@ -198,6 +199,8 @@ def section(artifacts: dict, b: Builder) -> Section:
         sec.blocks.append(note(f"design.json cannot be read: {exc}", "warning"))
         return sec
     sec.blocks.append(drive_table(design))
+    if design.friction_linearisation is not None:
+        sec.blocks.append(friction_linearisation_block(design.friction_linearisation))
     for name, loop in design.loops.items():
         sec.blocks += (position_blocks(name, loop, b) if isinstance(loop, PositionResult)
                        else loop_blocks(name, loop, b))
