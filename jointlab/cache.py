@@ -33,7 +33,6 @@ from typing import TypeVar
 
 from sysid.errors import ArtifactError
 from sysid.serial import Record
-
 from sysid.versions import versions
 
 __all__ = ["cache_dir", "cached", "code_version", "enabled", "MAX_ENTRIES"]

@@ -27,7 +27,7 @@ from design.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import design_linearisation, drive_model_for_design
 from jointlab.status import CheckStatus
-from sysid.errors import ArtifactError, ProjectError, WorkbenchError
+from sysid.errors import ProjectError, WorkbenchError
 from sysid.models import DriveModel
 from sysid.serial import plain
 from sysid.versions import version_of

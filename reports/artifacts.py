@@ -2,9 +2,10 @@
 
 :data:`TYPES` names the type of each artifact the report draws; :func:`typed` turns the parsed
 JSON of each into that object with the type's ``from_dict`` (a wrong kind, version or shape is a
-clear :class:`sysid.errors.ArtifactError`), and passes through what is already an object. The
-sections then draw from the objects. An artifact whose type is not connected yet
-(``TYPES[name] is None``) reaches its section as the parsed JSON dict, unchanged.
+clear :class:`sysid.errors.ArtifactError` naming the file and the fix), and passes through what
+is already an object. The sections then draw from the objects. ``robust.json`` (the uncertainty
+gate's extra output, not one of the four pipeline artifacts) has no type yet
+(``TYPES[name] is None``) and reaches its section as the parsed JSON dict, unchanged.
 
 May import: :mod:`sysid`, :mod:`design` (the artifact types). Never :mod:`jointlab`.
 """
@@ -14,21 +15,21 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from sysid.errors import ArtifactError
+from design.artifacts import ChecksArtifact, DesignArtifact
+from design.bio.artifact import MuscleArtifact
+from sysid.errors import ArtifactError, WorkbenchError
 from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import ProvenanceArtifact, StagePlan
 
 __all__ = ["ARTIFACTS", "TYPES", "typed", "json_view"]
 
 #: artifact name (the file is ``<name>.json``) -> its type; None: read as the JSON dict.
-#: Hook points, connected by the lead at merge: design -> the DesignArtifact and checks -> the
-#: ChecksArtifact (r-loops, design/), muscle -> the MuscleArtifact (r-muscle, design/muscle/).
 TYPES: dict[str, type | None] = {
     "provenance": ProvenanceArtifact,
     "identified": IdentifiedArtifact,
-    "design": None,
-    "checks": None,
-    "muscle": None,
+    "design": DesignArtifact,
+    "checks": ChecksArtifact,
+    "muscle": MuscleArtifact,
     "stages": StagePlan,
     "robust": None,
 }
@@ -48,7 +49,7 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
         else:
             try:
                 out[name] = cls.from_dict(value)
-            except ArtifactError as exc:
+            except WorkbenchError as exc:   # another kind or version, or a refused value
                 raise ArtifactError(f"{name}.json does not have the structure this jointlab "
                                     f"writes ({exc}); regenerate it with jointlab run"
                                     ) from None

@@ -50,8 +50,8 @@ def environment() -> Environment:
 
 def project_name(artifacts: dict) -> str:
     checks = artifacts.get("checks")
-    if isinstance(checks, dict) and checks.get("project"):
-        return str(checks["project"])
+    if checks is not None and checks.project:
+        return checks.project
     prov = artifacts.get("provenance")
     if prov is not None and prov.project:
         return PurePath(prov.project).parent.name or prov.project
@@ -73,7 +73,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     as_json = json_view(artifacts)   # for the sections that do not draw the objects yet
     sections = [
         stages_section.section(artifacts.get("stages"), artifacts.get("identified")),
-        verdicts_section.section(as_json),
+        verdicts_section.section(artifacts),
         provenance_section.section(artifacts.get("provenance")),
         identification_section.section(as_json, b),
         design_section.section(artifacts, b),

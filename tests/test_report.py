@@ -283,19 +283,10 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
               "validation": [{"t": [0, 1], "signals": {"a": 3}}]},
         "e": {"kind": "elastomer", "selected": only("ecm"),
               "models": {"ecm": fit("ecm", {"k1": 1.0}, extra={"loops": "nope"})}}}}
-    broken = {
-        "identified": identified,
-        "design": {"speed": {"open_loop": {"num": [1], "den": [0]}, "verdict": [],
-                             "specs": [1, {"name": "x"}], "step": {"t": [0, 1], "y": [0]}},
-                   "impedance": {"omega": [1, 2], "envelopes": [{"lower": [1]}]}},
-        "checks": {"checks": [{"name": "odd", "pass": None}]},
-        "muscle": {"surfaces": {"s": {"x": [1], "y": [1], "z": [[None]]}}, "n": 3},
-    }
+    broken = {"identified": identified}
     html = render_report(broken, command="c", rendered_at="x")
-    assert html.count('class="missing"') >= 4
+    assert html.count('class="missing"') >= 3
     assert render_report(broken, command="c", rendered_at="x", workers=2) == html
-    # design.json and checks.json are read into their objects: one line says what is wrong
-    assert "design.json cannot be read: this file is not a jointlab design.json" in html
     assert "No spec checks are available" in html
 
 
@@ -306,6 +297,11 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
     ("stages", {"artifact": "design", "version": 1}),
     ("identified", {"artifact": "identified", "version": 1, "experiments": {"z": [1, 2]}}),
     ("identified", {"friction": {"kind": "friction_steps"}}),   # the format before version 1
+    ("design", {"speed": {"open_loop": {"num": [1], "den": [0]}, "verdict": []},
+                "impedance": {"omega": [1, 2], "envelopes": [{"lower": [1]}]}}),
+    ("checks", {"checks": [{"name": "odd", "pass": None}]}),
+    ("muscle", {"surfaces": {"s": {"x": [1], "y": [1], "z": [[None]]}}, "n": 3}),
+    ("muscle", {"artifact": "design", "version": 1}),
 ])
 def test_a_typed_artifact_of_another_shape_or_version_is_a_clear_error(name, bad):
     """Typed artifacts are read once at the boundary: a wrong shape, kind or version is an
@@ -689,15 +685,17 @@ def test_heatmap_draws_the_angle_by_torque_grid_unchanged():
     np.testing.assert_array_equal(arr.filled(np.nan)[[0, 2]], [[0.1, 0.4], [0.3, 0.6]])
 
 
-def test_malformed_design_json_gives_one_clear_line_instead_of_crashing(real):
-    """design.json is read into its object: a piece of the wrong type is named in one line
-    (the section is marked not available), never a crash or a half-drawn section."""
+def test_malformed_design_json_is_one_clear_error_instead_of_a_crash(real):
+    """design.json is read once into its object: a piece of the wrong type, or another format
+    version, is one ArtifactError naming the file and the piece (``jointlab report`` exits 2
+    with it), never a crash or a half-drawn section."""
     design = copy.deepcopy(real["design"])
     design["speed"]["verdict"] = {"continuous": [], "discrete": {"status": 3}}
-    html = render_report({"design": design}, command="c", rendered_at="x")
-    assert "Rendering problems" not in html
-    assert "design.json cannot be read: VerdictPair.continuous: expected an object for " \
-        "LoopVerdict, got list" in html
+    from sysid.errors import ArtifactError
+
+    with pytest.raises(ArtifactError, match=r"design\.json .*VerdictPair\.continuous: expected an "
+                       "object for LoopVerdict, got list"):
+        render_report({"design": design}, command="c", rendered_at="x")
     newer = dict(real["design"], version=99)
-    html = render_report({"design": newer}, command="c", rendered_at="x")
-    assert "design.json has format version 99, a newer format" in html
+    with pytest.raises(ArtifactError, match="design.json has format version 99, a newer format"):
+        render_report({"design": newer}, command="c", rendered_at="x")

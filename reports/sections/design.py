@@ -43,7 +43,6 @@ from reports.sections.design_tables import (
     verdict_table,
 )
 from reports.sections.friction_linearisation import friction_linearisation_block
-from sysid.errors import WorkbenchError
 
 #: thesis figures reproduced for the loops of the reference cascade (Section 5.3)
 THESIS_FIGURES = {("speed", "bode"): "Fig. 5.11", ("speed", "step"): "Fig. 5.12(b)",
@@ -192,12 +191,7 @@ def section(artifacts: dict, b: Builder) -> Section:
         sec.blocks.append(note("design.json was not found: the control design was not run. "
                                "Run `jointlab design PROJECT`.", "warning"))
         return sec
-    try:
-        design = data if isinstance(data, DesignArtifact) else DesignArtifact.from_dict(data)
-    except WorkbenchError as exc:   # ArtifactError, or a value a record refuses
-        sec.available = False
-        sec.blocks.append(note(f"design.json cannot be read: {exc}", "warning"))
-        return sec
+    design: DesignArtifact = data
     sec.blocks.append(drive_table(design))
     if design.friction_linearisation is not None:
         sec.blocks.append(friction_linearisation_block(design.friction_linearisation))

@@ -33,13 +33,11 @@ from reports.sections import (
     fmt,
     heading,
     kv_table,
-    missing,
     note,
     records_table,
     status_cell,
     table,
 )
-from sysid.errors import ArtifactError
 
 TABLES = {"spline_knots": "Spline knots and RMS error against the Gaussian (Table 2.5)",
           "node_table_2_4": "Stiffness nodes (Table 2.4)"}
@@ -56,14 +54,7 @@ def section(artifacts: dict, b: Builder) -> Section:
         sec.blocks.append(note("muscle.json was not found: virtual muscles are not configured "
                                "for this project, or `jointlab muscle` was not run.", "info"))
         return sec
-    try:
-        art = data if isinstance(data, MuscleArtifact) else MuscleArtifact.from_dict(data)
-    except ArtifactError as exc:
-        sec.available = False
-        sec.blocks.append(missing(f"muscle.json cannot be read ({exc}); remake it with "
-                                  "jointlab muscle or jointlab run."))
-        return sec
-    sec.blocks += muscle_report(art, b)
+    sec.blocks += muscle_report(data, b)
     return sec
 
 

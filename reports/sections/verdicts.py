@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from design.artifacts import CheckRow, ChecksArtifact, DesignArtifact
 from reports.sections import Section, cell, fmt, note, status_cell, table
-from sysid.errors import WorkbenchError
 
 _KIND = {"max": "≤ ", "min": "≥ ", "equal": "= ", "range": ""}
 
@@ -30,38 +29,25 @@ def achieved_text(value, unit) -> str:
 def rows_from(artifacts: dict) -> tuple[list[CheckRow], str]:
     """The check rows of checks.json, else the spec rows of every loop of design.json (each
     artifact read once into its object)."""
-    checks = _read(ChecksArtifact, artifacts.get("checks"))
+    checks: ChecksArtifact | None = artifacts.get("checks")
     if checks is not None:
         return list(checks.checks), "checks.json"
-    design = _read(DesignArtifact, artifacts.get("design"))
+    design: DesignArtifact | None = artifacts.get("design")
     rows = [] if design is None else [CheckRow.of(name, s, loop.source)
                                       for name, loop in design.loops.items()
                                       for s in loop.specs]
     return rows, "design.json"
 
 
-def _read(cls, data):
-    """``data`` (an artifact's parsed JSON, or its object) as ``cls``; None when missing or
-    not readable (the section then says what is missing)."""
-    if data is None or isinstance(data, cls):
-        return data
-    try:
-        return cls.from_dict(data)
-    except WorkbenchError:
-        return None
-
-
 def implausible(artifacts: dict) -> list[str]:
     """'experiment (model): why' for every identified experiment whose selected fit is marked
     ``plausible: false`` (sysid.results.plausibility)."""
     out = []
-    ident = artifacts.get("identified")
-    for name, entry in (ident.items() if isinstance(ident, dict) else ()):
-        if isinstance(entry, dict) and entry.get("plausible") is False:
-            sel = entry.get("selected")
-            model = sel.get("model") if isinstance(sel, dict) else sel
-            why = "; ".join(map(str, entry.get("plausibility") or [])) or "marked implausible"
-            out.append(f"{name} ({model}): {why}")
+    ident = artifacts.get("identified")  # an IdentifiedArtifact (reports.artifacts.typed)
+    for name, experiment in (ident.items() if ident else ()):
+        if not experiment.plausible:
+            why = "; ".join(experiment.plausibility) or "marked implausible"
+            out.append(f"{name} ({experiment.selected.model}): {why}")
     return out
 
 
@@ -72,7 +58,7 @@ def section(artifacts: dict) -> Section:
         sec.blocks.append({"type": "summary", "level": "fail",
                            "text": "physically implausible identification — "
                                    + " | ".join(bad_fits)})
-    checks = _read(ChecksArtifact, artifacts.get("checks"))
+    checks: ChecksArtifact | None = artifacts.get("checks")
     if checks is not None and checks.gain_sources:
         sec.blocks.append(note("Gains checked: " + "; ".join(
             f"{loop}: {src}" for loop, src in checks.gain_sources.items()) + ".", "info"))
