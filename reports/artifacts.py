@@ -50,9 +50,10 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
             try:
                 out[name] = cls.from_dict(value)
             except WorkbenchError as exc:   # another kind or version, or a refused value
-                raise ArtifactError(f"{name}.json does not have the structure this jointlab "
-                                    f"writes ({exc}); regenerate it with jointlab run"
-                                    ) from None
+                why = str(exc)
+                if "jointlab run" not in why:   # a shape error: say the fix once
+                    why += "; regenerate it with jointlab run"
+                raise ArtifactError(f"{name}.json cannot be read: {why}") from None
     return out
 
 
