@@ -45,7 +45,8 @@ import numpy as np
 import scipy.signal
 
 from sysid.errors import DataError, ProjectError
-from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import DriveModel
 
 __all__ = [
     "PIGains",

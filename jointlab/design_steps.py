@@ -27,7 +27,8 @@ from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
 from jointlab.artifacts import write_json, write_text
 from jointlab.pipeline import CheckStatus
 from sysid.errors import ArtifactError, ProjectError
-from sysid.models import ECM, CoulombViscousFriction, DriveModel, LinearGearbox, Motor
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import ECM, DriveModel, LinearGearbox, Motor
 from sysid.serial import plain
 
 _ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")

@@ -77,7 +77,8 @@ def _one_source(item) -> object:
 
 def friction_steps(project: Project, item, progress: Progress, earlier: dict) -> dict:
     """Friction models from constant-speed plateaus (sysid.friction, Section 5.2.2)."""
-    from sysid.friction import MODELS, FrictionFit, plateaus_from_table
+    from sysid.friction import MODELS, FrictionFit
+    from sysid.plateaus import plateaus_from_table
 
     exp = item.experiment
     source = _one_source(item)
@@ -177,7 +178,7 @@ def elastomer(project: Project, item, progress: Progress, earlier: dict) -> dict
 def _friction_start(project: Project, earlier: dict) -> tuple[dict, str]:
     """F_vd, F_vs of the coulomb_viscous model of the project's friction_steps experiment (fitted
     from a log), else Table 5.6."""
-    from sysid.models import CoulombViscousFriction
+    from sysid.friction_models import CoulombViscousFriction
 
     for exp in project.experiments.values():
         entry = earlier.get(exp.name)

@@ -27,7 +27,8 @@ import numpy as np
 
 from jointlab.artifacts import write_text
 from jointlab.synthetic import CURRENT_NOISE, TORQUE_NOISE, _csv_bytes, _speed_profile
-from sysid.models import CoulombViscousFriction, CubicGearbox, DriveModel
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import CubicGearbox, DriveModel
 from sysid.simulate import Environment, Sensors, simulate, simulate_cascade, step_sequence
 
 SPREAD = 0.03

@@ -56,7 +56,8 @@ import scipy.optimize
 import scipy.signal
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError, SolverError
+from sysid.errors import DataError, SolverError
+from sysid.estimator import Estimator, check_is_fitted
 from sysid.models import ECM
 from sysid.results import (
     FitResult,
@@ -393,7 +394,7 @@ def _record(log: Log) -> _Record:
     return _Record(u=np.array(u), y=np.array(y), dt=dt, source=log.source)
 
 
-class ElastomerFit:
+class ElastomerFit(Estimator):
     """Time-domain ECM fit jointly over several records (see the module docstring).
 
     Settings (keyword-only, stored only): ``start`` (k1..d2, default Table 5.2; missing names
@@ -617,7 +618,7 @@ class ElastomerFit:
     def predict(self, log: Log) -> np.ndarray:
         """Model torque on ``log``; the initial state is estimated by linear least squares
         (the parameters stay fixed) when ``initial_state="estimate"``."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         r = _record(log)
         p = np.array([getattr(self.ecm_, n) for n in PARAMS])
         x_rest = self._x0_rest(p, r.u[0])
@@ -632,15 +633,6 @@ class ElastomerFit:
         return [plain({"file": _short(log.source),
                        "fit_percent": {"tau_l": fit_percent(log["tau_l"], self.predict(log))}})
                 for log in logs]
-
-    def _check_fitted(self) -> None:
-        if "result_" not in self.__dict__:
-            raise NotFittedError("ElastomerFit is not fitted yet; call fit(logs) first")
-
-    def __getattr__(self, name: str):
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"ElastomerFit.{name} is set by fit(logs); call fit first")
-        raise AttributeError(name)
 
 
 def _short(source: str) -> str:

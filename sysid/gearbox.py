@@ -26,7 +26,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError
+from sysid.errors import DataError
+from sysid.estimator import Estimator, check_is_fitted
 from sysid.results import (
     FitResult,
     Param,
@@ -73,7 +74,7 @@ def torsion_of(log: Log, *, gear_ratio: float | None) -> tuple[np.ndarray, str]:
     return x, f"theta_m/{gear_ratio:g} (theta_g = 0, clamped)"
 
 
-class StiffnessFit:
+class StiffnessFit(Estimator):
     """Linear and cubic torsional stiffness (Section 5.2.1, Table 5.5) by least squares.
 
     Settings (keyword-only, stored only): ``models`` (from :data:`MODELS`), ``gear_ratio`` N (for
@@ -179,12 +180,12 @@ class StiffnessFit:
 
     @property
     def result_(self) -> FitResult:
-        self._check_fitted()
+        check_is_fitted(self, "results_")
         return self.results_[self.selected_]
 
     def predict(self, torsion, *, model: str | None = None) -> np.ndarray:
         """Torque of the selected (or named) model at torsion values (rad)."""
-        self._check_fitted()
+        check_is_fitted(self, "results_")
         model = model or self.selected_
         if model not in self.results_:
             raise DataError(f"model {model!r} was not fitted (fitted: {', '.join(self.results_)})")
@@ -194,12 +195,8 @@ class StiffnessFit:
         return tau + v.get("tau_0", 0.0)
 
     def to_dict(self) -> dict:
-        self._check_fitted()
+        check_is_fitted(self, "results_")
         return _plain({"kind": "gearbox_clamp",
                        "models": {m: r.to_dict() for m, r in self.results_.items()},
                        "selected": {"model": self.selected_, "reason": self.selection_reason_},
                        "torsion": self.torsion_})
-
-    def _check_fitted(self):
-        if not hasattr(self, "results_"):
-            raise NotFittedError("StiffnessFit is not fitted yet; call fit(log) first")

@@ -81,8 +81,10 @@ import scipy.optimize
 import scipy.signal
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError, SolverError
-from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.errors import DataError, SolverError
+from sysid.estimator import Estimator, check_is_fitted
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import DriveModel
 from sysid.results import (
     FitResult,
     Param,
@@ -499,7 +501,7 @@ def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) 
                    source=log.source, x0=x0, windows=windows, omega=np.array(om))
 
 
-class GrayboxFit:
+class GrayboxFit(Estimator):
     """Output-error fit of λ = [J_m, J_g, J_l, F_vd, F_vs] (see the module docstring).
 
     Settings (keyword-only, stored only): ``start`` (all five λ values), ``drive`` (the held
@@ -924,7 +926,7 @@ class GrayboxFit:
     def cost(self, lam: Sequence[float], records: Sequence[_Record] | None = None) -> float:
         """The fitted criterion ``V(λ)`` (mean squared weighted, windowed output error with the
         final weights ``weights_``) at any λ: the common yardstick of :mod:`bench.identify`."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         records = self.records_ if records is None else records
         sims = self._evaluate(np.asarray(lam, dtype=float), records, self.base_)
         return float(np.mean(self._residuals(sims, records, self.outputs_, self.weights_)
@@ -933,7 +935,7 @@ class GrayboxFit:
     # ------------------------------------------------------------------ use
     def simulate(self, log: Log) -> dict[str, np.ndarray]:
         """Free-run outputs of the fitted model on ``log`` (input tau_m, measured start)."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         rec = _record(log, self.outputs_, self.position_window_s, self.base_.N)
         s = self._evaluate(self.lam_, [rec], self.base_)[0]
         return {o: s.y[o] for o in self.outputs_}
@@ -942,7 +944,7 @@ class GrayboxFit:
         """``[{file, fit_percent: {output: %}, t, signals}]``: free-run fit on each validation
         record, with measured and simulated outputs decimated to at most ``n_plot`` samples
         (every k-th sample; for the Fig. 5.7 overlays)."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         out = []
         for log in logs:
             y_hat = self.simulate(log)
@@ -955,12 +957,3 @@ class GrayboxFit:
                               "fit_percent_mean": float(np.mean(list(fp.values()))),
                               "t": log.t[::step], "signals": signals}))
         return out
-
-    def _check_fitted(self) -> None:
-        if "result_" not in self.__dict__:
-            raise NotFittedError("GrayboxFit is not fitted yet; call fit(logs) first")
-
-    def __getattr__(self, name: str):
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"GrayboxFit.{name} is set by fit(logs); call fit first")
-        raise AttributeError(name)

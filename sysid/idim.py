@@ -38,7 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError
+from sysid.errors import DataError
+from sysid.estimator import Estimator, check_is_fitted
 from sysid.results import FitResult, Param, fit_percent, identifiability
 from sysid.serial import plain
 from sysid.signal import butter_filtfilt, decimate_matlab, diffcent
@@ -144,7 +145,7 @@ def _error_stats(y: np.ndarray, y_hat: np.ndarray) -> dict:
     }
 
 
-class IDIMFit:
+class IDIMFit(Estimator):
     """IDIM-LS estimator of a rigid axis (EMPS processing; see the module docstring).
 
     Settings: ``model`` ("coulomb_viscous" or "coulomb_viscous_asym"), the position filter
@@ -266,9 +267,7 @@ class IDIMFit:
         ``relative_error_percent`` (100·‖y − Φθ̂‖/‖y‖), ``std_error`` (MATLAB ``std``, N − 1),
         ``fit_percent`` (NRMSE fit) and ``n_decimated`` (``Script_IDIM_LS_CTV.m``).
         """
-        if "theta_" not in self.__dict__:
-            raise NotFittedError("IDIMFit.cross_test needs a fitted estimator; call fit(log) "
-                                 "on the estimation log first")
+        check_is_fitted(self, "theta_")
         phi, y, _ = self._observations(log)
         y_hat = phi @ self.theta_
         return plain({
@@ -278,12 +277,6 @@ class IDIMFit:
             "fit_percent": fit_percent(y, y_hat),
             "n_decimated": int(y.size),
         })
-
-    def __getattr__(self, name: str):
-        # only called when normal lookup fails: a learned attribute before fit
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"IDIMFit.{name} is set by fit(log); call fit first")
-        raise AttributeError(name)
 
     def _settings(self) -> dict:
         return {"model": self.model, "cutoff_hz": self.cutoff_hz,

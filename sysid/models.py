@@ -1,4 +1,7 @@
-"""The drive twin's parts: elastomer coupling, friction, gearbox, motor and the drive model.
+"""The drive twin's parts: elastomer coupling, gearbox, motor and the drive model.
+
+The friction models are in :mod:`sysid.friction_models` (the drive model holds one of them); the
+validation helpers and the parts' JSON round trip in :mod:`sysid.parts`.
 
 Everything here is a frozen dataclass with thesis defaults, validated on construction, with a
 JSON round trip (``to_dict()`` / ``from_dict()``). References are to chapter 5 of the thesis
@@ -19,7 +22,6 @@ Nothing here imports matplotlib; the only heavy dependency is python-control for
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
@@ -28,19 +30,16 @@ import control
 import numpy as np
 
 from sysid.errors import ArtifactError, ProjectError
+from sysid.friction_models import CoulombViscousFriction, FrictionModel, friction_from_dict
+from sysid.parts import Part, check_positive
 
 __all__ = [
     "ECM",
-    "ViscousFriction",
-    "CoulombViscousFriction",
-    "AsymmetricFriction",
-    "StribeckFriction",
     "LinearGearbox",
     "CubicGearbox",
     "Motor",
     "DriveModel",
     "LinearPlant",
-    "friction_from_dict",
     "gearbox_from_dict",
     "MODEL_KINDS",
 ]
@@ -49,69 +48,11 @@ MODEL_KINDS = ("rigid", "two_mass", "three_mass")
 
 
 # ---------------------------------------------------------------------------------------------
-# helpers
-# ---------------------------------------------------------------------------------------------
-
-def _check_positive(owner: str, name: str, value: Any, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as float or raise ProjectError naming the parameter."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ProjectError(f"{owner}: parameter {name!r} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        need = "non-negative" if allow_zero else "positive"
-        raise ProjectError(f"{owner}: parameter {name!r} must be finite and {need}, got {v!r}; "
-                           f"check the [drive] table or identified.json")
-    return v
-
-
-def _check_finite(owner: str, name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ProjectError(f"{owner}: parameter {name!r} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ProjectError(f"{owner}: parameter {name!r} must be finite, got {v!r}")
-    return v
-
-
-def _params_from_dict(cls: type, data: Mapping[str, Any], *, tag: str | None) -> dict[str, Any]:
-    """Check keys of a part's dict (``type`` tag plus its parameter fields) and return kwargs."""
-    if not isinstance(data, Mapping):
-        raise ArtifactError(f"{cls.__name__}: expected a JSON object, got {type(data).__name__}")
-    names = [f.name for f in fields(cls)]
-    allowed = set(names) | ({"type"} if tag is not None else set())
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ArtifactError(f"{cls.__name__}: unknown key(s) {unknown}; allowed keys are "
-                            f"{sorted(allowed)}")
-    if tag is not None and data.get("type", tag) != tag:
-        raise ArtifactError(f"{cls.__name__}: 'type' must be {tag!r}, got {data['type']!r}")
-    return {k: data[k] for k in names if k in data}
-
-
-class _Part:
-    """Mixin: JSON round trip of a flat dataclass of floats with an optional ``type`` tag."""
-
-    kind: ClassVar[str | None] = None
-
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": self.kind} if self.kind is not None else {}
-        for f in fields(self):  # type: ignore[arg-type]
-            out[f.name] = float(getattr(self, f.name))
-        return out
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]):
-        return cls(**_params_from_dict(cls, data, tag=cls.kind))
-
-
-# ---------------------------------------------------------------------------------------------
 # elastomer coupling model, eq. (5.1), Table 5.2
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class ECM(_Part):
+class ECM(Part):
     """Elastomer coupling model (Section 5.1.2, eq. 5.1, Table 5.2).
 
     Two Kelvin-Voigt elements (spring ``k_i`` parallel to damper ``d_i``) in series with a spring
@@ -137,7 +78,7 @@ class ECM(_Part):
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _check_positive("ECM", f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, check_positive("ECM", f.name, getattr(self, f.name)))
 
     # -- transfer function and derived numbers ------------------------------------------------
     @property
@@ -208,172 +149,6 @@ class ECM(_Part):
 
 
 # ---------------------------------------------------------------------------------------------
-# friction, eqs. (5.8), (5.9), Tables 5.6 and 5.7
-# ---------------------------------------------------------------------------------------------
-
-class _Friction(_Part):
-    """Friction interface used by the simulator.
-
-    ``torque(omega) = viscous * omega + sliding(omega)`` for ``omega != 0``. The twin keeps the
-    viscous part in the linear plant and the rest (``sliding``) as an input held over a step;
-    at rest, any torque within ``stick_band()`` is held by static friction (see
-    :mod:`sysid.simulate`).
-    """
-
-    @property
-    def viscous(self) -> float:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def sliding(self, omega: Any) -> np.ndarray:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def stick_band(self) -> tuple[float, float]:
-        """(lowest, highest) friction torque static friction can supply at rest."""
-        return (0.0, 0.0)
-
-    def torque(self, omega: Any) -> np.ndarray:
-        """Friction torque (N·m) at speed ``omega`` (rad/s); true sign, ``sign(0) = 0``."""
-        omega = np.asarray(omega, dtype=float)
-        return self.viscous * omega + self.sliding(omega)
-
-
-@dataclass(frozen=True)
-class ViscousFriction(_Friction):
-    """Linear friction ``tau_DF = F_vl * omega`` (eq. 5.8, Table 5.6: F_vl = 3.47e-4 N·m·s/rad)."""
-
-    F_vl: float = 3.47e-4
-    kind: ClassVar[str | None] = "viscous"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "F_vl", _check_positive("ViscousFriction", "F_vl", self.F_vl))
-
-    @property
-    def viscous(self) -> float:
-        return self.F_vl
-
-    def sliding(self, omega: Any) -> np.ndarray:
-        return np.zeros_like(np.asarray(omega, dtype=float))
-
-
-@dataclass(frozen=True)
-class CoulombViscousFriction(_Friction):
-    """``tau_DF = F_vd * omega + F_vs * sign(omega)`` (eq. 5.9).
-
-    Defaults are the gray-box values of Table 5.7 (F_vd = 1.49e-4 N·m·s/rad, F_vs = 4.3e-3 N·m);
-    :meth:`table_5_6` gives the friction-fit values (F_vs = 3.65e-3 N·m).
-    """
-
-    F_vd: float = 1.49e-4
-    F_vs: float = 4.3e-3
-    kind: ClassVar[str | None] = "coulomb_viscous"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "F_vd", _check_positive("CoulombViscousFriction", "F_vd",
-                                                         self.F_vd, allow_zero=True))
-        object.__setattr__(self, "F_vs", _check_positive("CoulombViscousFriction", "F_vs",
-                                                         self.F_vs, allow_zero=True))
-
-    @classmethod
-    def table_5_6(cls) -> CoulombViscousFriction:
-        """Friction identification of Section 5.2.2 (Table 5.6)."""
-        return cls(F_vd=1.49e-4, F_vs=3.65e-3)
-
-    @property
-    def viscous(self) -> float:
-        return self.F_vd
-
-    def sliding(self, omega: Any) -> np.ndarray:
-        return self.F_vs * np.sign(np.asarray(omega, dtype=float))
-
-    def stick_band(self) -> tuple[float, float]:
-        return (-self.F_vs, self.F_vs)
-
-
-@dataclass(frozen=True)
-class AsymmetricFriction(_Friction):
-    """Direction-dependent Coulomb level plus a constant offset torque.
-
-    ``tau_DF = F_vd*omega + F_vs_pos`` (omega > 0), ``F_vd*omega - F_vs_neg`` (omega < 0), plus
-    ``offset`` at every speed (e.g. an unbalanced load or a current-sensor bias). At rest static
-    friction holds any torque in ``[offset - F_vs_neg, offset + F_vs_pos]``; ``torque(0)`` returns
-    ``offset``. Reduces to eq. (5.9) for ``F_vs_pos = F_vs_neg`` and ``offset = 0``.
-    """
-
-    F_vd: float = 1.49e-4
-    F_vs_pos: float = 4.3e-3
-    F_vs_neg: float = 4.3e-3
-    offset: float = 0.0
-    kind: ClassVar[str | None] = "asymmetric"
-
-    def __post_init__(self) -> None:
-        for name in ("F_vd", "F_vs_pos", "F_vs_neg"):
-            object.__setattr__(self, name, _check_positive("AsymmetricFriction", name,
-                                                           getattr(self, name), allow_zero=True))
-        object.__setattr__(self, "offset", _check_finite("AsymmetricFriction", "offset",
-                                                         self.offset))
-
-    @property
-    def viscous(self) -> float:
-        return self.F_vd
-
-    def sliding(self, omega: Any) -> np.ndarray:
-        omega = np.asarray(omega, dtype=float)
-        return np.where(omega > 0, self.F_vs_pos, np.where(omega < 0, -self.F_vs_neg, 0.0)) \
-            + self.offset
-
-    def stick_band(self) -> tuple[float, float]:
-        return (self.offset - self.F_vs_neg, self.offset + self.F_vs_pos)
-
-
-@dataclass(frozen=True)
-class StribeckFriction(_Friction):
-    """Coulomb-viscous friction with a Stribeck peak (docs/interface.md parameter names).
-
-    ``tau_DF = F_vd*omega + sign(omega) * (F_vs + (F_s - F_vs) * exp(-(omega/omega_s)²))``:
-    break-away level ``F_s`` at rest, decaying to the Coulomb level ``F_vs`` over ``omega_s``
-    (Gaussian Stribeck curve, exponent 2). ``F_s >= F_vs`` is not enforced (an inverted Stribeck
-    curve is a legal fit result) but both must be non-negative.
-    """
-
-    F_vd: float = 1.49e-4
-    F_vs: float = 4.3e-3
-    F_s: float = 5.0e-3
-    omega_s: float = 2.0
-    kind: ClassVar[str | None] = "stribeck"
-
-    def __post_init__(self) -> None:
-        for name in ("F_vd", "F_vs", "F_s"):
-            object.__setattr__(self, name, _check_positive("StribeckFriction", name,
-                                                           getattr(self, name), allow_zero=True))
-        object.__setattr__(self, "omega_s", _check_positive("StribeckFriction", "omega_s",
-                                                            self.omega_s))
-
-    @property
-    def viscous(self) -> float:
-        return self.F_vd
-
-    def sliding(self, omega: Any) -> np.ndarray:
-        omega = np.asarray(omega, dtype=float)
-        level = self.F_vs + (self.F_s - self.F_vs) * np.exp(-np.square(omega / self.omega_s))
-        return np.sign(omega) * level
-
-    def stick_band(self) -> tuple[float, float]:
-        return (-self.F_s, self.F_s)
-
-
-_FRICTIONS: dict[str, type] = {c.kind: c for c in (ViscousFriction, CoulombViscousFriction,
-                                                   AsymmetricFriction, StribeckFriction)}
-
-
-def friction_from_dict(data: Mapping[str, Any]) -> _Friction:
-    """Build a friction model from its ``to_dict()`` (dispatch on ``type``)."""
-    kind = data.get("type") if isinstance(data, Mapping) else None
-    if kind not in _FRICTIONS:
-        raise ArtifactError(f"friction: 'type' must be one of {sorted(_FRICTIONS)}, got {kind!r}")
-    return _FRICTIONS[kind].from_dict(data)
-
-
-# ---------------------------------------------------------------------------------------------
 # gearbox torsional stiffness, Section 5.2.1, Table 5.5
 # ---------------------------------------------------------------------------------------------
 
@@ -384,7 +159,7 @@ D_FS_DEFAULT = 0.03
 
 
 @dataclass(frozen=True)
-class LinearGearbox(_Part):
+class LinearGearbox(Part):
     """``tau_k,FS,L = k_fs * delta`` with ``delta = theta_m/N - theta_g`` (Table 5.5: 5718)."""
 
     k_fs: float = 5718.0
@@ -392,8 +167,8 @@ class LinearGearbox(_Part):
     kind: ClassVar[str | None] = "linear"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k_fs", _check_positive("LinearGearbox", "k_fs", self.k_fs))
-        object.__setattr__(self, "d_fs", _check_positive("LinearGearbox", "d_fs", self.d_fs,
+        object.__setattr__(self, "k_fs", check_positive("LinearGearbox", "k_fs", self.k_fs))
+        object.__setattr__(self, "d_fs", check_positive("LinearGearbox", "d_fs", self.d_fs,
                                                          allow_zero=True))
 
     @property
@@ -409,7 +184,7 @@ class LinearGearbox(_Part):
 
 
 @dataclass(frozen=True)
-class CubicGearbox(_Part):
+class CubicGearbox(Part):
     """``tau_k,FS,C = k_fs1*delta + k_fs3*delta³`` (Table 5.5: 4834 N·m/rad, 4710e5 N·m/rad³)."""
 
     k_fs1: float = 4834.0
@@ -418,10 +193,10 @@ class CubicGearbox(_Part):
     kind: ClassVar[str | None] = "cubic"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k_fs1", _check_positive("CubicGearbox", "k_fs1", self.k_fs1))
-        object.__setattr__(self, "k_fs3", _check_positive("CubicGearbox", "k_fs3", self.k_fs3,
+        object.__setattr__(self, "k_fs1", check_positive("CubicGearbox", "k_fs1", self.k_fs1))
+        object.__setattr__(self, "k_fs3", check_positive("CubicGearbox", "k_fs3", self.k_fs3,
                                                           allow_zero=True))
-        object.__setattr__(self, "d_fs", _check_positive("CubicGearbox", "d_fs", self.d_fs,
+        object.__setattr__(self, "d_fs", check_positive("CubicGearbox", "d_fs", self.d_fs,
                                                          allow_zero=True))
 
     @property
@@ -452,7 +227,7 @@ def gearbox_from_dict(data: Mapping[str, Any]) -> LinearGearbox | CubicGearbox:
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Motor(_Part):
+class Motor(Part):
     """BLDC motor electrics: duty ``u`` in [-1, 1] -> ``u * V_supply`` -> R-L -> i -> ``k_t i``.
 
     ``L di/dt = u V_supply - R i - k_e omega_m``, ``tau_m = k_t i`` (SI units, ``k_e = k_t``).
@@ -474,7 +249,7 @@ class Motor(_Part):
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _check_positive("Motor", f.name,
+            object.__setattr__(self, f.name, check_positive("Motor", f.name,
                                                              getattr(self, f.name)))
 
     @property
@@ -572,7 +347,7 @@ class DriveModel:
     J_m: float = 18.64e-6
     J_g: float = 4.35e-6
     J_l: float = 5.21e-6
-    friction: _Friction = field(default_factory=CoulombViscousFriction)
+    friction: FrictionModel = field(default_factory=CoulombViscousFriction)
     ecm: ECM = field(default_factory=ECM)
     gearbox: LinearGearbox | CubicGearbox = field(default_factory=LinearGearbox)
     d_l: float = D_L_DEFAULT
@@ -581,14 +356,14 @@ class DriveModel:
 
     def __post_init__(self) -> None:
         for name in ("N", "J_m", "J_g", "J_l"):
-            object.__setattr__(self, name, _check_positive("DriveModel", name,
+            object.__setattr__(self, name, check_positive("DriveModel", name,
                                                            getattr(self, name)))
-        object.__setattr__(self, "d_l", _check_positive("DriveModel", "d_l", self.d_l,
+        object.__setattr__(self, "d_l", check_positive("DriveModel", "d_l", self.d_l,
                                                         allow_zero=True))
         if self.model not in MODEL_KINDS:
             raise ProjectError(f"DriveModel: 'model' must be one of {list(MODEL_KINDS)}, got "
                                f"{self.model!r}")
-        for name, types in (("friction", (_Friction,)), ("ecm", (ECM,)),
+        for name, types in (("friction", (FrictionModel,)), ("ecm", (ECM,)),
                             ("gearbox", (LinearGearbox, CubicGearbox)), ("motor", (Motor,))):
             if not isinstance(getattr(self, name), types):
                 raise ProjectError(f"DriveModel: {name!r} must be a "
@@ -675,7 +450,7 @@ class DriveModel:
             raise ProjectError(f"DriveModel: clamp must be None, 'load' or 'gearbox', got "
                                f"{clamp!r}")
         for name, v in (("J_extra", J_extra), ("k_env", k_env), ("d_env", d_env)):
-            _check_positive("DriveModel.linear_plant", name, v, allow_zero=True)
+            check_positive("DriveModel.linear_plant", name, v, allow_zero=True)
         if clamp == "gearbox" and model == "rigid":
             raise ProjectError("DriveModel: a clamped gearbox needs the gearbox spring; set "
                                "model = \"two_mass\" or \"three_mass\" in [drive] (both reduce "

@@ -20,15 +20,8 @@ from scipy.signal import lfilter
 
 from sysid.data import Log, load_log
 from sysid.errors import DataError, NotFittedError
-from sysid.friction import (
-    FrictionFit,
-    PlateauTable,
-    batch_means_se,
-    detect_plateaus,
-    friction_torque,
-    plateaus_from_table,
-    runs_test,
-)
+from sysid.friction import FrictionFit, friction_torque, runs_test
+from sysid.plateaus import PlateauTable, batch_means_se, detect_plateaus, plateaus_from_table
 
 # Thesis Table 5.6
 F_VD, F_VS, F_VL = 1.49e-4, 3.65e-3, 3.47e-4

@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 from sysid.data import Log, load_log
-from sysid.friction import detect_plateaus
+from sysid.plateaus import detect_plateaus
 
 DRIVE1 = Path(__file__).resolve().parents[1] / "datasets" / "real" / "rvim_friction" / "driveNo1"
 

@@ -21,7 +21,8 @@ from sysid.graybox import (
     jackknife_covariance,
 )
 from sysid.graybox import _record as gb_record
-from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import DriveModel
 from sysid.simulate import Sensors, simulate, simulate_cascade
 
 REPO = Path(__file__).resolve().parents[1]

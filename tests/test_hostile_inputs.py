@@ -168,7 +168,7 @@ def test_non_numeric_cell_line_number_and_no_echo(tmp_path, capsys):
 
 def test_friction_map_errors_give_file_line_numbers(tmp_path):
     from sysid.errors import DataError
-    from sysid.friction import plateaus_from_table
+    from sysid.plateaus import plateaus_from_table
 
     path = tmp_path / "map.csv"
     path.write_text("# friction map\nw_mean_rad_s,tau_mean_Nm\n1,0.1\n\n2,nan\n-1,-0.1\n")

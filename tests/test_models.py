@@ -3,6 +3,7 @@ and the rigid / two-mass (eq. 5.5) / three-mass (eqs. 5.2-5.4) LTI drive models.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -13,18 +14,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sysid.errors import ArtifactError, ProjectError, WorkbenchError
-from sysid.models import (
-    ECM,
+from sysid.friction_models import (
+    FRICTION_MODELS,
     AsymmetricFriction,
     CoulombViscousFriction,
-    CubicGearbox,
-    DriveModel,
-    LinearGearbox,
-    Motor,
     StribeckFriction,
     ViscousFriction,
     friction_from_dict,
 )
+from sysid.models import ECM, CubicGearbox, DriveModel, LinearGearbox, Motor
 
 # --------------------------------------------------------------------------------------------
 # ECM, Section 5.1.2, Table 5.2
@@ -126,10 +124,46 @@ def test_friction_torque_eq_5_8_5_9_vectorised():
     np.testing.assert_allclose(ViscousFriction(F_vl=11.0).torque(w), [-33.0, 0.0, 77.0])
     np.testing.assert_allclose(CoulombViscousFriction(F_vd=2.0, F_vs=5.0).torque(w),
                                [-6.0 - 5.0, 0.0, 14.0 + 5.0])
-    a = AsymmetricFriction(F_vd=2.0, F_vs_pos=5.0, F_vs_neg=3.0, offset=0.5)
-    np.testing.assert_allclose(a.torque(w), [-6.0 - 3.0 + 0.5, 0.5, 14.0 + 5.0 + 0.5])
-    assert a.stick_band() == (0.5 - 3.0, 0.5 + 5.0)
+    a = AsymmetricFriction(F_vd_pos=2.0, F_vs_pos=5.0, F_vd_neg=11.0, F_vs_neg=3.0)
+    np.testing.assert_allclose(a.torque(w), [-33.0 - 3.0, 0.0, 14.0 + 5.0], rtol=1e-15)
+    assert a.stick_band() == (-3.0, 5.0)
+    # equal viscous coefficients: the twin's held part is exactly the Coulomb level
+    e = AsymmetricFriction(F_vd_pos=2.0, F_vs_pos=5.0, F_vd_neg=2.0, F_vs_neg=3.0)
+    assert e.viscous == 2.0 and list(e.sliding(w)) == [-3.0, 0.0, 5.0]
     assert CoulombViscousFriction(F_vd=2.0, F_vs=5.0).torque(7.0) == pytest.approx(19.0)
+
+
+@pytest.mark.parametrize("fr", [ViscousFriction(F_vl=3.0),
+                                CoulombViscousFriction(F_vd=2.0, F_vs=5.0),
+                                AsymmetricFriction(F_vd_pos=2.0, F_vs_pos=5.0, F_vd_neg=7.0,
+                                                   F_vs_neg=3.0),
+                                StribeckFriction(F_vd=2.0, F_vs=3.0, F_s=7.0, omega_s=0.5)])
+def test_friction_slope_and_param_jacobian_are_the_derivatives_of_torque(fr):
+    """slope = dτ/dω and param_jacobian = ∂τ/∂p against central differences (away from 0)."""
+    w = np.array([-3.0, -0.4, 0.3, 2.0])
+    h = 1e-6
+    num = (fr.torque(w + h) - fr.torque(w - h)) / (2 * h)
+    np.testing.assert_allclose(fr.slope(w), num, rtol=1e-7)
+    assert isinstance(fr.slope(0.7), float)
+    p = fr.vector
+    cols = []
+    for j in range(p.size):
+        dp = np.zeros_like(p)
+        dp[j] = h * max(abs(p[j]), 1.0)
+        cols.append((type(fr).unchecked(p + dp).torque(w) - type(fr).unchecked(p - dp).torque(w))
+                    / (2 * dp[j]))
+    np.testing.assert_allclose(fr.param_jacobian(w), np.column_stack(cols), rtol=1e-6,
+                               atol=1e-9)  # h·(rounding of the split viscous mean)
+    if fr.LINEAR:
+        np.testing.assert_allclose(fr.regressor(w) @ p, fr.torque(w), rtol=1e-14)
+    assert tuple(f.name for f in dataclasses.fields(fr)) == fr.PARAMS
+    assert FRICTION_MODELS[fr.kind] is type(fr)
+
+
+def test_friction_slope_at_rest_is_an_error_for_a_coulomb_term():
+    assert ViscousFriction(F_vl=3.0).slope(0.0) == 3.0
+    with pytest.raises(ProjectError, match="omega = 0"):
+        CoulombViscousFriction().slope(0.0)
 
 
 def test_stribeck_limits():
@@ -142,7 +176,7 @@ def test_stribeck_limits():
 
 
 @pytest.mark.parametrize("fr", [ViscousFriction(), CoulombViscousFriction(),
-                                AsymmetricFriction(offset=-1e-4), StribeckFriction()])
+                                AsymmetricFriction(F_vd_neg=2e-4, F_vs_neg=1e-3), StribeckFriction()])
 def test_friction_round_trip(fr):
     d = json.loads(json.dumps(fr.to_dict()))
     assert friction_from_dict(d) == fr

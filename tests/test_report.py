@@ -72,7 +72,8 @@ def _loop(L, Ld, *, name, specs, gains, cases=()):
 
 def make_artifacts(rng) -> dict:
     """A full artifact set (all five JSON files) with an evil experiment and column name."""
-    from sysid.friction import FrictionFit, PlateauTable
+    from sysid.friction import FrictionFit
+    from sysid.plateaus import PlateauTable
 
     s = control.tf("s")
     # ---- friction: synthetic plateaus around the Table 5.7 Coulomb/viscous values ---------

@@ -13,14 +13,8 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from sysid.errors import DataError, ProjectError
-from sysid.models import (
-    ECM,
-    CoulombViscousFriction,
-    CubicGearbox,
-    DriveModel,
-    StribeckFriction,
-    ViscousFriction,
-)
+from sysid.friction_models import CoulombViscousFriction, StribeckFriction, ViscousFriction
+from sysid.models import ECM, CubicGearbox, DriveModel
 from sysid.simulate import (
     CANONICAL_SIGNALS,
     Cascade,

@@ -37,7 +37,8 @@ import pytest
 from design.loops import SpeedSpec, evaluate_speed, speed_loops
 from design.plant import PIGains, speed_plant
 from sysid.errors import ProjectError
-from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.friction_models import CoulombViscousFriction
+from sysid.models import DriveModel
 from sysid.simulate import Cascade, Sensors, simulate_cascade
 
 OMEGA_STEP = 30.0           # rad/s, Fig. 5.12 / SpeedSpec.speed_step_rad_s

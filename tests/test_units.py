@@ -14,7 +14,7 @@ from jointlab.cli import main
 from jointlab.project import load_project
 from sysid.data import load_log
 from sysid.errors import ProjectError, UnitError
-from sysid.friction import plateaus_from_table
+from sysid.plateaus import plateaus_from_table
 from sysid.units import SPELLINGS, hint_problem, parse, scale_to_si, unit_hint
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "data.md"
