@@ -46,9 +46,10 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from sysid.data import Log  # noqa: E402
-from sysid.graybox import PARAMS, GrayboxFit, _record, drive_with  # noqa: E402
+from sysid.graybox import GrayboxFit, _record  # noqa: E402
 from sysid.models import DriveModel  # noqa: E402
 from sysid.simulate import Sensors, simulate_cascade  # noqa: E402
+from sysid.twomass import PARAMS, drive_with  # noqa: E402
 
 QUANTUM = 2 * math.pi / 4096
 SIGMA = QUANTUM / math.sqrt(12.0)

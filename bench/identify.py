@@ -60,9 +60,10 @@ from identify_peers import (  # noqa: E402
 
 from jointlab.synthetic import truth  # noqa: E402
 from sysid.data import Log  # noqa: E402
-from sysid.graybox import PARAMS, GrayboxFit  # noqa: E402
+from sysid.graybox import GrayboxFit  # noqa: E402
 from sysid.models import DriveModel  # noqa: E402
 from sysid.simulate import Sensors, simulate_cascade  # noqa: E402
+from sysid.twomass import PARAMS  # noqa: E402
 
 TOLERANCE = 1e-3  # "within 0.1 % of our cost"
 

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.integrate
 import scipy.optimize
 
-from sysid.graybox import _F_VS, drive_with
+from sysid.twomass import _F_VS, drive_with
 
 #: speed scale of the baseline's smoothed Coulomb friction tanh(ω/SMOOTH) (rad/s)
 SMOOTH_RAD_S = 0.01

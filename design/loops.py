@@ -15,12 +15,12 @@ Sampled-data models (exact at the sample instants for the linear plant):
 * **Computation delay**: ``delay_samples`` periods (default 1) between a measurement and the
   instant the new command is applied (``z^-d``).
 * **Discrete PI**: backward Euler ``C(z) = k + i T z/(z - 1)``, as
-  :class:`sysid.simulate.DiscretePI`.
+  :class:`sysid.firmware.DiscretePI`.
 * **Multirate**: the inner closed loop at 1 ms with its reference held for ``n = T_tau/T_omega``
   inner periods, sampled every ``n``-th instant, is the LTI system
   ``(Phi^n, sum_j Phi^j Gamma, C, D)`` (exact lifting of a held input).
 * **Torque estimate**: the firmware's ECM is ``ECM(s)`` by Tustin at ``T_tau`` on the sampled
-  torsion (:class:`sysid.simulate.DiscreteECM`).
+  torsion (:class:`sysid.firmware.DiscreteECM`).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ from design.stability import (
 from sysid.errors import DataError, ProjectError
 from sysid.models import ECM, DriveModel
 from sysid.serial import plain
-from sysid.simulate import zoh
+from sysid.discrete import zoh
 
 __all__ = [
     "SpeedSpec",

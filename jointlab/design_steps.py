@@ -208,7 +208,7 @@ def design(project, *, identified, progress=_quiet, identified_from: str | None 
     comparison = None
     if model.model != "rigid":
         from design.bio.impedance import impedance_comparison
-        from sysid.simulate import Cascade
+        from sysid.firmware import Cascade
 
         progress("design: bio-inspired against PD impedance (Fig. 5.14)")
         comparison = impedance_comparison(

@@ -30,14 +30,8 @@ import pandas as pd
 
 from jointlab.artifacts import write_text
 from sysid.models import CubicGearbox, DriveModel
-from sysid.simulate import (
-    Cascade,
-    Environment,
-    Sensors,
-    simulate,
-    simulate_cascade,
-    step_sequence,
-)
+from sysid.firmware import Cascade
+from sysid.simulate import Environment, Sensors, simulate, simulate_cascade, step_sequence
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO_ROOT / "datasets" / "thesis_drive"

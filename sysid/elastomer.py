@@ -33,11 +33,12 @@ Method (:class:`ElastomerFit`):
 * **Excited band.** From the records: the frequencies where the torsion's periodogram (Hann
   window, mean removed) is above ``band_threshold`` (1 %) of its peak, the lowest two bins
   excluded; the band is the span over all records (:func:`excited_band`).
-* **Firmware.** :func:`discrete_ecm`: ``ECM(s)`` by Tustin at the torque-loop period (4 ms, Table
-  5.8, or ``design.torque.sample_time_s``), coefficients highest power first, its largest relative
-  frequency-response error against the continuous model over the excited band and up to a tenth
-  of the Nyquist frequency, and the agreement with the simulator's estimator
-  :class:`sysid.simulate.DiscreteECM`.
+* **Firmware.** :func:`ecm_discretisation_check`: the firmware's estimator
+  :class:`sysid.firmware.DiscreteECM` (``ECM(s)`` by Tustin at the torque-loop period, 4 ms,
+  Table 5.8, or ``design.torque.sample_time_s``), its coefficients highest power first, its
+  largest relative frequency-response error against the continuous model over the excited band
+  and up to a tenth of the Nyquist frequency, and the agreement of its state-space recursion
+  with its transfer function.
 
 ``FitResult.cost`` is the mean squared torque error ``(1/n) Σ ε²`` (N²·m²) over all records.
 """
@@ -56,8 +57,10 @@ import scipy.optimize
 import scipy.signal
 
 from sysid.data import Log
+from sysid.discrete import foh, foh_block
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
+from sysid.firmware import DiscreteECM
 from sysid.models import ECM
 from sysid.results import (
     FitResult,
@@ -66,11 +69,11 @@ from sysid.results import (
     fit_percent,
     identifiability,
     newey_west_covariance,
-    plain,
 )
+from sysid.serial import Record, plain
 
-__all__ = ["ElastomerFit", "DiscreteECMResult", "PARAMS", "UNITS", "simulate_ecm",
-           "excited_band", "discrete_ecm", "frequency_response_band", "torsion_of"]
+__all__ = ["ElastomerFit", "ECMDiscretisationCheck", "PARAMS", "UNITS", "simulate_ecm",
+           "excited_band", "ecm_discretisation_check", "frequency_response_band", "torsion_of"]
 
 PARAMS = ("k1", "k2", "k3", "d1", "d2")
 #: sign constraints of the ECM (eq. 5.1): springs and dampers are positive
@@ -140,24 +143,6 @@ def _abcd_derivatives(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.nd
     return out
 
 
-def _foh_block(A: np.ndarray, B: np.ndarray, dt: float, *, hold: float = 1.0) -> np.ndarray:
-    """``[[A, B, 0], [0, 0, hold], [0, 0, 0]]·dt`` (``hold = 0`` for a derivative block)."""
-    n = A.shape[0]
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = A
-    M[:n, n] = B
-    M[n, n + 1] = hold
-    return M * dt
-
-
-def _foh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Φ, Γ1, Γ2): ``x_{k+1} = Φ x_k + Γ1 u_k + Γ2 (u_{k+1} − u_k)`` for a torsion linear
-    between samples (exact)."""
-    n = A.shape[0]
-    E = scipy.linalg.expm(_foh_block(A, B, dt))
-    return E[:n, :n], E[:n, n], E[:n, n + 1] / dt
-
-
 class _Modal:
     """Runs ``x_{k+1} = Φ x_k + w_k`` for a diagonalisable Φ as first-order filters."""
 
@@ -205,7 +190,7 @@ def simulate_ecm(ecm: ECM, theta_s: np.ndarray, dt: float, *,
 
 def _simulate(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray) -> np.ndarray:
     A, B, C, D = _abcd(p)
-    Phi, G1, G2 = _foh(A, B, dt)
+    Phi, G1, G2 = foh(A, B, dt)
     w = np.outer(u[:-1], G1 - G2) + np.outer(u[1:], G2)
     x = _Modal(Phi).run(w, x0)
     return x @ C + D * u
@@ -215,7 +200,7 @@ def _sim_and_sens(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(y, ∂y/∂ln p (n×5), ∂y/∂x0 (n×2)) of the FOH model (exact derivatives)."""
     A, B, C, D = _abcd(p)
-    M = _foh_block(A, B, dt)
+    M = foh_block(A, B, dt)
     E = scipy.linalg.expm(M)
     Phi, G1, G2 = E[:2, :2], E[:2, 2], E[:2, 3] / dt
     modal = _Modal(Phi)
@@ -224,7 +209,7 @@ def _sim_and_sens(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray
     y = x @ C + D * u
     jac = np.empty((u.size, 5))
     for i, (dA, dB, dC, dD) in enumerate(_abcd_derivatives(p)):
-        dM = _foh_block(dA, dB, dt, hold=0.0)
+        dM = foh_block(dA, dB, dt, hold=0.0)
         dE = scipy.linalg.expm_frechet(M, dM, compute_expm=False)
         dPhi, dG1, dG2 = dE[:2, :2], dE[:2, 2], dE[:2, 3] / dt
         ws = x[:-1] @ dPhi.T + np.outer(u[:-1], dG1 - dG2) + np.outer(u[1:], dG2)
@@ -299,15 +284,17 @@ def excited_band(logs: Sequence[Log], *, threshold: float = 0.01) -> tuple[float
 
 
 @dataclass(frozen=True)
-class DiscreteECMResult:
-    """The firmware ECM: Tustin discretisation of ``ECM(s)`` at the torque-loop period.
+class ECMDiscretisationCheck(Record):
+    """How well the firmware's estimator :class:`sysid.firmware.DiscreteECM` (Tustin at the
+    torque-loop period) reproduces the fitted ``ECM(s)``.
 
-    ``num``/``den``: coefficients in z, highest power first, ``den[0] = 1``. ``max_relative_error``
-    is ``max |ECM_d(e^{jωT}) − ECM(jω)| / |ECM(jω)|`` over ``band_rad_s`` (the band the records
-    excite); ``max_relative_error_to_omega`` the same from 0 up to ``omega_check_rad_s`` (a tenth of
-    the Nyquist frequency π/T). ``estimator_coefficient_difference``: largest absolute difference
-    of the normalised coefficients against :class:`sysid.simulate.DiscreteECM` (the simulator's
-    firmware estimator).
+    ``num``/``den``: the estimator's transfer function in z, highest power first,
+    ``den[0] = 1``. ``max_relative_error`` is ``max |ECM_d(e^{jωT}) − ECM(jω)| / |ECM(jω)|`` over
+    ``band_rad_s`` (the band the records excite); ``max_relative_error_to_omega`` the same from 0
+    up to ``omega_check_rad_s`` (a tenth of the Nyquist frequency π/T).
+    ``estimator_coefficient_difference``: largest absolute difference of the normalised
+    coefficients of the estimator's state-space recursion (what ``DiscreteECM.step`` runs)
+    against its transfer function.
     """
 
     num: tuple[float, ...]
@@ -320,15 +307,6 @@ class DiscreteECMResult:
     max_relative_error_to_omega: float
     estimator_coefficient_difference: float
 
-    def to_dict(self) -> dict:
-        return plain({"num": list(self.num), "den": list(self.den), "dt": self.dt,
-                      "method": self.method, "band_rad_s": list(self.band_rad_s),
-                      "max_relative_error": self.max_relative_error,
-                      "omega_check_rad_s": self.omega_check_rad_s,
-                      "max_relative_error_to_omega": self.max_relative_error_to_omega,
-                      "estimator_coefficient_difference":
-                          self.estimator_coefficient_difference})
-
 
 def _rel_error(ecm: ECM, num: np.ndarray, den: np.ndarray, dt: float, omega: np.ndarray
                ) -> float:
@@ -338,33 +316,33 @@ def _rel_error(ecm: ECM, num: np.ndarray, den: np.ndarray, dt: float, omega: np.
     return float(np.max(np.abs(Gd - G) / np.abs(G)))
 
 
-def discrete_ecm(ecm: ECM, *, dt: float, band_rad_s: tuple[float, float]) -> DiscreteECMResult:
-    """Tustin ``ECM(z)`` at ``dt`` with its frequency-response error (see
-    :class:`DiscreteECMResult`)."""
-    from sysid.simulate import DiscreteECM
+def _coefficients(sys: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    return num / den[0], den / den[0]
 
+
+def ecm_discretisation_check(ecm: ECM, *, dt: float, band_rad_s: tuple[float, float]
+                             ) -> ECMDiscretisationCheck:
+    """The discretisation error of the firmware's :class:`~sysid.firmware.DiscreteECM` for
+    ``ecm`` at ``dt`` (see :class:`ECMDiscretisationCheck`)."""
     if not (dt > 0 and math.isfinite(dt)):
         raise DataError(f"the torque-loop sample time must be positive, got {dt!r}")
-    sysd = control.sample_system(ecm.tf(), dt, method="tustin")
-    num = np.atleast_1d(np.squeeze(sysd.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(sysd.den[0][0])).astype(float)
-    num, den = num / den[0], den / den[0]
+    estimator = DiscreteECM(ecm, dt=dt)
+    num, den = _coefficients(estimator.tf())
+    sn, sd = _coefficients(control.ss2tf(estimator.state_space()))
+    diff = float(max(np.max(np.abs(sn - num)), np.max(np.abs(sd - den))))
     nyq = math.pi / dt
     lo, hi = band_rad_s
     band_grid = np.geomspace(lo, min(hi, 0.999 * nyq), 400)
     w_check = 0.1 * nyq
     check_grid = np.linspace(w_check / 2000, w_check, 2000)
-    est = DiscreteECM(ecm, dt=dt).tf()
-    en = np.atleast_1d(np.squeeze(est.num[0][0])).astype(float)
-    ed = np.atleast_1d(np.squeeze(est.den[0][0])).astype(float)
-    diff = float(max(np.max(np.abs(en / ed[0] - num)), np.max(np.abs(ed / ed[0] - den))))
-    return DiscreteECMResult(num=tuple(num.tolist()), den=tuple(den.tolist()), dt=float(dt),
-                             method="tustin", band_rad_s=(float(lo), float(hi)),
-                             max_relative_error=_rel_error(ecm, num, den, dt, band_grid),
-                             omega_check_rad_s=w_check,
-                             max_relative_error_to_omega=_rel_error(ecm, num, den, dt,
-                                                                    check_grid),
-                             estimator_coefficient_difference=diff)
+    return ECMDiscretisationCheck(
+        num=tuple(num.tolist()), den=tuple(den.tolist()), dt=float(dt), method="tustin",
+        band_rad_s=(float(lo), float(hi)),
+        max_relative_error=_rel_error(ecm, num, den, dt, band_grid), omega_check_rad_s=w_check,
+        max_relative_error_to_omega=_rel_error(ecm, num, den, dt, check_grid),
+        estimator_coefficient_difference=diff)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -405,7 +383,7 @@ class ElastomerFit(Estimator):
     ``max_nfev``.
 
     Learned: ``result_`` (FitResult, model ``"ecm"``), ``ecm_`` (:class:`ECM`), ``band_rad_s_``,
-    ``discrete_`` (:class:`DiscreteECMResult`), ``covariance_log_`` (5×5, ln-parameters),
+    ``discrete_`` (:class:`ECMDiscretisationCheck`), ``covariance_log_`` (5×5, ln-parameters),
     ``x0_`` (estimated initial deflections per record).
     """
 
@@ -574,7 +552,7 @@ class ElastomerFit(Estimator):
         fr = frequency_response_band(ecm, cov_log, omega)
         band_grid = np.geomspace(lo, hi, 100)
         fr_band = frequency_response_band(ecm, cov_log, band_grid)
-        disc = discrete_ecm(ecm, dt=self.torque_sample_time, band_rad_s=band)
+        disc = ecm_discretisation_check(ecm, dt=self.torque_sample_time, band_rad_s=band)
         status = "converged" if sol.status > 0 else f"stopped: {sol.message}"
         extra = plain({
             "fit_percent_per_record": per_record,

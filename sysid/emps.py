@@ -21,6 +21,15 @@ off`` and MaxStep Ts/10 chatters around q̇ = 0 instead, which averages to the s
 but leaves O(1e-4 m/s) velocity ripple and acceleration spikes at rest; the difference shows mostly
 in the acceleration error.
 
+Why not the simulator core. The twin, the gray-box model and the design step the exact ZOH map
+of a linear plant with the non-linear friction held over a step (:mod:`sysid.discrete`). This
+loop cannot: the Coulomb term switches *inside* a sample period (the zero crossing of q̇ is
+located exactly and the motion continues on the other branch), and the benchmark's "sign"
+variant reproduces Simulink's RK4-like chattering with sub-steps. Holding the friction over a
+step, as the core does, changes the published error figures. The friction itself is the
+:mod:`sysid.friction_models` class of the identified model (its per-direction branches and
+stick band), so the equations are shared.
+
 Comparison (as ``Simulation_EMPS.m``): the simulated q, q̇, q̈ and force gτ·vir_s at the samples,
 from sample ``n_border`` (1-based) on, against the *processed* measurements: q_f (Butterworth
 100 Hz, filtfilt), q̇_f and q̈_f (diffcent of q_f) and the measured force gτ·vir (unfiltered);
@@ -37,6 +46,7 @@ import numpy as np
 
 from sysid.data import Log
 from sysid.errors import DataError
+from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
 from sysid.idim import process_axis
 from sysid.results import FitResult
 from sysid.serial import plain
@@ -111,14 +121,14 @@ class EMPSSimulation:
 
 
 @dataclass(frozen=True)
-class _Friction:
-    """Friction F_vd±·q̇ + F_vs±·sign(q̇) + offset, by direction of motion."""
+class _Axis:
+    """The rigid axis M q̈ = F − τ_f(q̇) − offset with a friction model of
+    :mod:`sysid.friction_models` (Coulomb-viscous or its asymmetric form: per direction of
+    motion a viscous coefficient and a Coulomb level, :meth:`branch`; static friction holds the
+    net force within ``stick_band()``)."""
 
     mass: float
-    fv_pos: float
-    fc_pos: float
-    fv_neg: float
-    fc_neg: float
+    friction: CoulombViscousFriction | AsymmetricFriction
     offset: float
 
     def accel(self, v: float, force: float) -> float:
@@ -126,7 +136,7 @@ class _Friction:
         s = self.direction(v, force)
         if s == 0:
             return 0.0
-        fv, fc = (self.fv_pos, self.fc_pos) if s > 0 else (self.fv_neg, self.fc_neg)
+        fv, fc = self.friction.branch(s)
         return (force - self.offset - fc * s - fv * v) / self.mass
 
     def direction(self, v: float, force: float) -> int:
@@ -135,18 +145,21 @@ class _Friction:
         if v < 0:
             return -1
         net = force - self.offset
-        if net > self.fc_pos:
+        lo, hi = self.friction.stick_band()
+        if net > hi:
             return 1
-        if net < -self.fc_neg:
+        if net < lo:
             return -1
         return 0
 
     def accel_sign(self, v: float, force: float) -> float:
         """q̈ with plain sign(q̇), sign(0) = 0 (no stiction logic)."""
         if v > 0:
-            return (force - self.offset - self.fc_pos - self.fv_pos * v) / self.mass
+            fv, fc = self.friction.branch(1)
+            return (force - self.offset - fc - fv * v) / self.mass
         if v < 0:
-            return (force - self.offset + self.fc_neg - self.fv_neg * v) / self.mass
+            fv, fc = self.friction.branch(-1)
+            return (force - self.offset + fc - fv * v) / self.mass
         return (force - self.offset) / self.mass
 
     def rk4(self, q: float, v: float, force: float, h: float, steps: int
@@ -172,7 +185,7 @@ class _Friction:
             s = self.direction(v, force)
             if s == 0:
                 return q, 0.0
-            fv, fc = (self.fv_pos, self.fc_pos) if s > 0 else (self.fv_neg, self.fc_neg)
+            fv, fc = self.friction.branch(s)
             drive = force - self.offset - fc * s  # M q̈ = drive − fv·q̇
             if fv > 0.0:
                 lam = fv / self.mass
@@ -196,7 +209,7 @@ class _Friction:
         return q, v
 
 
-def _friction_from(params) -> tuple[_Friction, dict[str, float]]:
+def _axis_from(params) -> tuple[_Axis, dict[str, float]]:
     if isinstance(params, FitResult):
         values = params.values
     elif isinstance(params, Mapping):
@@ -204,28 +217,25 @@ def _friction_from(params) -> tuple[_Friction, dict[str, float]]:
     else:
         raise DataError("simulate_emps: params must be a FitResult from IDIMFit or a mapping of "
                         f"parameter values, got {type(params).__name__}")
-    sym = ("inertia", "F_vd", "F_vs", "offset")
-    asym = ("inertia", "F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg")
+    sym = ("inertia", *CoulombViscousFriction.PARAMS, "offset")
+    asym = ("inertia", *AsymmetricFriction.PARAMS)
     if all(k in values for k in sym):
-        fr = _Friction(values["inertia"], values["F_vd"], values["F_vs"], values["F_vd"],
-                       values["F_vs"], values["offset"])
-        used = {k: values[k] for k in sym}
+        cls, used = CoulombViscousFriction, {k: values[k] for k in sym}
     elif all(k in values for k in asym):
-        fr = _Friction(values["inertia"], values["F_vd_pos"], values["F_vs_pos"],
-                       values["F_vd_neg"], values["F_vs_neg"], values.get("offset", 0.0))
-        used = {k: values[k] for k in asym}
-        used["offset"] = fr.offset
+        cls, used = AsymmetricFriction, {k: values[k] for k in asym}
+        used["offset"] = values.get("offset", 0.0)
     else:
         raise DataError("simulate_emps: params need inertia, F_vd, F_vs, offset (or the "
                         "asymmetric inertia, F_vd_pos, F_vs_pos, F_vd_neg, F_vs_neg); got "
                         f"{', '.join(values) or 'none'}")
     if not all(math.isfinite(v) for v in used.values()):
         raise DataError(f"simulate_emps: non-finite parameter values {used}")
-    if fr.mass <= 0:
-        raise DataError(f"simulate_emps: inertia must be positive, got {fr.mass}")
-    if min(fr.fv_pos, fr.fv_neg) < 0 or min(fr.fc_pos, fr.fc_neg) < 0:
+    if used["inertia"] <= 0:
+        raise DataError(f"simulate_emps: inertia must be positive, got {used['inertia']}")
+    if min(used[k] for k in cls.PARAMS) < 0:
         raise DataError(f"simulate_emps: friction coefficients must be non-negative, got {used}")
-    return fr, used
+    friction = cls(**{k: used[k] for k in cls.PARAMS})
+    return _Axis(used["inertia"], friction, used["offset"]), used
 
 
 def _as_signal(values, n: int, what: str) -> np.ndarray:
@@ -283,7 +293,7 @@ def simulate_emps(params, log: Log, *, q_ref: Sequence[float] | np.ndarray | Non
     ``n_border``, ``cutoff_hz`` and ``butter_order`` define the processed measurements the errors
     are computed against.
     """
-    fr, used = _friction_from(params)
+    fr, used = _axis_from(params)
     n = log.n_samples
     if q_ref is None:
         raise DataError(f"{log.source}: simulate_emps needs the position reference q_ref "

@@ -40,6 +40,7 @@ import numpy as np
 from sysid.data import Log
 from sysid.errors import DataError
 from sysid.estimator import Estimator, check_is_fitted
+from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
 from sysid.results import FitResult, Param, fit_percent, identifiability
 from sysid.serial import plain
 from sysid.signal import butter_filtfilt, decimate_matlab, diffcent
@@ -124,13 +125,11 @@ def process_axis(log: Log, *, cutoff_hz: float = 100.0, butter_order: int = 4,
 
 def regressor(model: str, ddq: np.ndarray, dq: np.ndarray) -> np.ndarray:
     """The full-rate observation matrix Φ of ``model`` (columns in :data:`MODELS` order)."""
-    s = np.sign(dq)
+    # the friction columns are the friction model's own regressor (sysid.friction_models)
     if model == "coulomb_viscous":
-        return np.column_stack([ddq, dq, s, np.ones_like(dq)])
+        return np.column_stack([ddq, CoulombViscousFriction.regressor(dq), np.ones_like(dq)])
     if model == "coulomb_viscous_asym":
-        o_plus = (1.0 + s) / 2.0
-        o_minus = (1.0 - s) / 2.0
-        return np.column_stack([ddq, dq * o_plus, s * o_plus, dq * o_minus, s * o_minus])
+        return np.column_stack([ddq, AsymmetricFriction.regressor(dq)])
     raise DataError(f"unknown IDIM model {model!r}; known models: {', '.join(MODELS)}")
 
 

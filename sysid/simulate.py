@@ -6,7 +6,7 @@ circuit) is discretised *exactly* at the base step ``dt`` (zero-order hold, matr
 of the augmented matrix). Everything non-linear is an input held over one step:
 
 * the non-viscous motor friction (Coulomb / Stribeck / asymmetric part), with a stick-slip rule
-  that makes the motor stop exactly instead of chattering (see :func:`_friction_step`);
+  that makes the motor stop exactly instead of chattering (:func:`sysid.discrete.held_friction`);
 * the cubic part of a cubic gearbox (tangent linearisation: the discretisation is recomputed,
   and cached, for the tangent stiffness on a 0.1 % grid, and the remainder is held);
 * gravity of a lever with a mass, ``m g l sin(theta_l)``, and the user's external torque.
@@ -34,33 +34,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import scipy.linalg
-import scipy.signal
 
+from sysid.discrete import held_friction, zoh
 from sysid.errors import DataError, ProjectError
-from sysid.models import ECM, CoulombViscousFriction, CubicGearbox, DriveModel, _Friction
+from sysid.firmware import Cascade, CascadeFirmware, Measurements
+from sysid.models import CubicGearbox, DriveModel
 
 __all__ = [
     "Sensors",
     "Environment",
-    "Cascade",
-    "Measurements",
-    "DiscretePI",
-    "DiscreteECM",
-    "PDPositionLaw",
     "SimResult",
     "DiscretePlant",
     "simulate",
     "simulate_cascade",
     "step_sequence",
-    "zoh",
     "CANONICAL_SIGNALS",
-    "SPEED_OUTPUTS",
 ]
 
 CANONICAL_SIGNALS = ("t", "theta_m", "omega_m", "omega_m_ref", "tau_m", "i_m", "u", "theta_g",
@@ -69,9 +62,6 @@ EXTRA_SIGNALS = ("omega_l", "tau_hat", "tau_ext", "theta_l_ref", "theta_m_true",
                  "theta_s_true", "theta_l_true", "i_m_true", "tau_m_true")
 
 Profile = float | Sequence[float] | np.ndarray | Callable[[Any], Any] | None
-
-#: what the speed PI of eq. (5.10) may output (:attr:`Cascade.speed_output`)
-SPEED_OUTPUTS = ("torque", "duty")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -171,182 +161,6 @@ class Environment:
                          else float(getattr(self, f.name))) for f in fields(self)}
 
 
-def _table_5_6_friction() -> CoulombViscousFriction:
-    return CoulombViscousFriction.table_5_6()
-
-
-@dataclass(frozen=True)
-class Cascade:
-    """Cascade controller settings (Section 5.3, Table 5.8).
-
-    Speed PI ``C_ω = k_omega + i_omega/s`` (eq. 5.10) outputs a motor torque (N·m per rad/s);
-    torque PI ``C_τ = k_tau + i_tau/s`` (eq. 5.11) outputs the motor speed reference (rad/s per
-    N·m); position PD ``tau_des = k_p e_p - d_p omega_l`` (eq. 5.12; k_p = 10, d_p = 0.1 as in
-    Section 5.4.1). Loop periods 1/4/6 ms; ``tau_des_max`` = 8 N·m; ``omega_ref_max`` = the
-    catalogue's 700 rad/s; ``tau_m_max`` defaults to the motor's ``k_t i_max``.
-    ``friction_ff`` is the controller's friction model for the feed-forward (Section 5.3.1 uses
-    the Section 5.2.2 fit, Table 5.6); ``None`` switches the feed-forward off. ``ecm`` is the
-    controller's coupling model (default: the plant's).
-
-    ``speed_output`` says what the speed PI of eq. (5.10) outputs (docs/drive_model.md,
-    "What the speed PI outputs"):
-
-    * ``"torque"`` (default, the twin's historical reading): a motor torque command in N·m,
-      ``tau_cmd = C_ω(z) e_ω + S_v,ff`` saturated to ``tau_m_max``; applied by an ideal current
-      loop or, with ``simulate_cascade(actuation="duty")``, converted to the back-EMF
-      compensated duty ``(R tau_cmd/k_t + k_e ω̂)/V``. Table 5.8's k_omega is then N·m per rad/s.
-    * ``"duty"`` (the design stage's reading, :class:`design.plant.PlantOptions` default, the
-      only one for which the thesis's ``1/G_ω(0) ≈ -60 dB`` holds): the PI output *is* the duty
-      cycle, ``u = C_ω(z) e_ω + R S_v,ff/(k_t V)`` clipped to [-1, 1] with the PI's clamping
-      anti-windup at 1; the friction feed-forward torque ``S_v,ff = F_vd ω̂ + F_vs sign ω̂`` is
-      converted to the duty that produces it at standstill of the current (``R τ/(k_t V)``), no
-      back-EMF compensation is added (the PI integral supplies ``k_e ω/V``). Table 5.8's
-      k_omega is then duty per rad/s. The motor electrics are simulated (this implies duty
-      actuation) and ``tau_m_max`` is not used: the only limit is ``|u| <= 1``, as in the
-      design stage's LTI model (the current is not limited to ``i_max``).
-    """
-
-    k_omega: float = 0.00312
-    i_omega: float = 0.312
-    k_tau: float = 10.0
-    i_tau: float = 300.0
-    k_p: float = 10.0
-    d_p: float = 0.1
-    dt_speed: float = 1e-3
-    dt_torque: float = 4e-3
-    dt_position: float = 6e-3
-    tau_des_max: float = 8.0
-    omega_ref_max: float = 700.0
-    tau_m_max: float | None = None
-    friction_ff: _Friction | None = field(default_factory=_table_5_6_friction)
-    ecm: ECM | None = None
-    speed_output: str = "torque"
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.speed_output, str) or self.speed_output not in SPEED_OUTPUTS:
-            raise ProjectError(f"Cascade: speed_output must be one of {', '.join(SPEED_OUTPUTS)} "
-                               f"(what the speed PI of eq. 5.10 outputs: a motor torque or the "
-                               f"duty cycle), got {self.speed_output!r}")
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("friction_ff", "ecm", "speed_output") or v is None:
-                continue
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ProjectError(f"Cascade: {f.name!r} must be finite and >= 0, got {v!r}")
-        for name in ("dt_speed", "dt_torque", "dt_position"):
-            if getattr(self, name) <= 0:
-                raise ProjectError(f"Cascade: {name!r} must be positive")
-
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, str):
-                out[f.name] = v
-                continue
-            out[f.name] = v.to_dict() if hasattr(v, "to_dict") else (None if v is None
-                                                                     else float(v))
-        return out
-
-
-@dataclass(frozen=True, slots=True)
-class Measurements:
-    """What an outer law sees at its sample instant (all from sensors, SI units).
-
-    ``omega_l`` is the backward difference of the output encoder over the outer-loop period;
-    ``tau_hat`` the latest ECM torque estimate (torque loop).
-    """
-
-    t: float
-    theta_m: float
-    omega_m: float
-    theta_s: float
-    theta_l: float
-    omega_l: float
-    tau_hat: float
-
-
-# ---------------------------------------------------------------------------------------------
-# small reusable controller pieces
-# ---------------------------------------------------------------------------------------------
-
-class DiscretePI:
-    """Discrete PI with clamping anti-windup: ``C(z) = kp + ki T z/(z - 1)`` (backward Euler).
-
-    ``u_k = kp e_k + I_k + ff_k`` with ``I_k = I_{k-1} + ki T e_k``; when ``u_k`` exceeds
-    ``±limit`` the output is clipped and the integrator keeps its previous value if the error
-    would drive it further into saturation (conditional integration).
-    """
-
-    def __init__(self, *, kp: float, ki: float, dt: float, limit: float = math.inf) -> None:
-        self.kp, self.ki, self.dt, self.limit = float(kp), float(ki), float(dt), float(limit)
-        self.integral = 0.0
-        self.saturated = False
-
-    def reset(self, integral: float = 0.0) -> None:
-        self.integral = float(integral)
-        self.saturated = False
-
-    def step(self, error: float, feedforward: float = 0.0) -> float:
-        i_new = self.integral + self.ki * self.dt * error
-        v = self.kp * error + i_new + feedforward
-        self.saturated = False
-        if v > self.limit:
-            v, self.saturated = self.limit, True
-            if error > 0:
-                i_new = self.integral
-        elif v < -self.limit:
-            v, self.saturated = -self.limit, True
-            if error < 0:
-                i_new = self.integral
-        self.integral = i_new
-        return v
-
-    def tf(self):
-        """The unsaturated controller as a python-control discrete TransferFunction."""
-        import control
-        T = self.dt
-        return control.tf([self.kp + self.ki * T, -self.kp], [1.0, -1.0], T)
-
-
-class DiscreteECM:
-    """The ECM torque estimator of the microcontroller: ``ECM(s)`` discretised (Tustin default).
-
-    ``step(theta_s)`` returns ``tau_hat`` for the torsion sample and advances the state.
-    """
-
-    def __init__(self, ecm: ECM, *, dt: float, method: str = "bilinear") -> None:
-        A, B, C, D = ecm.matrices()
-        Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method=method)
-        self.ecm, self.dt, self.method = ecm, float(dt), method
-        self.Ad, self.Bd, self.Cd, self.Dd = Ad, Bd[:, 0], Cd[0], float(Dd[0, 0])
-        self.x = np.zeros(2)
-
-    def reset(self, theta_s: float = 0.0) -> None:
-        """Start at rest under a constant torsion (the estimate then equals ECM(0)*theta_s)."""
-        self.x = np.linalg.solve(np.eye(2) - self.Ad, self.Bd * theta_s)
-
-    def step(self, theta_s: float) -> float:
-        y = float(self.Cd @ self.x) + self.Dd * theta_s
-        self.x = self.Ad @ self.x + self.Bd * theta_s
-        return y
-
-    def tf(self):
-        import control
-        return control.sample_system(self.ecm.tf(), self.dt, method="tustin"
-                                     if self.method == "bilinear" else self.method)
-
-
-class PDPositionLaw:
-    """Position PD of eq. (5.12): ``tau_des = k_p (theta_ref(t) - theta_l) - d_p omega_l``."""
-
-    def __init__(self, *, k_p: float, d_p: float, theta_ref: Callable[[float], float]) -> None:
-        self.k_p, self.d_p, self.theta_ref = float(k_p), float(d_p), theta_ref
-
-    def __call__(self, t: float, meas: Measurements) -> float:
-        return self.k_p * (self.theta_ref(t) - meas.theta_l) - self.d_p * meas.omega_l
-
-
 def step_sequence(levels: Sequence[float], *, step_duration: float) -> Callable[[Any], Any]:
     """Piecewise constant profile: ``levels[j]`` on ``[j T, (j+1) T)``, last level held.
 
@@ -440,15 +254,6 @@ class SimResult:
 # the discretised plant
 # ---------------------------------------------------------------------------------------------
 
-def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Φ, Γ], [0, I]]."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
-    return E[:n, :n], E[:n, n:]
-
-
 class DiscretePlant:
     """The drive's linear part discretised exactly at ``dt``, with the held non-linear inputs.
 
@@ -492,29 +297,6 @@ class DiscretePlant:
         Phi, Gamma, k_q, c_tau, d_tau = self._cache[key]
         remainder = float(gb.torque(torsion)) - k_q * torsion
         return Phi, Gamma, remainder, c_tau, d_tau
-
-
-def _friction_step(friction: _Friction, omega: float, a: float, b: float
-                   ) -> tuple[float, bool]:
-    """Non-viscous motor friction to hold over the next step (stick-slip without chatter).
-
-    ``a`` is the motor speed at the end of the step with zero friction input and ``b < 0`` its
-    sensitivity to the friction input. If the motor slides and keeps its direction with kinetic
-    friction, that friction is used; otherwise the friction that stops the motor exactly at the
-    end of the step is used if static friction can supply it (stick), else the motor breaks away
-    in the direction it is pushed, with the kinetic friction of that direction. Returns the
-    friction and whether the motor sticks (ends the step at rest).
-    """
-    if omega != 0.0:
-        f = float(friction.sliding(omega))
-        if (a + b * f) * omega > 0.0:
-            return f, False
-    f_stick = -a / b
-    lo, hi = friction.stick_band()
-    if lo <= f_stick <= hi and hi > lo:
-        return f_stick, True
-    direction = 1.0 if f_stick > hi else -1.0
-    return float(friction.sliding(direction * 1e-300)), False
 
 
 def _profile(value: Profile, t: np.ndarray, name: str) -> np.ndarray | None:
@@ -638,7 +420,7 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
             g_f = Gamma[:, 2]
         w[2] = 0.0
         x_pred = Phi @ x + Gamma @ w
-        f, stuck = _friction_step(friction, float(x[iw]), float(x_pred[iw]), float(g_f[iw]))
+        f, stuck = held_friction(friction, float(x[iw]), float(x_pred[iw]), float(g_f[iw]))
         w[2] = f
         # record (true values at t_k, inputs held over [t_k, t_k + dt))
         i_true = float(x[i_i]) if electrics else act / motor.k_t
@@ -709,14 +491,6 @@ def _check_load(environment: Environment, tau_l: Profile) -> None:
                            f"output (clamp={environment.clamp!r}); remove tau_l or the clamp")
 
 
-def _every(period: float, dt: float, name: str) -> int:
-    m = period / dt
-    if abs(m - round(m)) > 1e-9 * max(1.0, m) or round(m) < 1:
-        raise ProjectError(f"simulate_cascade: {name} = {period} s is not an integer multiple "
-                           f"of the base step dt = {dt} s")
-    return int(round(m))
-
-
 def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile = None,
                      tau_des: Profile = None, theta_ref: Profile = None,
                      law: Callable[[float, Measurements], float] | None = None,
@@ -761,81 +535,12 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
     _check_load(environment, tau_l)
     dt = cascade.dt_speed if dt is None else float(dt)
     t = _time_grid(duration, dt)
-    n_speed = _every(cascade.dt_speed, dt, "dt_speed")
-    n_torque = _every(cascade.dt_torque, dt, "dt_torque")
-    n_pos = _every(cascade.dt_position, dt, "dt_position")
-    motor = model.motor
-    tau_m_max = motor.tau_max if cascade.tau_m_max is None else cascade.tau_m_max
-    speed_pi = DiscretePI(kp=cascade.k_omega, ki=cascade.i_omega, dt=cascade.dt_speed,
-                          limit=1.0 if duty_pi else tau_m_max)
-    # speed_output="duty": the feed-forward torque S_v,ff as the duty R tau/(k_t V)
-    ff_scale = motor.R / (motor.k_t * motor.V_supply) if duty_pi else 1.0
-    torque_pi = DiscretePI(kp=cascade.k_tau, ki=cascade.i_tau, dt=cascade.dt_torque,
-                           limit=cascade.omega_ref_max)
-    ecm_hat = DiscreteECM(cascade.ecm or model.ecm, dt=cascade.dt_torque)
-    ff = cascade.friction_ff
     mode = given[0]
-    w_ref = _profile(omega_ref, t, "omega_ref")
-    tau_ref = _profile(tau_des, t, "tau_des")
-    th_ref = _profile(theta_ref, t, "theta_ref")
-    if th_ref is not None:
-        law = PDPositionLaw(k_p=cascade.k_p, d_p=cascade.d_p,
-                            theta_ref=lambda tk: float(th_ref[min(int(round(tk / dt)),
-                                                                  th_ref.size - 1)]))
     electrics = actuation == "duty"
-    V = motor.V_supply
-    tmax = cascade.tau_des_max
-    st = {"tau_hat": 0.0, "tau_des": 0.0, "omega_ref": 0.0, "tau_cmd": 0.0, "u": 0.0,
-          "th_l_prev": None, "om_l": 0.0, "th_m_prev": None, "om_m": 0.0}
-    ecm_started = [False]
-
-    def controller(k, tk, meas, x):
-        th_m, om_m, th_s, th_l = meas
-        rec: dict[str, float] = {}
-        if mode != "omega_ref":
-            if k % n_torque == 0:
-                if not ecm_started[0]:
-                    ecm_hat.reset(th_s)
-                    ecm_started[0] = True
-                st["tau_hat"] = ecm_hat.step(th_s)
-            if law is not None and k % n_pos == 0:
-                prev = st["th_l_prev"]
-                st["om_l"] = 0.0 if prev is None else (th_l - prev) / (n_pos * dt)
-                st["th_l_prev"] = th_l
-                m = Measurements(t=float(tk), theta_m=th_m, omega_m=om_m, theta_s=th_s,
-                                 theta_l=th_l, omega_l=st["om_l"], tau_hat=st["tau_hat"])
-                st["tau_des"] = min(max(float(law(float(tk), m)), -tmax), tmax)
-            elif tau_ref is not None and k % n_torque == 0:
-                st["tau_des"] = min(max(float(tau_ref[k]), -tmax), tmax)
-            if k % n_torque == 0:
-                st["omega_ref"] = torque_pi.step(st["tau_des"] - st["tau_hat"])
-            rec["tau_des"] = st["tau_des"]
-            rec["tau_hat"] = st["tau_hat"]
-        elif k % n_speed == 0:
-            st["omega_ref"] = min(max(float(w_ref[k]), -cascade.omega_ref_max),
-                                  cascade.omega_ref_max)
-        if k % n_speed == 0:
-            # speed estimate: backward difference of the motor encoder over the speed period
-            prev = st["th_m_prev"]
-            st["om_m"] = 0.0 if prev is None else (th_m - prev) / (n_speed * dt)
-            st["th_m_prev"] = th_m
-            om_hat = st["om_m"]
-            fff = 0.0 if ff is None else float(ff.torque(om_hat))
-            if duty_pi:
-                # the PI output is the duty itself (clipped to [-1, 1] by the PI's limit)
-                st["u"] = speed_pi.step(st["omega_ref"] - om_hat, ff_scale * fff)
-            else:
-                st["tau_cmd"] = speed_pi.step(st["omega_ref"] - om_hat, fff)
-            if electrics and not duty_pi:
-                st["u"] = min(max(float(motor.duty_for_torque(st["tau_cmd"], om_hat)), -1.0),
-                              1.0)
-        rec["omega_m_ref"] = st["omega_ref"]
-        if th_ref is not None:
-            rec["theta_l_ref"] = th_ref[k]
-        if electrics:
-            return V * st["u"], st["u"], rec
-        return st["tau_cmd"], math.nan, rec
-
+    controller = CascadeFirmware(cascade, ecm=model.ecm, motor=model.motor, dt=dt, mode=mode,
+                                 electrics=electrics, w_ref=_profile(omega_ref, t, "omega_ref"),
+                                 tau_ref=_profile(tau_des, t, "tau_des"),
+                                 th_ref=_profile(theta_ref, t, "theta_ref"), law=law)
     return _run(model, t, dt, environment=environment, sensors=sensors, rng=rng,
                 electrics=electrics, controller=controller,
                 tau_user=_profile(tau_l, t, "tau_l"), x0=x0, mode=mode)

@@ -8,7 +8,7 @@ import pytest
 from design.bio.controller import BioController
 from design.bio.drive import BioDriveLaw, drive_experiments
 from design.muscle.model import elbow
-from sysid.simulate import Measurements
+from sysid.firmware import Measurements
 
 
 @pytest.fixture(scope="module")

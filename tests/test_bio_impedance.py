@@ -11,7 +11,7 @@ from design.bio.fastmuscle import LinearisedJoint
 from design.bio.impedance import bio_linear_gains, impedance_comparison
 from design.muscle.model import elbow
 from sysid.models import DriveModel
-from sysid.simulate import Cascade
+from sysid.firmware import Cascade
 
 
 @pytest.fixture(scope="module")

@@ -9,21 +9,15 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from sysid.cluster_covariance import hac_covariance, jackknife_covariance
 from sysid.data import Log
 from sysid.errors import DataError, NotFittedError
-from sysid.graybox import (
-    PARAMS,
-    GrayboxFit,
-    TwoMassSimulator,
-    augmented_derivatives,
-    drive_with,
-    hac_covariance,
-    jackknife_covariance,
-)
-from sysid.graybox import _record as gb_record
 from sysid.friction_models import CoulombViscousFriction
+from sysid.graybox import GrayboxFit
+from sysid.graybox import _record as gb_record
 from sysid.models import DriveModel
 from sysid.simulate import Sensors, simulate, simulate_cascade
+from sysid.twomass import PARAMS, TwoMassSimulator, augmented_derivatives, drive_with
 
 REPO = Path(__file__).resolve().parents[1]
 BUNDLED = REPO / "datasets" / "thesis_drive"

@@ -22,8 +22,9 @@ from scipy import signal as sps
 from scipy.integrate import solve_ivp
 
 from sysid.data import Log, load_log
-from sysid.emps import PUBLISHED_SIMULATION_ERRORS, _Friction, simulate_emps
+from sysid.emps import PUBLISHED_SIMULATION_ERRORS, _Axis, simulate_emps
 from sysid.errors import DataError, NotFittedError
+from sysid.friction_models import AsymmetricFriction
 from sysid.idim import IDIMFit, process_axis, regressor
 from sysid.signal import decimate_matlab, diffcent, filtfilt_matlab
 
@@ -276,7 +277,7 @@ def test_idim_missing_signal_raises_data_error():
 # ------------------------------------------------------------------ closed-loop simulation
 
 
-def _reference_segment(fr: _Friction, q0, v0, force, h):
+def _reference_segment(fr: _Axis, q0, v0, force, h):
     """solve_ivp (RK45, rtol 1e-11) of M q̈ = F − Fv q̇ − Fc sign(q̇) − OF with a terminal event
     at q̇ = 0 and the stick/slip test there (independent of the closed-form exponentials)."""
     t, q, v = 0.0, q0, v0
@@ -284,7 +285,7 @@ def _reference_segment(fr: _Friction, q0, v0, force, h):
         s = fr.direction(v, force)
         if s == 0:
             return q, 0.0
-        fv, fc = (fr.fv_pos, fr.fc_pos) if s > 0 else (fr.fv_neg, fr.fc_neg)
+        fv, fc = fr.friction.branch(s)
 
         def rhs(_, y, fv=fv, fc=fc, s=s):
             return [y[1], (force - fr.offset - fc * s - fv * y[1]) / fr.mass]
@@ -304,7 +305,8 @@ def _reference_segment(fr: _Friction, q0, v0, force, h):
 def test_exact_segment_integration_agrees_with_solve_ivp():
     """The per-sample closed-form solution (moving, stopping, reversing, sticking) agrees with
     an event-located solve_ivp reference to 1e-9 (relative to the step's scale)."""
-    fr = _Friction(95.1089, 203.5034, 20.3935, 150.0, 25.0, -3.1648)
+    fr = _Axis(95.1089, AsymmetricFriction(F_vd_pos=203.5034, F_vs_pos=20.3935,
+                                           F_vd_neg=150.0, F_vs_neg=25.0), -3.1648)
     rng = np.random.default_rng(11)
     cases = [(0.0, 0.05, 300.0), (0.0, -0.05, -300.0), (0.0, 1e-4, -400.0),
              (0.0, -1e-4, 400.0), (0.0, 0.0, 10.0), (0.0, 0.0, 40.0), (0.0, 0.0, -40.0),

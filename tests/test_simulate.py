@@ -15,11 +15,9 @@ from scipy.integrate import solve_ivp
 from sysid.errors import DataError, ProjectError
 from sysid.friction_models import CoulombViscousFriction, StribeckFriction, ViscousFriction
 from sysid.models import ECM, CubicGearbox, DriveModel
+from sysid.firmware import Cascade, DiscreteECM, DiscretePI
 from sysid.simulate import (
     CANONICAL_SIGNALS,
-    Cascade,
-    DiscreteECM,
-    DiscretePI,
     Environment,
     Sensors,
     simulate,
@@ -282,6 +280,26 @@ def test_discrete_pi_matches_tf_and_does_not_wind_up():
         assert sat.step(1.0) == 0.5
     assert sat.integral == 0.0      # saturated from the first step: never integrated
     assert sat.step(-0.1) < 0.5                          # leaves saturation at once
+
+
+def test_firmware_state_space_is_what_step_runs():
+    """DiscretePI.state_space() and DiscreteECM.state_space() are the discrete systems the
+    firmware's step() runs (same outputs sample by sample) at their period, and the PI's equals
+    its transfer function."""
+    e = np.random.default_rng(3).standard_normal(200)
+    pi = DiscretePI(kp=10.0, ki=300.0, dt=4e-3)
+    ss = pi.state_space()
+    assert ss.dt == 4e-3 and ss.nstates == 1
+    y_ss = control.forced_response(ss, T=np.arange(200) * 4e-3, U=e).outputs
+    np.testing.assert_allclose([pi.step(v) for v in e], y_ss, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(control.ss2tf(ss).num[0][0], pi.tf().num[0][0], rtol=1e-14)
+    est = DiscreteECM(ECM(), dt=4e-3)
+    ss = est.state_space()
+    assert ss.dt == 4e-3 and ss.nstates == 2
+    u = 0.01 * np.cumsum(e)
+    y_ss = control.forced_response(ss, T=np.arange(200) * 4e-3, U=u).outputs
+    np.testing.assert_allclose([est.step(v) for v in u], y_ss, rtol=1e-12, atol=1e-12)
+    assert control.dcgain(ss) == pytest.approx(ECM().static_stiffness, rel=1e-12)
 
 
 def test_cascade_torque_loop_clamped_output_tracks_reference():

@@ -39,7 +39,8 @@ from design.plant import PIGains, speed_plant
 from sysid.errors import ProjectError
 from sysid.friction_models import CoulombViscousFriction
 from sysid.models import DriveModel
-from sysid.simulate import Cascade, Sensors, simulate_cascade
+from sysid.firmware import Cascade
+from sysid.simulate import Sensors, simulate_cascade
 
 OMEGA_STEP = 30.0           # rad/s, Fig. 5.12 / SpeedSpec.speed_step_rad_s
 T_STEP = 0.010              # s: the reference steps at sample k0 = 10 (the twin starts at rest)

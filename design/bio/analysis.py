@@ -27,7 +27,7 @@ from design.bio.elbow import (
 from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
 from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
 from sysid.models import DriveModel
-from sysid.simulate import Cascade
+from sysid.firmware import Cascade
 
 
 @dataclass(frozen=True)

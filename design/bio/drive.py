@@ -38,7 +38,8 @@ from design.bio.common import Claim, Integrator, Series, plain
 from design.bio.controller import BioController, BioGains
 from design.muscle.model import MuscleSet, elbow
 from sysid.models import DriveModel
-from sysid.simulate import Cascade, Environment, Measurements, Sensors, simulate_cascade
+from sysid.firmware import Cascade, Measurements
+from sysid.simulate import Environment, Sensors, simulate_cascade
 
 
 @dataclass(frozen=True)

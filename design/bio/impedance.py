@@ -62,7 +62,7 @@ from design.plant import (
 )
 from sysid.errors import DataError
 from sysid.models import DriveModel
-from sysid.simulate import Cascade
+from sysid.firmware import Cascade
 
 #: The thesis's numbers (Section 5.3.4).
 THESIS_PD_ABOVE_BIO_UNTIL = 60.0

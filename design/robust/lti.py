@@ -42,7 +42,7 @@ def feedback(L: Batch) -> Batch:
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH, ``expm([[A, B], [0, 0]] dt)`` per row (as :func:`sysid.simulate.zoh`)."""
+    """Exact ZOH, ``expm([[A, B], [0, 0]] dt)`` per row (as :func:`sysid.discrete.zoh`)."""
     b, n, m = B.shape
     M = np.zeros((b, n + m, n + m))
     M[:, :n, :n], M[:, :n, n:] = A, B
