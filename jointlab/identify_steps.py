@@ -50,7 +50,7 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
     results = {name: fit.result_ for name, fit in fits.items()}
     validation = []
     for vlog in item.validation:
-        cross = fits[selected].cross_test(vlog)
+        cross = fits[selected].cross_test(vlog).to_dict()
         cross["file"] = Path(vlog.source).name
         validation.append(cross)
     more = {"validation": validation, "sample_time_s": log.sample_time}
@@ -59,7 +59,7 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
         ctrl = exp.options["controller"]
         sim = simulate_emps(results[selected], log, q_ref=log["theta_ref"],
                             **{k: ctrl[k] for k in ("kp", "kv", "gtau") if k in ctrl})
-        more["simulation"] = sim.to_dict()
+        more["simulation"] = sim.summary().to_dict()
     rel = {n: r.extra["relative_error_percent"] for n, r in results.items()}
     reason = (f"{selected} is the model asked for in the project; relative errors: "
               + ", ".join(f"{n} {v:.4g} %" for n, v in rel.items()))
@@ -166,7 +166,7 @@ def elastomer(project: Project, item, progress: Progress, earlier: dict) -> dict
     exp = item.experiment
     progress(f"  {exp.name}: ECM fit on {len(item.logs)} record(s)")
     fit = _elastomer_fit(project, item)
-    validation = fit.validate(item.validation)
+    validation = [v.to_dict() for v in fit.validate(item.validation)]
     res = fit.result_
     reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
               f"{res.fit_percent['tau_l']:.2f} % over {len(item.logs)} record(s), band "
@@ -227,7 +227,7 @@ def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
     fit = GrayboxFit(start=start, drive=base,
                      relative_bounds=float(exp.options.get("relative_bounds", 0.2)),
                      outputs=None if outputs is None else list(outputs)).fit(list(item.logs))
-    validation = fit.validate(item.validation)
+    validation = [v.to_dict() for v in fit.validate(item.validation)]
     res = fit.result_
     vtxt = ", ".join(f"{v['file']}: {v['fit_percent_mean']:.2f} %" for v in validation)
     reason = ("the two-mass model of eq. (5.5) is the model of Section 5.2.3; "

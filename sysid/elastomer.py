@@ -61,6 +61,7 @@ from sysid.discrete import foh, foh_block
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
 from sysid.firmware import DiscreteECM
+from sysid.fit_records import ECMDiscretisationCheck, ValidationFit
 from sysid.models import ECM
 from sysid.results import (
     FitResult,
@@ -70,9 +71,9 @@ from sysid.results import (
     identifiability,
     newey_west_covariance,
 )
-from sysid.serial import Record, plain
+from sysid.serial import plain
 
-__all__ = ["ElastomerFit", "ECMDiscretisationCheck", "PARAMS", "UNITS", "simulate_ecm",
+__all__ = ["ElastomerFit", "PARAMS", "UNITS", "simulate_ecm",
            "excited_band", "ecm_discretisation_check", "frequency_response_band", "torsion_of"]
 
 PARAMS = ("k1", "k2", "k3", "d1", "d2")
@@ -281,31 +282,6 @@ def excited_band(logs: Sequence[Log], *, threshold: float = 0.01) -> tuple[float
         raise DataError("the elastomer records have no torsion variation; the band they excite "
                         "is empty")
     return 2 * math.pi * lo, 2 * math.pi * hi
-
-
-@dataclass(frozen=True)
-class ECMDiscretisationCheck(Record):
-    """How well the firmware's estimator :class:`sysid.firmware.DiscreteECM` (Tustin at the
-    torque-loop period) reproduces the fitted ``ECM(s)``.
-
-    ``num``/``den``: the estimator's transfer function in z, highest power first,
-    ``den[0] = 1``. ``max_relative_error`` is ``max |ECM_d(e^{jωT}) − ECM(jω)| / |ECM(jω)|`` over
-    ``band_rad_s`` (the band the records excite); ``max_relative_error_to_omega`` the same from 0
-    up to ``omega_check_rad_s`` (a tenth of the Nyquist frequency π/T).
-    ``estimator_coefficient_difference``: largest absolute difference of the normalised
-    coefficients of the estimator's state-space recursion (what ``DiscreteECM.step`` runs)
-    against its transfer function.
-    """
-
-    num: tuple[float, ...]
-    den: tuple[float, ...]
-    dt: float
-    method: str
-    band_rad_s: tuple[float, float]
-    max_relative_error: float
-    omega_check_rad_s: float
-    max_relative_error_to_omega: float
-    estimator_coefficient_difference: float
 
 
 def _rel_error(ecm: ECM, num: np.ndarray, den: np.ndarray, dt: float, omega: np.ndarray
@@ -606,11 +582,12 @@ class ElastomerFit(Estimator):
             y = y + jx @ dx
         return y
 
-    def validate(self, logs: Sequence[Log]) -> list[dict]:
-        """``[{file, fit_percent: {"tau_l": %}}]`` of the fitted ECM on validation records."""
-        return [plain({"file": _short(log.source),
-                       "fit_percent": {"tau_l": fit_percent(log["tau_l"], self.predict(log))}})
-                for log in logs]
+    def validate(self, logs: Sequence[Log]) -> tuple[ValidationFit, ...]:
+        """The fit percent of the fitted ECM (``tau_l``) on each validation record."""
+        return tuple(ValidationFit(file=_short(log.source),
+                                   fit_percent={"tau_l": fit_percent(log["tau_l"],
+                                                                     self.predict(log))})
+                     for log in logs)
 
 
 def _short(source: str) -> str:

@@ -46,6 +46,7 @@ import numpy as np
 
 from sysid.data import Log
 from sysid.errors import DataError
+from sysid.fit_records import EMPSSummary
 from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
 from sysid.idim import process_axis
 from sysid.results import FitResult
@@ -103,21 +104,13 @@ class EMPSSimulation:
     n_stuck: int = 0
     source: str = ""
 
-    def to_dict(self, *, include_signals: bool = False) -> dict:
-        """JSON-plain summary; with ``include_signals`` also every simulated signal as lists."""
-        out = {
-            "source": self.source,
-            "relative_errors_percent": dict(self.relative_errors),
-            "params": dict(self.params),
-            "settings": dict(self.settings),
-            "n_samples": int(self.t.size),
-            "n_saturated": self.n_saturated,
-            "n_stuck": self.n_stuck,
-        }
-        if include_signals:
-            out["signals"] = {"t": self.t, "q": self.q, "dq": self.dq, "ddq": self.ddq,
-                              "vir": self.vir, "force": self.force}
-        return plain(out)
+    def summary(self) -> EMPSSummary:
+        """What the artifact stores of the run (the signals stay in memory)."""
+        return EMPSSummary(source=self.source,
+                           relative_errors_percent=plain(dict(self.relative_errors)),
+                           params=plain(dict(self.params)), settings=plain(dict(self.settings)),
+                           n_samples=int(self.t.size), n_saturated=int(self.n_saturated),
+                           n_stuck=int(self.n_stuck))
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,7 @@ from sysid.cluster_covariance import hac_covariance, jackknife_covariance
 from sysid.data import Log
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
+from sysid.fit_records import SignalPair, ValidationRun
 from sysid.models import DriveModel
 from sysid.results import (
     FitResult,
@@ -593,20 +594,20 @@ class GrayboxFit(Estimator):
         s = self._evaluate(self.lam_, [rec], self.base_)[0]
         return {o: s.y[o] for o in self.outputs_}
 
-    def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> list[dict]:
-        """``[{file, fit_percent: {output: %}, t, signals}]``: free-run fit on each validation
-        record, with measured and simulated outputs decimated to at most ``n_plot`` samples
-        (every k-th sample; for the Fig. 5.7 overlays)."""
+    def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> tuple[ValidationRun, ...]:
+        """Free-run fit on each validation record, with measured and simulated outputs
+        decimated to at most ``n_plot`` samples (every k-th sample; the Fig. 5.7 overlays)."""
         check_is_fitted(self, "result_")
         out = []
         for log in logs:
             y_hat = self.simulate(log)
             fp = {o: fit_percent(log[o], y_hat[o]) for o in self.outputs_}
             step = max(1, -(-log.n_samples // n_plot))
-            signals = {o: {"measured": log[o][::step], "simulated": np.asarray(y_hat[o])[::step]}
+            signals = {o: SignalPair(measured=tuple(log[o][::step].tolist()),
+                                     simulated=tuple(np.asarray(y_hat[o])[::step].tolist()))
                        for o in self.outputs_}
-            out.append(plain({"file": log.source.replace("\\", "/").rsplit("/", 1)[-1],
-                              "fit_percent": fp,
-                              "fit_percent_mean": float(np.mean(list(fp.values()))),
-                              "t": log.t[::step], "signals": signals}))
-        return out
+            out.append(ValidationRun(file=log.source.replace("\\", "/").rsplit("/", 1)[-1],
+                                     fit_percent=fp,
+                                     fit_percent_mean=float(np.mean(list(fp.values()))),
+                                     t=tuple(log.t[::step].tolist()), signals=signals))
+        return tuple(out)

@@ -40,6 +40,7 @@ import numpy as np
 from sysid.data import Log
 from sysid.errors import DataError
 from sysid.estimator import Estimator, check_is_fitted
+from sysid.fit_records import CrossTest
 from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
 from sysid.results import FitResult, Param, fit_percent, identifiability
 from sysid.serial import plain
@@ -259,23 +260,15 @@ class IDIMFit(Estimator):
         ).checked(rules=PLAUSIBLE, jac=phi)
         return self
 
-    def cross_test(self, log: Log) -> dict:
-        """Cross-test validation: the fitted θ on another log with the same processing.
-
-        Returns a JSON-plain dict: ``file``, ``cond`` (of the decimated Φ), ``error_norm``,
-        ``relative_error_percent`` (100·‖y − Φθ̂‖/‖y‖), ``std_error`` (MATLAB ``std``, N − 1),
-        ``fit_percent`` (NRMSE fit) and ``n_decimated`` (``Script_IDIM_LS_CTV.m``).
-        """
+    def cross_test(self, log: Log) -> CrossTest:
+        """Cross-test validation (``Script_IDIM_LS_CTV.m``): the fitted θ on another log with
+        the same processing (:class:`~sysid.fit_records.CrossTest`)."""
         check_is_fitted(self, "theta_")
         phi, y, _ = self._observations(log)
         y_hat = phi @ self.theta_
-        return plain({
-            "file": log.source,
-            "cond": float(np.linalg.cond(phi)),
-            **_error_stats(y, y_hat),
-            "fit_percent": fit_percent(y, y_hat),
-            "n_decimated": int(y.size),
-        })
+        return CrossTest(file=log.source, cond=float(np.linalg.cond(phi)),
+                         **_error_stats(y, y_hat), fit_percent=fit_percent(y, y_hat),
+                         n_decimated=int(y.size))
 
     def _settings(self) -> dict:
         return {"model": self.model, "cutoff_hz": self.cutoff_hz,

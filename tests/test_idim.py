@@ -177,11 +177,11 @@ def test_idim_cross_test_on_pulses_matches_published(sym_fit, pulses_log):
     """Script_IDIM_LS_CTV.m on DATA_EMPS_PULSES with the symmetric θ: cond 26.0217, error norm
     169.4876, relative error 5.9824 %, std 3.4039 (0.1 %)."""
     ct = sym_fit.cross_test(pulses_log)
-    assert _close(ct["relative_error_percent"], 5.9824, 1e-3)
-    assert _close(ct["error_norm"], 169.4876, 1e-3)
-    assert _close(ct["std_error"], 3.4039, 1e-3)
-    assert _close(ct["cond"], 26.0217, 1e-3)
-    json.dumps(ct)
+    assert _close(ct.relative_error_percent, 5.9824, 1e-3)
+    assert _close(ct.error_norm, 169.4876, 1e-3)
+    assert _close(ct.std_error, 3.4039, 1e-3)
+    assert _close(ct.cond, 26.0217, 1e-3)
+    json.dumps(ct.to_dict())
 
 
 def test_idim_result_is_json_plain(sym_fit):
@@ -333,7 +333,7 @@ def test_simulation_with_identified_params_tracks_emps(sym_fit, emps_log, emps_r
     assert e["acceleration"] < 10.0
     assert e["force"] < 7.0
     assert sim.q.size == emps_log.n_samples
-    d = sim.to_dict()
+    d = sim.summary().to_dict()
     json.dumps(d)
     assert set(d["relative_errors_percent"]) == {"position", "velocity", "acceleration", "force"}
 
