@@ -41,6 +41,9 @@ Method (:class:`ElastomerFit`):
   with its transfer function.
 
 ``FitResult.cost`` is the mean squared torque error ``(1/n) Σ ε²`` (N²·m²) over all records.
+
+Imports :mod:`sysid.discrete` (FOH), :mod:`sysid.firmware` (the discrete ECM it checks),
+:mod:`sysid.models`, :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations

@@ -34,6 +34,9 @@ Comparison (as ``Simulation_EMPS.m``): the simulated q, q̇, q̈ and force gτ·
 from sample ``n_border`` (1-based) on, against the *processed* measurements: q_f (Butterworth
 100 Hz, filtfilt), q̇_f and q̈_f (diffcent of q_f) and the measured force gτ·vir (unfiltered);
 relative error = 100·‖x − x̂‖/‖x‖.
+
+Imports :mod:`sysid.idim` (the processing), :mod:`sysid.friction_models`,
+:mod:`sysid.fit_records`; never the twin.
 """
 
 from __future__ import annotations

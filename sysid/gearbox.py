@@ -15,6 +15,8 @@ the SEA springs) the torsion is the measured ``theta_s`` directly.
 With ``offset=True`` both models get a torque intercept ``tau_0`` (N·m): the linear model is then
 the ordinary ``linregress(x, τ)`` line. Parameter names follow docs/interface.md (``k_fs``,
 ``k_fs1``, ``k_fs3``).
+
+Imports :mod:`sysid.data`, :mod:`sysid.results`, :mod:`sysid.estimator`; never matplotlib.
 """
 
 from __future__ import annotations

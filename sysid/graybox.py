@@ -65,6 +65,9 @@ Method (:class:`GrayboxFit`):
   ``J_eff = J_m + J_g/N²``, so its Jacobian column is J_m's times a constant).
 * **Validation.** Free-run simulation (no windows) of each validation record from its measured
   initial state; fit percent per output, ``100·(1 − ‖y − ŷ‖/‖y − ȳ‖)``.
+
+Imports :mod:`sysid.twomass` (the simulator), :mod:`sysid.cluster_covariance`,
+:mod:`sysid.models`, :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations

@@ -28,6 +28,9 @@ Standard errors: the covariance is the OLS one σ̂²(ΦᵀΦ)⁻¹ with σ̂² 
 estimator). The EMPS scripts print ``std(e)·sqrt(diag((ΦᵀΦ)⁻¹))`` (MATLAB ``std`` removes the mean
 and divides by N − 1); both are recorded, the latter as ``extra["stderr_script"]``. With the offset
 column the residual has zero mean and the two differ by √((N−1)/(N−p)) ≈ 1.0006 for N = 2480.
+
+Imports :mod:`sysid.data`, :mod:`sysid.signal`, :mod:`sysid.friction_models` (the friction
+columns), :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations

@@ -20,6 +20,8 @@ The filters themselves are designed by :func:`scipy.signal.cheby1` / :func:`scip
 and run by :func:`scipy.signal.filtfilt`; only the pad length and the sample offset are written
 here. MATLAB's ``decimate`` also lowers the Chebyshev order when the design is numerically poor
 (its ``filtmag_db`` check at the cutoff); that check is reproduced in :func:`decimate_matlab`.
+
+Imports numpy, scipy and :mod:`sysid.errors` only.
 """
 
 from __future__ import annotations
