@@ -464,7 +464,9 @@ def section(artifacts: dict, b: Builder) -> Section:
         return sec
     if isinstance(design.get("drive"), dict):
         sec.blocks.append(drive_table(design))
-    loops = {k: v for k, v in design.items() if is_loop(v)}
+    # check_inputs (what jointlab check compares to reuse the evaluations) holds specs and
+    # gains but is no loop
+    loops = {k: v for k, v in design.items() if k != "check_inputs" and is_loop(v)}
     for name, loop in loops.items():
         sec.blocks += loop_blocks(name, loop, b)
     extras = {k: v for k, v in design.items() if k not in loops}
