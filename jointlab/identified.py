@@ -39,11 +39,6 @@ def _finite(value: Any) -> bool:
             and math.isfinite(value))
 
 
-def selected_model(entry: dict) -> str:
-    sel = entry["selected"]
-    return sel["model"] if isinstance(sel, dict) else sel
-
-
 def validate_identified(data: Any, project, *, source: str) -> IdentifiedArtifact:
     """``data`` (identified.json content) read into an :class:`IdentifiedArtifact` if it is a
     valid identified.json for ``project``, else ArtifactError naming the key."""
@@ -116,23 +111,23 @@ def _check_entry(entry: Any, name: str, kind: str, source: str) -> None:
                         "the motion)")
 
 
-def mark_plausibility(name: str, entry: dict) -> dict:
-    """Copy the selected fit's ``plausible``/``plausibility`` onto the experiment's entry; a
+def mark_plausibility(name: str, result):
+    """The experiment's result with the selected fit's ``plausible``/``plausibility``; a
     selected fit whose design parameters have an impossible sign is rejected (exit 2)."""
+    import dataclasses
+
     from sysid.errors import DataError
 
-    model = selected_model(entry)
-    fit = entry["models"][model]
-    entry["plausible"] = bool(fit.get("plausible", True))
-    entry["plausibility"] = list(fit.get("plausibility", []))
-    for pname, p in fit.get("params", {}).items():
-        rule, v = SIGN_RULES.get(pname), p.get("value")
-        if v is not None and not sign_ok(rule, v):
-            raise DataError(f"experiment {name!r}: the selected {model} fit gives {pname} = "
-                            f"{v:.4g}, which violates {pname} {rule.replace('0', ' 0')}: no "
-                            "physical drive does that; check the signs and units of the "
-                            "logged signals (and that the log is the experiment it claims)")
-    return entry
+    fit = result.selected_fit
+    for p in fit.params:
+        rule = SIGN_RULES.get(p.name)
+        if p.value == p.value and not sign_ok(rule, p.value):  # NaN: plausibility says so
+            raise DataError(f"experiment {name!r}: the selected {result.selected.model} fit gives "
+                            f"{p.name} = {p.value:.4g}, which violates {p.name} "
+                            f"{rule.replace('0', ' 0')}: no physical drive does that; check the "
+                            "signs and units of the logged signals (and that the log is the "
+                            "experiment it claims)")
+    return dataclasses.replace(result, plausible=fit.plausible, plausibility=fit.plausibility)
 
 
 @contextmanager

@@ -1,28 +1,25 @@
-"""One identification step per experiment kind: logs in, an ``identified.json`` entry out.
+"""One identification step per experiment kind: logs in, a typed ``identified.json`` entry out.
 
 Each step gets the experiment with its logs already loaded and validated
-(:class:`jointlab.pipeline.LoadedExperiment`), calls the fitters of :mod:`sysid`, and returns
-``{kind, models: {name: FitResult.to_dict()}, selected: {model, reason}, validation: [...]}``
-(docs/interface.md, "Parameter names"). ``earlier`` maps the experiments fitted before this one to
-their entries; the pipeline runs the kinds in :data:`USES_EARLIER` last.
+(:class:`jointlab.pipeline.LoadedExperiment`), calls the fitters of :mod:`sysid` and returns the
+estimator's result object (the :class:`sysid.identified.ExperimentResult` of the kind: fitted
+models, selection and the kind's typed parts; docs/interface.md, "Parameter names"), completed
+with what the project adds (validation records, a forced selection, the sources of a start).
+``earlier`` maps the experiments fitted before this one to their result objects; the pipeline
+runs the kinds in :data:`USES_EARLIER` last.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
 from jointlab.project import Project, experiment_table
 from sysid.errors import ProjectError
+from sysid.identified import ExperimentResult, Selection
 
 Progress = Callable[[str], None]
-
-
-def _entry(kind: str, results: dict, selected: str, reason: str, **more) -> dict:
-    entry = {"kind": kind, "models": {name: r.to_dict() for name, r in results.items()},
-             "selected": {"model": selected, "reason": reason}}
-    entry.update(more)
-    return entry
 
 
 def _option(exp, key: str, default, choices=None):
@@ -33,7 +30,7 @@ def _option(exp, key: str, default, choices=None):
     return value
 
 
-def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
+def idim(project: Project, item, progress: Progress, earlier: dict) -> ExperimentResult:
     """IDIM least squares of a rigid axis (sysid.idim), cross-tests and the closed-loop run."""
     from sysid.emps import simulate_emps
     from sysid.idim import MODELS, IDIMFit
@@ -48,22 +45,24 @@ def idim(project: Project, item, progress: Progress, earlier: dict) -> dict:
                 "decimation": int(_option(exp, "decimation", 10))}
     fits = {name: IDIMFit(model=name, **settings).fit(log) for name in MODELS}
     results = {name: fit.result_ for name, fit in fits.items()}
-    validation = []
-    for vlog in item.validation:
-        cross = fits[selected].cross_test(vlog).to_dict()
-        cross["file"] = Path(vlog.source).name
-        validation.append(cross)
-    more = {"validation": validation, "sample_time_s": log.sample_time}
+    validation = tuple(dataclasses.replace(fits[selected].cross_test(vlog),
+                                           file=Path(vlog.source).name)
+                       for vlog in item.validation)
+    simulation = None
     if log.has("theta_ref") and "controller" in exp.options:
         progress(f"  {exp.name}: closed-loop simulation with the identified parameters")
         ctrl = exp.options["controller"]
-        sim = simulate_emps(results[selected], log, q_ref=log["theta_ref"],
-                            **{k: ctrl[k] for k in ("kp", "kv", "gtau") if k in ctrl})
-        more["simulation"] = sim.summary().to_dict()
+        simulation = simulate_emps(results[selected], log, q_ref=log["theta_ref"],
+                                   **{k: ctrl[k] for k in ("kp", "kv", "gtau")
+                                      if k in ctrl}).summary()
     rel = {n: r.extra["relative_error_percent"] for n, r in results.items()}
     reason = (f"{selected} is the model asked for in the project; relative errors: "
               + ", ".join(f"{n} {v:.4g} %" for n, v in rel.items()))
-    return _entry(exp.kind, results, selected, reason, **more)
+    return dataclasses.replace(fits[selected].to_result(), models=results,
+                               selected=Selection(model=selected, reason=reason,
+                                                  criterion="project"),
+                               sample_time_s=log.sample_time, validation=validation,
+                               simulation=simulation)
 
 
 def _one_source(item) -> object:
@@ -75,7 +74,7 @@ def _one_source(item) -> object:
     return item.logs[0] if item.logs else exp.files[0]
 
 
-def friction_steps(project: Project, item, progress: Progress, earlier: dict) -> dict:
+def friction_steps(project: Project, item, progress: Progress, earlier: dict) -> ExperimentResult:
     """Friction models from constant-speed plateaus (sysid.friction, Section 5.2.2)."""
     from sysid.friction import MODELS, FrictionFit
     from sysid.plateaus import plateaus_from_table
@@ -97,25 +96,27 @@ def friction_steps(project: Project, item, progress: Progress, earlier: dict) ->
                            f"{', '.join(unknown)}; known: {', '.join(MODELS)}")
     fit = FrictionFit(models=models, robust=bool(_option(exp, "robust", True)),
                       criterion=_option(exp, "criterion", "bic", ("bic", "aic", "aicc")))
-    fit.fit(source)
-    entry = fit.to_dict()
-    return _select(exp, entry)
+    return _select(exp, fit.fit(source).to_result())
 
 
-def _select(exp, entry: dict) -> dict:
+def _select(exp, result: ExperimentResult) -> ExperimentResult:
     """Apply a forced ``select = "model"`` from the project, keeping the automatic reason."""
     forced = exp.options.get("select")
-    if forced is not None:
-        if forced not in entry["models"]:
-            raise ProjectError(f"[{experiment_table(exp.name)}].select = {forced!r} is not one of "
-                               f"the fitted models {', '.join(entry['models'])}")
-        auto = entry["selected"]
-        entry["selected"] = {"model": forced, "reason": f"chosen in the project file "
-                             f"(automatic choice: {auto['model']}: {auto['reason']})"}
-    return entry
+    if forced is None:
+        return result
+    if forced not in result.models:
+        raise ProjectError(f"[{experiment_table(exp.name)}].select = {forced!r} is not one of "
+                           f"the fitted models {', '.join(result.models)}")
+    auto = result.selected
+    fit = result.models[forced]
+    return dataclasses.replace(
+        result, plausible=fit.plausible, plausibility=fit.plausibility,
+        selected=Selection(model=forced, criterion="project",
+                           reason=f"chosen in the project file (automatic choice: "
+                                  f"{auto.model}: {auto.reason})"))
 
 
-def stiffness(project: Project, item, progress: Progress, earlier: dict) -> dict:
+def stiffness(project: Project, item, progress: Progress, earlier: dict) -> ExperimentResult:
     """Gearbox (clamp test, Section 5.2.1) or spring stiffness (sysid.gearbox)."""
     from sysid.gearbox import StiffnessFit
 
@@ -125,14 +126,8 @@ def stiffness(project: Project, item, progress: Progress, earlier: dict) -> dict
     gear_ratio = exp.options.get("gear_ratio", project.drive.gear_ratio)
     fit = StiffnessFit(models=models, gear_ratio=gear_ratio if exp.kind == "gearbox_clamp"
                        else None, offset=bool(exp.options.get("offset", False)))
-    fit.fit(log)
-    entry = fit.to_dict()
-    entry["kind"] = exp.kind
-    return _select(exp, entry)
-
-
-def _short(path) -> str:
-    return Path(str(path)).name
+    result = dataclasses.replace(fit.fit(log).to_result(), kind=exp.kind)
+    return _select(exp, result)
 
 
 def _ecm_start(project: Project, exp) -> dict:
@@ -155,7 +150,7 @@ def _elastomer_fit(project: Project, item):
                         torque_sample_time=float(dt)).fit(item.logs)
 
 
-def elastomer(project: Project, item, progress: Progress, earlier: dict) -> dict:
+def elastomer(project: Project, item, progress: Progress, earlier: dict) -> ExperimentResult:
     """ECM fit jointly over the records (sysid.elastomer, Section 5.1.2, eq. 5.1, Table 5.2).
 
     Options: ``start`` (k1..d2; default ``[drive.params]`` then Table 5.2) and
@@ -166,13 +161,7 @@ def elastomer(project: Project, item, progress: Progress, earlier: dict) -> dict
     exp = item.experiment
     progress(f"  {exp.name}: ECM fit on {len(item.logs)} record(s)")
     fit = _elastomer_fit(project, item)
-    validation = [v.to_dict() for v in fit.validate(item.validation)]
-    res = fit.result_
-    reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
-              f"{res.fit_percent['tau_l']:.2f} % over {len(item.logs)} record(s), band "
-              f"{fit.band_rad_s_[0]:.3g}–{fit.band_rad_s_[1]:.3g} rad/s")
-    return _entry(exp.kind, {"ecm": res}, "ecm", reason, validation=validation,
-                  discrete=fit.discrete_.to_dict())
+    return dataclasses.replace(fit.to_result(), validation=fit.validate(item.validation))
 
 
 def _friction_start(project: Project, earlier: dict) -> tuple[dict, str]:
@@ -181,18 +170,32 @@ def _friction_start(project: Project, earlier: dict) -> tuple[dict, str]:
     from sysid.friction_models import CoulombViscousFriction
 
     for exp in project.experiments.values():
-        entry = earlier.get(exp.name)
+        result = earlier.get(exp.name)
         if exp.kind == "friction_steps" and exp.options.get("format") != "plateaus" \
-                and entry is not None and "coulomb_viscous" in entry["models"]:
-            params = entry["models"]["coulomb_viscous"]["params"]
-            vals = {name: params[name]["value"] for name in ("F_vd", "F_vs")}
+                and result is not None and "coulomb_viscous" in result.models:
+            fit = result.models["coulomb_viscous"]
+            vals = {name: fit[name].value for name in CoulombViscousFriction.PARAMS}
             if vals["F_vd"] > 0 and vals["F_vs"] > 0:
                 return vals, f"friction experiment {exp.name!r} (coulomb_viscous)"
     f = CoulombViscousFriction.table_5_6()
     return {"F_vd": f.F_vd, "F_vs": f.F_vs}, "Table 5.6"
 
 
-def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
+def _ecm_of(project: Project, earlier: dict, progress: Progress, name: str):
+    """The ECM of the project's elastomer experiment fitted in this run, else Table 5.2."""
+    from sysid.elastomer import PARAMS
+    from sysid.models import ECM
+
+    for other in project.experiments.values():
+        if other.kind == "elastomer" and other.name in earlier:
+            progress(f"  {name}: ECM from experiment {other.name!r}")
+            fit = earlier[other.name].models["ecm"]
+            return ECM(**{k: fit[k].value for k in PARAMS}), \
+                f"elastomer experiment {other.name!r}"
+    return ECM(), "Table 5.2"
+
+
+def graybox(project: Project, item, progress: Progress, earlier: dict) -> ExperimentResult:
     """Gray-box two-mass output-error fit (sysid.graybox, Section 5.2.3, eq. 5.5, Table 5.7).
 
     Starting values: the experiment's ``start``, then ``[drive.params]``, then the CAD values
@@ -201,9 +204,9 @@ def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
     experiment or Table 5.2. Options ``relative_bounds`` (0.2) and
     ``outputs`` (list; default theta_m, omega_m and theta_l when logged).
     """
-    from sysid.elastomer import PARAMS as ECM_PARAMS
+    from sysid.fit_records import GrayboxStart
     from sysid.graybox import GrayboxFit
-    from sysid.models import ECM, DriveModel
+    from sysid.models import DriveModel
 
     exp = item.experiment
     cad = DriveModel.cad()
@@ -212,30 +215,22 @@ def graybox(project: Project, item, progress: Progress, earlier: dict) -> dict:
     fric, fric_src = _friction_start(project, earlier)
     start.update(fric)
     start.update({k: v for k, v in exp.options.get("start", {}).items()})
-    ecm_src = "Table 5.2"
-    base = DriveModel(N=project.drive.gear_ratio)
-    for other in project.experiments.values():
-        if other.kind == "elastomer" and other.name in earlier:
-            progress(f"  {exp.name}: ECM from experiment {other.name!r}")
-            params = earlier[other.name]["models"]["ecm"]["params"]
-            base = DriveModel(N=project.drive.gear_ratio,
-                              ecm=ECM(**{k: params[k]["value"] for k in ECM_PARAMS}))
-            ecm_src = f"elastomer experiment {other.name!r}"
-            break
+    ecm, ecm_src = _ecm_of(project, earlier, progress, exp.name)
+    base = DriveModel(N=project.drive.gear_ratio, ecm=ecm)
     outputs = exp.options.get("outputs")
     progress(f"  {exp.name}: gray-box fit on {len(item.logs)} record(s)")
     fit = GrayboxFit(start=start, drive=base,
                      relative_bounds=float(exp.options.get("relative_bounds", 0.2)),
                      outputs=None if outputs is None else list(outputs)).fit(list(item.logs))
-    validation = [v.to_dict() for v in fit.validate(item.validation)]
-    res = fit.result_
-    vtxt = ", ".join(f"{v['file']}: {v['fit_percent_mean']:.2f} %" for v in validation)
-    reason = ("the two-mass model of eq. (5.5) is the model of Section 5.2.3; "
-              f"not identifiable and held: {', '.join(fit.held_) or 'none'}; "
-              f"validation fit (mean over outputs) {vtxt or 'no validation data'}")
-    return _entry(exp.kind, {"two_mass": res}, "two_mass", reason, validation=validation,
-                  sample_time_s=item.logs[0].sample_time,
-                  start={"values": start, "friction_from": fric_src, "ecm_from": ecm_src})
+    validation = fit.validate(item.validation)
+    result = fit.to_result()
+    vtxt = ", ".join(f"{v.file}: {v.fit_percent_mean:.2f} %" for v in validation)
+    reason = (f"{result.selected.reason}; validation fit (mean over outputs) "
+              f"{vtxt or 'no validation data'}")
+    return dataclasses.replace(
+        result, selected=dataclasses.replace(result.selected, reason=reason),
+        validation=validation, sample_time_s=item.logs[0].sample_time,
+        start=GrayboxStart(values=start, friction_from=fric_src, ecm_from=ecm_src))
 
 
 #: kinds whose step starts from the results of other experiments of the project

@@ -129,7 +129,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     # Kinds that start from other experiments' results (the gray-box fit starts from the
     # friction and elastomer fits) run after them and are handed what was fitted so far.
     order = sorted(loaded, key=lambda n: loaded[n].experiment.kind in identify_steps.USES_EARLIER)
-    results: dict[str, dict] = {}
+    results: dict = {}  # experiment name -> its typed result (sysid.identified)
     for name in order:
         item = loaded[name]
         t0 = time.perf_counter()
@@ -137,11 +137,10 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
             results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
                 project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
-    from sysid.identified import ExperimentResult, IdentifiedArtifact
+    from sysid.identified import IdentifiedArtifact
 
     write_json(out / "provenance.json", provenance(project, loaded))
-    artifact = IdentifiedArtifact(experiments={name: ExperimentResult.from_dict(results[name])
-                                               for name in loaded})
+    artifact = IdentifiedArtifact(experiments={name: results[name] for name in loaded})
     return write_json(out / "identified.json", artifact.to_dict())
 
 

@@ -113,7 +113,7 @@ def _sample_time(project, identified, inertia_exp: str | None) -> tuple[float, s
     if "sample_time_s" in speed:
         return float(speed["sample_time_s"]), "[design.speed].sample_time_s"
     if inertia_exp is not None:
-        dt = identified[inertia_exp].details.get("sample_time_s") if identified else None
+        dt = identified[inertia_exp].sample_time_s if identified else None
         if dt:
             return float(dt), f"the log of experiment {inertia_exp!r}"
         exp = project.experiments[inertia_exp]

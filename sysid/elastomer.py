@@ -64,7 +64,13 @@ from sysid.discrete import foh, foh_block
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
 from sysid.firmware import DiscreteECM
-from sysid.fit_records import ECMDiscretisationCheck, ValidationFit
+from sysid.fit_records import (
+    ECMDiscretisationCheck,
+    FrequencyResponseBand,
+    HysteresisLoop,
+    ValidationFit,
+)
+from sysid.identified import ElastomerExperiment, Selection
 from sysid.models import ECM
 from sysid.results import (
     FitResult,
@@ -241,16 +247,19 @@ def _fr_and_gradient(p: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def frequency_response_band(ecm: ECM, covariance_log: np.ndarray | None, omega: np.ndarray,
-                            *, n_sigma: float = 2.0) -> dict:
+                            *, n_sigma: float = 2.0) -> FrequencyResponseBand:
     """``|ECM(jω)|`` and phase with a ±``n_sigma``·σ band (delta method on the covariance of
-    ``ln p``, order k1, k2, k3, d1, d2). JSON-plain dict of lists."""
+    ``ln p``, order k1, k2, k3, d1, d2)."""
     p = np.array([ecm.k1, ecm.k2, ecm.k3, ecm.d1, ecm.d2])
     omega = np.asarray(omega, float)
     G, grad = _fr_and_gradient(p, omega)
     mag = np.abs(G)
     phase = np.angle(G)
-    out = {"omega_rad_s": omega, "magnitude": mag, "phase_deg": np.degrees(phase),
-           "n_sigma": n_sigma}
+    def tup(x):
+        return tuple(np.asarray(x, float).tolist())
+
+    out = {"omega_rad_s": tup(omega), "magnitude": tup(mag), "phase_deg": tup(np.degrees(phase)),
+           "n_sigma": float(n_sigma)}
     if covariance_log is not None:
         cov = np.asarray(covariance_log, float)
         # d ln|G| = Re(dG/G), d phase = Im(dG/G)
@@ -258,12 +267,12 @@ def frequency_response_band(ecm: ECM, covariance_log: np.ndarray | None, omega: 
         g_mag, g_ph = rel.real, rel.imag
         sd_lnmag = np.sqrt(np.einsum("iw,ij,jw->w", g_mag, cov, g_mag).clip(0))
         sd_ph = np.sqrt(np.einsum("iw,ij,jw->w", g_ph, cov, g_ph).clip(0))
-        out.update(magnitude_lower=mag * np.exp(-n_sigma * sd_lnmag),
-                   magnitude_upper=mag * np.exp(n_sigma * sd_lnmag),
-                   phase_lower_deg=np.degrees(phase - n_sigma * sd_ph),
-                   phase_upper_deg=np.degrees(phase + n_sigma * sd_ph),
-                   relative_sigma_magnitude=sd_lnmag, sigma_phase_deg=np.degrees(sd_ph))
-    return plain(out)
+        out.update(magnitude_lower=tup(mag * np.exp(-n_sigma * sd_lnmag)),
+                   magnitude_upper=tup(mag * np.exp(n_sigma * sd_lnmag)),
+                   phase_lower_deg=tup(np.degrees(phase - n_sigma * sd_ph)),
+                   phase_upper_deg=tup(np.degrees(phase + n_sigma * sd_ph)),
+                   relative_sigma_magnitude=tup(sd_lnmag), sigma_phase_deg=tup(np.degrees(sd_ph)))
+    return FrequencyResponseBand(**out)
 
 
 def excited_band(logs: Sequence[Log], *, threshold: float = 0.01) -> tuple[float, float]:
@@ -362,8 +371,10 @@ class ElastomerFit(Estimator):
     ``max_nfev``.
 
     Learned: ``result_`` (FitResult, model ``"ecm"``), ``ecm_`` (:class:`ECM`), ``band_rad_s_``,
-    ``discrete_`` (:class:`ECMDiscretisationCheck`), ``covariance_log_`` (5×5, ln-parameters),
-    ``x0_`` (estimated initial deflections per record).
+    ``discrete_`` (:class:`~sysid.fit_records.ECMDiscretisationCheck`), ``loops_`` (the Fig. 5.3
+    :class:`~sysid.fit_records.HysteresisLoop` per record), ``frequency_response_``
+    (:class:`~sysid.fit_records.FrequencyResponseBand`), ``covariance_log_`` (5×5,
+    ln-parameters), ``x0_`` (estimated initial deflections per record).
     """
 
     def __init__(self, *, start: Mapping[str, float] | None = None,
@@ -519,8 +530,11 @@ class ElastomerFit(Estimator):
             per_record[name] = fit_percent(r.y, y_hat)
             res_rms[name] = float(np.sqrt(np.mean((r.y - y_hat) ** 2)))
             step = max(1, n // self.n_loop_points)
-            loops.append({"file": name, "theta_s": r.u[::step], "tau_measured": r.y[::step],
-                          "tau_model": y_hat[::step], "t": np.arange(0, n, step) * r.dt})
+            t_loop = tuple((np.arange(0, n, step) * r.dt).tolist())
+            loops.append(HysteresisLoop(file=name, t=t_loop,
+                                        theta_s=tuple(r.u[::step].tolist()),
+                                        tau_measured=tuple(r.y[::step].tolist()),
+                                        tau_model=tuple(y_hat[::step].tolist())))
         all_y = np.concatenate([r.y for r in records])
         total_fit = fit_percent(all_y, all_y + resid)
         # normalised sensitivities ‖∂ŷ/∂ln p‖/‖ŷ‖
@@ -535,13 +549,10 @@ class ElastomerFit(Estimator):
         status = "converged" if sol.status > 0 else f"stopped: {sol.message}"
         extra = plain({
             "fit_percent_per_record": per_record,
-            "loops": loops,
             "band_rad_s": list(band),
             "band_rule": ("given" if self.band_rad_s is not None else
                           f"torsion periodogram above {self.band_threshold:g} of its peak"),
-            "frequency_response": fr,
-            "band_max_relative_sigma_magnitude": max(fr_band["relative_sigma_magnitude"]),
-            "discrete": disc.to_dict(),
+            "band_max_relative_sigma_magnitude": max(fr_band.relative_sigma_magnitude),
             "initial_state": self.initial_state,
             "x0": [x.tolist() for x in x0s],
             "sensitivity": sens,
@@ -559,6 +570,8 @@ class ElastomerFit(Estimator):
         self.ecm_ = ecm
         self.band_rad_s_ = band
         self.discrete_ = disc
+        self.loops_ = tuple(loops)
+        self.frequency_response_ = fr
         self.covariance_log_ = cov_log
         self.x0_ = x0s
         self.result_ = FitResult(
@@ -584,6 +597,21 @@ class ElastomerFit(Estimator):
             dx, *_ = np.linalg.lstsq(jx, r.y - y, rcond=None)
             y = y + jx @ dx
         return y
+
+    def to_result(self) -> ElastomerExperiment:
+        """The ECM fit with its loops, frequency response, excited band and the firmware
+        discretisation check (identified.json's entry, without validation records)."""
+        check_is_fitted(self, "result_")
+        res = self.result_
+        lo, hi = self.band_rad_s_
+        reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
+                  f"{res.fit_percent['tau_l']:.2f} % over {len(self.records_)} record(s), band "
+                  f"{lo:.3g}–{hi:.3g} rad/s")
+        return ElastomerExperiment(
+            models={"ecm": res}, selected=Selection(model="ecm", reason=reason),
+            plausible=res.plausible, plausibility=res.plausibility,
+            band_rad_s=(float(lo), float(hi)), loops=self.loops_,
+            frequency_response=self.frequency_response_, discrete=self.discrete_)
 
     def validate(self, logs: Sequence[Log]) -> tuple[ValidationFit, ...]:
         """The fit percent of the fitted ECM (``tau_l``) on each validation record."""

@@ -9,7 +9,9 @@ The kind-specific parts of an ``identified.json`` entry (:mod:`sysid.identified`
 * :class:`GrayboxStart`: the gray-box fit's starting values and where they came from;
 * :class:`CrossTest`: the IDIM estimate on another log (``Script_IDIM_LS_CTV.m``);
 * :class:`EMPSSummary`: the closed-loop EMPS run with the identified parameters;
-* :class:`ECMDiscretisationCheck`: how well the firmware's discrete ECM reproduces ECM(s).
+* :class:`ECMDiscretisationCheck`: how well the firmware's discrete ECM reproduces ECM(s);
+* :class:`HysteresisLoop`, :class:`FrequencyResponseBand`: the ECM fit's Fig. 5.3 loops and its
+  ECM(jω) with the uncertainty band.
 
 The plateau table of a friction experiment is :class:`sysid.plateaus.PlateauTable`. Imports only
 :mod:`sysid.serial`.
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 from sysid.serial import Record
 
 __all__ = ["ValidationFit", "SignalPair", "ValidationRun", "GrayboxStart", "CrossTest",
-           "EMPSSummary", "ECMDiscretisationCheck"]
+           "EMPSSummary", "ECMDiscretisationCheck", "HysteresisLoop", "FrequencyResponseBand"]
 
 
 @dataclass(frozen=True)
@@ -115,3 +117,32 @@ class ECMDiscretisationCheck(Record):
     omega_check_rad_s: float
     max_relative_error_to_omega: float
     estimator_coefficient_difference: float
+
+
+@dataclass(frozen=True)
+class HysteresisLoop(Record):
+    """One record's torsion–torque loop (Fig. 5.3), decimated: time ``t`` (s), torsion
+    ``theta_s`` (rad), the measured and the ECM model's torque (N·m)."""
+
+    file: str
+    t: tuple[float, ...]
+    theta_s: tuple[float, ...]
+    tau_measured: tuple[float, ...]
+    tau_model: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class FrequencyResponseBand(Record):
+    """``|ECM(jω)|`` and its phase on ``omega_rad_s`` with the ±``n_sigma``·σ band from the
+    parameter covariance (delta method; the band fields are None without a covariance)."""
+
+    omega_rad_s: tuple[float, ...]
+    magnitude: tuple[float, ...]
+    phase_deg: tuple[float, ...]
+    n_sigma: float
+    magnitude_lower: tuple[float, ...] | None = None
+    magnitude_upper: tuple[float, ...] | None = None
+    phase_lower_deg: tuple[float, ...] | None = None
+    phase_upper_deg: tuple[float, ...] | None = None
+    relative_sigma_magnitude: tuple[float, ...] | None = None
+    sigma_phase_deg: tuple[float, ...] | None = None

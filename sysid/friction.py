@@ -28,6 +28,7 @@ from sysid.data import Log
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
 from sysid.friction_models import FRICTION_MODELS
+from sysid.identified import FrictionExperiment, Selection
 from sysid.plateaus import PlateauTable, detect_plateaus
 from sysid.results import FitResult, Param, covariance_from_jacobian, fit_percent, identifiability
 from sysid.serial import plain as _plain
@@ -308,15 +309,15 @@ class FrictionFit(Estimator):
                             f"{', '.join(self.results_)})")
         return friction_torque(model, self.results_[model].values, omega)
 
-    def to_dict(self) -> dict:
+    def to_result(self) -> FrictionExperiment:
+        """The fitted models, the selection and the plateaus (identified.json's entry)."""
         check_is_fitted(self, "results_")
-        return _plain({
-            "kind": "friction_steps",
-            "models": {m: r.to_dict() for m, r in self.results_.items()},
-            "selected": {"model": self.selected_, "reason": self.selection_reason_,
-                         "criterion": self.criterion},
-            "plateaus": self.plateaus_.to_dict(),
-        })
+        fit = self.results_[self.selected_]
+        return FrictionExperiment(
+            models=dict(self.results_), plateaus=self.plateaus_,
+            selected=Selection(model=self.selected_, reason=self.selection_reason_,
+                               criterion=self.criterion),
+            plausible=fit.plausible, plausibility=fit.plausibility)
 
     # ---- internals -----------------------------------------------------------------------
 

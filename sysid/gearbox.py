@@ -30,6 +30,7 @@ import numpy as np
 from sysid.data import Log
 from sysid.errors import DataError
 from sysid.estimator import Estimator, check_is_fitted
+from sysid.identified import Selection, StiffnessExperiment
 from sysid.results import (
     FitResult,
     Param,
@@ -196,9 +197,12 @@ class StiffnessFit(Estimator):
         tau = v["k_fs"] * x if model == "linear" else v["k_fs1"] * x + v["k_fs3"] * x ** 3
         return tau + v.get("tau_0", 0.0)
 
-    def to_dict(self) -> dict:
+    def to_result(self) -> StiffnessExperiment:
+        """The fitted models, the selection by BIC and how the torsion was formed."""
         check_is_fitted(self, "results_")
-        return _plain({"kind": "gearbox_clamp",
-                       "models": {m: r.to_dict() for m, r in self.results_.items()},
-                       "selected": {"model": self.selected_, "reason": self.selection_reason_},
-                       "torsion": self.torsion_})
+        fit = self.results_[self.selected_]
+        return StiffnessExperiment(
+            models=dict(self.results_), torsion=self.torsion_,
+            selected=Selection(model=self.selected_, reason=self.selection_reason_,
+                               criterion="bic"),
+            plausible=fit.plausible, plausibility=fit.plausibility)

@@ -87,7 +87,8 @@ from sysid.cluster_covariance import hac_covariance, jackknife_covariance
 from sysid.data import Log
 from sysid.errors import DataError, SolverError
 from sysid.estimator import Estimator, check_is_fitted
-from sysid.fit_records import SignalPair, ValidationRun
+from sysid.fit_records import GrayboxStart, SignalPair, ValidationRun
+from sysid.identified import GrayboxExperiment, Selection
 from sysid.models import DriveModel
 from sysid.results import (
     FitResult,
@@ -596,6 +597,20 @@ class GrayboxFit(Estimator):
         rec = _record(log, self.outputs_, self.position_window_s, self.base_.N)
         s = self._evaluate(self.lam_, [rec], self.base_)[0]
         return {o: s.y[o] for o in self.outputs_}
+
+    def to_result(self) -> GrayboxExperiment:
+        """The two-mass fit with its start values and sample time (identified.json's entry,
+        without validation runs; the pipeline adds those and the sources of the start)."""
+        check_is_fitted(self, "result_")
+        res = self.result_
+        reason = ("the two-mass model of eq. (5.5) is the model of Section 5.2.3; not "
+                  f"identifiable and held: {', '.join(self.held_) or 'none'}")
+        start = GrayboxStart(values=dict(res.extra["start"]), friction_from="GrayboxFit start",
+                             ecm_from="GrayboxFit drive")
+        return GrayboxExperiment(
+            models={"two_mass": res}, selected=Selection(model="two_mass", reason=reason),
+            plausible=res.plausible, plausibility=res.plausibility, start=start,
+            sample_time_s=float(self.records_[0].dt))
 
     def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> tuple[ValidationRun, ...]:
         """Free-run fit on each validation record, with measured and simulated outputs

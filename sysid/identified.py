@@ -1,22 +1,40 @@
 """identified.json as one typed object: every experiment's fits, the selected model and why.
 
-Holds :class:`Selection`, :class:`ExperimentResult` and :class:`IdentifiedArtifact` (the
-artifact ``identified.json``, format version in :attr:`IdentifiedArtifact.VERSION`). It may
-import :mod:`sysid.serial`, :mod:`sysid.results` and :mod:`sysid.errors` only; the stages and the
-report read identified.json once through :meth:`IdentifiedArtifact.from_dict` and use the objects.
+Holds :class:`Selection`, :class:`ExperimentResult`, its subclass per experiment kind (the
+kind's own typed parts: the friction plateaus, the gearbox torsion, the ECM loops, frequency
+response, discrete check and validation fits, the gray-box start, sample time and validation
+runs, the IDIM cross tests and EMPS run) and :class:`IdentifiedArtifact` (the artifact
+``identified.json``, format version in :attr:`IdentifiedArtifact.VERSION`). Reading an entry
+dispatches on its ``kind``. It may import :mod:`sysid.serial`, :mod:`sysid.results`,
+:mod:`sysid.errors` and the leaf record modules :mod:`sysid.plateaus`, :mod:`sysid.fit_records`
+only; the estimators' ``to_result()`` build these objects, the stages and the report read
+identified.json once through :meth:`IdentifiedArtifact.from_dict` and use the objects.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 from sysid.errors import ArtifactError
+from sysid.fit_records import (
+    CrossTest,
+    ECMDiscretisationCheck,
+    EMPSSummary,
+    FrequencyResponseBand,
+    GrayboxStart,
+    HysteresisLoop,
+    ValidationFit,
+    ValidationRun,
+)
+from sysid.plateaus import PlateauTable
 from sysid.results import FitResult
-from sysid.serial import Artifact, Record, plain
+from sysid.serial import Artifact, Record
 
-__all__ = ["Selection", "ExperimentResult", "IdentifiedArtifact"]
+__all__ = ["Selection", "ExperimentResult", "FrictionExperiment", "StiffnessExperiment",
+           "ElastomerExperiment", "GrayboxExperiment", "IDIMExperiment", "KINDS",
+           "IdentifiedArtifact"]
 
 
 @dataclass(frozen=True)
@@ -31,17 +49,14 @@ class Selection(Record):
     criterion: str | None = None
 
 
-_ENTRY_FIELDS = ("kind", "models", "selected", "plausible", "plausibility")
-
-
 @dataclass(frozen=True)
 class ExperimentResult(Record):
     """One experiment of identified.json: its fitted models and the selection.
 
     ``plausible``/``plausibility``: those of the selected fit (``jointlab check`` fails on an
-    implausible selected fit). ``details``: what the experiment's kind adds (the friction
-    plateaus, the elastomer's discrete check, validation runs, the gray-box start, ...), written
-    beside the other keys of the entry.
+    implausible selected fit). What the experiment's kind adds is in the fields of the kind's
+    subclass (:data:`KINDS`); ``ExperimentResult.from_dict`` reads an entry into the subclass of
+    its ``kind``.
     """
 
     kind: str
@@ -49,9 +64,13 @@ class ExperimentResult(Record):
     selected: Selection
     plausible: bool = True
     plausibility: tuple[str, ...] = ()
-    details: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        typed = KINDS.get(self.kind)
+        if typed is not None and not isinstance(self, typed):
+            # the kind's parts would be lost: its entry could not be read back
+            raise ArtifactError(f"an experiment of kind {self.kind!r} is a {typed.__name__}, "
+                                f"not a bare {type(self).__name__}")
         if self.selected.model not in self.models:
             raise ArtifactError(f"experiment of kind {self.kind!r} selects model "
                                 f"{self.selected.model!r}, which is not among its models "
@@ -62,19 +81,80 @@ class ExperimentResult(Record):
         """The fit of the selected model."""
         return self.models[self.selected.model]
 
-    def to_dict(self) -> dict[str, Any]:
-        out = {k: v for k, v in super().to_dict().items() if k != "details"}
-        out.update(plain(self.details))
-        return out
-
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ExperimentResult:
         if not isinstance(data, Mapping):
             raise ArtifactError(f"an experiment entry must be an object, got "
                                 f"{type(data).__name__}")
-        body = {k: data[k] for k in _ENTRY_FIELDS if k in data}
-        body["details"] = {k: v for k, v in data.items() if k not in _ENTRY_FIELDS}
-        return super().from_dict(body)
+        if cls is not ExperimentResult:
+            return Record.from_dict.__func__(cls, data)  # type: ignore[attr-defined]
+        kind = data.get("kind")
+        if kind not in KINDS:
+            raise ArtifactError(f"experiment kind {kind!r} is not one of {', '.join(KINDS)}")
+        return KINDS[kind].from_dict(data)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionExperiment(ExperimentResult):
+    """A ``friction_steps`` experiment (:class:`sysid.friction.FrictionFit`): the friction
+    models fitted to the constant-speed ``plateaus`` (Section 5.2.2)."""
+
+    kind: Literal["friction_steps"] = "friction_steps"
+    plateaus: PlateauTable
+
+
+@dataclass(frozen=True, kw_only=True)
+class StiffnessExperiment(ExperimentResult):
+    """A ``gearbox_clamp`` or ``stiffness`` experiment (:class:`sysid.gearbox.StiffnessFit`);
+    ``torsion`` says how the torsion was formed from the logged signals."""
+
+    kind: Literal["gearbox_clamp", "stiffness"] = "gearbox_clamp"
+    torsion: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class ElastomerExperiment(ExperimentResult):
+    """An ``elastomer`` experiment (:class:`sysid.elastomer.ElastomerFit`): the ECM fit, the
+    band the records excite, the Fig. 5.3 ``loops``, ECM(jω) with its uncertainty band, the
+    firmware estimator's discretisation check and the fits on the validation records."""
+
+    kind: Literal["elastomer"] = "elastomer"
+    band_rad_s: tuple[float, float]
+    loops: tuple[HysteresisLoop, ...]
+    frequency_response: FrequencyResponseBand
+    discrete: ECMDiscretisationCheck
+    validation: tuple[ValidationFit, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class GrayboxExperiment(ExperimentResult):
+    """A ``graybox`` experiment (:class:`sysid.graybox.GrayboxFit`): the two-mass fit, its
+    ``start`` values and their sources, the estimation log's ``sample_time_s`` and the
+    free-run ``validation`` runs with their signals (Fig. 5.7)."""
+
+    kind: Literal["graybox"] = "graybox"
+    start: GrayboxStart
+    sample_time_s: float
+    validation: tuple[ValidationRun, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class IDIMExperiment(ExperimentResult):
+    """An ``idim`` experiment (:class:`sysid.idim.IDIMFit`): the IDIM-LS fits, the log's
+    ``sample_time_s``, the cross tests of the selected fit on the validation logs and the
+    closed-loop EMPS ``simulation`` with the identified parameters (when the project asks)."""
+
+    kind: Literal["idim"] = "idim"
+    sample_time_s: float
+    validation: tuple[CrossTest, ...] = ()
+    simulation: EMPSSummary | None = None
+
+
+#: experiment kind -> its result type
+KINDS: dict[str, type[ExperimentResult]] = {
+    "friction_steps": FrictionExperiment, "gearbox_clamp": StiffnessExperiment,
+    "stiffness": StiffnessExperiment, "elastomer": ElastomerExperiment,
+    "graybox": GrayboxExperiment, "idim": IDIMExperiment}
 
 
 @dataclass(frozen=True)
@@ -82,7 +162,7 @@ class IdentifiedArtifact(Artifact):
     """identified.json: the experiments of one project, by name, in the project's order."""
 
     ARTIFACT = "identified"
-    VERSION = 1
+    VERSION = 2  # 2: the kinds' typed parts (the ECM loops and frequency response per entry)
 
     experiments: dict[str, ExperimentResult]
 
@@ -91,6 +171,9 @@ class IdentifiedArtifact(Artifact):
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.experiments)
+
+    def __len__(self) -> int:
+        return len(self.experiments)
 
     def items(self):
         return self.experiments.items()

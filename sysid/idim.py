@@ -45,6 +45,7 @@ from sysid.errors import DataError
 from sysid.estimator import Estimator, check_is_fitted
 from sysid.fit_records import CrossTest
 from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
+from sysid.identified import IDIMExperiment, Selection
 from sysid.results import FitResult, Param, fit_percent, identifiability
 from sysid.serial import plain
 from sysid.signal import butter_filtfilt, decimate_matlab, diffcent
@@ -262,6 +263,17 @@ class IDIMFit(Estimator):
             diagnostics=identifiability(params, cov), extra=extra,
         ).checked(rules=PLAUSIBLE, jac=phi)
         return self
+
+    def to_result(self) -> IDIMExperiment:
+        """The fit as identified.json's entry (one model; the pipeline fits both IDIM models
+        and selects the one the project asks for)."""
+        check_is_fitted(self, "theta_")
+        res = self.result_
+        return IDIMExperiment(
+            models={self.model: res}, selected=Selection(model=self.model,
+                                                         reason="the model fitted"),
+            plausible=res.plausible, plausibility=res.plausibility,
+            sample_time_s=float(self.processed_.dt))
 
     def cross_test(self, log: Log) -> CrossTest:
         """Cross-test validation (``Script_IDIM_LS_CTV.m``): the fitted θ on another log with

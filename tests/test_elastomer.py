@@ -87,12 +87,12 @@ def test_bundled_loops_band_and_firmware_ecm(bundled):
     """Fig. 5.3 loop data per record; ±2σ band contains the truth over the excited band;
     Tustin at 4 ms (Table 5.8) equals the simulator's estimator and is within 0.1 % of ECM(s)
     up to a tenth of Nyquist (78.5 rad/s)."""
-    ex = bundled.result_.extra
-    assert [lp["file"] for lp in ex["loops"]] == ["elastomer_low.csv.gz", "elastomer_high.csv.gz"]
-    assert len(ex["loops"][0]["theta_s"]) == len(ex["loops"][0]["tau_model"]) >= 400
-    fr = ex["frequency_response"]
-    assert all(lo <= m <= hi for lo, m, hi in zip(fr["magnitude_lower"], fr["magnitude"],
-                                                 fr["magnitude_upper"], strict=True))
+    loops = bundled.loops_
+    assert [lp.file for lp in loops] == ["elastomer_low.csv.gz", "elastomer_high.csv.gz"]
+    assert len(loops[0].theta_s) == len(loops[0].tau_model) >= 400
+    fr = bundled.frequency_response_
+    assert all(lo <= m <= hi for lo, m, hi in zip(fr.magnitude_lower, fr.magnitude,
+                                                 fr.magnitude_upper, strict=True))
     d = bundled.discrete_
     assert d.dt == 4e-3 and len(d.num) == 3 and d.den[0] == 1.0
     assert d.estimator_coefficient_difference < 1e-9

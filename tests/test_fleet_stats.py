@@ -13,15 +13,15 @@ import pytest
 from jointlab.fleet.config import Drift, Limit
 from jointlab.fleet.stats import control_chart, fleet_spread, limit_reason, outliers
 from jointlab.fleet.task import DriveResult
-from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+from sysid.identified import IdentifiedArtifact, Selection, StiffnessExperiment
 from sysid.results import FitResult, Param
 
 
 def _drive(name: str, values: dict[str, float], rel_se: dict[str, float]) -> DriveResult:
     params = tuple(Param(k, v, "1", stderr=rel_se[k] * v) for k, v in values.items())
-    ident = IdentifiedArtifact({"exp": ExperimentResult(
-        "friction_steps", {"m": FitResult("m", params, cost=0.0, n_samples=1)},
-        Selection("m", "test"))})
+    ident = IdentifiedArtifact({"exp": StiffnessExperiment(
+        kind="stiffness", models={"m": FitResult("m", params, cost=0.0, n_samples=1)},
+        selected=Selection("m", "test"), torsion="theta_s")})
     return DriveResult(name=name, key="k", status="ok", identified=ident.to_dict())
 
 

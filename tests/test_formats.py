@@ -61,15 +61,15 @@ def test_all_formats_give_identical_fits(project, logs):
         item = LoadedExperiment(exp, (logs[name],), ())
         fits[name] = identify_steps.STEPS[exp.kind](project, item, lambda _: None, {})
     ref = fits["csv"]
-    f_vd = ref["models"]["coulomb_viscous"]["params"]["F_vd"]["value"]
+    f_vd = ref.models["coulomb_viscous"]["F_vd"].value
     assert f_vd == pytest.approx(1.49e-4, rel=0.05)  # Table 5.7's F_vd
     for name, fit in fits.items():
-        assert fit["selected"]["model"] == ref["selected"]["model"], name
-        for model, entry in ref["models"].items():
-            for p, v in entry["params"].items():
-                got = fit["models"][model]["params"][p]
-                assert got["value"] == pytest.approx(v["value"], rel=1e-12, abs=0), (name, p)
-                assert got["stderr"] == pytest.approx(v["stderr"], rel=1e-9), (name, p)
+        assert fit.selected.model == ref.selected.model, name
+        for model, entry in ref.models.items():
+            for v in entry.params:
+                got = fit.models[model][v.name]
+                assert got.value == pytest.approx(v.value, rel=1e-12, abs=0), (name, v.name)
+                assert got.stderr == pytest.approx(v.stderr, rel=1e-9), (name, v.name)
 
 
 def test_format_key_overrides_the_extension(tmp_path):

@@ -137,7 +137,7 @@ def test_coulomb_viscous_round_trip_table_5_6():
     assert "BIC" in fit.selection_reason_ and "runs test" in fit.selection_reason_
     # the viscous line through Coulomb data leaves structured residuals (one run per side)
     assert fit.runs_["viscous"]["p"] < 0.05
-    json.dumps(fit.to_dict())
+    json.dumps(fit.to_result().to_dict())
 
 
 def test_viscous_round_trip_table_5_6():
@@ -351,7 +351,7 @@ def test_predict_and_json_round_trip():
     rng = np.random.default_rng(1)
     fit = FrictionFit(models=("viscous", "coulomb_viscous")).fit(thesis_log(rng))
     np.testing.assert_allclose(fit.predict([10.0]), F_VD * 10 + F_VS, rtol=0.01)
-    d = json.loads(json.dumps(fit.to_dict()))
+    d = json.loads(json.dumps(fit.to_result().to_dict()))
     assert d["selected"]["model"] == "coulomb_viscous"
     assert d["models"]["coulomb_viscous"]["params"]["F_vd"]["unit"] == "N*m*s/rad"
 

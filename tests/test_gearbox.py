@@ -77,7 +77,7 @@ def test_cubic_round_trip_table_5_5():
     assert_close(fit.results_["cubic"], {"k_fs1": K_FS1, "k_fs3": K_FS3})
     assert fit.results_["cubic"].fit_percent["tau_l"] > 99.0
     assert fit.results_["cubic"]["k_fs3"].unit == "N*m/rad^3"
-    json.dumps(fit.to_dict())
+    json.dumps(fit.to_result().to_dict())
 
 
 def test_linear_round_trip_table_5_5():
@@ -210,6 +210,6 @@ def test_predict_and_json():
     fit = StiffnessFit(gear_ratio=N_GEAR).fit(clamp_log(rng))
     x = 1e-3
     assert fit.predict(x, model="cubic") == pytest.approx(K_FS1 * x + K_FS3 * x ** 3, rel=0.01)
-    d = json.loads(json.dumps(fit.to_dict()))
+    d = json.loads(json.dumps(fit.to_result().to_dict()))
     assert d["selected"]["model"] == "cubic"
     assert set(d["models"]["cubic"]["params"]) == {"k_fs1", "k_fs3"}

@@ -306,15 +306,15 @@ def test_bundled_record_recovers_table_5_7_within_3_sigma_and_2_percent(bundled_
     0.86/1.00/1.01 of the empirical spread (docs/identification_dynamic.md), so 3σ̂ is a
     ~3σ test; the 2 % is the accuracy asked of the fit (the errors are ≈ 0.3 % or less)."""
     entry, truth = bundled_entry
-    params = entry["models"]["two_mass"]["params"]
+    fit = entry.models["two_mass"]
     ref = {"J_m": truth["J_m"], "F_vd": truth["friction"]["F_vd"],
            "F_vs": truth["friction"]["F_vs"]}
     for name, value in ref.items():
-        p = params[name]
-        assert p["stderr"] is not None and p["stderr"] > 0, name
-        assert abs(p["value"] - value) < 3 * p["stderr"], (name, p, value)
-        assert abs(p["value"] / value - 1) < 0.02, (name, p, value)
-        assert not p["at_bound"], name
+        p = fit[name]
+        assert p.stderr is not None and p.stderr > 0, name
+        assert abs(p.value - value) < 3 * p.stderr, (name, p, value)
+        assert abs(p.value / value - 1) < 0.02, (name, p, value)
+        assert not p.at_bound, name
 
 
 def test_bundled_record_flags_J_g_and_J_l_as_not_identifiable(bundled_entry):
@@ -322,16 +322,16 @@ def test_bundled_record_flags_J_g_and_J_l_as_not_identifiable(bundled_entry):
     the sensitivity in the diagnostic; J_g's would-be standard error is infinite (it enters
     eq. 5.5 only through J_eff)."""
     entry, _ = bundled_entry
-    res = entry["models"]["two_mass"]
-    assert sorted(res["extra"]["held"]) == ["J_g", "J_l"]
-    text = " ".join(res["diagnostics"])
+    res = entry.models["two_mass"]
+    assert sorted(res.extra["held"]) == ["J_g", "J_l"]
+    text = " ".join(res.diagnostics)
     for name in ("J_g", "J_l"):
         assert f"{name}: not identifiable" in text
-        assert res["extra"]["sensitivity_start"][name] < 1e-3
-    assert "J_g, J_l" in entry["selected"]["reason"]
-    assert res["params"]["J_g"]["stderr"] is None  # infinite: JSON null, named above
+        assert res.extra["sensitivity_start"][name] < 1e-3
+    assert "J_g, J_l" in entry.selected.reason
     assert "infinite" in text
-    json.dumps(entry)
+    data = json.loads(json.dumps(entry.to_dict()))
+    assert data["models"]["two_mass"]["params"]["J_g"]["stderr"] is None  # infinite: JSON null
 
 
 def test_bundled_validation_fit_on_both_records(bundled_entry):
@@ -340,13 +340,13 @@ def test_bundled_validation_fit_on_both_records(bundled_entry):
     73.86 %/75.74 % on the real drive; > 90 % (the values are 94–97 %) catches a broken
     validation simulation (wrong start state, units, windows)."""
     entry, _ = bundled_entry
-    val = entry["validation"]
-    assert [v["file"] for v in val] == ["graybox_validation_1.csv.gz",
-                                        "graybox_validation_2.csv.gz"]
+    val = entry.validation
+    assert [v.file for v in val] == ["graybox_validation_1.csv.gz",
+                                     "graybox_validation_2.csv.gz"]
     for v in val:
-        assert set(v["fit_percent"]) == {"theta_m", "omega_m", "theta_l"}
-        for output, fp in v["fit_percent"].items():
-            assert 90.0 < fp < 100.0, (v["file"], output, fp)
+        assert set(v.fit_percent) == {"theta_m", "omega_m", "theta_l"}
+        for output, fp in v.fit_percent.items():
+            assert 90.0 < fp < 100.0, (v.file, output, fp)
 
 
 def test_bad_input():

@@ -138,14 +138,19 @@ def test_asymmetric_friction_reaches_the_cascade_model(tmp_path):
     f = tmp_path / "p.toml"
     f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
                  'file = "m.csv"\n', encoding="utf-8")
-    from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+    from sysid.identified import FrictionExperiment, IdentifiedArtifact, Selection
+    from sysid.plateaus import PlateauTable
     from sysid.results import FitResult, Param
 
     values = {"F_vd_pos": 1e-4, "F_vd_neg": 3e-4, "F_vs_pos": 2e-3, "F_vs_neg": 4e-3}
     fit = FitResult("coulomb_viscous_asym", tuple(Param(n, v, "") for n, v in values.items()),
                     cost=0.0, n_samples=4)
-    ident = IdentifiedArtifact({"fr": ExperimentResult(
-        "friction_steps", {"coulomb_viscous_asym": fit}, Selection("coulomb_viscous_asym", "t"))})
+    plateaus = PlateauTable(t_start=(None,) * 2, t_end=(None,) * 2, omega=(-1.0, 1.0),
+                            tau=(-4.3e-3, 2.1e-3), omega_se=(None,) * 2, tau_se=(None,) * 2,
+                            n_samples=(1, 1))
+    ident = IdentifiedArtifact({"fr": FrictionExperiment(
+        models={"coulomb_viscous_asym": fit}, selected=Selection("coulomb_viscous_asym", "t"),
+        plateaus=plateaus)})
     model, sources = drive_model_for_design(load_project(f), ident)
     assert model.friction.F_vd == pytest.approx(2e-4) and model.friction.F_vs == pytest.approx(3e-3)
     assert sources["F_vd"] == sources["F_vs"] == "identified:fr"

@@ -196,9 +196,12 @@ def test_cli_deg_column_with_unit_identifies_the_stiffness(tmp_path, capsys):
                  PROJECT.format(extra='units = { theta_s = "deg" }'))
     rc, err = run_cli(["identify", str(proj), "--out", str(tmp_path / "out")], capsys)
     assert rc == 0, err
-    fit = json.loads((tmp_path / "out" / "identified.json").read_text())["spring"]
-    k = fit["models"]["linear"]["params"]
-    value = next(iter(v["value"] for name, v in k.items() if name.startswith("k")))
+    from sysid.identified import IdentifiedArtifact
+
+    ident = IdentifiedArtifact.from_dict(
+        json.loads((tmp_path / "out" / "identified.json").read_text()))
+    value = next(p.value for p in ident["spring"].models["linear"].params
+                 if p.name.startswith("k"))
     assert math.isclose(value, 2.5, rel_tol=1e-6)  # exact data: only rounding of %.10g
 
 
