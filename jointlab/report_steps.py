@@ -27,12 +27,10 @@ def read_artifacts(out: Path) -> dict:
                 raise ArtifactError(f"artifact {path} holds a JSON {type(data).__name__}, "
                                     "expected an object; regenerate it")
             found[name] = data
-    if "identified" in found:  # typed and version-checked; the sections still take the
-        # experiments' JSON until they draw the objects (issue 13, in progress)
+    if "identified" in found:  # read once into the typed objects the report draws
         from sysid.identified import IdentifiedArtifact
 
-        IdentifiedArtifact.from_dict(found["identified"])
-        found["identified"] = found["identified"]["experiments"]
+        found["identified"] = IdentifiedArtifact.from_dict(found["identified"])
     return found
 
 

@@ -3,7 +3,9 @@ inline CSS with a print stylesheet, no network, no JavaScript.
 
 ``artifacts`` maps artifact names to their parsed JSON (any may be missing or None):
 ``provenance``, ``identified``, ``design``, ``checks``, ``muscle``, ``stages``. The report reads
-only these (it never recomputes a result) and says plainly what was not run.
+only these (it never recomputes a result) and says plainly what was not run. ``identified`` is
+read once into a :class:`sysid.identified.IdentifiedArtifact` (it may be given as one), which the
+sections draw.
 
 Escaping: the Jinja2 environment autoescapes every ``.html`` template; all user strings
 (project name and text, experiment, file and column names, model names, notes) reach the
@@ -14,6 +16,7 @@ matplotlib's SVG backend escapes itself.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import PurePath
 
@@ -53,6 +56,21 @@ def project_name(artifacts: dict) -> str:
     return "jointlab project"
 
 
+def typed_identified(artifacts: dict) -> tuple[dict, str | None]:
+    """``artifacts`` with ``identified`` read into an :class:`IdentifiedArtifact` (once, here),
+    and why it could not be read (then ``identified`` is None)."""
+    from sysid.errors import ArtifactError
+    from sysid.identified import IdentifiedArtifact
+
+    ident = artifacts.get("identified")
+    if not isinstance(ident, Mapping):
+        return artifacts, None
+    try:
+        return dict(artifacts, identified=IdentifiedArtifact.from_dict(ident)), None
+    except ArtifactError as exc:
+        return dict(artifacts, identified=None), str(exc)
+
+
 def render_report(artifacts: dict, *, command: str, title: str | None = None,
                   rendered_at: str | None = None, workers: int | None = None) -> str:
     """The report as one HTML string.
@@ -66,12 +84,13 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     if unknown:
         raise ValueError(f"unknown artifact names {unknown}; known: {', '.join(ARTIFACTS)}")
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
+    artifacts, unreadable = typed_identified(artifacts)
     b = Builder()
     sections = [
         stages_section.section(artifacts),
         verdicts_section.section(artifacts),
         provenance_section.section(artifacts),
-        identification_section.section(artifacts, b),
+        identification_section.section(artifacts, b, unreadable=unreadable),
         design_section.section(artifacts, b),
         robust_section.section(artifacts, b),
         muscle_section.section(artifacts, b),

@@ -123,7 +123,7 @@ def test_implausible_fit_fails_the_check_and_heads_the_report(identified, tmp_pa
 
     from reports.html import render_report
 
-    html = render_report({"identified": data["experiments"]}, command="test",
+    html = render_report({"identified": data}, command="test",
                          rendered_at="2026-01-01")
     banner = html.index("physically implausible identification")
     assert 'class="summary fail"' in html[banner - 200:banner]

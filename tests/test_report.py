@@ -4,8 +4,8 @@ The fixture artifacts are built the way the pipeline builds them where the produ
 friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus, loop verdicts and specs by
 :func:`design.stability.analyse_loop` / :func:`check_loop_specs` on python-control loops with
 the Table 5.8 gains; the pieces whose producers are still being written (ECM loops, gray-box
-validation records, impedance, muscles) are small analytic dicts in the documented shapes
-(docs/report.md).
+validation records) are small analytic records of :mod:`sysid.identified`, the impedance and
+muscles small analytic dicts in the documented shapes (docs/report.md).
 """
 
 from __future__ import annotations
@@ -71,9 +71,25 @@ def _loop(L, Ld, *, name, specs, gains, cases=()):
 
 
 def make_artifacts(rng) -> dict:
-    """A full artifact set (all five JSON files) with an evil experiment and column name."""
+    """A full artifact set (all five JSON files) with an evil experiment and column name;
+    ``identified`` is the :class:`~sysid.identified.IdentifiedArtifact` the report step reads."""
+    from sysid.fit_records import (
+        ECMDiscretisationCheck,
+        FrequencyResponseBand,
+        GrayboxStart,
+        HysteresisLoop,
+        SignalPair,
+        ValidationRun,
+    )
     from sysid.friction import FrictionFit
+    from sysid.identified import (
+        ElastomerExperiment,
+        GrayboxExperiment,
+        IdentifiedArtifact,
+        Selection,
+    )
     from sysid.plateaus import PlateauTable
+    from sysid.results import FitResult, Param
 
     s = control.tf("s")
     # ---- friction: synthetic plateaus around the Table 5.7 Coulomb/viscous values ---------
@@ -82,7 +98,7 @@ def make_artifacts(rng) -> dict:
     table = PlateauTable(t_start=(None,) * w.size, t_end=(None,) * w.size, omega=tuple(w),
                          tau=tuple(tau), omega_se=(0.01,) * w.size, tau_se=(1e-4,) * w.size,
                          n_samples=(500,) * w.size, source="friction_steps.csv")
-    friction = FrictionFit().fit(table).to_dict()
+    friction = FrictionFit().fit(table).to_result()
     # ---- ECM (eq. (5.1)-like spring-damper) loops and frequency response ------------------
     t = np.linspace(0, 2 * np.pi, 200)
     k1, d1 = 4.0, 0.02
@@ -90,45 +106,58 @@ def make_artifacts(rng) -> dict:
     for label, f in (("low frequency", 1.0), ("high frequency", 10.0)):
         th = 0.05 * np.sin(t)
         thd = 0.05 * f * np.cos(t)
-        loops.append({"theta_s": th.tolist(),
-                      "tau": (k1 * th + d1 * thd + rng.normal(0, 0.004, t.size)).tolist(),
-                      "tau_hat": (k1 * th + d1 * thd).tolist(), "label": label})
+        loops.append(HysteresisLoop(
+            file=label, t=tuple(t.tolist()), theta_s=tuple(th.tolist()),
+            tau_measured=tuple((k1 * th + d1 * thd + rng.normal(0, 0.004, t.size)).tolist()),
+            tau_model=tuple((k1 * th + d1 * thd).tolist())))
     om = np.logspace(-1, 3, 60)
     mag = np.abs(k1 + 1j * d1 * om)
-    ecm = {"kind": "elastomer", "selected": {"model": "ecm", "reason": "only model"},
-           "models": {"ecm": {"model": "ecm", "params": {
-               "k1": {"value": k1, "stderr": 0.05, "unit": "N*m/rad", "lower": 0, "upper": 1e3,
-                      "at_bound": False},
-               "d1": {"value": d1, "stderr": 0.015, "unit": "N*m*s/rad", "lower": 0,
-                      "upper": 10, "at_bound": False}},
-               "correlation": [[1.0, 0.97], [0.97, 1.0]], "fit_percent": {"tau_l": 93.2},
-               "residual_rms": {"tau_l": 0.004}, "status": "converged", "n_samples": 400,
-               "diagnostics": ["k1 and d1: correlation +0.970 — only a combination of them is "
-                               "determined"],
-               "extra": {"loops": loops, "frequency_response": {
-                   "omega": om.tolist(), "magnitude": mag.tolist(),
-                   "magnitude_lower": (mag * 0.9).tolist(),
-                   "magnitude_upper": (mag * 1.1).tolist(),
-                   "phase_deg": np.degrees(np.angle(k1 + 1j * d1 * om)).tolist()}}}}}
+    se_k1, se_d1, rho = 0.05, 0.015, 0.97
+    ecm_fit = FitResult(
+        "ecm", (Param("k1", k1, "N*m/rad", stderr=se_k1, lower=0, upper=1e3),
+                Param("d1", d1, "N*m*s/rad", stderr=se_d1, lower=0, upper=10)),
+        cost=1.0, n_samples=400,
+        covariance=((se_k1 ** 2, rho * se_k1 * se_d1), (rho * se_k1 * se_d1, se_d1 ** 2)),
+        fit_percent={"tau_l": 93.2}, residual_rms={"tau_l": 0.004},
+        diagnostics=("k1 and d1: correlation +0.970 — only a combination of them is "
+                     "determined",))
+    ecm = ElastomerExperiment(
+        models={"ecm": ecm_fit}, selected=Selection("ecm", "only model"),
+        band_rad_s=(1.0, 100.0), loops=tuple(loops),
+        frequency_response=FrequencyResponseBand(
+            omega_rad_s=tuple(om.tolist()), magnitude=tuple(mag.tolist()),
+            phase_deg=tuple(np.degrees(np.angle(k1 + 1j * d1 * om)).tolist()), n_sigma=2.0,
+            magnitude_lower=tuple((mag * 0.9).tolist()),
+            magnitude_upper=tuple((mag * 1.1).tolist())),
+        discrete=ECMDiscretisationCheck(
+            num=(1.0, 0.0, 0.0), den=(1.0, 0.0, 0.0), dt=4e-3, method="tustin",
+            band_rad_s=(1.0, 100.0), max_relative_error=1e-4, omega_check_rad_s=78.5,
+            max_relative_error_to_omega=1e-3, estimator_coefficient_difference=0.0))
     # ---- gray-box validation records (Fig. 5.7) ------------------------------------------
     tv = np.linspace(0, 2, 300)
     val = []
     for i in (1, 2):
         th = np.sin(2 * np.pi * i * tv)
-        val.append({"file": f"validation_{i}.csv", "fit_percent": {"theta_m": 95.0 + i,
-                                                                     "omega_m": 90.0 + i},
-                    "t": tv.tolist(), "signals": {
-                        "theta_m": {"measured": (th + rng.normal(0, 0.02, tv.size)).tolist(),
-                                    "simulated": th.tolist()},
-                        "omega_m": {"measured": np.gradient(th, tv).tolist(),
-                                    "simulated": (0.97 * np.gradient(th, tv)).tolist()}}})
-    graybox = {"kind": "graybox", "selected": {"model": "two_mass", "reason": "configured"},
-               "models": {"two_mass": {"model": "two_mass", "params": {
-                   "J_m": {"value": 18.64e-6, "stderr": 2e-7, "unit": "kg*m^2",
-                           "lower": 12e-6, "upper": 19e-6, "at_bound": True}},
-                   "fit_percent": {"theta_m": 97.0}, "status": "converged"}},
-               "validation": val}
-    identified = {"friction": friction, EVIL: ecm, "graybox": graybox}
+        fp = {"theta_m": 95.0 + i, "omega_m": 90.0 + i}
+        val.append(ValidationRun(
+            file=f"validation_{i}.csv", fit_percent=fp,
+            fit_percent_mean=sum(fp.values()) / len(fp), t=tuple(tv.tolist()), signals={
+                "theta_m": SignalPair(
+                    measured=tuple((th + rng.normal(0, 0.02, tv.size)).tolist()),
+                    simulated=tuple(th.tolist())),
+                "omega_m": SignalPair(
+                    measured=tuple(np.gradient(th, tv).tolist()),
+                    simulated=tuple((0.97 * np.gradient(th, tv)).tolist()))}))
+    two_mass = FitResult("two_mass", (Param("J_m", 18.64e-6, "kg*m^2", stderr=2e-7,
+                                            lower=12e-6, upper=19e-6, at_bound=True),),
+                         cost=1.0, n_samples=300, fit_percent={"theta_m": 97.0})
+    graybox = GrayboxExperiment(
+        models={"two_mass": two_mass}, selected=Selection("two_mass", "configured"),
+        start=GrayboxStart(values={"J_m": 18e-6}, friction_from="Table 5.6",
+                           ecm_from="Table 5.2"),
+        sample_time_s=1e-3, validation=tuple(val))
+    identified = IdentifiedArtifact(experiments={"friction": friction, EVIL: ecm,
+                                                 "graybox": graybox})
     # ---- loops ----------------------------------------------------------------------------
     Lw = (K_W * s + I_W) / (s * (J_M * s + F_VD))
     speed = _loop(Lw, control.c2d(Lw, 0.001, "tustin"), name="speed",
@@ -333,7 +362,10 @@ def test_routh_table_and_region_come_from_design_routh(html, artifacts):
 
 
 def test_sections_say_plainly_what_was_not_run(artifacts):
-    only = {"identified": {"friction": artifacts["identified"]["friction"]}}
+    from sysid.identified import IdentifiedArtifact
+
+    only = {"identified": IdentifiedArtifact(
+        experiments={"friction": artifacts["identified"]["friction"]})}
     html = render_report(only, command="jointlab report p.toml", rendered_at="x")
     for text in ("design.json was not found", "provenance.json was not found",
                  "muscle.json was not found", "No spec checks are available"):
@@ -342,7 +374,8 @@ def test_sections_say_plainly_what_was_not_run(artifacts):
 
 
 def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
-    """Producers' keys are not settled: wrong types and missing keys must not crash."""
+    """Producers' keys are not settled: wrong types and missing keys must not crash. An
+    identified.json the typed reader refuses is named in one note; the other sections draw."""
     broken = {
         "identified": {"friction": {"kind": "friction_steps", "models": {"viscous": {
             "params": {"F_vl": {"value": "x"}}, "extra": {"plateau_omega": [1, "a"]}}},
@@ -358,9 +391,36 @@ def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
         "provenance": {"logs": [{"columns": [1]}, 5]},
     }
     html = render_report(broken, command="c", rendered_at="x")
-    assert html.count('class="missing"') >= 6
+    assert "identified.json cannot be read: " in html
+    assert html.count('class="missing"') >= 5
     assert render_report(broken, command="c", rendered_at="x", workers=2) == html
     assert "0 of 1 checks passed, 1 without a verdict" in html
+
+
+def test_identified_objects_with_nothing_to_draw_give_not_available(artifacts):
+    """A typed experiment whose figures have no data (no plateaus, no loops, an empty
+    frequency response, validation runs without series) says so figure by figure."""
+    import dataclasses
+
+    from sysid.fit_records import FrequencyResponseBand
+    from sysid.identified import IdentifiedArtifact
+
+    ident = artifacts["identified"]
+    friction, ecm, graybox = ident["friction"], ident[EVIL], ident["graybox"]
+    empty = IdentifiedArtifact(experiments={
+        "friction": dataclasses.replace(friction, plateaus=dataclasses.replace(
+            friction.plateaus, **{k: () for k in ("t_start", "t_end", "omega", "tau",
+                                                  "omega_se", "tau_se", "n_samples")})),
+        "e": dataclasses.replace(ecm, loops=(), frequency_response=FrequencyResponseBand(
+            omega_rad_s=(), magnitude=(), phase_deg=(), n_sigma=2.0)),
+        "g": dataclasses.replace(graybox, validation=tuple(
+            dataclasses.replace(run, t=(), signals={}) for run in graybox.validation))})
+    html = render_report({"identified": empty}, command="c", rendered_at="x")
+    sec = html[html.index('<section id="identification"'):]
+    sec = sec[:sec.index("</section>")]
+    assert sec.count('class="missing"') == 4  # Fig. 5.6(b), Fig. 5.3, ECM(jω), Fig. 5.7
+    assert "validation_1.csv, validation_2.csv" in sec and "store no time series" in sec
+    assert render_report({"identified": empty}, command="c", rendered_at="x", workers=2) == html
 
 
 def test_unknown_artifact_name_is_rejected():
@@ -406,7 +466,7 @@ def test_friction_figure_draws_the_real_fit(artifacts):
     """The FrictionFit on Table 5.7-like plateaus selects coulomb_viscous (eq. (5.9)) and the
     figure marks it as selected."""
     entry = artifacts["identified"]["friction"]
-    assert entry["selected"]["model"] == "coulomb_viscous"
+    assert entry.selected.model == "coulomb_viscous"
     svg = render_svg(lambda axes: ifig.draw_friction(axes[0], entry), prefix="fr")
     assert "coulomb_viscous (selected)" in svg and "plateau means (5.7)" in svg
 
@@ -444,13 +504,18 @@ class _Project:
 
 def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
     from jointlab.report_steps import render
-    from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+    from sysid.identified import FrictionExperiment, IdentifiedArtifact, Selection
+    from sysid.plateaus import PlateauTable
     from sysid.results import FitResult, Param
 
     fit = FitResult("viscous", (Param("F_vl", 3.5e-4, "N*m*s/rad", stderr=1e-6),), cost=1.0,
-                    n_samples=16)
-    ident = IdentifiedArtifact({"friction": ExperimentResult(
-        "friction_steps", {"viscous": fit}, Selection("viscous", "the only model"))})
+                    n_samples=2)
+    plateaus = PlateauTable(t_start=(None, None), t_end=(None, None), omega=(-10.0, 10.0),
+                            tau=(-3.5e-3, 3.5e-3), omega_se=(None, None), tau_se=(None, None),
+                            n_samples=(100, 100))
+    ident = IdentifiedArtifact({"friction": FrictionExperiment(
+        models={"viscous": fit}, selected=Selection("viscous", "the only model"),
+        plateaus=plateaus)})
     (tmp_path / "identified.json").write_text(json.dumps(ident.to_dict()))
     (tmp_path / "checks.json").write_text(json.dumps(artifacts["checks"]))
     messages = []
@@ -485,11 +550,17 @@ def write_report(folder: Path, html: str) -> Path:
 def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
     """sysid.gearbox stores no points: the figure draws τ = k_fs1·θ + k_fs3·θ³ from the
     parameters; at θ = 0.01 rad that is 1800·0.01 + 3e6·1e-6 = 21 N·m (analytic, exact)."""
-    entry = {"kind": "gearbox_clamp", "selected": {"model": "cubic"}, "models": {
-        "linear": {"params": {"k_fs": {"value": 2000.0}},
-                   "extra": {"torsion": "theta_m/N", "torsion_range_rad": [-0.01, 0.01]}},
-        "cubic": {"params": {"k_fs1": {"value": 1800.0}, "k_fs3": {"value": 3e6}},
-                  "extra": {"torsion_range_rad": [-0.01, 0.01]}}}}
+    from sysid.identified import Selection, StiffnessExperiment
+    from sysid.results import FitResult, Param
+
+    rng = {"torsion_range_rad": [-0.01, 0.01]}
+    entry = StiffnessExperiment(
+        models={"linear": FitResult("linear", (Param("k_fs", 2000.0, "N*m/rad"),), cost=1.0,
+                                    n_samples=10, extra=rng),
+                "cubic": FitResult("cubic", (Param("k_fs1", 1800.0, "N*m/rad"),
+                                             Param("k_fs3", 3e6, "N*m/rad^3")), cost=1.0,
+                                   n_samples=10, extra=rng)},
+        selected=Selection("cubic", "BIC"), torsion="theta_m/N")
     import matplotlib
     from matplotlib.figure import Figure
 
@@ -513,7 +584,13 @@ REAL = Path(__file__).with_name("data") / "report_artifacts.json"
 
 @pytest.fixture(scope="module")
 def real():
-    return json.loads(REAL.read_text(encoding="utf-8"))
+    """The artifacts with identified.json read into its typed object, as
+    :func:`jointlab.report_steps.read_artifacts` does."""
+    from sysid.identified import IdentifiedArtifact
+
+    data = json.loads(REAL.read_text(encoding="utf-8"))
+    data["identified"] = IdentifiedArtifact.from_dict(data["identified"])
+    return data
 
 
 @pytest.fixture(scope="module")
@@ -569,7 +646,7 @@ def test_real_position_loop_shows_its_grid_verdict(real, real_html):
 
 def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
     """Every figure the artifacts hold data for is drawn (the issue's list: ECM loops,
-    step responses, Fig. 5.14, the muscle and bio figures); only Fig. 5.7 is missing."""
+    step responses, Fig. 5.14, Fig. 5.7, the muscle and bio figures); none is missing."""
     for label in ("Fig. 5.3(a)", "Fig. 5.3(b)", "Fig. 5.6(b)", "Fig. 5.11", "Fig. 5.12(b)",
                   "Fig. 5.13 (left)", "Fig. 5.13 (right)", "Fig. 5.14(a)", "Fig. 5.14(b)",
                   "Fig. 2.6", "Fig. 2.7", "Fig. 2.8", "Fig. 2.9", "Fig. 2.10", "Fig. 2.14",
@@ -577,19 +654,28 @@ def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
                   "Fig. 4.2", "Fig. 4.9", "Fig. 5.16", "Fig. 5.17", "Fig. 5.18", "Fig. 5.19",
                   "Fig. 5.20", "Fig. 5.21", "Fig. 5.22"):
         assert f'<span class="fignum">{label}</span>' in real_html, label
-    missing = re.findall(r'class="missing">([^<]*)', real_html)
-    assert len(missing) == 1 and missing[0].startswith("Fig. 5.7")
-    # the gray-box record lacks time series: the message names the keys the figure needs
-    assert "&#34;signals&#34;" in missing[0] and "&#34;t&#34;" in missing[0]
+    # the gray-box validation records store their decimated time series: Fig. 5.7 is drawn
+    assert '<span class="fignum">Fig. 5.7(a)</span>' in real_html
+    assert re.findall(r'class="missing">([^<]*)', real_html) == []
     assert "render-problems" not in real_html
 
 
-def test_real_ecm_hysteresis_loops_come_from_sysid_elastomer_keys(real):
-    """sysid.elastomer stores extra.loops = [{file, t, theta_s, tau_measured, tau_model}]."""
-    loops = ifig.hysteresis_loops(real["identified"]["elastomer"])
-    raw = real["identified"]["elastomer"]["models"]["ecm"]["extra"]["loops"]
-    assert [lp["label"] for lp in loops] == [r["file"] for r in raw]
-    assert loops[0]["y"] == raw[0]["tau_measured"] and loops[0]["y_hat"] == raw[0]["tau_model"]
+def test_real_ecm_hysteresis_loops_are_the_stored_records(real):
+    """sysid.elastomer stores one HysteresisLoop (file, t, theta_s, tau_measured, tau_model)
+    per record; Fig. 5.3 draws each unchanged, titled with its file."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    loops = real["identified"]["elastomer"].loops
+    assert [lp.file for lp in loops] == ["elastomer_low.csv.gz", "elastomer_high.csv.gz"]
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        ax = Figure().subplots()
+        ifig.draw_hysteresis(ax, loops[0])
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_array_equal(lines["measured"].get_xdata(), loops[0].theta_s)
+    np.testing.assert_array_equal(lines["measured"].get_ydata(), loops[0].tau_measured)
+    np.testing.assert_array_equal(lines["ECM model"].get_ydata(), loops[0].tau_model)
+    assert ax.get_title() == loops[0].file
 
 
 def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):

@@ -13,22 +13,17 @@ SECTION_STAGE = {"identification": "identify", "provenance": "identify", "design
 _MAX_PARAMS = 6
 
 
-def _identified_rows(identified: dict) -> list[list]:
+def _identified_rows(identified) -> list[list]:
+    """One row per experiment of the :class:`~sysid.identified.IdentifiedArtifact`: its kind,
+    the selected model and the first parameters of its fit."""
     rows = []
-    for name, entry in identified.items():
-        if not isinstance(entry, dict):
-            continue
-        sel = entry.get("selected")
-        model = sel.get("model") if isinstance(sel, dict) else sel
-        params = ((entry.get("models") or {}).get(model) or {}).get("params") or {}
-        shown = []
-        for pname, p in list(params.items())[:_MAX_PARAMS]:
-            value = p.get("value") if isinstance(p, dict) else p
-            unit = p.get("unit", "") if isinstance(p, dict) else ""
-            shown.append(f"{pname} = {fmt(value)}" + (f" {unit}" if unit else ""))
+    for name, experiment in identified.items():
+        params = experiment.selected_fit.params
+        shown = [f"{p.name} = {fmt(p.value)}" + (f" {p.unit}" if p.unit else "")
+                 for p in params[:_MAX_PARAMS]]
         if len(params) > _MAX_PARAMS:
             shown.append(f"… ({len(params) - _MAX_PARAMS} more)")
-        rows.append([fmt(name), fmt(entry.get("kind", "")), fmt(model or "—"),
+        rows.append([fmt(name), fmt(experiment.kind), fmt(experiment.selected.model),
                      "; ".join(shown) or "—"])
     return rows
 
@@ -53,8 +48,8 @@ def section(artifacts: dict) -> Section:
                    if isinstance(s, dict) and s.get("status") != "run"]
         if skipped:
             sec.blocks.append(items(skipped, "Skipped stages and what to add"))
-    identified = artifacts.get("identified")
-    if isinstance(identified, dict) and identified:
+    identified = artifacts.get("identified")  # an IdentifiedArtifact (read_artifacts)
+    if identified:
         sec.blocks.append(table(["experiment", "kind", "selected model", "parameters"],
                                 _identified_rows(identified), "What was identified (selected "
                                 "model of each experiment; details under Identification)"))

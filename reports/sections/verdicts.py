@@ -45,13 +45,11 @@ def implausible(artifacts: dict) -> list[str]:
     """'experiment (model): why' for every identified experiment whose selected fit is marked
     ``plausible: false`` (sysid.results.plausibility)."""
     out = []
-    ident = artifacts.get("identified")
-    for name, entry in (ident.items() if isinstance(ident, dict) else ()):
-        if isinstance(entry, dict) and entry.get("plausible") is False:
-            sel = entry.get("selected")
-            model = sel.get("model") if isinstance(sel, dict) else sel
-            why = "; ".join(map(str, entry.get("plausibility") or [])) or "marked implausible"
-            out.append(f"{name} ({model}): {why}")
+    ident = artifacts.get("identified")  # an IdentifiedArtifact (read_artifacts)
+    for name, experiment in (ident.items() if ident else ()):
+        if not experiment.plausible:
+            why = "; ".join(experiment.plausibility) or "marked implausible"
+            out.append(f"{name} ({experiment.selected.model}): {why}")
     return out
 
 

@@ -4,7 +4,13 @@ default project, trimmed to a small fixture with the same structure.
 Every list of numbers (or of lists) longer than ``N`` is resampled to ``N`` entries by the same
 index rule, so arrays that belong together (ω with |L| and phase, t with y, a grid with its
 axes) stay aligned; lists of records (claims, specs) and short lists (coefficients, poles) are
-kept whole. Usage::
+kept whole. Paths inside the repository are written relative to its root (the fixture names no
+folder of the machine that made it). ``identified`` stays the whole artifact (artifact kind,
+format version, experiments): the tests read it with
+:meth:`sysid.identified.IdentifiedArtifact.from_dict`, as
+:func:`jointlab.report_steps.read_artifacts` does. Usage::
+
+    jointlab run datasets/thesis_drive/project.toml --out OUT_DIR_OF_JOINTLAB_RUN
 
     python tests/data/trim_artifacts.py OUT_DIR_OF_JOINTLAB_RUN
 """
@@ -16,6 +22,7 @@ import sys
 from pathlib import Path
 
 N = 20
+ROOT = str(Path(__file__).resolve().parents[2]) + "/"
 NAMES = ("provenance", "identified", "design", "checks", "muscle")
 
 
@@ -33,6 +40,8 @@ def trim(value, n: int = N, *, curve: bool = False):
         return [trim(v, n, curve=curve or long) for v in value]
     if isinstance(value, float) and curve:
         return float(f"{value:.4g}")
+    if isinstance(value, str):
+        return value.replace(ROOT, "")
     return value
 
 
