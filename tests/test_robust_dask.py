@@ -20,6 +20,7 @@ from design.robust.uncertainty import uncertain_model
 from jointlab import pipeline
 from jointlab.cli import main
 from jointlab.design_steps import _specs, drive_model_for_design
+from sysid.identified import IdentifiedArtifact
 
 PROJECT = str(pipeline.DEFAULT_PROJECT)
 
@@ -76,7 +77,7 @@ def identified_path(tmp_path_factory):
 
 
 def test_same_numbers_serial_localcluster_and_remote(cluster, identified_path):
-    ident = json.loads(identified_path.read_text())
+    ident = IdentifiedArtifact.from_dict(json.loads(identified_path.read_text()))
     project = pipeline.load(None)
     model, sources = drive_model_for_design(project, ident)
     ss, ts, _ = _specs(project)
