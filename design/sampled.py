@@ -10,11 +10,11 @@ sample instants for the linear plant.
 * **Computation delay**: ``delay_samples`` periods between a measurement and the instant the new
   command is applied (``z^-d``, :func:`delay`).
 * **Discrete PI**: backward Euler ``C(z) = k + i T z/(z - 1)``, as
-  :class:`sysid.simulate.DiscretePI` (:func:`discrete_pi`).
+  :class:`sysid.firmware.DiscretePI` itself (:func:`discrete_pi` is its ``state_space()``).
 * **Multirate**: the inner closed loop with its reference held for ``n`` inner periods, sampled
   every ``n``-th instant, is ``(Phi^n, sum_j Phi^j Gamma, C, D)`` (:func:`lift`).
 * **Torque estimate**: the firmware's ECM is ``ECM(s)`` by Tustin at ``T_tau`` on the sampled
-  torsion (:class:`sysid.simulate.DiscreteECM`, :func:`discrete_ecm`).
+  torsion (:class:`sysid.firmware.DiscreteECM` itself, :func:`discrete_ecm`).
 
 May import numpy, python-control, :mod:`design.plant` and :mod:`sysid`; the loop modules
 (:mod:`design.loops`, :mod:`design.multirate`, :mod:`design.rigid`) build on it.
@@ -26,9 +26,10 @@ import control as ct
 import numpy as np
 
 from design.plant import PIGains
+from sysid.discrete import zoh
 from sysid.errors import DataError
+from sysid.firmware import DiscreteECM, DiscretePI
 from sysid.models import ECM
-from sysid.simulate import zoh
 
 __all__ = ["discrete_pi", "delay", "zoh_with_speed_estimate", "close_discrete_speed_loop",
            "lift", "discrete_ecm"]
@@ -36,9 +37,7 @@ __all__ = ["discrete_pi", "delay", "zoh_with_speed_estimate", "close_discrete_sp
 
 def discrete_pi(gains: PIGains, dt: float) -> ct.StateSpace:
     """Backward-Euler PI ``C(z) = ((k + i T) z - k)/(z - 1)`` (one state)."""
-    k, i, T = gains.k, gains.i, float(dt)
-    # x_{n+1} = x_n + i T e_n ; u_n = x_n + (k + i T) e_n  (x_n is I_{n-1})
-    return ct.ss([[1.0]], [[i * T]], [[1.0]], [[k + i * T]], dt)
+    return DiscretePI(kp=gains.k, ki=gains.i, dt=dt).state_space()
 
 
 def delay(n: int, dt: float) -> ct.StateSpace:
@@ -128,4 +127,4 @@ def lift(sys: ct.StateSpace, n: int) -> ct.StateSpace:
 
 def discrete_ecm(ecm: ECM, dt: float) -> ct.StateSpace:
     """The firmware's torque estimate: ``ECM(s)`` by Tustin at ``dt`` (as DiscreteECM)."""
-    return ct.c2d(ct.ss(*ecm.matrices()), dt, method="tustin")
+    return DiscreteECM(ecm, dt=dt).state_space()

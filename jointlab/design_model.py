@@ -21,16 +21,10 @@ import dataclasses
 import math
 
 from design.friction_linearisation import FrictionLinearisation, linearise
-from sysid.errors import ArtifactError
+from sysid.friction_models import FRICTION_MODELS as _FRICTION_CLASSES
+from sysid.friction_models import friction_from_params
 from sysid.identified import ExperimentResult, IdentifiedArtifact
-from sysid.models import (
-    ECM,
-    AsymmetricFriction,
-    DriveModel,
-    LinearGearbox,
-    Motor,
-    friction_from_dict,
-)
+from sysid.models import ECM, DriveModel, LinearGearbox, Motor
 
 __all__ = ["FRICTION_MODELS", "drive_model_for_design", "design_linearisation",
            "friction_model", "OPERATING_POINT_REASON"]
@@ -39,7 +33,7 @@ _ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
 _DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
 
 #: the friction models identification can select (identified.json's model names)
-FRICTION_MODELS = ("viscous", "coulomb_viscous", "coulomb_viscous_asym", "stribeck")
+FRICTION_MODELS = tuple(_FRICTION_CLASSES)
 
 #: why the linearisation is taken at the speed step of the speed-loop design
 OPERATING_POINT_REASON = (
@@ -51,27 +45,7 @@ OPERATING_POINT_REASON = (
 def friction_model(name: str, params: dict[str, float]):
     """The sysid friction model ``name`` (identified.json's model name) with ``params`` (those
     the model has; an identified ``inertia`` or ``offset`` of an IDIM fit is not friction)."""
-    if name == "coulomb_viscous_asym":
-        try:
-            return friction_from_dict({"type": name, **_fields_of(name, params)})
-        except ArtifactError:
-            # Pre-merge bridge: until r-sysid's unified coulomb_viscous_asym class is in
-            # sysid.models, the asymmetric class there has one viscous coefficient; the mean of
-            # the two directions is used (exact when F_vd_pos = F_vd_neg). Delete at merge.
-            return AsymmetricFriction(
-                F_vd=0.5 * (params["F_vd_pos"] + params["F_vd_neg"]),
-                F_vs_pos=params["F_vs_pos"], F_vs_neg=params["F_vs_neg"])
-    return friction_from_dict({"type": name, **_fields_of(name, params)})
-
-
-def _fields_of(name: str, params: dict[str, float]) -> dict[str, float]:
-    from sysid.models import _FRICTIONS  # the registry by kind (one per friction class)
-
-    cls = _FRICTIONS.get(name)
-    if cls is None:
-        return dict(params)
-    names = {f.name for f in dataclasses.fields(cls)}
-    return {k: v for k, v in params.items() if k in names}
+    return friction_from_params(name, params)
 
 
 def _selected(exp: ExperimentResult) -> tuple[str, dict[str, float]]:
@@ -121,8 +95,7 @@ def drive_model_for_design(project, identified: IdentifiedArtifact | None
         src = f"identified:{exp_name}"
         if name in FRICTION_MODELS:   # the selected friction model, whole
             friction_name = name
-            fparams = _fields_of(name, params) if name != "coulomb_viscous_asym" else {
-                k: params[k] for k in ("F_vd_pos", "F_vs_pos", "F_vd_neg", "F_vs_neg")}
+            fparams = {k: params[k] for k in _FRICTION_CLASSES[name].PARAMS if k in params}
             fsources = dict.fromkeys(fparams, src)
             continue
         for k, v in params.items():

@@ -120,7 +120,7 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
     # Kinds that start from other experiments' results (the gray-box fit starts from the
     # friction and elastomer fits) run after them and are handed what was fitted so far.
     order = sorted(loaded, key=lambda n: loaded[n].experiment.kind in identify_steps.USES_EARLIER)
-    results: dict[str, dict] = {}
+    results: dict = {}  # experiment name -> its typed result (sysid.identified)
     for name in order:
         item = loaded[name]
         t0 = time.perf_counter()
@@ -128,11 +128,10 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
             results[name] = mark_plausibility(name, identify_steps.STEPS[item.experiment.kind](
                 project, item, progress, results))
         progress(f"  {name} ({item.experiment.kind}): {time.perf_counter() - t0:.1f} s")
-    from sysid.identified import ExperimentResult, IdentifiedArtifact
+    from sysid.identified import IdentifiedArtifact
 
     write_json(out / "provenance.json", provenance(project, loaded).to_dict())
-    artifact = IdentifiedArtifact(experiments={name: ExperimentResult.from_dict(results[name])
-                                               for name in loaded})
+    artifact = IdentifiedArtifact(experiments={name: results[name] for name in loaded})
     return write_json(out / "identified.json", artifact.to_dict())
 
 
@@ -141,25 +140,30 @@ def identify(project: Project, *, out: Path, progress: Progress = _quiet,
 
 
 def design(project: Project, *, out: Path, identified: str | Path | None = None,
-           progress: Progress = _quiet) -> Path:
+           progress: Progress = _quiet, named: str | Path | None = None) -> Path:
+    """design.json from the project and ``identified`` (default: ``out/identified.json`` if
+    there); ``named``: the path design.json records for it, when ``identified`` is a staging
+    copy (``jointlab run`` writes into a temporary folder that becomes ``--out``)."""
     from jointlab import design_steps
 
     if identified is None and (out / "identified.json").is_file():
         identified = out / "identified.json"
     ident = _read_identified(identified, project)
+    shown = named if named is not None and identified else identified
     with numerical_failures("the design of the loops"):
         result = design_steps.design(project, identified=ident, progress=progress,
-                                     identified_from=str(identified) if identified else None)
+                                     identified_from=str(shown) if shown else None)
     return write_json(out / "design.json", result)
 
 
 def check(project: Project, *, identified: str | Path | None = None,
           json_path: str | Path | None = None, junit: str | Path | None = None,
           design: str | Path | None = None, progress: Progress = _quiet,
-          robust=None) -> CheckStatus:
+          robust=None, named: str | Path | None = None) -> CheckStatus:
     """Check the specs; with ``design`` (a design.json made on the same model, specs and gains,
     as in :func:`run`) its evaluations are reused instead of recomputed: same result.
-    ``robust`` (:class:`jointlab.robust_steps.RobustOptions`) gates on the uncertainty."""
+    ``robust`` (:class:`jointlab.robust_steps.RobustOptions`) gates on the uncertainty;
+    ``named`` as for :func:`design`."""
     from jointlab import design_steps
 
     ident = _read_identified(identified, project)
@@ -167,7 +171,8 @@ def check(project: Project, *, identified: str | Path | None = None,
     with numerical_failures("the check of the loops"):
         return design_steps.check(project, identified=ident, design=des, json_path=json_path,
                                   junit=junit, progress=progress, robust=robust,
-                                  identified_from=str(identified) if identified else None)
+                                  identified_from=str(named if named is not None else
+                                                      identified) if identified else None)
 
 
 def numerical_failures(what: str):

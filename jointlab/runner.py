@@ -90,16 +90,18 @@ def bio_task() -> BioAnalysis:
     return cached("bio", b"", lambda: run_bio_analyses(progress=stderr_progress), BioAnalysis)
 
 
-def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool]):
+def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool], final: Path):
     """identify → design → check into ``out`` (the transaction's folder), each stage only when
     the project's data supports it (``runs``, from :func:`jointlab.stages.plan`); the
-    CheckStatus."""
+    CheckStatus. design.json and checks.json name the identified.json by its place in
+    ``final`` (``--out``), where it is once the run commits."""
     from jointlab import pipeline
 
+    named = final / "identified.json"
     if runs["identify"]:
         pipeline.identify(project, out=out, loaded=loaded, progress=stderr_progress)
     if runs["design"]:
-        pipeline.design(project, out=out, progress=stderr_progress)
+        pipeline.design(project, out=out, progress=stderr_progress, named=named)
     if not runs["check"]:
         skipped = ", ".join(name for name, on in runs.items() if not on)
         return CheckStatus(True, f"no specs checked (skipped: {skipped}; see "
@@ -107,7 +109,7 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool])
     ident = out / "identified.json"
     return pipeline.check(project, identified=ident if ident.is_file() else None,
                           json_path=out / "checks.json", junit=out / "checks.xml",
-                          design=out / "design.json", progress=stderr_progress)
+                          design=out / "design.json", progress=stderr_progress, named=named)
 
 
 def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
@@ -144,7 +146,7 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
         progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
         stages.write(plan, tx.path)
         loaded = pipeline.load_logs(project)
-        workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs)))
+        workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs, Path(out))))
         del loaded
         status = workers.result("drive")
         if config is not None:

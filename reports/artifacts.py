@@ -21,7 +21,7 @@ from sysid.errors import ArtifactError, WorkbenchError
 from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import ProvenanceArtifact, StagePlan
 
-__all__ = ["ARTIFACTS", "TYPES", "typed", "json_view"]
+__all__ = ["ARTIFACTS", "TYPES", "typed"]
 
 #: artifact name (the file is ``<name>.json``) -> its type; None: read as the JSON dict.
 TYPES: dict[str, type | None] = {
@@ -55,14 +55,3 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
                     why += "; regenerate it with jointlab run"
                 raise ArtifactError(f"{name}.json cannot be read: {why}") from None
     return out
-
-
-def json_view(artifacts: Mapping[str, Any]) -> dict[str, Any]:
-    """Hook for the sections that still read identified.json's experiments as JSON (the
-    identification section, the verdicts' plausibility line): ``artifacts`` with
-    ``identified`` as ``{experiment: entry}``, written from the object. It goes when those
-    sections draw :class:`sysid.identified.IdentifiedArtifact` (issue 13, r-sysid/r-loops)."""
-    ident = artifacts.get("identified")
-    if ident is None:
-        return dict(artifacts)
-    return {**artifacts, "identified": ident.to_dict()["experiments"]}

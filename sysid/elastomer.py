@@ -33,13 +33,17 @@ Method (:class:`ElastomerFit`):
 * **Excited band.** From the records: the frequencies where the torsion's periodogram (Hann
   window, mean removed) is above ``band_threshold`` (1 %) of its peak, the lowest two bins
   excluded; the band is the span over all records (:func:`excited_band`).
-* **Firmware.** :func:`discrete_ecm`: ``ECM(s)`` by Tustin at the torque-loop period (4 ms, Table
-  5.8, or ``design.torque.sample_time_s``), coefficients highest power first, its largest relative
-  frequency-response error against the continuous model over the excited band and up to a tenth
-  of the Nyquist frequency, and the agreement with the simulator's estimator
-  :class:`sysid.simulate.DiscreteECM`.
+* **Firmware.** :func:`ecm_discretisation_check`: the firmware's estimator
+  :class:`sysid.firmware.DiscreteECM` (``ECM(s)`` by Tustin at the torque-loop period, 4 ms,
+  Table 5.8, or ``design.torque.sample_time_s``), its coefficients highest power first, its
+  largest relative frequency-response error against the continuous model over the excited band
+  and up to a tenth of the Nyquist frequency, and the agreement of its state-space recursion
+  with its transfer function.
 
 ``FitResult.cost`` is the mean squared torque error ``(1/n) Σ ε²`` (N²·m²) over all records.
+
+Imports :mod:`sysid.discrete` (FOH), :mod:`sysid.firmware` (the discrete ECM it checks),
+:mod:`sysid.models`, :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations
@@ -56,7 +60,17 @@ import scipy.optimize
 import scipy.signal
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError, SolverError
+from sysid.discrete import foh, foh_block
+from sysid.errors import DataError, SolverError
+from sysid.estimator import Estimator, check_is_fitted
+from sysid.firmware import DiscreteECM
+from sysid.fit_records import (
+    ECMDiscretisationCheck,
+    FrequencyResponseBand,
+    HysteresisLoop,
+    ValidationFit,
+)
+from sysid.identified import ElastomerExperiment, Selection
 from sysid.models import ECM
 from sysid.results import (
     FitResult,
@@ -65,11 +79,11 @@ from sysid.results import (
     fit_percent,
     identifiability,
     newey_west_covariance,
-    plain,
 )
+from sysid.serial import plain
 
-__all__ = ["ElastomerFit", "DiscreteECMResult", "PARAMS", "UNITS", "simulate_ecm",
-           "excited_band", "discrete_ecm", "frequency_response_band", "torsion_of"]
+__all__ = ["ElastomerFit", "PARAMS", "UNITS", "simulate_ecm",
+           "excited_band", "ecm_discretisation_check", "frequency_response_band", "torsion_of"]
 
 PARAMS = ("k1", "k2", "k3", "d1", "d2")
 #: sign constraints of the ECM (eq. 5.1): springs and dampers are positive
@@ -139,24 +153,6 @@ def _abcd_derivatives(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.nd
     return out
 
 
-def _foh_block(A: np.ndarray, B: np.ndarray, dt: float, *, hold: float = 1.0) -> np.ndarray:
-    """``[[A, B, 0], [0, 0, hold], [0, 0, 0]]·dt`` (``hold = 0`` for a derivative block)."""
-    n = A.shape[0]
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = A
-    M[:n, n] = B
-    M[n, n + 1] = hold
-    return M * dt
-
-
-def _foh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Φ, Γ1, Γ2): ``x_{k+1} = Φ x_k + Γ1 u_k + Γ2 (u_{k+1} − u_k)`` for a torsion linear
-    between samples (exact)."""
-    n = A.shape[0]
-    E = scipy.linalg.expm(_foh_block(A, B, dt))
-    return E[:n, :n], E[:n, n], E[:n, n + 1] / dt
-
-
 class _Modal:
     """Runs ``x_{k+1} = Φ x_k + w_k`` for a diagonalisable Φ as first-order filters."""
 
@@ -204,7 +200,7 @@ def simulate_ecm(ecm: ECM, theta_s: np.ndarray, dt: float, *,
 
 def _simulate(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray) -> np.ndarray:
     A, B, C, D = _abcd(p)
-    Phi, G1, G2 = _foh(A, B, dt)
+    Phi, G1, G2 = foh(A, B, dt)
     w = np.outer(u[:-1], G1 - G2) + np.outer(u[1:], G2)
     x = _Modal(Phi).run(w, x0)
     return x @ C + D * u
@@ -214,7 +210,7 @@ def _sim_and_sens(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(y, ∂y/∂ln p (n×5), ∂y/∂x0 (n×2)) of the FOH model (exact derivatives)."""
     A, B, C, D = _abcd(p)
-    M = _foh_block(A, B, dt)
+    M = foh_block(A, B, dt)
     E = scipy.linalg.expm(M)
     Phi, G1, G2 = E[:2, :2], E[:2, 2], E[:2, 3] / dt
     modal = _Modal(Phi)
@@ -223,7 +219,7 @@ def _sim_and_sens(p: np.ndarray, u: np.ndarray, dt: float, x0: np.ndarray
     y = x @ C + D * u
     jac = np.empty((u.size, 5))
     for i, (dA, dB, dC, dD) in enumerate(_abcd_derivatives(p)):
-        dM = _foh_block(dA, dB, dt, hold=0.0)
+        dM = foh_block(dA, dB, dt, hold=0.0)
         dE = scipy.linalg.expm_frechet(M, dM, compute_expm=False)
         dPhi, dG1, dG2 = dE[:2, :2], dE[:2, 2], dE[:2, 3] / dt
         ws = x[:-1] @ dPhi.T + np.outer(u[:-1], dG1 - dG2) + np.outer(u[1:], dG2)
@@ -251,16 +247,19 @@ def _fr_and_gradient(p: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def frequency_response_band(ecm: ECM, covariance_log: np.ndarray | None, omega: np.ndarray,
-                            *, n_sigma: float = 2.0) -> dict:
+                            *, n_sigma: float = 2.0) -> FrequencyResponseBand:
     """``|ECM(jω)|`` and phase with a ±``n_sigma``·σ band (delta method on the covariance of
-    ``ln p``, order k1, k2, k3, d1, d2). JSON-plain dict of lists."""
+    ``ln p``, order k1, k2, k3, d1, d2)."""
     p = np.array([ecm.k1, ecm.k2, ecm.k3, ecm.d1, ecm.d2])
     omega = np.asarray(omega, float)
     G, grad = _fr_and_gradient(p, omega)
     mag = np.abs(G)
     phase = np.angle(G)
-    out = {"omega_rad_s": omega, "magnitude": mag, "phase_deg": np.degrees(phase),
-           "n_sigma": n_sigma}
+    def tup(x):
+        return tuple(np.asarray(x, float).tolist())
+
+    out = {"omega_rad_s": tup(omega), "magnitude": tup(mag), "phase_deg": tup(np.degrees(phase)),
+           "n_sigma": float(n_sigma)}
     if covariance_log is not None:
         cov = np.asarray(covariance_log, float)
         # d ln|G| = Re(dG/G), d phase = Im(dG/G)
@@ -268,12 +267,12 @@ def frequency_response_band(ecm: ECM, covariance_log: np.ndarray | None, omega: 
         g_mag, g_ph = rel.real, rel.imag
         sd_lnmag = np.sqrt(np.einsum("iw,ij,jw->w", g_mag, cov, g_mag).clip(0))
         sd_ph = np.sqrt(np.einsum("iw,ij,jw->w", g_ph, cov, g_ph).clip(0))
-        out.update(magnitude_lower=mag * np.exp(-n_sigma * sd_lnmag),
-                   magnitude_upper=mag * np.exp(n_sigma * sd_lnmag),
-                   phase_lower_deg=np.degrees(phase - n_sigma * sd_ph),
-                   phase_upper_deg=np.degrees(phase + n_sigma * sd_ph),
-                   relative_sigma_magnitude=sd_lnmag, sigma_phase_deg=np.degrees(sd_ph))
-    return plain(out)
+        out.update(magnitude_lower=tup(mag * np.exp(-n_sigma * sd_lnmag)),
+                   magnitude_upper=tup(mag * np.exp(n_sigma * sd_lnmag)),
+                   phase_lower_deg=tup(np.degrees(phase - n_sigma * sd_ph)),
+                   phase_upper_deg=tup(np.degrees(phase + n_sigma * sd_ph)),
+                   relative_sigma_magnitude=tup(sd_lnmag), sigma_phase_deg=tup(np.degrees(sd_ph)))
+    return FrequencyResponseBand(**out)
 
 
 def excited_band(logs: Sequence[Log], *, threshold: float = 0.01) -> tuple[float, float]:
@@ -297,38 +296,6 @@ def excited_band(logs: Sequence[Log], *, threshold: float = 0.01) -> tuple[float
     return 2 * math.pi * lo, 2 * math.pi * hi
 
 
-@dataclass(frozen=True)
-class DiscreteECMResult:
-    """The firmware ECM: Tustin discretisation of ``ECM(s)`` at the torque-loop period.
-
-    ``num``/``den``: coefficients in z, highest power first, ``den[0] = 1``. ``max_relative_error``
-    is ``max |ECM_d(e^{jωT}) − ECM(jω)| / |ECM(jω)|`` over ``band_rad_s`` (the band the records
-    excite); ``max_relative_error_to_omega`` the same from 0 up to ``omega_check_rad_s`` (a tenth of
-    the Nyquist frequency π/T). ``estimator_coefficient_difference``: largest absolute difference
-    of the normalised coefficients against :class:`sysid.simulate.DiscreteECM` (the simulator's
-    firmware estimator).
-    """
-
-    num: tuple[float, ...]
-    den: tuple[float, ...]
-    dt: float
-    method: str
-    band_rad_s: tuple[float, float]
-    max_relative_error: float
-    omega_check_rad_s: float
-    max_relative_error_to_omega: float
-    estimator_coefficient_difference: float
-
-    def to_dict(self) -> dict:
-        return plain({"num": list(self.num), "den": list(self.den), "dt": self.dt,
-                      "method": self.method, "band_rad_s": list(self.band_rad_s),
-                      "max_relative_error": self.max_relative_error,
-                      "omega_check_rad_s": self.omega_check_rad_s,
-                      "max_relative_error_to_omega": self.max_relative_error_to_omega,
-                      "estimator_coefficient_difference":
-                          self.estimator_coefficient_difference})
-
-
 def _rel_error(ecm: ECM, num: np.ndarray, den: np.ndarray, dt: float, omega: np.ndarray
                ) -> float:
     z = np.exp(1j * omega * dt)
@@ -337,33 +304,33 @@ def _rel_error(ecm: ECM, num: np.ndarray, den: np.ndarray, dt: float, omega: np.
     return float(np.max(np.abs(Gd - G) / np.abs(G)))
 
 
-def discrete_ecm(ecm: ECM, *, dt: float, band_rad_s: tuple[float, float]) -> DiscreteECMResult:
-    """Tustin ``ECM(z)`` at ``dt`` with its frequency-response error (see
-    :class:`DiscreteECMResult`)."""
-    from sysid.simulate import DiscreteECM
+def _coefficients(sys: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    return num / den[0], den / den[0]
 
+
+def ecm_discretisation_check(ecm: ECM, *, dt: float, band_rad_s: tuple[float, float]
+                             ) -> ECMDiscretisationCheck:
+    """The discretisation error of the firmware's :class:`~sysid.firmware.DiscreteECM` for
+    ``ecm`` at ``dt`` (see :class:`ECMDiscretisationCheck`)."""
     if not (dt > 0 and math.isfinite(dt)):
         raise DataError(f"the torque-loop sample time must be positive, got {dt!r}")
-    sysd = control.sample_system(ecm.tf(), dt, method="tustin")
-    num = np.atleast_1d(np.squeeze(sysd.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(sysd.den[0][0])).astype(float)
-    num, den = num / den[0], den / den[0]
+    estimator = DiscreteECM(ecm, dt=dt)
+    num, den = _coefficients(estimator.tf())
+    sn, sd = _coefficients(control.ss2tf(estimator.state_space()))
+    diff = float(max(np.max(np.abs(sn - num)), np.max(np.abs(sd - den))))
     nyq = math.pi / dt
     lo, hi = band_rad_s
     band_grid = np.geomspace(lo, min(hi, 0.999 * nyq), 400)
     w_check = 0.1 * nyq
     check_grid = np.linspace(w_check / 2000, w_check, 2000)
-    est = DiscreteECM(ecm, dt=dt).tf()
-    en = np.atleast_1d(np.squeeze(est.num[0][0])).astype(float)
-    ed = np.atleast_1d(np.squeeze(est.den[0][0])).astype(float)
-    diff = float(max(np.max(np.abs(en / ed[0] - num)), np.max(np.abs(ed / ed[0] - den))))
-    return DiscreteECMResult(num=tuple(num.tolist()), den=tuple(den.tolist()), dt=float(dt),
-                             method="tustin", band_rad_s=(float(lo), float(hi)),
-                             max_relative_error=_rel_error(ecm, num, den, dt, band_grid),
-                             omega_check_rad_s=w_check,
-                             max_relative_error_to_omega=_rel_error(ecm, num, den, dt,
-                                                                    check_grid),
-                             estimator_coefficient_difference=diff)
+    return ECMDiscretisationCheck(
+        num=tuple(num.tolist()), den=tuple(den.tolist()), dt=float(dt), method="tustin",
+        band_rad_s=(float(lo), float(hi)),
+        max_relative_error=_rel_error(ecm, num, den, dt, band_grid), omega_check_rad_s=w_check,
+        max_relative_error_to_omega=_rel_error(ecm, num, den, dt, check_grid),
+        estimator_coefficient_difference=diff)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -393,7 +360,7 @@ def _record(log: Log) -> _Record:
     return _Record(u=np.array(u), y=np.array(y), dt=dt, source=log.source)
 
 
-class ElastomerFit:
+class ElastomerFit(Estimator):
     """Time-domain ECM fit jointly over several records (see the module docstring).
 
     Settings (keyword-only, stored only): ``start`` (k1..d2, default Table 5.2; missing names
@@ -404,8 +371,10 @@ class ElastomerFit:
     ``max_nfev``.
 
     Learned: ``result_`` (FitResult, model ``"ecm"``), ``ecm_`` (:class:`ECM`), ``band_rad_s_``,
-    ``discrete_`` (:class:`DiscreteECMResult`), ``covariance_log_`` (5×5, ln-parameters),
-    ``x0_`` (estimated initial deflections per record).
+    ``discrete_`` (:class:`~sysid.fit_records.ECMDiscretisationCheck`), ``loops_`` (the Fig. 5.3
+    :class:`~sysid.fit_records.HysteresisLoop` per record), ``frequency_response_``
+    (:class:`~sysid.fit_records.FrequencyResponseBand`), ``covariance_log_`` (5×5,
+    ln-parameters), ``x0_`` (estimated initial deflections per record).
     """
 
     def __init__(self, *, start: Mapping[str, float] | None = None,
@@ -561,8 +530,11 @@ class ElastomerFit:
             per_record[name] = fit_percent(r.y, y_hat)
             res_rms[name] = float(np.sqrt(np.mean((r.y - y_hat) ** 2)))
             step = max(1, n // self.n_loop_points)
-            loops.append({"file": name, "theta_s": r.u[::step], "tau_measured": r.y[::step],
-                          "tau_model": y_hat[::step], "t": np.arange(0, n, step) * r.dt})
+            t_loop = tuple((np.arange(0, n, step) * r.dt).tolist())
+            loops.append(HysteresisLoop(file=name, t=t_loop,
+                                        theta_s=tuple(r.u[::step].tolist()),
+                                        tau_measured=tuple(r.y[::step].tolist()),
+                                        tau_model=tuple(y_hat[::step].tolist())))
         all_y = np.concatenate([r.y for r in records])
         total_fit = fit_percent(all_y, all_y + resid)
         # normalised sensitivities ‖∂ŷ/∂ln p‖/‖ŷ‖
@@ -573,17 +545,14 @@ class ElastomerFit:
         fr = frequency_response_band(ecm, cov_log, omega)
         band_grid = np.geomspace(lo, hi, 100)
         fr_band = frequency_response_band(ecm, cov_log, band_grid)
-        disc = discrete_ecm(ecm, dt=self.torque_sample_time, band_rad_s=band)
+        disc = ecm_discretisation_check(ecm, dt=self.torque_sample_time, band_rad_s=band)
         status = "converged" if sol.status > 0 else f"stopped: {sol.message}"
         extra = plain({
             "fit_percent_per_record": per_record,
-            "loops": loops,
             "band_rad_s": list(band),
             "band_rule": ("given" if self.band_rad_s is not None else
                           f"torsion periodogram above {self.band_threshold:g} of its peak"),
-            "frequency_response": fr,
-            "band_max_relative_sigma_magnitude": max(fr_band["relative_sigma_magnitude"]),
-            "discrete": disc.to_dict(),
+            "band_max_relative_sigma_magnitude": max(fr_band.relative_sigma_magnitude),
             "initial_state": self.initial_state,
             "x0": [x.tolist() for x in x0s],
             "sensitivity": sens,
@@ -601,6 +570,8 @@ class ElastomerFit:
         self.ecm_ = ecm
         self.band_rad_s_ = band
         self.discrete_ = disc
+        self.loops_ = tuple(loops)
+        self.frequency_response_ = fr
         self.covariance_log_ = cov_log
         self.x0_ = x0s
         self.result_ = FitResult(
@@ -617,7 +588,7 @@ class ElastomerFit:
     def predict(self, log: Log) -> np.ndarray:
         """Model torque on ``log``; the initial state is estimated by linear least squares
         (the parameters stay fixed) when ``initial_state="estimate"``."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         r = _record(log)
         p = np.array([getattr(self.ecm_, n) for n in PARAMS])
         x_rest = self._x0_rest(p, r.u[0])
@@ -627,20 +598,27 @@ class ElastomerFit:
             y = y + jx @ dx
         return y
 
-    def validate(self, logs: Sequence[Log]) -> list[dict]:
-        """``[{file, fit_percent: {"tau_l": %}}]`` of the fitted ECM on validation records."""
-        return [plain({"file": _short(log.source),
-                       "fit_percent": {"tau_l": fit_percent(log["tau_l"], self.predict(log))}})
-                for log in logs]
+    def to_result(self) -> ElastomerExperiment:
+        """The ECM fit with its loops, frequency response, excited band and the firmware
+        discretisation check (identified.json's entry, without validation records)."""
+        check_is_fitted(self, "result_")
+        res = self.result_
+        lo, hi = self.band_rad_s_
+        reason = (f"the ECM of eq. (5.1) is the only elastomer model; fit "
+                  f"{res.fit_percent['tau_l']:.2f} % over {len(self.records_)} record(s), band "
+                  f"{lo:.3g}–{hi:.3g} rad/s")
+        return ElastomerExperiment(
+            models={"ecm": res}, selected=Selection(model="ecm", reason=reason),
+            plausible=res.plausible, plausibility=res.plausibility,
+            band_rad_s=(float(lo), float(hi)), loops=self.loops_,
+            frequency_response=self.frequency_response_, discrete=self.discrete_)
 
-    def _check_fitted(self) -> None:
-        if "result_" not in self.__dict__:
-            raise NotFittedError("ElastomerFit is not fitted yet; call fit(logs) first")
-
-    def __getattr__(self, name: str):
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"ElastomerFit.{name} is set by fit(logs); call fit first")
-        raise AttributeError(name)
+    def validate(self, logs: Sequence[Log]) -> tuple[ValidationFit, ...]:
+        """The fit percent of the fitted ECM (``tau_l``) on each validation record."""
+        return tuple(ValidationFit(file=_short(log.source),
+                                   fit_percent={"tau_l": fit_percent(log["tau_l"],
+                                                                     self.predict(log))})
+                     for log in logs)
 
 
 def _short(source: str) -> str:

@@ -15,6 +15,8 @@ the SEA springs) the torsion is the measured ``theta_s`` directly.
 With ``offset=True`` both models get a torque intercept ``tau_0`` (N·m): the linear model is then
 the ordinary ``linregress(x, τ)`` line. Parameter names follow docs/interface.md (``k_fs``,
 ``k_fs1``, ``k_fs3``).
+
+Imports :mod:`sysid.data`, :mod:`sysid.results`, :mod:`sysid.estimator`; never matplotlib.
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError
+from sysid.errors import DataError
+from sysid.estimator import Estimator, check_is_fitted
+from sysid.identified import Selection, StiffnessExperiment
 from sysid.results import (
     FitResult,
     Param,
@@ -73,7 +77,7 @@ def torsion_of(log: Log, *, gear_ratio: float | None) -> tuple[np.ndarray, str]:
     return x, f"theta_m/{gear_ratio:g} (theta_g = 0, clamped)"
 
 
-class StiffnessFit:
+class StiffnessFit(Estimator):
     """Linear and cubic torsional stiffness (Section 5.2.1, Table 5.5) by least squares.
 
     Settings (keyword-only, stored only): ``models`` (from :data:`MODELS`), ``gear_ratio`` N (for
@@ -179,12 +183,12 @@ class StiffnessFit:
 
     @property
     def result_(self) -> FitResult:
-        self._check_fitted()
+        check_is_fitted(self, "results_")
         return self.results_[self.selected_]
 
     def predict(self, torsion, *, model: str | None = None) -> np.ndarray:
         """Torque of the selected (or named) model at torsion values (rad)."""
-        self._check_fitted()
+        check_is_fitted(self, "results_")
         model = model or self.selected_
         if model not in self.results_:
             raise DataError(f"model {model!r} was not fitted (fitted: {', '.join(self.results_)})")
@@ -193,13 +197,12 @@ class StiffnessFit:
         tau = v["k_fs"] * x if model == "linear" else v["k_fs1"] * x + v["k_fs3"] * x ** 3
         return tau + v.get("tau_0", 0.0)
 
-    def to_dict(self) -> dict:
-        self._check_fitted()
-        return _plain({"kind": "gearbox_clamp",
-                       "models": {m: r.to_dict() for m, r in self.results_.items()},
-                       "selected": {"model": self.selected_, "reason": self.selection_reason_},
-                       "torsion": self.torsion_})
-
-    def _check_fitted(self):
-        if not hasattr(self, "results_"):
-            raise NotFittedError("StiffnessFit is not fitted yet; call fit(log) first")
+    def to_result(self) -> StiffnessExperiment:
+        """The fitted models, the selection by BIC and how the torsion was formed."""
+        check_is_fitted(self, "results_")
+        fit = self.results_[self.selected_]
+        return StiffnessExperiment(
+            models=dict(self.results_), torsion=self.torsion_,
+            selected=Selection(model=self.selected_, reason=self.selection_reason_,
+                               criterion="bic"),
+            plausible=fit.plausible, plausibility=fit.plausibility)

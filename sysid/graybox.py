@@ -65,6 +65,9 @@ Method (:class:`GrayboxFit`):
   ``J_eff = J_m + J_g/N²``, so its Jacobian column is J_m's times a constant).
 * **Validation.** Free-run simulation (no windows) of each validation record from its measured
   initial state; fit percent per output, ``100·(1 − ‖y − ŷ‖/‖y − ȳ‖)``.
+
+Imports :mod:`sysid.twomass` (the simulator), :mod:`sysid.cluster_covariance`,
+:mod:`sysid.models`, :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft
@@ -80,22 +83,24 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
+from sysid.cluster_covariance import hac_covariance, jackknife_covariance
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError, SolverError
-from sysid.models import CoulombViscousFriction, DriveModel
+from sysid.errors import DataError, SolverError
+from sysid.estimator import Estimator, check_is_fitted
+from sysid.fit_records import GrayboxStart, SignalPair, ValidationRun
+from sysid.identified import GrayboxExperiment, Selection
+from sysid.models import DriveModel
 from sysid.results import (
     FitResult,
     Param,
     covariance_from_jacobian,
     fit_percent,
-    inverse_normal_matrix,
     plain,
 )
+from sysid.twomass import _F_VS, PARAMS, TwoMassSimulator, drive_with
 
-__all__ = ["GrayboxFit", "PARAMS", "UNITS", "TwoMassSimulator", "OUTPUTS", "hac_covariance",
-           "augmented_derivatives", "drive_with"]
+__all__ = ["GrayboxFit", "UNITS", "OUTPUTS"]
 
-PARAMS = ("J_m", "J_g", "J_l", "F_vd", "F_vs")
 #: sign constraints of eq. (5.5): inertias positive, friction levels non-negative
 PLAUSIBLE = {"J_m": ">0", "J_g": ">0", "J_l": ">0", "F_vd": ">=0", "F_vs": ">=0"}
 UNITS = {"J_m": "kg*m^2", "J_g": "kg*m^2", "J_l": "kg*m^2", "F_vd": "N*m*s/rad",
@@ -103,351 +108,6 @@ UNITS = {"J_m": "kg*m^2", "J_g": "kg*m^2", "J_l": "kg*m^2", "F_vd": "N*m*s/rad",
 #: outputs the model can be compared on
 OUTPUTS = ("theta_m", "omega_m", "theta_l")
 MIN_SAMPLES = 100
-
-
-#: derivatives are taken with respect to ln λ_j (the solver's variables), j in PARAMS order
-_F_VS = PARAMS.index("F_vs")
-
-
-def drive_with(base: DriveModel, lam: Sequence[float]) -> DriveModel:
-    """``base`` with ``λ = [J_m, J_g, J_l, F_vd, F_vs]`` and Coulomb-viscous friction."""
-    J_m, J_g, J_l, F_vd, F_vs = (float(v) for v in lam)
-    return replace(base, J_m=J_m, J_g=J_g, J_l=J_l, model="two_mass",
-                   friction=CoulombViscousFriction(F_vd=F_vd, F_vs=F_vs))
-
-
-def augmented_derivatives(model: DriveModel, M: np.ndarray, states: Sequence[str]
-                          ) -> np.ndarray:
-    """``∂M/∂ln λ_j`` (5 × 8 × 8) of the augmented matrix ``M = [[A, B], [0, 0]]`` of the
-    two-mass plant (inputs ``tau_m``, ``tau_f``), exactly.
-
-    In eq. (5.5) the motor row of ``[A B]`` is a sum of terms divided by
-    ``J_eff = J_m + J_g/N²`` (the viscous term ``−F_vd/J_eff`` on ω_m among them), the load row
-    one divided by ``J_l``; the ECM rows hold no λ. Hence ``∂/∂ln J_m = −(J_m/J_eff)·row_m``,
-    ``∂/∂ln J_g = −(J_g/N²/J_eff)·row_m``, ``∂/∂ln J_l = −row_l``, ``∂/∂ln F_vd`` is the viscous
-    entry itself and ``F_vs`` does not enter the linear part (it enters through the friction
-    input). ``tests/test_graybox.py`` checks these against finite differences of
-    :meth:`DriveModel.linear_plant`.
-    """
-    im, il = states.index("omega_m"), states.index("omega_l")
-    J_eff = model.J_eff
-    d = np.zeros((len(PARAMS),) + M.shape)
-    d[0, im] = -(model.J_m / J_eff) * M[im]
-    d[1, im] = -(model.J_g / model.N ** 2 / J_eff) * M[im]
-    d[2, il] = -M[il]
-    d[3, im, im] = M[im, im]
-    return d
-
-
-def jackknife_covariance(jac: np.ndarray, resid: np.ndarray,
-                         clusters: Sequence[np.ndarray]) -> np.ndarray:
-    """Delete-one-cluster jackknife covariance of a least-squares estimate (the CR3
-    cluster-robust form), from one Gauss-Newton step per cluster.
-
-    Leaving cluster ``c`` (row indices ``clusters[c]``) out moves the estimate by
-    ``Δ_c = (JᵀJ − J_cᵀJ_c)⁻¹ J_cᵀ r_c``; the covariance is ``(C − 1)/C Σ_c (Δ_c − Δ̄)(Δ_c − Δ̄)ᵀ``.
-    Unlike the plain cluster sandwich (CR1) it accounts for each cluster's own leverage,
-    which matters with the few clusters (20 one-second windows) of a 20 s record.
-    """
-    jac = np.asarray(jac, float)
-    H = jac.T @ jac
-    D = []
-    for rows in clusters:
-        Jc = jac[rows]
-        Hc = H - Jc.T @ Jc
-        g = Jc.T @ resid[rows]
-        try:
-            D.append(np.linalg.solve(Hc, g))
-        except np.linalg.LinAlgError:
-            D.append(np.linalg.pinv(Hc) @ g)
-    D = np.array(D)
-    C = D.shape[0]
-    if C < 2:
-        return np.full((jac.shape[1], jac.shape[1]), np.inf)
-    dev = D - D.mean(axis=0)
-    return (C - 1) / C * (dev.T @ dev)
-
-
-def hac_covariance(jac: np.ndarray, resid: np.ndarray, layout: Sequence[tuple[int, int]], *,
-                   n_params: int, lags: int | None = None) -> tuple[np.ndarray, int]:
-    """Sandwich covariance ``(JᵀJ)⁻¹ Ŝ (JᵀJ)⁻¹`` with a Newey-West (Bartlett) estimate ``Ŝ`` of
-    the score covariance, and the number of lags used.
-
-    ``layout`` gives per record ``(n_samples, n_outputs)``; the rows of ``jac``/``resid`` are
-    ordered per record, per output, per sample. The score of a *time sample* is the sum over
-    the outputs ``g_t = Σ_o J_{o,t} r_{o,t}`` (the outputs at one instant share the same
-    error: treating them as separate observations drops their cross terms), and ``Ŝ`` is
-    ``Σ_{|l| ≤ L} (1 − |l|/(L + 1)) Σ_t g_{t+l} g_tᵀ`` per record, summed over records, with
-    the autocovariances for every lag from one FFT. ``lags`` (L) defaults to the record's
-    position window (see :class:`GrayboxFit`) or, without windows, ``⌈4 (n/100)^(2/9)⌉``.
-    A small-sample factor n/(n − p) is applied.
-    """
-    jac = np.asarray(jac, float)
-    p = jac.shape[1]
-    S = np.zeros((p, p))
-    start, used, n_tot = 0, 0, 0
-    for n, q in layout:
-        blk = slice(start, start + n * q)
-        start += n * q
-        n_tot += n
-        g = (jac[blk] * resid[blk, None]).reshape(q, n, p).sum(axis=0)
-        L = lags if lags is not None else int(math.ceil(4 * (n / 100.0) ** (2.0 / 9.0)))
-        L = int(min(max(L, 0), n - 1))
-        used = max(used, L)
-        nfft = scipy.fft.next_fast_len(2 * n, real=True)
-        F = np.fft.rfft(g, nfft, axis=0)
-        cross = np.fft.irfft(F[:, :, None] * np.conj(F[:, None, :]), nfft, axis=0)[:L + 1]
-        w = 1.0 - np.arange(1, L + 1) / (L + 1.0)
-        G = np.tensordot(w, cross[1:], axes=(0, 0)) if L else np.zeros((p, p))
-        S += cross[0] + G + G.T
-    S *= n_tot / max(n_tot - n_params, 1)
-    bread = inverse_normal_matrix(jac)
-    with np.errstate(invalid="ignore"):
-        cov = bread @ S @ bread
-    return np.where(np.isnan(cov), np.inf, cov), used
-
-
-class TwoMassSimulator:
-    """Exact-ZOH two-mass drive (eq. 5.5) with stick-slip Coulomb friction, vectorised, and its
-    exact forward sensitivities to ln λ.
-
-    Discretisation: ``x_{k+1} = Φ x_k + Γ_τ τ_k + Γ_f f_k`` from the matrix exponential of the
-    augmented matrix ``M = [[A, B], [0, 0]]``; ``∂Φ/∂ln λ``, ``∂Γ/∂ln λ`` from its Fréchet
-    derivative (the exponential of a block-triangular matrix, the construction behind
-    :func:`scipy.linalg.expm_frechet`, all directions in one ``expm``) when
-    ``sensitivities=True``. The recursion runs in the eigenbasis of Φ
-    (:func:`scipy.signal.lfilter`: a real first-order filter per real mode, and a conjugate pair
-    as one real second-order filter per requested state row): no Python loop over samples.
-
-    ``simulate(tau_m, x0, friction=None)`` returns ``(states, friction, corrections)``: the 6
-    states at every sample (n × 6, order ``states``), the friction held over each step and the
-    number of stick-slip corrections made. :meth:`sensitivities` gives ``∂x/∂ln λ`` along a
-    simulated trajectory.
-    """
-
-    def __init__(self, model: DriveModel, dt: float, *, sensitivities: bool = False):
-        lin = model.linear_plant(model="two_mass")
-        self.states = lin.states
-        self.dt = float(dt)
-        ns = len(self.states)
-        M = np.zeros((ns + 2, ns + 2))
-        M[:ns, :ns] = lin.A
-        M[:ns, ns:] = lin.B[:, [0, 2]]  # inputs tau_m and tau_f
-        if sensitivities:
-            # one matrix exponential gives e^{M dt} and every Fréchet derivative L(M dt, dM dt):
-            # expm([[M, D_1, …, D_q], [0, M, 0 …], …, [0 … M]]) has L(M, D_j) in its first
-            # block row (the D_j never multiply each other)
-            dM = augmented_derivatives(model, M, self.states)
-            nz = [j for j in range(len(PARAMS)) if np.any(dM[j])]
-            k = M.shape[0]
-            big = np.zeros((k * (1 + len(nz)), k * (1 + len(nz))))
-            for b in range(1 + len(nz)):
-                big[b * k:(b + 1) * k, b * k:(b + 1) * k] = M * self.dt
-            for b, j in enumerate(nz, start=1):
-                big[:k, b * k:(b + 1) * k] = dM[j] * self.dt
-            EB = scipy.linalg.expm(big)
-            E = EB[:k, :k]
-            dE = np.zeros_like(dM)
-            for b, j in enumerate(nz, start=1):
-                dE[j] = EB[:k, b * k:(b + 1) * k]
-            self.dPhi, self.dGam = dE[:, :ns, :ns], dE[:, :ns, ns:]
-        else:
-            E = scipy.linalg.expm(M * self.dt)
-        self.Phi, self.Gam = E[:ns, :ns], E[:ns, ns:]
-        mu, V = np.linalg.eig(self.Phi)
-        Vi = np.linalg.inv(V)
-        # real modes (real filters) and one representative of each conjugate pair
-        im_part = np.imag(mu)
-        self._real = np.flatnonzero(im_part == 0.0)
-        self._pair = np.flatnonzero(im_part > 0.0)
-        self.mu = mu.astype(complex)
-        self.V, self.Vi = V.astype(complex), Vi.astype(complex)
-        self.iw = self.states.index("omega_m")
-        self.b = float(self.Gam[self.iw, 1])
-        self.friction = model.friction
-        self.F_vs = float(model.friction.F_vs)
-        self._h: np.ndarray | None = None
-
-    # ------------------------------------------------------------------ linear recursion
-    def run(self, drive: np.ndarray, rows: Sequence[int] | None = None) -> np.ndarray:
-        """States of ``x_k = Φ x_{k−1} + drive_k`` with ``x_{−1} = 0``: ``drive_0`` is the
-        initial state, ``drive_k = Γ u_{k−1}`` the input of the step that ends at sample k.
-
-        ``drive`` is (6, n) or (6, m, n) (m sequences at once); returns the same shape with the
-        state ``rows`` only (all by default)."""
-        squeeze = drive.ndim == 2
-        F = drive[:, None, :] if squeeze else drive
-        ns, m, n = F.shape
-        rows = list(range(ns)) if rows is None else list(rows)
-        flat = F.reshape(ns, m * n)
-        out = np.zeros((len(rows), m * n))
-        if self._real.size:
-            idx = self._real
-            G = (self.Vi[idx].real @ flat).reshape(idx.size, m, n)
-            for a, i in enumerate(idx):
-                G[a] = scipy.signal.lfilter([1.0], [1.0, -self.mu[i].real], G[a], axis=-1)
-            out += self.V[np.ix_(rows, idx)].real @ G.reshape(idx.size, m * n)
-        for i in self._pair:
-            # the pair (μ, μ̄) as one real second-order filter per output row r:
-            # 2 Re(V_ri z) with z = V⁻¹_i d / (1 − μ q⁻¹) is Re(c)·d_k − Re(c μ̄)·d_{k−1}
-            # filtered by 1/(1 − 2 Re μ q⁻¹ + |μ|² q⁻²), c = 2 V_ri V⁻¹_i
-            mu = self.mu[i]
-            den = [1.0, -2.0 * mu.real, abs(mu) ** 2]
-            c = 2.0 * self.V[rows, i][:, None] * self.Vi[i][None, :]  # (rows, 6)
-            u = (c.real @ flat).reshape(len(rows), m, n)
-            u[:, :, 1:] -= (((c * np.conj(mu)).real @ flat).reshape(len(rows), m, n)
-                            [:, :, :-1])
-            out += scipy.signal.lfilter([1.0], den, u, axis=-1).reshape(len(rows), m * n)
-        out = out.reshape(len(rows), m, n)
-        return out[:, 0, :] if squeeze else out
-
-    def _drive(self, tau_m: np.ndarray, f: np.ndarray | None, x0: np.ndarray | None
-               ) -> np.ndarray:
-        """``drive`` of :meth:`run` for the torque ``tau_m``, friction ``f`` and ``x0``."""
-        n = tau_m.size
-        d = np.empty((len(self.states), n))
-        d[:, 0] = 0.0 if x0 is None else x0
-        d[:, 1:] = np.outer(self.Gam[:, 0], tau_m[:-1])
-        if f is not None:
-            d[:, 1:] += np.outer(self.Gam[:, 1], f[:-1])
-        return d
-
-    def _impulse(self, n: int) -> np.ndarray:
-        """Speed response ω_{k+1+j} to a unit friction input at step k, j = 0 … n − 1."""
-        if self._h is None or self._h.size < n:
-            d = np.zeros((len(self.states), n + 1))
-            d[:, 1] = self.Gam[:, 1]
-            self._h = self.run(d, rows=[self.iw])[0, 1:]
-        return self._h[:n]
-
-    def _impulse_at(self, lags: np.ndarray) -> np.ndarray:
-        """The speed impulse response of :meth:`_impulse` at the given lags (any shape; negative
-        lags give 0)."""
-        lags = np.asarray(lags)
-        if lags.size == 0:
-            return np.zeros(lags.shape)
-        h = self._impulse(int(max(lags.max(), 0)) + 1)
-        return np.where(lags >= 0, h[np.clip(lags, 0, None)], 0.0)
-
-    # ------------------------------------------------------------------ stick-slip friction
-    def _rule(self, omega: np.ndarray, f: np.ndarray) -> np.ndarray:
-        """The twin's stick-slip rule on steps 0..m-1 of ``omega`` (m + 1 samples) given the
-        friction ``f`` (m values) the trajectory was computed with."""
-        return self._rule_stick(omega, f)[0]
-
-    def _rule_stick(self, omega: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        b = self.b
-        w0 = omega[:-1]
-        a = omega[1:] - b * f  # speed at the end of each step without its friction
-        sl = self.F_vs * np.sign(w0)
-        slide = (w0 != 0.0) & ((a + b * sl) * w0 > 0.0)
-        f_stick = -a / b
-        stick = ~slide & (np.abs(f_stick) <= self.F_vs)
-        return (np.where(slide, sl, np.where(stick, f_stick, self.F_vs * np.sign(f_stick))),
-                stick)
-
-    def simulate(self, tau_m: np.ndarray, x0: np.ndarray, friction: np.ndarray | None = None,
-                 *, chunk: int = 4096, jacobi_passes: int = 0
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
-        """States (n × 6), the friction held over each step, and the number of corrections.
-
-        The response to the torque, the initial state and a friction guess (``friction``, else
-        ``F_vs·sign`` of the frictionless response) is computed in one pass; the friction
-        sequence is then made consistent with the stick-slip rule step by step in time order: at
-        the first step whose friction disagrees with the rule, it is corrected and the speed of
-        every later sample is updated by superposition of the speed impulse response to a
-        friction input. Steps before a correction never change, so this is the sequential
-        twin's result (whatever the guess), with vector operations only; a warm start from the
-        friction of a nearby λ typically needs no correction at all.
-        """
-        tau_m = np.asarray(tau_m, dtype=float)
-        n = tau_m.size
-        x0 = np.asarray(x0, dtype=float)
-        if friction is None:
-            w_base = self.run(self._drive(tau_m, None, x0), rows=[self.iw])[0]
-            f = self.F_vs * np.sign(w_base)
-        else:
-            f = np.array(friction, dtype=float)
-        X = self.run(self._drive(tau_m, f, x0))
-        for _ in range(jacobi_passes):
-            # vectorised fixed-point passes bring a rough guess close (few corrections left)
-            f = np.append(self._rule(X[self.iw], f[:-1]), f[-1])
-            X = self.run(self._drive(tau_m, f, x0))
-        f_run = f.copy()
-        omega = X[self.iw].copy()
-        tol = 1e-9 * max(self.F_vs, 1e-300)
-        pos, corrections, span = 0, 0, 64
-        while pos < n - 1:
-            # check the rule on a span of steps that doubles while clean (corrections come in
-            # bursts at stick phases, the long sliding stretches are checked in big spans)
-            stop = min(pos + span, n - 1)
-            seg = slice(pos, stop)
-            f_rule = self._rule(omega[pos:stop + 1], f[seg])
-            bad = np.flatnonzero(np.abs(f_rule - f[seg]) > tol)
-            if bad.size == 0:
-                pos = stop
-                span = min(2 * span, chunk)
-                continue
-            j = pos + int(bad[0])
-            delta = f_rule[bad[0]] - f[j]
-            f[j] += delta
-            omega[j + 1:] += self._impulse(n)[:n - j - 1] * delta
-            corrections += 1
-            pos, span = j + 1, 64
-        if corrections:
-            d = np.zeros_like(X)
-            d[:, 1:] = np.outer(self.Gam[:, 1], (f - f_run)[:-1])
-            X = X + self.run(d)
-        return X.T, f, corrections
-
-    def stick_steps(self, x: np.ndarray, friction: np.ndarray) -> np.ndarray:
-        """Boolean mask (n) of the steps k → k+1 on which the motor sticks (ω_{k+1} = 0)."""
-        stick = np.zeros(friction.size, dtype=bool)
-        stick[:-1] = self._rule_stick(x[:, self.iw], friction[:-1])[1]
-        return stick
-
-    # ------------------------------------------------------------------ sensitivities
-    def sensitivities(self, tau_m: np.ndarray, x: np.ndarray, friction: np.ndarray,
-                      params: Sequence[int], rows: Sequence[int]) -> np.ndarray:
-        """``∂x/∂ln λ_j`` along a trajectory of :meth:`simulate`: (len(rows), len(params), n).
-
-        Differentiating the recursion with the stick/slide pattern held:
-        ``S_{k+1} = Φ S_k + ∂Φ x_k + ∂Γ_τ τ_k + ∂Γ_f f_k + Γ_f ∂f_k``, ``S_0 = 0`` (the initial
-        state is measured). On a sliding or break-away step ``f_k = F_vs·(±1)``, so
-        ``∂f_k/∂ln F_vs = f_k`` and 0 for the others; on a sticking step the friction is what
-        stops the motor, ``ω_{k+1} = 0`` for every λ, so ``∂f_k`` is fixed by
-        ``∂ω_{k+1} = 0``: these are solved in time order by superposition of the speed impulse
-        response (one small dot product per sticking step), then one more linear pass.
-        Needs the simulator built with ``sensitivities=True``.
-        """
-        if not hasattr(self, "dPhi"):
-            raise SolverError("TwoMassSimulator.sensitivities needs the simulator built with "
-                              "sensitivities=True")
-        X = np.ascontiguousarray(x.T)
-        tau_m = np.asarray(tau_m, dtype=float)
-        n = tau_m.size
-        stick = self.stick_steps(x, friction)
-        params = list(params)
-        rows = list(rows)
-        W = np.zeros((X.shape[0], len(params), n))
-        for a, j in enumerate(params):
-            W[:, a, 1:] = (self.dPhi[j] @ X[:, :-1] + np.outer(self.dGam[j][:, 0], tau_m[:-1])
-                           + np.outer(self.dGam[j][:, 1], friction[:-1]))
-            if j == _F_VS:
-                W[:, a, 1:] += np.outer(self.Gam[:, 1], np.where(stick, 0.0, friction)[:-1])
-        ks = np.flatnonzero(stick)
-        if ks.size:
-            # the sticking steps' ∂f from the speed row of the uncorrected recursion, then their
-            # friction impulses added to the drive: one more pass for the requested rows only
-            # (the recursion is linear in its drive)
-            H = self._impulse_at(ks[:, None] - ks[None, :])  # h at every pair's lag
-            sw = self.run(W, rows=[self.iw])[0]
-            C = np.zeros((len(params), ks.size))
-            for i, k in enumerate(ks):
-                val = sw[:, k + 1] + C[:, :i] @ H[i, :i]
-                C[:, i] = -val / self.b
-            W[:, :, ks + 1] += self.Gam[:, 1][:, None, None] * C[None]
-        return self.run(W, rows=rows)
 
 
 @dataclass(frozen=True)
@@ -499,7 +159,7 @@ def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) 
                    source=log.source, x0=x0, windows=windows, omega=np.array(om))
 
 
-class GrayboxFit:
+class GrayboxFit(Estimator):
     """Output-error fit of λ = [J_m, J_g, J_l, F_vd, F_vs] (see the module docstring).
 
     Settings (keyword-only, stored only): ``start`` (all five λ values), ``drive`` (the held
@@ -924,7 +584,7 @@ class GrayboxFit:
     def cost(self, lam: Sequence[float], records: Sequence[_Record] | None = None) -> float:
         """The fitted criterion ``V(λ)`` (mean squared weighted, windowed output error with the
         final weights ``weights_``) at any λ: the common yardstick of :mod:`bench.identify`."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         records = self.records_ if records is None else records
         sims = self._evaluate(np.asarray(lam, dtype=float), records, self.base_)
         return float(np.mean(self._residuals(sims, records, self.outputs_, self.weights_)
@@ -933,34 +593,39 @@ class GrayboxFit:
     # ------------------------------------------------------------------ use
     def simulate(self, log: Log) -> dict[str, np.ndarray]:
         """Free-run outputs of the fitted model on ``log`` (input tau_m, measured start)."""
-        self._check_fitted()
+        check_is_fitted(self, "result_")
         rec = _record(log, self.outputs_, self.position_window_s, self.base_.N)
         s = self._evaluate(self.lam_, [rec], self.base_)[0]
         return {o: s.y[o] for o in self.outputs_}
 
-    def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> list[dict]:
-        """``[{file, fit_percent: {output: %}, t, signals}]``: free-run fit on each validation
-        record, with measured and simulated outputs decimated to at most ``n_plot`` samples
-        (every k-th sample; for the Fig. 5.7 overlays)."""
-        self._check_fitted()
+    def to_result(self) -> GrayboxExperiment:
+        """The two-mass fit with its start values and sample time (identified.json's entry,
+        without validation runs; the pipeline adds those and the sources of the start)."""
+        check_is_fitted(self, "result_")
+        res = self.result_
+        reason = ("the two-mass model of eq. (5.5) is the model of Section 5.2.3; not "
+                  f"identifiable and held: {', '.join(self.held_) or 'none'}")
+        start = GrayboxStart(values=dict(res.extra["start"]), friction_from="GrayboxFit start",
+                             ecm_from="GrayboxFit drive")
+        return GrayboxExperiment(
+            models={"two_mass": res}, selected=Selection(model="two_mass", reason=reason),
+            plausible=res.plausible, plausibility=res.plausibility, start=start,
+            sample_time_s=float(self.records_[0].dt))
+
+    def validate(self, logs: Sequence[Log], *, n_plot: int = 2000) -> tuple[ValidationRun, ...]:
+        """Free-run fit on each validation record, with measured and simulated outputs
+        decimated to at most ``n_plot`` samples (every k-th sample; the Fig. 5.7 overlays)."""
+        check_is_fitted(self, "result_")
         out = []
         for log in logs:
             y_hat = self.simulate(log)
             fp = {o: fit_percent(log[o], y_hat[o]) for o in self.outputs_}
             step = max(1, -(-log.n_samples // n_plot))
-            signals = {o: {"measured": log[o][::step], "simulated": np.asarray(y_hat[o])[::step]}
+            signals = {o: SignalPair(measured=tuple(log[o][::step].tolist()),
+                                     simulated=tuple(np.asarray(y_hat[o])[::step].tolist()))
                        for o in self.outputs_}
-            out.append(plain({"file": log.source.replace("\\", "/").rsplit("/", 1)[-1],
-                              "fit_percent": fp,
-                              "fit_percent_mean": float(np.mean(list(fp.values()))),
-                              "t": log.t[::step], "signals": signals}))
-        return out
-
-    def _check_fitted(self) -> None:
-        if "result_" not in self.__dict__:
-            raise NotFittedError("GrayboxFit is not fitted yet; call fit(logs) first")
-
-    def __getattr__(self, name: str):
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"GrayboxFit.{name} is set by fit(logs); call fit first")
-        raise AttributeError(name)
+            out.append(ValidationRun(file=log.source.replace("\\", "/").rsplit("/", 1)[-1],
+                                     fit_percent=fp,
+                                     fit_percent_mean=float(np.mean(list(fp.values()))),
+                                     t=tuple(log.t[::step].tolist()), signals=signals))
+        return tuple(out)

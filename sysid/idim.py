@@ -28,6 +28,9 @@ Standard errors: the covariance is the OLS one σ̂²(ΦᵀΦ)⁻¹ with σ̂² 
 estimator). The EMPS scripts print ``std(e)·sqrt(diag((ΦᵀΦ)⁻¹))`` (MATLAB ``std`` removes the mean
 and divides by N − 1); both are recorded, the latter as ``extra["stderr_script"]``. With the offset
 column the residual has zero mean and the two differ by √((N−1)/(N−p)) ≈ 1.0006 for N = 2480.
+
+Imports :mod:`sysid.data`, :mod:`sysid.signal`, :mod:`sysid.friction_models` (the friction
+columns), :mod:`sysid.results`, :mod:`sysid.estimator`, :mod:`sysid.fit_records`.
 """
 
 from __future__ import annotations
@@ -38,7 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sysid.data import Log
-from sysid.errors import DataError, NotFittedError
+from sysid.errors import DataError
+from sysid.estimator import Estimator, check_is_fitted
+from sysid.fit_records import CrossTest
+from sysid.friction_models import AsymmetricFriction, CoulombViscousFriction
+from sysid.identified import IDIMExperiment, Selection
 from sysid.results import FitResult, Param, fit_percent, identifiability
 from sysid.serial import plain
 from sysid.signal import butter_filtfilt, decimate_matlab, diffcent
@@ -123,13 +130,11 @@ def process_axis(log: Log, *, cutoff_hz: float = 100.0, butter_order: int = 4,
 
 def regressor(model: str, ddq: np.ndarray, dq: np.ndarray) -> np.ndarray:
     """The full-rate observation matrix Φ of ``model`` (columns in :data:`MODELS` order)."""
-    s = np.sign(dq)
+    # the friction columns are the friction model's own regressor (sysid.friction_models)
     if model == "coulomb_viscous":
-        return np.column_stack([ddq, dq, s, np.ones_like(dq)])
+        return np.column_stack([ddq, CoulombViscousFriction.regressor(dq), np.ones_like(dq)])
     if model == "coulomb_viscous_asym":
-        o_plus = (1.0 + s) / 2.0
-        o_minus = (1.0 - s) / 2.0
-        return np.column_stack([ddq, dq * o_plus, s * o_plus, dq * o_minus, s * o_minus])
+        return np.column_stack([ddq, AsymmetricFriction.regressor(dq)])
     raise DataError(f"unknown IDIM model {model!r}; known models: {', '.join(MODELS)}")
 
 
@@ -144,7 +149,7 @@ def _error_stats(y: np.ndarray, y_hat: np.ndarray) -> dict:
     }
 
 
-class IDIMFit:
+class IDIMFit(Estimator):
     """IDIM-LS estimator of a rigid axis (EMPS processing; see the module docstring).
 
     Settings: ``model`` ("coulomb_viscous" or "coulomb_viscous_asym"), the position filter
@@ -259,31 +264,26 @@ class IDIMFit:
         ).checked(rules=PLAUSIBLE, jac=phi)
         return self
 
-    def cross_test(self, log: Log) -> dict:
-        """Cross-test validation: the fitted θ on another log with the same processing.
+    def to_result(self) -> IDIMExperiment:
+        """The fit as identified.json's entry (one model; the pipeline fits both IDIM models
+        and selects the one the project asks for)."""
+        check_is_fitted(self, "theta_")
+        res = self.result_
+        return IDIMExperiment(
+            models={self.model: res}, selected=Selection(model=self.model,
+                                                         reason="the model fitted"),
+            plausible=res.plausible, plausibility=res.plausibility,
+            sample_time_s=float(self.processed_.dt))
 
-        Returns a JSON-plain dict: ``file``, ``cond`` (of the decimated Φ), ``error_norm``,
-        ``relative_error_percent`` (100·‖y − Φθ̂‖/‖y‖), ``std_error`` (MATLAB ``std``, N − 1),
-        ``fit_percent`` (NRMSE fit) and ``n_decimated`` (``Script_IDIM_LS_CTV.m``).
-        """
-        if "theta_" not in self.__dict__:
-            raise NotFittedError("IDIMFit.cross_test needs a fitted estimator; call fit(log) "
-                                 "on the estimation log first")
+    def cross_test(self, log: Log) -> CrossTest:
+        """Cross-test validation (``Script_IDIM_LS_CTV.m``): the fitted θ on another log with
+        the same processing (:class:`~sysid.fit_records.CrossTest`)."""
+        check_is_fitted(self, "theta_")
         phi, y, _ = self._observations(log)
         y_hat = phi @ self.theta_
-        return plain({
-            "file": log.source,
-            "cond": float(np.linalg.cond(phi)),
-            **_error_stats(y, y_hat),
-            "fit_percent": fit_percent(y, y_hat),
-            "n_decimated": int(y.size),
-        })
-
-    def __getattr__(self, name: str):
-        # only called when normal lookup fails: a learned attribute before fit
-        if name.endswith("_") and not name.startswith("__"):
-            raise NotFittedError(f"IDIMFit.{name} is set by fit(log); call fit first")
-        raise AttributeError(name)
+        return CrossTest(file=log.source, cond=float(np.linalg.cond(phi)),
+                         **_error_stats(y, y_hat), fit_percent=fit_percent(y, y_hat),
+                         n_decimated=int(y.size))
 
     def _settings(self) -> dict:
         return {"model": self.model, "cutoff_hz": self.cutoff_hz,

@@ -25,18 +25,15 @@ from design.friction_linearisation import (
 )
 from jointlab.cli import main
 from reports.sections import fmt
-from sysid import models as sm
-from sysid.identified import IdentifiedArtifact
-from sysid.models import (
+from sysid.friction_models import (
     CoulombViscousFriction,
     StribeckFriction,
     ViscousFriction,
     friction_from_dict,
 )
+from sysid.identified import IdentifiedArtifact
 
 OMEGA_OP = 30.0   # [design.speed].speed_step_rad_s default: Fig. 5.12's step
-#: r-sysid's unified coulomb_viscous_asym (per-direction F_vd) is not in this branch yet
-ASYM_UNIFIED = "coulomb_viscous_asym" in sm._FRICTIONS
 
 
 class _Asym:
@@ -102,8 +99,7 @@ def test_design_json_carries_the_selected_friction_model(designs, select):
     assert lin.model == select and lin.omega_op == OMEGA_OP
     assert "Fig. 5.12" in lin.reason
     params = _identified_params(ident, select)
-    if select != "coulomb_viscous_asym" or ASYM_UNIFIED:
-        assert {k: design["drive"]["friction"][k] for k in params} == params
+    assert {k: design["drive"]["friction"][k] for k in params} == params
     # every friction parameter is sourced from the friction experiment
     src = design["parameter_sources"]
     assert {k: src[k] for k in params} == dict.fromkeys(params, "identified:fr")
@@ -145,9 +141,6 @@ def test_asymmetric_linearisation_is_per_direction(designs):
     assert p["F_vs_neg"] == pytest.approx(2.6e-3, rel=0.02)
 
 
-@pytest.mark.xfail(not ASYM_UNIFIED, strict=True,
-                   reason="per-direction viscous slopes need r-sysid's unified "
-                          "coulomb_viscous_asym class (one F_vd in this branch's asymmetric one)")
 def test_asymmetric_slopes_are_the_identified_per_direction_viscous_terms(designs):
     design, ident, _ = designs["coulomb_viscous_asym"]
     lin = FrictionLinearisation.from_dict(design["friction_linearisation"])

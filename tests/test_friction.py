@@ -20,15 +20,8 @@ from scipy.signal import lfilter
 
 from sysid.data import Log, load_log
 from sysid.errors import DataError, NotFittedError
-from sysid.friction import (
-    FrictionFit,
-    PlateauTable,
-    batch_means_se,
-    detect_plateaus,
-    friction_torque,
-    plateaus_from_table,
-    runs_test,
-)
+from sysid.friction import FrictionFit, friction_torque, runs_test
+from sysid.plateaus import PlateauTable, batch_means_se, detect_plateaus, plateaus_from_table
 
 # Thesis Table 5.6
 F_VD, F_VS, F_VL = 1.49e-4, 3.65e-3, 3.47e-4
@@ -144,7 +137,7 @@ def test_coulomb_viscous_round_trip_table_5_6():
     assert "BIC" in fit.selection_reason_ and "runs test" in fit.selection_reason_
     # the viscous line through Coulomb data leaves structured residuals (one run per side)
     assert fit.runs_["viscous"]["p"] < 0.05
-    json.dumps(fit.to_dict())
+    json.dumps(fit.to_result().to_dict())
 
 
 def test_viscous_round_trip_table_5_6():
@@ -358,7 +351,7 @@ def test_predict_and_json_round_trip():
     rng = np.random.default_rng(1)
     fit = FrictionFit(models=("viscous", "coulomb_viscous")).fit(thesis_log(rng))
     np.testing.assert_allclose(fit.predict([10.0]), F_VD * 10 + F_VS, rtol=0.01)
-    d = json.loads(json.dumps(fit.to_dict()))
+    d = json.loads(json.dumps(fit.to_result().to_dict()))
     assert d["selected"]["model"] == "coulomb_viscous"
     assert d["models"]["coulomb_viscous"]["params"]["F_vd"]["unit"] == "N*m*s/rad"
 

@@ -22,8 +22,9 @@ from scipy import signal as sps
 from scipy.integrate import solve_ivp
 
 from sysid.data import Log, load_log
-from sysid.emps import PUBLISHED_SIMULATION_ERRORS, _Friction, simulate_emps
+from sysid.emps import PUBLISHED_SIMULATION_ERRORS, _Axis, simulate_emps
 from sysid.errors import DataError, NotFittedError
+from sysid.friction_models import AsymmetricFriction
 from sysid.idim import IDIMFit, process_axis, regressor
 from sysid.signal import decimate_matlab, diffcent, filtfilt_matlab
 
@@ -176,11 +177,11 @@ def test_idim_cross_test_on_pulses_matches_published(sym_fit, pulses_log):
     """Script_IDIM_LS_CTV.m on DATA_EMPS_PULSES with the symmetric θ: cond 26.0217, error norm
     169.4876, relative error 5.9824 %, std 3.4039 (0.1 %)."""
     ct = sym_fit.cross_test(pulses_log)
-    assert _close(ct["relative_error_percent"], 5.9824, 1e-3)
-    assert _close(ct["error_norm"], 169.4876, 1e-3)
-    assert _close(ct["std_error"], 3.4039, 1e-3)
-    assert _close(ct["cond"], 26.0217, 1e-3)
-    json.dumps(ct)
+    assert _close(ct.relative_error_percent, 5.9824, 1e-3)
+    assert _close(ct.error_norm, 169.4876, 1e-3)
+    assert _close(ct.std_error, 3.4039, 1e-3)
+    assert _close(ct.cond, 26.0217, 1e-3)
+    json.dumps(ct.to_dict())
 
 
 def test_idim_result_is_json_plain(sym_fit):
@@ -276,7 +277,7 @@ def test_idim_missing_signal_raises_data_error():
 # ------------------------------------------------------------------ closed-loop simulation
 
 
-def _reference_segment(fr: _Friction, q0, v0, force, h):
+def _reference_segment(fr: _Axis, q0, v0, force, h):
     """solve_ivp (RK45, rtol 1e-11) of M q̈ = F − Fv q̇ − Fc sign(q̇) − OF with a terminal event
     at q̇ = 0 and the stick/slip test there (independent of the closed-form exponentials)."""
     t, q, v = 0.0, q0, v0
@@ -284,7 +285,7 @@ def _reference_segment(fr: _Friction, q0, v0, force, h):
         s = fr.direction(v, force)
         if s == 0:
             return q, 0.0
-        fv, fc = (fr.fv_pos, fr.fc_pos) if s > 0 else (fr.fv_neg, fr.fc_neg)
+        fv, fc = fr.friction.branch(s)
 
         def rhs(_, y, fv=fv, fc=fc, s=s):
             return [y[1], (force - fr.offset - fc * s - fv * y[1]) / fr.mass]
@@ -304,7 +305,8 @@ def _reference_segment(fr: _Friction, q0, v0, force, h):
 def test_exact_segment_integration_agrees_with_solve_ivp():
     """The per-sample closed-form solution (moving, stopping, reversing, sticking) agrees with
     an event-located solve_ivp reference to 1e-9 (relative to the step's scale)."""
-    fr = _Friction(95.1089, 203.5034, 20.3935, 150.0, 25.0, -3.1648)
+    fr = _Axis(95.1089, AsymmetricFriction(F_vd_pos=203.5034, F_vs_pos=20.3935,
+                                           F_vd_neg=150.0, F_vs_neg=25.0), -3.1648)
     rng = np.random.default_rng(11)
     cases = [(0.0, 0.05, 300.0), (0.0, -0.05, -300.0), (0.0, 1e-4, -400.0),
              (0.0, -1e-4, 400.0), (0.0, 0.0, 10.0), (0.0, 0.0, 40.0), (0.0, 0.0, -40.0),
@@ -331,7 +333,7 @@ def test_simulation_with_identified_params_tracks_emps(sym_fit, emps_log, emps_r
     assert e["acceleration"] < 10.0
     assert e["force"] < 7.0
     assert sim.q.size == emps_log.n_samples
-    d = sim.to_dict()
+    d = sim.summary().to_dict()
     json.dumps(d)
     assert set(d["relative_errors_percent"]) == {"position", "velocity", "acceleration", "force"}
 

@@ -1,11 +1,11 @@
 """The HTML design report (reports/, jointlab/report_steps.py).
 
 The fixture artifacts are built the way the pipeline builds them where the producers exist:
-friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus; design.json and
-checks.json are those of the real default run (tests/data/report_artifacts.json, written by
+friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus; the ECM loops and the
+gray-box validation records are small analytic records of :mod:`sysid.identified`; design.json
+and checks.json are those of the real default run (tests/data/report_artifacts.json, written by
 jointlab.design_steps as design.artifacts objects), with a user string injected into the project
-name and one check; the other pieces (ECM loops, gray-box validation records, muscles) are small
-analytic dicts in the documented shapes (docs/report.md).
+name and one check.
 """
 
 from __future__ import annotations
@@ -33,8 +33,25 @@ F_VD = 1.49e-4
 
 
 def make_artifacts(rng) -> dict:
-    """A full artifact set (all five JSON files) with an evil experiment and column name."""
-    from sysid.friction import FrictionFit, PlateauTable
+    """A full artifact set (all five JSON files) with an evil experiment and column name;
+    ``identified`` is the :class:`~sysid.identified.IdentifiedArtifact` the report step reads."""
+    from sysid.fit_records import (
+        ECMDiscretisationCheck,
+        FrequencyResponseBand,
+        GrayboxStart,
+        HysteresisLoop,
+        SignalPair,
+        ValidationRun,
+    )
+    from sysid.friction import FrictionFit
+    from sysid.identified import (
+        ElastomerExperiment,
+        GrayboxExperiment,
+        IdentifiedArtifact,
+        Selection,
+    )
+    from sysid.plateaus import PlateauTable
+    from sysid.results import FitResult, Param
 
     # ---- friction: synthetic plateaus around the Table 5.7 Coulomb/viscous values ---------
     w = np.array([-30, -25, -20, -15, -10, -7, -5, -3, 3, 5, 7, 10, 15, 20, 25, 30], float)
@@ -42,7 +59,7 @@ def make_artifacts(rng) -> dict:
     table = PlateauTable(t_start=(None,) * w.size, t_end=(None,) * w.size, omega=tuple(w),
                          tau=tuple(tau), omega_se=(0.01,) * w.size, tau_se=(1e-4,) * w.size,
                          n_samples=(500,) * w.size, source="friction_steps.csv")
-    friction = FrictionFit().fit(table).to_dict()
+    friction = FrictionFit().fit(table).to_result()
     # ---- ECM (eq. (5.1)-like spring-damper) loops and frequency response ------------------
     t = np.linspace(0, 2 * np.pi, 200)
     k1, d1 = 4.0, 0.02
@@ -50,48 +67,58 @@ def make_artifacts(rng) -> dict:
     for label, f in (("low frequency", 1.0), ("high frequency", 10.0)):
         th = 0.05 * np.sin(t)
         thd = 0.05 * f * np.cos(t)
-        loops.append({"theta_s": th.tolist(),
-                      "tau": (k1 * th + d1 * thd + rng.normal(0, 0.004, t.size)).tolist(),
-                      "tau_hat": (k1 * th + d1 * thd).tolist(), "label": label})
+        loops.append(HysteresisLoop(
+            file=label, t=tuple(t.tolist()), theta_s=tuple(th.tolist()),
+            tau_measured=tuple((k1 * th + d1 * thd + rng.normal(0, 0.004, t.size)).tolist()),
+            tau_model=tuple((k1 * th + d1 * thd).tolist())))
     om = np.logspace(-1, 3, 60)
     mag = np.abs(k1 + 1j * d1 * om)
-    ecm = {"kind": "elastomer", "selected": {"model": "ecm", "reason": "only model"},
-           "models": {"ecm": {"model": "ecm", "params": {
-               "k1": {"value": k1, "stderr": 0.05, "unit": "N*m/rad", "lower": 0, "upper": 1e3,
-                      "at_bound": False},
-               "d1": {"value": d1, "stderr": 0.015, "unit": "N*m*s/rad", "lower": 0,
-                      "upper": 10, "at_bound": False}},
-               "correlation": [[1.0, 0.97], [0.97, 1.0]], "fit_percent": {"tau_l": 93.2},
-               "residual_rms": {"tau_l": 0.004}, "status": "converged", "n_samples": 400,
-               "cost": 0.0032,
-               "diagnostics": ["k1 and d1: correlation +0.970 — only a combination of them is "
-                               "determined"],
-               "extra": {"loops": loops, "frequency_response": {
-                   "omega": om.tolist(), "magnitude": mag.tolist(),
-                   "magnitude_lower": (mag * 0.9).tolist(),
-                   "magnitude_upper": (mag * 1.1).tolist(),
-                   "phase_deg": np.degrees(np.angle(k1 + 1j * d1 * om)).tolist()}}}}}
+    se_k1, se_d1, rho = 0.05, 0.015, 0.97
+    ecm_fit = FitResult(
+        "ecm", (Param("k1", k1, "N*m/rad", stderr=se_k1, lower=0, upper=1e3),
+                Param("d1", d1, "N*m*s/rad", stderr=se_d1, lower=0, upper=10)),
+        cost=1.0, n_samples=400,
+        covariance=((se_k1 ** 2, rho * se_k1 * se_d1), (rho * se_k1 * se_d1, se_d1 ** 2)),
+        fit_percent={"tau_l": 93.2}, residual_rms={"tau_l": 0.004},
+        diagnostics=("k1 and d1: correlation +0.970 — only a combination of them is "
+                     "determined",))
+    ecm = ElastomerExperiment(
+        models={"ecm": ecm_fit}, selected=Selection("ecm", "only model"),
+        band_rad_s=(1.0, 100.0), loops=tuple(loops),
+        frequency_response=FrequencyResponseBand(
+            omega_rad_s=tuple(om.tolist()), magnitude=tuple(mag.tolist()),
+            phase_deg=tuple(np.degrees(np.angle(k1 + 1j * d1 * om)).tolist()), n_sigma=2.0,
+            magnitude_lower=tuple((mag * 0.9).tolist()),
+            magnitude_upper=tuple((mag * 1.1).tolist())),
+        discrete=ECMDiscretisationCheck(
+            num=(1.0, 0.0, 0.0), den=(1.0, 0.0, 0.0), dt=4e-3, method="tustin",
+            band_rad_s=(1.0, 100.0), max_relative_error=1e-4, omega_check_rad_s=78.5,
+            max_relative_error_to_omega=1e-3, estimator_coefficient_difference=0.0))
     # ---- gray-box validation records (Fig. 5.7) ------------------------------------------
     tv = np.linspace(0, 2, 300)
     val = []
     for i in (1, 2):
         th = np.sin(2 * np.pi * i * tv)
-        val.append({"file": f"validation_{i}.csv", "fit_percent": {"theta_m": 95.0 + i,
-                                                                     "omega_m": 90.0 + i},
-                    "t": tv.tolist(), "signals": {
-                        "theta_m": {"measured": (th + rng.normal(0, 0.02, tv.size)).tolist(),
-                                    "simulated": th.tolist()},
-                        "omega_m": {"measured": np.gradient(th, tv).tolist(),
-                                    "simulated": (0.97 * np.gradient(th, tv)).tolist()}}})
-    graybox = {"kind": "graybox", "selected": {"model": "two_mass", "reason": "configured"},
-               "models": {"two_mass": {"model": "two_mass", "params": {
-                   "J_m": {"value": 18.64e-6, "stderr": 2e-7, "unit": "kg*m^2",
-                           "lower": 12e-6, "upper": 19e-6, "at_bound": True}},
-                   "fit_percent": {"theta_m": 97.0}, "status": "converged", "cost": 0.9,
-                   "n_samples": 300}},
-               "validation": val}
-    identified = {"artifact": "identified", "version": 1,
-                  "experiments": {"friction": friction, EVIL: ecm, "graybox": graybox}}
+        fp = {"theta_m": 95.0 + i, "omega_m": 90.0 + i}
+        val.append(ValidationRun(
+            file=f"validation_{i}.csv", fit_percent=fp,
+            fit_percent_mean=sum(fp.values()) / len(fp), t=tuple(tv.tolist()), signals={
+                "theta_m": SignalPair(
+                    measured=tuple((th + rng.normal(0, 0.02, tv.size)).tolist()),
+                    simulated=tuple(th.tolist())),
+                "omega_m": SignalPair(
+                    measured=tuple(np.gradient(th, tv).tolist()),
+                    simulated=tuple((0.97 * np.gradient(th, tv)).tolist()))}))
+    two_mass = FitResult("two_mass", (Param("J_m", 18.64e-6, "kg*m^2", stderr=2e-7,
+                                            lower=12e-6, upper=19e-6, at_bound=True),),
+                         cost=1.0, n_samples=300, fit_percent={"theta_m": 97.0})
+    graybox = GrayboxExperiment(
+        models={"two_mass": two_mass}, selected=Selection("two_mass", "configured"),
+        start=GrayboxStart(values={"J_m": 18e-6}, friction_from="Table 5.6",
+                           ecm_from="Table 5.2"),
+        sample_time_s=1e-3, validation=tuple(val))
+    identified = IdentifiedArtifact(experiments={"friction": friction, EVIL: ecm,
+                                                 "graybox": graybox})
     # ---- design and checks: the real default run's, a user string in a check and the name ---
     real = json.loads(REAL.read_text(encoding="utf-8"))
     design = real["design"]
@@ -252,42 +279,16 @@ def test_routh_table_and_region_come_from_design_routh(html, artifacts):
 
 
 def test_sections_say_plainly_what_was_not_run(artifacts):
-    friction = artifacts["identified"]["experiments"]["friction"]
-    only = {"identified": {**artifacts["identified"], "experiments": {"friction": friction}}}
+    from sysid.identified import IdentifiedArtifact
+
+    only = {"identified": IdentifiedArtifact(
+        experiments={"friction": artifacts["identified"]["friction"]})}
     html = render_report(only, command="jointlab report p.toml", rendered_at="x")
     for text in ("design.json was not found", "provenance.json was not found",
                  "muscle.json was not found", "No spec checks are available"):
         assert text in html
     assert "Fig. 5.6(b)" in html
 
-
-def test_malformed_pieces_give_not_available_instead_of_crashing(artifacts):
-    """Producers' keys are not settled: wrong types and missing keys must not crash. The
-    typed identified.json is well-formed here (a malformed one is a clear error, below); what
-    each kind adds beside the fits (plateaus, validation runs, loops) is not typed."""
-
-    def fit(model, values, **extra):
-        return {"model": model, "params": {k: {"value": v, "unit": ""} for k, v in values.items()},
-                "cost": 0.0, "n_samples": 2, **extra}
-
-    def only(model):
-        return {"model": model, "reason": "the only model"}
-
-    identified = {"artifact": "identified", "version": 1, "experiments": {
-        "friction": {"kind": "friction_steps", "selected": only("viscous"),
-                     "models": {"viscous": fit("viscous", {"F_vl": 1e-3},
-                                               extra={"plateau_omega": [1, "a"]})},
-                     "plateaus": {"omega": [1, 2], "tau": [1]}},
-        "g": {"kind": "graybox", "selected": only("two_mass"),
-              "models": {"two_mass": fit("two_mass", {"J_m": 1e-5})},
-              "validation": [{"t": [0, 1], "signals": {"a": 3}}]},
-        "e": {"kind": "elastomer", "selected": only("ecm"),
-              "models": {"ecm": fit("ecm", {"k1": 1.0}, extra={"loops": "nope"})}}}}
-    broken = {"identified": identified}
-    html = render_report(broken, command="c", rendered_at="x")
-    assert html.count('class="missing"') >= 3
-    assert render_report(broken, command="c", rendered_at="x", workers=2) == html
-    assert "No spec checks are available" in html
 
 
 @pytest.mark.parametrize("name,bad", [
@@ -311,6 +312,32 @@ def test_a_typed_artifact_of_another_shape_or_version_is_a_clear_error(name, bad
 
     with pytest.raises(ArtifactError, match=name):
         render_report({name: bad}, command="c", rendered_at="x")
+
+
+def test_identified_objects_with_nothing_to_draw_give_not_available(artifacts):
+    """A typed experiment whose figures have no data (no plateaus, no loops, an empty
+    frequency response, validation runs without series) says so figure by figure."""
+    import dataclasses
+
+    from sysid.fit_records import FrequencyResponseBand
+    from sysid.identified import IdentifiedArtifact
+
+    ident = artifacts["identified"]
+    friction, ecm, graybox = ident["friction"], ident[EVIL], ident["graybox"]
+    empty = IdentifiedArtifact(experiments={
+        "friction": dataclasses.replace(friction, plateaus=dataclasses.replace(
+            friction.plateaus, **{k: () for k in ("t_start", "t_end", "omega", "tau",
+                                                  "omega_se", "tau_se", "n_samples")})),
+        "e": dataclasses.replace(ecm, loops=(), frequency_response=FrequencyResponseBand(
+            omega_rad_s=(), magnitude=(), phase_deg=(), n_sigma=2.0)),
+        "g": dataclasses.replace(graybox, validation=tuple(
+            dataclasses.replace(run, t=(), signals={}) for run in graybox.validation))})
+    html = render_report({"identified": empty}, command="c", rendered_at="x")
+    sec = html[html.index('<section id="identification"'):]
+    sec = sec[:sec.index("</section>")]
+    assert sec.count('class="missing"') == 4  # Fig. 5.6(b), Fig. 5.3, ECM(jω), Fig. 5.7
+    assert "validation_1.csv, validation_2.csv" in sec and "store no time series" in sec
+    assert render_report({"identified": empty}, command="c", rendered_at="x", workers=2) == html
 
 
 def test_unknown_artifact_name_is_rejected():
@@ -345,8 +372,8 @@ def test_bode_marks_the_verdicts_phase_margin(artifacts):
 def test_friction_figure_draws_the_real_fit(artifacts):
     """The FrictionFit on Table 5.7-like plateaus selects coulomb_viscous (eq. (5.9)) and the
     figure marks it as selected."""
-    entry = artifacts["identified"]["experiments"]["friction"]
-    assert entry["selected"]["model"] == "coulomb_viscous"
+    entry = artifacts["identified"]["friction"]
+    assert entry.selected.model == "coulomb_viscous"
     svg = render_svg(lambda axes: ifig.draw_friction(axes[0], entry), prefix="fr")
     assert "coulomb_viscous (selected)" in svg and "plateau means (5.7)" in svg
 
@@ -416,13 +443,18 @@ class _Project:
 
 def test_render_step_writes_report_from_artifacts(tmp_path, artifacts):
     from jointlab.report_steps import render
-    from sysid.identified import ExperimentResult, IdentifiedArtifact, Selection
+    from sysid.identified import FrictionExperiment, IdentifiedArtifact, Selection
+    from sysid.plateaus import PlateauTable
     from sysid.results import FitResult, Param
 
     fit = FitResult("viscous", (Param("F_vl", 3.5e-4, "N*m*s/rad", stderr=1e-6),), cost=1.0,
-                    n_samples=16)
-    ident = IdentifiedArtifact({"friction": ExperimentResult(
-        "friction_steps", {"viscous": fit}, Selection("viscous", "the only model"))})
+                    n_samples=2)
+    plateaus = PlateauTable(t_start=(None, None), t_end=(None, None), omega=(-10.0, 10.0),
+                            tau=(-3.5e-3, 3.5e-3), omega_se=(None, None), tau_se=(None, None),
+                            n_samples=(100, 100))
+    ident = IdentifiedArtifact({"friction": FrictionExperiment(
+        models={"viscous": fit}, selected=Selection("viscous", "the only model"),
+        plateaus=plateaus)})
     (tmp_path / "identified.json").write_text(json.dumps(ident.to_dict()))
     (tmp_path / "checks.json").write_text(json.dumps(artifacts["checks"]))
     messages = []
@@ -457,11 +489,17 @@ def write_report(folder: Path, html: str) -> Path:
 def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
     """sysid.gearbox stores no points: the figure draws τ = k_fs1·θ + k_fs3·θ³ from the
     parameters; at θ = 0.01 rad that is 1800·0.01 + 3e6·1e-6 = 21 N·m (analytic, exact)."""
-    entry = {"kind": "gearbox_clamp", "selected": {"model": "cubic"}, "models": {
-        "linear": {"params": {"k_fs": {"value": 2000.0}},
-                   "extra": {"torsion": "theta_m/N", "torsion_range_rad": [-0.01, 0.01]}},
-        "cubic": {"params": {"k_fs1": {"value": 1800.0}, "k_fs3": {"value": 3e6}},
-                  "extra": {"torsion_range_rad": [-0.01, 0.01]}}}}
+    from sysid.identified import Selection, StiffnessExperiment
+    from sysid.results import FitResult, Param
+
+    rng = {"torsion_range_rad": [-0.01, 0.01]}
+    entry = StiffnessExperiment(
+        models={"linear": FitResult("linear", (Param("k_fs", 2000.0, "N*m/rad"),), cost=1.0,
+                                    n_samples=10, extra=rng),
+                "cubic": FitResult("cubic", (Param("k_fs1", 1800.0, "N*m/rad"),
+                                             Param("k_fs3", 3e6, "N*m/rad^3")), cost=1.0,
+                                   n_samples=10, extra=rng)},
+        selected=Selection("cubic", "BIC"), torsion="theta_m/N")
     import matplotlib
     from matplotlib.figure import Figure
 
@@ -482,7 +520,13 @@ def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
 
 @pytest.fixture(scope="module")
 def real():
-    return json.loads(REAL.read_text(encoding="utf-8"))
+    """The artifacts with identified.json read into its typed object, as
+    :func:`jointlab.report_steps.read_artifacts` does."""
+    from sysid.identified import IdentifiedArtifact
+
+    data = json.loads(REAL.read_text(encoding="utf-8"))
+    data["identified"] = IdentifiedArtifact.from_dict(data["identified"])
+    return data
 
 
 @pytest.fixture(scope="module")
@@ -554,12 +598,22 @@ def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
     assert "render-problems" not in real_html
 
 
-def test_real_ecm_hysteresis_loops_come_from_sysid_elastomer_keys(real):
-    """sysid.elastomer stores extra.loops = [{file, t, theta_s, tau_measured, tau_model}]."""
-    loops = ifig.hysteresis_loops(real["identified"]["experiments"]["elastomer"])
-    raw = real["identified"]["experiments"]["elastomer"]["models"]["ecm"]["extra"]["loops"]
-    assert [lp["label"] for lp in loops] == [r["file"] for r in raw]
-    assert loops[0]["y"] == raw[0]["tau_measured"] and loops[0]["y_hat"] == raw[0]["tau_model"]
+def test_real_ecm_hysteresis_loops_are_the_stored_records(real):
+    """sysid.elastomer stores one HysteresisLoop (file, t, theta_s, tau_measured, tau_model)
+    per record; Fig. 5.3 draws each unchanged, titled with its file."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    loops = real["identified"]["elastomer"].loops
+    assert [lp.file for lp in loops] == ["elastomer_low.csv.gz", "elastomer_high.csv.gz"]
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        ax = Figure().subplots()
+        ifig.draw_hysteresis(ax, loops[0])
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_array_equal(lines["measured"].get_xdata(), loops[0].theta_s)
+    np.testing.assert_array_equal(lines["measured"].get_ydata(), loops[0].tau_measured)
+    np.testing.assert_array_equal(lines["ECM model"].get_ydata(), loops[0].tau_model)
+    assert ax.get_title() == loops[0].file
 
 
 def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
@@ -699,3 +753,16 @@ def test_malformed_design_json_is_one_clear_error_instead_of_a_crash(real):
     newer = dict(real["design"], version=99)
     with pytest.raises(ArtifactError, match="design.json has format version 99, a newer format"):
         render_report({"design": newer}, command="c", rendered_at="x")
+
+
+def test_parallel_figure_workers_end_without_a_traceback(capfd, artifacts):
+    """Under jointlab's signal handlers (every CLI command), the figure pool's workers end
+    quietly: they used to inherit the SIGTERM handler and print ``Interrupted: 15`` with a
+    traceback when the pool was terminated after the report was drawn."""
+    from jointlab.signals import handle_signals
+
+    with handle_signals():
+        for _ in range(3):
+            render_report(artifacts, command="c", rendered_at="x", workers=2)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Interrupted" not in err

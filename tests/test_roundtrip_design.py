@@ -168,3 +168,13 @@ def test_real_artifacts_read_back_and_write_identical_json(default_run, name, cl
     again = write_json(default_run / f"again_{name}", obj)   # as the pipeline writes it
     assert again.read_text() == text
     assert cls.from_dict(json.loads(again.read_text())) == obj
+
+
+def test_a_run_names_the_identified_json_where_it_ends_up(default_run):
+    """``jointlab run`` stages its artifacts in a temporary folder that becomes ``--out``;
+    design.json and checks.json name the identified.json in ``--out`` (they named the staging
+    folder, which no longer exists after the run)."""
+    expected = str(default_run / "identified.json")
+    for name in ("design.json", "checks.json"):
+        assert json.loads((default_run / name).read_text())["identified_from"] == expected, name
+    assert (default_run / "identified.json").is_file()

@@ -30,9 +30,9 @@ from design.bio.elbow import (
 )
 from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
 from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
+from sysid.firmware import Cascade
 from sysid.models import DriveModel
 from sysid.serial import Record, plain
-from sysid.simulate import Cascade
 
 
 @dataclass(frozen=True)

@@ -40,9 +40,10 @@ import numpy as np
 from design.bio.common import Claim, Integrator, NotReproduced, Series
 from design.bio.controller import BioController, BioGains
 from design.muscle.model import MuscleSet, elbow
+from sysid.firmware import Cascade, Measurements
 from sysid.models import DriveModel
 from sysid.serial import Record, plain
-from sysid.simulate import Cascade, Environment, Measurements, Sensors, simulate_cascade
+from sysid.simulate import Environment, Sensors, simulate_cascade
 
 #: A run's metrics: numbers, or numbers per joint angle (keys like "+0.4").
 Metrics = dict[str, float | dict[str, float]]

@@ -63,9 +63,9 @@ from design.plant import (
     torque_closed_loop,
 )
 from sysid.errors import DataError
+from sysid.firmware import Cascade
 from sysid.models import DriveModel
 from sysid.serial import Record, plain
-from sysid.simulate import Cascade
 
 #: The thesis's numbers (Section 5.3.4).
 THESIS_PD_ABOVE_BIO_UNTIL = 60.0

@@ -108,6 +108,16 @@ def _draw(i: int) -> tuple[str, str]:
         return "problem", f"{type(exc).__name__}: {exc}"
 
 
+def _worker_signals() -> None:
+    """In a figure worker: the default SIGTERM (a forked worker inherits the caller's handler,
+    which would print a traceback when the pool is terminated) and no SIGINT (Ctrl-C reaches
+    the whole process group; the caller handles it and stops the pool)."""
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _draw_all(jobs: list[dict], workers: int) -> list[tuple[str, str]]:
     global _JOBS
     _JOBS = jobs
@@ -121,12 +131,18 @@ def _draw_all(jobs: list[dict], workers: int) -> list[tuple[str, str]]:
                 ctx = None
             if ctx is not None:
                 try:
-                    pool = ctx.Pool(workers)
+                    pool = ctx.Pool(workers, initializer=_worker_signals)
                 except (AssertionError, OSError):  # e.g. inside a daemonic worker: draw here
                     pool = None
                 if pool is not None:
-                    with pool:
-                        return pool.map(_draw, range(len(jobs)), chunksize=1)
+                    try:
+                        out = pool.map(_draw, range(len(jobs)), chunksize=1)
+                    except BaseException:   # an error or Ctrl-C in the caller: stop them now
+                        pool.terminate()
+                        raise
+                    pool.close()            # the normal end: let them exit, no SIGTERM
+                    pool.join()
+                    return out
         return [_draw(i) for i in range(len(jobs))]
     finally:
         _JOBS = []

@@ -4,7 +4,8 @@ default project, trimmed to a small fixture with the same structure.
 Every list of numbers (or of lists) longer than ``N`` is resampled to ``N`` entries by the same
 index rule, so arrays that belong together (ω with |L| and phase, t with y, a grid with its
 axes) stay aligned; lists of records (claims, specs) and short lists (coefficients, poles) are
-kept whole; absolute paths inside the repository become relative to it. Usage::
+kept whole; absolute paths inside the repository become relative to it; ``identified`` stays the
+whole artifact (kind, format version, experiments), read back as the report reads it. Usage::
 
     python tests/data/trim_artifacts.py OUT_DIR_OF_JOINTLAB_RUN
 """
