@@ -11,8 +11,8 @@ import pytest
 from design.bio.fastmuscle import LinearisedJoint
 from design.bio.impedance import bio_linear_gains, impedance_comparison
 from design.muscle.model import elbow
-from sysid.models import DriveModel
 from sysid.firmware import Cascade
+from sysid.models import DriveModel
 
 
 @pytest.fixture(scope="module")

@@ -176,7 +176,8 @@ def test_stribeck_limits():
 
 
 @pytest.mark.parametrize("fr", [ViscousFriction(), CoulombViscousFriction(),
-                                AsymmetricFriction(F_vd_neg=2e-4, F_vs_neg=1e-3), StribeckFriction()])
+                                AsymmetricFriction(F_vd_neg=2e-4, F_vs_neg=1e-3),
+                                StribeckFriction()])
 def test_friction_round_trip(fr):
     d = json.loads(json.dumps(fr.to_dict()))
     assert friction_from_dict(d) == fr

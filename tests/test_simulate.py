@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from sysid.errors import DataError, ProjectError
+from sysid.firmware import Cascade, DiscreteECM, DiscretePI
 from sysid.friction_models import CoulombViscousFriction, StribeckFriction, ViscousFriction
 from sysid.models import ECM, CubicGearbox, DriveModel
-from sysid.firmware import Cascade, DiscreteECM, DiscretePI
 from sysid.simulate import (
     CANONICAL_SIGNALS,
     Environment,

@@ -38,9 +38,9 @@ from design.loops import evaluate_speed, speed_loops
 from design.plant import PIGains, speed_plant
 from design.specs import SpeedSpec
 from sysid.errors import ProjectError
+from sysid.firmware import Cascade
 from sysid.friction_models import CoulombViscousFriction
 from sysid.models import DriveModel
-from sysid.firmware import Cascade
 from sysid.simulate import Sensors, simulate_cascade
 
 OMEGA_STEP = 30.0           # rad/s, Fig. 5.12 / SpeedSpec.speed_step_rad_s
