@@ -1,9 +1,9 @@
 """Figures for the design report: ``draw_<thing>(ax, data)`` functions and an inline-SVG helper.
 
-Every drawing function draws on axes it is given, from a JSON-plain dict (a piece of an
-artifact), and never creates a figure (docs/architecture.md, "Figures and reports"). A drawer that
-finds none of the data it needs raises :class:`NoData`; the report then says "not available" for
-that figure instead of failing.
+Every drawing function draws on axes it is given, from a result object (a piece of an
+artifact as its compute stage made it), and never creates a figure (docs/report.md). A drawer
+that finds none of the data it needs raises :class:`NoData`; the report then says "not
+available" for that figure instead of failing.
 
 :func:`render_svg` makes a figure with :class:`matplotlib.figure.Figure` (no pyplot, no global
 state), lets a callback draw on its axes and returns an inline ``<svg>`` string: deterministic
@@ -13,8 +13,7 @@ not share ids.
 
 Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM, gray-box
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
-impedance), :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations) and
-:mod:`reports.figures.generic` (the producer-defined plot specification).
+impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations).
 """
 
 from __future__ import annotations
@@ -153,32 +152,3 @@ def array(value) -> list[float] | None:
         out.append(math.nan if x is None else x)
     return out
 
-
-def first(data, *keys):
-    """The value of the first key of ``keys`` present (and not None) in dict ``data``."""
-    if not isinstance(data, dict):
-        return None
-    for k in keys:
-        if data.get(k) is not None:
-            return data[k]
-    return None
-
-
-def complex_list(value) -> list[complex] | None:
-    """``[[re, im], ...]`` (stability.py's encoding) or plain reals as complex numbers."""
-    if not isinstance(value, list | tuple):
-        return None
-    out = []
-    for v in value:
-        if isinstance(v, list | tuple) and len(v) == 2:
-            re_, im = num(v[0]), num(v[1])
-            if re_ is None or im is None:
-                return None
-            out.append(complex(re_, im))
-        elif num(v) is not None:
-            out.append(complex(num(v), 0.0))
-        elif isinstance(v, dict) and num(v.get("re")) is not None:
-            out.append(complex(num(v["re"]), num(v.get("im")) or 0.0))
-        else:
-            return None
-    return out
