@@ -51,7 +51,7 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
                 out[name] = cls.from_dict(value)
             except WorkbenchError as exc:   # another kind or version, or a refused value
                 why = str(exc)
-                if "jointlab run" not in why:   # a shape error: say the fix once
+                if "jointlab run" not in why and "jointlab wrote" not in why:  # say the fix once
                     why += "; regenerate it with jointlab run"
                 raise ArtifactError(f"{name}.json cannot be read: {why}") from None
     return out

@@ -280,7 +280,11 @@ def test_report_on_a_malformed_artifact(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "provenance.json").write_text('{"logs": 5}')
     rejected(tmp_path, capsys, ["report", str(proj), "--out", str(tmp_path / "out")],
-             "structure", "regenerate")
+             "provenance.json cannot be read", "jointlab wrote")
+    (tmp_path / "out" / "provenance.json").write_text(
+        '{"artifact": "provenance", "version": 1, "logs": 5}')
+    rejected(tmp_path, capsys, ["report", str(proj), "--out", str(tmp_path / "out")],
+             "provenance.json cannot be read", "regenerate it with jointlab run")
     (tmp_path / "out" / "provenance.json").write_text('[1, 2]')
     rejected(tmp_path, capsys, ["report", str(proj), "--out", str(tmp_path / "out")],
              "provenance.json")
