@@ -2,15 +2,16 @@
 
 Draws: ``--draws`` (default 2000) drives from the uncertain model of the default project's
 identification (bundled logs; lognormal fits with their correlations, J_g and J_l uniform on
-their bounds; ``design.robust.uncertainty``), seed 0. The loops: Table 5.8's speed PI
+their bounds; ``design.drive.robust.uncertainty``), seed 0. The loops: Table 5.8's speed PI
 (k = 0.00312, i = 0.312) and torque PI (k = 10, i = 300) of the default project, continuous
 (the form python-control's ``stability_margins``/``step_info`` are made for).
 
-* **Ours**: :func:`design.robust.loops.evaluate` on all draws in one process (the drive block
+* **Ours**: :func:`design.drive.robust.loops.evaluate` on all draws in one process (the drive block
   per draw, everything else batched over the draws with numpy: modal frequency responses,
   eigenvalues, modal step responses).
-* **Plain**: a python loop that per draw rebuilds the plants (:func:`design.loops.speed_loops`,
-  :func:`design.loops.torque_loops`, python-control objects) and calls
+* **Plain**: a python loop that per draw rebuilds the plants
+(:func:`design.drive.loops.speed_loops`,
+  :func:`design.drive.loops.torque_loops`, python-control objects) and calls
   ``control.stability_margins(L)`` and ``control.step_info(feedback(L, 1),
   SettlingTimeThreshold=0.05)`` (the thesis's 5 % band).
 
@@ -41,10 +42,10 @@ from pathlib import Path  # noqa: E402
 import control as ct  # noqa: E402
 import numpy as np  # noqa: E402
 
-from design.loops import speed_loops, torque_loops  # noqa: E402
-from design.plant import PIGains  # noqa: E402
-from design.robust.loops import LoopSetup, evaluate  # noqa: E402
-from design.robust.uncertainty import uncertain_model  # noqa: E402
+from design.drive.loops import speed_loops, torque_loops  # noqa: E402
+from design.drive.plant import PIGains  # noqa: E402
+from design.drive.robust.loops import LoopSetup, evaluate  # noqa: E402
+from design.drive.robust.uncertainty import uncertain_model  # noqa: E402
 from jointlab import pipeline  # noqa: E402
 from jointlab.artifacts import read_json  # noqa: E402
 from jointlab.design_steps import _specs, drive_model_for_design  # noqa: E402

@@ -1,14 +1,18 @@
-"""Control design of the elastic joint drive: loops, verdicts, passivity, Routh regions.
+"""Control design, in three domains that read as equals:
 
-The public analysis API (``docs/api.md``)::
+* :mod:`design.drive`  the drive's loop design and verdicts (Section 5.3),
+* :mod:`design.muscle` the virtual muscles (Chapter 2, Section 3.3),
+* :mod:`design.bio`    the bio-inspired control (Chapters 3-5).
+
+The public analysis API (``docs/api.md``), re-exported from :mod:`design.drive`::
 
     from design import analyse_loop, passivity_test, stability_region, routh_table
 """
 
-from design.passivity import PassivityResult, passivity_test
-from design.routh import RouthTable, routh_table
-from design.routh_region import StabilityRegion, stability_region
-from design.stability import LoopVerdict, analyse_loop
+from design.drive.passivity import PassivityResult, passivity_test
+from design.drive.routh import RouthTable, routh_table
+from design.drive.routh_region import StabilityRegion, stability_region
+from design.drive.stability import LoopVerdict, analyse_loop
 
 __all__ = [
     "LoopVerdict",

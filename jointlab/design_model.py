@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from design.friction_linearisation import FrictionLinearisation, linearise
+from design.drive.friction_linearisation import FrictionLinearisation, linearise
 from sysid.friction_models import FRICTION_MODELS as _FRICTION_CLASSES
 from sysid.friction_models import friction_from_params
 from sysid.identified import ExperimentResult, IdentifiedArtifact
@@ -125,6 +125,6 @@ def _ordered(sources: dict[str, str]) -> dict[str, str]:
 
 def design_linearisation(model: DriveModel, speed_spec) -> FrictionLinearisation:
     """The design model's friction linearised at the speed step of ``speed_spec``
-    (:class:`design.loops.SpeedSpec`), with the reason for that operating point."""
+    (:class:`design.drive.loops.SpeedSpec`), with the reason for that operating point."""
     return linearise(model.friction, omega_op=float(speed_spec.speed_step_rad_s),
                      reason=OPERATING_POINT_REASON)

@@ -1,6 +1,7 @@
 """Design and check steps: the loops of the project designed and verified (design.json,
-checks.json, checks.xml). The analyses live in :mod:`design.loops`, :mod:`design.impedance`;
-this module maps the project file and identified.json onto them (docs/design.md, docs/ci.md).
+checks.json, checks.xml). The analyses live in :mod:`design.drive.loops`,
+:mod:`design.drive.impedance`; this module maps the project file and identified.json onto them
+(docs/design.md, docs/ci.md).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-from design.artifacts import (
+from design.drive.artifacts import (
     CheckInputs,
     CheckRow,
     ChecksArtifact,
@@ -19,11 +20,11 @@ from design.artifacts import (
     LoopDesign,
     LoopSpecs,
 )
-from design.impedance import impedance_analysis
-from design.loops import design_speed, design_torque, evaluate_speed, evaluate_torque
-from design.plant import DEFAULT_OPTIONS, PDGains, PIGains
-from design.position import evaluate_position
-from design.specs import PositionSpec, SpeedSpec, TorqueSpec
+from design.drive.impedance import impedance_analysis
+from design.drive.loops import design_speed, design_torque, evaluate_speed, evaluate_torque
+from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains
+from design.drive.position import evaluate_position
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import design_linearisation, drive_model_for_design
 from jointlab.status import CheckStatus

@@ -1,5 +1,5 @@
 """Design and check of a rigid axis (``[drive] model = "rigid"``): the project and
-identified.json mapped onto :mod:`design.rigid` (docs/design_rigid.md).
+identified.json mapped onto :mod:`design.drive.rigid` (docs/design_rigid.md).
 
 Parameters, later sources winning: ``[drive.params]`` (``inertia``, or ``J_m`` + ``J_g`` +
 ``J_l``/N²; ``F_vd`` viscous, ``F_vs`` Coulomb), then the selected model of each identified
@@ -14,8 +14,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from design.artifacts import CheckRow, DesignArtifact, RigidCheckInputs
-from design.rigid import RigidAxis, RigidSpec, design_rigid
+from design.drive.artifacts import CheckRow, DesignArtifact, RigidCheckInputs
+from design.drive.rigid import RigidAxis, RigidSpec, design_rigid
 from jointlab.stages import INERTIA_KINDS, rigid_design_reason
 from sysid.errors import ProjectError
 

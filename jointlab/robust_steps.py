@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from design.artifacts import CheckRow
-from design.plant import DEFAULT_OPTIONS, PIGains
-from design.robust import linearised, montecarlo, worstcase
-from design.robust.loops import LoopSetup, evaluate
-from design.robust.uncertainty import uncertain_model
+from design.drive.artifacts import CheckRow
+from design.drive.plant import DEFAULT_OPTIONS, PIGains
+from design.drive.robust import linearised, montecarlo, worstcase
+from design.drive.robust.loops import LoopSetup, evaluate
+from design.drive.robust.uncertainty import uncertain_model
 from sysid.serial import plain
 
 #: the box half-width of the identified parameters, in standard deviations (log scale)
@@ -208,8 +208,8 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     import control as ct
     import scipy.signal
 
-    from design.robust.loops import torque_loops
-    from design.routh_region import pi_characteristic_polynomial, stability_region
+    from design.drive.robust.loops import torque_loops
+    from design.drive.routh_region import pi_characteristic_polynomial, stability_region
 
     ks = np.unique(np.concatenate([np.logspace(0, 2, 13), [setup.torque.k]]))
     rows = np.vstack([um.nominal_values, draws])

@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from design.artifacts import ChecksArtifact, DesignArtifact
 from design.bio.artifact import MuscleArtifact
+from design.drive.artifacts import ChecksArtifact, DesignArtifact
 from sysid.errors import ArtifactError, WorkbenchError
 from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import ProvenanceArtifact, StagePlan

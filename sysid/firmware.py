@@ -58,7 +58,7 @@ class Cascade:
       ``tau_cmd = C_ω(z) e_ω + S_v,ff`` saturated to ``tau_m_max``; applied by an ideal current
       loop or, with ``simulate_cascade(actuation="duty")``, converted to the back-EMF
       compensated duty ``(R tau_cmd/k_t + k_e ω̂)/V``. Table 5.8's k_omega is then N·m per rad/s.
-    * ``"duty"`` (the design stage's reading, :class:`design.plant.PlantOptions` default, the
+    * ``"duty"`` (the design stage's reading, :class:`design.drive.plant.PlantOptions` default, the
       only one for which the thesis's ``1/G_ω(0) ≈ -60 dB`` holds): the PI output *is* the duty
       cycle, ``u = C_ω(z) e_ω + R S_v,ff/(k_t V)`` clipped to [-1, 1] with the PI's clamping
       anti-windup at 1; the friction feed-forward torque ``S_v,ff = F_vd ω̂ + F_vs sign ω̂`` is

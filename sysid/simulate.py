@@ -27,7 +27,7 @@ estimate of the measured torsion -> motor speed reference saturated to ±700 rad
 (eq. 5.10) every 1 ms plus friction feed-forward ``F_vd ω + F_vs sign(ω)`` -> motor torque
 command saturated to ``k_t i_max`` -> applied as torque (ideal current loop) or as a duty cycle.
 With ``Cascade(speed_output="duty")`` the speed PI outputs the duty cycle itself (the design
-stage's reading of eq. 5.10, :mod:`design.plant`), see :class:`Cascade`.
+stage's reading of eq. 5.10, :mod:`design.drive.plant`), see :class:`Cascade`.
 
 Imports numpy, pandas, :mod:`sysid.discrete` (the simulator core), :mod:`sysid.firmware`
 (the cascade it runs), :mod:`sysid.models`; never matplotlib.

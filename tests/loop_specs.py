@@ -1,13 +1,13 @@
 """Test helper: the design-stage specs of one loop verdict at once (``stable`` first; a loop
 that is not stable fails every spec). Only tests use it; the loop design builds its own spec rows
-(design.loopresult.spec_both)."""
+(design.drive.loopresult.spec_both)."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from design.speccheck import SpecCheck, check_spec
-from design.stability import LoopVerdict
+from design.drive.speccheck import SpecCheck, check_spec
+from design.drive.stability import LoopVerdict
 
 
 def check_loop_specs(verdict: LoopVerdict, *, phase_margin_min_deg: float | None = None,

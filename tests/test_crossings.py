@@ -149,10 +149,10 @@ def test_gain_margin_one_plus_minus_1e6(eps):
 
 def test_dense_state_space_evaluation_finds_no_more_crossings():
     """Hold-out loops of assorted shapes: the number of sign changes of |L| - 1 on a dense
-    200 000-point grid evaluated from the state space (batched LU solves of design.loops.
+    200 000-point grid evaluated from the state space (batched LU solves of design.drive.loops.
     freqresp) never exceeds what the verdict found (a grid can only miss crossings, never
     invent them)."""
-    from design.loops import freqresp
+    from design.drive.loops import freqresp
 
     rng = np.random.default_rng(11)
     for _ in range(12):
@@ -175,8 +175,8 @@ def test_ill_conditioned_transfer_function_raises_instead_of_guessing():
     """The lifted 4 ms torque loop (12 states, poles clustered within 1e-2 of z = 1) as a TF:
     where its coefficients do not determine stability the verdict is a SolverError saying
     so; where they do, it equals the state-space verdict."""
-    from design.loops import torque_loops
-    from design.plant import PIGains
+    from design.drive.loops import torque_loops
+    from design.drive.plant import PIGains
     from sysid.models import DriveModel
 
     M = DriveModel.thesis()
@@ -198,7 +198,7 @@ def test_random_discrete_loops_against_eigenvalues_and_dense_evaluation():
     closed-loop eigenvalues, a dense 100 000-point unit-circle evaluation shows no crossing
     the verdict lacks, and every finite upper gain margin flips the eigenvalue verdict
     between k*(1 - 1e-6) and k*(1 + 1e-6)."""
-    from design.loops import freqresp
+    from design.drive.loops import freqresp
 
     rng = np.random.default_rng(7)
     for _ in range(12):

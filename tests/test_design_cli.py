@@ -157,7 +157,7 @@ def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
     import control as ct
     import numpy as np
 
-    from design.realisation import state_space_from_dict
+    from design.drive.realisation import state_space_from_dict
 
     p = _write(tmp_path)
     assert main(["design", str(p), "--out", str(tmp_path / "out")]) == 0
@@ -206,9 +206,9 @@ def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
 
 
 def test_check_recomputes_when_design_json_is_of_another_version_or_refused(tmp_path):
-    """design.json is read into its object (design.artifacts.DesignArtifact): a file of another
-    format version, or with a value a record refuses (an unknown actuation), is not reused; the
-    check evaluates afresh and gives the same rows as without it."""
+    """design.json is read into its object (design.drive.artifacts.DesignArtifact): a file of
+    another format version, or with a value a record refuses (an unknown actuation), is not reused;
+    the check evaluates afresh and gives the same rows as without it."""
     from jointlab import design_steps
 
     project, d = _design_and_check(tmp_path)

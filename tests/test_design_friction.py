@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from design.friction_linearisation import (
+from design.drive.friction_linearisation import (
     FrictionLinearisation,
     friction_kind,
     friction_slope,

@@ -1,11 +1,11 @@
-"""Impedance and passivity of the joint (design.impedance; thesis Section 5.3.4)."""
+"""Impedance and passivity of the joint (design.drive.impedance; thesis Section 5.3.4)."""
 
 import numpy as np
 import pytest
 
-from design.impedance import ecm_impedance, impedance_analysis
-from design.passivity import passivity_test
-from design.plant import PIGains
+from design.drive.impedance import ecm_impedance, impedance_analysis
+from design.drive.passivity import passivity_test
+from design.drive.plant import PIGains
 from sysid.models import DriveModel
 
 M = DriveModel.thesis()

@@ -11,8 +11,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 from conftest import REPO
 
 PACKAGES = ("sysid", "design", "reports", "jointlab")
@@ -117,20 +115,12 @@ def test_the_cycle_finder_finds_a_planted_circle():
 def test_the_graph_sees_imports_inside_functions():
     graph = import_graph()
     assert "jointlab.pipeline" in graph["jointlab.runner"]      # imported inside run()
-    assert "sysid.serial" in graph["design.friction_linearisation"]
-
-
-#: the one circle another branch of issue 13 breaks (r-loops: design.multirate <-> design.loops);
-#: the lead deletes this allowance when merging it
-BROKEN_ELSEWHERE = [["design.loops", "design.multirate"]]
+    assert "sysid.serial" in graph["design.drive.friction_linearisation"]
 
 
 def test_no_import_circles_in_the_four_packages():
     found = cycles(import_graph())
-    new = [c for c in found if c not in BROKEN_ELSEWHERE]
-    assert not new, "import circles: " + "; ".join(" <-> ".join(c) for c in new)
-    if found:
-        pytest.xfail(f"being broken on another branch: {found}")
+    assert not found, "import circles: " + "; ".join(" <-> ".join(c) for c in found)
 
 
 def test_dependencies_point_down():

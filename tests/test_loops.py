@@ -1,10 +1,10 @@
-"""Speed/torque PI design and verdicts on the thesis drive (design.loops, Table 5.8)."""
+"""Speed/torque PI design and verdicts on the thesis drive (design.drive.loops, Table 5.8)."""
 
 import control as ct
 import numpy as np
 import pytest
 
-from design.loops import (
+from design.drive.loops import (
     design_speed,
     design_torque,
     evaluate_speed,
@@ -13,11 +13,11 @@ from design.loops import (
     speed_loops,
     torque_loops,
 )
-from design.plant import PDGains, PIGains
-from design.position import evaluate_position
-from design.responses import freqresp
-from design.specs import SpeedSpec, TorqueSpec
-from design.stability import analyse_loop
+from design.drive.plant import PDGains, PIGains
+from design.drive.position import evaluate_position
+from design.drive.responses import freqresp
+from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.stability import analyse_loop
 from sysid.models import DriveModel
 
 M = DriveModel.thesis()
@@ -77,7 +77,7 @@ def _recompute_from_artifact(d):
     points up to Nyquist). stability_margins directly on a discrete system goes through its
     transfer-function polynomials and, for the 1 ms speed loop, reports crossovers at 306.7
     and 1913.6 rad/s where the state space has one at 213.7 rad/s."""
-    from design.realisation import state_space_from_dict
+    from design.drive.realisation import state_space_from_dict
 
     L = state_space_from_dict(d)
     cl = np.linalg.eigvals(ct.feedback(L, 1).A)
@@ -158,8 +158,8 @@ def test_discrete_position_loop_is_gated_at_its_sample_time():
     one-sample delay of the derivative path); the verdict of every
     grid point equals the spectral radius of the sampled cascade, and without the position
     delay the same gains are stable again."""
-    from design.multirate import sampled_cascade
-    from design.specs import PositionSpec
+    from design.drive.multirate import sampled_cascade
+    from design.drive.specs import PositionSpec
 
     r = evaluate_position(M, SPEED, TORQUE, n=3)
     assert not _spec(r, "stable_over_range (discrete)").passed
@@ -177,10 +177,10 @@ def test_discrete_position_loop_is_gated_at_its_sample_time():
 
 
 def test_sampled_cascade_without_position_is_the_discrete_torque_loop():
-    """The periodic 1 ms model of design.multirate, without the position law and on the
+    """The periodic 1 ms model of design.drive.multirate, without the position law and on the
     clamped load, has the closed-loop eigenvalues of the lifted 4 ms torque loop of
-    design.loops (built independently by lifting and python-control interconnection)."""
-    from design.multirate import sampled_cascade
+    design.drive.loops (built independently by lifting and python-control interconnection)."""
+    from design.drive.multirate import sampled_cascade
 
     c = sampled_cascade(M, SPEED, TORQUE, None, load="clamped")
     _, Ld = torque_loops(M, SPEED, TORQUE)
@@ -227,7 +227,7 @@ def test_torque_bandwidth_spec_uses_the_verdict(torque_result):
 
 
 def test_freqresp_equals_python_control():
-    """The batched solve of design.responses.freqresp equals control.frequency_response (1e-10
+    """The batched solve of design.drive.responses.freqresp equals control.frequency_response (1e-10
     relative: the same LU solves, different order of operations)."""
     for L in torque_loops(M, SPEED, TORQUE) + speed_loops(M, SPEED):
         top = np.pi / L.dt if L.dt else 1e4

@@ -1,4 +1,4 @@
-"""Passivity (positive realness) of one-port impedances (design.passivity).
+"""Passivity (positive realness) of one-port impedances (design.drive.passivity).
 
 Impedances are force/velocity (torque/angular velocity), as in the joint impedance (5.16)
 of the thesis, Z_L(s) = J s + d_L + ECM(s)/s, with the ECM of Table 5.2.
@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from design.passivity import impedance_frequency_response, passivity_test
+from design.drive.passivity import impedance_frequency_response, passivity_test
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -167,7 +167,7 @@ def test_verdict_invariant_to_impedance_and_frequency_scaling(zscale, wscale):
 
 
 def _project_admittance(kp, dp):
-    from design.plant import PDGains, PIGains, outer_closed_loop
+    from design.drive.plant import PDGains, PIGains, outer_closed_loop
     from sysid.models import DriveModel
 
     W = outer_closed_loop(DriveModel.thesis(), PIGains(0.00312, 0.312), PIGains(10, 300),

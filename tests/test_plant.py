@@ -1,10 +1,10 @@
-"""Plants of the cascade (design.plant; thesis Sections 5.3-5.3.4, docs/design.md)."""
+"""Plants of the cascade (design.drive.plant; thesis Sections 5.3-5.3.4, docs/design.md)."""
 
 import control as ct
 import numpy as np
 import pytest
 
-from design.plant import (
+from design.drive.plant import (
     PDGains,
     PIGains,
     PlantOptions,
@@ -89,7 +89,7 @@ def test_pd_closed_loop_fast_path_equals_interconnect(gains, actuation):
     """The PD law (eq. 5.12) closed by state-space algebra on the cached open cascade equals
     control.interconnect of the same blocks: same states in the same order, matrices to
     1e-12 relative (round-off of one product)."""
-    from design.plant import _cascade_parts, _connect, _rename, outer_closed_loop
+    from design.drive.plant import _cascade_parts, _connect, _rename, outer_closed_loop
 
     opts = PlantOptions(actuation=actuation)
     W = outer_closed_loop(M, SPEED, TORQUE, gains, options=opts)

@@ -4,8 +4,8 @@ The fixture artifacts are built the way the pipeline builds them where the produ
 friction by :class:`sysid.friction.FrictionFit` on synthetic plateaus; the ECM loops and the
 gray-box validation records are small analytic records of :mod:`sysid.identified`; design.json
 and checks.json are those of the real default run (tests/data/report_artifacts.json, written by
-jointlab.design_steps as design.artifacts objects), with a user string injected into the project
-name and one check.
+jointlab.design_steps as design.drive.artifacts objects), with a user string injected into the
+project name and one check.
 """
 
 from __future__ import annotations
@@ -261,7 +261,7 @@ def test_routh_table_and_region_come_from_design_routh(html, artifacts):
     """The Routh table drawn is the stored one of the torque loop's characteristic polynomial
     (Section 5.3.2); the stored region's boundary is where the closed loop of the stored plant
     (state space) loses stability: eigenvalues just below it stable, just above unstable."""
-    from design.artifacts import DesignArtifact
+    from design.drive.artifacts import DesignArtifact
 
     torque = DesignArtifact.from_dict(artifacts["design"]).torque
     table, region = torque.report.routh.table, torque.report.routh.region
@@ -359,7 +359,7 @@ def test_bode_marks_the_verdicts_phase_margin(artifacts):
     """The marked φ_M is the design step's number, which agrees with python-control's margin
     on the stored open loop (the continuous speed loop; 0.05 deg: the annotation is rounded to
     0.1 deg)."""
-    from design.artifacts import DesignArtifact
+    from design.drive.artifacts import DesignArtifact
 
     loop = DesignArtifact.from_dict(artifacts["design"]).speed
     pm = loop.verdict.continuous.phase_margin_deg
@@ -391,8 +391,8 @@ def test_control_drawers_raise_nodata_without_stored_curves(artifacts):
     says so instead of recomputing them."""
     import dataclasses
 
-    from design.artifacts import DesignArtifact
-    from design.routh_region import StabilityRegion
+    from design.drive.artifacts import DesignArtifact
+    from design.drive.routh_region import StabilityRegion
 
     loop = dataclasses.replace(DesignArtifact.from_dict(artifacts["design"]).speed, report=None,
                                firmware=None)
@@ -515,7 +515,7 @@ def test_gearbox_curves_from_parameters_over_the_fitted_torsion_range():
 # ---- the real pipeline's artifacts ---------------------------------------------------------
 #
 # tests/data/report_artifacts.json is the output of `jointlab run` on the default project
-# (design.loops, design.bio, design.muscle, sysid.elastomer as they write today), trimmed by
+# (design.drive.loops, design.bio, design.muscle, sysid.elastomer as they write today), trimmed by
 # tests/data/trim_artifacts.py: long arrays resampled to 20 points, structure unchanged.
 
 @pytest.fixture(scope="module")
@@ -548,7 +548,7 @@ def _row(table_html: str, label: str) -> list[str]:
 @pytest.mark.parametrize("loop", ["speed", "torque"])
 def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real, real_html,
                                                                           loop):
-    """design.loops stores verdict = {continuous, discrete} and the firmware gains' verdict
+    """design.drive.loops stores verdict = {continuous, discrete} and the firmware gains' verdict
     under firmware: every column of the table is filled from those numbers."""
     tab = _table_after(real_html, f"Verdict of the {loop} loop")
     for col in ("designed continuous", "designed discrete", "firmware continuous",
@@ -667,7 +667,7 @@ def test_real_bode_draws_the_stored_arrays(real):
     import matplotlib
     from matplotlib.figure import Figure
 
-    from design.artifacts import DesignArtifact
+    from design.drive.artifacts import DesignArtifact
 
     loop = DesignArtifact.from_dict(real["design"]).speed
     with matplotlib.rc_context({"svg.fonttype": "none"}):
@@ -680,12 +680,12 @@ def test_real_bode_draws_the_stored_arrays(real):
 
 
 def test_real_root_locus_draws_the_stored_branches(real):
-    """The root locus is the design's (design.rootlocus: branches by continuation), for the
+    """The root locus is the design's (design.drive.rootlocus: branches by continuation), for the
     speed loop too: the report has no root-locus algorithm of its own."""
     import matplotlib
     from matplotlib.figure import Figure
 
-    from design.artifacts import DesignArtifact
+    from design.drive.artifacts import DesignArtifact
 
     for name in ("speed", "torque"):
         loop = getattr(DesignArtifact.from_dict(real["design"]), name)
@@ -701,7 +701,7 @@ def test_real_root_locus_draws_the_stored_branches(real):
 
 def test_margin_marks_sit_on_the_drawn_phase_branch():
     """A discrete verdict may give the crossover phase as +237.5° for a curve drawn at
-    −122.5° (design.stability unwraps from 0 rad/s): the φ_M bar is moved by 360°."""
+    −122.5° (design.drive.stability unwraps from 0 rad/s): the φ_M bar is moved by 360°."""
     curve = (np.array([10.0, 100.0, 1000.0]), np.array([-100.0, -122.5, -200.0]))
     assert cfig._on_curve(237.5, 100.0, curve) == pytest.approx(-122.5)
     assert cfig._on_curve(-122.5, 100.0, curve) == pytest.approx(-122.5)

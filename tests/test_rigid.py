@@ -1,4 +1,4 @@
-"""Rigid-axis loops (design/rigid.py) against closed forms, and on the EMPS numbers."""
+"""Rigid-axis loops (design/drive/rigid.py) against closed forms, and on the EMPS numbers."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from design.plant import PIGains
-from design.rigid import (
+from design.drive.plant import PIGains
+from design.drive.rigid import (
     RigidAxis,
     RigidSpec,
     design_rigid,

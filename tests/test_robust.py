@@ -1,6 +1,7 @@
-"""Robust verdicts (docs/robust.md): the batched verdicts against design.stability.analyse_loop
-on the same draws, the uncertain model's draws (σ scaling, σ = 0), Kharitonov/edges against
-dense eigenvalue sampling of the box, and the delta method against the Monte Carlo."""
+"""Robust verdicts (docs/robust.md): the batched verdicts against
+design.drive.stability.analyse_loop on the same draws, the uncertain model's draws (σ scaling, σ =
+0), Kharitonov/edges against dense eigenvalue sampling of the box, and the delta method against the
+Monte Carlo."""
 
 from __future__ import annotations
 
@@ -10,12 +11,12 @@ import json
 import numpy as np
 import pytest
 
-from design.loops import speed_loops, torque_loops
-from design.plant import PIGains
-from design.robust import linearised, montecarlo, worstcase
-from design.robust.loops import LoopSetup, evaluate
-from design.robust.uncertainty import uncertain_model
-from design.stability import analyse_loop
+from design.drive.loops import speed_loops, torque_loops
+from design.drive.plant import PIGains
+from design.drive.robust import linearised, montecarlo, worstcase
+from design.drive.robust.loops import LoopSetup, evaluate
+from design.drive.robust.uncertainty import uncertain_model
+from design.drive.stability import analyse_loop
 from jointlab import pipeline
 from jointlab.design_steps import _specs, drive_model_for_design
 from sysid.identified import IdentifiedArtifact
@@ -180,7 +181,7 @@ def test_edge_search_finds_an_unstable_box(problem, identified):
     """Integral gain on the nominal Routh bound: the bound moves by ~±0.3 % over the box, so
     parts of the box are unstable; the verdict must say so, as dense sampling does."""
     model, sources, setup = problem
-    from design.loops import _routh_data
+    from design.drive.loops import _routh_data
     _, _, i_up = _routh_data(model, setup.speed, setup.torque, setup.torque_spec,
                              setup.options)
     near = dataclasses.replace(setup, torque=PIGains(10, i_up))

@@ -13,10 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from design.plant import PIGains
-from design.robust import montecarlo
-from design.robust.loops import LoopSetup
-from design.robust.uncertainty import uncertain_model
+from design.drive.plant import PIGains
+from design.drive.robust import montecarlo
+from design.drive.robust.loops import LoopSetup
+from design.drive.robust.uncertainty import uncertain_model
 from jointlab import pipeline
 from jointlab.cli import main
 from jointlab.design_steps import _specs, drive_model_for_design

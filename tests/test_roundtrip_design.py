@@ -33,7 +33,7 @@ from design import (
     stability,
     stepmetrics,
 )
-from design.robust import uncertainty
+from design.drive.robust import uncertainty
 from sysid.errors import WorkbenchError
 from sysid.serial import Record
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from design.friction_linearisation import FrictionLine, FrictionLinearisation
+from design.drive.friction_linearisation import FrictionLine, FrictionLinearisation
 from sysid.errors import ArtifactError
 from sysid.run_artifacts import LogProvenance, ProvenanceArtifact, Stage, StagePlan
 

@@ -1,4 +1,4 @@
-"""Routh-Hurwitz tables and the PI stability region (design.routh, thesis Section 5.3.2)."""
+"""Routh-Hurwitz tables and the PI stability region (design.drive.routh, thesis Section 5.3.2)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from design.routh import routh_stable, routh_table
-from design.routh_region import pi_characteristic_polynomial, stability_region
+from design.drive.routh import routh_stable, routh_table
+from design.drive.routh_region import pi_characteristic_polynomial, stability_region
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -205,7 +205,7 @@ def test_torque_plant_region_includes_small_k_and_equals_eigenvalues():
     on the default torque plant. The region is exact from i = 0: at every k of a grid that
     includes small k, the closed-loop eigenvalues are stable just below each reported bound
     and unstable just above it, and stable at every probe inside the interval."""
-    from design.plant import PIGains, torque_plant
+    from design.drive.plant import PIGains, torque_plant
     from sysid.models import DriveModel
 
     G = torque_plant(DriveModel.thesis(), PIGains(0.00312, 0.312), load="clamped")

@@ -1,4 +1,4 @@
-"""Loop verdicts on reference loops with analytic answers (design.stability).
+"""Loop verdicts on reference loops with analytic answers (design.drive.stability).
 
 Tolerances: crossings are refined by brentq to ~1e-15 relative in omega, so analytic margins
 are asserted to 1e-9 relative (a few hundred ulps of headroom for the root-finding of
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 from loop_specs import check_loop_specs
 
-from design.siso import closed_loop_poles
-from design.speccheck import check_spec
-from design.stability import analyse_loop
-from design.stepmetrics import step_metrics
+from design.drive.siso import closed_loop_poles
+from design.drive.speccheck import check_spec
+from design.drive.stability import analyse_loop
+from design.drive.stepmetrics import step_metrics
 from sysid.errors import DataError
 
 s = ct.tf("s")
@@ -341,7 +341,7 @@ def test_discrete_bandwidth_with_poles_and_zeros_clustered_at_z_1():
 def test_state_space_factored_form_matches_direct_evaluation():
     """The factored form of a StateSpace (eigenvalues, Rosenbrock-pencil zeros, gain) equals
     C (xI - A)^-1 B + D on the contour (1e-9: a few ulps times the condition of the solve)."""
-    from design.siso import _as_siso, _log_abs, _phase
+    from design.drive.siso import _as_siso, _log_abs, _phase
 
     L = _clustered_discrete_integrator_loop()
     sys_ = _as_siso(L, what="L")
@@ -365,7 +365,7 @@ def test_state_space_factored_form_matches_direct_evaluation():
 def test_fast_step_response_equals_python_control():
     """The blocked recursion of step_metrics equals python-control's step_response sample by
     sample (continuous and discrete; 1e-12 relative: round-off of the block products)."""
-    from design.stepmetrics import _step_samples
+    from design.drive.stepmetrics import _step_samples
 
     rng = np.random.default_rng(3)
     for dt in (0.0, 2e-3):

@@ -1,8 +1,9 @@
 """The drive twin against the design stage's speed-loop verdict (Section 5.3.1, Table 5.8).
 
-The design stage (:mod:`design.plant`, :func:`design.loops.evaluate_speed`) reads the speed PI
-of eq. (5.10) as outputting the duty cycle u in [-1, 1] (24 V through the motor's R-L, back-EMF
-k_e = k_t, motor friction cancelled by the feed-forward S_v,ff). The twin runs that reading with
+The design stage (:mod:`design.drive.plant`, :func:`design.drive.loops.evaluate_speed`) reads the
+speed PI of eq. (5.10) as outputting the duty cycle u in [-1, 1] (24 V through the motor's R-L,
+back-EMF k_e = k_t, motor friction cancelled by the feed-forward S_v,ff). The twin runs that
+reading with
 ``Cascade(speed_output="duty")``. The step is the 30 rad/s of Fig. 5.12 (the initial-value check
 of Section 5.3.1); Table 5.8's speed gains k_ω = 0.00312, i_ω = 0.312 are the Cascade defaults.
 
@@ -34,9 +35,9 @@ import control as ct
 import numpy as np
 import pytest
 
-from design.loops import evaluate_speed, speed_loops
-from design.plant import PIGains, speed_plant
-from design.specs import SpeedSpec
+from design.drive.loops import evaluate_speed, speed_loops
+from design.drive.plant import PIGains, speed_plant
+from design.drive.specs import SpeedSpec
 from sysid.errors import ProjectError
 from sysid.firmware import Cascade
 from sysid.friction_models import CoulombViscousFriction
@@ -64,7 +65,7 @@ def _step_twin(model: DriveModel, *, cascade: Cascade, sensors: Sensors = EXACT,
 
 def _metrics(y: np.ndarray, target: float, band: float = 0.05) -> tuple[float, float]:
     """Overshoot and settling time of a sampled step response starting at its step instant,
-    with the conventions of :func:`design.stepmetrics.step_metrics` for discrete systems
+    with the conventions of :func:`design.drive.stepmetrics.step_metrics` for discrete systems
     (settling time = the sample after the last one outside the band)."""
     yn = y / target
     outside = np.flatnonzero(np.abs(yn - 1.0) > band)

@@ -33,7 +33,7 @@ Figures: :mod:`design.bio.torque_stiffness` (Figs. 3.2, 3.3, 3.8, 3.9) and
 :mod:`design.bio.strategies` (Figs. 3.13, 3.17) build on this module.
 
 May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.fastmuscle`,
-:mod:`design.muscle`, :class:`design.plant.PIGains`, :mod:`sysid.errors`, :mod:`sysid.serial`.
+:mod:`design.muscle`, :class:`design.drive.plant.PIGains`, :mod:`sysid.errors`, :mod:`sysid.serial`.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ import numpy as np
 
 from design.bio.common import Claim, Integrator, Series
 from design.bio.fastmuscle import LinearisedJoint
+from design.drive.plant import PIGains
 from design.muscle.model import MuscleSet, four_muscle_setup, two_muscle_setup
 from design.muscle.optimal import TABLE_3_5
-from design.plant import PIGains
 from sysid.errors import SolverError
 from sysid.serial import Record
 

@@ -1,7 +1,7 @@
 """Impedance range of the bio-inspired strategy against PD and the elbow model (Fig. 5.14).
 
 Method: linearisation (the thesis estimated the impedance in Simulink; we linearise around the
-operating point and use the python-control cascade of :mod:`design.plant`, continuous time).
+operating point and use the python-control cascade of :mod:`design.drive.plant`, continuous time).
 
 * **Bio-inspired outer law**, around the joint angle ``alpha0`` with the co-activation ``c``
   (both muscles at ``c``) as the envelope parameter. Small-signal, the controller of
@@ -35,10 +35,10 @@ Definitions (docs/bio_control.md, "Fig. 5.14"):
   above at the lowest);
 * ``bio_controllable_until_rad_s``: the highest grid frequency where the bio-inspired max/min
   envelopes differ by more than 3 dB (|Z_max| / |Z_min| > √2), the criterion of
-  :mod:`design.impedance` for PD.
+  :mod:`design.drive.impedance` for PD.
 
 May import: python-control, numpy, :mod:`design.bio.controller`, :mod:`design.bio.fastmuscle`,
-:mod:`design.impedance`, :mod:`design.plant`, :mod:`design.muscle.model`, :mod:`sysid`.
+:mod:`design.drive.impedance`, :mod:`design.drive.plant`, :mod:`design.muscle.model`, :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -52,9 +52,8 @@ import numpy as np
 
 from design.bio.controller import BioGains
 from design.bio.fastmuscle import LinearisedJoint
-from design.impedance import ecm_impedance, impedance_magnitude
-from design.muscle.model import MuscleSet, elbow
-from design.plant import (
+from design.drive.impedance import ecm_impedance, impedance_magnitude
+from design.drive.plant import (
     PDGains,
     PIGains,
     PlantOptions,
@@ -62,6 +61,7 @@ from design.plant import (
     impedance_from_loop,
     torque_closed_loop,
 )
+from design.muscle.model import MuscleSet, elbow
 from sysid.errors import DataError
 from sysid.firmware import Cascade
 from sysid.models import DriveModel
@@ -225,7 +225,7 @@ def impedance_comparison(drive_model: DriveModel, *, cascade: Cascade | None = N
 
     ``cascade`` gives the speed/torque PI gains (Table 5.8 by default); ``lever_inertia`` is
     added at the output (default 5e-3 kg·m², the lever of :mod:`design.bio.drive`);
-    ``actuation`` as in :class:`design.plant.PlantOptions` (the drive twin's default ideal
+    ``actuation`` as in :class:`design.drive.plant.PlantOptions` (the drive twin's default ideal
     current loop).
     """
     if not (0 < omega_min < omega_max) or n_points < 2:

@@ -3,9 +3,10 @@ forbidden region (Fig. 5.13 right), step responses against their spec boxes (Fig
 the (k_τ, i_τ) stability region (Section 5.3.2, Routh–Hurwitz), impedance envelopes with the
 passivity bound (Fig. 5.14), the position PD's gain grid (Section 5.3.3).
 
-Inputs are the design's result objects (:class:`design.loopresult.LoopResult`,
-:class:`design.position.PositionResult`, :class:`design.routh_region.StabilityRegion`, read back
-from design.json). Every curve is one the design step stored (``report.bode``, ``report.step``,
+Inputs are the design's result objects (:class:`design.drive.loopresult.LoopResult`,
+:class:`design.drive.position.PositionResult`, :class:`design.drive.routh_region.StabilityRegion`,
+read back from design.json). Every curve is one the design step stored (``report.bode``,
+``report.step``,
 ``report.root_locus``); margins, crossovers and poles are the design step's verdicts. Nothing is
 recomputed here. May import matplotlib (through the caller's axes), numpy, :mod:`design` result
 types and :mod:`reports.figures`.
@@ -18,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.artifacts import LoopDesign
-from design.loopresult import LoopResult, TorqueReport
-from design.position import PositionResult
-from design.routh_region import StabilityRegion
-from design.speccheck import SpecCheck
-from design.stability import LoopVerdict
+from design.drive.artifacts import LoopDesign
+from design.drive.loopresult import LoopResult, TorqueReport
+from design.drive.position import PositionResult
+from design.drive.routh_region import StabilityRegion
+from design.drive.speccheck import SpecCheck
+from design.drive.stability import LoopVerdict
 from reports.figures import NoData, text
 
 # ---- what a figure draws -------------------------------------------------------------------

@@ -3,7 +3,7 @@
 the spec box (Fig. 5.12(b)), the Routh table and (k_τ, i_τ) stability region (Section 5.3.2),
 discrete against continuous, impedance envelopes and the passivity bound (Fig. 5.14).
 
-:func:`section` reads design.json once into its object (:class:`design.artifacts.
+:func:`section` reads design.json once into its object (:class:`design.drive.artifacts.
 DesignArtifact`) and every block draws from the result objects in it (the lmfit style,
 ``loop_blocks(name, loop)``). May import :mod:`design` result types, :mod:`reports.figures`
 and :mod:`reports.sections`.
@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from design.artifacts import DesignArtifact, LoopDesign
-from design.impedance import ImpedanceResult
-from design.loopresult import LoopResult, TorqueReport
-from design.position import PositionResult
+from design.drive.artifacts import DesignArtifact, LoopDesign
+from design.drive.impedance import ImpedanceResult
+from design.drive.loopresult import LoopResult, TorqueReport
+from design.drive.position import PositionResult
 from reports.figures import control as fig
 from reports.sections import (
     Builder,

@@ -1,18 +1,18 @@
 """The tables of the control-design section, one function per table, each from a design result
-object: a loop's gains, its verdicts (:class:`design.stability.LoopVerdict`), its closed-loop
-poles, further design numbers, its specs (:class:`design.speccheck.SpecCheck`), the Fig. 5.13
-cases, the Routh table (:class:`design.routh.RouthTable`). May import :mod:`design` result types
-and :mod:`reports.sections`.
+object: a loop's gains, its verdicts (:class:`design.drive.stability.LoopVerdict`), its closed-loop
+poles, further design numbers, its specs (:class:`design.drive.speccheck.SpecCheck`), the Fig. 5.13
+cases, the Routh table (:class:`design.drive.routh.RouthTable`). May import :mod:`design` result
+types and :mod:`reports.sections`.
 """
 
 from __future__ import annotations
 
 import math
 
-from design.loopresult import Fig513Case, LoopResult, SpeedReport
-from design.routh import RouthTable
-from design.speccheck import SpecCheck
-from design.stability import LoopVerdict
+from design.drive.loopresult import Fig513Case, LoopResult, SpeedReport
+from design.drive.routh import RouthTable
+from design.drive.speccheck import SpecCheck
+from design.drive.stability import LoopVerdict
 from reports.sections import cell, details, fmt, fmt_complex, status_cell, table
 from reports.sections.verdicts import achieved_text, required_text
 

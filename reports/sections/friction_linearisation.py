@@ -1,13 +1,13 @@
 """The friction the design used, linearised at its stated operating point: one small table
-drawn from a :class:`design.friction_linearisation.FrictionLinearisation` (design.json's
+drawn from a :class:`design.drive.friction_linearisation.FrictionLinearisation` (design.json's
 ``friction_linearisation``), shown in the design section.
 
-May import: :mod:`reports.sections` (the block helpers), :mod:`design.friction_linearisation`.
+May import: :mod:`reports.sections` (the block helpers), :mod:`design.drive.friction_linearisation`.
 """
 
 from __future__ import annotations
 
-from design.friction_linearisation import FrictionLinearisation
+from design.drive.friction_linearisation import FrictionLinearisation
 from reports.sections import cell, fmt, table
 
 

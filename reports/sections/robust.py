@@ -1,14 +1,14 @@
 """The robust section: the check under the identification's uncertainty (robust.json).
 
-The gated rows are :class:`design.artifacts.CheckRow` objects (as in checks.json); the rest of
+The gated rows are :class:`design.drive.artifacts.CheckRow` objects (as in checks.json); the rest of
 robust.json (uncertainty, Monte Carlo, worst case, bands) is read as the JSON that
-jointlab.robust_steps writes (not yet a typed artifact). May import :mod:`design.artifacts`,
+jointlab.robust_steps writes (not yet a typed artifact). May import :mod:`design.drive.artifacts`,
 :mod:`reports.figures.robust` and :mod:`reports.sections`.
 """
 
 from __future__ import annotations
 
-from design.artifacts import CheckRow
+from design.drive.artifacts import CheckRow
 from reports.figures.robust import draw_bode_band, draw_histograms, draw_routh_band
 from reports.sections import Section, fmt, items, note, table
 

@@ -1,12 +1,12 @@
 """The verdict table: every spec and check, pass/fail, required and achieved with units.
 
-Rows are the :class:`design.artifacts.CheckRow` objects of checks.json; without it, the specs
-of every loop of design.json. May import :mod:`design.artifacts` and :mod:`reports.sections`.
+Rows are the :class:`design.drive.artifacts.CheckRow` objects of checks.json; without it, the specs
+of every loop of design.json. May import :mod:`design.drive.artifacts` and :mod:`reports.sections`.
 """
 
 from __future__ import annotations
 
-from design.artifacts import CheckRow, ChecksArtifact, DesignArtifact
+from design.drive.artifacts import CheckRow, ChecksArtifact, DesignArtifact
 from reports.sections import Section, cell, fmt, note, status_cell, table
 
 _KIND = {"max": "≤ ", "min": "≥ ", "equal": "= ", "range": ""}

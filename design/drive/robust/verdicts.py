@@ -1,6 +1,6 @@
 """Verdict numbers of a batch of loops, vectorised over the draws.
 
-The same definitions as :func:`design.stability.analyse_loop` (tested against it on the same
+The same definitions as :func:`design.drive.stability.analyse_loop` (tested against it on the same
 draws, ``tests/test_robust.py``): stability from the closed-loop eigenvalues; every gain
 crossover bracketed on a log grid and refined by bisection, the phase margin the smallest
 signed one, the delay margin the smallest ``(PM mod 360°)/ω``; the upper gain margin from the
@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from design.robust import lti
-from design.siso import POLE_TOL
+from design.drive.robust import lti
+from design.drive.siso import POLE_TOL
 
 _PPD = 200          # grid points per decade (as analyse_loop)
 _BISECT = 40

@@ -4,7 +4,7 @@ The thesis checks the seventh-order denominator of the torque loop ``W_tau(s)`` 
 Routh-Hurwitz criterion and finds that, for a given ``k_tau``, stability limits the integral gain
 ``i_tau`` (Section 5.3.2, Fig. 5.13, Table 5.8). :func:`routh_table` builds the table for any
 real polynomial (:class:`RouthTable`), :func:`routh_stable` its verdict alone; the (k, i)
-stability region built on it lives in :mod:`design.routh_region`. May import numpy and
+stability region built on it lives in :mod:`design.drive.routh_region`. May import numpy and
 :mod:`sysid`.
 
 Numerics (see ``docs/stability.md``):

@@ -3,13 +3,13 @@
 
 Speed PI (eq. 5.10) and torque PI (eq. 5.11): the open loops (continuous and sampled), the
 design from the specs, and the verdict of given gains (the firmware's) against every spec, in
-continuous and in discrete time, with the report data (:class:`design.loopresult.LoopResult`).
+continuous and in discrete time, with the report data (:class:`design.drive.loopresult.LoopResult`).
 Derivations and the thesis ambiguities resolved here: ``docs/design.md``. The sampled-data
-models are :mod:`design.sampled`; the position loop :mod:`design.position`.
-May import :mod:`design.plant`, :mod:`design.sampled`, :mod:`design.responses`,
-:mod:`design.loopresult`, :mod:`design.specs`, :mod:`design.stability`, :mod:`design.speccheck`,
-:mod:`design.routh`, :mod:`design.routh_region`, :mod:`design.rootlocus`,
-:mod:`design.realisation` and :mod:`sysid`.
+models are :mod:`design.drive.sampled`; the position loop :mod:`design.drive.position`.
+May import :mod:`design.drive.plant`, :mod:`design.drive.sampled`, :mod:`design.drive.responses`,
+:mod:`design.drive.loopresult`, :mod:`design.drive.specs`, :mod:`design.drive.stability`,
+:mod:`design.drive.speccheck`, :mod:`design.drive.routh`, :mod:`design.drive.routh_region`,
+:mod:`design.drive.rootlocus`, :mod:`design.drive.realisation` and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import math
 import control as ct
 import numpy as np
 
-from design.loopresult import (
+from design.drive.loopresult import (
     BandwidthPair,
     Fig513Case,
     Fig513Verdict,
@@ -33,7 +33,7 @@ from design.loopresult import (
     spec_both,
     stable_checks,
 )
-from design.plant import (
+from design.drive.plant import (
     DEFAULT_OPTIONS,
     PIGains,
     PlantOptions,
@@ -41,8 +41,8 @@ from design.plant import (
     speed_plant,
     torque_plant,
 )
-from design.realisation import state_space_dict
-from design.responses import (
+from design.drive.realisation import state_space_dict
+from design.drive.responses import (
     BodePair,
     StepBox,
     StepPair,
@@ -51,10 +51,10 @@ from design.responses import (
     step_curve,
     tf_coefficients,
 )
-from design.rootlocus import forbidden_real_part, root_locus
-from design.routh import routh_table
-from design.routh_region import pi_characteristic_polynomial, stability_region
-from design.sampled import (
+from design.drive.rootlocus import forbidden_real_part, root_locus
+from design.drive.routh import routh_table
+from design.drive.routh_region import pi_characteristic_polynomial, stability_region
+from design.drive.sampled import (
     close_discrete_speed_loop,
     delay,
     discrete_ecm,
@@ -62,9 +62,9 @@ from design.sampled import (
     lift,
     zoh_with_speed_estimate,
 )
-from design.speccheck import check_spec
-from design.specs import SpeedSpec, TorqueSpec
-from design.stability import LoopVerdict, analyse_loop
+from design.drive.speccheck import check_spec
+from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.stability import LoopVerdict, analyse_loop
 from sysid.errors import DataError, ProjectError
 from sysid.models import DriveModel
 
@@ -93,7 +93,7 @@ def speed_loops(model: DriveModel, gains: PIGains, *, spec: SpeedSpec = SpeedSpe
 
 def _pm_and_crossover(H: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     """Cheap first-crossover phase margin of the response ``H`` on the grid ``w`` (design
-    iterations only; verdicts use :func:`design.stability.analyse_loop`)."""
+    iterations only; verdicts use :func:`design.drive.stability.analyse_loop`)."""
     mag = np.abs(H)
     idx = np.flatnonzero((mag[:-1] >= 1) & (mag[1:] < 1))
     if idx.size == 0:
@@ -309,7 +309,8 @@ def _routh_data(model: DriveModel, speed: PIGains, gains: PIGains, spec: TorqueS
     char = pi_characteristic_polynomial(ct.tf(num, den))
     table = routh_table(char(gains.k, gains.i))
     # the whole k range, small k included; the region comes from the closed-loop state space
-    # (exact crossing candidates along i, design.routh_region.stability_region), not the polynomial
+    # (exact crossing candidates along i, design.drive.routh_region.stability_region), not the
+    # polynomial
     ks = np.unique(np.concatenate([np.logspace(-1, 2, 19), [gains.k]]))
     region = stability_region(G, ks, i_max=1e5)
     # eigenvalue cross-check at the nominal gains (closed loop from the state space)

@@ -7,9 +7,9 @@ of python-control objects. A batch system is ``(A, B, C, D)`` with shapes ``(b, 
 
 The controller blocks have no batched twin: the gains and the sample time are the same for every
 drive of a batch, so :func:`discrete_pi` and :func:`delay` are THE discrete PI and delay of
-:mod:`design.sampled`, repeated along the batch axis (one set of equations). What is batched is
-the plant, which differs per drive. May import numpy, scipy, :mod:`design.sampled` and
-:mod:`design.plant`.
+:mod:`design.drive.sampled`, repeated along the batch axis (one set of equations). What is batched
+is the plant, which differs per drive. May import numpy, scipy, :mod:`design.drive.sampled` and
+:mod:`design.drive.plant`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg
 
 from design import sampled
-from design.plant import PIGains
+from design.drive.plant import PIGains
 
 Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -81,13 +81,14 @@ def _repeat(sys, b: int) -> Batch:
 
 
 def delay(n: int, dt: float, b: int) -> Batch:
-    """``z^-n`` for every row: :func:`design.sampled.delay` itself, repeated."""
+    """``z^-n`` for every row: :func:`design.drive.sampled.delay` itself, repeated."""
     return _repeat(sampled.delay(n, dt), b)
 
 
 def discrete_pi(k: float, i: float, dt: float, b: int) -> Batch:
-    """The backward-Euler PI for every row: THE discrete PI (:func:`design.sampled.discrete_pi`)
-    itself, repeated (the gains are the same for every drive of a batch)."""
+    """The backward-Euler PI for every row: THE discrete PI
+    (:func:`design.drive.sampled.discrete_pi`) itself, repeated (the gains are the same for every
+    drive of a batch)."""
     return _repeat(sampled.discrete_pi(PIGains(k, i), dt), b)
 
 
@@ -97,7 +98,8 @@ def continuous_pi(k: float, i: float, b: int) -> Batch:
 
 def zoh_with_speed_estimate(A, B, C, D, dt: float, *, omega_row: int = 0,
                             sampled_rows: tuple[int, ...] = ()) -> Batch:
-    """:func:`design.sampled.zoh_with_speed_estimate` for a batch (first input column used)."""
+    """:func:`design.drive.sampled.zoh_with_speed_estimate` for a batch (first input column
+    used)."""
     b, n = A.shape[0], A.shape[1]
     Aa = np.zeros((b, n + 1, n + 1))
     Aa[:, :n, :n] = A
@@ -118,7 +120,7 @@ def zoh_with_speed_estimate(A, B, C, D, dt: float, *, omega_row: int = 0,
 
 def close_discrete_speed_loop(plant: Batch, k: float, i: float, dt: float,
                               delay_samples: int) -> Batch:
-    """:func:`design.sampled.close_discrete_speed_loop` for a batch: input ``omega_ref``, the
+    """:func:`design.drive.sampled.close_discrete_speed_loop` for a batch: input ``omega_ref``, the
     plant's outputs kept (feedback on output 0, which has no feed-through)."""
     Ap, Bp, Cp, Dp = plant
     b = Ap.shape[0]

@@ -13,7 +13,7 @@ three conditions of a positive-real function (continuous, real):
 
 Everything is computed from a state space (the standard test, as MATLAB's ``isPassive``): a
 transfer function is split into ``E s + Z_p(s)`` (polynomial division, ``Z_p`` proper) and
-``Z_p`` realised as a balanced minimal state space (:func:`design.realisation.
+``Z_p`` realised as a balanced minimal state space (:func:`design.drive.realisation.
 tf_realisation`). An impedance that is only available as its admittance ``Y = 1/Z`` (the
 closed loop's ``Omega_L/T_L``) is passed as that state space with ``admittance=True``:
 ``Re Z = Re Y / |Y|^2`` has the sign of ``Re Y``, the poles of ``Z`` are the invariant zeros of
@@ -46,7 +46,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
-from design.realisation import balance, tf_realisation
+from design.drive.realisation import balance, tf_realisation
 from sysid.errors import DataError
 from sysid.serial import Record
 

@@ -2,7 +2,7 @@
 of Section 5.3.1, rise time, peak) from an exact sampled step response.
 
 Holds :class:`StepMetrics` and :func:`step_metrics`. May import numpy, scipy, python-control,
-:mod:`design.siso` and :mod:`sysid`.
+:mod:`design.drive.siso` and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from design.siso import _as_siso, _Siso, classify_poles
+from design.drive.siso import _as_siso, _Siso, classify_poles
 from sysid.errors import DataError, SolverError
 from sysid.serial import Record
 

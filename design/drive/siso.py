@@ -4,9 +4,9 @@ Holds :class:`_Siso` (a loop's state space, its poles, invariant zeros and gain,
 Hessenberg response), the closed-loop poles ``1 + k L = 0`` and their classification
 (:func:`classify_poles`, :data:`POLE_TOL`), and the certified gain and phase crossings of the
 contour (:func:`_gain_crossings`, :func:`_phase_crossings`, Brent-polished). The verdicts
-(:mod:`design.stability`) and the step metrics (:mod:`design.stepmetrics`) are built on it.
-May import numpy, scipy, python-control, :mod:`design.crossings`, :mod:`design.realisation` and
-:mod:`sysid.errors`; never a result module.
+(:mod:`design.drive.stability`) and the step metrics (:mod:`design.drive.stepmetrics`) are built on
+it. May import numpy, scipy, python-control, :mod:`design.drive.crossings`,
+:mod:`design.drive.realisation` and :mod:`sysid.errors`; never a result module.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
-from design.crossings import _split_points, level_crossings, magnitude_terms, phase_terms
-from design.realisation import (
+from design.drive.crossings import _split_points, level_crossings, magnitude_terms, phase_terms
+from design.drive.realisation import (
     COEFF_EPS,
     HessenbergResponse,
     boundary_backward_error,
@@ -45,9 +45,9 @@ class _Siso:
     prod(x - poles)``.
 
     Every loop is analysed as a state space; a TransferFunction input is first converted to a
-    balanced minimal realisation (:func:`design.realisation.tf_realisation`) and its
+    balanced minimal realisation (:func:`design.drive.realisation.tf_realisation`) and its
     coefficients are kept in ``coeffs`` only to decide whether the verdict they imply is
-    determined by them (:func:`design.realisation.boundary_backward_error`). The factored form
+    determined by them (:func:`design.drive.realisation.boundary_backward_error`). The factored form
     comes from the state space itself (eigenvalues, invariant zeros, see :func:`_ss_factored`)
     and gives the structure of the curves (monotone root terms, analytic phase unwrapping);
     the values of ``L`` on the contour come from the Hessenberg form (``resp``).
@@ -265,7 +265,7 @@ def _check_determined(sys: _Siso, k: float, poles: np.ndarray, what: str) -> Non
     """For a TransferFunction input: refuse a verdict that its coefficients do not determine.
 
     The closed-loop poles are the roots of ``den + k num``; when a relative perturbation of
-    those coefficients of :data:`design.realisation.COEFF_EPS` puts a root on the stability
+    those coefficients of :data:`design.drive.realisation.COEFF_EPS` puts a root on the stability
     boundary, the side of the boundary is round-off and the verdict would be a guess.
     """
     if sys.coeffs is None:
@@ -325,7 +325,7 @@ def closed_loop_poles(L: Any) -> np.ndarray:
 def _contour_range(sys: _Siso, roots: np.ndarray) -> tuple[float, float, np.ndarray]:
     """Contour parameter range and the fixed starting grid (``t = omega`` continuous,
     ``t = omega dt`` discrete). Built from the open-loop roots only, so it does not depend on
-    the loop gain; the crossing search (:mod:`design.crossings`) refines it."""
+    the loop gain; the crossing search (:mod:`design.drive.crossings`) refines it."""
     if sys.dt is None:
         mags = np.abs(roots[np.abs(roots) > 1e-300])
         lo, hi = (float(mags.min()) / 1e4, float(mags.max()) * 1e4) if mags.size else (1e-4, 1e4)
@@ -344,7 +344,7 @@ def _contour_range(sys: _Siso, roots: np.ndarray) -> tuple[float, float, np.ndar
 def _crossings(sys: _Siso, kind: Literal["magnitude", "phase"], *, zeros=None, poles=None,
                gain=None, target: float = 0.0) -> list[float]:
     """Frequencies (rad/s) where ``log|L| = target`` (``magnitude``) or the unwrapped phase
-    meets ``-180 + k 360`` deg (``phase``); every one, by :func:`design.crossings.
+    meets ``-180 + k 360`` deg (``phase``); every one, by :func:`design.drive.crossings.
     level_crossings` (certified bracketing, Brent polishing)."""
     zeros = sys.zeros if zeros is None else zeros
     poles = sys.poles if poles is None else poles

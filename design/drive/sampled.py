@@ -16,8 +16,8 @@ sample instants for the linear plant.
 * **Torque estimate**: the firmware's ECM is ``ECM(s)`` by Tustin at ``T_tau`` on the sampled
   torsion (:class:`sysid.firmware.DiscreteECM` itself, :func:`discrete_ecm`).
 
-May import numpy, python-control, :mod:`design.plant` and :mod:`sysid`; the loop modules
-(:mod:`design.loops`, :mod:`design.multirate`, :mod:`design.rigid`) build on it.
+May import numpy, python-control, :mod:`design.drive.plant` and :mod:`sysid`; the loop modules
+(:mod:`design.drive.loops`, :mod:`design.drive.multirate`, :mod:`design.drive.rigid`) build on it.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from design.plant import PIGains
+from design.drive.plant import PIGains
 from sysid.discrete import zoh
 from sysid.errors import DataError
 from sysid.firmware import DiscreteECM, DiscretePI

@@ -1,10 +1,10 @@
-"""The speed and torque loops of :mod:`design.loops` built for a batch of drives.
+"""The speed and torque loops of :mod:`design.drive.loops` built for a batch of drives.
 
-Only the drive mechanics come from :func:`design.plant.drive_block` per draw (any model kind,
+Only the drive mechanics come from :func:`design.drive.plant.drive_block` per draw (any model kind,
 any plant option; ~0.6 ms); everything above it — the PI controllers, the closed speed loop,
 the ZOH with the backward-difference speed estimate, the delay, the multirate lifting and the
-firmware's Tustin ECM — is the batched algebra of :mod:`design.robust.lti`, so that the cost of
-a draw is a few microseconds of numpy instead of a stack of python-control objects.
+firmware's Tustin ECM — is the batched algebra of :mod:`design.drive.robust.lti`, so that the cost
+of a draw is a few microseconds of numpy instead of a stack of python-control objects.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
-from design.robust import lti
-from design.robust.verdicts import frequency_response, loop_metrics
-from design.specs import SpeedSpec, TorqueSpec
+from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
+from design.drive.robust import lti
+from design.drive.robust.verdicts import frequency_response, loop_metrics
+from design.drive.specs import SpeedSpec, TorqueSpec
 from sysid.models import DriveModel
 
 
@@ -41,7 +41,7 @@ def _blocks(models: Sequence[DriveModel], load: str, outputs: tuple[str, ...],
 
 def speed_loops(models: Sequence[DriveModel], setup: LoopSetup
                 ) -> tuple[list[lti.Batch], list[lti.Batch]]:
-    """Open loops ``F_omega`` (continuous, discrete) as :func:`design.loops.speed_loops`, each
+    """Open loops ``F_omega`` (continuous, discrete) as :func:`design.drive.loops.speed_loops`, each
     as its factors in signal order (controller, delay, plant)."""
     A, B, C, D = _blocks(models, "free", ("omega_m",), setup.options)
     b, g, T = len(models), setup.speed, setup.speed_spec.sample_time_s
@@ -54,7 +54,7 @@ def speed_loops(models: Sequence[DriveModel], setup: LoopSetup
 
 def torque_loops(models: Sequence[DriveModel], setup: LoopSetup
                  ) -> tuple[list[lti.Batch], list[lti.Batch]]:
-    """Open loops ``F_tau`` (continuous, discrete) as :func:`design.loops.torque_loops`, as
+    """Open loops ``F_tau`` (continuous, discrete) as :func:`design.drive.loops.torque_loops`, as
     factors in signal order."""
     b, sp, g = len(models), setup.speed, setup.torque
     ts, ss = setup.torque_spec, setup.speed_spec
@@ -91,9 +91,10 @@ def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
              bode: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Every verdict number of the ``loops`` (``tags``: continuous, discrete) for each drive of
     ``models``, keyed
-    ``"<loop>.<continuous|discrete>.<metric>"`` (see :func:`design.robust.verdicts.loop_metrics`)
-    plus ``speed.plant_dc_gain`` (``G_omega(0)``, the final-value check). With ``bode``
-    (``{loop: omega grid}``) also ``"<loop>.<tag>.bode"``: the complex responses (n, m)."""
+    ``"<loop>.<continuous|discrete>.<metric>"`` (see
+    :func:`design.drive.robust.verdicts.loop_metrics`) plus ``speed.plant_dc_gain``
+    (``G_omega(0)``, the final-value check). With ``bode`` (``{loop: omega grid}``) also
+    ``"<loop>.<tag>.bode"``: the complex responses (n, m)."""
     out: dict[str, np.ndarray] = {}
     for loop in loops:
         if loop == "speed":

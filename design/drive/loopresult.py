@@ -5,8 +5,9 @@ every spec and the report data), its parts (:class:`VerdictPair`, :class:`Transf
 :class:`RouthData`, :class:`Fig513Case`, the report records :class:`SpeedReport`,
 :class:`TorqueReport`, :class:`CurvesReport`) and the helpers that build the spec rows of a
 pair of verdicts. Every record reads back with ``from_dict`` to an equal object.
-May import :mod:`design.stability`, :mod:`design.speccheck`, :mod:`design.responses`,
-:mod:`design.realisation`, :mod:`design.routh`, :mod:`design.rootlocus`, :mod:`design.specs`.
+May import :mod:`design.drive.stability`, :mod:`design.drive.speccheck`,
+:mod:`design.drive.responses`, :mod:`design.drive.realisation`, :mod:`design.drive.routh`,
+:mod:`design.drive.rootlocus`, :mod:`design.drive.specs`.
 """
 
 from __future__ import annotations
@@ -15,14 +16,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from design.realisation import StateSpaceData, state_space_dict
-from design.responses import BodePair, StepPair
-from design.rootlocus import RootLocus
-from design.routh import RouthTable
-from design.routh_region import StabilityRegion
-from design.speccheck import SpecCheck, check_spec
-from design.specs import SpeedSpec, TorqueSpec
-from design.stability import LoopVerdict
+from design.drive.realisation import StateSpaceData, state_space_dict
+from design.drive.responses import BodePair, StepPair
+from design.drive.rootlocus import RootLocus
+from design.drive.routh import RouthTable
+from design.drive.routh_region import StabilityRegion
+from design.drive.speccheck import SpecCheck, check_spec
+from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.stability import LoopVerdict
 from sysid.serial import Record
 
 __all__ = ["LoopResult", "VerdictPair", "BandwidthPair", "TransferData", "RouthData",
@@ -189,7 +190,7 @@ class LoopResult(Record):
 
 def open_loops(Lc: Any, Ld: Any, *, inp: str, out: str) -> dict[str, StateSpaceData]:
     """The open loops in their artifact form: the state space as the primary form
-    (:class:`design.realisation.StateSpaceData`; num/den only where well conditioned)."""
+    (:class:`design.drive.realisation.StateSpaceData`; num/den only where well conditioned)."""
     return {tag: state_space_dict(L, inputs=[inp], outputs=[out])
             for tag, L in (("continuous", Lc), ("discrete", Ld))}
 

@@ -17,14 +17,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
-from design.friction_linearisation import FrictionLinearisation
-from design.impedance import ImpedanceResult
-from design.loopresult import LoopResult
-from design.plant import PlantOptions
-from design.position import PositionResult
-from design.rigid import RigidAxis, RigidSpec
-from design.speccheck import SpecCheck, SpecValue
-from design.specs import PositionSpec, SpeedSpec, TorqueSpec
+from design.drive.friction_linearisation import FrictionLinearisation
+from design.drive.impedance import ImpedanceResult
+from design.drive.loopresult import LoopResult
+from design.drive.plant import PlantOptions
+from design.drive.position import PositionResult
+from design.drive.rigid import RigidAxis, RigidSpec
+from design.drive.speccheck import SpecCheck, SpecValue
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from sysid.serial import Artifact, Record
 
 __all__ = ["DesignArtifact", "ChecksArtifact", "LoopDesign", "LoopSpecs", "CheckInputs",
@@ -136,7 +136,7 @@ class DesignArtifact(Artifact):
 @dataclass(frozen=True)
 class CheckRow(Record):
     """One spec verdict of ``jointlab check`` (checks.json ``checks[]``, one JUnit testcase):
-    the loop, the spec (:class:`design.speccheck.SpecCheck`'s fields, ``passed`` written as
+    the loop, the spec (:class:`design.drive.speccheck.SpecCheck`'s fields, ``passed`` written as
     ``"pass"``), which gains it tested (``source``) and, for the robust gate (docs/robust.md),
     the nominal value and verdict, the bound over the uncertainty, P(pass) and the method."""
 

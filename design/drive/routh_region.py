@@ -3,10 +3,10 @@
 For each proportional gain ``k``, :func:`stability_region` returns the stable integral gains
 ``i`` (:class:`StabilityRegion`) from the closed-loop state space (exact crossing candidates
 along ``i``, Brent-polished boundaries, eigenvalue cross-checks, the Routh verdict of
-:func:`design.routh.routh_stable` in every cell for a characteristic polynomial);
+:func:`design.drive.routh.routh_stable` in every cell for a characteristic polynomial);
 :func:`pi_characteristic_polynomial` gives that polynomial of a plant with ``C = k + i/s``.
-May import numpy, scipy, python-control, :mod:`design.routh`, :mod:`design.realisation` and
-:mod:`sysid`.
+May import numpy, scipy, python-control, :mod:`design.drive.routh`, :mod:`design.drive.realisation`
+and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
-from design.routh import routh_stable
+from design.drive.routh import routh_stable
 from sysid.errors import DataError
 from sysid.serial import Record
 
@@ -256,7 +256,7 @@ def _polish_boundary(re_max, a: float, b: float, rtol: float) -> float:
 
 
 def _tf_as_ss(G: Any) -> ct.StateSpace:
-    from design.realisation import tf_realisation
+    from design.drive.realisation import tf_realisation
 
     return tf_realisation(G, what="plant G")[0]
 
@@ -271,7 +271,7 @@ def pi_characteristic_polynomial(G: Any) -> Callable[[float, float], np.ndarray]
         raise DataError("G must be SISO")
     if G.dt not in (None, 0):
         raise DataError(f"G must be continuous for the s-domain PI polynomial, got dt={G.dt}; "
-                        f"use design.stability.analyse_loop for discrete loops")
+                        f"use design.drive.stability.analyse_loop for discrete loops")
     tf = ct.tf(G) if isinstance(G, ct.StateSpace) else G
     num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
     den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")

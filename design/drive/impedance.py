@@ -2,7 +2,7 @@
 
 * intrinsic impedance ``Z_L = J_L s + d_L + ECM(s)/s`` (eq. 5.16, motor at rest);
 * the elastomer's own impedance ``ECM(s)/s`` (the black dashed line of Fig. 5.14) and its
-  passivity (:func:`design.passivity.passivity_test`);
+  passivity (:func:`design.drive.passivity.passivity_test`);
 * the closed-loop output impedance ``Z = -T_L/Omega_L`` (eq. 5.14) of the cascade with the PD law
   (eq. 5.12) over its gain ranges: min/max envelopes over the stable grid points (Fig. 5.14b), or
   with any outer torque law ``K(s)``;
@@ -31,8 +31,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from design.passivity import PassivityResult, passivity_test
-from design.plant import (
+from design.drive.passivity import PassivityResult, passivity_test
+from design.drive.plant import (
     DEFAULT_OPTIONS,
     PDGains,
     PIGains,
@@ -203,8 +203,8 @@ def _torque_sensitivity_peak(model: DriveModel, speed: PIGains, torque: PIGains,
     """``max |S_tau(j omega)|`` of the clamped-load torque loop ``L = (k + i/s) G_tau`` on a
     dense log grid (40 points per decade, refined by a parabola through the peak's
     neighbours in log omega), with its frequency."""
-    from design.plant import torque_plant
-    from design.responses import freqresp
+    from design.drive.plant import torque_plant
+    from design.drive.responses import freqresp
 
     n = int(40 * math.log10(omega_max / omega_min)) + 2
     w = np.logspace(math.log10(omega_min), math.log10(omega_max), n)

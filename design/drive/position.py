@@ -2,8 +2,9 @@
 the PD over a log grid of its gain ranges, continuous and sampled, and the firmware gains'
 verdicts.
 
-Holds :class:`PositionResult` and :func:`evaluate_position`. May import :mod:`design.plant`,
-:mod:`design.multirate`, :mod:`design.specs`, :mod:`design.speccheck` and :mod:`sysid`.
+Holds :class:`PositionResult` and :func:`evaluate_position`. May import :mod:`design.drive.plant`,
+:mod:`design.drive.multirate`, :mod:`design.drive.specs`, :mod:`design.drive.speccheck` and
+:mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from design.multirate import sampled_cascade
-from design.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, outer_closed_loop
-from design.speccheck import SpecCheck, check_spec
-from design.specs import PositionSpec, SpeedSpec, TorqueSpec
+from design.drive.multirate import sampled_cascade
+from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, outer_closed_loop
+from design.drive.speccheck import SpecCheck, check_spec
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from sysid.models import DriveModel
 from sysid.serial import Record
 
@@ -32,7 +33,7 @@ class PositionResult(Record):
     ``stable[a][b]`` is the continuous closed-loop verdict (eigenvalues of the whole cascade)
     at ``k_p[a]``, ``d_p[b]``; ``max_real_part`` the right-most pole there.
     ``stable_discrete[a][b]`` is the verdict of the sampled cascade (speed, torque and position
-    at their own rates with their computation delays, :func:`design.multirate.
+    at their own rates with their computation delays, :func:`design.drive.multirate.
     sampled_cascade`) and ``spectral_radius_discrete`` its monodromy matrix's spectral radius
     over the hyper-period ``period_discrete_s``. ``specs`` include ``stable_over_range`` in
     both domains and, for firmware gains, the verdicts at those gains.

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from design.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, drive_block
-from design.sampled import (
+from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, drive_block
+from design.drive.sampled import (
     close_discrete_speed_loop,
     delay,
     discrete_ecm,

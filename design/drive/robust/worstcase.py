@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from design.robust import lti
-from design.robust.loops import LoopSetup, evaluate, torque_loops
-from design.robust.uncertainty import UncertainModel
-from design.routh import routh_stable
+from design.drive.robust import lti
+from design.drive.robust.loops import LoopSetup, evaluate, torque_loops
+from design.drive.robust.uncertainty import UncertainModel
+from design.drive.routh import routh_stable
 
 MAX_VERTICES = 4096
 

@@ -28,9 +28,9 @@ response stays within 5 % of its steady-state value.
 Holds the verdict records (:class:`GainCrossover`, :class:`PhaseCrossover`,
 :class:`LoopVerdict`, each a :class:`sysid.serial.Record`: JSON by the one converter, complex as
 ``[re, im]``, inf as ``"inf"``, undefined quantities ``None`` as documented per field) and
-:func:`analyse_loop`. The factored loop and its crossings are :mod:`design.siso`, the step
-metrics :mod:`design.stepmetrics`, a spec check :mod:`design.speccheck`. May import numpy,
-python-control, those three modules and :mod:`sysid`.
+:func:`analyse_loop`. The factored loop and its crossings are :mod:`design.drive.siso`, the step
+metrics :mod:`design.drive.stepmetrics`, a spec check :mod:`design.drive.speccheck`. May import
+numpy, python-control, those three modules and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from typing import Any, ClassVar, Literal
 import control as ct
 import numpy as np
 
-from design.siso import (
+from design.drive.siso import (
     POLE_TOL,
     _as_siso,
     _check_determined,
@@ -58,7 +58,7 @@ from design.siso import (
     _value,
     classify_poles,
 )
-from design.stepmetrics import StepMetrics, step_metrics
+from design.drive.stepmetrics import StepMetrics, step_metrics
 from sysid.serial import Record
 
 __all__ = ["GainCrossover", "LoopVerdict", "PhaseCrossover", "analyse_loop"]

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm
 
-from design.robust.loops import LoopSetup, evaluate
-from design.robust.uncertainty import UncertainModel
+from design.drive.robust.loops import LoopSetup, evaluate
+from design.drive.robust.uncertainty import UncertainModel
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.robust.loops import LoopSetup, evaluate
-from design.robust.uncertainty import UncertainModel
+from design.drive.robust.loops import LoopSetup, evaluate
+from design.drive.robust.uncertainty import UncertainModel
 from sysid.errors import WorkbenchError
 
 Progress = Callable[[str], None]

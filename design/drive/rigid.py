@@ -9,16 +9,17 @@ Coulomb friction ``F_c sign(omega)`` is linearised at a non-zero operating speed
 slope is zero, so it is a constant disturbance of size ``F_c`` that the speed PI's integrator
 rejects; it does not enter the loop dynamics (stated in the result as ``friction_linearised``).
 
-The firmware model is the one of :mod:`design.loops` for the cascade: a ZOH plant at the
+The firmware model is the one of :mod:`design.drive.loops` for the cascade: a ZOH plant at the
 sample time ``T`` of the log, the speed estimated by the backward difference of the position
-(:func:`design.sampled.zoh_with_speed_estimate`), a backward-Euler PI and a computation delay of
+(:func:`design.drive.sampled.zoh_with_speed_estimate`), a backward-Euler PI and a computation delay
+of
 ``delay_samples`` periods (default one). Position P: ``omega_ref = k_p (theta_ref - theta)``
 computed at the same instant as the speed PI, so it adds no delay of its own.
 
 Design: the speed PI places its zero ``speed_zero_ratio`` (4) below the crossover and takes the
 highest crossover at which the *discrete* loop keeps ``speed_phase_margin_deg``; the position P
 takes the highest gain at which the discrete position loop keeps ``position_phase_margin_deg``.
-Both are then judged by :func:`design.stability.analyse_loop` in continuous and discrete time.
+Both are then judged by :func:`design.drive.stability.analyse_loop` in continuous and discrete time.
 """
 
 from __future__ import annotations
@@ -31,13 +32,20 @@ from typing import Any, ClassVar
 import control as ct
 import numpy as np
 
-from design.loopresult import CurvesReport, LoopResult, TransferData, VerdictPair
-from design.plant import PIGains
-from design.responses import BodePair, StepCurve, StepPair, bode_curve, freqresp, tf_coefficients
-from design.rootlocus import root_locus
-from design.sampled import delay, discrete_pi, zoh_with_speed_estimate
-from design.speccheck import SpecCheck, check_spec
-from design.stability import LoopVerdict, analyse_loop
+from design.drive.loopresult import CurvesReport, LoopResult, TransferData, VerdictPair
+from design.drive.plant import PIGains
+from design.drive.responses import (
+    BodePair,
+    StepCurve,
+    StepPair,
+    bode_curve,
+    freqresp,
+    tf_coefficients,
+)
+from design.drive.rootlocus import root_locus
+from design.drive.sampled import delay, discrete_pi, zoh_with_speed_estimate
+from design.drive.speccheck import SpecCheck, check_spec
+from design.drive.stability import LoopVerdict, analyse_loop
 from sysid.errors import DataError
 from sysid.serial import Record
 
