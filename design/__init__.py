@@ -7,6 +7,8 @@
 The public analysis API (``docs/api.md``), re-exported from :mod:`design.drive`::
 
     from design import analyse_loop, passivity_test, stability_region, routh_table
+
+May import: :mod:`design.drive` (the re-exported API) only.
 """
 
 from design.drive.passivity import PassivityResult, passivity_test

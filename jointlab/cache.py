@@ -18,6 +18,9 @@ instead of recomputing them (≈ 10–20 s of CPU), and any change to what they 
   malformed entry (bad JSON, or one ``from_dict`` rejects) is ignored and recomputed; at most
   :data:`MAX_ENTRIES` entries per kind are kept (the least recently used are removed). A cache
   that cannot be written (read-only home) only costs the recomputation.
+
+May import: :mod:`sysid.errors`, :mod:`sysid.serial`, :mod:`sysid.versions` and the standard
+library.
 """
 
 from __future__ import annotations

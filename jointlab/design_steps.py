@@ -2,6 +2,13 @@
 checks.json, checks.xml). The analyses live in :mod:`design.drive.loops`,
 :mod:`design.drive.impedance`; this module maps the project file and identified.json onto them
 (docs/design.md, docs/ci.md).
+
+May import: :mod:`design.bio.impedance`, :mod:`design.drive.artifacts`,
+:mod:`design.drive.impedance`, :mod:`design.drive.loops`, :mod:`design.drive.plant`,
+:mod:`design.drive.position`, :mod:`design.drive.specs`, :mod:`jointlab`,
+:mod:`jointlab.artifacts`, :mod:`jointlab.design_model`, :mod:`jointlab.status`,
+:mod:`sysid.errors`, :mod:`sysid.firmware`, :mod:`sysid.models`, :mod:`sysid.serial`,
+:mod:`sysid.versions` and the standard library.
 """
 
 from __future__ import annotations

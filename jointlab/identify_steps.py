@@ -7,6 +7,12 @@ models, selection and the kind's typed parts; docs/interface.md, "Parameter name
 with what the project adds (validation records, a forced selection, the sources of a start).
 ``earlier`` maps the experiments fitted before this one to their result objects; the pipeline
 runs the kinds in :data:`USES_EARLIER` last.
+
+May import: :mod:`jointlab.project`, :mod:`sysid.elastomer`, :mod:`sysid.emps`,
+:mod:`sysid.errors`, :mod:`sysid.fit_records`, :mod:`sysid.friction`,
+:mod:`sysid.friction_models`, :mod:`sysid.gearbox`, :mod:`sysid.graybox`,
+:mod:`sysid.identified`, :mod:`sysid.idim`, :mod:`sysid.models`, :mod:`sysid.plateaus` and the
+standard library.
 """
 
 from __future__ import annotations

@@ -7,6 +7,9 @@ experiment: idim (``inertia``, ``F_vd``, ``F_vs``; the asymmetric model's two di
 averaged), graybox (``J_m``, ``J_g``, ``J_l``, ``F_vd``, ``F_vs``), friction_steps (``F_vd``/
 ``F_vs``, ``F_vl`` of the viscous model, averaged directions). The sample time is
 ``[design.speed].sample_time_s``, else that of the log the inertia was identified from.
+
+May import: :mod:`design.drive.artifacts`, :mod:`design.drive.rigid`, :mod:`jointlab.stages`,
+:mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

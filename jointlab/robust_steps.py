@@ -7,6 +7,11 @@ verdict (``nominal_pass`` keeps the nominal one). With ``--confidence C`` a spec
 one-sided C bound holds (``min``: the (1 - C) quantile >= required; ``max``: the C quantile <=
 required; ``range``: both; ``stable``: P(stable) >= C). With ``--worst-case`` the bound is the
 worst value over the box. The three methods and the data of the report go to ``robust.json``.
+
+May import: control, numpy, scipy, :mod:`design.drive.artifacts`, :mod:`design.drive.plant`,
+:mod:`design.drive.robust`, :mod:`design.drive.robust.loops`,
+:mod:`design.drive.robust.uncertainty`, :mod:`design.drive.routh_region`, :mod:`sysid.serial`
+and the standard library.
 """
 
 from __future__ import annotations

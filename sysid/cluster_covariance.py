@@ -5,6 +5,8 @@ and :func:`hac_covariance` (Bartlett/Newey-West sandwich on the per-time-sample 
 the gray-box fit (:mod:`sysid.graybox`, whose position windows are the clusters). The plain and
 per-sample Newey-West forms are in :mod:`sysid.results`. Imports numpy, scipy and
 :mod:`sysid.results`.
+
+May import: numpy, scipy, :mod:`sysid.results` and the standard library.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 A typo must not be silently ignored (docs/architecture.md, "Options"): every table is checked
 against its allowed keys and an unknown key is rejected by name, with a suggestion.
+
+May import: :mod:`sysid.errors`, :mod:`sysid.files` and the standard library.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ Line numbers are the file's own (1-based, as an editor shows them, comment block
 counted). Messages quote no cell of the file: only the header's column names of a file that parses
 as a table, and only after it does. A file that is not a table gets "not a CSV log (...)" with the
 path and the line.
+
+May import: numpy, pandas, pyarrow, :mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

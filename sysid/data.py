@@ -7,6 +7,9 @@ how to fix it. The user's file is only ever read.
 
 Line numbers in messages are 1-based lines of the file as a text editor shows them (the header is
 line 1 when there is no comment block).
+
+May import: numpy, pandas, :mod:`sysid.config`, :mod:`sysid.csvread`, :mod:`sysid.errors`,
+:mod:`sysid.files`, :mod:`sysid.formats`, :mod:`sysid.units` and the standard library.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 Every failure a user can cause raises a subclass of :class:`WorkbenchError`. The CLI turns
 them into one ``error: ...`` line on stderr and exit status 2.
+
+May import: the standard library only.
 """
 
 from __future__ import annotations

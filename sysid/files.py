@@ -7,6 +7,8 @@ The file is opened with ``O_NONBLOCK`` and checked again on the open descriptor,
 swapped for a FIFO between the check and the read cannot hang the run either.
 
 Messages name the file and the fix; they never quote its content.
+
+May import: :mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

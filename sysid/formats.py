@@ -17,6 +17,9 @@ Signal names per format (what ``columns = {omega_m = "..."}`` refers to):
   sample.
 
 Row numbers in messages about binary formats are 1-based sample numbers (messages say "line").
+
+May import: h5py, mcap, mcap_ros2, numpy, pyarrow, scipy, :mod:`sysid.config`,
+:mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

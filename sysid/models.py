@@ -18,6 +18,9 @@ Sign conventions (docs/interface.md, "Canonical log signals"):
 * Friction torques oppose motion: ``tau_DF(omega) > 0`` for ``omega > 0``.
 
 Nothing here imports matplotlib; the only heavy dependency is python-control for the LTI forms.
+
+May import: control, numpy, :mod:`sysid.errors`, :mod:`sysid.friction_models`,
+:mod:`sysid.parts` and the standard library.
 """
 
 from __future__ import annotations

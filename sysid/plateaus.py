@@ -10,6 +10,9 @@ standard errors from batch means, honest under autocorrelated noise), :func:`det
 (from a ``friction_steps`` log) and :func:`plateaus_from_table` (from a precomputed map). The
 friction fit on these points is :mod:`sysid.friction`. Imports :mod:`sysid.data`,
 :mod:`sysid.serial`, :mod:`sysid.units` and the table readers only.
+
+May import: numpy, pandas, scipy, :mod:`sysid.csvread`, :mod:`sysid.data`, :mod:`sysid.errors`,
+:mod:`sysid.files`, :mod:`sysid.serial`, :mod:`sysid.units` and the standard library.
 """
 
 from __future__ import annotations

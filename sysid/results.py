@@ -4,6 +4,8 @@ A fitted parameter is a :class:`Param` (name, value, stderr, unit, bounds, at_bo
 lmfit's ``Parameter`` except that bad bounds raise instead of being swapped or clipped. A fit is a
 :class:`FitResult`: parameters, covariance and correlation, cost, fit percent per output, residual
 statistics, solver status and the identifiability diagnostics.
+
+May import: numpy, :mod:`sysid.errors`, :mod:`sysid.serial` and the standard library.
 """
 
 from __future__ import annotations

@@ -13,6 +13,9 @@ eigenbasis of Φ (:func:`scipy.signal.lfilter`), corrections of the friction pat
 superposition of the speed impulse response. Also :data:`PARAMS` (λ of the fit),
 :func:`drive_with` and :func:`augmented_derivatives` (∂M/∂ln λ). The fit is
 :mod:`sysid.graybox`. Imports numpy, scipy and sysid's model and core modules only.
+
+May import: numpy, scipy, :mod:`sysid.discrete`, :mod:`sysid.errors`,
+:mod:`sysid.friction_models`, :mod:`sysid.models` and the standard library.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ pint does not: ``Nm`` with its prefixes (``mNm``, ``kNm``; pint alone reads ``Nm
 ``counts`` as a dimension of its own, turned into an angle by the experiment's
 ``counts_per_rev``. :data:`SPELLINGS`
 is the table of docs/data.md; a test converts every row.
+
+May import: pint, :mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

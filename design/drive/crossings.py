@@ -22,6 +22,8 @@ at its ends is sampled at 10 points (every term is nearly linear on it) and, whe
 come within 1e-4 of the level, searched for an interior extremum beyond the level by a bounded
 Brent minimisation. This finds the double crossings of a phase that dips just below -180 deg
 between grid points. No crossing can hide between grid points.
+
+May import: numpy, scipy and the standard library.
 """
 
 from __future__ import annotations

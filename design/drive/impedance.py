@@ -19,6 +19,10 @@
   move the excess (``stiffness_bound_ratio_*``, ``torque_sensitivity_peak``; docs/design.md);
 * the frequency up to which the impedance is controllable: the highest grid frequency where the
   max/min envelope ratio still exceeds 3 dB (above it the gains no longer change ``|Z|``).
+
+May import: control, numpy, :mod:`design.drive.passivity`, :mod:`design.drive.plant`,
+:mod:`design.drive.responses`, :mod:`sysid.errors`, :mod:`sysid.models`, :mod:`sysid.serial` and
+the standard library.
 """
 
 from __future__ import annotations

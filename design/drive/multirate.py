@@ -16,6 +16,9 @@ advances one period. Each controller's output passes its computation delay of
 ``delay_samples`` of its own period (``z^-d``), as in the speed and torque loop verdicts. The
 position law is the PD of eq. (5.12) on the backward-difference load speed
 ``(theta_k - theta_{k-1})/T_p``, as in the twin.
+
+May import: control, numpy, :mod:`design.drive.plant`, :mod:`design.drive.sampled`,
+:mod:`sysid.errors`, :mod:`sysid.models` and the standard library.
 """
 
 from __future__ import annotations

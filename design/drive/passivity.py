@@ -32,6 +32,9 @@ the grid and refined by a bounded Brent search; it is then checked by an indepen
 evaluation (direct complex solves on the original realisation, on a grid shifted by half a
 step): ``grid_agrees`` is True when the dense minimum is not below the reported one and the
 reported value is reproduced at its frequency.
+
+May import: control, numpy, scipy, :mod:`design.drive.realisation`, :mod:`sysid.errors`,
+:mod:`sysid.serial` and the standard library.
 """
 
 from __future__ import annotations

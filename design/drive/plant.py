@@ -31,6 +31,9 @@ the load angle is replaced by the torsion ``theta_s`` (and, three-mass, the gear
 gearbox torsion), after which the motor angle drives nothing and is dropped when no requested
 output needs it. The remaining realisation is minimal for the outputs used here, so the closed
 loops have no spurious pole at the origin.
+
+May import: control, numpy, scipy, :mod:`sysid.errors`, :mod:`sysid.friction_models`,
+:mod:`sysid.models`, :mod:`sysid.serial` and the standard library.
 """
 
 from __future__ import annotations

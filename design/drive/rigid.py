@@ -20,6 +20,11 @@ Design: the speed PI places its zero ``speed_zero_ratio`` (4) below the crossove
 highest crossover at which the *discrete* loop keeps ``speed_phase_margin_deg``; the position P
 takes the highest gain at which the discrete position loop keeps ``position_phase_margin_deg``.
 Both are then judged by :func:`design.drive.stability.analyse_loop` in continuous and discrete time.
+
+May import: control, numpy, :mod:`design.drive.loopresult`, :mod:`design.drive.plant`,
+:mod:`design.drive.responses`, :mod:`design.drive.rootlocus`, :mod:`design.drive.sampled`,
+:mod:`design.drive.speccheck`, :mod:`design.drive.stability`, :mod:`sysid.errors`,
+:mod:`sysid.serial` and the standard library.
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ not share ids.
 Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM, gray-box
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
 impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations).
+
+May import: matplotlib and the standard library.
 """
 
 from __future__ import annotations

@@ -6,6 +6,9 @@ of it: a :class:`~sysid.fit_records.HysteresisLoop`, a :class:`~sysid.fit_record
 and draws what the identification stored; the model curves are the fitted models' own equations
 (:mod:`sysid.friction_models`, the gearboxes of :mod:`sysid.models`) on a drawing grid. A
 drawer that is given nothing to draw raises :class:`reports.figures.NoData`.
+
+May import: numpy, :mod:`reports.figures`, :mod:`sysid.fit_records`,
+:mod:`sysid.friction_models` and the standard library.
 """
 
 from __future__ import annotations

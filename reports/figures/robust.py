@@ -1,4 +1,7 @@
-"""Figures of the robust section (robust.json): Bode band, histograms, Routh region band."""
+"""Figures of the robust section (robust.json): Bode band, histograms, Routh region band.
+
+May import: numpy, :mod:`reports.figures` and the standard library.
+"""
 
 from __future__ import annotations
 

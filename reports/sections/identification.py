@@ -6,6 +6,8 @@ Draws the typed objects of :mod:`sysid.identified` (the lmfit style: a report of
 object); ``identified.json`` is read once, by :func:`reports.html.typed_identified`, into the
 :class:`~sysid.identified.IdentifiedArtifact` this section gets. Imports
 :mod:`reports.sections` and :mod:`reports.figures.identification`.
+
+May import: :mod:`reports.figures`, :mod:`reports.sections` and the standard library.
 """
 
 from __future__ import annotations

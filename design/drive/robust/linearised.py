@@ -6,6 +6,9 @@ parameters' covariance (:meth:`UncertainModel.covariance`: the fits' covariances
 for the intervals). Valid while ``f`` is close to linear over the spread of the parameters
 and differentiable at the nominal point (no switch of the crossing that defines a margin); the
 report compares it with the Monte Carlo quantiles, which need neither.
+
+May import: numpy, scipy, :mod:`design.drive.robust.loops`,
+:mod:`design.drive.robust.uncertainty` and the standard library.
 """
 
 from __future__ import annotations

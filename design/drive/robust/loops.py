@@ -5,6 +5,10 @@ any plant option; ~0.6 ms); everything above it — the PI controllers, the clos
 the ZOH with the backward-difference speed estimate, the delay, the multirate lifting and the
 firmware's Tustin ECM — is the batched algebra of :mod:`design.drive.robust.lti`, so that the cost
 of a draw is a few microseconds of numpy instead of a stack of python-control objects.
+
+May import: numpy, :mod:`design.drive.plant`, :mod:`design.drive.robust`,
+:mod:`design.drive.robust.verdicts`, :mod:`design.drive.specs`, :mod:`sysid.models` and the
+standard library.
 """
 
 from __future__ import annotations

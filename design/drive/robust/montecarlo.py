@@ -5,6 +5,9 @@ with ``seed`` (:meth:`UncertainModel.sample`); the draws are cut into fixed chun
 ``chunk`` rows in order, each chunk is one task, and the results are put back in chunk
 order. A chunk's numbers depend only on its rows, so the result is the same — bit for bit —
 for the serial run, a LocalCluster and a remote cluster of any number of workers.
+
+May import: distributed, numpy, :mod:`design.drive.robust.loops`,
+:mod:`design.drive.robust.uncertainty`, :mod:`sysid.errors` and the standard library.
 """
 
 from __future__ import annotations

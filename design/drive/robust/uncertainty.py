@@ -20,6 +20,9 @@ Different fits (gray-box, ECM, gearbox, friction) are independent of each other:
 from different experiments with independent measurement noise (the cross-fit independence
 assumption, stated in docs/robust.md). A parameter that two fits estimate (F_vd, F_vs) takes
 the distribution of the fit whose value the design uses.
+
+May import: numpy, :mod:`sysid.errors`, :mod:`sysid.identified`, :mod:`sysid.models`,
+:mod:`sysid.results`, :mod:`sysid.serial` and the standard library.
 """
 
 from __future__ import annotations

@@ -8,6 +8,9 @@ phase crossovers with ``|L| < 1`` (and ``z = -1`` for discrete loops); the ``-3 
 of ``T = L/(1 + L)``; the unit-step overshoot and 5 % settling time of ``T`` from its modal
 form (continuous: exact at any instant, crossings refined by bisection; discrete: exact at the
 samples). A loop that is not stable gets NaN for every number (a spec on it fails).
+
+May import: numpy, :mod:`design.drive.robust`, :mod:`design.drive.siso` and the standard
+library.
 """
 
 from __future__ import annotations

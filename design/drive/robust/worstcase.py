@@ -17,6 +17,9 @@ the parameters a verdict depends on span the box (zero sensitivity: no vertex do
   robust stability of the hull — a sufficient condition. When it does not hold (Kharitonov on
   a hull is conservative), the edges of the box are searched (eigenvalues at points along every
   edge): a necessary condition, reported as such.
+
+May import: numpy, scipy, :mod:`design.drive.robust`, :mod:`design.drive.robust.loops`,
+:mod:`design.drive.robust.uncertainty`, :mod:`design.drive.routh` and the standard library.
 """
 
 from __future__ import annotations
