@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from design import (
+from design.drive import (
     artifacts,
     impedance,
     loopresult,

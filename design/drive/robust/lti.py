@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from design import sampled
+from design.drive import sampled
 from design.drive.plant import PIGains
 
 Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
