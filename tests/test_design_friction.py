@@ -19,12 +19,11 @@ import pytest
 
 from design.drive.friction_linearisation import (
     FrictionLinearisation,
-    friction_kind,
-    friction_slope,
     linearise,
 )
 from jointlab.cli import main
 from reports.sections import fmt
+from sysid.errors import ProjectError
 from sysid.friction_models import (
     CoulombViscousFriction,
     StribeckFriction,
@@ -94,7 +93,7 @@ def _identified_params(ident, name):
 def test_design_json_carries_the_selected_friction_model(designs, select):
     design, ident, _ = designs[select]
     friction = friction_from_dict(design["drive"]["friction"])
-    assert friction_kind(friction) == select
+    assert friction.kind == select
     lin = FrictionLinearisation.from_dict(design["friction_linearisation"])
     assert lin.model == select and lin.omega_op == OMEGA_OP
     assert "Fig. 5.12" in lin.reason
@@ -170,10 +169,10 @@ def test_stribeck_slope_is_analytic():
     f = StribeckFriction(F_vd=1e-4, F_vs=3e-3, F_s=6e-3, omega_s=2.0)
     for w in (0.3, 1.0, 2.0, -1.5, 7.0):
         expected = 1e-4 - 2 * abs(w) * 3e-3 / 4.0 * math.exp(-(w / 2.0) ** 2)
-        assert friction_slope(f, w) == pytest.approx(expected, rel=1e-12)
-    assert friction_slope(ViscousFriction(F_vl=3.47e-4), 5.0) == 3.47e-4
-    with pytest.raises(ValueError):
-        friction_slope(f, 0.0)
+        assert f.slope(w) == pytest.approx(expected, rel=1e-12)
+    assert ViscousFriction(F_vl=3.47e-4).slope(5.0) == 3.47e-4
+    with pytest.raises(ProjectError, match="no slope at omega = 0"):
+        f.slope(0.0)
 
 
 def test_coulomb_viscous_linearisation_is_eq_5_9_itself():

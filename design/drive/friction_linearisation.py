@@ -24,7 +24,7 @@ import numpy as np
 
 from sysid.serial import Record
 
-__all__ = ["FrictionLine", "FrictionLinearisation", "friction_slope", "linearise"]
+__all__ = ["FrictionLine", "FrictionLinearisation", "linearise"]
 
 
 @dataclass(frozen=True)
@@ -65,38 +65,9 @@ class FrictionLinearisation(Record):
         return (self.positive, neg)
 
 
-def friction_slope(friction, omega: float) -> float:
-    """Analytic dτ/dω of a sysid friction model at ``omega`` ≠ 0.
-
-    Uses the model's own ``slope(omega)`` (the friction classes' interface); a model without it
-    (the classes before r-sysid's unification) gets the derivative of its equations here:
-    the viscous part everywhere, plus for Stribeck, eq. of ``StribeckFriction``,
-    ``-2|ω|(F_s - F_vs)/ω_s² · exp(-(ω/ω_s)²)``.
-    """
-    if omega == 0 or not math.isfinite(omega):
-        raise ValueError(f"the friction slope is taken at a finite speed ≠ 0, got {omega!r}")
-    own = getattr(friction, "slope", None)
-    if callable(own):
-        return float(own(omega))
-    viscous = _directional(friction, "F_vd", omega)
-    if viscous is None:
-        viscous = float(friction.viscous)
-    if friction.kind == "stribeck":
-        x = omega / friction.omega_s
-        return viscous - 2.0 * abs(omega) * (friction.F_s - friction.F_vs) \
-            / friction.omega_s ** 2 * math.exp(-x * x)
-    return viscous
-
-
-def _directional(friction, name: str, omega: float) -> float | None:
-    """``name_pos``/``name_neg`` of a direction-dependent model at the sign of ``omega``."""
-    v = getattr(friction, f"{name}_{'pos' if omega > 0 else 'neg'}", None)
-    return None if v is None else float(v)
-
-
 def _line(friction, omega: float) -> FrictionLine:
     torque = float(np.asarray(friction.torque(omega)))
-    slope = friction_slope(friction, omega)
+    slope = float(friction.slope(omega))   # the model's own analytic dτ/dω
     return FrictionLine(omega=float(omega), torque=torque, slope=slope,
                         offset=torque - slope * float(omega))
 
@@ -109,11 +80,7 @@ def linearise(friction, *, omega_op: float, reason: str) -> FrictionLinearisatio
     odd = math.isclose(neg.torque, -pos.torque, rel_tol=1e-12, abs_tol=0.0) and \
         math.isclose(neg.slope, pos.slope, rel_tol=1e-12, abs_tol=0.0)
     params = {k: float(v) for k, v in friction.to_dict().items() if k != "type"}
-    return FrictionLinearisation(model=friction_kind(friction), params=params,
+    return FrictionLinearisation(model=friction.kind, params=params,
                                  omega_op=float(omega_op), reason=reason, positive=pos,
                                  negative=None if odd else neg)
 
-
-def friction_kind(friction) -> str:
-    """The user-facing name of a friction model (the project files' and identified.json's)."""
-    return "coulomb_viscous_asym" if friction.kind in ("asymmetric",) else str(friction.kind)
