@@ -29,21 +29,11 @@ def _quiet(_: str) -> None:
     pass
 
 
-def _value(params: dict, name: str) -> float | None:
-    p = params.get(name)
-    v = p.get("value") if isinstance(p, dict) else p
-    return None if v is None else float(v)
-
-
-def with_direction_means(params: dict) -> dict:
-    """``params`` plus ``name`` = the mean of ``name_pos`` and ``name_neg`` where a model has
-    both directions (asymmetric friction) and no ``name`` of its own."""
-    out = dict(params)
-    for key in params:
-        base = key[:-4] if key.endswith("_pos") else None
-        if base and base not in params and f"{base}_neg" in params:
-            out[base] = _directional(params, base)
-    return out
+def _value(params: dict[str, float], name: str) -> float | None:
+    """The selected fit's value ``name`` (None when the model has no such parameter or it was
+    not estimated)."""
+    v = params.get(name)
+    return None if v is None or v != v else float(v)
 
 
 def _directional(params: dict, name: str) -> float | None:
