@@ -56,7 +56,9 @@ def experiment_blocks(name: str, experiment, b: Builder) -> list[dict]:
     models = experiment.models
     selected = experiment.selected.model
     reason = experiment.selected.reason
-    out.append(note(f"Selected model: {selected}." + (f" {reason}" if reason else "")))
+    lead = f"selected {selected}"   # the selection's reason often opens with its own verdict
+    why = reason[len(lead):].lstrip(" .:") if reason and reason.startswith(lead) else reason
+    out.append(note(f"Selected model: {selected}" + (f" — {why}" if why else ".")))
     out += FIGURES.get(kind, _no_figures)(experiment, b)
     out.append(fit_table(models, selected))
     out += model_blocks(selected, models[selected], True)
