@@ -156,11 +156,12 @@ def test_reading_another_artifact_or_version_is_a_clear_error():
 def test_real_default_muscle_json_reads_back_and_writes_identical_json(tmp_path, monkeypatch):
     """jointlab muscle with the packaged muscle file: the artifact it writes is a
     MuscleArtifact whose to_dict gives the same file byte for byte."""
-    from jointlab import pipeline
+    from jointlab import runner
     from jointlab.artifacts import write_json
 
     monkeypatch.setenv("JOINTLAB_CACHE", "off")
-    path = pipeline.muscle(None, out=tmp_path / "a")
+    (tmp_path / "a").mkdir()
+    path = runner.muscle(None, out=tmp_path / "a")
     art = MuscleArtifact.from_dict(json.loads(path.read_text(encoding="utf-8")))
     again = write_json(tmp_path / "b.json", art)
     assert again.read_bytes() == path.read_bytes()
