@@ -102,7 +102,9 @@ def drive_model_for_design(project, identified: IdentifiedArtifact | None
             key = "k_fs" if k in ("k_fs", "k_fs1") else k
             if key in values:
                 values[key], sources[key] = v, src
-            elif key in fparams:  # e.g. the gray-box fit's F_vd, F_vs (eq. 5.9)
+            elif key in fparams and friction_name == "coulomb_viscous":
+                # the gray-box fit's F_vd, F_vs are eq. (5.9)'s: they refine that model only;
+                # a selected Stribeck model keeps its own (its F_vd, F_vs belong with F_s, ω_s)
                 fparams[key], fsources[key] = v, src
     sources.update(fsources)
     model = DriveModel(

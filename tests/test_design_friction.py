@@ -183,3 +183,47 @@ def test_coulomb_viscous_linearisation_is_eq_5_9_itself():
     assert lin.positive.slope == 1.49e-4
     assert lin.positive.offset == pytest.approx(4.3e-3, rel=1e-12)
     assert FrictionLinearisation.from_dict(lin.to_dict()) == lin
+
+
+@pytest.mark.parametrize("select", ["coulomb_viscous", "stribeck"])
+def test_the_gray_box_refines_eq_5_9_only(tmp_path, select):
+    """A later gray-box fit's F_vd, F_vs (eq. (5.9)) refine a selected coulomb_viscous model;
+    a selected Stribeck model keeps its own F_vd, F_vs, fitted together with its F_s, ω_s (the
+    mix gave a breakaway level below the Coulomb level on the default project's data)."""
+    from jointlab.design_model import drive_model_for_design
+    from jointlab.project import load_project
+    from sysid.fit_records import GrayboxStart
+    from sysid.identified import FrictionExperiment, GrayboxExperiment, Selection
+    from sysid.plateaus import PlateauTable
+    from sysid.results import FitResult, Param
+
+    f = tmp_path / "p.toml"
+    f.write_text('name = "x"\n[experiments.fr]\nkind = "friction_steps"\nformat = "plateaus"\n'
+                 'file = "m.csv"\n[experiments.gb]\nkind = "graybox"\nfile = "g.csv"\n',
+                 encoding="utf-8")
+    own = {"coulomb_viscous": {"F_vd": 1.2e-4, "F_vs": 4.0e-3},
+           "stribeck": {"F_vd": 1.2e-4, "F_vs": 4.0e-3, "F_s": 6.0e-3, "omega_s": 2.0}}[select]
+
+    def fit(model, values):
+        return FitResult(model, tuple(Param(k, v, "") for k, v in values.items()), cost=0.0,
+                         n_samples=4)
+
+    plateaus = PlateauTable(t_start=(None,) * 2, t_end=(None,) * 2, omega=(-1.0, 1.0),
+                            tau=(-4e-3, 4e-3), omega_se=(None,) * 2, tau_se=(None,) * 2,
+                            n_samples=(1, 1))
+    gray = {"J_m": 18e-6, "F_vd": 1.5e-4, "F_vs": 4.3e-3}
+    ident = IdentifiedArtifact({
+        "fr": FrictionExperiment(models={select: fit(select, own)},
+                                 selected=Selection(select, "t"), plateaus=plateaus),
+        "gb": GrayboxExperiment(models={"two_mass": fit("two_mass", gray)},
+                                selected=Selection("two_mass", "t"),
+                                start=GrayboxStart(values={}, friction_from="fr", ecm_from="x"),
+                                sample_time_s=1e-3)})
+    model, sources = drive_model_for_design(load_project(f), ident)
+    assert model.friction.kind == select and model.J_m == gray["J_m"]
+    if select == "coulomb_viscous":
+        assert (model.friction.F_vd, model.friction.F_vs) == (gray["F_vd"], gray["F_vs"])
+        assert sources["F_vd"] == sources["F_vs"] == "identified:gb"
+    else:
+        assert {k: getattr(model.friction, k) for k in own} == own
+        assert {k: sources[k] for k in own} == dict.fromkeys(own, "identified:fr")
