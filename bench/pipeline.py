@@ -43,12 +43,24 @@ def cpu() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+def one_process_muscle(muscle_file: Path, out: Path) -> Path:
+    """muscle.json with the muscle and the bio analyses one after the other in this process
+    (``jointlab muscle`` runs them as two worker processes: not a sequential baseline)."""
+    from design.muscle.config import load_muscle_config
+    from jointlab.artifacts import write_json
+
+    config = load_muscle_config(muscle_file)
+    result = runner.merge_muscle(runner.muscle_task(config, muscle_file.read_bytes()),
+                                 runner.bio_task())
+    return write_json(out / "muscle.json", result)
+
+
 def sequential(project, out: Path) -> dict[str, float]:
     times = {}
     for name, step in (
         ("identify", lambda: pipeline.identify(project, out=out)),
         ("design", lambda: pipeline.design(project, out=out)),
-        ("muscle+bio", lambda: runner.muscle(project.muscle, out=out)),
+        ("muscle+bio", lambda: one_process_muscle(project.muscle, out)),
         ("check", lambda: pipeline.check(project, identified=out / "identified.json",
                                          json_path=out / "checks.json",
                                          junit=out / "checks.xml")),
