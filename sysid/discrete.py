@@ -30,18 +30,21 @@ __all__ = ["augmented", "zoh", "zoh_derivatives", "foh_block", "foh", "held_fric
 
 
 def augmented(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """The augmented matrix ``[[A, B], [0, 0]]`` whose exponential is the ZOH map."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
+    """The augmented matrix ``[[A, B], [0, 0]]`` whose exponential is the ZOH map (per row of
+    a leading batch axis, if ``A`` and ``B`` have one)."""
+    *batch, n, m = B.shape
+    M = np.zeros((*batch, n + m, n + m))
+    M[..., :n, :n], M[..., :n, n:] = A, B
     return M
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Φ, Γ], [0, I]]."""
-    n = A.shape[0]
+    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Φ, Γ], [0, I]]; ``A`` (…, n, n)
+    and ``B`` (…, n, m) may carry a leading batch axis (one drive per row, the robust
+    verdicts), which ``scipy.linalg.expm`` maps over."""
+    n = A.shape[-1]
     E = scipy.linalg.expm(augmented(A, B) * dt)
-    return E[:n, :n], E[:n, n:]
+    return E[..., :n, :n], E[..., :n, n:]
 
 
 def zoh_derivatives(A: np.ndarray, B: np.ndarray, dM: Sequence[np.ndarray], dt: float

@@ -8,17 +8,18 @@ of python-control objects. A batch system is ``(A, B, C, D)`` with shapes ``(b, 
 The controller blocks have no batched twin: the gains and the sample time are the same for every
 drive of a batch, so :func:`discrete_pi` and :func:`delay` are THE discrete PI and delay of
 :mod:`design.drive.sampled`, repeated along the batch axis (one set of equations). What is batched
-is the plant, which differs per drive. May import numpy, scipy, :mod:`design.drive.sampled` and
-:mod:`design.drive.plant`.
+is the plant, which differs per drive; its ZOH is THE one of :func:`sysid.discrete.zoh`
+(batch-aware). May import numpy, scipy, :mod:`design.drive.sampled`, :mod:`design.drive.plant`
+and :mod:`sysid.discrete`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from design.drive import sampled
 from design.drive.plant import PIGains
+from sysid.discrete import zoh
 
 Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -48,15 +49,6 @@ def feedback(L: Batch) -> Batch:
     A, B, C, D = L
     s = 1.0 / (1.0 + D)                       # (b, 1, 1)
     return A - (B * s) @ C, B * s, C * s, D * s
-
-
-def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH, ``expm([[A, B], [0, 0]] dt)`` per row (as :func:`sysid.discrete.zoh`)."""
-    b, n, m = B.shape
-    M = np.zeros((b, n + m, n + m))
-    M[:, :n, :n], M[:, :n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
-    return E[:, :n, :n], E[:, :n, n:]
 
 
 def tustin(sys: Batch, dt: float) -> Batch:
