@@ -5,8 +5,8 @@ checks.json, checks.xml). The analyses live in :mod:`design.drive.loops`,
 
 May import: :mod:`design.bio.impedance`, :mod:`design.drive.artifacts`,
 :mod:`design.drive.impedance`, :mod:`design.drive.loops`, :mod:`design.drive.plant`,
-:mod:`design.drive.position`, :mod:`design.drive.specs`, :mod:`jointlab`,
-:mod:`jointlab.artifacts`, :mod:`jointlab.design_model`, :mod:`jointlab.status`,
+:mod:`design.drive.position`, :mod:`design.drive.robust.artifact`, :mod:`design.drive.specs`,
+:mod:`jointlab`, :mod:`jointlab.artifacts`, :mod:`jointlab.design_model`, :mod:`jointlab.status`,
 :mod:`sysid.errors`, :mod:`sysid.firmware`, :mod:`sysid.models`, :mod:`sysid.serial`,
 :mod:`sysid.versions` and the standard library.
 """
@@ -31,6 +31,7 @@ from design.drive.impedance import impedance_analysis
 from design.drive.loops import design_speed, design_torque, evaluate_speed, evaluate_torque
 from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains
 from design.drive.position import evaluate_position
+from design.drive.robust.artifact import RobustArtifact
 from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import design_linearisation, drive_model_for_design
@@ -291,16 +292,16 @@ def check(project, *, identified, design=None, json_path=None, junit=None,
     if rows is None:
         rows = _evaluate_rows(model, sspec, tspec, pspec, fw_s, fw_t, fw_p, progress)
     rows = plausibility_rows(identified) + rows
-    robust_data = None
+    robust_art = None
     if robust is not None and robust.active:
         from jointlab import robust_steps
 
-        rows, robust_data = robust_steps.apply(
+        rows, robust_art = robust_steps.apply(
             rows, model=model, sources=sources, identified=identified,
             setup=robust_steps.setup_for(project, (sspec, tspec, pspec), _check_gains(
                 model, sspec, tspec, fw_s, fw_t)), options=robust, progress=progress)
     return _status(project, rows, model_line(sources, identified_from), json_path, junit,
-                   sources=sources, identified_from=identified_from, robust_data=robust_data)
+                   sources=sources, identified_from=identified_from, robust_artifact=robust_art)
 
 
 def _design_artifact(design) -> DesignArtifact | None:
@@ -316,27 +317,27 @@ def _design_artifact(design) -> DesignArtifact | None:
 
 def _status(project, rows: list[CheckRow], model: str, json_path, junit, *,
             sources: dict[str, str], identified_from: str | None,
-            robust_data: dict | None = None) -> CheckStatus:
+            robust_artifact: RobustArtifact | None = None) -> CheckStatus:
     failed = [r for r in rows if not r.passed]
     gsrc = gain_sources(project)
     data = ChecksArtifact(project=project.name, passed=not failed, n_failed=len(failed),
                           drive_model=model, identified_from=identified_from,
                           parameter_sources=sources, gain_sources=gsrc, checks=tuple(rows))
     if json_path:
-        if robust_data is not None:
-            write_json(Path(json_path).with_name("robust.json"), robust_data)
+        if robust_artifact is not None:
+            write_json(Path(json_path).with_name("robust.json"), robust_artifact)
         write_json(Path(json_path), data)
     if junit:
         write_text(Path(junit), _junit(rows, gsrc))
     header = f"{'loop':<9} {'spec':<34} {'required':>18} {'achieved':>12} {'unit':<10} result"
-    if robust_data is not None:
+    if robust_artifact is not None:
         header += f"  {'bound':>20} {'P(pass)':>7} method"
     lines = [model, header, "-" * len(header)]
     for r in rows:
         line = (f"{r.loop:<9} {r.name:<34} {_fmt(r.required):>18} "
                 f"{_fmt(r.achieved):>12} {r.unit:<10} "
                 f"{'PASS' if r.passed else 'FAIL':<6}")
-        if robust_data is not None:
+        if robust_artifact is not None:
             pp = "-" if r.p_pass is None else f"{r.p_pass:.3f}"
             line += f" {_fmt(r.bound):>20} {pp:>7} {r.method}"
         lines.append(line.rstrip())

@@ -6,10 +6,12 @@ the spec holds; None where the spec is not sampled) and ``method``; ``pass`` bec
 verdict (``nominal_pass`` keeps the nominal one). With ``--confidence C`` a spec passes when its
 one-sided C bound holds (``min``: the (1 - C) quantile >= required; ``max``: the C quantile <=
 required; ``range``: both; ``stable``: P(stable) >= C). With ``--worst-case`` the bound is the
-worst value over the box. The three methods and the data of the report go to ``robust.json``.
+worst value over the box. The three methods and the data of the report go to ``robust.json``
+(a :class:`design.drive.robust.artifact.RobustArtifact`).
 
 May import: control, numpy, scipy, :mod:`design.drive.artifacts`, :mod:`design.drive.plant`,
-:mod:`design.drive.robust`, :mod:`design.drive.robust.loops`,
+:mod:`design.drive.robust`, :mod:`design.drive.robust.artifact`,
+:mod:`design.drive.robust.loops`,
 :mod:`design.drive.robust.uncertainty`, :mod:`design.drive.routh_region`, :mod:`sysid.serial`
 and the standard library.
 """
@@ -29,6 +31,7 @@ import numpy as np
 from design.drive.artifacts import CheckRow
 from design.drive.plant import DEFAULT_OPTIONS, PIGains
 from design.drive.robust import linearised, montecarlo, worstcase
+from design.drive.robust.artifact import RobustArtifact
 from design.drive.robust.loops import LoopSetup, evaluate
 from design.drive.robust.uncertainty import uncertain_model
 from sysid.serial import plain
@@ -149,8 +152,8 @@ def setup_for(project, specs, gains: tuple[PIGains, PIGains]) -> LoopSetup:
 
 
 def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
-          options: RobustOptions, progress) -> tuple[list[CheckRow], dict]:
-    """The robust rows and the robust.json content."""
+          options: RobustOptions, progress) -> tuple[list[CheckRow], RobustArtifact]:
+    """The robust rows and the robust.json artifact."""
     t0 = time.perf_counter()
     um = uncertain_model(model, sources, identified)
     c = options.level
@@ -201,10 +204,13 @@ def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
     nom = evaluate([um.nominal], setup, bode=_BODE)
     for key, entry in data["bode"].items():
         H = nom[key + ".bode"][0]
-        entry["nominal_mag"] = (20 * np.log10(np.abs(H))).tolist()
-        entry["nominal_phase"] = np.degrees(np.unwrap(np.angle(H))).tolist()
+        entry["nominal_mag"] = plain(20 * np.log10(np.abs(H)))
+        entry["nominal_phase"] = plain(np.degrees(np.unwrap(np.angle(H))))
     progress(f"robust: done in {time.perf_counter() - t0:.1f} s ({mc.scheduler})")
-    return out_rows, data
+    # the JSON-plain pieces read into their records (the one converter's rule for inf and NaN)
+    artifact = RobustArtifact.from_dict(
+        {"artifact": RobustArtifact.ARTIFACT, "version": RobustArtifact.VERSION, **data})
+    return out_rows, artifact
 
 
 def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:

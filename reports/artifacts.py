@@ -4,8 +4,8 @@
 JSON of each into that object with the type's ``from_dict`` (a wrong kind, version or shape is a
 clear :class:`sysid.errors.ArtifactError` naming the file and the fix), and passes through what
 is already an object. The sections then draw from the objects. ``robust.json`` (the uncertainty
-gate's extra output, not one of the four pipeline artifacts) has no type yet
-(``TYPES[name] is None``) and reaches its section as the parsed JSON dict, unchanged.
+gate's extra output, not one of the four pipeline artifacts) is read the same way into its
+:class:`design.drive.robust.artifact.RobustArtifact`.
 
 May import: :mod:`sysid`, :mod:`design` (the artifact types). Never :mod:`jointlab`.
 """
@@ -17,6 +17,7 @@ from typing import Any
 
 from design.bio.artifact import MuscleArtifact
 from design.drive.artifacts import ChecksArtifact, DesignArtifact
+from design.drive.robust.artifact import RobustArtifact
 from sysid.errors import ArtifactError, WorkbenchError
 from sysid.identified import IdentifiedArtifact
 from sysid.run_artifacts import ProvenanceArtifact, StagePlan
@@ -31,7 +32,7 @@ TYPES: dict[str, type | None] = {
     "checks": ChecksArtifact,
     "muscle": MuscleArtifact,
     "stages": StagePlan,
-    "robust": None,
+    "robust": RobustArtifact,
 }
 ARTIFACTS: tuple[str, ...] = tuple(TYPES)
 

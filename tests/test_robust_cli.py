@@ -9,9 +9,13 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from design.drive.robust.artifact import RobustArtifact
 from jointlab import pipeline
+from jointlab.artifacts import write_json
 from jointlab.cli import main
+from reports.artifacts import typed
 from reports.html import render_report
+from sysid.errors import ArtifactError
 
 PROJECT = str(pipeline.DEFAULT_PROJECT)
 KEYS = ("nominal", "bound", "p_pass", "method")
@@ -55,11 +59,24 @@ def test_confidence_gate(identified_path, tmp_path, capsys):
     pos = next(r for r in rows if r["loop"] == "position")
     assert pos["method"] == "nominal" and pos["p_pass"] is None
     assert rc == 0 and data["passed"]       # the default project's specs hold at 95 %
-    rob = json.loads((tmp_path / "robust.json").read_text())
+    text = (tmp_path / "robust.json").read_text()
+    rob = json.loads(text)
+    assert rob["artifact"] == "robust" and rob["version"] == 1
     j_g = next(p for p in rob["uncertainty"]["parameters"] if p["name"] == "J_g")
     assert j_g["distribution"] == "uniform"
+    obj = RobustArtifact.from_dict(rob)
+    assert obj.mode == "confidence" and obj.box is None and obj.worst_case is None
+    assert [r.to_dict() for r in obj.checks] == data["checks"]
+    assert write_json(tmp_path / "again.json", obj).read_text() == text  # the identical JSON
     html = render_report({"robust": rob, "checks": data}, command="t", rendered_at="x")
     assert "Robust verdicts" in html and "could not be drawn" not in html
+    for version in (0, 2):
+        with pytest.raises(ArtifactError, match="robust.json has format version"):
+            RobustArtifact.from_dict({**rob, "version": version})
+        with pytest.raises(ArtifactError, match="robust.json cannot be read"):
+            typed({"robust": {**rob, "version": version}})
+    with pytest.raises(ArtifactError, match="not a jointlab robust.json"):
+        RobustArtifact.from_dict({k: v for k, v in rob.items() if k != "artifact"})
 
 
 def test_worst_case_gate(identified_path, tmp_path, capsys):
@@ -72,6 +89,11 @@ def test_worst_case_gate(identified_path, tmp_path, capsys):
     assert pm["method"].startswith("worst_case") and pm["bound"] < pm["nominal"]
     rob = json.loads((tmp_path / "robust.json").read_text())
     assert set(rob["box"]["parameters"]) >= {"J_g", "J_l", "J_m"}
+    obj = RobustArtifact.from_dict(rob)
+    assert obj.mode == "worst_case" and obj.robust_stability_torque.method == routh["method"]
+    assert set(obj.box.parameters) >= {"J_g", "J_l", "J_m"} and obj.worst_case
+    html = render_report({"robust": rob, "checks": data}, command="t", rendered_at="x")
+    assert "Worst case over the box" in html and "could not be drawn" not in html
     assert rc == 0
 
 

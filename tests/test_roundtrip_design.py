@@ -33,13 +33,14 @@ from design.drive import (
     stability,
     stepmetrics,
 )
+from design.drive.robust import artifact as robust_artifact
 from design.drive.robust import uncertainty
 from sysid.errors import WorkbenchError
 from sysid.serial import Record
 
 MODULES = (artifacts, impedance, loopresult, passivity, plant, position, realisation, responses,
            rigid, rootlocus, routh, routh_region, speccheck, specs, stability, stepmetrics,
-           uncertainty)
+           uncertainty, robust_artifact)
 
 #: every Record defined in the loop-design modules (found, not listed: a new one is covered)
 RECORDS = sorted({obj for m in MODULES for obj in vars(m).values()
@@ -129,7 +130,8 @@ def test_every_record_type_is_found():
     names = {c.__name__ for c in RECORDS}
     assert {"LoopVerdict", "LoopResult", "PositionResult", "DesignArtifact", "ChecksArtifact",
             "RouthTable", "StabilityRegion", "RootLocus", "ImpedanceResult", "RigidDesign",
-            "SpecCheck", "CheckRow", "StateSpaceData", "PassivityResult"} <= names
+            "SpecCheck", "CheckRow", "StateSpaceData", "PassivityResult", "RobustArtifact",
+            "RobustMetric", "BodeBand", "RouthBand", "MonteCarloRun", "Uncertainty"} <= names
 
 
 @pytest.mark.parametrize("cls", RECORDS, ids=lambda c: c.__name__)

@@ -1,4 +1,5 @@
-"""Figures of the robust section (robust.json): Bode band, histograms, Routh region band.
+"""Figures of the robust section (robust.json): Bode band, histograms, Routh region band, drawn
+from the records of :mod:`design.drive.robust.artifact`.
 
 May import: numpy, :mod:`reports.figures` and the standard library.
 """
@@ -11,21 +12,22 @@ from reports.figures import NoData, array, num
 
 
 def draw_bode_band(axes, data: dict) -> None:
-    """``data``: {"loop": "speed"|"torque", "bode": robust.json bode}: the envelope over the
-    draws (shaded) with the nominal curve, continuous and discrete."""
+    """``data``: {"loop": "speed"|"torque", "bode": the robust artifact's ``bode`` (name ->
+    :class:`design.drive.robust.artifact.BodeBand`)}: the envelope over the draws (shaded) with
+    the nominal curve, continuous and discrete."""
     ax_m, ax_p = axes
     drawn = False
     for tag, colour in (("continuous", "C0"), ("discrete", "C3")):
         b = data["bode"].get(f"{data['loop']}.{tag}")
         if not b:
             continue
-        w = np.asarray(array(b["omega"]), float)
-        for ax, lo, hi, nom in ((ax_m, "mag_min", "mag_max", "nominal_mag"),
-                                (ax_p, "phase_min", "phase_max", "nominal_phase")):
-            ax.fill_between(w, array(b[lo]), array(b[hi]), color=colour, alpha=0.3, lw=0,
+        w = np.asarray(array(b.omega), float)
+        for ax, lo, hi, nom in ((ax_m, b.mag_min, b.mag_max, b.nominal_mag),
+                                (ax_p, b.phase_min, b.phase_max, b.nominal_phase)):
+            ax.fill_between(w, array(lo), array(hi), color=colour, alpha=0.3, lw=0,
                             label=f"{tag}: band over the draws")
-            if b.get(nom):
-                ax.semilogx(w, array(b[nom]), color=colour, lw=1, label=f"{tag}: nominal")
+            if nom:
+                ax.semilogx(w, array(nom), color=colour, lw=1, label=f"{tag}: nominal")
         drawn = True
     if not drawn:
         raise NoData("no Bode band in robust.json")
@@ -61,19 +63,20 @@ def draw_histograms(axes, data: dict) -> None:
         ax.set_ylabel("draws")
 
 
-def draw_routh_band(ax, data: dict) -> None:
-    """The (k, i) region: nominal boundary, the band over the draws, the gains."""
-    k = np.asarray(array(data["k"]), float)
-    nom = np.asarray([np.nan if x is None else x for x in data["nominal"]], float)
-    lo = np.asarray([np.nan if x is None else x for x in data["band_min"]], float)
-    hi = np.asarray([np.nan if x is None else x for x in data["band_max"]], float)
+def draw_routh_band(ax, data) -> None:
+    """The (k, i) region of a :class:`design.drive.robust.artifact.RouthBand`: nominal boundary,
+    the band over the draws, the gains."""
+    k = np.asarray(array(data.k), float)
+    nom = np.asarray([np.nan if x is None else x for x in data.nominal], float)
+    lo = np.asarray([np.nan if x is None else x for x in data.band_min], float)
+    hi = np.asarray([np.nan if x is None else x for x in data.band_max], float)
     if not np.any(np.isfinite(nom)):
         raise NoData("no Routh boundary")
     ax.fill_between(k, lo, hi, color="C1", alpha=0.4, lw=0,
-                    label=f"boundary band over {data['n_drives']} draws")
+                    label=f"boundary band over {data.n_drives} draws")
     ax.loglog(k, nom, color="C0", label="nominal boundary i_upper(k)")
-    g = data["gains"]
-    ax.plot([g["k"]], [g["i"]], "k*", ms=9, label=f"gains k = {g['k']:g}, i = {g['i']:g}")
+    g = data.gains
+    ax.plot([g.k], [g.i], "k*", ms=9, label=f"gains k = {g.k:g}, i = {g.i:g}")
     ax.set_xlabel("k_τ")
     ax.set_ylabel("i_τ")
     ax.legend(fontsize=7)

@@ -4,7 +4,7 @@
 algebra, :mod:`.loops` the speed and torque loops built for a batch of drives, :mod:`.verdicts`
 the verdict numbers of a batch, :mod:`.montecarlo` the draws on dask.distributed,
 :mod:`.linearised` the delta method, :mod:`.worstcase` the box (vertices, optimisation,
-Kharitonov).
+Kharitonov), :mod:`.artifact` robust.json as a typed artifact (:class:`.artifact.RobustArtifact`).
 
 Imports nothing itself; its modules may import numpy, scipy, dask.distributed,
 :mod:`design.drive` and :mod:`sysid`.
