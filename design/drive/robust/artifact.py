@@ -27,7 +27,7 @@ from design.drive.robust.uncertainty import UncertainParameter
 from design.drive.specs import SpeedSpec, TorqueSpec
 from sysid.serial import Artifact, Record
 
-__all__ = ["BodeBand", "BoxRange", "Correlation", "LoopGains", "LoopSpecs", "MonteCarloRun",
+__all__ = ["BodeBand", "BoxRange", "Correlation", "GatedGains", "GatedSpecs", "MonteCarloRun",
            "RobustArtifact", "RobustMetric", "RobustStability", "RouthBand", "Uncertainty",
            "WorstCaseValue"]
 
@@ -124,13 +124,17 @@ class RobustStability(Record):
 
 
 @dataclass(frozen=True)
-class LoopGains(Record):
+class GatedGains(Record):
+    """The speed and torque PI gains the robust gate checked."""
+
     speed: PIGains
     torque: PIGains
 
 
 @dataclass(frozen=True)
-class LoopSpecs(Record):
+class GatedSpecs(Record):
+    """The speed and torque spec tables the robust gate checked."""
+
     speed: SpeedSpec
     torque: TorqueSpec
 
@@ -165,8 +169,8 @@ class RobustArtifact(Artifact):
     box: BoxRange | None
     worst_case: Mapping[str, WorstCaseValue] | None
     robust_stability_torque: RobustStability | None
-    gains: LoopGains
-    specs: LoopSpecs
+    gains: GatedGains
+    specs: GatedSpecs
     validity: Mapping[str, str]
     checks: tuple[CheckRow, ...]
     routh_region: RouthBand | None
