@@ -55,8 +55,9 @@ GAIN_KEYS = {"speed": ("k", "i"), "torque": ("k", "i"), "position": ("k_p", "d_p
 
 
 @dataclass(frozen=True)
-class Motor:
-    """Motor constants the loader and the design need (N·m/A, Ω, H, V, A, rad/s)."""
+class MotorTable:
+    """The project's ``[drive.motor]`` table: motor constants the loader and the design need
+    (N·m/A, Ω, H, V, A, rad/s); the model's motor is :class:`sysid.models.Motor`."""
 
     k_t: float | None = None
     R: float | None = None
@@ -71,7 +72,7 @@ class Drive:
     motion: str = "rotary"
     model: str = "two_mass"
     gear_ratio: float = 100.0
-    motor: Motor = field(default_factory=Motor)
+    motor: MotorTable = field(default_factory=MotorTable)
     #: catalogue/CAD values used as starting values and for the design (e.g. J_m, k1, ...)
     params: Mapping[str, float] = field(default_factory=dict)
 
@@ -159,7 +160,7 @@ def _drive(table: dict, file: Path) -> Drive:
     check_keys(table, DRIVE_KEYS, where=where, file=file)
     motor_table = get_table(table, "motor", where=where, file=file)
     check_keys(motor_table, MOTOR_KEYS, where="[drive.motor]", file=file)
-    motor = Motor(**{k: get_number(motor_table, k, where="[drive.motor]", file=file,
+    motor = MotorTable(**{k: get_number(motor_table, k, where="[drive.motor]", file=file,
                                    positive=True) for k in MOTOR_KEYS})
     params_table = get_table(table, "params", where=where, file=file)
     params = {k: get_number(params_table, k, where="[drive.params]", file=file)

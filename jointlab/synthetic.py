@@ -46,7 +46,7 @@ CURRENT_NOISE = 0.01
 
 
 @dataclass(frozen=True)
-class Record:
+class BundledLog:
     """One bundled log: file name, what it is for, and how it is made."""
 
     name: str
@@ -163,22 +163,22 @@ def _cascade(rng):
                    "lever": lever.to_dict()}
 
 
-RECORDS: tuple[Record, ...] = (
-    Record("friction_steps.csv.gz", "friction identification (Section 5.2.2, Fig. 5.6)",
+RECORDS: tuple[BundledLog, ...] = (
+    BundledLog("friction_steps.csv.gz", "friction identification (Section 5.2.2, Fig. 5.6)",
            _friction_steps),
-    Record("gearbox_clamp.csv.gz", "gearbox torsional stiffness (Section 5.2.1, Table 5.5)",
+    BundledLog("gearbox_clamp.csv.gz", "gearbox torsional stiffness (Section 5.2.1, Table 5.5)",
            _gearbox_clamp),
-    Record("elastomer_low.csv.gz", "ECM hysteresis, low frequency (Section 5.1.2, Fig. 5.3a)",
+    BundledLog("elastomer_low.csv.gz", "ECM hysteresis, low frequency (Section 5.1.2, Fig. 5.3a)",
            _elastomer(0.2, 10)),
-    Record("elastomer_high.csv.gz", "ECM hysteresis, high frequency (Fig. 5.3b)",
+    BundledLog("elastomer_high.csv.gz", "ECM hysteresis, high frequency (Fig. 5.3b)",
            _elastomer(2.0, 10)),
-    Record("graybox_estimation.csv.gz", "gray-box estimation (Section 5.2.3)",
+    BundledLog("graybox_estimation.csv.gz", "gray-box estimation (Section 5.2.3)",
            _graybox("square", 20.0)),
-    Record("graybox_validation_1.csv.gz", "gray-box validation data 1 (Fig. 5.7a)",
+    BundledLog("graybox_validation_1.csv.gz", "gray-box validation data 1 (Fig. 5.7a)",
            _graybox("sines", 15.0)),
-    Record("graybox_validation_2.csv.gz", "gray-box validation data 2 (Fig. 5.7b)",
+    BundledLog("graybox_validation_2.csv.gz", "gray-box validation data 2 (Fig. 5.7b)",
            _graybox("chirp", 15.0)),
-    Record("cascade_pd.csv.gz", "closed-loop cascade with PD position control (Fig. 5.16)",
+    BundledLog("cascade_pd.csv.gz", "closed-loop cascade with PD position control (Fig. 5.16)",
            _cascade),
 )
 

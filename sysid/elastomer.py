@@ -338,14 +338,14 @@ def ecm_discretisation_check(ecm: ECM, *, dt: float, band_rad_s: tuple[float, fl
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class _Record:
+class _PreparedLog:
     u: np.ndarray
     y: np.ndarray
     dt: float
     source: str
 
 
-def _record(log: Log) -> _Record:
+def _record(log: Log) -> _PreparedLog:
     if not isinstance(log, Log):
         raise DataError(f"ElastomerFit needs Log objects, got {type(log).__name__}")
     if not log.has("tau_l"):
@@ -357,7 +357,7 @@ def _record(log: Log) -> _Record:
     if np.ptp(u) == 0.0:
         raise DataError(f"{log.source}: the torsion never changes; the ECM needs a record that "
                         "twists the coupling")
-    return _Record(u=np.array(u), y=np.array(y), dt=dt, source=log.source)
+    return _PreparedLog(u=np.array(u), y=np.array(y), dt=dt, source=log.source)
 
 
 class ElastomerFit(Estimator):

@@ -111,7 +111,7 @@ MIN_SAMPLES = 100
 
 
 @dataclass(frozen=True)
-class _Record:
+class _PreparedLog:
     tau: np.ndarray
     y: dict
     dt: float
@@ -129,7 +129,7 @@ class _Sim:
     y: dict  # simulated outputs
 
 
-def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) -> _Record:
+def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) -> _PreparedLog:
     if not isinstance(log, Log):
         raise DataError(f"GrayboxFit needs Log objects, got {type(log).__name__}")
     for name in ("tau_m",) + tuple(outputs):
@@ -155,7 +155,7 @@ def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) 
     else:
         m = max(2, int(round(window_s / dt)))
         windows = (np.arange(t.size) // m) * m
-    return _Record(tau=tau, y={o: np.array(log[o]) for o in outputs}, dt=dt,
+    return _PreparedLog(tau=tau, y={o: np.array(log[o]) for o in outputs}, dt=dt,
                    source=log.source, x0=x0, windows=windows, omega=np.array(om))
 
 
@@ -230,7 +230,7 @@ class GrayboxFit(Estimator):
         return lam0, tuple(outs), self.drive or DriveModel.thesis()
 
     # ------------------------------------------------------------------ simulation
-    def _evaluate(self, lam: np.ndarray, records: Sequence[_Record], base: DriveModel,
+    def _evaluate(self, lam: np.ndarray, records: Sequence[_PreparedLog], base: DriveModel,
                   guesses: Sequence[np.ndarray | None] | None = None) -> list[_Sim]:
         """Simulate every record at λ. ``guesses``: friction per record divided by F_vs (the
         stick-slip pattern of a nearby λ; None: start from the sign of the measured speed)."""
@@ -246,7 +246,7 @@ class GrayboxFit(Estimator):
             out.append(_Sim(sim=sim, x=x, f=f, y=self._outputs_of(sim, x, rec)))
         return out
 
-    def _outputs_of(self, sim: TwoMassSimulator, x: np.ndarray, rec: _Record) -> dict:
+    def _outputs_of(self, sim: TwoMassSimulator, x: np.ndarray, rec: _PreparedLog) -> dict:
         st = sim.states
         th = x[:, st.index("theta_m")]
         if self.speed_output == "backward_difference":
@@ -264,7 +264,7 @@ class GrayboxFit(Estimator):
     def _windowed(y: np.ndarray, windows: np.ndarray) -> np.ndarray:
         return y - y[..., windows]
 
-    def _residuals(self, sims: Sequence[_Sim], records: Sequence[_Record], outs, weights
+    def _residuals(self, sims: Sequence[_Sim], records: Sequence[_PreparedLog], outs, weights
                    ) -> np.ndarray:
         """Weighted output errors: per record, per output, every sample (the cost's order)."""
         parts = []
@@ -278,7 +278,7 @@ class GrayboxFit(Estimator):
                 parts.append(weights[o] * e)
         return np.concatenate(parts)
 
-    def _jacobian(self, sims: Sequence[_Sim], records: Sequence[_Record], outs, weights,
+    def _jacobian(self, sims: Sequence[_Sim], records: Sequence[_PreparedLog], outs, weights,
                   params: Sequence[int]) -> np.ndarray:
         """∂residuals/∂ln λ_params from the exact forward sensitivities (one linear pass per
         record, :meth:`TwoMassSimulator.sensitivities`)."""
@@ -553,7 +553,7 @@ class GrayboxFit(Estimator):
         return self
 
     @staticmethod
-    def _reweight(J: np.ndarray, records: Sequence[_Record], outs: Sequence[str], old: Mapping,
+    def _reweight(J: np.ndarray, records: Sequence[_PreparedLog], outs: Sequence[str], old: Mapping,
                   new: Mapping) -> np.ndarray:
         """A Jacobian of :meth:`_jacobian` computed with the weights ``old``, for ``new`` (its
         rows of output o scale with the weight of o)."""
@@ -561,7 +561,7 @@ class GrayboxFit(Estimator):
                                 for rec in records for o in outs])
         return J * scale[:, None]
 
-    def _clusters(self, records: Sequence[_Record], outs: Sequence[str]) -> list[np.ndarray]:
+    def _clusters(self, records: Sequence[_PreparedLog], outs: Sequence[str]) -> list[np.ndarray]:
         """Row indices (all outputs) of each block of ``position_window_s`` (1 s when the
         positions are not windowed) of every record, in the residual order."""
         out, offset = [], 0
@@ -574,14 +574,14 @@ class GrayboxFit(Estimator):
             offset += n * len(outs)
         return out
 
-    def _lags(self, records: Sequence[_Record]) -> int | None:
+    def _lags(self, records: Sequence[_PreparedLog]) -> int | None:
         if self.hac_lags is not None:
             return int(self.hac_lags)
         if self.position_window_s is None:
             return None
         return max(int(round(self.position_window_s / rec.dt)) for rec in records)
 
-    def cost(self, lam: Sequence[float], records: Sequence[_Record] | None = None) -> float:
+    def cost(self, lam: Sequence[float], records: Sequence[_PreparedLog] | None = None) -> float:
         """The fitted criterion ``V(λ)`` (mean squared weighted, windowed output error with the
         final weights ``weights_``) at any λ: the common yardstick of :mod:`bench.identify`."""
         check_is_fitted(self, "result_")
