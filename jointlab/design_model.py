@@ -27,7 +27,7 @@ from sysid.identified import ExperimentResult, IdentifiedArtifact
 from sysid.models import ECM, DriveModel, LinearGearbox, Motor
 
 __all__ = ["FRICTION_MODELS", "drive_model_for_design", "design_linearisation",
-           "friction_model", "OPERATING_POINT_REASON"]
+           "OPERATING_POINT_REASON"]
 
 _ECM_KEYS = ("k1", "k2", "k3", "d1", "d2")
 _DRIVE_KEYS = ("J_m", "J_g", "J_l", "d_l")
@@ -40,12 +40,6 @@ OPERATING_POINT_REASON = (
     "the motor-speed step the speed loop is designed and verified at ([design.speed]."
     "speed_step_rad_s; Section 5.3.1, Fig. 5.12: 30 rad/s), the speed at which the "
     "feed-forward S_v,ff has to cancel the friction")
-
-
-def friction_model(name: str, params: dict[str, float]):
-    """The sysid friction model ``name`` (identified.json's model name) with ``params`` (those
-    the model has; an identified ``inertia`` or ``offset`` of an IDIM fit is not friction)."""
-    return friction_from_params(name, params)
 
 
 def _selected(exp: ExperimentResult) -> tuple[str, dict[str, float]]:
@@ -109,7 +103,7 @@ def drive_model_for_design(project, identified: IdentifiedArtifact | None
     sources.update(fsources)
     model = DriveModel(
         N=values["N"], J_m=values["J_m"], J_g=values["J_g"], J_l=values["J_l"],
-        d_l=values["d_l"], friction=friction_model(friction_name, fparams),
+        d_l=values["d_l"], friction=friction_from_params(friction_name, fparams),
         ecm=ECM(**{k: values[k] for k in _ECM_KEYS}),
         gearbox=LinearGearbox(k_fs=values["k_fs"]), motor=Motor(**motor_kw),
         model=project.drive.model)

@@ -149,10 +149,9 @@ def design(project: Project, *, out: Path, identified: str | Path | None = None,
     if identified is None and (out / "identified.json").is_file():
         identified = out / "identified.json"
     ident = _read_identified(identified, project)
-    shown = named if named is not None and identified else identified
     with numerical_failures("the design of the loops"):
         result = design_steps.design(project, identified=ident, progress=progress,
-                                     identified_from=str(shown) if shown else None)
+                                     identified_from=_identified_from(identified, named))
     return write_json(out / "design.json", result)
 
 
@@ -171,8 +170,15 @@ def check(project: Project, *, identified: str | Path | None = None,
     with numerical_failures("the check of the loops"):
         return design_steps.check(project, identified=ident, design=des, json_path=json_path,
                                   junit=junit, progress=progress, robust=robust,
-                                  identified_from=str(named if named is not None else
-                                                      identified) if identified else None)
+                                  identified_from=_identified_from(identified, named))
+
+
+def _identified_from(identified: str | Path | None, named: str | Path | None) -> str | None:
+    """How design.json/checks.json name the identified.json read: ``named`` when given (the
+    place a staged copy ends up), else its own path; None when none was read."""
+    if not identified:
+        return None
+    return str(named if named is not None else identified)
 
 
 def numerical_failures(what: str):

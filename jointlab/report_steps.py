@@ -34,8 +34,7 @@ def read_json_artifacts(out: Path) -> dict[str, dict]:
 
 
 def read_artifacts(out: Path) -> dict:
-    """The artifacts present in ``out``, each read once into its typed object (name → object;
-    those whose type is not connected yet stay parsed JSON)."""
+    """The artifacts present in ``out``, each read once into its typed object (name → object)."""
     raw = read_json_artifacts(out)
     try:
         return typed(raw)

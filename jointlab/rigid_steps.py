@@ -14,6 +14,7 @@ May import: :mod:`design.drive.artifacts`, :mod:`design.drive.rigid`, :mod:`join
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -33,7 +34,7 @@ def _value(params: dict[str, float], name: str) -> float | None:
     """The selected fit's value ``name`` (None when the model has no such parameter or it was
     not estimated)."""
     v = params.get(name)
-    return None if v is None or v != v else float(v)
+    return None if v is None or math.isnan(v) else float(v)
 
 
 def _directional(params: dict, name: str) -> float | None:

@@ -24,8 +24,8 @@ from sysid.run_artifacts import ProvenanceArtifact, StagePlan
 
 __all__ = ["ARTIFACTS", "TYPES", "typed"]
 
-#: artifact name (the file is ``<name>.json``) -> its type; None: read as the JSON dict.
-TYPES: dict[str, type | None] = {
+#: artifact name (the file is ``<name>.json``) -> its type
+TYPES: dict[str, type] = {
     "provenance": ProvenanceArtifact,
     "identified": IdentifiedArtifact,
     "design": DesignArtifact,
@@ -45,7 +45,7 @@ def typed(artifacts: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, value in artifacts.items():
         cls = TYPES[name]
-        if cls is None or value is None or isinstance(value, cls):  # dispatch: JSON or object
+        if value is None or isinstance(value, cls):  # dispatch: JSON or already the object
             out[name] = value
         else:
             try:

@@ -12,7 +12,8 @@ viscous term of a plant that keeps the friction (``PlantOptions.friction_compens
 Thesis: S. Annunziata, "Bio-inspired control concepts for elastic rotatory joint drives", PhD
 thesis, Bielefeld University, 2013 (eq. 5.9, Section 5.3.1, Fig. 5.12).
 
-May import: the standard library, numpy, :mod:`sysid` (models, serial). Nothing else.
+May import: the standard library, numpy, :mod:`sysid.serial`. Nothing else (the friction
+models are duck-typed: ``kind``, ``torque``, ``slope``, ``to_dict``).
 """
 
 from __future__ import annotations
