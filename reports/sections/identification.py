@@ -73,6 +73,11 @@ def experiment_blocks(name: str, experiment, b: Builder) -> list[dict]:
     return out
 
 
+def _panel(i: int) -> str:
+    """The thesis's panel letter of the i-th record of a two-panel figure (Figs. 5.3, 5.7)."""
+    return "(a)" if i == 0 else "(b)" if i == 1 else ""
+
+
 def _no_figures(experiment, b: Builder) -> list[dict]:
     return []
 
@@ -93,8 +98,7 @@ def _elastomer_figures(experiment, b: Builder) -> list[dict]:
     out = []
     figs = []
     for i, loop in enumerate(experiment.loops):
-        sub = "(a)" if i == 0 else "(b)" if i == 1 else ""
-        figs.append(b.figure(fig.draw_hysteresis, loop, figure=f"Fig. 5.3{sub}",
+        figs.append(b.figure(fig.draw_hysteresis, loop, figure=f"Fig. 5.3{_panel(i)}",
                              size=(4.6, 3.4),
                              caption="ECM hysteresis loop, measured (grey) and ECM model "
                                      f"(black dashed): {loop.file}"))
@@ -118,10 +122,9 @@ def _graybox_figures(experiment, b: Builder) -> list[dict]:
     for i, run in enumerate(experiment.validation):
         if not run.signals:
             continue
-        sub = "(a)" if i == 0 else "(b)" if i == 1 else ""
         n = len(run.signals)
         out.append(b.figure(fig.draw_validation, run, nrows=n, sharex=True,
-                            size=(6.4, 1.9 * n + 0.6), figure=f"Fig. 5.7{sub}",
+                            size=(6.4, 1.9 * n + 0.6), figure=f"Fig. 5.7{_panel(i)}",
                             caption=f"Gray-box validation on {run.file}: measured (grey) and "
                                     "simulated (black dashed)"))
     if not out:
