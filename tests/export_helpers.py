@@ -42,3 +42,40 @@ def build(spec: FirmwareSpec, folder: Path, scaling=None) -> tuple[Path, ccode.G
 
 def controller(lib: Path, spec: FirmwareSpec, scaling=None) -> CController:
     return CController(lib, spec, scaling)
+
+
+def resonance_text() -> str:
+    """Another drive: a stiffer elastomer (ECM k1..d2), a heavier output, more friction, a
+    lower winding resistance; no gains written (the check verifies, and the export writes, the
+    designed ones); a 300 Hz notch on the speed loop and a 100 Hz 2nd-order low-pass on the
+    torque loop. Its check passes."""
+    t = project_text("stiff-joint-fw")
+    t = t.replace("J_l = 4.3e-6", "J_l = 6.0e-6\nk1 = 260.0\nk2 = 45.0\nk3 = 140.0\n"
+                  "d1 = 110.0\nd2 = 650.0\nF_vd = 0.0002\nF_vs = 0.005")
+    t = t.replace("R = 0.69 ", "R = 0.6 ")
+    t = t.replace("gains = { k = 0.00312, i = 0.312 }   # Table 5.8",
+                  'filters = [{ type = "notch", f_hz = 300, depth_db = 20, width_hz = 60 }]')
+    return t.replace("gains = { k = 10, i = 300 }          # Table 5.8",
+                     'filters = [{ type = "lowpass", f_hz = 100, order = 2 }]')
+
+
+def closed_loops(project, spec: FirmwareSpec, lib: Path, folder: Path, scaling=None) -> dict:
+    """name -> :class:`StepComparison` of every comparison the export makes
+    (:func:`design.firmware_c.closedloop.comparisons`) for ``project`` and its compiled
+    ``lib``; the check's-model variant is compiled into ``folder``."""
+    from design.firmware_c.closedloop import comparisons
+    from jointlab.design_model import drive_model_for_design
+    from jointlab.design_steps import loop_specs
+
+    model, _ = drive_model_for_design(project, None)
+    s, t, p = loop_specs(project)
+    return {c.name: c for c in comparisons(lib, spec, scaling, model, speed_spec=s,
+                                           torque_spec=t, position_spec=p, workdir=folder)}
+
+
+#: the names of the closed-loop comparisons (design.firmware_c.closedloop.comparisons)
+TWIN = {loop: f"{loop} step, closed around the twin" for loop in ("speed", "torque", "position")}
+VERIFIED = {"speed": "speed step, C in the check's model against the verified loop",
+            "torque": "torque step, C cascade in the check's model against the verified loop",
+            "position": "position step, C cascade in the check's model against the verified "
+                        "loop"}

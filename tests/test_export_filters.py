@@ -12,19 +12,22 @@ import shutil
 
 import numpy as np
 import pytest
-from export_helpers import build, controller, project_text, write_project
+from export_helpers import (
+    TWIN,
+    VERIFIED,
+    build,
+    closed_loops,
+    controller,
+    resonance_text,
+    write_project,
+)
 
 from design.firmware_c import ccode
 from design.firmware_c.closedloop import (
     FLOAT32_BOUND,
-    TWIN_VS_VERIFIED,
     input_cases,
     relative_error,
     step_specs,
-    twin_speed_step,
-    twin_torque_step,
-    verified_speed_step,
-    verified_torque_step,
 )
 from design.firmware_c.reference import SpeedReference
 from design.firmware_c.scaling import scaling_for
@@ -39,21 +42,6 @@ from sysid.firmware import Cascade, CascadeFirmware
 from sysid.friction_models import CoulombViscousFriction
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-
-
-def resonance_text() -> str:
-    """Another drive: a stiffer elastomer (ECM k1..d2), a heavier output, more friction, a
-    lower winding resistance; no gains written (the check verifies, and the export writes, the
-    designed ones); a 300 Hz notch on the speed loop and a 100 Hz 2nd-order low-pass on the
-    torque loop. Its check passes."""
-    t = project_text("stiff-joint-fw")
-    t = t.replace("J_l = 4.3e-6", "J_l = 6.0e-6\nk1 = 260.0\nk2 = 45.0\nk3 = 140.0\n"
-                  "d1 = 110.0\nd2 = 650.0\nF_vd = 0.0002\nF_vs = 0.005")
-    t = t.replace("R = 0.69 ", "R = 0.6 ")
-    t = t.replace("gains = { k = 0.00312, i = 0.312 }   # Table 5.8",
-                  'filters = [{ type = "notch", f_hz = 300, depth_db = 20, width_hz = 60 }]')
-    return t.replace("gains = { k = 10, i = 300 }          # Table 5.8",
-                     'filters = [{ type = "lowpass", f_hz = 100, order = 2 }]')
 
 
 @pytest.fixture(scope="module")
@@ -141,38 +129,37 @@ def test_fixed_point_with_filters_is_refused(setup):
         scaling_for(spec, model)
 
 
-def test_closed_loop_with_the_twin_passes_the_specs(setup):
-    """The C speed loop with its notch closed around this drive's twin: its step is within
-    TWIN_VS_VERIFIED of the verified discrete loop with the notch, and meets the specs."""
+@pytest.fixture(scope="module")
+def loops(setup, tmp_path_factory):
     project, spec, lib, _, _ = setup
-    model, _ = drive_model_for_design(project, None)
-    sspec, _, _ = loop_specs(project)
-    step = sspec.speed_step_rad_s
-    t, w_c = twin_speed_step(model, controller(lib, spec).speed, spec=spec, omega_step=step,
-                             duration=2 * sspec.settling_time_max_s)
-    w_v = step * verified_speed_step(model, spec, sspec, t.size)
-    assert relative_error(w_c, w_v)[1] <= TWIN_VS_VERIFIED
-    overshoot, settling = step_specs(t, w_c, step)
-    assert overshoot <= sspec.overshoot_max and settling <= sspec.settling_time_max_s
+    return closed_loops(project, spec, lib, tmp_path_factory.mktemp("cm"))
 
 
-def test_cascade_with_the_twin_and_what_the_verified_loop_leaves_out(setup):
-    """The C torque loop (with its low-pass) over the C speed loop (with its notch) in this
-    drive's clamped twin: within TWIN_VS_VERIFIED of the verified torque loop with both
-    filters and within the overshoot spec. Its 5 % settling time is *later* than the verified
-    loop's (0.72 s against 0.57 s, over this project's 0.7 s): at the clamped output the motor
+def test_closed_loops_with_the_filters_like_for_like(loops):
+    """The C with its notch and low-pass closed around this drive's twin equals the Python
+    reference in the same twin (speed, clamped torque, free position steps), and in the
+    check's model the verified loops with both filters, to 1e-5; the specs pass there."""
+    for loop in ("speed", "torque", "position"):
+        for c in (loops[TWIN[loop]], loops[VERIFIED[loop]]):
+            assert c.passed and c.relative_error <= FLOAT32_BOUND, (c.name, c.relative_error)
+
+
+def test_the_twin_s_coulomb_friction_is_not_the_c_s(setup, loops):
+    """Item 4 of the export's follow-up: this drive's clamped torque step settled in 0.72 s in
+    the twin (spec 0.7 s) against the verified loop's 0.57 s. The Python reference in the same
+    twin settles alike (0.716 s, the C within 2e-7 of it): at the clamped output the motor
     comes to rest, where the feed-forward (0 at omega_hat = 0) no longer cancels the Coulomb
-    friction the friction-compensated design model leaves out, and the torque PI's integral
-    has to take it over (docs/firmware.md, "Limits")."""
-    project, spec, lib, _, _ = setup
-    model, _ = drive_model_for_design(project, None)
-    sspec, tspec, _ = loop_specs(project)
-    c = controller(lib, spec)
-    t, th_c = twin_torque_step(model, c.speed, lambda a, b: (c.torque(a, b), c.tau_hat()),
-                               spec=spec, tau_step=1.0, duration=2 * tspec.settling_time_max_s)
-    th_v = verified_torque_step(model, spec, sspec, tspec, t.size)
-    assert relative_error(th_c, th_v)[1] <= TWIN_VS_VERIFIED
-    ov_c, ts_c = step_specs(t, th_c, 1.0)
-    ov_v, ts_v = step_specs(t, th_v, 1.0)
-    assert ov_c <= tspec.overshoot_max and ov_c == pytest.approx(ov_v, abs=0.01)
-    assert ts_v <= tspec.settling_time_max_s < ts_c
+    friction (F_vs = 0.005 N m) the check's friction-compensated model leaves out. So it is the
+    twin's friction, not the C; the closed-loop verdict is judged on the check's model, where
+    the C's step is the verified loop's (0.572 s) -- like for like."""
+    project, spec, _, _, _ = setup
+    _, tspec, _ = loop_specs(project)
+    twin, checked = loops[TWIN["torque"]], loops[VERIFIED["torque"]]
+    t = np.asarray(twin.t)
+    _, ts_c = step_specs(t, twin.c, 1.0)
+    _, ts_py = step_specs(t, twin.reference, 1.0)
+    assert ts_c == ts_py == pytest.approx(0.716, abs=0.004)
+    assert ts_c > tspec.settling_time_max_s
+    _, ts_v = step_specs(np.asarray(checked.t), checked.reference, 1.0)
+    assert checked.settling_time_s == ts_v == pytest.approx(0.572, abs=0.004)
+    assert checked.passed

@@ -1,8 +1,8 @@
 """issue 24: the fixed-point exports (q31, q15). Every signal's binary point holds its range
 (chosen from the limits, the twin's worst-case steps and the ECM's l1 norms), no store
 overflows on any case, and C equals the double reference within the error bound derived from
-the scaling (docs/firmware.md, "Fixed point"); q31 in closed loop with the twin still matches
-the verified speed step."""
+the scaling (docs/firmware.md, "Fixed point"); in closed loop the C equals the Python reference
+in the twin and, in the check's model, the verified loops."""
 
 from __future__ import annotations
 
@@ -10,25 +10,15 @@ import shutil
 
 import numpy as np
 import pytest
-from export_helpers import build, controller, write_project
+from export_helpers import TWIN, VERIFIED, build, closed_loops, controller, write_project
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from design.firmware_c.closedloop import (
-    TWIN_VS_VERIFIED,
-    input_cases,
-    relative_error,
-    step_specs,
-    twin_speed_step,
-    twin_torque_step,
-    verified_speed_step,
-    verified_torque_step,
-)
+from design.firmware_c.closedloop import closed_loop_bound, input_cases
 from design.firmware_c.scaling import WORD_BITS, error_bound, frac_bits, scaling_for
 from design.firmware_c.sil import run_position, run_speed, run_torque
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
-from jointlab.design_steps import loop_specs
 from jointlab.export_steps import firmware_spec
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -95,35 +85,26 @@ def test_q31_bound_is_tight_enough_to_mean_something(setup):
     assert error_bound(scaling, "position", n=600, spec=spec) < 1e-5 * spec.tau_des_max
 
 
-def test_closed_loop_with_the_twin(setup):
-    """The fixed-point speed controller closed around the twin: its step stays within
-    TWIN_VS_VERIFIED of the verified discrete loop's and meets the speed specs."""
-    project, spec, scaling, lib, _, model = setup
-    sspec, _, _ = loop_specs(project)
-    step = sspec.speed_step_rad_s
-    t, w_c = twin_speed_step(model, controller(lib, spec, scaling).speed, spec=spec,
-                             omega_step=step, duration=2 * sspec.settling_time_max_s)
-    w_v = step * verified_speed_step(model, spec, sspec, t.size)
-    assert relative_error(w_c, w_v)[1] <= TWIN_VS_VERIFIED
-    overshoot, settling = step_specs(t, w_c, step)
-    assert overshoot <= sspec.overshoot_max and settling <= sspec.settling_time_max_s
+@pytest.fixture(scope="module")
+def loops(setup, tmp_path_factory):
+    project, spec, scaling, lib, _, _ = setup
+    return closed_loops(project, spec, lib, tmp_path_factory.mktemp("cm"), scaling)
 
 
-def test_cascade_with_the_twin(setup):
-    """The fixed-point torque and speed loops in the clamped twin: the 1 N m step of tau_hat
-    within TWIN_VS_VERIFIED of the verified discrete torque loop's, within the torque specs
-    (q31; q15's torque loop is not usable with this ECM, docs/firmware.md)."""
-    project, spec, scaling, lib, _, model = setup
-    if spec.numeric != "q31":
-        pytest.skip("q15's torque loop: see test_c_within_the_derived_bound_and_no_overflow")
-    sspec, tspec, _ = loop_specs(project)
-    c = controller(lib, spec, scaling)
-    t, th_c = twin_torque_step(model, c.speed, lambda a, b: (c.torque(a, b), c.tau_hat()),
-                               spec=spec, tau_step=1.0, duration=2 * tspec.settling_time_max_s)
-    th_v = verified_torque_step(model, spec, sspec, tspec, t.size)
-    assert relative_error(th_c, th_v)[1] <= TWIN_VS_VERIFIED
-    overshoot, settling = step_specs(t, th_c, 1.0)
-    assert overshoot <= tspec.overshoot_max and settling <= tspec.settling_time_max_s
+@pytest.mark.slow
+@pytest.mark.parametrize("loop", ["speed", "torque", "position"])
+def test_closed_loops_like_for_like(setup, loops, loop):
+    """The fixed-point controllers closed around the twin equal the Python reference in the
+    same twin, and in the check's model the verified loops, within closed_loop_bound (q31:
+    1e-5, observed below 6e-7; q15: 5e-2, observed 1.5e-2 on the torque step); the speed and
+    torque steps meet their specs there (q15's torque loop too, although its open-loop bound
+    is what it is, docs/firmware.md)."""
+    _, spec, _, _, _, _ = setup
+    bound = closed_loop_bound(spec.numeric)
+    for c in (loops[TWIN[loop]], loops[VERIFIED[loop]]):
+        assert c.passed and c.relative_error <= bound, (c.name, c.relative_error)
+    if spec.numeric == "q31":
+        assert bound == 1e-5
 
 
 def test_check_firmware_on_a_fixed_point_export(setup, tmp_path):

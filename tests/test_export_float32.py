@@ -11,18 +11,16 @@ import shutil
 import numpy as np
 import pytest
 import scipy.signal
-from export_helpers import build, controller, write_project
+from export_helpers import TWIN, VERIFIED, build, closed_loops, controller, write_project
 
 from design.drive.filters import Biquad
 from design.firmware_c.closedloop import (
     FLOAT32_BOUND,
-    TWIN_VS_VERIFIED,
+    POSITION_STEP_RAD,
+    checks_model,
     input_cases,
     relative_error,
-    step_specs,
-    twin_speed_step,
     twin_torque_step,
-    verified_speed_step,
     verified_torque_step,
 )
 from design.firmware_c.reference import PositionReference, SpeedReference, TorqueReference
@@ -141,50 +139,52 @@ def test_biquads_df2t_equal_scipy_lfilter(setup, tmp_path):
         < 1e-12
 
 
-def test_closed_loop_with_the_twin_matches_the_verified_step(setup):
-    """The C speed controller closed around the drive twin (encoders unquantised, duty
-    actuation, electrics, Coulomb friction and its feed-forward), its duty applied one tick
-    after it was computed: its 30 rad/s step equals the same loop with the Python reference
-    to 1e-5, the verified discrete loop's step to TWIN_VS_VERIFIED of the step, and meets the
-    speed loop's overshoot and settling specs."""
-    project, spec, lib, _, model = setup
-    sspec, _, _ = loop_specs(project)
-    step = sspec.speed_step_rad_s
-    dur = 2 * sspec.settling_time_max_s
-    t, w_c = twin_speed_step(model, controller(lib, spec).speed, spec=spec, omega_step=step,
-                             duration=dur)
-    _, w_py = twin_speed_step(model, SpeedReference(spec).step, spec=spec, omega_step=step,
-                              duration=dur)
-    assert relative_error(w_c, w_py)[1] <= FLOAT32_BOUND
-    w_v = step * verified_speed_step(model, spec, sspec, t.size)
-    assert relative_error(w_c, w_v)[1] <= TWIN_VS_VERIFIED
-    overshoot, settling = step_specs(t, w_c, step)
-    assert overshoot <= sspec.overshoot_max
-    assert settling <= sspec.settling_time_max_s
-    # and the verified loop's own step meets them alike (the same check)
-    ov, st = step_specs(t, w_v, step)
-    assert abs(ov - overshoot) < 0.05 and ov <= sspec.overshoot_max
+@pytest.fixture(scope="module")
+def loops(setup, tmp_path_factory):
+    project, spec, lib, _, _ = setup
+    return closed_loops(project, spec, lib, tmp_path_factory.mktemp("cm"))
 
 
-def test_cascade_with_the_twin_matches_the_verified_torque_step(setup):
-    """The C torque and speed loops closed around the clamped twin (the torque loop's design
-    case), each output applied one period of its loop later: the 1 N m step of tau_hat equals
-    the same cascade with the Python reference to 1e-5, the verified discrete torque loop's
-    step (inner loop lifted, Tustin ECM) to TWIN_VS_VERIFIED, and meets the torque specs as the
-    verified step does (Table 5.8's gains: 53 % overshoot, 0.59 s)."""
-    project, spec, lib, _, model = setup
+@pytest.mark.parametrize("loop", ["speed", "torque", "position"])
+def test_closed_around_the_twin_c_equals_the_python_reference(loops, loop):
+    """The C controllers closed around the drive twin (encoders unquantised, duty actuation,
+    electrics, Coulomb friction and the export's feed-forward), each output applied one period
+    of its loop later: the speed step, the clamped torque step and the free position step
+    equal the same loops with the Python reference to 1e-5 of the peak."""
+    c = loops[TWIN[loop]]
+    assert c.passed and c.relative_error <= FLOAT32_BOUND, c.relative_error
+    assert len(c.t) > 100
+
+
+def test_in_the_check_s_model_the_c_steps_are_the_verified_loops(setup, loops):
+    """In the check's model (friction compensated: the twin without motor friction, the C
+    without feed-forward) the C's speed, torque and position steps equal the verified discrete
+    loops' to 1e-5 and meet the specs as check reports them: Table 5.8's gains give the torque
+    step's 53 % overshoot and 0.59 s; the position PD of Section 5.4.1 (k_p = 10, d_p = 0.1)
+    overshoots by 80 % and its spec is the cascade's stability."""
+    project, spec, _, _, model = setup
     sspec, tspec, _ = loop_specs(project)
-    dur = 2 * tspec.settling_time_max_s
-    c = controller(lib, spec)
-    t, th_c = twin_torque_step(model, c.speed, lambda a, b: (c.torque(a, b), c.tau_hat()),
-                               spec=spec, tau_step=1.0, duration=dur)
-    sr, tr = SpeedReference(spec), TorqueReference(spec)
-    _, th_p = twin_torque_step(model, sr.step, lambda a, b: (tr.step(a, b), tr.tau_hat),
-                               spec=spec, tau_step=1.0, duration=dur)
-    assert relative_error(th_c, th_p)[1] <= FLOAT32_BOUND
-    th_v = verified_torque_step(model, spec, sspec, tspec, t.size)
-    assert relative_error(th_c, th_v)[1] <= TWIN_VS_VERIFIED
-    ov_c, ts_c = step_specs(t, th_c, 1.0)
-    ov_v, ts_v = step_specs(t, th_v, 1.0)
-    assert ov_c <= tspec.overshoot_max and ts_c <= tspec.settling_time_max_s
-    assert ov_c == pytest.approx(ov_v, abs=0.02) and ts_c == pytest.approx(ts_v, abs=0.02)
+    for loop in ("speed", "torque", "position"):
+        c = loops[VERIFIED[loop]]
+        assert c.passed and c.relative_error <= FLOAT32_BOUND, (loop, c.relative_error)
+    sp, tq = loops[VERIFIED["speed"]], loops[VERIFIED["torque"]]
+    assert sp.overshoot <= sspec.overshoot_max and sp.settling_time_s <= sspec.settling_time_max_s
+    assert tq.overshoot == pytest.approx(0.534, abs=0.002)
+    assert tq.settling_time_s == pytest.approx(0.588, abs=0.005)
+    assert tq.settling_time_s <= tspec.settling_time_max_s
+    pos = loops[VERIFIED["position"]]
+    assert max(pos.c) / POSITION_STEP_RAD - 1 == pytest.approx(0.80, abs=0.01)
+
+
+def test_the_check_s_model_twin_is_the_verified_loop(setup):
+    """The like-for-like basis: the Python reference closed around the twin of the check's
+    model (checks_model) is the verified discrete torque loop (python-control's step of
+    torque_loops) to 1e-9 -- two implementations, the twin's exact ZOH simulation and the
+    lifted state space."""
+    project, spec, _, _, model = setup
+    sspec, tspec, _ = loop_specs(project)
+    m0, spec0 = checks_model(model, spec)
+    sr, tr = SpeedReference(spec0), TorqueReference(spec0)
+    t, th = twin_torque_step(m0, sr.step, lambda a, b: (tr.step(a, b), tr.tau_hat), spec=spec0,
+                             tau_step=1.0, duration=1.0)
+    assert relative_error(th, verified_torque_step(model, spec, sspec, tspec, t.size))[1] < 1e-9

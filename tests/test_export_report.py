@@ -33,9 +33,10 @@ def export(tmp_path_factory):
     model, _ = drive_model_for_design(project, None)
     scaling = scaling_for(spec, model)
     lib, _ = build(spec, folder / "c", scaling=scaling)
-    sspec, tspec, _ = loop_specs(project)
+    sspec, tspec, pspec = loop_specs(project)
     sil = closedloop.comparisons(lib, spec, scaling, model, speed_spec=sspec,
-                                 torque_spec=tspec)
+                                 torque_spec=tspec, position_spec=pspec,
+                                 workdir=folder / "cm")
     art = ExportArtifact(project=project.name, digest=digest(spec), numeric="q31",
                          checks_passed=True, checks_verdict="PASS: all 23 specs passed",
                          spec=spec, scaling=scaling, files={"jointlab_ctrl.h": "sha256:0"},
@@ -60,9 +61,10 @@ def test_firmware_section_is_drawn_from_export_json(export):
                          workers=1)
     sec = html[html.index('id="firmware"'):]
     for text in (art.digest, "q31", "Fixed-point scaling (q31)", "JL_SPEED_K",
-                 "speed step, C in the twin against the verified loop", "omega_hat"):
+                 "speed step, C in the check", "position step, C cascade in the check",
+                 "position step, closed around the twin", "omega_hat", "theta_l"):
         assert text in sec, text
-    assert sec.count("<svg") >= 3 and "could not be drawn" not in html
+    assert sec.count("<svg") >= 4 and "could not be drawn" not in html
 
 
 def test_without_an_export_the_section_says_how(export):

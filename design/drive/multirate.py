@@ -69,6 +69,23 @@ class SampledCascade:
     monodromy: np.ndarray
     period_s: float
     eigenvalues: np.ndarray
+    #: per base tick of the hyper-period: the map of the whole state, the column by which a
+    #: position reference theta_ref enters (zeros without an outer loop), and the row of the
+    #: sampled load angle theta_l (free load; zeros otherwise) -- for :meth:`position_step`
+    ticks: tuple[np.ndarray, ...] = ()
+    reference: tuple[np.ndarray, ...] = ()
+    theta_l_row: np.ndarray | None = None
+
+    def position_step(self, n: int, theta_ref: float = 1.0) -> np.ndarray:
+        """The sampled load angle at the first ``n`` base ticks after a step of the position
+        reference at tick 0, from rest (the same tick maps as the monodromy)."""
+        x = np.zeros(self.monodromy.shape[0])
+        y = np.empty(n)
+        for k in range(n):
+            y[k] = float(self.theta_l_row @ x)
+            j = k % len(self.ticks)
+            x = self.ticks[j] @ x + self.reference[j] * theta_ref
+        return y
 
     @property
     def spectral_radius(self) -> float:
@@ -129,6 +146,11 @@ def sampled_cascade(model: DriveModel, speed: PIGains, torque: PIGains, outer: P
         Ap, Bp, Cp, Dp = _law_with_delay(np.zeros((1, 1)), np.ones((1, 1)), np.array([[g]]),
                                          np.array([[-(outer.k_p + g)]]), position_delay,
                                          position_dt)
+        # the reference input of the same law, k_p theta_ref (eq. 5.12: not differentiated)
+        _, Bp2, _, Dp2 = _law_with_delay(np.zeros((1, 1)), np.array([[1.0, 0.0]]),
+                                         np.array([[g]]),
+                                         np.array([[-(outer.k_p + g), outer.k_p]]),
+                                         position_delay, position_dt)
     else:
         Ap = Bp = Cp = Dp = np.zeros((0, 0))
     # state blocks: speed loop s, ECM e, torque law f, held omega_ref uw, position law p,
@@ -174,13 +196,22 @@ def sampled_cascade(model: DriveModel, speed: PIGains, torque: PIGains, outer: P
         Mp[P, P] += Ap
         Mp[UT, :] = Dp @ th_l
         Mp[UT, P] += Cp
+    Rp = np.zeros(N)
+    if outer is not None:
+        Rp[P] = Bp2[:, 1]
+        Rp[UT] = Dp2[:, 1]
     Phi = np.eye(N)
+    ticks, refs = [], []
     for k in range(H):
-        M = Ms
+        M, R = Ms, np.zeros(N)
         if k % n_t == 0:
             M = M @ Mt
         if outer is not None and k % n_p == 0:
-            M = M @ Mp
+            M, R = M @ Mp, M @ Rp
         Phi = M @ Phi
+        ticks.append(M)
+        refs.append(R)
     return SampledCascade(monodromy=Phi, period_s=H * speed_dt,
-                          eigenvalues=np.linalg.eigvals(Phi))
+                          eigenvalues=np.linalg.eigvals(Phi), ticks=tuple(ticks),
+                          reference=tuple(refs),
+                          theta_l_row=rows(2) if load == "free" else np.zeros(N))

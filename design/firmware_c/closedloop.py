@@ -1,18 +1,27 @@
 """The proof of equality: the exported C against the Python reference and the verified loop.
 
-* :func:`input_cases` — the deterministic input sequences each loop's ``step`` is driven
-  with: a step, a multisine (a sum of sines at logarithmically spaced frequencies with
-  Schroeder phases), a saturation-hitting case and a wind-up case (the output held in its limit
-  for a long stretch, then released);
-* :func:`twin_speed_step` — a controller closed around the drive twin
-  (:mod:`sysid.simulate`'s plant with friction, electrics and encoders) with the verified
-  timing: computed from the samples at tick ``k``, applied over tick ``k + delay``;
-* :func:`twin_torque_step` — the torque and speed controllers closed around the clamped twin,
-  each output applied one period of its own loop later;
-* :func:`verified_speed_step`, :func:`verified_torque_step` — the steps of the verified
-  discrete loops (:func:`design.drive.loops.speed_loops`, :func:`design.drive.loops.
-  torque_loops`: the loops the check's verdicts are about);
-* :func:`comparisons` — all of them as :class:`design.firmware_c.artifact.StepComparison`.
+Two comparisons per closed loop, each like for like (docs/firmware.md, "Proof of equality"):
+
+* **the C against the Python reference in the same twin**: both closed around the drive twin
+  (:mod:`sysid.simulate`'s plant with friction, electrics and encoders, the export's own
+  feed-forward): sample by sample within the numeric type's bound. What the twin shows beyond
+  the check's model (the Coulomb friction at rest) both show alike;
+* **the C in the check's model against the verified loop**: the check judges the loops with the
+  motor friction compensated by the feed-forward (``PlantOptions.friction_compensated``,
+  docs/design.md), i.e. a plant without motor friction and a controller without it; so the
+  twin of the check's model (:func:`checks_model`) is the twin with its motor friction removed
+  and the export with its feed-forward constants zero (:func:`checks_model_library`: the same
+  generator, the four ``JL_FF_*`` constants 0). Its step equals the verified discrete loop's
+  (:func:`design.drive.loops.speed_loops`, :func:`design.drive.loops.torque_loops`,
+  :func:`design.drive.multirate.sampled_cascade`) within the numeric type's bound, and the
+  loop's specs are judged on it.
+
+Helpers: :func:`input_cases` (the open-loop sequences: a step, a multisine with Schroeder
+phases, a saturation-hitting case and a wind-up case per loop), :func:`twin_speed_step`,
+:func:`twin_torque_step`, :func:`twin_position_step` (the controllers closed around a twin with
+the verified timing: each output applied one period of its own loop later),
+:func:`verified_speed_step`, :func:`verified_torque_step`, :func:`verified_position_step`, and
+:func:`comparisons` (all of them as :class:`design.firmware_c.artifact.StepComparison`).
 
 May import numpy, python-control, :mod:`design.drive`, :mod:`design.firmware_c` and
 :mod:`sysid`.
@@ -20,6 +29,7 @@ May import numpy, python-control, :mod:`design.drive`, :mod:`design.firmware_c` 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -28,22 +38,72 @@ import control as ct
 import numpy as np
 
 from design.drive.loops import speed_loops, torque_loops
-from design.drive.plant import PIGains
-from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.multirate import sampled_cascade
+from design.drive.plant import PDGains, PIGains
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
+from design.firmware_c import ccode
 from design.firmware_c.artifact import StepComparison
-from design.firmware_c.reference import SpeedReference
+from design.firmware_c.reference import PositionReference, SpeedReference, TorqueReference
 from design.firmware_c.scaling import Scaling
-from design.firmware_c.sil import CController, run_position, run_speed, run_torque
-from design.firmware_c.spec import FirmwareSpec
+from design.firmware_c.sil import (
+    CController,
+    compile_shared,
+    run_position,
+    run_speed,
+    run_torque,
+)
+from design.firmware_c.spec import FirmwareSpec, digest
+from sysid.friction_models import CoulombViscousFriction
 from sysid.models import DriveModel
 from sysid.simulate import Environment, Sensors, _run
 
 __all__ = ["FLOAT32_BOUND", "multisine", "input_cases", "twin_speed_step",
-           "twin_torque_step", "verified_speed_step", "verified_torque_step", "step_specs",
-           "relative_error", "comparisons"]
+           "twin_torque_step", "twin_position_step", "verified_speed_step",
+           "verified_torque_step", "verified_position_step", "step_specs", "relative_error",
+           "comparisons", "checks_model", "checks_model_library", "closed_loop_bound",
+           "POSITION_STEP_RAD"]
 
 #: the float32 export's allowed relative error (issue 24): max |c - ref| / max |ref|
 FLOAT32_BOUND = 1e-5
+#: the position step the closed-loop proof runs (rad at the output)
+POSITION_STEP_RAD = 0.1
+
+
+def closed_loop_bound(numeric: str) -> float:
+    """The relative error allowed between two closed loops of the same model whose controllers
+    differ only by the numeric type's rounding (fed back). float32 and q31: 1e-5 (observed
+    below 3e-7); q15 (a duty LSB of 3e-5 and the torque loop not usable with the thesis ECM,
+    docs/firmware.md): 5e-2."""
+    return 5e-2 if numeric == "q15" else FLOAT32_BOUND
+
+
+def _without_feedforward(spec: FirmwareSpec) -> FirmwareSpec:
+    return dataclasses.replace(spec, ff_pos_slope=0.0, ff_pos_offset=0.0, ff_neg_slope=0.0,
+                               ff_neg_offset=0.0)
+
+
+def checks_model(model: DriveModel, spec: FirmwareSpec) -> tuple[DriveModel, FirmwareSpec]:
+    """The twin and the controllers of the model ``check`` judges: the friction compensated by
+    the feed-forward (``PlantOptions.friction_compensated``, docs/design.md), i.e. the twin
+    without motor friction and the spec without feed-forward (in the check's model the two
+    cancel exactly)."""
+    return (dataclasses.replace(model, friction=CoulombViscousFriction(F_vd=0.0, F_vs=0.0)),
+            _without_feedforward(spec))
+
+
+def checks_model_library(spec: FirmwareSpec, scaling: Scaling | None, folder: Path) -> Path:
+    """The export of ``spec`` for the check's model (:func:`checks_model`: its four ``JL_FF_*``
+    constants 0; everything else, the scaling included, the export's), generated by the same
+    generator and compiled into ``folder``; the shared library."""
+    no_ff = _without_feedforward(spec)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    gen = ccode.generate(no_ff, digest=digest(no_ff), verdict="the check's model (no "
+                         "feed-forward)", passed=False, project="checks-model",
+                         scaling=scaling)
+    (folder / ccode.HEADER).write_text(gen.header, encoding="utf-8")
+    (folder / ccode.SOURCE).write_text(gen.source, encoding="utf-8")
+    return compile_shared(folder, folder / "libjointlab_checks_model.so")
 
 
 def multisine(n: int, dt: float, *, f_min: float, f_max: float, n_lines: int = 12,
@@ -162,6 +222,41 @@ def twin_torque_step(model: DriveModel, speed: Callable[[float, float], float],
     return t[::n_t], np.asarray(tau_hat)
 
 
+def twin_position_step(model: DriveModel, speed: Callable[[float, float], float],
+                       torque: Callable[[float, float], float],
+                       position: Callable[[float, float], float], *, spec: FirmwareSpec,
+                       theta_step: float, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, theta_l) at the position instants: the position, torque and speed controllers
+    closed around the twin with a free output, a step of the load-angle reference of
+    ``theta_step``; on a tick where several run: position, then torque, then speed (the twin's
+    order), each output held from the next tick of its own loop on (one period of delay, as
+    verified)."""
+    n_t, n_p = spec.every("torque"), spec.every("position")
+    n = int(round(duration / spec.speed_dt))
+    t = np.arange(n) * spec.speed_dt
+    V = model.motor.V_supply
+    st = {"prev": None, "u": 0.0, "w_ref": 0.0, "w_next": 0.0, "tau": 0.0, "tau_next": 0.0}
+    theta = []
+
+    def ctrl(k, tk, meas, x):
+        th_m, _, th_s, th_l = meas
+        if k % n_p == 0:
+            st["tau"] = st["tau_next"]
+            st["tau_next"] = float(position(theta_step, th_l))
+            theta.append(th_l)
+        if k % n_t == 0:
+            st["w_ref"] = st["w_next"]
+            st["w_next"] = float(torque(st["tau"], th_s))
+        dth = 0.0 if st["prev"] is None else th_m - st["prev"]
+        st["prev"] = th_m
+        u, st["u"] = st["u"], float(speed(st["w_ref"], dth))
+        return V * u, u, {}
+
+    _run(model, t, spec.speed_dt, environment=Environment(), sensors=Sensors(encoder_bits=0),
+         rng=None, electrics=True, controller=ctrl, tau_user=None, x0=None, mode="tau_des")
+    return t[::n_p], np.asarray(theta)
+
+
 def verified_torque_step(model: DriveModel, spec: FirmwareSpec, speed_spec: SpeedSpec,
                          torque_spec: TorqueSpec, n: int) -> np.ndarray:
     """The unit step of the verified discrete torque loop (the speed loop lifted to the torque
@@ -187,6 +282,25 @@ def verified_speed_step(model: DriveModel, spec: FirmwareSpec, speed_spec: Speed
     return np.asarray(r.outputs).reshape(-1)
 
 
+def verified_position_step(model: DriveModel, spec: FirmwareSpec, speed_spec: SpeedSpec,
+                           torque_spec: TorqueSpec, n: int) -> tuple[np.ndarray, bool]:
+    """The unit step of the verified sampled cascade with its position PD (speed, torque and
+    position at their own rates with their delays and filters, free output;
+    :func:`design.drive.multirate.sampled_cascade`, whose monodromy the position verdicts are
+    about) at ``n`` position instants (output: the sampled load angle), and that cascade's
+    stability verdict at the export's PD gains (spectral radius of the monodromy below 1)."""
+    c = sampled_cascade(model, PIGains(spec.speed_k, spec.speed_i),
+                        PIGains(spec.torque_k, spec.torque_i),
+                        PDGains(spec.position_k_p, spec.position_d_p),
+                        speed_dt=spec.speed_dt, torque_dt=spec.torque_dt,
+                        position_dt=spec.position_dt, speed_delay=spec.speed_delay,
+                        torque_delay=spec.torque_delay, position_delay=spec.position_delay,
+                        load="free", speed_filters=tuple(getattr(speed_spec, "filters", ())),
+                        torque_filters=tuple(getattr(torque_spec, "filters", ())))
+    n_p = spec.every("position")
+    return c.position_step(n * n_p)[::n_p], c.stable
+
+
 def step_specs(t: np.ndarray, y: np.ndarray, final: float, *, band: float = 0.05
                ) -> tuple[float, float]:
     """(overshoot, settling time) of a sampled step response, as
@@ -208,75 +322,135 @@ def _bound(scaling: Scaling | None, spec: FirmwareSpec, loop: str, peak: float, 
     return error_bound(scaling, loop, n=n, spec=spec) / peak if peak > 0 else math.inf
 
 
+def _seq(x) -> tuple[float, ...]:
+    return tuple(map(float, x))
+
+
+def _equal(name: str, what: str, t, c, reference, bound: float) -> StepComparison:
+    err, rel = relative_error(c, reference)
+    return StepComparison(name=name, what=what, t=_seq(t), c=_seq(c), reference=_seq(reference),
+                          max_error=err, relative_error=rel, bound=bound,
+                          passed=bool(rel <= bound))
+
+
 def comparisons(library: Path, spec: FirmwareSpec, scaling: Scaling | None,
-                model: DriveModel, *, speed_spec: SpeedSpec, torque_spec: TorqueSpec
+                model: DriveModel, *, speed_spec: SpeedSpec, torque_spec: TorqueSpec,
+                position_spec: PositionSpec | None = None, workdir: Path
                 ) -> tuple[StepComparison, ...]:
     """Every open-loop case of :func:`input_cases` (C against the reference, sample by
-    sample), the speed step closed around the twin with the C controller against the same
-    with the reference and against the verified discrete loop, with its specs, and the torque
-    step of the C cascade (torque and speed loops) in the clamped twin against the verified
-    discrete torque loop, with its specs."""
+    sample); the speed, torque and position steps of the C closed around the twin against the
+    Python reference in the same twin; and the same steps of the C in the check's model
+    (:func:`checks_model`, compiled into ``workdir``) against the verified discrete loops,
+    with the loops' specs judged on them."""
+    del position_spec   # the position loop's period and delay are the spec's
     runners = {"speed": run_speed, "torque": run_torque, "position": run_position}
     dts = {"speed": spec.speed_dt, "torque": spec.torque_dt, "position": spec.position_dt}
     out = []
     for name, (loop, a, b) in input_cases(spec).items():
         c, ref = runners[loop](CController(library, spec, scaling), a, b)
-        err, rel = relative_error(c, ref)
         bound = _bound(scaling, spec, loop, float(np.max(np.abs(ref))), a.size)
-        out.append(StepComparison(name=name, what="C step() against the Python reference",
-                                  t=tuple(float(x) for x in np.arange(a.size) * dts[loop]),
-                                  c=tuple(map(float, c)), reference=tuple(map(float, ref)),
-                                  max_error=err, relative_error=rel, bound=bound,
-                                  passed=bool(rel <= bound)))
+        out.append(_equal(name, "C step() against the Python reference",
+                          np.arange(a.size) * dts[loop], c, ref, bound))
+    bound = closed_loop_bound(spec.numeric)
     step = speed_spec.speed_step_rad_s
-    duration = 2 * speed_spec.settling_time_max_s
-    ctrl = CController(library, spec, scaling)
-    t, w_c = twin_speed_step(model, ctrl.speed, spec=spec, omega_step=step, duration=duration)
-    _, w_py = twin_speed_step(model, SpeedReference(spec).step, spec=spec, omega_step=step,
-                              duration=duration)
-    err, rel = relative_error(w_c, w_py)
-    # in closed loop the fixed-point error is fed back: the twin-against-verified allowance
-    bound = FLOAT32_BOUND if scaling is None else TWIN_VS_VERIFIED
-    out.append(StepComparison(name="speed step, closed around the twin",
-                              what="C controller against the Python reference, both in the "
-                                   "twin", t=tuple(map(float, t)), c=tuple(map(float, w_c)),
-                              reference=tuple(map(float, w_py)), max_error=err,
-                              relative_error=rel, bound=bound, passed=bool(rel <= bound)))
-    w_v = step * verified_speed_step(model, spec, speed_spec, t.size)
-    out.append(_compared("speed step, C in the twin against the verified loop",
-                         "C controller in the twin against the verified discrete speed loop "
-                         "(its step at the check's instants)", t, w_c, w_v, step, speed_spec))
-    ctrl = CController(library, spec, scaling)
-    dur_t = 2 * torque_spec.settling_time_max_s
-    t4, th_c = twin_torque_step(model, ctrl.speed, lambda a, b: (ctrl.torque(a, b),
-                                                               ctrl.tau_hat()),
-                                spec=spec, tau_step=1.0, duration=dur_t)
-    th_v = verified_torque_step(model, spec, speed_spec, torque_spec, t4.size)
-    out.append(_compared("torque step, C cascade in the twin against the verified loop",
-                         "C torque and speed loops in the clamped twin (tau_hat, 1 N m step) "
-                         "against the verified discrete torque loop", t4, th_c, th_v, 1.0,
-                         torque_spec))
+    dur_s, dur_t = 2 * speed_spec.settling_time_max_s, 2 * torque_spec.settling_time_max_s
+    dur_p = POSITION_DURATION_S
+
+    def runs(m: DriveModel, sp: FirmwareSpec, make):
+        """The speed, torque and position steps in the twin ``m``, each with fresh controllers
+        ``make() -> (speed, torque, position)``."""
+        s_, _, _ = make()
+        speed_run = twin_speed_step(m, _speed_fn(s_), spec=sp, omega_step=step,
+                                    duration=dur_s)
+        s_, t_, _ = make()
+        torque_run = twin_torque_step(m, _speed_fn(s_), _torque_fn(t_), spec=sp,
+                                      tau_step=1.0, duration=dur_t)
+        s_, t_, p_ = make()
+        tq = _torque_fn(t_)
+        position_run = twin_position_step(m, _speed_fn(s_), lambda a, b: tq(a, b)[0],
+                                          _position_fn(p_), spec=sp,
+                                          theta_step=POSITION_STEP_RAD, duration=dur_p)
+        return speed_run, torque_run, position_run
+
+    def c_make(lib: Path, sp: FirmwareSpec):
+        def make():
+            c = CController(lib, sp, scaling)
+            return c, c, c
+        return make
+
+    def py_make(sp: FirmwareSpec):
+        def make():
+            return SpeedReference(sp), TorqueReference(sp), PositionReference(sp)
+        return make
+
+    # 1. like for like in the full twin: the export's C against the Python reference
+    c_runs = runs(model, spec, c_make(library, spec))
+    py_runs = runs(model, spec, py_make(spec))
+    for loop, (t, y), (_, y_py) in zip(("speed", "torque", "position"), c_runs, py_runs,
+                                       strict=True):
+        out.append(_equal(f"{loop} step, closed around the twin",
+                          f"C controllers against the Python reference, both closed around "
+                          f"the drive twin (friction, the export's feed-forward; {_OUTPUT[loop]})",
+                          t, y, y_py, bound))
+    # 2. the check's model: the C (no feed-forward) in the twin without motor friction
+    m0, spec0 = checks_model(model, spec)
+    lib0 = checks_model_library(spec, scaling, Path(workdir))
+    (ts, w), (tt, th), (tp, thl) = runs(m0, spec0, c_make(lib0, spec0))
+    w_v = step * verified_speed_step(model, spec, speed_spec, ts.size)
+    th_v = verified_torque_step(model, spec, speed_spec, torque_spec, tt.size)
+    thl_v, stable = verified_position_step(model, spec, speed_spec, torque_spec, tp.size)
+    out.append(_compared("speed step, C in the check's model against the verified loop",
+                         "C speed loop in the twin of the check's model (friction compensated)"
+                         " against the verified discrete speed loop", ts, w, w_v, step,
+                         speed_spec, bound))
+    out.append(_compared("torque step, C cascade in the check's model against the verified "
+                         "loop", "C torque and speed loops in the clamped twin of the check's "
+                         "model (tau_hat, 1 N m step) against the verified discrete torque "
+                         "loop", tt, th, th_v, 1.0, torque_spec, bound))
+    out.append(_compared("position step, C cascade in the check's model against the verified "
+                         "loop", f"C position, torque and speed loops in the free twin of the "
+                         f"check's model (theta_l, {POSITION_STEP_RAD:g} rad step) against the "
+                         "verified sampled cascade (its specs: stable at these gains)", tp,
+                         thl, POSITION_STEP_RAD * thl_v, POSITION_STEP_RAD, None, bound,
+                         stable=stable))
     return tuple(out)
 
 
+#: the position step's length (s): the first swings of the thesis drive's PD at k_p = 10
+#: N m/rad, d_p = 0.1 (Section 5.4.1; 80 % overshoot, a slow decay: the loop's spec is its
+#: stability, not a settling time)
+POSITION_DURATION_S = 1.0
+_OUTPUT = {"speed": "omega_hat", "torque": "tau_hat", "position": "theta_l"}
+
+
+def _speed_fn(s):
+    return s.speed if isinstance(s, CController) else s.step
+
+
+def _torque_fn(t):
+    if isinstance(t, CController):
+        return lambda a, b: (t.torque(a, b), t.tau_hat())
+    return lambda a, b: (t.step(a, b), t.tau_hat)
+
+
+def _position_fn(p):
+    return p.position if isinstance(p, CController) else p.step
+
+
 def _compared(name: str, what: str, t: np.ndarray, c: np.ndarray, reference: np.ndarray,
-              step: float, spec) -> StepComparison:
-    """The C step ``c`` against the verified loop's ``reference``: within
-    :data:`TWIN_VS_VERIFIED` and inside the loop's overshoot and settling specs."""
+              step: float, spec, bound: float, *, stable: bool = True) -> StepComparison:
+    """The C step ``c`` in the check's model against the verified loop's ``reference``: within
+    ``bound`` and, for a loop with step specs (``spec``), inside its overshoot and settling
+    specs. The position loop has no step specs: its spec is the stability of the verified
+    cascade at the export's gains (``stable``, the check's verdict on the loop the C equals)."""
     err, rel = relative_error(c, reference)
+    if spec is None:
+        return StepComparison(name=name, what=what, t=_seq(t), c=_seq(c),
+                              reference=_seq(reference), max_error=err, relative_error=rel,
+                              bound=bound, passed=bool(rel <= bound and stable))
     os_, ts = step_specs(t, c, step)
-    ok = (os_ <= spec.overshoot_max and ts <= spec.settling_time_max_s
-          and rel <= TWIN_VS_VERIFIED)
-    return StepComparison(name=name, what=what, t=tuple(map(float, t)),
-                          c=tuple(map(float, c)), reference=tuple(map(float, reference)),
-                          max_error=err, relative_error=rel, bound=TWIN_VS_VERIFIED,
-                          passed=bool(ok), overshoot=os_, overshoot_max=spec.overshoot_max,
+    ok = os_ <= spec.overshoot_max and ts <= spec.settling_time_max_s and rel <= bound
+    return StepComparison(name=name, what=what, t=_seq(t), c=_seq(c), reference=_seq(reference),
+                          max_error=err, relative_error=rel, bound=bound, passed=bool(ok),
+                          overshoot=os_, overshoot_max=spec.overshoot_max,
                           settling_time_s=ts, settling_time_max_s=spec.settling_time_max_s)
-
-
-#: what the verified LTI loop leaves out and the twin has: the Coulomb friction, which holds the
-#: motor at the start until the PI's duty overcomes it, and a feed-forward that acts on the
-#: speed estimate averaged over the previous period instead of the speed the friction acts on;
-#: measured 2.4 % of the step on the thesis drive and 3.0 % on the stiffer test drive
-#: (tests/test_export_filters.py), allowed 5 % (docs/firmware.md)
-TWIN_VS_VERIFIED = 0.05

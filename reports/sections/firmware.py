@@ -14,8 +14,10 @@ from reports.figures.firmware import draw_c_step
 from reports.sections import Section, cell, details, fmt, note, status_cell, table
 
 #: the comparisons drawn as figures (the rest are in the table)
-_DRAWN = ("speed step, C in the twin against the verified loop",
-          "torque step, C cascade in the twin against the verified loop", "speed wind-up")
+_DRAWN = ("speed step, C in the check's model against the verified loop",
+          "torque step, C cascade in the check's model against the verified loop",
+          "position step, C cascade in the check's model against the verified loop",
+          "speed wind-up")
 
 
 def section(artifacts: dict, b) -> Section:
@@ -57,7 +59,7 @@ def section(artifacts: dict, b) -> Section:
         "reference's peak)"))
     for c in data.sil:
         if c.overshoot is not None:
-            s.blocks.append(table(["spec", "C in the twin", "limit", "result"], [
+            s.blocks.append(table(["spec", "C in closed loop", "limit", "result"], [
                 ["overshoot", fmt(c.overshoot), fmt(c.overshoot_max),
                  status_cell(c.overshoot <= c.overshoot_max)],
                 ["settling time [s]", fmt(c.settling_time_s), fmt(c.settling_time_max_s),
