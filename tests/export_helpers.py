@@ -10,6 +10,8 @@ from design.firmware_c.sil import CController, compile_shared
 from design.firmware_c.spec import FirmwareSpec, digest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the encoder_resonance example's variant with the tuned speed PI and its notch
+REPO_NOTCHED = ROOT / "datasets" / "examples" / "encoder_resonance" / "project_notched.toml"
 
 
 def project_text(name: str = "thesis-fw") -> str:

@@ -137,3 +137,19 @@ def test_the_variant_is_what_tune_gives(tmp_path):
     assert tuned["gains"]["k"] == pytest.approx(mine["gains"]["k"], rel=1e-6)
     assert tuned["gains"]["i"] == pytest.approx(mine["gains"]["i"], rel=1e-6)
     assert tuned["filters"] == mine["filters"]
+
+
+@pytest.mark.slow
+def test_q31_export_with_the_notch(example, tmp_path):
+    """`jointlab export --numeric q31` of the variant: the notch in fixed point, every
+    open-loop case within the bound derived from its scaling, the closed loops within 1e-5."""
+    path, ident, _ = example
+    fw = tmp_path / "q31"
+    assert main(["export", str(path), "--out", str(fw), "--identified", str(ident),
+                 "--numeric", "q31"]) == 0
+    data = json.loads((fw / "export.json").read_text())
+    names = {s["name"] for s in data["scaling"]["signals"]}
+    assert {"f_speed0_y", "f_speed0_z1", "f_speed0_z2"} <= names
+    for c in data["sil"]:
+        assert c["passed"], (c["name"], c["relative_error"], c["bound"])
+    assert main(["check", str(path), "--identified", str(ident), "--firmware", str(fw)]) == 0

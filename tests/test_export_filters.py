@@ -3,8 +3,8 @@ speed PI's output and a 2nd-order 100 Hz Butterworth low-pass on the torque PI's
 its designed gains (its check passes). The export carries the filters' sections with
 their own values, the C equals the reference — which is the twin's own firmware
 (sysid.firmware.CascadeFirmware: PI, then the DF2T sections, then the limit again) — sample by
-sample, check --firmware catches an edited filter coefficient, and a fixed-point export with
-filters is refused in one line."""
+sample, and check --firmware catches an edited filter coefficient (the fixed-point exports with
+filters: tests/test_export_fixed_filters.py)."""
 
 from __future__ import annotations
 
@@ -30,14 +30,12 @@ from design.firmware_c.closedloop import (
     step_specs,
 )
 from design.firmware_c.reference import SpeedReference
-from design.firmware_c.scaling import scaling_for
 from design.firmware_c.sil import run_speed, run_torque
 from design.firmware_c.spec import digest
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
 from jointlab.design_steps import checked_gains, loop_specs
 from jointlab.export_steps import check_firmware, firmware_spec
-from sysid.errors import ProjectError
 from sysid.firmware import Cascade, CascadeFirmware
 from sysid.friction_models import CoulombViscousFriction
 
@@ -119,14 +117,6 @@ def test_an_edited_filter_coefficient_is_caught(setup, tmp_path):
     (folder / ccode.HEADER).write_text(gen.header)
     assert check_firmware(project, identified_path=None, folder=folder).passed
     assert digest(spec) in gen.header
-
-
-def test_fixed_point_with_filters_is_refused(setup):
-    project, _, _, _, _ = setup
-    spec, _ = firmware_spec(project, None, numeric="q31")
-    model, _ = drive_model_for_design(project, None)
-    with pytest.raises(ProjectError, match="fixed-point export with firmware filters"):
-        scaling_for(spec, model)
 
 
 @pytest.fixture(scope="module")

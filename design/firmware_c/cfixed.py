@@ -14,7 +14,7 @@ standard library, :mod:`design.firmware_c.scaling` and :mod:`design.firmware_c.c
 from __future__ import annotations
 
 from design.firmware_c.cshared import ECM_TUSTIN_C, PROTOTYPES_C, TELEMETRY_C
-from design.firmware_c.scaling import Scaling
+from design.firmware_c.scaling import Scaling, filter_input, section_name
 
 __all__ = ["header_body", "source_body"]
 
@@ -44,8 +44,15 @@ def _table(scaling: Scaling) -> str:
     return "\n".join(lines)
 
 
+def _filt_fields(n: int) -> str:
+    """The state struct's biquads (words in their own formats) and the limit in the last
+    section's format; nothing without filters."""
+    return (f"\n    jl_biquad filt[{n}];\n    jl_acc f_limit;   /* the output limit in the last "
+            "section's format */") if n else ""
+
+
 def header_body(spec, n_filt: dict[str, int], scaling: Scaling) -> str:
-    del spec, n_filt
+    del spec
     w = scaling.word_bits
     word, acc = ("int32_t", "int64_t") if w == 32 else ("int16_t", "int32_t")
     wmax = "INT32_MAX" if w == 32 else "INT16_MAX"
@@ -61,31 +68,117 @@ typedef {acc} jl_acc;    /* products and sums */
  * +-limit and the integral keeps its value when the error would drive it further */
 typedef struct {{ jl_value c_kp, c_ki_t, integral; jl_acc limit; uint32_t n_saturated; }} jl_pi;
 
+/* one biquad, direct form II transposed: y = b0 x + z1; z1 = b1 x - a1 y + z2; z2 = b2 x - a2 y;
+ * every coefficient and state in its own format (JL_QF_C_F_<LOOP><j>_*, JL_QF_F_<LOOP><j>_*) */
+typedef struct {{ jl_value b0, b1, b2, a1, a2, z1, z2; }} jl_biquad;
+
 typedef struct {{
     jl_pi pi;
     jl_value c_inv_dt, c_ffp_slope, c_ffn_slope, ffp_offset, ffn_offset, omega_hat;
-    uint32_t n_overflow;
+    uint32_t n_overflow;{_filt_fields(n_filt["speed"])}
 }} jl_speed_state;
 
 typedef struct {{
     jl_pi pi;
     jl_value c_ad[2][2], c_bd[2], c_cd[2], c_dd, c_x0[2], x[2], tau_hat, tau_des_max;
     uint32_t n_overflow;
-    int started;
+    int started;{_filt_fields(n_filt["torque"])}
 }} jl_torque_state;
 
 typedef struct {{
     jl_value c_k_p, c_d_p, c_inv_dt, theta_prev;
     jl_acc limit;
     uint32_t n_saturated, n_overflow;
-    int started;
+    int started;{_filt_fields(n_filt["position"])}
 }} jl_position_state;
 
 {PROTOTYPES_C}"""
 
 
+def _filters_c(loop: str, n: int) -> str:
+    """``jl_<loop>_filters``: the loop's biquads unrolled (each section's shifts are its own
+    formats' macros); from the input's format (``v_<loop>``) to the last section's."""
+    if not n:
+        return ""
+    lines = [f"/* the {loop} loop's biquads (DF2T), each product rounded into the format it feeds",
+             " * (JL_QF_F_* in the table above) */",
+             f"static jl_acc jl_{loop}_filters(jl_biquad *f, jl_acc v, uint32_t *n)", "{",
+             "    jl_value x = jl_sat(v, n), y, z1;"]
+    for j in range(n):
+        st, xin = section_name(loop, j), filter_input(loop, j)
+        y, z1, z2 = st + "_y", st + "_z1", st + "_z2"
+        c = {k: f"c_{st}_{k}" for k in ("b0", "b1", "b2", "a1", "a2")}
+        lines += [
+            f"    /* section {j}: {xin} -> {y} */",
+            f"    y = jl_sat(jl_mul(f[{j}].b0, x, {_sh(c['b0'], xin, y)})"
+            f" + jl_rshift(f[{j}].z1, {_al(z1, y)}), n);",
+            f"    z1 = jl_sat(jl_mul(f[{j}].b1, x, {_sh(c['b1'], xin, z1)})",
+            f"                - jl_mul(f[{j}].a1, y, {_sh(c['a1'], y, z1)})"
+            f" + jl_rshift(f[{j}].z2, {_al(z2, z1)}), n);",
+            f"    f[{j}].z2 = jl_sat(jl_mul(f[{j}].b2, x, {_sh(c['b2'], xin, z2)})",
+            f"                     - jl_mul(f[{j}].a2, y, {_sh(c['a2'], y, z2)}), n);",
+            f"    f[{j}].z1 = z1;",
+            "    x = y;"]
+    lines += ["    return (jl_acc)x;", "}", "", ""]
+    return "\n".join(lines)
+
+
+def _filters_init(loop: str, n: int, limit: str) -> str:
+    if not n:
+        return ""
+    L = loop.upper()
+    lines = []
+    for j in range(n):
+        st = section_name(loop, j).upper()
+        for k in ("b0", "b1", "b2", "a1", "a2"):
+            lines.append(f"    s->filt[{j}].{k} = jl_q(JL_{L}_F{j}_{k.upper()}, "
+                         f"JL_QF_C_{st}_{k.upper()});")
+        lines.append(f"    s->filt[{j}].z1 = 0;")
+        lines.append(f"    s->filt[{j}].z2 = 0;")
+    last = section_name(loop, n - 1).upper()
+    lines.append(f"    s->f_limit = (jl_acc)jl_q({limit}, JL_QF_{last}_Y);")
+    return "\n" + "\n".join(lines)
+
+
+def _filtered_out(loop: str, n: int, counter: str, out: str, v_fmt: str) -> str:
+    """The loop's output: without filters ``v`` (format ``v_fmt``) into ``out``; with filters
+    the biquads, the limit again (counted once a tick with the PI's, as the reference), then
+    into ``out``."""
+    if not n:
+        return f"    return jl_sat(jl_rshift(v, {_al(v_fmt, out)}), n);"
+    last = section_name(loop, n - 1) + "_y"
+    return f"""    v = jl_{loop}_filters(s->filt, v, n);
+    if (v > s->f_limit) {{
+        v = s->f_limit;
+        hit = 1;
+    }} else if (v < -s->f_limit) {{
+        v = -s->f_limit;
+        hit = 1;
+    }}
+    if (hit && {counter} == n_before) {{
+        ++{counter};
+    }}
+    return jl_sat(jl_rshift(v, {_al(last, out)}), n);"""
+
+
 def source_body(spec, n_filt: dict[str, int], scaling: Scaling) -> str:
-    del spec, n_filt, scaling
+    del spec, scaling
+    ns, nt, npos = n_filt["speed"], n_filt["torque"], n_filt["position"]
+    hit_s = "\n    uint32_t n_before = s->pi.n_saturated;\n    int hit = 0;" if ns else ""
+    hit_t = "\n    uint32_t n_before = s->pi.n_saturated;\n    int hit = 0;" if nt else ""
+    hit_p = "\n    uint32_t n_before = s->n_saturated;\n    int hit = 0;" if npos else ""
+    filters_c = _filters_c("speed", ns) + _filters_c("torque", nt) + _filters_c("position", npos)
+    if npos:
+        pos_tail = _filtered_out("position", npos, "s->n_saturated", "tau_des", "v_position")
+    else:
+        pos_tail = f"""    if (v > s->limit) {{
+        v = s->limit;
+        s->n_saturated++;
+    }} else if (v < -s->limit) {{
+        v = -s->limit;
+        s->n_saturated++;
+    }}
+    return jl_sat(jl_rshift(v, {_al('v_position', 'tau_des')}), n);"""
     return f"""static double jl_pow2(int f)
 {{
     double p = 1.0;
@@ -164,7 +257,7 @@ static jl_acc jl_pi_limit(jl_pi *pi, jl_acc v, jl_value e, jl_value *i_new)
 }}
 
 {ECM_TUSTIN_C}
-void jl_speed_init(jl_speed_state *s)
+{filters_c}void jl_speed_init(jl_speed_state *s)
 {{
     double scale = JL_MOTOR_R / (JL_MOTOR_K_T * JL_MOTOR_V);
     s->pi.c_kp = jl_q(JL_SPEED_K, JL_QF_C_SPEED_KP);
@@ -178,14 +271,14 @@ void jl_speed_init(jl_speed_state *s)
     s->ffp_offset = jl_q(scale * JL_FF_POS_OFFSET, JL_QF_FF);
     s->ffn_offset = jl_q(scale * JL_FF_NEG_OFFSET, JL_QF_FF);
     s->omega_hat = 0;
-    s->n_overflow = 0u;
+    s->n_overflow = 0u;{_filters_init("speed", ns, "JL_SPEED_U_MAX")}
 }}
 
 jl_value jl_speed_step(jl_speed_state *s, jl_value omega_ref, jl_value dtheta_m)
 {{
     uint32_t *n = &s->n_overflow;
     jl_value w, ff = 0, e, i_new;
-    jl_acc v;
+    jl_acc v;{hit_s}
     w = jl_sat(jl_mul(s->c_inv_dt, dtheta_m, {_sh('c_speed_inv_dt', 'dtheta_m', 'omega_hat')}),
                n);
     if (w > 0) {{
@@ -203,7 +296,7 @@ jl_value jl_speed_step(jl_speed_state *s, jl_value omega_ref, jl_value dtheta_m)
         + jl_rshift(i_new, {_al('i_speed', 'v_speed')}) + jl_rshift(ff, {_al('ff', 'v_speed')});
     v = jl_pi_limit(&s->pi, v, e, &i_new);
     s->omega_hat = w;
-    return jl_sat(jl_rshift(v, {_al('v_speed', 'u')}), n);
+{_filtered_out("speed", ns, "s->pi.n_saturated", "u", "v_speed")}
 }}
 
 void jl_torque_init(jl_torque_state *s)
@@ -234,14 +327,14 @@ void jl_torque_init(jl_torque_state *s)
     s->tau_des_max = jl_q(JL_TAU_DES_MAX, JL_QF_TAU_DES);
     s->tau_hat = 0;
     s->n_overflow = 0u;
-    s->started = 0;
+    s->started = 0;{_filters_init("torque", nt, "JL_OMEGA_REF_MAX")}
 }}
 
 jl_value jl_torque_step(jl_torque_state *s, jl_value tau_des, jl_value theta_s)
 {{
     uint32_t *n = &s->n_overflow;
     jl_value x0, x1, e, i_new;
-    jl_acc v;
+    jl_acc v;{hit_t}
     if (!s->started) {{  /* start at rest under the first torsion sample */
         s->x[0] = jl_sat(jl_mul(s->c_x0[0], theta_s, {_sh('c_ecm_x00', 'theta_s', 'x_ecm')}), n);
         s->x[1] = jl_sat(jl_mul(s->c_x0[1], theta_s, {_sh('c_ecm_x01', 'theta_s', 'x_ecm')}), n);
@@ -270,7 +363,7 @@ jl_value jl_torque_step(jl_torque_state *s, jl_value tau_des, jl_value theta_s)
     v = jl_mul(s->pi.c_kp, e, {_sh('c_torque_kp', 'e_torque', 'v_torque')})
         + jl_rshift(i_new, {_al('i_torque', 'v_torque')});
     v = jl_pi_limit(&s->pi, v, e, &i_new);
-    return jl_sat(jl_rshift(v, {_al('v_torque', 'omega_ref')}), n);
+{_filtered_out("torque", nt, "s->pi.n_saturated", "omega_ref", "v_torque")}
 }}
 
 void jl_position_init(jl_position_state *s)
@@ -282,14 +375,14 @@ void jl_position_init(jl_position_state *s)
     s->theta_prev = 0;
     s->n_saturated = 0u;
     s->n_overflow = 0u;
-    s->started = 0;
+    s->started = 0;{_filters_init("position", npos, "JL_TAU_DES_MAX")}
 }}
 
 jl_value jl_position_step(jl_position_state *s, jl_value theta_ref, jl_value theta_l)
 {{
     uint32_t *n = &s->n_overflow;
     jl_value om_l = 0, e;
-    jl_acc v;
+    jl_acc v;{hit_p}
     if (s->started) {{
         jl_value d = jl_sat((jl_acc)theta_l - (jl_acc)s->theta_prev, n);
         om_l = jl_sat(jl_mul(s->c_inv_dt, d, {_sh('c_position_inv_dt', 'theta', 'omega_l')}), n);
@@ -300,14 +393,7 @@ jl_value jl_position_step(jl_position_state *s, jl_value theta_ref, jl_value the
                - jl_rshift(theta_l, {_al('theta', 'e_position')}), n);
     v = jl_mul(s->c_k_p, e, {_sh('c_position_k_p', 'e_position', 'v_position')})
         - jl_mul(s->c_d_p, om_l, {_sh('c_position_d_p', 'omega_l', 'v_position')});
-    if (v > s->limit) {{
-        v = s->limit;
-        s->n_saturated++;
-    }} else if (v < -s->limit) {{
-        v = -s->limit;
-        s->n_saturated++;
-    }}
-    return jl_sat(jl_rshift(v, {_al('v_position', 'tau_des')}), n);
+{pos_tail}
 }}
 
 {TELEMETRY_C}"""

@@ -31,11 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.firmware_c.spec import FirmwareSpec
+from design.firmware_c.spec import LOOPS, FirmwareSpec
 from sysid.serial import Record
 
 __all__ = ["SignalScale", "Scaling", "WORD_BITS", "scaling_for", "error_bound",
-           "signal_ranges", "frac_bits", "ecm_discrete", "HEADROOM"]
+           "signal_ranges", "frac_bits", "ecm_discrete", "HEADROOM", "section_name",
+           "filter_input", "SectionNorms", "section_norms", "FILTER_MARGIN"]
 
 #: bits of one stored word per fixed-point type
 WORD_BITS = {"q31": 32, "q15": 16}
@@ -163,6 +164,106 @@ def _twin_worst_case(spec: FirmwareSpec, model) -> dict[str, float]:
             "omega_l": peak("omega_l")}
 
 
+def section_name(loop: str, j: int) -> str:
+    """The scaling names' stem of biquad ``j`` of ``loop``: ``f_<loop><j>`` (its signals
+    ``_y``, ``_z1``, ``_z2``; its coefficients ``c_f_<loop><j>_b0`` ... ``_a2``)."""
+    return f"f_{loop}{j}"
+
+
+def filter_input(loop: str, j: int) -> str:
+    """The signal biquad ``j`` of ``loop`` reads: the controller's output before its limit
+    (``v_<loop>``) for the first, the previous section's output for the others."""
+    return f"v_{loop}" if j == 0 else section_name(loop, j - 1) + "_y"
+
+
+@dataclass(frozen=True)
+class SectionNorms:
+    """l1 norms (sums of the impulse responses' magnitudes) of one DF2T biquad: ``h`` from its
+    input to its output, and ``g0``, ``g1``, ``g2`` from an error injected into ``y``, ``z1``,
+    ``z2`` (each tick) to its output."""
+
+    h: float
+    g0: float
+    g1: float
+    g2: float
+
+
+def _l1_length(a: tuple[float, ...]) -> int:
+    rho = float(np.max(np.abs(np.roots([1.0, a[1], a[2]])))) if a[2] or a[1] else 0.0
+    if rho >= 1.0:
+        from sysid.errors import ProjectError
+
+        raise ProjectError(f"a firmware filter section with a = {a} is not stable (a pole "
+                           f"of modulus {rho:.6g}); a fixed-point export needs stable sections")
+    return int(min(1_000_000, max(64, math.ceil(math.log(1e-14) / math.log(max(rho, 1e-3))))))
+
+
+def section_norms(bq) -> SectionNorms:
+    """:class:`SectionNorms` of the biquad ``bq`` (:class:`design.drive.filters.Biquad`), by its
+    impulse responses until they have decayed below 1e-14."""
+    (b0, b1, b2), (_, a1, a2) = bq.b, bq.a
+    n = _l1_length(bq.a)
+    out = []
+    for inject in ("x", "y", "z1", "z2"):
+        z1 = z2 = 0.0
+        total = 0.0
+        for k in range(n):
+            x = 1.0 if (k == 0 and inject == "x") else 0.0
+            y = b0 * x + z1 + (1.0 if (k == 0 and inject == "y") else 0.0)
+            z1, z2 = (b1 * x - a1 * y + z2 + (1.0 if (k == 0 and inject == "z1") else 0.0),
+                      b2 * x - a2 * y + (1.0 if (k == 0 and inject == "z2") else 0.0))
+            total += abs(y)
+        out.append(total)
+    return SectionNorms(*out)
+
+
+def _cascade_l1(sections, n_first: int) -> list[tuple[float, float, float]]:
+    """For each section of the cascade: the l1 norms from the cascade's input to the section's
+    output ``y``, ``z1`` and ``z2`` (the largest magnitude each takes for any input of
+    magnitude <= 1)."""
+    n = max([_l1_length(bq.a) for bq in sections] + [n_first]) * max(1, len(sections))
+    zs = [[0.0, 0.0] for _ in sections]
+    sums = [[0.0, 0.0, 0.0] for _ in sections]
+    for k in range(n):
+        x = 1.0 if k == 0 else 0.0
+        for j, bq in enumerate(sections):
+            (b0, b1, b2), (_, a1, a2) = bq.b, bq.a
+            z = zs[j]
+            y = b0 * x + z[0]
+            z[0], z[1] = b1 * x - a1 * y + z[1], b2 * x - a2 * y
+            sums[j][0] += abs(y)
+            sums[j][1] += abs(z[0])
+            sums[j][2] += abs(z[1])
+            x = y
+    return [tuple(t) for t in sums]
+
+
+#: margin on a filter signal's l1 range: the fixed-point filter runs a little off the exact one
+#: (by its error bound, orders below 1 %), and its range must hold that too
+FILTER_MARGIN = 1.01
+
+
+def _filter_ranges(spec: FirmwareSpec, inputs: dict[str, float]
+                   ) -> list[tuple[str, float, str, str]]:
+    """(name, range, unit, source) of every biquad's output and states: the l1 norm of the
+    cascade from the loop's filter input (range ``inputs[loop]``: the clipped PI output, the
+    PD's output) to each signal, times that range (a bound for any input sequence)."""
+    units = {"speed": "1", "torque": "rad/s", "position": "N m"}
+    out = []
+    for loop in LOOPS:
+        sections = spec.filters(loop)
+        if not sections:
+            continue
+        R = inputs[loop]
+        for j, (ly, lz1, lz2) in enumerate(_cascade_l1(sections, 64)):
+            stem = section_name(loop, j)
+            src = f"l1 norm of the {loop} filters to it x the input range {R:.6g}"
+            out += [(f"{stem}_y", FILTER_MARGIN * ly * R, units[loop], src),
+                    (f"{stem}_z1", FILTER_MARGIN * lz1 * R, units[loop], src),
+                    (f"{stem}_z2", FILTER_MARGIN * lz2 * R, units[loop], src)]
+    return out
+
+
 #: the output angle range a fixed-point export represents (rad): one turn either way
 THETA_RANGE = 2 * math.pi
 
@@ -207,7 +308,9 @@ def signal_ranges(spec: FirmwareSpec, model) -> list[tuple[str, float, str, str]
         ("omega_l", R_oml, "rad/s", twin_src),
         ("v_position", spec.position_k_p * R_ep + spec.position_d_p * R_oml, "N m",
          "k_p e - d_p omega_l before the limit"),
-    ]
+    ] + _filter_ranges(spec, {"speed": spec.speed_u_max, "torque": spec.omega_ref_max,
+                              "position": spec.position_k_p * R_ep
+                              + spec.position_d_p * R_oml})
 
 
 def coefficient_values(spec: FirmwareSpec) -> list[tuple[str, float, str]]:
@@ -230,18 +333,15 @@ def coefficient_values(spec: FirmwareSpec) -> list[tuple[str, float, str]]:
         ("c_torque_ki_t", spec.torque_i * spec.torque_dt, ""),
         ("c_position_inv_dt", 1.0 / spec.position_dt, "1/s"),
         ("c_position_k_p", spec.position_k_p, ""), ("c_position_d_p", spec.position_d_p, ""),
-    ]
+    ] + [(f"c_{section_name(loop, j)}_{c}", v, "")
+         for loop in LOOPS for j, bq in enumerate(spec.filters(loop))
+         for c, v in zip(("b0", "b1", "b2", "a1", "a2"), bq.b + bq.a[1:], strict=True)]
 
 
 def scaling_for(spec: FirmwareSpec, model) -> Scaling:
     """The scaling table of ``spec`` (q31 or q15) for the drive ``model`` (its twin)."""
-    from sysid.errors import ProjectError
-
     if spec.numeric not in WORD_BITS:
         raise ValueError(f"no fixed-point scaling for {spec.numeric!r}")
-    if any(spec.filters(loop) for loop in ("speed", "torque", "position")):
-        raise ProjectError("--numeric q31/q15: a fixed-point export with firmware filters is "
-                           "not supported yet; export float32 or remove the filters")
     W = WORD_BITS[spec.numeric]
     signals = tuple(SignalScale(name=n, range=float(r), frac_bits=frac_bits(r, W), unit=u,
                                 source=src) for n, r, u, src in signal_ranges(spec, model))
@@ -262,6 +362,26 @@ def error_bound(scaling: Scaling, loop: str, *, n: int, spec: FirmwareSpec) -> f
         """|error| of the rounded product c*x into y."""
         return R[c] * eps_x + q[c] / 2 * R[x] + q[y] / 2
 
+    base = loop.split()[0]
+
+    def filters(eps: float, R_in: float) -> float:
+        """The error after the loop's biquads (then clipped: the clip does not grow it), from
+        the error ``eps`` of their input of range ``R_in``: each section passes its input's
+        error through its l1 gain and adds, every tick, the roundings and coefficient
+        quantisation injected into y (2 roundings), z1 (3) and z2 (2), each through its own
+        l1 gain to the output (:func:`section_norms`)."""
+        for j, bq in enumerate(spec.filters(base)):
+            st = section_name(base, j)
+            Rx = R_in if j == 0 else R[section_name(base, j - 1) + "_y"]
+            Ry = R[st + "_y"]
+            cq = {k: q[f"c_{st}_{k}"] / 2 for k in ("b0", "b1", "b2", "a1", "a2")}
+            e0 = 2 * q[st + "_y"] / 2 + cq["b0"] * Rx
+            e1 = 3 * q[st + "_z1"] / 2 + cq["b1"] * Rx + cq["a1"] * Ry
+            e2 = 2 * q[st + "_z2"] / 2 + cq["b2"] * Rx + cq["a2"] * Ry
+            n = section_norms(bq)
+            eps = n.h * eps + n.g0 * e0 + n.g1 * e1 + n.g2 * e2
+        return eps
+
     if loop in ("speed", "speed closed"):
         eps_r, eps_d = q["omega_ref"] / 2, q["dtheta_m"] / 2
         eps_w = term("c_speed_inv_dt", "dtheta_m", eps_d, "omega_hat")
@@ -270,7 +390,7 @@ def error_bound(scaling: Scaling, loop: str, *, n: int, spec: FirmwareSpec) -> f
         eps_i = n * (term("c_speed_ki_t", "e_speed", eps_e, "i_speed"))
         eps_v = (term("c_speed_kp", "e_speed", eps_e, "v_speed") + eps_i + q["v_speed"]
                  + eps_ff + q["v_speed"])
-        return eps_v + q["u"] / 2
+        return filters(eps_v, spec.speed_u_max) + q["u"] / 2
     if loop == "torque":
         eps_t, eps_s = q["tau_des"] / 2, q["theta_s"] / 2
         _, _, l1y, l1c = _ecm_l1(spec)
@@ -289,7 +409,7 @@ def error_bound(scaling: Scaling, loop: str, *, n: int, spec: FirmwareSpec) -> f
         eps_e = eps_t + eps_tau + q["e_torque"]
         eps_i = n * term("c_torque_ki_t", "e_torque", eps_e, "i_torque")
         eps_v = term("c_torque_kp", "e_torque", eps_e, "v_torque") + eps_i + q["v_torque"]
-        return eps_v + q["omega_ref"] / 2
+        return filters(eps_v, spec.omega_ref_max) + q["omega_ref"] / 2
     if loop == "position":
         eps_th = q["theta"] / 2
         eps_e = 2 * eps_th
@@ -299,5 +419,5 @@ def error_bound(scaling: Scaling, loop: str, *, n: int, spec: FirmwareSpec) -> f
                   + q["omega_l"] / 2)
         eps_v = (term("c_position_k_p", "e_position", eps_e, "v_position")
                  + term("c_position_d_p", "omega_l", eps_om, "v_position"))
-        return eps_v + q["tau_des"] / 2
+        return filters(eps_v, R["v_position"]) + q["tau_des"] / 2
     raise KeyError(loop)
