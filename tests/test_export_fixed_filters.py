@@ -196,5 +196,5 @@ def test_a_family_of_biquads_within_the_bound(plain, tmp_path_factory, f, zeta, 
                                                  tmp_path_factory.mktemp("fam"))
     assert np.all(np.abs(c - ref) <= bound) and ovf == 0
     # how much it means depends on the poles: a state rounding passes the section's l1 gain,
-    # some 1/(1 - |z|)^2 (1e-2 of the input's range at |z| = 0.9988; docs/firmware.md)
+    # some 1/(1 - |z|)^2 (1.2e-3 of the input's range at |z| = 0.9988; docs/firmware.md)
     assert bound < 1e-3 * R or max(abs(np.roots(bq.a))) > 0.995
