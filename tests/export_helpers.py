@@ -81,3 +81,21 @@ VERIFIED = {"speed": "speed step, C in the check's model against the verified lo
             "torque": "torque step, C cascade in the check's model against the verified loop",
             "position": "position step, C cascade in the check's model against the verified "
                         "loop"}
+
+
+def assert_edited_format_is_caught(project, spec: FirmwareSpec, scaling, folder: Path,
+                                   signal: str, delta: int) -> None:
+    """check --firmware passes on the untouched fixed-point export in ``folder`` and fails,
+    naming it, when the binary point ``JL_QF_<SIGNAL>`` (not a spec constant) is edited."""
+    from jointlab.export_steps import check_firmware
+
+    gen = ccode.generate(spec, digest=digest(spec), verdict="PASS: test", passed=True,
+                         project=project.name, scaling=scaling)
+    (folder / ccode.HEADER).write_text(gen.header)
+    (folder / ccode.SOURCE).write_text(gen.source)
+    assert check_firmware(project, identified_path=None, folder=folder).passed
+    macro, f = f"JL_QF_{signal.upper()}", scaling.get(signal).frac_bits
+    (folder / ccode.HEADER).write_text(gen.header.replace(f"#define {macro} {f}\n",
+                                                          f"#define {macro} {f + delta}\n"))
+    status = check_firmware(project, identified_path=None, folder=folder)
+    assert not status.passed and macro in status.summary

@@ -10,7 +10,15 @@ import shutil
 
 import numpy as np
 import pytest
-from export_helpers import TWIN, VERIFIED, build, closed_loops, controller, write_project
+from export_helpers import (
+    TWIN,
+    VERIFIED,
+    assert_edited_format_is_caught,
+    build,
+    closed_loops,
+    controller,
+    write_project,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -111,18 +119,5 @@ def test_check_firmware_on_a_fixed_point_export(setup, tmp_path):
     """check --firmware recomputes the scaling from the project: the untouched q31/q15 export
     passes, an edited binary point (a JL_QF_* macro, not a spec constant) is caught by the
     comparison with what the generator writes."""
-    from design.firmware_c import ccode
-    from design.firmware_c.spec import digest
-    from jointlab.export_steps import check_firmware
-
     project, spec, scaling, _, _, _ = setup
-    gen = ccode.generate(spec, digest=digest(spec), verdict="PASS: all 23 specs passed",
-                         passed=True, project=project.name, scaling=scaling)
-    (tmp_path / ccode.HEADER).write_text(gen.header)
-    (tmp_path / ccode.SOURCE).write_text(gen.source)
-    assert check_firmware(project, identified_path=None, folder=tmp_path).passed
-    f = scaling.get("e_speed").frac_bits
-    (tmp_path / ccode.HEADER).write_text(gen.header.replace(
-        f"#define JL_QF_E_SPEED {f}\n", f"#define JL_QF_E_SPEED {f + 1}\n"))
-    status = check_firmware(project, identified_path=None, folder=tmp_path)
-    assert not status.passed and "JL_QF_E_SPEED" in status.summary
+    assert_edited_format_is_caught(project, spec, scaling, tmp_path, "e_speed", 1)

@@ -16,7 +16,14 @@ import shutil
 import numpy as np
 import pytest
 import scipy.signal
-from export_helpers import REPO_NOTCHED, build, controller, resonance_text, write_project
+from export_helpers import (
+    REPO_NOTCHED,
+    assert_edited_format_is_caught,
+    build,
+    controller,
+    resonance_text,
+    write_project,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -31,7 +38,7 @@ from design.firmware_c.scaling import (
 from design.firmware_c.sil import run_position, run_speed, run_torque
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
-from jointlab.export_steps import check_firmware, firmware_spec
+from jointlab.export_steps import firmware_spec
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -113,20 +120,8 @@ def test_q31_bound_with_filters_means_something(setup):
 def test_check_firmware_on_a_fixed_point_export_with_filters(setup, tmp_path):
     """The untouched q31/q15 export with filters passes check --firmware; an edited section
     format (JL_QF_F_SPEED0_Z1) is caught."""
-    from design.firmware_c import ccode
-    from design.firmware_c.spec import digest
-
     project, spec, scaling, _, _ = setup
-    gen = ccode.generate(spec, digest=digest(spec), verdict="PASS: test", passed=True,
-                         project=project.name, scaling=scaling)
-    (tmp_path / ccode.HEADER).write_text(gen.header)
-    (tmp_path / ccode.SOURCE).write_text(gen.source)
-    assert check_firmware(project, identified_path=None, folder=tmp_path).passed
-    f = scaling.get("f_speed0_z1").frac_bits
-    (tmp_path / ccode.HEADER).write_text(gen.header.replace(
-        f"#define JL_QF_F_SPEED0_Z1 {f}\n", f"#define JL_QF_F_SPEED0_Z1 {f - 1}\n"))
-    status = check_firmware(project, identified_path=None, folder=tmp_path)
-    assert not status.passed and "JL_QF_F_SPEED0_Z1" in status.summary
+    assert_edited_format_is_caught(project, spec, scaling, tmp_path, "f_speed0_z1", -1)
 
 
 @pytest.fixture(scope="module")
