@@ -33,10 +33,9 @@ def export(tmp_path_factory):
     model, _ = drive_model_for_design(project, None)
     scaling = scaling_for(spec, model)
     lib, _ = build(spec, folder / "c", scaling=scaling)
-    sspec, tspec, pspec = loop_specs(project)
+    sspec, tspec, _ = loop_specs(project)
     sil = closedloop.comparisons(lib, spec, scaling, model, speed_spec=sspec,
-                                 torque_spec=tspec, position_spec=pspec,
-                                 workdir=folder / "cm")
+                                 torque_spec=tspec, workdir=folder / "cm")
     art = ExportArtifact(project=project.name, digest=digest(spec), numeric="q31",
                          checks_passed=True, checks_verdict="PASS: all 23 specs passed",
                          spec=spec, scaling=scaling, files={"jointlab_ctrl.h": "sha256:0"},

@@ -40,7 +40,7 @@ import numpy as np
 from design.drive.loops import speed_loops, torque_loops
 from design.drive.multirate import sampled_cascade
 from design.drive.plant import PDGains, PIGains
-from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
+from design.drive.specs import SpeedSpec, TorqueSpec
 from design.firmware_c import ccode
 from design.firmware_c.artifact import StepComparison
 from design.firmware_c.reference import PositionReference, SpeedReference, TorqueReference
@@ -335,14 +335,12 @@ def _equal(name: str, what: str, t, c, reference, bound: float) -> StepCompariso
 
 def comparisons(library: Path, spec: FirmwareSpec, scaling: Scaling | None,
                 model: DriveModel, *, speed_spec: SpeedSpec, torque_spec: TorqueSpec,
-                position_spec: PositionSpec | None = None, workdir: Path
-                ) -> tuple[StepComparison, ...]:
+                workdir: Path) -> tuple[StepComparison, ...]:
     """Every open-loop case of :func:`input_cases` (C against the reference, sample by
     sample); the speed, torque and position steps of the C closed around the twin against the
     Python reference in the same twin; and the same steps of the C in the check's model
     (:func:`checks_model`, compiled into ``workdir``) against the verified discrete loops,
     with the loops' specs judged on them."""
-    del position_spec   # the position loop's period and delay are the spec's
     runners = {"speed": run_speed, "torque": run_torque, "position": run_position}
     dts = {"speed": spec.speed_dt, "torque": spec.torque_dt, "position": spec.position_dt}
     out = []
