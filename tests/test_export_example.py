@@ -89,6 +89,13 @@ def test_export_compiles_and_equals_the_reference_with_the_notch(example):
     assert speed["overshoot"] <= 0.20 and speed["settling_time_s"] <= 0.100
     # check reports the discrete speed step's overshoot 0.1993 with these gains and the notch
     assert speed["overshoot"] == pytest.approx(0.1993, abs=5e-4)
+    # tune left the overshoot at its bound (0.1993 <= 0.20); in the full twin, whose Coulomb
+    # friction the feed-forward on the averaged speed estimate cancels late, C and Python
+    # reference alike overshoot a little more -- the twin beyond the check's model, not the C
+    twin = sil["speed step, closed around the twin"]
+    over_c = max(twin["c"]) / 30.0 - 1.0
+    assert over_c == pytest.approx(max(twin["reference"]) / 30.0 - 1.0, abs=1e-5)
+    assert over_c == pytest.approx(0.2055, abs=5e-4)
     torque = sil["torque step, C cascade in the check's model against the verified loop"]
     assert torque["settling_time_s"] <= 0.7 and torque["overshoot"] <= 0.6
     header = (fw / "jointlab_ctrl.h").read_text()
