@@ -72,7 +72,7 @@ POSITION_STEP_RAD = 0.1
 def closed_loop_bound(numeric: str) -> float:
     """The relative error allowed between two closed loops of the same model whose controllers
     differ only by the numeric type's rounding (fed back). float32 and q31: 1e-5 (observed
-    below 3e-7); q15 (a duty LSB of 3e-5 and the torque loop not usable with the thesis ECM,
+    below 6e-7); q15 (a duty LSB of 3e-5 and the torque loop not usable with the thesis ECM,
     docs/firmware.md): 5e-2."""
     return 5e-2 if numeric == "q15" else FLOAT32_BOUND
 
