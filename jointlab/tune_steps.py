@@ -30,6 +30,7 @@ from design.drive.measured import CONFIDENCE, _kappa
 from design.drive.plant import PIGains
 from design.drive.specs import SpeedSpec
 from design.drive.tune import MeasuredLines, TuneResult, tune_speed
+from design.drive.tune_artifact import TuneArtifact, TuneCurves, tune_curves
 from jointlab import measured_steps
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import drive_model_for_design
@@ -63,6 +64,8 @@ class TuneOutcome:
     after: tuple[dict[str, Any], ...]
     table: str
     active: tuple[str, ...] = ()
+    #: what the report's "Tuning" section draws (design.drive.tune_artifact)
+    curves: TuneCurves | None = None
 
 
 def _objective(project, loop: str) -> str:
@@ -228,10 +231,14 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
                         f"check on {names}; no gains reported (relax that spec)")
     table = _table(project, loop, result, before, after)
     pg = project.gains(loop)
-    return TuneOutcome(loop=loop, project_gains=PIGains(pg["k"], pg["i"]) if pg else None,
+    project_gains = PIGains(pg["k"], pg["i"]) if pg else None
+    curves = tune_curves(model, spec_before=spec, spec_after=spec_t,
+                         before=project_gains or result.start, after=result.gains,
+                         measured=measured, scenarios=tuple(robust or ()), modulus_margin_max=ms)
+    return TuneOutcome(loop=loop, project_gains=project_gains,
                        result=result, filters=all_filters,
                        before=_rows(before, loop), after=_rows(after, loop), table=table,
-                       active=_active(after, loop))
+                       active=_active(after, loop), curves=curves)
 
 
 def _active(rows, loop: str) -> tuple[str, ...]:
@@ -302,7 +309,8 @@ def tune_json(outcome: TuneOutcome) -> dict[str, Any]:
     status, iterations and time (docs/interface.md)."""
     r = outcome.result
     pg = outcome.project_gains or r.start   # no firmware gains: the designed ones are checked
-    return {"kind": "tune", "loop": outcome.loop, "objective": r.objective,
+    return {"artifact": TuneArtifact.ARTIFACT, "version": TuneArtifact.VERSION,
+            "kind": "tune", "loop": outcome.loop, "objective": r.objective,
             "objective_before": pg.i, "objective_after": r.objective_value,
             "project_gains": {"k": pg.k, "i": pg.i},
             "start": {"k": r.start.k, "i": r.start.i},
@@ -312,7 +320,8 @@ def tune_json(outcome: TuneOutcome) -> dict[str, Any]:
             "constraints_before": list(outcome.before), "constraints_after": list(outcome.after),
             "active": list(r.active) + list(outcome.active),
             "solver": {"name": "ipopt", "status": r.status, "iterations": r.iterations,
-                       "rounds": r.rounds, "cpu_s": r.solve_time_s}}
+                       "rounds": r.rounds, "cpu_s": r.solve_time_s},
+            "curves": None if outcome.curves is None else outcome.curves.to_dict()}
 
 
 def robust_draws(project, identified, *, samples: int = 100, seed: int = 0,

@@ -18,6 +18,7 @@ from typing import Any
 from design.bio.artifact import MuscleArtifact
 from design.drive.artifacts import ChecksArtifact, DesignArtifact
 from design.drive.robust.artifact import RobustArtifact
+from design.drive.tune_artifact import TuneArtifact
 from design.firmware_c.artifact import ExportArtifact
 from sysid.errors import ArtifactError, WorkbenchError
 from sysid.identified import IdentifiedArtifact
@@ -35,6 +36,7 @@ TYPES: dict[str, type] = {
     "stages": StagePlan,
     "robust": RobustArtifact,
     "export": ExportArtifact,
+    "tune": TuneArtifact,
 }
 ARTIFACTS: tuple[str, ...] = tuple(TYPES)
 

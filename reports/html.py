@@ -34,6 +34,7 @@ from reports.sections import muscle as muscle_section
 from reports.sections import provenance as provenance_section
 from reports.sections import robust as robust_section
 from reports.sections import stages as stages_section
+from reports.sections import tuning as tuning_section
 from reports.sections import verdicts as verdicts_section
 
 __all__ = ["ARTIFACTS", "environment", "project_name", "render_report"]
@@ -81,6 +82,7 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
         frequency_response_section.section(artifacts, b),
         robust_section.section(artifacts, b),
         firmware_section.section(artifacts, b),
+        tuning_section.section(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
     b.render(workers=report_workers() if workers is None else workers)

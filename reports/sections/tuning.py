@@ -1,0 +1,136 @@
+"""The "Tuning" section: what ``jointlab tune`` found (tune.json) — the objective and the
+loop's check rows before and after, the constraints active at the optimum, the solver, the
+tuned filters with their coefficients, and the figures: Bode, Nyquist and step of the
+project's and the tuned loop, and the scenario envelope (the ``--robust`` scenarios and the
+measured FRFs with their discs).
+
+Draws a :class:`design.drive.tune_artifact.TuneArtifact` (read once by :mod:`reports.artifacts`),
+or says how to make one; optional like the Firmware section (its absence is not listed as
+missing). May import :mod:`design.drive.tune_artifact`, :mod:`reports.figures.tuning` and
+:mod:`reports.sections`.
+"""
+
+from __future__ import annotations
+
+from design.drive.tune_artifact import TuneArtifact, TuneRow
+from reports.figures.tuning import (
+    StepPlot,
+    draw_tune_bode,
+    draw_tune_envelope,
+    draw_tune_nyquist,
+    draw_tune_step,
+)
+from reports.sections import Section, cell, details, fmt, items, note, status_cell, table
+
+#: how a user gets this section (also in docs/tuning.md)
+HOW = ("`jointlab tune PROJECT --loop speed --out OUT` into the run's own folder OUT (it reads "
+       "OUT/identified.json and adds tuned.toml and tune.json beside the run's artifacts), "
+       "then `jointlab report PROJECT --out OUT` (docs/tuning.md)")
+
+
+def _key(r: TuneRow) -> tuple[str, str | None]:
+    return r.name, r.experiment
+
+
+def _value(r: TuneRow | None, unit: str) -> str:
+    if r is None:
+        return "—"
+    if isinstance(r.achieved, bool):
+        return "yes" if r.achieved else "no"
+    return fmt(r.achieved) + (f" {unit}" if unit not in ("", "1") else "")
+
+
+def _rows_table(data: TuneArtifact) -> dict:
+    before = {_key(r): r for r in data.constraints_before}
+    rows = []
+    for r in data.constraints_after:
+        b = before.get(_key(r))
+        req = r.required if not isinstance(r.required, bool) else None
+        name = r.name + (f" [{r.experiment}]" if r.experiment else "")
+        rows.append([name, cell(fmt(req) if req is not None else "stable", "num"),
+                     cell(_value(b, r.unit), "num"), status_cell(b.passed if b else None),
+                     cell(_value(r, r.unit), "num"), status_cell(r.passed)])
+    return table(["constraint (check row)", "required", "project", "", "tuned", ""], rows,
+                 f"The {data.loop} loop's check rows with the project's and the tuned gains "
+                 "(measured rows: on the FRF of that experiment)")
+
+
+def _gains_table(data: TuneArtifact) -> dict:
+    p, s, g = data.project_gains, data.start, data.gains
+    change = (data.objective_after / data.objective_before - 1) if data.objective_before else None
+    return table(["", "project", "start (thesis-style design)", "tuned"], [
+        ["k", cell(fmt(p.k), "num"), cell(fmt(s.k), "num"), cell(fmt(g.k), "num")],
+        [f"i ({data.objective}, maximised)", cell(fmt(data.objective_before), "num"),
+         cell(fmt(s.i), "num"),
+         cell(fmt(data.objective_after) + ("" if change is None else f" ({change:+.1%})"),
+              "num")],
+        ["PI zero i/k [rad/s]", cell(fmt(p.zero_rad_s), "num"), cell(fmt(s.zero_rad_s), "num"),
+         cell(fmt(g.zero_rad_s), "num")]],
+        f"Gains of the {data.loop} PI (max|S| ≤ {fmt(data.modulus_margin_max)})")
+
+
+def section(artifacts: dict, b) -> Section:
+    data: TuneArtifact | None = artifacts.get("tune")
+    s = Section(id="tuning", title="Tuning", optional=True)
+    if data is None:
+        s.available = False
+        s.blocks.append(note(f"Not tuned: {HOW}."))
+        return s
+    s.blocks.append(note(
+        f"jointlab tune --loop {data.loop}: the integral gain i from {fmt(data.objective_before)} "
+        f"(the project's) to {fmt(data.objective_after)} under the loop's specs and max|S| ≤ "
+        f"{fmt(data.modulus_margin_max)}, verified with check's own verdicts; paste tuned.toml "
+        f"into [design.{data.loop}] to use it."))
+    s.blocks.append(_gains_table(data))
+    s.blocks.append(items(data.active or ["none: no constraint is at its bound (the gains "
+                                          "are limited by the bisection's step)"],
+                          "Active constraints at the optimum"))
+    s.blocks.append(_rows_table(data))
+    if data.filters:
+        s.blocks.append(table(["filter", "b (z⁰, z⁻¹, …)", "a"], [
+            [f.label, cell(fmt(list(f.b), 10), "num"), cell(fmt(list(f.a), 10), "num")]
+            for f in data.filters],
+            "Filters of the tuned loop (scipy.signal's order, a[0] = 1; tuned.toml holds them)"))
+    sv = data.solver
+    s.blocks.append(details("Solver", [table(["", ""], [
+        ["solver", sv.name], ["status", sv.status], ["iterations", str(sv.iterations)],
+        ["exchange rounds", str(sv.rounds)], ["CPU time [s]", fmt(sv.cpu_s, 3)]], "")]))
+    c = data.curves
+    if c is None:
+        s.blocks.append(note("This tune.json stores no curves (written by an older jointlab): "
+                             "run jointlab tune again to draw the loops.", "warning"))
+        return s
+    s.blocks.append(b.figure(draw_tune_bode, c, caption=(
+        f"Open loop of the {data.loop} PI with the project's and the tuned gains, as check "
+        "builds it (filters, computation delay, ZOH plant, speed estimate): discrete solid, "
+        "continuous dashed; dots: the measured loop with the tuned controller"),
+        nrows=2, size=(6.4, 4.6), sharex=True))
+    s.blocks.append({"type": "figures", "blocks": [
+        b.figure(draw_tune_nyquist, c, caption=(
+            "Nyquist plot near −1 of the discrete loops; inside the dashed disc |S| exceeds "
+            "the bound"), size=(4.2, 4.0)),
+        b.figure(draw_tune_step, StepPlot(c, *_step_box(data)), caption=(
+            "Closed-loop speed step, discrete (held) and continuous (dashed), in the spec box"),
+            size=(4.6, 4.0))]})
+    if not c.scenarios:
+        s.blocks.append(note("Tuned without --robust: no Monte Carlo draws in the envelope "
+                             "(jointlab tune --robust adds the robust gate's scenarios)."))
+    count = c.scenarios[0].count if c.scenarios else 0
+    s.blocks.append(b.figure(draw_tune_envelope, c, caption=(
+        "Scenario envelope of the tuned loop: |S| on the model"
+        + (f", its band over {count} --robust scenarios (box faces and Monte Carlo draws)"
+           if count else "")
+        + (", and the largest |S| over each measured line's disc" if c.measured else "")
+        + "; right, the same on the Nyquist plane"), ncols=2, size=(8.4, 3.8)))
+    return s
+
+
+def _step_box(data: TuneArtifact) -> tuple[float | None, float | None]:
+    """The overshoot and settling-time limits of the loop's check rows."""
+    out: dict[str, float] = {}
+    for r in data.constraints_after:
+        if isinstance(r.required, float) and not isinstance(r.required, bool):
+            for spec in ("overshoot", "settling_time"):
+                if r.name.startswith(spec + " ") and not r.experiment:
+                    out[spec] = r.required
+    return out.get("overshoot"), out.get("settling_time")
