@@ -219,8 +219,10 @@ def main() -> None:
     ours = tune_speed(model, spec=spec, ms_max=MS, start=start, measured=[line],
                       scenarios=draws, bisections=0)
     ours_s = time.process_time() - t0
+    t1 = time.process_time()
     rows = _rows(model, spec, line, draws)
-    print(f"rows: {sum(r.a.size for r in rows)}")
+    print(f"rows: {sum(r.a.size for r in rows)} (built once in {time.process_time() - t1:.2f} s "
+          "CPU, shared by the grid and SLSQP, not in their times)")
 
     def violation(g: PIGains) -> float:
         return float(1 / MS - worst_margins(rows, np.array([g.k]), np.array([g.i]))[0])
