@@ -32,6 +32,7 @@ from design.drive import (
     specs,
     stability,
     stepmetrics,
+    tune_artifact,
 )
 from design.drive.robust import artifact as robust_artifact
 from design.drive.robust import uncertainty
@@ -40,7 +41,7 @@ from sysid.serial import Record
 
 MODULES = (artifacts, impedance, loopresult, passivity, plant, position, realisation, responses,
            rigid, rootlocus, routh, routh_region, speccheck, specs, stability, stepmetrics,
-           uncertainty, robust_artifact)
+           uncertainty, robust_artifact, tune_artifact)
 
 #: every Record defined in the loop-design modules (found, not listed: a new one is covered)
 RECORDS = sorted({obj for m in MODULES for obj in vars(m).values()
