@@ -65,8 +65,9 @@ class LoopCurves(Record):
 @dataclass(frozen=True)
 class ScenarioBand(Record):
     """The discrete loop with ``label``'s gains over ``count`` scenarios (the ``--robust``
-    models): the smallest and the largest |S| per frequency of ``omega``, and the open loops of
-    up to :data:`N_NYQUIST` of the scenarios (evenly chosen) for the Nyquist plot."""
+    models): the smallest and the largest |S| per frequency of ``omega``, and (the tuned loop
+    only) the open loops of up to :data:`N_NYQUIST` of the scenarios (evenly chosen) for the
+    Nyquist plot."""
 
     label: str
     count: int
@@ -191,7 +192,8 @@ def _bands(scenarios: Sequence[DriveModel], controllers: dict[str, np.ndarray], 
         S = 1.0 / np.abs(1.0 + L)
         out.append(ScenarioBand(label=label, count=len(scenarios), omega=tuple(w),
                                 s_min=tuple(S.min(axis=0)), s_max=tuple(S.max(axis=0)),
-                                nyquist=tuple(tuple(L[j]) for j in pick)))
+                                nyquist=tuple(tuple(L[j]) for j in pick) if label == "tuned"
+                                else ()))
     return tuple(out)
 
 

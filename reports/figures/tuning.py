@@ -177,8 +177,8 @@ def draw_tune_envelope(axes, c: TuneCurves) -> None:
         col = _COLOUR.get(band.label, "0.5")
         bw = np.asarray(band.omega)
         if band.label == "tuned":
-            ax_s.fill_between(bw, band.s_min, band.s_max, color=col, alpha=0.25, lw=0,
-                              label=f"tuned, {band.count} scenarios")
+            ax_s.fill_between(bw, band.s_min, band.s_max, color=col, alpha=0.3, lw=0.6,
+                              edgecolor=col, label=f"tuned, band of {band.count} scenarios")
             for L in band.nyquist:
                 z = _near(np.asarray(L))
                 ax_n.plot(z.real, z.imag, color=col, lw=0.4, alpha=0.5)
@@ -205,8 +205,11 @@ def draw_tune_envelope(axes, c: TuneCurves) -> None:
     ax_s.set_ylim(max(lo, 0.05), min(max(hi, 1.5 * c.modulus_margin_max), 20.0))
     ax_s.set_xlabel("ω [rad/s]")
     ax_s.set_ylabel("|S| (discrete)")
-    ax_s.legend(loc="upper left", frameon=False, fontsize=6)
+    # below the axes: the curves fill the plot from low |S| to the bound
+    ax_s.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False,
+                fontsize=6)
     L = _near(np.asarray(tuned.discrete))
     ax_n.plot(L.real, L.imag, color=_COLOUR["tuned"], lw=1.3, label="tuned, model")
     _critical(ax_n, c.modulus_margin_max)
-    ax_n.legend(loc="upper right", frameon=False, fontsize=6)
+    ax_n.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False,
+                fontsize=6)

@@ -115,13 +115,14 @@ def section(artifacts: dict, b) -> Section:
     if not c.scenarios:
         s.blocks.append(note("Tuned without --robust: no Monte Carlo draws in the envelope "
                              "(jointlab tune --robust adds the robust gate's scenarios)."))
-    count = c.scenarios[0].count if c.scenarios else 0
+    band = next((x for x in c.scenarios if x.label == "tuned"), None)
     s.blocks.append(b.figure(draw_tune_envelope, c, caption=(
         "Scenario envelope of the tuned loop: |S| on the model"
-        + (f", its band over {count} --robust scenarios (box faces and Monte Carlo draws)"
-           if count else "")
+        + (f", its band over {band.count} --robust scenarios (box faces and Monte Carlo "
+           f"draws; their largest |S| {fmt(max(band.s_max))}, bound "
+           f"{fmt(c.modulus_margin_max)})" if band is not None and band.s_max else "")
         + (", and the largest |S| over each measured line's disc" if c.measured else "")
-        + "; right, the same on the Nyquist plane"), ncols=2, size=(8.4, 3.8)))
+        + "; right, the same on the Nyquist plane"), ncols=2, size=(8.4, 4.4)))
     return s
 
 
