@@ -1,7 +1,8 @@
 """Report step: render ``report.html`` from the JSON artifacts in the output folder.
 
 The report reads only the artifacts (``provenance.json``, ``identified.json``, ``design.json``,
-``checks.json``, ``muscle.json``, ``stages.json``, ``robust.json``), each once, into its typed
+``checks.json``, ``muscle.json``, ``stages.json``, ``robust.json``, ``export.json``,
+``tune.json``), each once, into its typed
 object (:func:`reports.artifacts.typed`); it never recomputes. Absent artifacts are said plainly
 in the report; when none is there, :class:`sysid.errors.ArtifactError` tells the user what to
 run. May import: :mod:`jointlab.artifacts`, :mod:`reports`, :mod:`sysid`.
