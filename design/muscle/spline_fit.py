@@ -73,10 +73,12 @@ class KnotFit(Record):
 
 
 def _softmax_points(z, lo, hi):
-    """k points strictly inside (lo, hi) from k + 1 free numbers (cumulative softmax gaps)."""
-    e = np.exp(z - np.max(z))
-    gaps = e / e.sum()
-    return lo + (hi - lo) * np.cumsum(gaps)[:-1]
+    """k points strictly inside (lo, hi) from k + 1 free numbers (cumulative softmax gaps);
+    ``z`` of shape ``(..., k + 1)`` gives one row of points per row (row by row the same
+    operations as for one vector, so bit for bit the same points)."""
+    e = np.exp(z - np.max(z, axis=-1, keepdims=True))
+    gaps = e / e.sum(axis=-1, keepdims=True)
+    return lo + (hi - lo) * np.cumsum(gaps, axis=-1)[..., :-1]
 
 
 def _inverse_softmax(points, lo, hi):
@@ -104,12 +106,16 @@ class _Layout:
         return (self.n_left + 1 if self.n_left else 0) + (self.n_right + 1 if self.n_right else 0)
 
     def knots(self, z) -> np.ndarray:
+        """The interior knots of ``z``; a stack ``(k, size)`` gives ``(k, m - 1)``."""
+        z = np.asarray(z, dtype=float)
         if not self.keep_l0:
             return _softmax_points(z, SPLINE_X0, SPLINE_XM)
-        nl = self.n_left
-        left = _softmax_points(z[: nl + 1], SPLINE_X0, 1.0) if nl else np.empty(0)
-        right = _softmax_points(z[nl + 1:], 1.0, SPLINE_XM) if self.n_right else np.empty(0)
-        return np.concatenate([left, [1.0], right])
+        nl, rows = self.n_left, z.shape[:-1]
+        left = (_softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0) if nl
+                else np.empty((*rows, 0)))
+        right = (_softmax_points(z[..., nl + 1:], 1.0, SPLINE_XM) if self.n_right
+                 else np.empty((*rows, 0)))
+        return np.concatenate([left, np.ones((*rows, 1)), right], axis=-1)
 
     def z_of(self, knots) -> np.ndarray | None:
         """The z of given knots, or None when they do not fit this layout."""
@@ -153,13 +159,18 @@ def clamped_spline_batch(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     a[:, i, i - 1], a[:, i, i], a[:, i, i + 1] = h[:, :-1], 2 * (h[:, :-1] + h[:, 1:]), h[:, 1:]
     rhs[:, 1:-1] = 6 * (d[:, 1:] - d[:, :-1])
     mom = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
-    j = np.stack([np.searchsorted(row, x, side="right") for row in xs]) - 1
+    # per row the searchsorted(row, x, side="right") of the sorted knots, as one count
+    j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
     np.clip(j, 0, n - 2, out=j)
-    r = np.arange(k)[:, None]
-    t = x[None, :] - xs[r, j]
+    # flat indices into the (k, n) knot arrays and the (k, n - 1) segment arrays: np.take is
+    # far cheaper than 2-D fancy indexing, and picks the same values
+    row = np.arange(k)[:, None]
+    at_knot, at_seg = j + n * row, j + (n - 1) * row
+    t = x[None, :] - np.take(xs, at_knot)
     b = d - h * (2 * mom[:, :-1] + mom[:, 1:]) / 6
-    m0, m1 = mom[r, j], mom[r, j + 1]
-    return ys[r, j] + t * (b[r, j] + t * (0.5 * m0 + t * (m1 - m0) / (6 * h[r, j])))
+    m0, m1 = np.take(mom, at_knot), np.take(mom, at_knot + 1)
+    return np.take(ys, at_knot) + t * (np.take(b, at_seg) + t * (
+        0.5 * m0 + t * (m1 - m0) / (6 * np.take(h, at_seg))))
 
 
 def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
@@ -212,8 +223,8 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         nonlocal evaluations, starts
 
         def resid_batch(zs):
-            xs = np.stack([np.concatenate([[SPLINE_X0], lay.knots(z), [SPLINE_XM]])
-                           for z in zs])
+            ends = np.ones((len(zs), 1))
+            xs = np.concatenate([SPLINE_X0 * ends, lay.knots(zs), SPLINE_XM * ends], axis=1)
             bad = np.any(np.diff(xs, axis=1) <= 1e-6, axis=1)
             out = np.full((len(zs), n_points), 1.0)
             if not bad.all():
