@@ -104,3 +104,31 @@ def test_node_prediction_study_small_grid():
     assert res.combinations == 200
     assert 0 < res.mean_error_quadratic < 0.1 and 0 < res.mean_error_spline < 0.1
     assert res.fraction_spline_below_0_1 > 0.9   # "in most of the cases lower than 0.1 rad"
+
+
+_roots = st.lists(st.floats(-2.0, 2.0, allow_nan=False), max_size=4).map(
+    lambda xs: np.array(sorted(xs)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(_roots, _roots), min_size=1, max_size=6))
+def test_flat_root_pairing_equals_the_pairwise_minimum(rows):
+    """The node study pairs every predicted node with the nearest Gaussian node of the same
+    combination and region (_FlatRoots, all combinations at once); for any roots it must give
+    the per-combination pairwise minimum |g - x| exactly (the study's means depend on it bit
+    for bit), and no partner (inf) where the region holds no Gaussian node."""
+    from design.muscle.nodes import _FlatRoots, _label_two
+
+    n = len(rows)
+    w1, w2 = np.full(n, 0.6), np.full(n, 0.9)
+    l1, l2 = np.linspace(-0.5, 0.5, n), np.linspace(0.3, -0.3, n)
+    gauss, pred = [r[0] for r in rows], [r[1] for r in rows]
+    got = _FlatRoots.of(gauss, w1, w2, l1, l2).nearest(
+        (p := _FlatRoots.of(pred, w1, w2, l1, l2)).key, p.value)
+    want = []
+    for i, (g, x) in enumerate(rows):
+        gl = _label_two(g, w1[i], w2[i], l1[i], l2[i])
+        for xv, lab in zip(x, _label_two(x, w1[i], w2[i], l1[i], l2[i]), strict=True):
+            same = g[gl == lab]
+            want.append(float(np.min(np.abs(same - xv))) if same.size else np.inf)
+    assert got.tolist() == want
