@@ -54,6 +54,8 @@ class NoData(Exception):
 
 
 _ID = re.compile(r'\bid="([^"]+)"')
+#: an element id and the references to it: ``id="x"``, ``url(#x)``, ``href="#x"``
+_ID_USE = re.compile(r'(id="|url\(#|href="#)([^")]+)([")])')
 
 
 def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int = 1,
@@ -106,12 +108,9 @@ def _inline(svg: str, prefix: str) -> str:
     if start < 0:  # pragma: no cover - matplotlib always writes an <svg> element
         raise ValueError("matplotlib produced no <svg> element")
     svg = svg[start:]
-    ids = sorted(set(_ID.findall(svg)), key=len, reverse=True)
-    for old in ids:
-        new = f"{prefix}-{old}"
-        svg = svg.replace(f'id="{old}"', f'id="{new}"')
-        svg = svg.replace(f"url(#{old})", f"url(#{new})")
-        svg = svg.replace(f'href="#{old}"', f'href="#{new}"')
+    ids = set(_ID.findall(svg))
+    # one pass over the text (a replace per id and kind was quadratic in the figure's size)
+    svg = _ID_USE.sub(lambda m: f"{m[1]}{prefix}-{m[2]}{m[3]}" if m[2] in ids else m[0], svg)
     # let CSS size the figure: keep the viewBox, turn the fixed width into a max-width so a
     # figure is never drawn larger than made (and shrinks on narrow screens)
     m = re.match(r'<svg([^>]*?) width="([0-9.]+)pt" height="[^"]*"', svg)

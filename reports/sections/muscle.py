@@ -72,7 +72,8 @@ def muscle_report(art: MuscleArtifact, b: Builder) -> list[dict]:
     out += chapter_4_figures(bio, b)
     out += drive_figures(bio.drive, b)
     raw = []
-    for key, value in art.to_dict().get("muscle", {}).items():
+    # the muscle half only (the artifact's to_dict() would convert the bio half too, unused)
+    for key, value in art.muscle.to_dict().items():
         if key not in RAW_SKIP:
             raw += generic(str(key), value)
     raw += generic("table_4_1", bio.stability.table_4_1())
