@@ -23,11 +23,13 @@ from __future__ import annotations
 import io
 import math
 import re
+import warnings
 from collections.abc import Callable, Sequence
 
 import matplotlib
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine, TightLayoutEngine
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -67,15 +69,40 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     (and to the references to it) so that ids stay unique within one HTML page.
     """
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=size, layout="constrained")
+        fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
         draw([a for row in axs for a in row])
         for ax in fig.axes:
             _plain_log_labels(ax)
+        _layout(fig)
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
+
+
+#: margins of :func:`_layout`, in font sizes (9 pt): at the figure's edge and between axes
+#: (about constrained layout's 3 pt pads and 2 % spacing)
+PAD, AXES_PAD = 0.35, 1.2
+
+
+def _layout(fig: Figure) -> None:
+    """Fit the axes and their labels into the figure, computed once before saving.
+
+    Constrained layout as the figure's engine measured every axes' tight bounding box twice
+    and made savefig draw the figure twice (a layout draw, then the real one): most of the
+    report's drawing time. Here a layout engine's computation is run once and no engine is
+    left on the figure (one draw): the tight layout (one measuring pass) when every axes has
+    its grid cell, else (a colorbar beside several axes) constrained layout."""
+    if all(ax.get_subplotspec() is not None for ax in fig.axes):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", UserWarning)
+            try:
+                TightLayoutEngine(pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD).execute(fig)
+                return
+            except UserWarning:  # "tight layout not applied" (labels larger than the axes)
+                pass
+    ConstrainedLayoutEngine().execute(fig)
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")

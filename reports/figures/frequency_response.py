@@ -10,7 +10,7 @@ May import: numpy, matplotlib, :mod:`reports.figures` and the standard library.
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.patches import Circle
+from matplotlib.collections import EllipseCollection
 
 from reports.figures import NoData, array
 
@@ -79,8 +79,11 @@ def draw_measured_nyquist(ax, data: dict) -> None:
     if L.size == 0:
         raise NoData("the measured loop has no lines")
     near = np.abs(L + 1) <= 2.5
-    for z, rr in zip(L[near], r[near], strict=True):
-        ax.add_patch(Circle((z.real, z.imag), rr, color="C3", alpha=0.15, lw=0))
+    # the discs as one collection (a patch each cost a data-limit update and a draw call)
+    ax.add_collection(EllipseCollection(2 * r[near], 2 * r[near], 0.0, units="xy",
+                                        offsets=np.column_stack([L[near].real, L[near].imag]),
+                                        offset_transform=ax.transData, facecolors="C3",
+                                        alpha=0.15, lw=0), autolim=False)
     ax.plot(L.real, L.imag, color="C3", lw=1, marker=".", ms=2, label="measured C·Ĝ")
     ax.plot(M.real, M.imag, color="C0", lw=1, ls="--", label="model C·P")
     t = np.linspace(0, 2 * np.pi, 200)

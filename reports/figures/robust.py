@@ -48,7 +48,8 @@ def draw_histograms(axes, data: dict) -> None:
         if v.size == 0:
             ax.text(0.5, 0.5, "no stable draw", transform=ax.transAxes, ha="center")
             continue
-        ax.hist(v, bins=40, color="C0", alpha=0.8)
+        # one filled outline, not 40 bar patches: the same picture, a tenth of the drawing
+        ax.hist(v, bins=40, color="C0", alpha=0.8, histtype="stepfilled", lw=0)
         spec = num(data["spec"].get(label))
         span = max(float(np.ptp(v)), 1e-12 * max(1.0, abs(float(v.mean()))))
         if spec is not None and abs(spec - float(np.median(v))) <= 10 * span:
