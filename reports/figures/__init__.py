@@ -27,9 +27,10 @@ import warnings
 from collections.abc import Callable, Sequence
 
 import matplotlib
+from matplotlib._tight_layout import get_tight_layout_figure  # stable since 3.6; <4 pinned
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
-from matplotlib.layout_engine import ConstrainedLayoutEngine, TightLayoutEngine
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -91,17 +92,24 @@ def _layout(fig: Figure) -> None:
 
     Constrained layout as the figure's engine measured every axes' tight bounding box twice
     and made savefig draw the figure twice (a layout draw, then the real one): most of the
-    report's drawing time. Here a layout engine's computation is run once and no engine is
-    left on the figure (one draw): the tight layout (one measuring pass) when every axes has
-    its grid cell, else (a colorbar beside several axes) constrained layout."""
-    if all(ax.get_subplotspec() is not None for ax in fig.axes):
+    report's drawing time. Here the tight layout's subplot parameters are computed from one
+    measuring pass (``TightLayoutEngine`` measures twice, once more for its ``rect``, which
+    is the whole figure here and changes nothing) and no engine is left on the figure, so
+    savefig draws once. A figure where some axes has no grid cell (a colorbar beside several
+    axes), or where the tight layout gives up, gets one constrained-layout computation."""
+    axes = fig.axes
+    specs = [ax.get_subplotspec() for ax in axes]
+    if all(spec is not None for spec in specs):
         with warnings.catch_warnings():
             warnings.simplefilter("error", UserWarning)
             try:
-                TightLayoutEngine(pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD).execute(fig)
-                return
+                params = get_tight_layout_figure(fig, axes, specs, fig._get_renderer(),
+                                                 pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD)
             except UserWarning:  # "tight layout not applied" (labels larger than the axes)
-                pass
+                params = None
+        if params:
+            fig.subplots_adjust(**params)
+            return
     ConstrainedLayoutEngine().execute(fig)
 
 
