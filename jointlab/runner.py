@@ -108,16 +108,30 @@ def bio_task() -> BioAnalysis:
 
 
 def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool], final: Path,
-               *, t0: float):
+               *, t0: float, draw_ahead: bool = False):
     """identify → design → check into ``out`` (the transaction's folder), each stage only when
     the project's data supports it (``runs``, from :func:`jointlab.stages.plan`); the
-    CheckStatus and each stage's time (``t0``: the run's start, ``time.time()``). design.json
-    and checks.json name the identified.json by its place in ``final`` (``--out``), where it is
-    once the run commits."""
-    from jointlab import pipeline
+    CheckStatus, each stage's time (``t0``: the run's start, ``time.time()``) and, with
+    ``draw_ahead``, the drive's report figures (:func:`jointlab.report_steps.draw_ahead`: drawn
+    here while the muscle analyses still run, they leave the report's critical path), else
+    None. design.json and checks.json name the identified.json by its place in ``final``
+    (``--out``), where it is once the run commits."""
     from jointlab.stages import StageClock
 
     clock = StageClock(t0, "drive")
+    status = _drive_stages(project, loaded, out, runs, final, clock)
+    drawn = None
+    if draw_ahead:
+        from jointlab import report_steps
+
+        drawn = clock("report_figures", lambda: report_steps.draw_ahead(out))
+    return status, clock.times, drawn
+
+
+def _drive_stages(project, loaded, out, runs, final, clock) -> CheckStatus:
+    """The drive branch's stages of :func:`drive_task`, timed on ``clock``."""
+    from jointlab import pipeline
+
     named = final / "identified.json"
     if runs["identify"]:
         clock("identify", lambda: pipeline.identify(project, out=out, loaded=loaded,
@@ -128,7 +142,7 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool],
     if not runs["check"]:
         skipped = ", ".join(name for name, on in runs.items() if not on)
         return CheckStatus(True, f"no specs checked (skipped: {skipped}; see "
-                                 "stages.json and the report's Stages section)"), clock.times
+                                 "stages.json and the report's Stages section)")
     from jointlab.robust_steps import project_options
 
     ident = out / "identified.json"
@@ -138,7 +152,7 @@ def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool],
         project, identified=ident if ident.is_file() else None, json_path=out / "checks.json",
         junit=out / "checks.xml", design=out / "design.json", progress=stderr_progress,
         named=named, robust=robust))
-    return status, clock.times
+    return status
 
 
 def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
@@ -180,10 +194,11 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
         progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
         stages.write(plan, tx.path)
         loaded = clock("load_logs", lambda: pipeline.load_logs(project))
+        # with the muscle analyses beside it, the drive branch ends first: it draws its figures
         workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs, Path(out)),
-                           {"t0": t_run}))
+                           {"t0": t_run, "draw_ahead": config is not None}))
         del loaded
-        status, drive_times = workers.result("drive")
+        status, drive_times, drawn = workers.result("drive")
         clock.times += drive_times
         if config is not None:
             write_json(tx.path / "muscle.json",
@@ -191,7 +206,8 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
             for name in ("muscle", "bio"):
                 clock.span(name, *workers.spans[name])
         workers.reap()
-        clock("report", lambda: pipeline.report(project, out=tx.path, progress=progress))
+        clock("report", lambda: pipeline.report(project, out=tx.path, progress=progress,
+                                                drawn=drawn))
         timed = stages.timed(plan, clock.times)
         stages.write(timed, tx.path)
         tx.commit()

@@ -36,7 +36,8 @@ from reports.sections import robust as robust_section
 from reports.sections import stages as stages_section
 from reports.sections import verdicts as verdicts_section
 
-__all__ = ["ARTIFACTS", "environment", "project_name", "render_report"]
+__all__ = ["ARTIFACTS", "DRIVE_FIGURE_ARTIFACTS", "draw_drive_figures", "environment",
+           "project_name", "render_report"]
 
 
 def environment() -> Environment:
@@ -60,27 +61,53 @@ def project_name(artifacts: dict) -> str:
     return "jointlab project"
 
 
+#: the artifacts that the drive's figures are drawn from (their sections come before the muscle
+#: section, the only other one with figures, so their figure numbers do not depend on it)
+DRIVE_FIGURE_ARTIFACTS = ("identified", "design", "robust", "export")
+
+
+def _drive_sections(artifacts: dict, b: Builder) -> list:
+    """The sections with the drive's figures, in the page's order."""
+    return [identification_section.section(artifacts, b),
+            design_section.section(artifacts, b),
+            frequency_response_section.section(artifacts, b),
+            robust_section.section(artifacts, b),
+            firmware_section.section(artifacts, b)]
+
+
+def draw_drive_figures(artifacts: dict, *, workers: int = 1) -> dict:
+    """The drive sections' figures, drawn now from ``artifacts`` (only
+    :data:`DRIVE_FIGURE_ARTIFACTS` are read): ``jointlab run`` draws them in the drive worker
+    while the muscle analyses still run, and hands them to :func:`render_report` (``drawn``),
+    which then draws only the rest. Opaque to the caller: figure number -> (what the figure
+    is, its SVG or why it is missing)."""
+    b = Builder()
+    _drive_sections(typed({k: v for k, v in artifacts.items()
+                           if k in DRIVE_FIGURE_ARTIFACTS}), b)
+    return b.draw_pending(workers=workers)
+
+
 def render_report(artifacts: dict, *, command: str, title: str | None = None,
-                  rendered_at: str | None = None, workers: int | None = None) -> str:
+                  rendered_at: str | None = None, workers: int | None = None,
+                  drawn: dict | None = None) -> str:
     """The report as one HTML string.
 
     ``command`` is the command line shown in the reproducibility footer; ``title`` defaults to
     the project name found in the artifacts; ``rendered_at`` (ISO date) defaults to now — pass
     it to make the output byte-for-byte reproducible. ``workers``: processes drawing the
     figures (default :func:`reports.sections.report_workers`); the output does not depend on it.
+    ``drawn``: figures that :func:`draw_drive_figures` drew from the same artifacts (the
+    caller vouches for that: same files); a figure is taken from it only when its number,
+    caption, drawer and size match.
     """
     artifacts = typed(artifacts)
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")
-    b = Builder()
+    b = Builder(drawn)
     sections = [
         stages_section.section(artifacts.get("stages"), artifacts.get("identified")),
         verdicts_section.section(artifacts),
         provenance_section.section(artifacts.get("provenance")),
-        identification_section.section(artifacts, b),
-        design_section.section(artifacts, b),
-        frequency_response_section.section(artifacts, b),
-        robust_section.section(artifacts, b),
-        firmware_section.section(artifacts, b),
+        *_drive_sections(artifacts, b),
         muscle_section.section(artifacts, b),
     ]
     b.render(workers=report_workers() if workers is None else workers)

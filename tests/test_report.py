@@ -257,6 +257,61 @@ def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
     assert one == two == html
 
 
+def test_drive_figures_drawn_ahead_give_the_same_page(artifacts, html):
+    """jointlab run draws the drive's figures in the drive worker (draw_drive_figures); the
+    page made with them is the page drawn at once, byte for byte, and they are the drive
+    sections' figures only (the muscle section's are drawn by the report)."""
+    from reports.html import draw_drive_figures
+
+    drawn = draw_drive_figures(copy.deepcopy(artifacts))
+    page = render_report(copy.deepcopy(artifacts), drawn=drawn,
+                         command="jointlab report project.toml --out out",
+                         rendered_at="2026-01-02T03:04:05+00:00")
+    assert page == html
+    n_figures = html.count("<svg") + html.count("not available (")
+    assert 0 < len(drawn) < n_figures
+    assert all(kind in ("svg", "nodata") for _sig, (kind, _text) in drawn.values())
+
+
+def test_figures_drawn_ahead_are_taken_only_when_they_are_the_same_figure(artifacts):
+    """A figure drawn ahead is used only with the same number, caption, drawer and size; a
+    mismatched one is drawn again (never a figure in another figure's place)."""
+    from reports.html import draw_drive_figures
+
+    drawn = draw_drive_figures(copy.deepcopy(artifacts))
+    first, second = sorted(drawn, key=lambda k: int(k[1:]))[:2]
+    sig1, _ = drawn[first]
+    sig2, _ = drawn[second]
+    drawn[first] = (sig1, ("svg", "<svg>drawn-ahead-marker-1</svg>"))
+    drawn[second] = (sig2[:-1] + (not sig2[-1],), ("svg", "<svg>drawn-ahead-marker-2</svg>"))
+    page = render_report(copy.deepcopy(artifacts), drawn=drawn, command="c", rendered_at="x",
+                         workers=1)
+    assert "drawn-ahead-marker-1" in page
+    assert "drawn-ahead-marker-2" not in page
+
+
+def test_render_step_takes_figures_drawn_ahead_only_from_unchanged_files(tmp_path, artifacts):
+    """report_steps.draw_ahead keys the figures on the bytes of the artifacts they come from:
+    once design.json changes, render draws every figure again."""
+    from jointlab.report_steps import DrawnFigures, draw_ahead, render
+
+    def plain(name):
+        value = artifacts[name]
+        return value.to_dict() if hasattr(value, "to_dict") else value
+
+    for name in ("identified", "design", "checks"):
+        (tmp_path / f"{name}.json").write_text(json.dumps(plain(name)))
+    ahead = draw_ahead(tmp_path)
+    prefix = min(ahead.figures, key=lambda k: int(k[1:]))
+    sig, _ = ahead.figures[prefix]
+    marked = DrawnFigures(ahead.digest, {prefix: (sig, ("svg", "<svg>ahead-marker</svg>"))})
+    render(_Project(), out=tmp_path, progress=lambda _m: None, drawn=marked)
+    assert "ahead-marker" in (tmp_path / "report.html").read_text(encoding="utf-8")
+    (tmp_path / "design.json").write_text(json.dumps(plain("design"), indent=1))
+    render(_Project(), out=tmp_path, progress=lambda _m: None, drawn=marked)
+    assert "ahead-marker" not in (tmp_path / "report.html").read_text(encoding="utf-8")
+
+
 def test_routh_table_and_region_come_from_design_routh(html, artifacts):
     """The Routh table drawn is the stored one of the torque loop's characteristic polynomial
     (Section 5.3.2); the stored region's boundary is where the closed loop of the stored plant

@@ -59,10 +59,12 @@ class Builder:
     and fills the placeholders in place, in order.
     """
 
-    def __init__(self):
+    def __init__(self, drawn: dict[str, tuple[tuple, tuple[str, str]]] | None = None):
         self.n_figures = 0
         self.problems: list[str] = []
         self._pending: list[tuple[dict, Callable, dict]] = []
+        #: figures drawn earlier (:meth:`draw_pending`): prefix -> (signature, outcome)
+        self._drawn = drawn or {}
 
     def figure(self, draw: Callable, data, *, caption: str, figure: str | None = None,
                nrows: int = 1, ncols: int = 1, size=(6.4, 3.4), sharex=False) -> dict:
@@ -72,13 +74,30 @@ class Builder:
         block = {"type": "pending", "caption": caption, "figure": figure}
         job = dict(draw=draw, data=data, nrows=nrows, ncols=ncols, size=size, sharex=sharex,
                    prefix=f"f{self.n_figures}")
+        name = getattr(draw, "__qualname__", type(draw).__name__)
+        job["signature"] = (caption, figure, f"{draw.__module__}.{name}", nrows, ncols,
+                            tuple(size), sharex)
         self._pending.append((block, job))
         return block
 
-    def render(self, *, workers: int = 1) -> None:
-        """Draw every pending figure (``workers`` > 1: in that many forked processes)."""
+    def draw_pending(self, *, workers: int = 1) -> dict[str, tuple[tuple, tuple[str, str]]]:
+        """Draw the pending figures now and return them (prefix -> (signature, outcome)) for a
+        later Builder that makes the same figures from the same artifacts (``drawn``)."""
         pending, self._pending = self._pending, []
         outcomes = _draw_all([job for _block, job in pending], workers)
+        return {job["prefix"]: (job["signature"], out)
+                for (_block, job), out in zip(pending, outcomes, strict=True)}
+
+    def render(self, *, workers: int = 1) -> None:
+        """Draw every pending figure (``workers`` > 1: in that many forked processes); a figure
+        given as ``drawn`` with the same number and signature is taken as drawn."""
+        pending, self._pending = self._pending, []
+        earlier = [self._drawn.get(job["prefix"], (None, None)) for _block, job in pending]
+        todo = [job for (_block, job), (sig, _out) in zip(pending, earlier, strict=True)
+                if sig != job["signature"]]
+        fresh = iter(_draw_all(todo, workers))
+        outcomes = [out if sig == job["signature"] else next(fresh)
+                    for (_block, job), (sig, out) in zip(pending, earlier, strict=True)]
         for (block, _job), (kind, text) in zip(pending, outcomes, strict=True):
             caption, figure = block["caption"], block["figure"]
             label = f"{figure}: " if figure else ""
