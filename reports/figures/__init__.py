@@ -23,11 +23,14 @@ from __future__ import annotations
 import io
 import math
 import re
+import warnings
 from collections.abc import Callable, Sequence
 
 import matplotlib
+from matplotlib._tight_layout import get_tight_layout_figure  # stable since 3.6; <4 pinned
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -54,6 +57,8 @@ class NoData(Exception):
 
 
 _ID = re.compile(r'\bid="([^"]+)"')
+#: an element id and the references to it: ``id="x"``, ``url(#x)``, ``href="#x"``
+_ID_USE = re.compile(r'(id="|url\(#|href="#)([^")]+)([")])')
 
 
 def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int = 1,
@@ -65,15 +70,47 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     (and to the references to it) so that ids stay unique within one HTML page.
     """
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=size, layout="constrained")
+        fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
         draw([a for row in axs for a in row])
         for ax in fig.axes:
             _plain_log_labels(ax)
+        _layout(fig)
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
+
+
+#: margins of :func:`_layout`, in font sizes (9 pt): at the figure's edge and between axes
+#: (about constrained layout's 3 pt pads and 2 % spacing)
+PAD, AXES_PAD = 0.35, 1.2
+
+
+def _layout(fig: Figure) -> None:
+    """Fit the axes and their labels into the figure, computed once before saving.
+
+    Constrained layout as the figure's engine measured every axes' tight bounding box twice
+    and made savefig draw the figure twice (a layout draw, then the real one): most of the
+    report's drawing time. Here the tight layout's subplot parameters are computed from one
+    measuring pass (``TightLayoutEngine`` measures twice, once more for its ``rect``, which
+    is the whole figure here and changes nothing) and no engine is left on the figure, so
+    savefig draws once. A figure where some axes has no grid cell (a colorbar beside several
+    axes), or where the tight layout gives up, gets one constrained-layout computation."""
+    axes = fig.axes
+    specs = [ax.get_subplotspec() for ax in axes]
+    if all(spec is not None for spec in specs):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", UserWarning)
+            try:
+                params = get_tight_layout_figure(fig, axes, specs, fig._get_renderer(),
+                                                 pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD)
+            except UserWarning:  # "tight layout not applied" (labels larger than the axes)
+                params = None
+        if params:
+            fig.subplots_adjust(**params)
+            return
+    ConstrainedLayoutEngine().execute(fig)
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -106,12 +143,9 @@ def _inline(svg: str, prefix: str) -> str:
     if start < 0:  # pragma: no cover - matplotlib always writes an <svg> element
         raise ValueError("matplotlib produced no <svg> element")
     svg = svg[start:]
-    ids = sorted(set(_ID.findall(svg)), key=len, reverse=True)
-    for old in ids:
-        new = f"{prefix}-{old}"
-        svg = svg.replace(f'id="{old}"', f'id="{new}"')
-        svg = svg.replace(f"url(#{old})", f"url(#{new})")
-        svg = svg.replace(f'href="#{old}"', f'href="#{new}"')
+    ids = set(_ID.findall(svg))
+    # one pass over the text (a replace per id and kind was quadratic in the figure's size)
+    svg = _ID_USE.sub(lambda m: f"{m[1]}{prefix}-{m[2]}{m[3]}" if m[2] in ids else m[0], svg)
     # let CSS size the figure: keep the viewBox, turn the fixed width into a max-width so a
     # figure is never drawn larger than made (and shrinks on narrow screens)
     m = re.match(r'<svg([^>]*?) width="([0-9.]+)pt" height="[^"]*"', svg)
