@@ -22,7 +22,7 @@ import scipy.linalg
 from scipy.optimize import brentq
 
 from design.drive.routh import routh_stable
-from design.drive.siso import classify_poles
+from design.drive.siso import classify_poles, pole_side
 from sysid.errors import DataError
 from sysid.serial import Record
 
@@ -187,7 +187,7 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
                                         [i_max]]))
         pts = pts[np.concatenate([[True], np.diff(pts) > 1e-9 * pts[1:]])]
         mids = np.where(pts[:-1] > 0, np.sqrt(pts[:-1] * pts[1:]), 0.5 * (pts[:-1] + pts[1:]))
-        cell = np.array([stable(float(m)) for m in mids])
+        cell = _stable_cells(A0, A1, mids)
         if i_min == 0.0:
             # the controller's integrator pole -> 0 as i -> 0+: leading cells whose right-most
             # eigenvalue is that vanishing pole take the verdict of the first resolved cell
@@ -241,6 +241,44 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
                            max_real_part_at_boundary=_floats(max_re),
                            i_min=float(i_min), i_max=float(i_max), intervals=tuple(intervals),
                            routh_agrees=tuple(bool(x) for x in agrees) if poly else None)
+
+
+def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarray:
+    """``stable(i)`` of :func:`stability_region` for every ``i`` of ``ivals``: the steps of
+    :func:`_eigvals_small_refined` and :func:`classify_poles` on the stack of matrices, with
+    batched LAPACK calls (the same routine on the same matrices, so the same verdicts; the
+    per-cell loop was most of the robust gate's time)."""
+    ivals = np.asarray(ivals, dtype=float)
+    if ivals.size == 0:
+        return np.zeros(0, dtype=bool)
+    M = A0 + ivals[:, None, None] * A1
+    e = np.linalg.eigvals(M)
+    mag = np.abs(e)
+    small = mag < 1e-6 * np.max(mag, axis=1, initial=0.0)[:, None]
+    out = np.all((pole_side(e, dt=None, scale=0.0) < 0) | small, axis=1)
+    rows = np.flatnonzero(np.any(small, axis=1) & out)
+    if rows.size == 0:
+        return out
+    try:
+        with np.errstate(all="ignore"):
+            inv = np.linalg.solve(M[rows], np.broadcast_to(np.eye(M.shape[1]), M[rows].shape))
+    except np.linalg.LinAlgError:   # one of them singular: one by one, as the scalar path
+        for r in rows:
+            er = _eigvals_small_refined(M[r])
+            out[r] = er is not None and classify_poles(er, dt=None, scale=0.0) == "stable"
+        return out
+    finite = np.all(np.isfinite(inv), axis=(1, 2))
+    out[rows[~finite]] = False
+    rows, inv = rows[finite], inv[finite]
+    if rows.size == 0:
+        return out
+    mu = np.linalg.eigvals(inv)
+    mu = np.take_along_axis(mu, np.argsort(-np.abs(mu), axis=1), axis=1)
+    top = np.arange(mu.shape[1]) < np.sum(small[rows], axis=1)[:, None]   # the largest ones
+    with np.errstate(divide="ignore", invalid="ignore"):   # 1/0: those rows fail on mu != 0
+        ok = np.all(~top | ((mu != 0) & (pole_side(1.0 / mu, dt=None, scale=0.0) < 0)), axis=1)
+    out[rows] = ok
+    return out
 
 
 def _eigvals_small_refined(M: np.ndarray) -> np.ndarray | None:
