@@ -149,3 +149,50 @@ def test_fig_3_13_surfaces():
     d = s.to_dict()
     assert set(d["strategies"]) == {"basic", "overflow", "inverse_open_loop",
                                     "inverse_closed_loop"}
+
+
+def test_cases_in_one_batch_equal_their_own_runs():
+    """simulate_clamped_cases (Figs. 3.13, 3.17: the strategies stepped as one batch) gives
+    every case exactly (bit for bit) the numbers of its own simulate_clamped call: the algebraic
+    loop is solved per case (newton_solve's groups), never across cases."""
+    from design.bio.clamped import (
+        ClampedCase,
+        TorqueStiffnessGains,
+        simulate_clamped,
+        simulate_clamped_cases,
+    )
+    from design.bio.strategies import STRATEGIES
+
+    setup = optimal_setup()
+    rng = np.random.default_rng(3)
+    cases = []
+    for dist, ff, gains in STRATEGIES.values():
+        n = int(rng.integers(1, 5))
+        cases.append(ClampedCase(setup, rng.uniform(-1.2, 1.2, n), rng.uniform(-0.6, 0.6, n),
+                                 rng.uniform(0.05, 0.7, n), TorqueStiffnessGains.of(*gains),
+                                 dist, ff))
+    kw = dict(duration=0.6, dt=0.01, t_torque_on=0.1, t_stiffness_on=0.2, record=True)
+    together = simulate_clamped_cases(cases, **kw)
+    for c, got in zip(cases, together, strict=True):
+        alone = simulate_clamped(c.setup, c.alpha, c.tau_des, c.k_des, gains=c.gains,
+                                 distribution=c.distribution, feedforward=c.feedforward, **kw)
+        for key in ("tau", "k", "a"):
+            np.testing.assert_array_equal(got[key], alone[key])
+            np.testing.assert_array_equal(got["series"][key], alone["series"][key])
+        assert got["residual"] == alone["residual"]
+
+
+def test_newton_groups_stop_each_on_its_own_residual():
+    """Two groups, one already solved at the start: its rows are left as given (0 iterations),
+    the other converges; the residual comes back per group."""
+    def fun(u):
+        return np.stack([0.5 * np.clip(1 - u[:, 0], 0, None), 2.0 - 0.3 * u[:, 1]], axis=-1)
+    u0 = np.array([[1 / 3, 2 / 1.3], [0.0, 0.0], [0.0, 0.0]])
+    u0[0] = fun(u0[:1])[0]
+    u0[0] = fun(u0[:1])[0]
+    u, res = newton_solve(fun, u0.copy(), groups=np.array([0, 1, 1]), tol=1e-6)
+    assert res.shape == (2,) and np.all(res < 1e-6)
+    alone, _ = newton_solve(fun, u0[1:].copy(), tol=1e-6)
+    np.testing.assert_array_equal(u[1:], alone)
+    first, _ = newton_solve(fun, u0[:1].copy(), tol=1e-6)
+    np.testing.assert_array_equal(u[:1], first)

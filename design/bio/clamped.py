@@ -93,51 +93,98 @@ def optimal_setup() -> MuscleSet:
 # --- algebraic loop ------------------------------------------------------------------------------
 
 def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
-                 tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7
-                 ) -> tuple[np.ndarray, float]:
+                 tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7,
+                 groups: np.ndarray | None = None) -> tuple[np.ndarray, float | np.ndarray]:
     """Solve ``u = fun(u)`` for a batch (rows) of m unknowns by Newton's method on
-    ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|)."""
+    ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|).
+
+    ``groups`` (an index per row, 0..n-1, non-decreasing: each group's rows contiguous, none
+    empty): the rows are n independent batches solved side by side (``fun`` acts row by row);
+    each group stops when its own max |G| is below ``tol``, so its rows get exactly the
+    iterations a call with that group alone would give them (the same numbers). The
+    residual is then one per group."""
     u = np.array(u0, dtype=float)
     nb, m = u.shape
+    grp = np.zeros(nb, dtype=int) if groups is None else np.asarray(groups)
+    starts = np.flatnonzero(np.r_[True, grp[1:] != grp[:-1]])
+    ng = starts.size
     eye = np.eye(m)
-    res = np.inf
+    res = np.full(ng, np.inf)
+    todo = np.ones(ng, dtype=bool)
     for it in range(max_iter):
         g = u - fun(u)
-        res = float(np.max(np.abs(g)))
-        if res < tol:
-            return u, res
+        res_now = _group_max(np.max(np.abs(g), axis=1), starts)
+        res = np.where(todo, res_now, res)
+        todo &= ~(res_now < tol)
+        if not todo.any():
+            return u, _residual(res, groups)
         jac = np.empty((nb, m, m))
         for j in range(m):
             du = u + h * eye[j]
             jac[:, :, j] = ((du - fun(du)) - g) / h
-        try:
-            step = np.linalg.solve(jac, g[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            step = g
-        u = u - (step if it < max_iter // 2 else 0.5 * step)
+        step = _newton_step(jac, g, grp, todo)
+        if it >= max_iter // 2:
+            step = 0.5 * step
+        if todo.all():
+            u = u - step
+        else:   # the groups already solved keep their u
+            rows = todo[grp]
+            u[rows] = u[rows] - step[rows]
     g = u - fun(u)
-    return u, float(np.max(np.abs(g)))
+    res = np.where(todo, _group_max(np.max(np.abs(g), axis=1), starts), res)
+    return u, _residual(res, groups)
+
+
+def _group_max(v: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Max of ``v`` per group of contiguous rows beginning at ``starts``."""
+    return np.maximum.reduceat(v, starts) if starts.size > 1 else np.max(v, keepdims=True)
+
+
+def _residual(res: np.ndarray, groups) -> float | np.ndarray:
+    return float(res[0]) if groups is None else res
+
+
+def _newton_step(jac: np.ndarray, g: np.ndarray, grp: np.ndarray, todo: np.ndarray
+                 ) -> np.ndarray:
+    """``jac^-1 g`` row by row; a group with a singular Jacobian steps by ``g`` itself."""
+    try:
+        return np.linalg.solve(jac, g[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        step = g.copy()
+        for k in np.flatnonzero(todo):
+            rows = grp == k
+            try:
+                step[rows] = np.linalg.solve(jac[rows], g[rows][:, :, None])[:, :, 0]
+            except np.linalg.LinAlgError:
+                pass
+        return step
 
 
 # --- activation distributions ------------------------------------------------------------------
 
 def _clip(a):
-    return np.clip(a, 0.0, 1.0)
+    """sat_[0,1]: ``min(max(a, 0), 1)``, what ``np.clip`` computes, in two ufunc calls (its
+    Python wrapper was a tenth of the Chapter 3 study's time)."""
+    return np.minimum(np.maximum(a, 0.0), 1.0)
+
+
+def _columns(*cols) -> np.ndarray:
+    """``np.stack(cols, axis=-1)`` for 1-D arrays of one length, without its checks."""
+    out = np.empty(cols[0].shape + (len(cols),))
+    for j, c in enumerate(cols):
+        out[..., j] = c
+    return out
 
 
 def distribute_pair(u_tau, u_k):
     """Two muscles (Fig. 3.1): a_i = sat(a_k + reciprocal part), M2 for u_τ > 0."""
-    a1 = _clip(u_k + np.maximum(-u_tau, 0.0))
-    a2 = _clip(u_k + np.maximum(u_tau, 0.0))
-    return np.stack([a1, a2], axis=-1)
+    return _clip(_columns(u_k + np.maximum(-u_tau, 0.0), u_k + np.maximum(u_tau, 0.0)))
 
 
 def distribute_dedicated(u_tau, u_k):
     """Four muscles, dedicated pairs (Fig. 3.6 without node control): M1 = M2 = sat(u_k),
     M3 = sat(-u_τ)_+, M4 = sat(u_τ)_+."""
-    ak = _clip(u_k)
-    return np.stack([ak, ak, _clip(np.maximum(-u_tau, 0.0)), _clip(np.maximum(u_tau, 0.0))],
-                    axis=-1)
+    return _clip(_columns(u_k, u_k, np.maximum(-u_tau, 0.0), np.maximum(u_tau, 0.0)))
 
 
 def distribute_overflow(u_tau, u_k):
@@ -158,7 +205,7 @@ def distribute_overflow(u_tau, u_k):
     a4 = a4 + spill
     a1 = ak + np.maximum(a3 - 1.0, 0.0)
     a2 = ak + np.maximum(a4 - 1.0, 0.0)
-    return np.stack([_clip(a1), _clip(a2), _clip(a3), _clip(a4)], axis=-1)
+    return _clip(_columns(a1, a2, a3, a4))
 
 
 def inverse_model(setup: MuscleSet, alpha, tau_des, k_des):
@@ -217,32 +264,95 @@ class TorqueStiffnessGains:
         return cls(torque=PIGains(c_p_tau, c_i_tau), stiffness=PIGains(c_p_k, c_i_k))
 
 
+@dataclass(frozen=True)
+class ClampedCase:
+    """One batch of clamped runs of :func:`simulate_clamped_cases`: a setup, the targets
+    (broadcast to one run per element), the gains, the distribution ("pair", "dedicated" or
+    "overflow") and the feed-forward ("none", "open_loop": inverse model only, no feedback,
+    "closed_loop": inverse model + PI)."""
+
+    setup: MuscleSet
+    alpha: Any
+    tau_des: Any
+    k_des: Any
+    gains: TorqueStiffnessGains
+    distribution: str
+    feedforward: str = "none"
+
+
+_DISTRIBUTIONS = {"pair": distribute_pair, "dedicated": distribute_dedicated,
+                  "overflow": distribute_overflow}
+
+
 def simulate_clamped(setup: MuscleSet, alpha, tau_des, k_des, *, gains: TorqueStiffnessGains,
                      distribution: str, duration: float, dt: float,
                      t_torque_on: float = 0.0, t_stiffness_on: float = 0.0,
                      feedforward: str = "none", record: bool = False,
                      integrator_limit: float = INTEGRATOR_LIMIT) -> dict[str, Any]:
     """Batch of clamped runs (one per element of the broadcast ``alpha``, ``tau_des``,
-    ``k_des``). ``distribution``: "pair", "dedicated" or "overflow"; ``feedforward``: "none",
-    "open_loop" (inverse model only, no feedback) or "closed_loop" (inverse model + PI).
+    ``k_des``); :class:`ClampedCase` for ``distribution`` and ``feedforward``.
     Returns final torque/stiffness/activations and, with ``record``, the time series."""
-    alpha, tau_des, k_des = (np.atleast_1d(v).astype(float) for v in
-                             np.broadcast_arrays(alpha, tau_des, k_des))
-    lin = LinearisedJoint(setup)
-    T, K, tp, kp = lin.static_coefficients(alpha)
-    dist = {"pair": distribute_pair, "dedicated": distribute_dedicated,
-            "overflow": distribute_overflow}[distribution]
-    if feedforward != "none":
-        ak_ff, at_ff = inverse_model(setup, alpha, tau_des, k_des)
-    else:
-        ak_ff = at_ff = np.zeros_like(alpha)
-    fb = 0.0 if feedforward == "open_loop" else 1.0
-    gt, gk = gains.torque, gains.stiffness
+    case = ClampedCase(setup, alpha, tau_des, k_des, gains, distribution, feedforward)
+    return simulate_clamped_cases([case], duration=duration, dt=dt, t_torque_on=t_torque_on,
+                                  t_stiffness_on=t_stiffness_on, record=record,
+                                  integrator_limit=integrator_limit)[0]
+
+
+def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: float,
+                           t_torque_on: float = 0.0, t_stiffness_on: float = 0.0,
+                           record: bool = False, integrator_limit: float = INTEGRATOR_LIMIT
+                           ) -> list[dict[str, Any]]:
+    """Several :class:`ClampedCase` s (setups with the same number of muscles) stepped as one
+    batch: one Python loop over the time steps for all of them, the algebraic loop solved per
+    case (:func:`newton_solve` with ``groups``), so that each case's numbers are those of its
+    own :func:`simulate_clamped` call. Returns one result per case, in order."""
+    per = []
+    for c in cases:
+        al, td, kd = (np.atleast_1d(v).astype(float) for v in
+                      np.broadcast_arrays(c.alpha, c.tau_des, c.k_des))
+        per.append((al, td, kd))
+    sizes = [p[0].size for p in per]
+    grp = np.repeat(np.arange(len(cases)), sizes)
+
+    def cat(fn):
+        return np.concatenate([fn(c, *p) for c, p in zip(cases, per, strict=True)])
+
+    tau_des = cat(lambda c, al, td, kd: td)
+    k_des = cat(lambda c, al, td, kd: kd)
+    coef = [LinearisedJoint(c.setup).static_coefficients(p[0])
+            for c, p in zip(cases, per, strict=True)]
+    T, K, tp, kp = (np.concatenate([cf[j] for cf in coef]) for j in range(4))
+    dists = [_DISTRIBUTIONS[c.distribution] for c in cases]
+    kinds = sorted(set(dists), key=dists.index)
+    masks = [np.repeat([d is kind for d in dists], sizes) for kind in kinds]
+
+    def dist(ut, uk):
+        if len(kinds) == 1:
+            return kinds[0](ut, uk)
+        a_ = np.empty((ut.size, T.shape[1]))
+        for kind, mk in zip(kinds, masks, strict=True):   # each on its own rows
+            a_[mk] = kind(ut[mk], uk[mk])
+        return a_
+
+    def ff(c, al, td, kd):
+        if c.feedforward != "none":
+            return np.stack(inverse_model(c.setup, al, td, kd))
+        return np.zeros((2, al.size))
+
+    ak_ff, at_ff = np.concatenate([ff(c, *p) for c, p in zip(cases, per, strict=True)],
+                                  axis=1)
+    fb = np.repeat([0.0 if c.feedforward == "open_loop" else 1.0 for c in cases], sizes)
+    gtk, gti, gkk, gki = (np.repeat([getattr(getattr(c.gains, loop), part) for c in cases],
+                                    sizes).astype(float)
+                          for loop, part in (("torque", "k"), ("torque", "i"),
+                                             ("stiffness", "k"), ("stiffness", "i")))
+    with np.errstate(divide="ignore"):
+        lim_t, lim_k = integrator_limit / gti, integrator_limit / gki
     n = int(round(duration / dt))
-    z_t = np.zeros_like(alpha)
-    z_k = np.zeros_like(alpha)
-    u = np.zeros((alpha.size, 2))
-    worst = 0.0
+    z_t = np.zeros_like(tau_des)
+    z_k = np.zeros_like(tau_des)
+    u = np.zeros((tau_des.size, 2))
+    worst = np.zeros(len(cases))
     rec = {"t": [], "tau": [], "k": [], "a": []} if record else None
     a = dist(u[:, 0], u[:, 1])
     for i in range(n + 1):
@@ -254,12 +364,12 @@ def simulate_clamped(setup: MuscleSet, alpha, tau_des, k_des, *, gains: TorqueSt
             a_ = dist(uu[:, 0], uu[:, 1])
             e_t = tau_des - (np.einsum("bi,bi->b", T, a_) + tp)
             e_k = k_des - (np.einsum("bi,bi->b", K, a_) + kp)
-            ut = on_t * (at_ff + fb * (gt.k * e_t + gt.i * z_t))
-            uk = on_k * (ak_ff + fb * (gk.k * e_k + gk.i * z_k))
-            return np.stack([ut, uk], axis=-1)
+            ut = on_t * (at_ff + fb * (gtk * e_t + gti * z_t))
+            uk = on_k * (ak_ff + fb * (gkk * e_k + gki * z_k))
+            return _columns(ut, uk)
 
-        u, res = newton_solve(controller, u)
-        worst = max(worst, res)
+        u, res = newton_solve(controller, u, groups=grp)
+        worst = np.maximum(worst, res)
         a = dist(u[:, 0], u[:, 1])
         tau = np.einsum("bi,bi->b", T, a) + tp
         kk = np.einsum("bi,bi->b", K, a) + kp
@@ -270,17 +380,19 @@ def simulate_clamped(setup: MuscleSet, alpha, tau_des, k_des, *, gains: TorqueSt
             rec["a"].append(a.copy())
         z_t = z_t + on_t * (tau_des - tau) * dt
         z_k = z_k + on_k * (k_des - kk) * dt
-        if gt.i > 0:
-            z_t = np.clip(z_t, -integrator_limit / gt.i, integrator_limit / gt.i)
-        if gk.i > 0:
-            z_k = np.clip(z_k, -integrator_limit / gk.i, integrator_limit / gk.i)
-    if worst > 1e-6:
-        raise SolverError(f"algebraic loop not solved (max residual {worst:.3g}); reduce dt or "
-                          "check the gains")
-    out = {"tau": tau, "k": kk, "a": a, "residual": worst}
-    if record:
-        out["series"] = {k: np.array(v) for k, v in rec.items()}
-    return out
+        z_t = np.where(gti > 0, np.clip(z_t, -lim_t, lim_t), z_t)
+        z_k = np.where(gki > 0, np.clip(z_k, -lim_k, lim_k), z_k)
+    if np.max(worst) > 1e-6:
+        raise SolverError(f"algebraic loop not solved (max residual {np.max(worst):.3g}); "
+                          "reduce dt or check the gains")
+    outs = []
+    for j, rows in enumerate(np.split(np.arange(tau_des.size), np.cumsum(sizes)[:-1])):
+        out = {"tau": tau[rows], "k": kk[rows], "a": a[rows], "residual": float(worst[j])}
+        if record:
+            out["series"] = {"t": np.array(rec["t"]),
+                             **{key: np.array(rec[key])[:, rows] for key in ("tau", "k", "a")}}
+        outs.append(out)
+    return outs
 
 
 # --- the run record ---------------------------------------------------------------------------

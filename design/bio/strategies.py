@@ -15,11 +15,12 @@ import numpy as np
 
 from design.bio.clamped import (
     TABLE_3_6,
+    ClampedCase,
     ControlRun,
     TorqueStiffnessGains,
     euler_newton,
     optimal_setup,
-    simulate_clamped,
+    simulate_clamped_cases,
 )
 from design.bio.common import Claim, Integrator, Series
 from design.muscle.optimal import TABLE_3_5
@@ -85,17 +86,23 @@ def strategy_surfaces(*, n_angles: int = 13, torque_limit: float = 1.0, duration
     A, C = np.meshgrid(angles, centres, indexing="ij")
     surfaces, peaks, coverage = {}, {"optimal": float(np.nanmax(smax))}, {}
     ok_opt = np.isfinite(smax)
+    # the four strategies x (S_max, S_min) targets: one batch, one loop over the steps
+    cases, keys = [], []
     for name, (dist, ff, gains) in STRATEGIES.items():
         g = TorqueStiffnessGains.of(*gains)
-        res = []
         for target in (smax, smin):
             m = np.isfinite(target)
-            out = simulate_clamped(setup, A[m], C[m], target[m], gains=g, distribution=dist,
-                                   duration=duration, dt=dt, feedforward=ff)
-            ach = np.full(target.shape, np.nan)
-            good = np.abs(out["tau"] - C[m]) <= 0.05
-            ach[m] = np.where(good, out["k"], np.nan)
-            res.append(ach)
+            cases.append(ClampedCase(setup, A[m], C[m], target[m], g, dist, ff))
+            keys.append((name, target))
+    outs = simulate_clamped_cases(cases, duration=duration, dt=dt)
+    res_of: dict[str, list[np.ndarray]] = {}
+    for (name, target), out in zip(keys, outs, strict=True):
+        m = np.isfinite(target)
+        ach = np.full(target.shape, np.nan)
+        good = np.abs(out["tau"] - C[m]) <= 0.05
+        ach[m] = np.where(good, out["k"], np.nan)
+        res_of.setdefault(name, []).append(ach)
+    for name, res in res_of.items():
         surfaces[name] = tuple(res)
         peaks[name] = float(np.nanmax(res[0])) if np.any(np.isfinite(res[0])) else math.nan
         coverage[name] = float(np.isfinite(res[0])[ok_opt].mean())
@@ -127,12 +134,11 @@ def response_time_comparison(*, dt: float = 5e-3, duration: float = 6.0) -> Cont
     """Fig. 3.17: τ_des = 0.5, K_des = 0.8 at α = 0, overflow against inverse model + overflow
     (closed loop), Table 3.6 gains. Rise time = first time within 10 % of the final value."""
     setup = optimal_setup()
-    out = {}
-    for name in ("overflow", "inverse_closed_loop"):
-        dist, ff, gains = STRATEGIES[name]
-        out[name] = simulate_clamped(setup, 0.0, 0.5, 0.8, gains=TorqueStiffnessGains.of(*gains),
-                                     distribution=dist, duration=duration, dt=dt,
-                                     feedforward=ff, record=True)["series"]
+    names = ("overflow", "inverse_closed_loop")
+    cases = [ClampedCase(setup, 0.0, 0.5, 0.8, TorqueStiffnessGains.of(*STRATEGIES[n][2]),
+                         STRATEGIES[n][0], STRATEGIES[n][1]) for n in names]
+    out = {n: r["series"] for n, r in zip(names, simulate_clamped_cases(
+        cases, duration=duration, dt=dt, record=True), strict=True)}
 
     def rise(t, y):
         yf = y[-1]

@@ -24,6 +24,7 @@ import numpy as np
 from design.bio.clamped import (
     TABLE_3_1,
     TABLE_3_3,
+    ClampedCase,
     ControlRun,
     TorqueStiffnessGains,
     distribute_dedicated,
@@ -31,7 +32,7 @@ from design.bio.clamped import (
     four_muscle_node,
     newton_solve,
     run_series,
-    simulate_clamped,
+    simulate_clamped_cases,
     two_muscle_no_node,
     two_muscle_node,
 )
@@ -52,11 +53,13 @@ def two_muscle_runs(*, dt: float = 5e-3, duration: float = 6.0) -> tuple[Control
     g = TorqueStiffnessGains.of(TABLE_3_1["c_tau"], 0.0, TABLE_3_1["c_k"], 0.0)
     tg = FIG_3_2_TARGETS
     runs = []
-    for fig, setup, label in (("Fig. 3.2", two_muscle_no_node(), "no node"),
-                              ("Fig. 3.3", two_muscle_node(), "node at alpha = 0.05")):
-        out = simulate_clamped(setup, tg["alpha"], tg["tau_des"], tg["k_des"], gains=g,
-                               distribution="pair", duration=duration, dt=dt, t_torque_on=1.0,
-                               t_stiffness_on=3.0, record=True)
+    figs = (("Fig. 3.2", two_muscle_no_node(), "no node"),
+            ("Fig. 3.3", two_muscle_node(), "node at alpha = 0.05"))
+    outs = simulate_clamped_cases(
+        [ClampedCase(setup, tg["alpha"], tg["tau_des"], tg["k_des"], g, "pair")
+         for _, setup, _ in figs], duration=duration, dt=dt, t_torque_on=1.0,
+        t_stiffness_on=3.0, record=True)
+    for (fig, _, label), out in zip(figs, outs, strict=True):
         s = out["series"]
         t, tau, k, a = s["t"], s["tau"][:, 0], s["k"][:, 0], s["a"][:, 0, :]
         err_k = abs(k[-1] - tg["k_des"]) / tg["k_des"]
