@@ -280,6 +280,14 @@ class ClampedCase:
     feedforward: str = "none"
 
 
+def _rows(mask: np.ndarray) -> slice | np.ndarray:
+    """The rows of ``mask`` as a slice when they are contiguous (no gather/scatter copies)."""
+    idx = np.flatnonzero(mask)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 _DISTRIBUTIONS = {"pair": distribute_pair, "dedicated": distribute_dedicated,
                   "overflow": distribute_overflow}
 
@@ -324,14 +332,14 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     T, K, tp, kp = (np.concatenate([cf[j] for cf in coef]) for j in range(4))
     dists = [_DISTRIBUTIONS[c.distribution] for c in cases]
     kinds = sorted(set(dists), key=dists.index)
-    masks = [np.repeat([d is kind for d in dists], sizes) for kind in kinds]
+    rows_of = [_rows(np.repeat([d is kind for d in dists], sizes)) for kind in kinds]
 
     def dist(ut, uk):
         if len(kinds) == 1:
             return kinds[0](ut, uk)
         a_ = np.empty((ut.size, T.shape[1]))
-        for kind, mk in zip(kinds, masks, strict=True):   # each on its own rows
-            a_[mk] = kind(ut[mk], uk[mk])
+        for kind, rows in zip(kinds, rows_of, strict=True):   # each on its own rows
+            a_[rows] = kind(ut[rows], uk[rows])
         return a_
 
     def ff(c, al, td, kd):
@@ -355,31 +363,38 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     worst = np.zeros(len(cases))
     rec = {"t": [], "tau": [], "k": [], "a": []} if record else None
     a = dist(u[:, 0], u[:, 1])
+    last: list = [None]   # the controller's last evaluation: u, a, T a + t_p, K a + k_p
     for i in range(n + 1):
         t = i * dt
         on_t = 1.0 if t >= t_torque_on else 0.0
         on_k = 1.0 if t >= t_stiffness_on else 0.0
+        # the integral parts are constant over the step (the same products every evaluation)
+        izt, izk = gti * z_t, gki * z_k
 
-        def controller(uu, on_t=on_t, on_k=on_k, z_t=z_t, z_k=z_k):
+        def controller(uu, on_t=on_t, on_k=on_k, izt=izt, izk=izk):
             a_ = dist(uu[:, 0], uu[:, 1])
-            e_t = tau_des - (np.einsum("bi,bi->b", T, a_) + tp)
-            e_k = k_des - (np.einsum("bi,bi->b", K, a_) + kp)
-            ut = on_t * (at_ff + fb * (gtk * e_t + gti * z_t))
-            uk = on_k * (ak_ff + fb * (gkk * e_k + gki * z_k))
-            return _columns(ut, uk)
+            tau_, k_ = np.einsum("bi,bi->b", T, a_) + tp, np.einsum("bi,bi->b", K, a_) + kp
+            last[0] = (uu.copy(), a_, tau_, k_)
+            ut = at_ff + fb * (gtk * (tau_des - tau_) + izt)
+            uk = ak_ff + fb * (gkk * (k_des - k_) + izk)
+            # 1.0 * x is x: the multiplication only where a loop is still off
+            return _columns(ut if on_t == 1.0 else on_t * ut, uk if on_k == 1.0 else on_k * uk)
 
         u, res = newton_solve(controller, u, groups=grp)
         worst = np.maximum(worst, res)
-        a = dist(u[:, 0], u[:, 1])
-        tau = np.einsum("bi,bi->b", T, a) + tp
-        kk = np.einsum("bi,bi->b", K, a) + kp
+        if np.array_equal(last[0][0], u):   # Newton's last evaluation was at its answer
+            a, tau, kk = last[0][1:]
+        else:
+            a = dist(u[:, 0], u[:, 1])
+            tau = np.einsum("bi,bi->b", T, a) + tp
+            kk = np.einsum("bi,bi->b", K, a) + kp
         if record:
             rec["t"].append(t)
             rec["tau"].append(tau.copy())
             rec["k"].append(kk.copy())
             rec["a"].append(a.copy())
-        z_t = z_t + on_t * (tau_des - tau) * dt
-        z_k = z_k + on_k * (k_des - kk) * dt
+        z_t = z_t + (tau_des - tau if on_t == 1.0 else on_t * (tau_des - tau)) * dt
+        z_k = z_k + (k_des - kk if on_k == 1.0 else on_k * (k_des - kk)) * dt
         z_t = np.where(gti > 0, np.clip(z_t, -lim_t, lim_t), z_t)
         z_k = np.where(gki > 0, np.clip(z_k, -lim_k, lim_k), z_k)
     if np.max(worst) > 1e-6:

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from design.bio.common import Claim, Integrator, NotReproduced, Series, rk4_step
+from design.bio.common import Claim, Integrator, NotReproduced, Series
 from design.bio.controller import BioController, BioGains
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.model import MuscleSet, elbow
@@ -143,20 +143,33 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     t_arr = np.arange(n) * h
     x, v = cfg.alpha0, 0.0
 
-    def acc(tt, xx, vv, a):
-        return (lin.torque(xx, vv, a) + cfg.load(tt) + cfg.obstacle(tt, xx, lever)) / J
-
+    torque, load, obstacle = lin.torque, cfg.load, cfg.obstacle
+    rows = np.empty((n, len(names)))
+    half = 0.5 * h
     for i in range(n):
-        t = t_arr[i]
-        tau_ext = cfg.load(t) + cfg.obstacle(t, x, lever)      # the GTO signal
+        t = float(t_arr[i])
+        load_t = load(t)
+        obst_t = obstacle(t, x, lever)
+        tau_ext = load_t + obst_t                              # the GTO signal
         out = ctrl.step(t, x, v, tau_ext)
         a = (out.a1, out.a2)
-        for key, val in (("alpha", x), ("omega", v), ("alpha_des", out.alpha_des),
-                         ("tau_ext", tau_ext), ("k_comp", out.k_comp), ("k_des", out.k_des),
-                         ("a1", out.a1), ("a2", out.a2), ("tau_net", out.tau_net),
-                         ("e_alpha", out.e_alpha)):
-            rec[key][i] = val
-        x, v = rk4_step(lambda tt, xx, vv, a=a: (vv, acc(tt, xx, vv, a)), t, x, v, h)
+        rows[i] = (x, v, out.alpha_des, tau_ext, out.k_comp, out.k_des, out.a1, out.a2,
+                   out.tau_net, out.e_alpha)
+        # rk4_step on (alpha, omega)' = (omega, (tau_net + load + obstacle) / J), written out:
+        # the same operations in the same order, the load at t and t + h/2 evaluated once
+        t_mid = t + half
+        load_mid = load(t_mid)
+        k1x, k1v = v, (torque(x, v, a) + load_t + obst_t) / J
+        x2, v2 = x + half * k1x, v + half * k1v
+        k2x, k2v = v2, (torque(x2, v2, a) + load_mid + obstacle(t_mid, x2, lever)) / J
+        x3, v3 = x + half * k2x, v + half * k2v
+        k3x, k3v = v3, (torque(x3, v3, a) + load_mid + obstacle(t_mid, x3, lever)) / J
+        x4, v4 = x + h * k3x, v + h * k3v
+        k4x, k4v = v4, (torque(x4, v4, a) + load(t + h) + obstacle(t + h, x4, lever)) / J
+        x, v = (x + h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x),
+                v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    for j, key in enumerate(names):
+        rec[key] = rows[:, j]
 
     def window(lo, hi):
         return (t_arr >= lo) & (t_arr < hi)
