@@ -115,12 +115,13 @@ def solve_coactivation(p1: float, p2: float, k1: float, k2: float, k0: float, *,
     breakpoints at ``-p_i`` and ``1 - p_i``; ``h(x) = x - c_p (K_des - K(x)) - rhs`` is solved on
     the segment where it changes sign (h has slope 1 outside the breakpoints)."""
 
-    def h(x: float) -> float:
-        kk = k0 + k1 * _clip01(p1 + x) + k2 * _clip01(p2 + x)
-        return x - c_p * (k_des - kk) - rhs
-
     pts = sorted({-p1, 1.0 - p1, -p2, 1.0 - p2})
-    hv = [h(x) for x in pts]
+    hv = []
+    for x in pts:   # h(x), with sat_[0,1] written out (this runs at every controller sample)
+        y1, y2 = p1 + x, p2 + x
+        s1 = 0.0 if y1 < 0.0 else (1.0 if y1 > 1.0 else y1)
+        s2 = 0.0 if y2 < 0.0 else (1.0 if y2 > 1.0 else y2)
+        hv.append(x - c_p * (k_des - (k0 + k1 * s1 + k2 * s2)) - rhs)
     if hv[0] >= 0.0:  # root left of every breakpoint: both muscles at 0 there, slope 1
         return pts[0] - hv[0]
     for i in range(len(pts) - 1):

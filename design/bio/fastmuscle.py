@@ -30,7 +30,7 @@ from design.muscle.model import MuscleSet
 from sysid.errors import WorkbenchError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Coefficients:
     """Affine coefficients at one joint state (lists per muscle, or arrays for a batch)."""
 
@@ -64,15 +64,25 @@ class LinearisedJoint:
         self.n = setup.n
         self._p = [(float(m.side), float(m.L_off), float(m.w_L0), float(m.F_max), float(m.K_p),
                     float(m.V_max), float(m.N_n), float(m.K_v)) for m in setup.muscles]
+        self._scalar_constants()
 
     # scalar --------------------------------------------------------------------------------
-    def coefficients(self, alpha: float, omega: float) -> Coefficients:
+    # The per-step loops call these tens of thousands of times: every constant leading factor
+    # of a product is multiplied out once here. Python evaluates ``a * b * c * x`` as
+    # ``((a * b) * c) * x``, so a precomputed ``(a * b) * c`` gives the same number bit for bit.
+    def _scalar_constants(self) -> None:
         r = self.r
+        self._s = [(side * r, -side * r, loff, w, -side * r * fmax, r * r * fmax, -r * r * fmax,
+                    -side * r * fmax * kp, r * r * fmax * 2.0 * kp, vm, nn, nn - 1.0, kv,
+                    7.56 * kv)
+                   for side, loff, w, fmax, kp, vm, nn, kv in self._p]
+
+    def coefficients(self, alpha: float, omega: float) -> Coefficients:
         t, k, b = [], [], []
         t_p = k_p = 0.0
-        for side, loff, w, fmax, kp, vm, nn, kv in self._p:
-            dl = side * r * alpha + loff
-            v = -side * r * omega
+        for sr, nsr, loff, w, c_t, c_k, c_b, c_tp, c_kp, vm, nn, nn1, kv, kv7 in self._s:
+            dl = sr * alpha + loff
+            v = nsr * omega
             u = dl / w
             if abs(u) < 1.0:
                 fla, dfla = 1.0 - u * u, -2.0 * u / w
@@ -82,36 +92,36 @@ class LinearisedJoint:
                 fv = (vm - v) / (vm + kv * v)
                 dfv = -(vm + kv * v + kv * (vm - v)) / (vm + kv * v) ** 2
             else:
-                d = 7.56 * kv * v - vm
-                fv = nn + (nn - 1.0) * (vm + v) / d
-                dfv = (nn - 1.0) * (d - 7.56 * kv * (vm + v)) / (d * d)
-            t.append(-side * r * fmax * fla * fv)
-            k.append(r * r * fmax * fv * dfla)
-            b.append(-r * r * fmax * fla * dfv)
+                d = kv7 * v - vm
+                fv = nn + nn1 * (vm + v) / d
+                dfv = nn1 * (d - kv7 * (vm + v)) / (d * d)
+            t.append(c_t * fla * fv)
+            k.append(c_k * fv * dfla)
+            b.append(c_b * fla * dfv)
             if dl >= 0.0:
-                t_p += -side * r * fmax * kp * dl * dl
-                k_p += r * r * fmax * 2.0 * kp * dl
+                t_p += c_tp * dl * dl
+                k_p += c_kp * dl
         return Coefficients(t=t, k=k, b=b, t_p=t_p, k_p=k_p)
 
     def torque(self, alpha: float, omega: float, a) -> float:
         """``coefficients(alpha, omega).torque(a)`` without the stiffness and viscosity parts:
         the same operations in the same order, so the same number bit for bit (the inner
         call of every RK4 stage of the elbow runs)."""
-        r = self.r
         tau = 0
         t_p = 0.0
-        for (side, loff, w, fmax, kp, vm, nn, kv), ai in zip(self._p, a, strict=True):
-            dl = side * r * alpha + loff
-            v = -side * r * omega
+        for (sr, nsr, loff, w, c_t, _, _, c_tp, _, vm, nn, nn1, kv, kv7), ai in zip(
+                self._s, a, strict=True):
+            dl = sr * alpha + loff
+            v = nsr * omega
             u = dl / w
             fla = 1.0 - u * u if abs(u) < 1.0 else 0.0
             if v > 0.0:
                 fv = (vm - v) / (vm + kv * v)
             else:
-                fv = nn + (nn - 1.0) * (vm + v) / (7.56 * kv * v - vm)
-            tau = tau + (-side * r * fmax * fla * fv) * ai
+                fv = nn + nn1 * (vm + v) / (kv7 * v - vm)
+            tau = tau + (c_t * fla * fv) * ai
             if dl >= 0.0:
-                t_p += -side * r * fmax * kp * dl * dl
+                t_p += c_tp * dl * dl
         return tau + t_p
 
     # batch (numpy, ω = 0: the clamped lever of Chapter 3) ------------------------------------
