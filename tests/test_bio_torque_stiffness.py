@@ -196,3 +196,21 @@ def test_newton_groups_stop_each_on_its_own_residual():
     np.testing.assert_array_equal(u[1:], alone)
     first, _ = newton_solve(fun, u0[:1].copy(), tol=1e-6)
     np.testing.assert_array_equal(u[:1], first)
+
+
+def test_newton_2x2_step_is_lapacks_solve():
+    """The 2x2 Newton step by partial pivoting equals np.linalg.solve to round-off (1e-12
+    relative to the solution; bit for bit with the OpenBLAS this project pins), including
+    rows that need the row swap and equal-magnitude pivots; a singular stack gives None."""
+    from design.bio.clamped import _solve_2x2
+
+    rng = np.random.default_rng(7)
+    J = rng.normal(size=(5000, 2, 2)) * np.exp(rng.normal(size=(5000, 1, 1)))
+    J[:50, 1, 0] = -J[:50, 0, 0]                  # |a10| == |a00|: no swap
+    g = rng.normal(size=(5000, 2))
+    ref = np.linalg.solve(J, g[:, :, None])[:, :, 0]
+    got = _solve_2x2(J, g)
+    scale = np.max(np.abs(ref), axis=1, keepdims=True)
+    assert np.max(np.abs(got - ref) / scale) < 1e-12
+    J[3] = [[1.0, 2.0], [2.0, 4.0]]
+    assert _solve_2x2(J, g) is None

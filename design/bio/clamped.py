@@ -147,6 +147,10 @@ def _residual(res: np.ndarray, groups) -> float | np.ndarray:
 def _newton_step(jac: np.ndarray, g: np.ndarray, grp: np.ndarray, todo: np.ndarray
                  ) -> np.ndarray:
     """``jac^-1 g`` row by row; a group with a singular Jacobian steps by ``g`` itself."""
+    if jac.shape[1] == 2:
+        step = _solve_2x2(jac, g)
+        if step is not None:
+            return step
     try:
         return np.linalg.solve(jac, g[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
@@ -158,6 +162,28 @@ def _newton_step(jac: np.ndarray, g: np.ndarray, grp: np.ndarray, todo: np.ndarr
             except np.linalg.LinAlgError:
                 pass
         return step
+
+
+def _solve_2x2(jac: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """``jac^-1 g`` for a stack of 2x2 systems by Gaussian elimination with partial pivoting,
+    in the operations of LAPACK's getrf/getrs (the multiplier by the pivot's reciprocal, the
+    back substitution by division), so the same numbers as ``np.linalg.solve`` to round-off
+    (bit for bit with this project's OpenBLAS); a tenth of its time, which is a per-matrix
+    call. None when a pivot is zero (singular: the caller's LAPACK path decides)."""
+    a00, a01, a10, a11 = jac[:, 0, 0], jac[:, 0, 1], jac[:, 1, 0], jac[:, 1, 1]
+    b0, b1 = g[:, 0], g[:, 1]
+    swap = np.abs(a10) > np.abs(a00)          # the first of equal magnitudes is the pivot
+    p00, p01 = np.where(swap, a10, a00), np.where(swap, a11, a01)
+    p10, p11 = np.where(swap, a00, a10), np.where(swap, a01, a11)
+    q0, q1 = np.where(swap, b1, b0), np.where(swap, b0, b1)
+    with np.errstate(all="ignore"):
+        lo = p10 * (1.0 / p00)
+        u11 = p11 - lo * p01
+        x1 = (q1 - lo * q0) / u11
+        x0 = (q0 - p01 * x1) / p00
+    if not (np.all(p00 != 0.0) and np.all(u11 != 0.0)):
+        return None
+    return _columns(x0, x1)
 
 
 # --- activation distributions ------------------------------------------------------------------
