@@ -341,6 +341,12 @@ def _time_grid(duration: float, dt: float) -> np.ndarray:
     return np.arange(n) * dt
 
 
+#: the signals :func:`_run` records at every step, in its row order
+_STEP_SIGNALS = ("theta_m", "omega_m", "theta_s", "theta_l", "theta_g", "i_m", "tau_m",
+                 "i_m_true", "tau_m_true", "u", "tau_l", "tau_ext", "theta_m_true",
+                 "omega_m_true", "theta_s_true", "theta_l_true", "omega_l")
+
+
 def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environment,
          sensors: Sensors, rng: np.random.Generator | None, electrics: bool,
          controller: Callable, tau_user: np.ndarray | None, x0: Mapping[str, float] | None,
@@ -382,16 +388,28 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
            if name != "t"}
     noise = (rng.standard_normal(n) * sensors.current_noise_std
              if sensors.current_noise_std > 0 else np.zeros(n))
+    noise_l = noise.tolist()
+    tau_user_l = None if tau_user is None else tau_user.tolist()
     w = np.zeros(4)
     X = np.empty((n, len(states)))
-
-    def quant(v: float) -> float:
-        return q * round(v / q) if q > 0 else v
+    # the signals every step writes, one row per step (one assignment instead of seventeen);
+    # rec holds views of its columns, so a controller's record of one of them still wins
+    R = np.empty((n, len(_STEP_SIGNALS)))
+    rec.update({name: R[:, j] for j, name in enumerate(_STEP_SIGNALS)})
+    gearbox_clamp = env.clamp == "gearbox"
+    rigid_free = model.model == "rigid" and env.clamp is None
+    k_t = motor.k_t
 
     th_m_prev = None
     for k in range(n):
-        ang = C_ang @ x
-        th_m, th_s, th_l = quant(ang[0]), quant(ang[1]), quant(ang[2])
+        # the angles as Python floats: the same values, and the per-step scalar arithmetic
+        # (quantiser, speed difference, records) costs a fraction of numpy scalars'
+        ang = (C_ang @ x).tolist()
+        a0, a1, a2, a3 = ang
+        if q > 0:
+            th_m, th_s, th_l = q * round(a0 / q), q * round(a1 / q), q * round(a2 / q)
+        else:
+            th_m, th_s, th_l = a0, a1, a2
         if th_m_prev is None:
             th_m_prev = th_m
         om_m = (th_m - th_m_prev) / dt
@@ -401,49 +419,36 @@ def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environmen
         # controller: actuation (torque or voltage) and what it wants recorded
         act, u, rec_k = controller(k, t[k], meas, x)
         # external load torque held over the step
-        tau_ext = 0.0 if tau_user is None else tau_user[k]
-        if free_load:
-            th_l_true = ang[2]
+        tau_ext = 0.0 if tau_user_l is None else tau_user_l[k]
+        if free_load or rigid_free:
             if lever:
-                tau_ext += float(env.gravity_torque(th_l_true))
+                tau_ext += float(env.gravity_torque(a2))
             w[1] = tau_ext - k_env_theta0
-            tau_ext_total = tau_ext + env.stiffness * th_l_true + env.damping * ang[3]
-        elif model.model == "rigid" and env.clamp is None:
-            th_l_true = ang[2]
-            if lever:
-                tau_ext += float(env.gravity_torque(th_l_true))
-            w[1] = tau_ext - k_env_theta0
-            tau_ext_total = tau_ext + env.stiffness * th_l_true + env.damping * ang[3]
+            tau_ext_total = tau_ext + env.stiffness * a2 + env.damping * a3
         else:
             w[1] = 0.0
-            tau_ext_total = np.nan
+            tau_ext_total = math.nan
         w[0] = act
         if gear_row is not None:
             Phi, Gamma, w[3], c_tau, d_tau = plant.matrices_for(float(gear_row @ x))
             g_f = Gamma[:, 2]
         w[2] = 0.0
         x_pred = Phi @ x + Gamma @ w
-        f, stuck = held_friction(friction, float(x[iw]), float(x_pred[iw]), float(g_f[iw]))
+        om_now = float(x[iw])
+        f, stuck = held_friction(friction, om_now, float(x_pred[iw]), float(g_f[iw]))
         w[2] = f
         # record (true values at t_k, inputs held over [t_k, t_k + dt))
-        i_true = float(x[i_i]) if electrics else act / motor.k_t
-        i_meas = i_true + noise[k]
-        rec["theta_m"][k], rec["omega_m"][k] = th_m, om_m
-        rec["theta_s"][k], rec["theta_l"][k] = th_s, th_l
-        rec["theta_g"][k] = 0.0 if env.clamp == "gearbox" else th_s + th_l
-        rec["i_m"][k], rec["tau_m"][k] = i_meas, motor.k_t * i_meas
-        rec["i_m_true"][k], rec["tau_m_true"][k] = i_true, motor.k_t * i_true
-        rec["u"][k] = u
-        rec["tau_l"][k] = float(c_tau @ x + d_tau @ w)
-        rec["tau_ext"][k] = tau_ext_total
-        rec["theta_m_true"][k], rec["omega_m_true"][k] = ang[0], x[iw]
-        rec["theta_s_true"][k], rec["theta_l_true"][k] = ang[1], ang[2]
-        rec["omega_l"][k] = ang[3]
+        i_true = float(x[i_i]) if electrics else act / k_t
+        i_meas = i_true + noise_l[k]
+        R[k] = (th_m, om_m, th_s, th_l, 0.0 if gearbox_clamp else th_s + th_l, i_meas,
+                k_t * i_meas, i_true, k_t * i_true, u, float(c_tau @ x + d_tau @ w),
+                tau_ext_total, a0, om_now, a1, a2, a3)
         for key, val in rec_k.items():
             rec[key][k] = val
         x = x_pred + g_f * f
         if stuck:
             x[iw] = 0.0
+    rec.update({name: R[:, j].copy() for j, name in enumerate(_STEP_SIGNALS)})
     available = tuple(["t"] + [c for c in CANONICAL_SIGNALS[1:] + EXTRA_SIGNALS
                                if np.all(np.isfinite(rec[c]))])
     return SimResult(t=t.copy(), x=X, states=tuple(states), dt=float(dt), mode=mode,
