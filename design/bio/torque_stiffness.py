@@ -146,6 +146,11 @@ def select_node_muscle(grad: np.ndarray, a: np.ndarray, alpha: float, alpha_node
     return None
 
 
+def _dot_rows(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``a @ v`` for each row of ``a`` on its own (the sum in the order of a one-row product)."""
+    return np.array([(a[r:r + 1] @ v)[0] for r in range(a.shape[0])])
+
+
 #: Targets of Figs. 3.8 / 3.9 (not printed in the thesis; docs/bio_control.md).
 FIG_3_8_TARGETS = {"alpha": 0.0, "tau_des": 0.2, "k_des": 0.1}
 
@@ -160,67 +165,79 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
     lin = LinearisedJoint(setup)
     T, K, tp, kp = lin.static_coefficients(np.array([tg["alpha"]]))
     T, K, tp, kp = T[0], K[0], float(tp[0]), float(kp[0])
-    runs = []
-    for fig, with_node in (("Fig. 3.8", False), ("Fig. 3.9", True)):
-        n = int(round(duration / dt))
-        z = np.zeros(3)   # ∫e_τ, ∫e_k, ∫|e_k|
-        u = np.zeros((1, 3))
-        sel: tuple[int, int] | None = None
-        rec_t, rec_tau, rec_k, rec_a, rec_node, rec_an = [], [], [], [], [], []
-        a = np.zeros(4)
-        worst = 0.0
-        for i in range(n + 1):
-            t = i * dt
-            on_t = t >= 1.0
-            on_k = t >= 2.0
-            node_on = with_node and on_k
-            if node_on:
-                alpha_node = node_position(setup, a)
-                if sel is None or not np.isfinite(alpha_node):
-                    sel = select_node_muscle(node_gradient(setup, np.maximum(a, 1e-12)), a,
-                                             tg["alpha"], alpha_node)
+    # both figures stepped side by side: row 0 Fig. 3.8 (node controller off), row 1 Fig. 3.9;
+    # the algebraic loop is solved per row (newton_solve's groups: each keeps its own iterations)
+    figs = (("Fig. 3.8", False), ("Fig. 3.9", True))
+    n = int(round(duration / dt))
+    z = np.zeros((2, 3))   # per row: ∫e_τ, ∫e_k, ∫|e_k|
+    u = np.zeros((2, 3))
+    sel: tuple[int, int] | None = None   # the node muscle of row 1
+    recs = [([], [], [], [], [], []) for _ in figs]
+    a = np.zeros((2, 4))
+    worst = np.zeros(2)
+    for i in range(n + 1):
+        t = i * dt
+        on_t = t >= 1.0
+        on_k = t >= 2.0
+        node_on = on_k   # row 1's node controller
+        if node_on:
+            alpha_node = node_position(setup, a[1])
+            if sel is None or not np.isfinite(alpha_node):
+                sel = select_node_muscle(node_gradient(setup, np.maximum(a[1], 1e-12)), a[1],
+                                         tg["alpha"], alpha_node)
+            else:
+                j, _ = sel
+                eps = node_sign(float(node_gradient(setup, a[1])[j]), tg["alpha"], alpha_node)
+                if (eps > 0 and a[1, j] >= 1.0) or (eps < 0 and a[1, j] <= 0.0):
+                    sel = select_node_muscle(node_gradient(setup, a[1]), a[1], tg["alpha"],
+                                             alpha_node, exclude=(j,))
                 else:
-                    j, _ = sel
-                    eps = node_sign(float(node_gradient(setup, a)[j]), tg["alpha"], alpha_node)
-                    if (eps > 0 and a[j] >= 1.0) or (eps < 0 and a[j] <= 0.0):
-                        sel = select_node_muscle(node_gradient(setup, a), a, tg["alpha"],
-                                                 alpha_node, exclude=(j,))
-                    else:
-                        sel = (j, eps)
+                    sel = (j, eps)
+        node_rows = np.array([False, node_on])
 
-            def dist(uu, sel=sel, node_on=node_on):
-                if not (node_on and sel is not None):
-                    return distribute_dedicated(uu[:, 0], uu[:, 1])
+        def dist(uu, sel=sel, node_on=node_on):
+            out = distribute_dedicated(uu[:, 0], uu[:, 1])
+            if node_on and sel is not None:
                 j, eps = sel
-                ak = np.clip(uu[:, 1], 0.0, 1.0)
-                raw = [ak, ak, np.maximum(-uu[:, 0], 0.0), np.maximum(uu[:, 0], 0.0)]
-                raw[j] = raw[j] + eps * uu[:, 2]
-                return np.clip(np.stack(raw, axis=-1), 0.0, 1.0)
+                r = uu[1:]
+                ak = np.clip(r[:, 1], 0.0, 1.0)
+                raw = [ak, ak, np.maximum(-r[:, 0], 0.0), np.maximum(r[:, 0], 0.0)]
+                raw[j] = raw[j] + eps * r[:, 2]
+                out[1:] = np.clip(np.stack(raw, axis=-1), 0.0, 1.0)
+            return out
 
-            def controller(uu, dist=dist, on_t=on_t, on_k=on_k, node_on=node_on, z=z):
-                a_ = dist(uu)
-                e_t = tg["tau_des"] - (a_ @ T + tp)
-                e_k = tg["k_des"] - (a_ @ K + kp)
-                ut = on_t * (gp["c_p_tau"] * e_t + gp["c_i_tau"] * z[0])
-                uk = on_k * (gp["c_p_k"] * e_k + gp["c_i_k"] * z[1])
-                un = node_on * (gp["c_p_n"] * np.abs(e_k) + gp["c_i_n"] * z[2])
-                return np.stack([ut, uk, un], axis=-1)
+        def controller(uu, dist=dist, on_t=on_t, on_k=on_k, node_rows=node_rows, z=z):
+            a_ = dist(uu)
+            # a_ @ T one row at a time (a two-row matmul sums in another order)
+            e_t = tg["tau_des"] - (_dot_rows(a_, T) + tp)
+            e_k = tg["k_des"] - (_dot_rows(a_, K) + kp)
+            ut = on_t * (gp["c_p_tau"] * e_t + gp["c_i_tau"] * z[:, 0])
+            uk = on_k * (gp["c_p_k"] * e_k + gp["c_i_k"] * z[:, 1])
+            un = node_rows * (gp["c_p_n"] * np.abs(e_k) + gp["c_i_n"] * z[:, 2])
+            return np.stack([ut, uk, un], axis=-1)
 
-            u, res = newton_solve(controller, u)
-            worst = max(worst, res)
-            a = dist(u)[0]
-            tau = float(a @ T + tp)
-            kk = float(a @ K + kp)
-            z = z + dt * np.array([on_t * (tg["tau_des"] - tau), on_k * (tg["k_des"] - kk),
-                                   node_on * abs(tg["k_des"] - kk)])
+        u, res = newton_solve(controller, u, groups=np.arange(2))
+        worst = np.maximum(worst, res)
+        a = dist(u)
+        z = z.copy()
+        for r, (rec_t, rec_tau, rec_k, rec_a, rec_node, rec_an) in enumerate(recs):
+            tau = float(a[r] @ T + tp)
+            kk = float(a[r] @ K + kp)
+            z[r] = z[r] + dt * np.array([on_t * (tg["tau_des"] - tau),
+                                         on_k * (tg["k_des"] - kk),
+                                         node_rows[r] * abs(tg["k_des"] - kk)])
             rec_t.append(t)
             rec_tau.append(tau)
             rec_k.append(kk)
-            rec_a.append(a.copy())
-            rec_node.append(node_position(setup, a) if np.any(a > 0) else math.nan)
-            rec_an.append(float(u[0, 2]) * (sel[1] if (node_on and sel) else 0.0))
-        if worst > 1e-6:
-            raise SolverError(f"{fig}: algebraic loop not solved (residual {worst:.3g})")
+            rec_a.append(a[r].copy())
+            rec_node.append(node_position(setup, a[r]) if np.any(a[r] > 0) else math.nan)
+            rec_an.append(float(u[r, 2]) * (sel[1] if (node_rows[r] and sel) else 0.0))
+    runs = []
+    for r, ((fig, with_node), (rec_t, rec_tau, rec_k, rec_a, rec_node, rec_an)) in enumerate(
+            zip(figs, recs, strict=True)):
+        sel_r = sel if with_node else None
+        if worst[r] > 1e-6:
+            raise SolverError(f"{fig}: algebraic loop not solved (residual {worst[r]:.3g})")
         t = np.array(rec_t)
         A = np.array(rec_a)
         k_arr, tau_arr = np.array(rec_k), np.array(rec_tau)
@@ -231,7 +248,7 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
                  "activations": tuple(float(v) for v in A[-1]),
                  "stiffness_error_rel": float(err_k), "torque_error_rel": float(err_t),
                  "node_position": node_final,
-                 "node_muscle": None if sel is None else int(sel[0]) + 1}
+                 "node_muscle": None if sel_r is None else int(sel_r[0]) + 1}
         if with_node:
             claims = (
                 Claim("Fig. 3.9: with the node controller the stiffness target is reached "
