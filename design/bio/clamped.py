@@ -94,7 +94,8 @@ def optimal_setup() -> MuscleSet:
 
 def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
                  tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7,
-                 groups: np.ndarray | None = None) -> tuple[np.ndarray, float | np.ndarray]:
+                 groups: np.ndarray | None = None, stacked: bool = False
+                 ) -> tuple[np.ndarray, float | np.ndarray]:
     """Solve ``u = fun(u)`` for a batch (rows) of m unknowns by Newton's method on
     ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|).
 
@@ -102,7 +103,11 @@ def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
     empty): the rows are n independent batches solved side by side (``fun`` acts row by row);
     each group stops when its own max |G| is below ``tol``, so its rows get exactly the
     iterations a call with that group alone would give them (the same numbers). The
-    residual is then one per group."""
+    residual is then one per group.
+
+    ``stacked``: ``fun`` also takes the m perturbed copies of the batch stacked (``m·nb`` rows,
+    copy j in rows ``j·nb`` to ``(j+1)·nb``), so each Jacobian costs one call instead of m
+    (the same numbers: ``fun`` acts row by row)."""
     u = np.array(u0, dtype=float)
     nb, m = u.shape
     grp = np.zeros(nb, dtype=int) if groups is None else np.asarray(groups)
@@ -119,9 +124,15 @@ def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
         if not todo.any():
             return u, _residual(res, groups)
         jac = np.empty((nb, m, m))
-        for j in range(m):
-            du = u + h * eye[j]
-            jac[:, :, j] = ((du - fun(du)) - g) / h
+        if stacked:
+            du = np.concatenate([u + h * eye[j] for j in range(m)])
+            fd = (du - fun(du)).reshape(m, nb, m)
+            for j in range(m):
+                jac[:, :, j] = (fd[j] - g) / h
+        else:
+            for j in range(m):
+                du = u + h * eye[j]
+                jac[:, :, j] = ((du - fun(du)) - g) / h
         step = _newton_step(jac, g, grp, todo)
         if it >= max_iter // 2:
             step = 0.5 * step
@@ -358,15 +369,21 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     T, K, tp, kp = (np.concatenate([cf[j] for cf in coef]) for j in range(4))
     dists = [_DISTRIBUTIONS[c.distribution] for c in cases]
     kinds = sorted(set(dists), key=dists.index)
-    rows_of = [_rows(np.repeat([d is kind for d in dists], sizes)) for kind in kinds]
+    is_kind = [np.repeat([d is kind for d in dists], sizes) for kind in kinds]
 
-    def dist(ut, uk):
-        if len(kinds) == 1:
-            return kinds[0](ut, uk)
-        a_ = np.empty((ut.size, T.shape[1]))
-        for kind, rows in zip(kinds, rows_of, strict=True):   # each on its own rows
-            a_[rows] = kind(ut[rows], uk[rows])
-        return a_
+    def distribution(rows_of):
+        def dist(ut, uk):
+            if len(kinds) == 1:
+                return kinds[0](ut, uk)
+            a_ = np.empty((ut.size, T.shape[1]))
+            for kind, rows in zip(kinds, rows_of, strict=True):   # each on its own rows
+                a_[rows] = kind(ut[rows], uk[rows])
+            return a_
+        return dist
+
+    dist = distribution([_rows(mk) for mk in is_kind])
+    # Newton's two perturbed copies of the batch, stacked (newton_solve's ``stacked``)
+    dist2 = distribution([_rows(np.concatenate([mk, mk])) for mk in is_kind])
 
     def ff(c, al, td, kd):
         if c.feedforward != "none":
@@ -389,6 +406,9 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     worst = np.zeros(len(cases))
     rec = {"t": [], "tau": [], "k": [], "a": []} if record else None
     a = dist(u[:, 0], u[:, 1])
+    nb = tau_des.size
+    base = (T, K, tp, kp, tau_des, k_des, at_ff, ak_ff, fb, gtk, gkk)
+    tiled = tuple(np.concatenate([v, v]) for v in base)
     last: list = [None]   # the controller's last evaluation: u, a, T a + t_p, K a + k_p
     for i in range(n + 1):
         t = i * dt
@@ -396,17 +416,22 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
         on_k = 1.0 if t >= t_stiffness_on else 0.0
         # the integral parts are constant over the step (the same products every evaluation)
         izt, izk = gti * z_t, gki * z_k
+        izt2, izk2 = np.concatenate([izt, izt]), np.concatenate([izk, izk])
 
-        def controller(uu, on_t=on_t, on_k=on_k, izt=izt, izk=izk):
-            a_ = dist(uu[:, 0], uu[:, 1])
-            tau_, k_ = np.einsum("bi,bi->b", T, a_) + tp, np.einsum("bi,bi->b", K, a_) + kp
-            last[0] = (uu.copy(), a_, tau_, k_)
-            ut = at_ff + fb * (gtk * (tau_des - tau_) + izt)
-            uk = ak_ff + fb * (gkk * (k_des - k_) + izk)
+        def controller(uu, on_t=on_t, on_k=on_k, izt=izt, izk=izk, izt2=izt2, izk2=izk2):
+            one = uu.shape[0] == nb
+            T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = base if one else tiled
+            a_ = (dist if one else dist2)(uu[:, 0], uu[:, 1])
+            tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
+            k_ = np.einsum("bi,bi->b", K_, a_) + kp_
+            if one:
+                last[0] = (uu.copy(), a_, tau_, k_)
+            ut = atf + fb_ * (gtk_ * (td_ - tau_) + (izt if one else izt2))
+            uk = akf + fb_ * (gkk_ * (kd_ - k_) + (izk if one else izk2))
             # 1.0 * x is x: the multiplication only where a loop is still off
             return _columns(ut if on_t == 1.0 else on_t * ut, uk if on_k == 1.0 else on_k * uk)
 
-        u, res = newton_solve(controller, u, groups=grp)
+        u, res = newton_solve(controller, u, groups=grp, stacked=True)
         worst = np.maximum(worst, res)
         if np.array_equal(last[0][0], u):   # Newton's last evaluation was at its answer
             a, tau, kk = last[0][1:]
