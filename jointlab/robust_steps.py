@@ -249,8 +249,9 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     for j in range(len(rows)):
         num, den = scipy.signal.ss2tf(A[j], B[j], C[j], D[j])
         char = pi_characteristic_polynomial(ct.tf(num[0], den))
-        curves.append([np.nan if v is None else v    # no stable i: None
-                       for v in stability_region(char, ks, i_max=1e5, n_scan=48).i_upper])
+        # only the region is read here: no per-cell Routh cross-check
+        region = stability_region(char, ks, i_max=1e5, n_scan=48, check_routh=False)
+        curves.append([np.nan if v is None else v for v in region.i_upper])  # None: no stable i
     curves = np.array(curves, float)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # a k with no stable i: all NaN

@@ -50,3 +50,18 @@ def test_a_singular_cell_is_not_stable():
     A0, A1 = np.array([[0.0, 1.0], [0.0, -1.0]]), np.zeros((2, 2))
     assert not _stable_cells(A0, A1, np.array([1.0, 2.0])).any()
     assert not _scalar(A0, A1, [1.0, 2.0]).any()
+
+
+def test_region_without_the_routh_cross_check_is_the_same_region():
+    """check_routh=False (the robust gate's band) leaves the region as it is and only drops
+    the per-cell Routh cross-check (routh_agrees None)."""
+    import control as ct
+
+    from design.drive.routh_region import stability_region
+
+    char = pi_characteristic_polynomial(ct.tf([2.0, 1.0], [1.0, 0.5, 4.0, 0.2]))
+    full = stability_region(char, np.logspace(-1, 2, 5), i_max=1e3, n_scan=40)
+    bare = stability_region(char, np.logspace(-1, 2, 5), i_max=1e3, n_scan=40,
+                            check_routh=False)
+    assert all(full.routh_agrees) and bare.routh_agrees is None
+    assert bare.to_dict() == {**full.to_dict(), "routh_agrees": None}

@@ -125,8 +125,8 @@ def _crossing_candidates(A0: np.ndarray, A1: np.ndarray) -> np.ndarray:
 
 
 def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
-                     i_min: float = 0.0, n_scan: int = 200, rtol: float = 1e-10
-                     ) -> StabilityRegion:
+                     i_min: float = 0.0, n_scan: int = 200, rtol: float = 1e-10,
+                     check_routh: bool = True) -> StabilityRegion:
     """Stable integral gains ``i`` in ``(i_min, i_max]`` of a PI loop for each ``k``.
 
     ``system`` is the plant ``G`` (a continuous ``control.StateSpace`` or TF, the PI
@@ -141,6 +141,10 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
     the controller's integrator on the axis), split ``(i_min, i_max]`` into cells of constant
     verdict; each cell is classified by its closed-loop eigenvalues and each boundary polished
     by Brent's method on the right-most real part to ``rtol``.
+
+    ``check_routh`` False leaves out the Routh cross-check of every cell (``routh_agrees``
+    None): for callers that read only the region itself (the robust gate's band over the draws,
+    where it was 40 % of the time).
     """
     if not (math.isfinite(i_max) and math.isfinite(i_min) and i_max > i_min >= 0.0):
         raise DataError(f"need finite 0 <= i_min < i_max, got i_min={i_min!r}, "
@@ -198,7 +202,7 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
             if 0 < lead < cell.size and cell[lead]:
                 cell[:lead] = True
         cell_top = np.append(cell[1:], False)
-        if poly:   # Routh's relative cancellation test does not resolve i < 1e-6 i_max
+        if poly and check_routh:   # Routh's test does not resolve i < 1e-6 i_max
             agrees[j] = all(routh_stable(system(float(k), float(m))) == c
                             for m, c in zip(mids, cell, strict=True) if m >= 1e-6 * i_max)
         bounds: list[tuple[float, float]] = []
@@ -240,7 +244,8 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
                            cross_check=tuple(bool(x) for x in check),
                            max_real_part_at_boundary=_floats(max_re),
                            i_min=float(i_min), i_max=float(i_max), intervals=tuple(intervals),
-                           routh_agrees=tuple(bool(x) for x in agrees) if poly else None)
+                           routh_agrees=(tuple(bool(x) for x in agrees)
+                                         if poly and check_routh else None))
 
 
 def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarray:
