@@ -214,3 +214,29 @@ def test_newton_2x2_step_is_lapacks_solve():
     assert np.max(np.abs(got - ref) / scale) < 1e-12
     J[3] = [[1.0, 2.0], [2.0, 4.0]]
     assert _solve_2x2(J, g) is None
+
+
+def test_newton_subset_and_stacked_give_the_same_numbers():
+    """newton_solve evaluating only the groups still iterating (subset) and the perturbed
+    copies in one call (stacked) returns exactly the u and residuals of the plain groups."""
+    rng = np.random.default_rng(11)
+    c = rng.uniform(0.2, 3.0, (9, 2))
+    grp = np.repeat(np.arange(3), 3)
+
+    def plain(u):
+        return np.stack([0.5 * np.clip(1 - c[:, 0] * u[:, 0], 0, None),
+                         2.0 - 0.3 * c[:, 1] * np.clip(u[:, 1], -1, 1.5)], axis=-1)
+
+    def rowwise(u, rows):
+        cc = c if rows is None else c[rows]
+        cc = np.tile(cc, (u.shape[0] // cc.shape[0], 1))
+        return np.stack([0.5 * np.clip(1 - cc[:, 0] * u[:, 0], 0, None),
+                         2.0 - 0.3 * cc[:, 1] * np.clip(u[:, 1], -1, 1.5)], axis=-1)
+
+    u0 = rng.uniform(-1, 1, (9, 2))
+    u0[:3] = 0.0
+    ref, res_ref = newton_solve(plain, u0.copy(), groups=grp)
+    for stacked in (False, True):
+        got, res = newton_solve(rowwise, u0.copy(), groups=grp, stacked=stacked, subset=True)
+        np.testing.assert_array_equal(got, ref)
+        np.testing.assert_array_equal(res, res_ref)

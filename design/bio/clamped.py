@@ -92,10 +92,10 @@ def optimal_setup() -> MuscleSet:
 
 # --- algebraic loop ------------------------------------------------------------------------------
 
-def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
+def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
                  tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7,
-                 groups: np.ndarray | None = None, stacked: bool = False
-                 ) -> tuple[np.ndarray, float | np.ndarray]:
+                 groups: np.ndarray | None = None, stacked: bool = False,
+                 subset: bool = False) -> tuple[np.ndarray, float | np.ndarray]:
     """Solve ``u = fun(u)`` for a batch (rows) of m unknowns by Newton's method on
     ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|).
 
@@ -106,8 +106,10 @@ def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
     residual is then one per group.
 
     ``stacked``: ``fun`` also takes the m perturbed copies of the batch stacked (``m·nb`` rows,
-    copy j in rows ``j·nb`` to ``(j+1)·nb``), so each Jacobian costs one call instead of m
-    (the same numbers: ``fun`` acts row by row)."""
+    copy j in rows ``j·nb`` to ``(j+1)·nb``), so each Jacobian costs one call instead of m.
+    ``subset``: ``fun(uu, rows)`` evaluates only the batch rows ``rows`` (an index array, or
+    None for all; stacked copies of those rows); once a group is solved its rows are no longer
+    evaluated. Both give the same numbers (``fun`` acts row by row)."""
     u = np.array(u0, dtype=float)
     nb, m = u.shape
     grp = np.zeros(nb, dtype=int) if groups is None else np.asarray(groups)
@@ -116,32 +118,54 @@ def newton_solve(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, *,
     eye = np.eye(m)
     res = np.full(ng, np.inf)
     todo = np.ones(ng, dtype=bool)
+    g = np.empty_like(u)
+    rows = None   # the rows still iterating (None: all)
+
+    def f(uu, rows):
+        return fun(uu, rows) if subset else fun(uu)
+
     for it in range(max_iter):
-        g = u - fun(u)
+        ur = u if rows is None else u[rows]
+        gr = ur - f(ur, rows)
+        if rows is None:
+            g = gr
+        else:
+            g[rows] = gr
         res_now = _group_max(np.max(np.abs(g), axis=1), starts)
         res = np.where(todo, res_now, res)
         todo &= ~(res_now < tol)
         if not todo.any():
             return u, _residual(res, groups)
-        jac = np.empty((nb, m, m))
+        if subset and not todo.all():   # from now on only the groups still iterating
+            rows = np.flatnonzero(todo[grp])
+            ur, gr = u[rows], g[rows]
+        nr = ur.shape[0]
+        jac = np.empty((nr, m, m))
         if stacked:
-            du = np.concatenate([u + h * eye[j] for j in range(m)])
-            fd = (du - fun(du)).reshape(m, nb, m)
+            du = np.concatenate([ur + h * eye[j] for j in range(m)])
+            fd = (du - f(du, rows)).reshape(m, nr, m)
             for j in range(m):
-                jac[:, :, j] = (fd[j] - g) / h
+                jac[:, :, j] = (fd[j] - gr) / h
         else:
             for j in range(m):
-                du = u + h * eye[j]
-                jac[:, :, j] = ((du - fun(du)) - g) / h
-        step = _newton_step(jac, g, grp, todo)
+                du = ur + h * eye[j]
+                jac[:, :, j] = ((du - f(du, rows)) - gr) / h
+        step = _newton_step(jac, gr, grp if rows is None else grp[rows], todo)
         if it >= max_iter // 2:
             step = 0.5 * step
-        if todo.all():
+        if rows is not None:
+            u[rows] = ur - step
+        elif todo.all():
             u = u - step
         else:   # the groups already solved keep their u
-            rows = todo[grp]
-            u[rows] = u[rows] - step[rows]
-    g = u - fun(u)
+            keep = todo[grp]
+            u[keep] = u[keep] - step[keep]
+    ur = u if rows is None else u[rows]
+    gr = ur - f(ur, rows)
+    if rows is None:
+        g = gr
+    else:
+        g[rows] = gr
     res = np.where(todo, _group_max(np.max(np.abs(g), axis=1), starts), res)
     return u, _residual(res, groups)
 
@@ -382,8 +406,6 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
         return dist
 
     dist = distribution([_rows(mk) for mk in is_kind])
-    # Newton's two perturbed copies of the batch, stacked (newton_solve's ``stacked``)
-    dist2 = distribution([_rows(np.concatenate([mk, mk])) for mk in is_kind])
 
     def ff(c, al, td, kd):
         if c.feedforward != "none":
@@ -408,33 +430,51 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     a = dist(u[:, 0], u[:, 1])
     nb = tau_des.size
     base = (T, K, tp, kp, tau_des, k_des, at_ff, ak_ff, fb, gtk, gkk)
-    tiled = tuple(np.concatenate([v, v]) for v in base)
-    last: list = [None]   # the controller's last evaluation: u, a, T a + t_p, K a + k_p
+    views: dict[bytes, tuple] = {}   # per set of rows Newton still iterates: their parameters
+
+    def view(rows):
+        key = b"" if rows is None else rows.tobytes()
+        if key not in views:
+            one = base if rows is None else tuple(v[rows] for v in base)
+            kind_rows = [mk if rows is None else mk[rows] for mk in is_kind]
+            views[key] = (one, tuple(np.concatenate([v, v]) for v in one),
+                          distribution([_rows(mk) for mk in kind_rows]),
+                          distribution([_rows(np.concatenate([mk, mk])) for mk in kind_rows]))
+        return views[key]
+
+    # the controller's last evaluation of every row (not of Newton's perturbed copies): once
+    # Newton is done it holds the activations, torque and stiffness of its answer
+    u_at, a_at, tau_at, k_at = (np.full((nb, 2), np.nan), np.empty((nb, T.shape[1])),
+                                np.empty(nb), np.empty(nb))
     for i in range(n + 1):
         t = i * dt
         on_t = 1.0 if t >= t_torque_on else 0.0
         on_k = 1.0 if t >= t_stiffness_on else 0.0
         # the integral parts are constant over the step (the same products every evaluation)
         izt, izk = gti * z_t, gki * z_k
-        izt2, izk2 = np.concatenate([izt, izt]), np.concatenate([izk, izk])
 
-        def controller(uu, on_t=on_t, on_k=on_k, izt=izt, izk=izk, izt2=izt2, izk2=izk2):
-            one = uu.shape[0] == nb
-            T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = base if one else tiled
-            a_ = (dist if one else dist2)(uu[:, 0], uu[:, 1])
+        def controller(uu, rows, on_t=on_t, on_k=on_k, izt=izt, izk=izk):
+            one, two, dist1, dist2 = view(rows)
+            it_, ik_ = (izt, izk) if rows is None else (izt[rows], izk[rows])
+            single = uu.shape[0] == one[0].shape[0]
+            if not single:   # Newton's two perturbed copies, stacked
+                it_, ik_ = np.concatenate([it_, it_]), np.concatenate([ik_, ik_])
+            T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = one if single else two
+            a_ = (dist1 if single else dist2)(uu[:, 0], uu[:, 1])
             tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
             k_ = np.einsum("bi,bi->b", K_, a_) + kp_
-            if one:
-                last[0] = (uu.copy(), a_, tau_, k_)
-            ut = atf + fb_ * (gtk_ * (td_ - tau_) + (izt if one else izt2))
-            uk = akf + fb_ * (gkk_ * (kd_ - k_) + (izk if one else izk2))
+            if single:
+                sel = slice(None) if rows is None else rows
+                u_at[sel], a_at[sel], tau_at[sel], k_at[sel] = uu, a_, tau_, k_
+            ut = atf + fb_ * (gtk_ * (td_ - tau_) + it_)
+            uk = akf + fb_ * (gkk_ * (kd_ - k_) + ik_)
             # 1.0 * x is x: the multiplication only where a loop is still off
             return _columns(ut if on_t == 1.0 else on_t * ut, uk if on_k == 1.0 else on_k * uk)
 
-        u, res = newton_solve(controller, u, groups=grp, stacked=True)
+        u, res = newton_solve(controller, u, groups=grp, stacked=True, subset=True)
         worst = np.maximum(worst, res)
-        if np.array_equal(last[0][0], u):   # Newton's last evaluation was at its answer
-            a, tau, kk = last[0][1:]
+        if np.array_equal(u_at, u):   # every row's last evaluation was at Newton's answer
+            a, tau, kk = a_at.copy(), tau_at.copy(), k_at.copy()
         else:
             a = dist(u[:, 0], u[:, 1])
             tau = np.einsum("bi,bi->b", T, a) + tp
