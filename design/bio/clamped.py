@@ -124,21 +124,25 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
     def f(uu, rows):
         return fun(uu, rows) if subset else fun(uu)
 
-    for it in range(max_iter):
+    def residual() -> np.ndarray:
+        """G at the rows iterating (the others keep theirs); the max |G| per group."""
+        nonlocal g
         ur = u if rows is None else u[rows]
-        gr = ur - f(ur, rows)
         if rows is None:
-            g = gr
+            g = ur - f(ur, rows)
         else:
-            g[rows] = gr
-        res_now = _group_max(np.max(np.abs(g), axis=1), starts)
+            g[rows] = ur - f(ur, rows)
+        return _group_max(np.max(np.abs(g), axis=1), starts)
+
+    for it in range(max_iter):
+        res_now = residual()
         res = np.where(todo, res_now, res)
         todo &= ~(res_now < tol)
         if not todo.any():
             return u, _residual(res, groups)
         if subset and not todo.all():   # from now on only the groups still iterating
             rows = np.flatnonzero(todo[grp])
-            ur, gr = u[rows], g[rows]
+        ur, gr = (u, g) if rows is None else (u[rows], g[rows])
         nr = ur.shape[0]
         jac = np.empty((nr, m, m))
         if stacked:
@@ -160,13 +164,7 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
         else:   # the groups already solved keep their u
             keep = todo[grp]
             u[keep] = u[keep] - step[keep]
-    ur = u if rows is None else u[rows]
-    gr = ur - f(ur, rows)
-    if rows is None:
-        g = gr
-    else:
-        g[rows] = gr
-    res = np.where(todo, _group_max(np.max(np.abs(g), axis=1), starts), res)
+    res = np.where(todo, residual(), res)
     return u, _residual(res, groups)
 
 
