@@ -57,3 +57,20 @@ def test_solve_coactivation_is_a_fixed_point():
         x = solve_coactivation(p1, p2, k1, k2, k0, c_p=c_p, rhs=rhs, k_des=kd)
         kk = k0 + k1 * np.clip(p1 + x, 0, 1) + k2 * np.clip(p2 + x, 0, 1)
         assert x == pytest.approx(c_p * (kd - kk) + rhs, abs=1e-9)
+
+
+@pytest.mark.parametrize("setup", [elbow(), four_muscle_node()], ids=["elbow", "four_node"])
+def test_torque_is_the_coefficients_torque_exactly(setup):
+    """LinearisedJoint.torque (every RK4 stage of Fig. 4.9) and the controller's sum of
+    coefficients(alpha, omega).t (its tau_net, reused as the first stage) are the same number
+    (equal as floats) over the joint range, both speed branches of F_V and saturated muscles."""
+    rng = np.random.default_rng(5)
+    lin = LinearisedJoint(setup)
+    for _ in range(2000):
+        alpha, omega = rng.uniform(-1.5, 1.5), rng.normal(0, 3.0)
+        a = tuple(rng.choice([0.0, 1.0, rng.uniform()]) for _ in range(setup.n))
+        c = lin.coefficients(alpha, omega)
+        total = c.t[0] * a[0]
+        for ti, ai in zip(c.t[1:], a[1:], strict=True):
+            total = total + ti * ai
+        assert lin.torque(alpha, omega, a) == total + c.t_p

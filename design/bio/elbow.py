@@ -156,10 +156,12 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
         rows[i] = (x, v, out.alpha_des, tau_ext, out.k_comp, out.k_des, out.a1, out.a2,
                    out.tau_net, out.e_alpha)
         # rk4_step on (alpha, omega)' = (omega, (tau_net + load + obstacle) / J), written out:
-        # the same operations in the same order, the load at t and t + h/2 evaluated once
+        # the same operations in the same order, the load at t and t + h/2 evaluated once;
+        # the first stage's muscle torque is the controller's tau_net (the same sum of the
+        # same products: LinearisedJoint.torque at (alpha, omega) for these activations)
         t_mid = t + half
         load_mid = load(t_mid)
-        k1x, k1v = v, (torque(x, v, a) + load_t + obst_t) / J
+        k1x, k1v = v, (out.tau_net + load_t + obst_t) / J
         x2, v2 = x + half * k1x, v + half * k1v
         k2x, k2v = v2, (torque(x2, v2, a) + load_mid + obstacle(t_mid, x2, lever)) / J
         x3, v3 = x + half * k2x, v + half * k2v
