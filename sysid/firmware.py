@@ -329,6 +329,7 @@ class CascadeFirmware:
                               if cascade.torque_filter else None)
         self.ecm_hat = DiscreteECM(cascade.ecm or ecm, dt=cascade.dt_torque)
         self.ff = cascade.friction_ff
+        self._ff_memo: dict[float, float] = {}   # the feed-forward per speed estimate
         if th_ref is not None:
             law = PDPositionLaw(k_p=cascade.k_p, d_p=cascade.d_p,
                                 theta_ref=lambda tk: float(th_ref[min(int(round(tk / dt)),
@@ -377,7 +378,9 @@ class CascadeFirmware:
             st["om_m"] = 0.0 if prev is None else (th_m - prev) / (n_speed * dt)
             st["th_m_prev"] = th_m
             om_hat = st["om_m"]
-            fff = 0.0 if self.ff is None else float(self.ff.torque(om_hat))
+            fff = 0.0 if self.ff is None else self._ff_memo.get(om_hat)
+            if fff is None:   # the quantised speed estimate takes few values: each once
+                fff = self._ff_memo[om_hat] = float(self.ff.torque(om_hat))
             if self.duty_pi:
                 # the PI output is the duty itself (clipped to [-1, 1] by the PI's limit)
                 st["u"] = self.speed_pi.step(st["omega_ref"] - om_hat, self.ff_scale * fff)
