@@ -65,3 +65,4 @@ def test_region_without_the_routh_cross_check_is_the_same_region():
                             check_routh=False)
     assert all(full.routh_agrees) and bare.routh_agrees is None
     assert bare.to_dict() == {**full.to_dict(), "routh_agrees": None}
+

@@ -66,6 +66,7 @@ __all__ = [
     "ACTUATIONS",
     "LOADS",
     "drive_block",
+    "drive_block_matrices",
     "speed_plant",
     "pi_controller",
     "speed_closed_loop",
@@ -192,6 +193,25 @@ def minimal_order(sys: ct.StateSpace, *, tol: float = 1e-9) -> int:
 def drive_block(model: DriveModel, *, load: str = "free",
                 options: PlantOptions = DEFAULT_OPTIONS,
                 outputs: tuple[str, ...] = ("omega_m", "theta_s", "tau_s")) -> ct.StateSpace:
+    """The drive mechanics (+ motor electrics) with inputs ``[act, "tau_l"]``: the matrices
+    of :func:`drive_block_matrices` as a named python-control StateSpace."""
+    A, B, C, D, states = _drive_block(model, load=load, options=options, outputs=outputs)
+    act = "u" if options.actuation == "duty" else "tau_m"
+    return ct.ss(A, B, C, D, inputs=[act, "tau_l"], outputs=list(outputs), states=states,
+                 name=f"drive_{load}")
+
+
+def drive_block_matrices(model: DriveModel, *, load: str = "free",
+                         options: PlantOptions = DEFAULT_OPTIONS,
+                         outputs: tuple[str, ...] = ("omega_m", "theta_s", "tau_s")
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C, D)`` of :func:`drive_block` without building the StateSpace (the robust
+    gate stacks them for hundreds of draws, :mod:`design.drive.robust.loops`)."""
+    return _drive_block(model, load=load, options=options, outputs=outputs)[:4]
+
+
+def _drive_block(model: DriveModel, *, load: str, options: PlantOptions,
+                 outputs: tuple[str, ...]) -> tuple:
     """The drive mechanics (+ motor electrics) with inputs ``[act, "tau_l"]``.
 
     ``act`` is ``"tau_m"`` (torque actuation) or ``"u"`` (duty). Outputs are chosen from
@@ -246,9 +266,7 @@ def drive_block(model: DriveModel, *, load: str = "free",
         keep = [j for j in range(n) if j != im]
         A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
         states = [states[j] for j in keep]
-    act = "u" if duty else "tau_m"
-    return ct.ss(A, B, C, D, inputs=[act, "tau_l"], outputs=list(outputs), states=states,
-                 name=f"drive_{load}")
+    return A, B, C, D, states
 
 
 def speed_plant(model: DriveModel, *, load: str = "free",

@@ -1,10 +1,11 @@
 """The speed and torque loops of :mod:`design.drive.loops` built for a batch of drives.
 
-Only the drive mechanics come from :func:`design.drive.plant.drive_block` per draw (any model kind,
-any plant option; ~0.6 ms); everything above it — the PI controllers, the closed speed loop,
-the ZOH with the backward-difference speed estimate, the delay, the multirate lifting and the
-firmware's Tustin ECM — is the batched algebra of :mod:`design.drive.robust.lti`, so that the cost
-of a draw is a few microseconds of numpy instead of a stack of python-control objects.
+Only the drive mechanics come from :func:`design.drive.plant.drive_block_matrices` per draw (any
+model kind, any plant option; its matrices, no python-control object); everything above it —
+the PI controllers, the closed speed loop, the ZOH with the backward-difference speed estimate,
+the delay, the multirate lifting and the firmware's Tustin ECM — is the batched algebra of
+:mod:`design.drive.robust.lti`, so that the cost of a draw is a few microseconds of numpy
+instead of a stack of python-control objects.
 
 May import: numpy, :mod:`design.drive.plant`, :mod:`design.drive.robust`,
 :mod:`design.drive.robust.verdicts`, :mod:`design.drive.specs`, :mod:`sysid.models` and the
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block
+from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, drive_block_matrices
 from design.drive.robust import lti
 from design.drive.robust.verdicts import frequency_response, loop_metrics
 from design.drive.specs import SpeedSpec, TorqueSpec
@@ -38,9 +39,9 @@ class LoopSetup:
 
 def _blocks(models: Sequence[DriveModel], load: str, outputs: tuple[str, ...],
             options: PlantOptions) -> lti.Batch:
-    mats = [drive_block(m, load=load, options=options, outputs=outputs) for m in models]
-    return tuple(np.stack([np.asarray(getattr(s, M), float) for s in mats])
-                 for M in ("A", "B", "C", "D"))
+    mats = [drive_block_matrices(m, load=load, options=options, outputs=outputs)
+            for m in models]
+    return tuple(np.stack([np.asarray(s[j], float) for s in mats]) for j in range(4))
 
 
 def speed_loops(models: Sequence[DriveModel], setup: LoopSetup
