@@ -149,3 +149,94 @@ def test_fig_3_13_surfaces():
     d = s.to_dict()
     assert set(d["strategies"]) == {"basic", "overflow", "inverse_open_loop",
                                     "inverse_closed_loop"}
+
+
+def test_cases_in_one_batch_equal_their_own_runs():
+    """simulate_clamped_cases (Figs. 3.13, 3.17: the strategies stepped as one batch) gives
+    every case exactly (bit for bit) the numbers of its own simulate_clamped call: the algebraic
+    loop is solved per case (newton_solve's groups), never across cases."""
+    from design.bio.clamped import (
+        ClampedCase,
+        TorqueStiffnessGains,
+        simulate_clamped,
+        simulate_clamped_cases,
+    )
+    from design.bio.strategies import STRATEGIES
+
+    setup = optimal_setup()
+    rng = np.random.default_rng(3)
+    cases = []
+    for dist, ff, gains in STRATEGIES.values():
+        n = int(rng.integers(1, 5))
+        cases.append(ClampedCase(setup, rng.uniform(-1.2, 1.2, n), rng.uniform(-0.6, 0.6, n),
+                                 rng.uniform(0.05, 0.7, n), TorqueStiffnessGains.of(*gains),
+                                 dist, ff))
+    kw = dict(duration=0.6, dt=0.01, t_torque_on=0.1, t_stiffness_on=0.2, record=True)
+    together = simulate_clamped_cases(cases, **kw)
+    for c, got in zip(cases, together, strict=True):
+        alone = simulate_clamped(c.setup, c.alpha, c.tau_des, c.k_des, gains=c.gains,
+                                 distribution=c.distribution, feedforward=c.feedforward, **kw)
+        for key in ("tau", "k", "a"):
+            np.testing.assert_array_equal(got[key], alone[key])
+            np.testing.assert_array_equal(got["series"][key], alone["series"][key])
+        assert got["residual"] == alone["residual"]
+
+
+def test_newton_groups_stop_each_on_its_own_residual():
+    """Two groups, one already solved at the start: its rows are left as given (0 iterations),
+    the other converges; the residual comes back per group."""
+    def fun(u):
+        return np.stack([0.5 * np.clip(1 - u[:, 0], 0, None), 2.0 - 0.3 * u[:, 1]], axis=-1)
+    u0 = np.array([[1 / 3, 2 / 1.3], [0.0, 0.0], [0.0, 0.0]])
+    u0[0] = fun(u0[:1])[0]
+    u0[0] = fun(u0[:1])[0]
+    u, res = newton_solve(fun, u0.copy(), groups=np.array([0, 1, 1]), tol=1e-6)
+    assert res.shape == (2,) and np.all(res < 1e-6)
+    alone, _ = newton_solve(fun, u0[1:].copy(), tol=1e-6)
+    np.testing.assert_array_equal(u[1:], alone)
+    first, _ = newton_solve(fun, u0[:1].copy(), tol=1e-6)
+    np.testing.assert_array_equal(u[:1], first)
+
+
+def test_newton_2x2_step_is_lapacks_solve():
+    """The 2x2 Newton step by partial pivoting equals np.linalg.solve to round-off (1e-12
+    relative to the solution; bit for bit with the OpenBLAS this project pins), including
+    rows that need the row swap and equal-magnitude pivots; a singular stack gives None."""
+    from design.bio.clamped import _solve_2x2
+
+    rng = np.random.default_rng(7)
+    J = rng.normal(size=(5000, 2, 2)) * np.exp(rng.normal(size=(5000, 1, 1)))
+    J[:50, 1, 0] = -J[:50, 0, 0]                  # |a10| == |a00|: no swap
+    g = rng.normal(size=(5000, 2))
+    ref = np.linalg.solve(J, g[:, :, None])[:, :, 0]
+    got = _solve_2x2(J, g)
+    scale = np.max(np.abs(ref), axis=1, keepdims=True)
+    assert np.max(np.abs(got - ref) / scale) < 1e-12
+    J[3] = [[1.0, 2.0], [2.0, 4.0]]
+    assert _solve_2x2(J, g) is None
+
+
+def test_newton_subset_and_stacked_give_the_same_numbers():
+    """newton_solve evaluating only the groups still iterating (subset) and the perturbed
+    copies in one call (stacked) returns exactly the u and residuals of the plain groups."""
+    rng = np.random.default_rng(11)
+    c = rng.uniform(0.2, 3.0, (9, 2))
+    grp = np.repeat(np.arange(3), 3)
+
+    def plain(u):
+        return np.stack([0.5 * np.clip(1 - c[:, 0] * u[:, 0], 0, None),
+                         2.0 - 0.3 * c[:, 1] * np.clip(u[:, 1], -1, 1.5)], axis=-1)
+
+    def rowwise(u, rows):
+        cc = c if rows is None else c[rows]
+        cc = np.tile(cc, (u.shape[0] // cc.shape[0], 1))
+        return np.stack([0.5 * np.clip(1 - cc[:, 0] * u[:, 0], 0, None),
+                         2.0 - 0.3 * cc[:, 1] * np.clip(u[:, 1], -1, 1.5)], axis=-1)
+
+    u0 = rng.uniform(-1, 1, (9, 2))
+    u0[:3] = 0.0
+    ref, res_ref = newton_solve(plain, u0.copy(), groups=grp)
+    for stacked in (False, True):
+        got, res = newton_solve(rowwise, u0.copy(), groups=grp, stacked=stacked, subset=True)
+        np.testing.assert_array_equal(got, ref)
+        np.testing.assert_array_equal(res, res_ref)
