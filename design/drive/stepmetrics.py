@@ -1,7 +1,8 @@
 """Unit-step metrics of a stable closed loop (overshoot, settling time per the thesis's footnote 6
 of Section 5.3.1, rise time, peak) from an exact sampled step response.
 
-Holds :class:`StepMetrics` and :func:`step_metrics`. May import numpy, scipy, python-control,
+Holds :class:`StepMetrics`, :func:`step_metrics` and :func:`step_iae` (the tuner's IAE objective,
+on the same response). May import numpy, scipy, python-control,
 :mod:`design.drive.siso` and :mod:`sysid`.
 """
 
@@ -113,14 +114,9 @@ def _step_samples(T: ct.StateSpace, n: int, h: float, *, continuous: bool) -> np
     return y
 
 
-def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
-    """Unit-step metrics of a stable SISO system ``T`` (continuous or discrete).
-
-    The horizon is ``10/sigma`` with ``sigma`` the decay rate of the slowest pole (``-Re p``, or
-    ``-ln|z|/dt``), tripled until the last 10 % of the response stays within a quarter of the
-    settling band. Raises :class:`DataError` for an unstable or marginal ``T`` (metrics of a
-    response that does not converge would be misleading) or a zero steady-state value.
-    """
+def _settled_step(T: Any, settling_band: float):
+    """The exact sampled unit-step response of a stable SISO ``T`` over a horizon that has
+    settled (see :func:`step_metrics`): ``(t, y, y_ss, dt)``."""
     if not (0.0 < settling_band < 1.0):
         raise DataError(f"settling_band must be in (0, 1), got {settling_band!r}; the thesis "
                         f"uses 0.05 (Section 5.3.1, footnote 6)")
@@ -168,7 +164,33 @@ def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
         horizon *= 3.0
     else:
         raise SolverError(f"step response of T did not settle within {horizon:.6g} s")
-    interp = sys.dt is None
+    return t, y, yss, sys.dt
+
+
+def step_iae(T: Any) -> float:
+    """The integrated absolute error ``∫|1 - y(t)/y_ss| dt`` of the unit step of a stable SISO
+    ``T`` (continuous or discrete), on the same exact sampled response as
+    :func:`step_metrics`: a discrete ``T`` holds each sample over its period (``dt Σ|e_k|``),
+    a continuous one is integrated by the trapezoidal rule. The error is taken against the
+    steady state (1 for a loop with an integrator), so it is finite for any stable ``T``."""
+    t, y, yss, dt = _settled_step(T, 0.05)
+    e = np.abs(1.0 - y / yss)
+    if dt is not None:
+        return float(dt * np.sum(e))
+    return float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)))
+
+
+def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
+    """Unit-step metrics of a stable SISO system ``T`` (continuous or discrete).
+
+    The horizon is ``10/sigma`` with ``sigma`` the decay rate of the slowest pole (``-Re p``, or
+    ``-ln|z|/dt``), tripled until the last 10 % of the response stays within a quarter of the
+    settling band. Raises :class:`DataError` for an unstable or marginal ``T`` (metrics of a
+    response that does not converge would be misleading) or a zero steady-state value.
+    """
+    t, y, yss, dt = _settled_step(T, settling_band)
+    yn = y / yss
+    interp = dt is None
     ipk = int(np.argmax(yn))
     outside = np.flatnonzero(np.abs(yn - 1.0) > settling_band)
     if outside.size == 0:
@@ -188,4 +210,4 @@ def step_metrics(T: Any, *, settling_band: float = 0.05) -> StepMetrics:
                        undershoot=max(0.0, -float(np.min(yn))),
                        rise_time_s=float(t90 - t10), settling_time_s=ts,
                        settling_band=float(settling_band), horizon_s=float(t[-1]),
-                       n_samples=int(len(t)), dt=sys.dt)
+                       n_samples=int(len(t)), dt=dt)

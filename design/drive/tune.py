@@ -1,21 +1,26 @@
-"""Fixed-structure tuning of the speed PI on the model (issue 21, the start of ``jointlab tune``):
-the integral gain maximised under a bound on the sensitivity peak (MIGO, Åström and Hägglund),
-with the loop's firmware filters in the loop, continuous and discrete at once.
+"""Fixed-structure tuning of a cascade PI (the speed or the torque loop) on the model (issue 21,
+the core of ``jointlab tune``): an objective (the integral gain, MIGO (Åström and Hägglund); the
+gain crossover; the IAE of the discrete loop's step) optimised under a bound on the sensitivity
+peak and the margins, with the loop's firmware filters in the loop, continuous and discrete at
+once.
 
 The NLP (casadi, IPOPT) on a frequency grid: decision variables the PI gains scaled by the start
-(the thesis-style design of :func:`design.drive.loops.design_speed`), objective ``-i``,
+(the thesis-style design of :func:`design.drive.loops.design_speed` / ``design_torque``),
 constraints ``|1 + L(jω_k)|² >= 1/Ms²`` for every grid frequency of both loops (L is linear in
-``k`` and ``i``) and the initial-value control limit ``k ω_step <= u_max``. The grid is refined by
-exchange: after each solve the sensitivity is evaluated densely, the frequencies where it
-exceeds the bound are added, and the NLP is solved again from the last gains. The result is
-then verified with the verdict code of ``check`` (:func:`design.drive.loops.evaluate_speed`):
-stability from the closed-loop poles, never from the grid, and every spec. Docs:
-``docs/tuning.md``.
+``k`` and ``i``), the margin lenses and the initial-value control limit ``k ω_step <= u_max``
+(speed). The grid is refined by exchange: after each solve the sensitivity is evaluated densely,
+the frequencies where it exceeds the bound are added, and the NLP is solved again from the last
+gains. The result is then verified with the verdict code of ``check``
+(:func:`design.drive.loops.evaluate_speed` / ``evaluate_torque``): stability from the
+closed-loop poles, never from the grid, and every spec; on the nominal model and on every
+*verdict scenario* (the worst-case points a robust gate returned: an exchange in the parameter
+space, as the grid's in frequency). Docs: ``docs/tuning.md``.
 
-Holds :class:`TuneResult` and :func:`tune_speed`. May import numpy, casadi, python-control,
-:mod:`design.drive.loops`, :mod:`design.drive.plant`, :mod:`design.drive.responses`,
-:mod:`design.drive.sampled`, :mod:`design.drive.filters`, :mod:`design.drive.specs` and
-:mod:`sysid`.
+Holds :class:`TuneResult`, :class:`MeasuredLines`, :data:`OBJECTIVES`, :func:`tune_speed`,
+:func:`tune_torque` and :func:`grid_sensitivity_peaks`. May import numpy, casadi,
+python-control, :mod:`design.drive.loops`, :mod:`design.drive.plant`,
+:mod:`design.drive.responses`, :mod:`design.drive.sampled`, :mod:`design.drive.filters`,
+:mod:`design.drive.specs`, :mod:`design.drive.stepmetrics` and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -26,20 +31,36 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
+import control as ct
 import numpy as np
 
-from design.drive.filters import filter_system
-from design.drive.loops import design_speed, evaluate_speed
+from design.drive.filters import filter_system, firmware_controller
+from design.drive.loopresult import LoopResult
+from design.drive.loops import (
+    _filtered_torque_plant,
+    _first_crossover,
+    design_speed,
+    design_torque,
+    evaluate_speed,
+    evaluate_torque,
+    speed_plant_discrete,
+    torque_plant_discrete,
+)
 from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, speed_plant
 from design.drive.responses import freqresp
 from design.drive.sampled import zoh_with_speed_estimate
-from design.drive.specs import SpeedSpec
+from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.stepmetrics import step_iae
 from sysid.errors import DataError
 from sysid.models import DriveModel
 from sysid.serial import Record
 
-__all__ = ["MeasuredLines", "TuneResult", "tune_speed", "grid_sensitivity_peaks"]
+__all__ = ["MeasuredLines", "OBJECTIVES", "TuneResult", "tune_speed", "tune_torque",
+           "grid_sensitivity_peaks"]
 
+#: the objectives (``[design.<loop>.tune] objective``) and what each maximises/minimises
+OBJECTIVES = {"integral_gain": "i (max)", "bandwidth": "first gain crossover of the discrete "
+              "loop, rad/s (max)", "iae": "IAE of the discrete loop's unit step, s (min)"}
 #: points per decade of the dense verification grid
 _DENSE = 2000
 #: the half-width of the margin lenses across their arc/segment (ln|L| for the phase margin,
@@ -49,14 +70,18 @@ _LENS = 0.1
 _PM_PAD = 0.1
 #: relative slack of the dense check against the bound (the exchange stops below it)
 _SLACK = 1e-4
+#: rounds of the parameter-space exchange (a robust gate's worst-case points)
+_GATE_ROUNDS = 4
 
 
 @dataclass(frozen=True)
 class TuneResult(Record):
-    """A tuned PI: the start and tuned ``gains``, the objective (the integral gain ``i``) at
-    both, the verified sensitivity peaks max|S| (continuous, discrete; dense grid) against
-    ``ms_max``, the ``active`` constraints at the optimum, and the solver's ``status``,
-    ``iterations`` (summed over the exchange rounds), ``rounds`` and ``solve_time_s``."""
+    """A tuned PI: the start and tuned ``gains``, the ``objective`` (:data:`OBJECTIVES`) at
+    both (``objective_start``, ``objective_value``: verified numbers), the verified sensitivity
+    peaks max|S| (continuous, discrete; dense grid) against ``ms_max``, the ``active``
+    constraints at the optimum, and the solver's ``status``, ``iterations`` (summed over the
+    exchange rounds), ``rounds`` and ``solve_time_s``. ``gate_rounds`` counts the rounds of the
+    robust gate and ``verdict_scenarios`` the worst-case drives it added (0 without one)."""
 
     loop: str
     objective: str
@@ -72,6 +97,8 @@ class TuneResult(Record):
     iterations: int
     rounds: int
     solve_time_s: float
+    gate_rounds: int = 0
+    verdict_scenarios: int = 0
 
 
 @dataclass(frozen=True)
@@ -99,7 +126,7 @@ class _Block:
     d: np.ndarray | None = None
 
 
-def _measured_block(m: MeasuredLines, spec: SpeedSpec) -> _Block:
+def _measured_block(m: MeasuredLines, spec: SpeedSpec | TorqueSpec) -> _Block:
     T = spec.sample_time_s
     z = np.exp(1j * m.omega * T)
     F = np.ones_like(z) if not spec.filters else freqresp(
@@ -121,8 +148,18 @@ class _Responses:
     b_d: np.ndarray
 
 
+def _pi_responses(Pc: np.ndarray, Pd: np.ndarray, w_c: np.ndarray, w_d: np.ndarray,
+                  T: float) -> _Responses:
+    """``L = k a + i b`` from the plant (filters inside) on both grids: the continuous PI
+    ``k + i/s`` and the backward-Euler ``k + i T z/(z - 1)`` (design.drive.sampled.discrete_pi)."""
+    z = np.exp(1j * w_d * T)
+    return _Responses(w_c=w_c, a_c=Pc, b_c=Pc / (1j * w_c), w_d=w_d, a_d=Pd,
+                      b_d=Pd * T * z / (z - 1.0))
+
+
 def _responses(model: DriveModel, spec: SpeedSpec, options: PlantOptions, w_c: np.ndarray,
                w_d: np.ndarray) -> _Responses:
+    """The speed PI's plant on both grids (the loops of :func:`design.drive.loops.speed_loops`)."""
     T = spec.sample_time_s
     G = speed_plant(model, load="free", options=options)
     Pc = freqresp(G, w_c)
@@ -131,15 +168,34 @@ def _responses(model: DriveModel, spec: SpeedSpec, options: PlantOptions, w_c: n
     if spec.filters:
         Pc = Pc * freqresp(filter_system(spec.filters), w_c)
         Pd = Pd * freqresp(filter_system(spec.filters, dt=T), w_d)
-    # continuous PI k + i/s; backward Euler k + i T z/(z - 1) (design.drive.sampled.discrete_pi)
-    return _Responses(w_c=w_c, a_c=Pc, b_c=Pc / (1j * w_c), w_d=w_d, a_d=Pd,
-                      b_d=Pd * T * z / (z - 1.0))
+    return _pi_responses(Pc, Pd, w_c, w_d, T)
+
+
+def _torque_responses(model: DriveModel, speed: PIGains, spec: TorqueSpec,
+                      speed_spec: SpeedSpec, options: PlantOptions, w_c: np.ndarray,
+                      w_d: np.ndarray) -> _Responses:
+    """The torque PI's plant on both grids (the loops of :func:`design.drive.loops.
+    torque_loops`: the speed loop with its filters inside, the torque loop's filters)."""
+    T = spec.sample_time_s
+    Pc = freqresp(_filtered_torque_plant(model, speed, spec, options, speed_spec.filters), w_c)
+    Pd = freqresp(torque_plant_discrete(model, speed, spec=spec,
+                                        speed_dt=speed_spec.sample_time_s,
+                                        speed_delay=speed_spec.delay_samples, options=options,
+                                        speed_filters=speed_spec.filters), w_d)
+    if spec.filters:
+        Pd = Pd * freqresp(filter_system(spec.filters, dt=T), w_d)
+    return _pi_responses(Pc, Pd, w_c, w_d, T)
 
 
 def _grids(T: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     w_c = np.logspace(-1, math.log10(10 * math.pi / T), n)
     w_d = np.logspace(-1, math.log10(math.pi / T) - 1e-6, n)
     return w_c, w_d
+
+
+def _dense_grids(T: float) -> tuple[np.ndarray, np.ndarray]:
+    return (np.logspace(-1, math.log10(10 * math.pi / T), int(_DENSE * 4.5)),
+            np.logspace(-1, math.log10(math.pi / T) - 1e-6, int(_DENSE * 3.5)))
 
 
 def grid_sensitivity_peaks(r: _Responses, gains: PIGains) -> tuple[float, float, float, float]:
@@ -151,6 +207,19 @@ def grid_sensitivity_peaks(r: _Responses, gains: PIGains) -> tuple[float, float,
         j = int(np.argmax(s))
         out += [float(s[j]), float(w[j])]
     return out[0], out[1], out[2], out[3]
+
+
+def _first_grid_crossover(r: _Responses, gains: PIGains) -> float:
+    """The first gain crossover of the discrete loop on the dense grid (log-interpolated; the
+    Nyquist frequency when |L| stays above 1): the ``bandwidth`` objective's smooth number,
+    verified afterwards by check's exact crossing."""
+    lm = np.log(np.abs(gains.k * r.a_d + gains.i * r.b_d))
+    j = np.flatnonzero((lm[:-1] >= 0) & (lm[1:] < 0))
+    if not j.size:
+        return float(r.w_d[-1]) if lm[-1] >= 0 else float(r.w_d[0])
+    j0 = int(j[0])
+    f = lm[j0] / (lm[j0] - lm[j0 + 1])
+    return float(r.w_d[j0] * (r.w_d[j0 + 1] / r.w_d[j0]) ** f)
 
 
 def _pm_shortfall(r: _Responses, gains: PIGains, pm: float | None
@@ -170,16 +239,48 @@ def _pm_shortfall(r: _Responses, gains: PIGains, pm: float | None
     return out[0], out[1]
 
 
+
+
+class _Objective(ca.Callback):
+    """A black-box objective of the scaled gains ``x`` (a number of the verdict code: the IAE
+    of the discrete loop's step, the dense grid's crossover), differentiated by central finite
+    differences: IPOPT then runs with a limited-memory Hessian."""
+
+    def __init__(self, f: Callable[[np.ndarray], float]):
+        ca.Callback.__init__(self)
+        self._f = f
+        self.construct("tune_objective", {"enable_fd": True, "fd_method": "central",
+                                          "fd_options": {"h": 1e-5}})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(2, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, 1)
+
+    def eval(self, arg):
+        return [float(self._f(np.asarray(arg[0], float).ravel()))]
+
+
 def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: float,
            extra: tuple[_Block, ...] = (),
-           margins: tuple[float | None, float | None] = (None, None)):
+           margins: tuple[float | None, float | None] = (None, None),
+           objective: Callable[[np.ndarray], float] | None = None):
     """One IPOPT solve on the grid of ``r`` and the ``extra`` scenario rows (other models,
-    measured lines with their discs): gains scaled by ``start``."""
+    measured lines with their discs): gains scaled by ``start``. ``objective``: a function of
+    the scaled gains to minimise (None: ``-i/i0``, MIGO)."""
     # decision variables: x = (k/k0, i/i0)
-    x = ca.SX.sym("x", 2)
+    x = ca.MX.sym("x", 2)
     k0, i0 = start.k, start.i
-    # objective: the integral gain (MIGO), maximised
-    f = -x[1]
+    # objective: the integral gain (MIGO), maximised; or the black box, minimised
+    cb = None if objective is None else _Objective(objective)
+    f = -x[1] if cb is None else cb(x)
     # constraints, as matrix products (thousands of rows for the scenarios): L = A x is linear
     # in x; the model rows |1 + L|^2 >= 1/Ms^2, the measured rows |1 + L| - |D x| >= 1/Ms
     # (the disc |ΔL| <= |C| κ std, smooth away from 1 + L = 0)
@@ -226,34 +327,144 @@ def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: 
     lbx = [1e-3, 1e-3]
     ubx = [min(1e3, k_max / k0), 1e3]
     # solve
-    solver = ca.nlpsol("tune_speed", "ipopt", {"x": x, "f": f, "g": g},
-                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                        "ipopt.tol": 1e-10, "ipopt.max_iter": 500})
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": 1e-10, "ipopt.max_iter": 500}
+    if cb is not None:   # no second derivatives of a black box; its FD noise is ~1e-9
+        opts.update({"ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-6,
+                     "ipopt.acceptable_tol": 1e-4, "ipopt.max_iter": 60})
+    solver = ca.nlpsol("tune", "ipopt", {"x": x, "f": f, "g": g}, opts)
     t0 = time.process_time()
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     stats = solver.stats()
-    return (np.asarray(sol["x"]).ravel(), str(stats.get("return_status", "")),
-            bool(stats.get("success", False)), int(stats.get("iter_count", 0)),
+    status = str(stats.get("return_status", ""))
+    ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+    return (np.asarray(sol["x"]).ravel(), status, ok, int(stats.get("iter_count", 0)),
             time.process_time() - t0)
 
 
-def _tune_at(model: DriveModel, spec: SpeedSpec, options: PlantOptions, start: PIGains,
-             ms: float, k_max: float, n_grid: int, max_rounds: int, dense: _Responses,
-             extra: tuple[_Block, ...] = (),
-             margins: tuple[float | None, float | None] = (None, None)):
+@dataclass(frozen=True)
+class _Loop:
+    """What the generic tuner needs of one loop: its ``name``, sample time ``T``, the bound on
+    ``k`` (the control limit; inf: none), the responses ``L = k a + i b`` of a drive on two
+    grids, check's verdict of a drive and gains (:class:`design.drive.loopresult.LoopResult`)
+    and the discrete open loop of a drive and gains (the IAE objective's step)."""
+
+    name: str
+    T: float
+    k_max: float
+    margins: tuple[float | None, float | None]
+    responses: Callable[[DriveModel, np.ndarray, np.ndarray], _Responses]
+    verdict: Callable[[DriveModel, PIGains], LoopResult]
+    discrete_loop: Callable[[DriveModel, PIGains], ct.StateSpace]
+    control_step: float | None = None     # ω_step of the initial-value check (speed)
+
+
+def _speed_loop(spec: SpeedSpec, options: PlantOptions, model: DriveModel) -> _Loop:
+    u_max = 1.0 if options.actuation == "duty" else model.motor.tau_max
+    plants: dict[int, ct.StateSpace] = {}
+
+    def discrete_loop(m: DriveModel, g: PIGains) -> ct.StateSpace:
+        P = plants.get(id(m))
+        if P is None:
+            P = plants[id(m)] = speed_plant_discrete(m, spec=spec, options=options)
+        return ct.series(firmware_controller(g, spec.filters, dt=spec.sample_time_s), P)
+
+    return _Loop(name="speed", T=spec.sample_time_s, k_max=u_max / spec.speed_step_rad_s,
+                 margins=_margins(spec),
+                 responses=lambda m, wc, wd: _responses(m, spec, options, wc, wd),
+                 verdict=lambda m, g: evaluate_speed(m, g, spec=spec, options=options,
+                                                     with_report=False),
+                 discrete_loop=discrete_loop, control_step=spec.speed_step_rad_s)
+
+
+def _torque_loop(spec: TorqueSpec, speed: PIGains, speed_spec: SpeedSpec,
+                 options: PlantOptions) -> _Loop:
+    def discrete_loop(m: DriveModel, g: PIGains) -> ct.StateSpace:
+        P = torque_plant_discrete(m, speed, spec=spec, speed_dt=speed_spec.sample_time_s,
+                                  speed_delay=speed_spec.delay_samples, options=options,
+                                  speed_filters=speed_spec.filters)
+        return ct.series(firmware_controller(g, spec.filters, dt=spec.sample_time_s), P)
+
+    return _Loop(name="torque", T=spec.sample_time_s, k_max=math.inf, margins=_margins(spec),
+                 responses=lambda m, wc, wd: _torque_responses(m, speed, spec, speed_spec,
+                                                               options, wc, wd),
+                 verdict=lambda m, g: evaluate_torque(m, speed, g, spec=spec,
+                                                      speed_spec=speed_spec, options=options,
+                                                      with_report=False),
+                 discrete_loop=discrete_loop)
+
+
+def _margins(spec: SpeedSpec | TorqueSpec) -> tuple[float | None, float | None]:
+    # a hair above the specs: the grid's margins are not check's exact crossings
+    return (None if spec.phase_margin_deg is None else spec.phase_margin_deg + _PM_PAD,
+            None if spec.gain_margin_min_db is None else spec.gain_margin_min_db + 0.05)
+
+
+def _iae(loop: _Loop, model: DriveModel, gains: PIGains) -> float:
+    """The IAE of the discrete loop's unit step (:func:`design.drive.stepmetrics.step_iae`, the
+    response check's step metrics use); inf when the closed loop is not stable."""
+    T = ct.feedback(loop.discrete_loop(model, gains), 1)
+    if np.max(np.abs(np.linalg.eigvals(T.A)), initial=0.0) >= 1.0 - 1e-12:
+        return math.inf
+    return step_iae(T)
+
+
+def _objective_fn(objective: str, loop: _Loop, model: DriveModel, dense: _Responses,
+                  start: PIGains) -> Callable[[np.ndarray], float] | None:
+    """The NLP's objective of the scaled gains, normalised to about 1 at the start (None: the
+    integral gain, linear in the gains)."""
+    if objective == "integral_gain":
+        return None
+
+    def gains(x):
+        return PIGains(max(float(start.k * x[0]), 0.0), max(float(start.i * x[1]), 0.0))
+
+    if objective == "bandwidth":
+        w0 = _first_grid_crossover(dense, start)
+        return lambda x: -_first_grid_crossover(dense, gains(x)) / w0
+    e0 = _iae(loop, model, start)
+    # an unstable candidate (IPOPT may step there between feasible points) scores 10 x start
+    return lambda x: min(_iae(loop, model, gains(x)) / e0, 10.0)
+
+
+def _verified_objective(objective: str, loop: _Loop, model: DriveModel, gains: PIGains,
+                        result: LoopResult | None = None) -> float:
+    """The objective as check's own numbers give it: ``i``; the first gain crossover of the
+    discrete loop's verdict; the IAE of its step."""
+    if objective == "integral_gain":
+        return gains.i
+    if objective == "bandwidth":
+        result = result or loop.verdict(model, gains)
+        wc = _first_crossover(result.verdict.discrete)
+        return math.nan if wc is None else float(wc)
+    return _iae(loop, model, gains)
+
+
+def _better(objective: str, a: float, b: float) -> bool:
+    """``a`` better than ``b`` for ``objective``."""
+    if math.isnan(b):
+        return not math.isnan(a)
+    return a < b if objective == "iae" else a > b
+
+
+def _tune_loop_at(loop: _Loop, model: DriveModel, start: PIGains, ms: float, n_grid: int,
+                  max_rounds: int, dense: _Responses, extra: tuple[_Block, ...] = (),
+                  objective: Callable[[np.ndarray], float] | None = None,
+                  x0: np.ndarray | None = None):
     """The NLP at the sensitivity bound ``ms`` with grid exchange: (gains, peaks, status, ok,
     iterations, seconds, rounds)."""
-    w_c, w_d = _grids(spec.sample_time_s, n_grid)
-    x0 = np.array([1.0, 1.0])
+    w_c, w_d = _grids(loop.T, n_grid)
+    x0 = np.array([1.0, 1.0]) if x0 is None else x0
     iters, secs, rounds = 0, 0.0, 0
     while True:
         rounds += 1
-        r = _responses(model, spec, options, w_c, w_d)
-        x, status, ok, it, dt = _solve(r, start, x0, ms, k_max, extra, margins)
+        r = loop.responses(model, w_c, w_d)
+        x, status, ok, it, dt = _solve(r, start, x0, ms, loop.k_max, extra, loop.margins,
+                                       objective)
         iters, secs = iters + it, secs + dt
         gains = PIGains(float(start.k * x[0]), float(start.i * x[1]))
         peaks = grid_sensitivity_peaks(dense, gains)
-        short_c, short_d = _pm_shortfall(dense, gains, margins[0])
+        short_c, short_d = _pm_shortfall(dense, gains, loop.margins[0])
         if (max(peaks[0], peaks[2]) <= ms * (1 + _SLACK) and not short_c.size
                 and not short_d.size) or rounds >= max_rounds:
             return gains, peaks, status, ok, iters, secs, rounds
@@ -263,15 +474,168 @@ def _tune_at(model: DriveModel, spec: SpeedSpec, options: PlantOptions, start: P
         x0 = x
 
 
+def _tune_at(model: DriveModel, spec: SpeedSpec, options: PlantOptions, start: PIGains,
+             ms: float, k_max: float, n_grid: int, max_rounds: int, dense: _Responses,
+             extra: tuple[_Block, ...] = (),
+             margins: tuple[float | None, float | None] = (None, None)):
+    """The speed PI's MIGO NLP at the bound ``ms`` with grid exchange (bench/tune.py's entry):
+    (gains, peaks, status, ok, iterations, seconds, rounds)."""
+    loop = _speed_loop(spec, options, model)
+    loop = _Loop(**{**loop.__dict__, "k_max": k_max, "margins": margins})
+    return _tune_loop_at(loop, model, start, ms, n_grid, max_rounds, dense, extra)
+
+
+def _scenario_blocks(loop: _Loop, models: Sequence[DriveModel]) -> tuple[_Block, ...]:
+    """Each drive of ``models`` as constraint rows on a coarse grid (120 points) of both loops."""
+    w_c, w_d = _grids(loop.T, 120)
+    out: tuple[_Block, ...] = ()
+    for m in models:
+        r = loop.responses(m, w_c, w_d)
+        out += (_Block(a=r.a_c, b=r.b_c), _Block(a=r.a_d, b=r.b_d))
+    return out
+
+
+def _tune(loop: _Loop, model: DriveModel, *, ms_max: float, start: PIGains, objective: str,
+          n_grid: int, max_rounds: int, bisections: int,
+          measured: Sequence[MeasuredLines], scenarios: Sequence[DriveModel],
+          verify: Callable[[PIGains], tuple[str, ...]] | None,
+          gate: Callable[[PIGains], tuple[tuple[str, ...], tuple[DriveModel, ...]]] | None,
+          measured_spec) -> TuneResult:
+    """The generic tuner of :func:`tune_speed` and :func:`tune_torque`."""
+    if not (math.isfinite(ms_max) and ms_max > 1.0):
+        raise DataError(f"tune: modulus_margin_max = {ms_max!r} must be > 1 (max|S|; 1.4-2 "
+                        "is usual)")
+    if objective not in OBJECTIVES:
+        raise DataError(f"tune: objective = {objective!r} is not one of "
+                        f"{', '.join(OBJECTIVES)}")
+    dense = loop.responses(model, *_dense_grids(loop.T))
+    extra = tuple(_measured_block(m, measured_spec) for m in measured)
+    extra += _scenario_blocks(loop, scenarios)
+    tally = {"iters": 0, "secs": 0.0, "rounds": 0}
+    cuts: list[DriveModel] = []     # the verdict scenarios (worst-case drives of the gate)
+
+    def failures(gains: PIGains) -> tuple[str, ...]:
+        """check's verdict on the nominal drive, every verdict scenario and ``verify``."""
+        for tag, m in (("", model), *((f" (worst-case drive {j + 1})", c)
+                                      for j, c in enumerate(cuts))):
+            r = loop.verdict(m, gains)
+            failed = tuple(c.name + tag for c in r.specs if not c.passed)
+            if failed:
+                return failed
+        return tuple(verify(gains)) if verify is not None else ()
+
+    def attempt(ms: float, blocks, fn=None, x0=None):
+        out = _tune_loop_at(loop, model, start, ms, n_grid, max_rounds, dense, blocks, fn, x0)
+        tally["iters"] += out[4]
+        tally["secs"] += out[5]
+        tally["rounds"] += out[6]
+        gains, peaks, status, ok = out[:4]
+        failed: tuple[str, ...] = ()
+        if not ok and fn is None:   # name what check says of IPOPT's last point: the binding
+            # specs (a black-box objective's last point is a candidate like any other: the
+            # verdict decides)
+            r = loop.verdict(model, gains)
+            failed = (*(c.name for c in r.specs if not c.passed), f"IPOPT: {status}")
+        elif max(peaks[0], peaks[2]) > ms * (1 + 1e-3):
+            failed = (f"max|S| = {max(peaks[0], peaks[2]):.4g} above {ms:.4g}",)
+        else:
+            failed = failures(gains)
+        return gains, peaks, status, failed
+
+    def best_bound(blocks, fn=None, x0_of=None, n_bis=bisections, hi=ms_max, guess=None):
+        """The candidate at the largest bound in (1, ``hi``] whose optimum passes (bisection
+        when the one at ``hi`` fails; first at ``guess`` when given, the MIGO point's bound):
+        (candidate, bound), or (first failure, None)."""
+        first = attempt(hi, blocks, fn, x0_of)
+        if not first[3]:
+            return first, hi
+        if "Infeasible" in first[2]:
+            return first, None    # a smaller bound only adds to the constraints
+        lo_ms, hi_ms, found, bound = 1.0, hi, None, None
+        if guess is not None and guess < hi:
+            trial = attempt(guess, blocks, fn, x0_of)
+            if trial[3]:
+                hi_ms = guess
+            else:
+                lo_ms, found, bound = guess, trial, guess
+        for _ in range(n_bis):
+            mid = 0.5 * (lo_ms + hi_ms)
+            trial = attempt(mid, blocks, fn, x0_of)
+            if trial[3]:
+                hi_ms = mid
+            else:
+                lo_ms, found, bound = mid, trial, mid
+        return (found, bound) if found is not None else (first, None)
+
+    gate_rounds = 0
+    while True:
+        blocks = extra + _scenario_blocks(loop, cuts)
+        best, bound = best_bound(blocks)
+        if bound is None:
+            tail = "" if "Infeasible" in best[2] else " (bisection)"
+            raise DataError(f"tune: no {loop.name} PI passes check with max|S| <= "
+                            f"{ms_max:.4g}{tail}; binding: {', '.join(best[3])}; relax "
+                            f"[design.{loop.name}] or modulus_margin_max")
+        value = _verified_objective(objective, loop, model, best[0])
+        if objective != "integral_gain":
+            # the objective's NLP from the MIGO optimum (a verified point), with its own
+            # bisection; the best verified of it, the MIGO point and the start is the answer
+            fn = _objective_fn(objective, loop, model, dense, best[0])
+            x0 = np.array([best[0].k / start.k, best[0].i / start.i])
+            pool = [best_bound(blocks, fn, x0, n_bis=min(bisections, 3), guess=bound)]
+            peaks = grid_sensitivity_peaks(dense, start)
+            if max(peaks[0], peaks[2]) <= ms_max and not failures(start):
+                pool.append(((start, peaks, "start (the thesis-style design)", ()), ms_max))
+            for cand, b2 in pool:
+                if b2 is None:
+                    continue
+                v2 = _verified_objective(objective, loop, model, cand[0])
+                if _better(objective, v2, value):
+                    best, bound, value = cand, b2, v2
+        if gate is None:
+            break
+        gate_rounds += 1
+        failed, worst = gate(best[0])
+        if not failed:
+            break
+        if gate_rounds >= _GATE_ROUNDS or not worst:
+            raise DataError(f"tune: no {loop.name} PI passes the robust gate with max|S| <= "
+                            f"{ms_max:.4g} after {gate_rounds} rounds of worst-case drives; "
+                            f"binding: {', '.join(failed)}; relax [design.{loop.name}] or "
+                            "modulus_margin_max")
+        cuts += list(worst)
+    gains, (mc, wc, md, wd), status, _ = best
+    active = []
+    for tag, m, w in (("continuous", mc, wc), ("discrete", md, wd)):
+        if m >= bound * (1 - 1e-3):
+            why = "modulus_margin_max" if bound == ms_max else "check's specs (bisection)"
+            active.append(f"max|S| ({tag}) = {m:.4g} at {w:.4g} rad/s ({why})")
+    if math.isfinite(loop.k_max) and gains.k >= loop.k_max * (1 - 1e-6):
+        active.append(f"k·ω_step = {gains.k * loop.control_step:.4g} (control limit)")
+    if cuts:
+        active.append(f"{len(cuts)} worst-case drive(s) of the robust gate")
+    return TuneResult(loop=loop.name, objective=objective, ms_max=float(ms_max),
+                      start=start, gains=gains,
+                      objective_start=_verified_objective(objective, loop, model, start),
+                      objective_value=value, ms_continuous=mc, ms_discrete=md,
+                      active=tuple(active), status=status, iterations=tally["iters"],
+                      rounds=tally["rounds"], solve_time_s=float(tally["secs"]),
+                      gate_rounds=gate_rounds, verdict_scenarios=len(cuts))
+
+
 def tune_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(), ms_max: float = 1.7,
                options: PlantOptions = DEFAULT_OPTIONS, start: PIGains | None = None,
                n_grid: int = 300, max_rounds: int = 6, bisections: int = 10,
                measured: Sequence[MeasuredLines] = (), scenarios: Sequence[DriveModel] = (),
-               verify: Callable[[PIGains], tuple[str, ...]] | None = None) -> TuneResult:
-    """The speed PI with the largest integral gain whose sensitivity peak max|S| stays at or
-    below ``ms_max`` in the continuous and the discrete loop (with the loop's filters), the
-    initial control signal within the actuator limit, both closed loops stable (poles) and
-    every spec of ``check`` (:func:`design.drive.loops.evaluate_speed`) passed.
+               verify: Callable[[PIGains], tuple[str, ...]] | None = None,
+               objective: str = "integral_gain",
+               gate: Callable[[PIGains], tuple[tuple[str, ...], tuple[DriveModel, ...]]]
+               | None = None) -> TuneResult:
+    """The speed PI with the best ``objective`` (:data:`OBJECTIVES`; default the largest
+    integral gain) whose sensitivity peak max|S| stays at or below ``ms_max`` in the continuous
+    and the discrete loop (with the loop's filters), the initial control signal within the
+    actuator limit, both closed loops stable (poles) and every spec of ``check``
+    (:func:`design.drive.loops.evaluate_speed`) passed.
 
     The specs the NLP does not model (phase margin, overshoot, settling time, crossover) are
     enforced by tightening the bound (bisection below ``ms_max``) until ``check``'s verdict
@@ -282,79 +646,36 @@ def tune_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(), ms_max: floa
     ``measured``: measured FRFs of the loop (:class:`MeasuredLines`), each line a constraint
     with its disc. ``scenarios``: further drive models (the robust gate's draws), each on a
     coarse grid of both loops. ``verify``: more of ``check``'s verdicts on a candidate (the
-    measured checks, the robust gate): the names of those that fail; a candidate passes only
-    when it and ``evaluate_speed`` pass."""
-    if not (math.isfinite(ms_max) and ms_max > 1.0):
-        raise DataError(f"tune: modulus_margin_max = {ms_max!r} must be > 1 (max|S|; 1.4-2 "
-                        "is usual)")
-    T = spec.sample_time_s
+    measured checks): the names of those that fail; a candidate passes only when it and
+    ``evaluate_speed`` pass. ``gate``: a robust gate run on the result (``check
+    --worst-case``): the names of the rows it fails and the worst-case drives where they fail;
+    each such drive becomes a scenario (its grid rows and its verdict: every spec must pass on
+    it) and the tuning is repeated, for up to 4 rounds."""
     start = start or design_speed(model, spec=spec, options=options)
-    u_max = 1.0 if options.actuation == "duty" else model.motor.tau_max
-    k_max = u_max / spec.speed_step_rad_s
-    dense = _responses(model, spec, options,
-                       np.logspace(-1, math.log10(10 * math.pi / T), int(_DENSE * 4.5)),
-                       np.logspace(-1, math.log10(math.pi / T) - 1e-6, int(_DENSE * 3.5)))
-    extra = tuple(_measured_block(m, spec) for m in measured)
-    if scenarios:
-        w_c, w_d = _grids(T, 120)
-        for m in scenarios:
-            r = _responses(m, spec, options, w_c, w_d)
-            extra += (_Block(a=r.a_c, b=r.b_c), _Block(a=r.a_d, b=r.b_d))
-    # a hair above the specs: the grid's margins are not check's exact crossings
-    margins = (None if spec.phase_margin_deg is None else spec.phase_margin_deg + _PM_PAD,
-               None if spec.gain_margin_min_db is None else spec.gain_margin_min_db + 0.05)
-    hi = ms_max
-    iters, secs, rounds = 0, 0.0, 0
+    return _tune(_speed_loop(spec, options, model), model, ms_max=ms_max, start=start,
+                 objective=objective, n_grid=n_grid, max_rounds=max_rounds,
+                 bisections=bisections, measured=measured, scenarios=scenarios, verify=verify,
+                 gate=gate, measured_spec=spec)
 
-    def attempt(ms: float):
-        nonlocal iters, secs, rounds
-        out = _tune_at(model, spec, options, start, ms, k_max, n_grid, max_rounds, dense,
-                       extra, margins)
-        iters, secs, rounds = iters + out[4], secs + out[5], rounds + out[6]
-        gains, peaks, status, ok = out[:4]
-        failed: tuple[str, ...] = ()
-        if not ok:   # name what check says of IPOPT's last point: the binding specs
-            r = evaluate_speed(model, gains, spec=spec, options=options, with_report=False)
-            failed = (*(c.name for c in r.specs if not c.passed), f"IPOPT: {status}")
-        elif max(peaks[0], peaks[2]) > ms * (1 + 1e-3):
-            failed = (f"max|S| = {max(peaks[0], peaks[2]):.4g} above {ms:.4g}",)
-        else:
-            r = evaluate_speed(model, gains, spec=spec, options=options, with_report=False)
-            failed = tuple(c.name for c in r.specs if not c.passed)
-            if not failed and verify is not None:
-                failed = tuple(verify(gains))
-        return gains, peaks, status, failed
 
-    best = attempt(hi)
-    bound = hi
-    if "Infeasible" in best[2]:
-        # a smaller bound only adds to the constraints: no bisection can help
-        raise DataError(f"tune: no speed PI passes check with max|S| <= {hi:.4g}; binding: "
-                        f"{', '.join(best[3])}; relax [design.speed] or modulus_margin_max")
-    if best[3]:
-        lo_ms, hi_ms, found = 1.0, hi, None
-        for _ in range(bisections):
-            mid = 0.5 * (lo_ms + hi_ms)
-            trial = attempt(mid)
-            if trial[3]:
-                hi_ms = mid
-            else:
-                lo_ms, found, bound = mid, trial, mid
-        if found is None:
-            raise DataError(f"tune: no speed PI passes check with max|S| <= {hi_ms:.4g}; "
-                            f"binding: {', '.join(best[3])} (at max|S| <= {hi:.4g}); relax "
-                            "[design.speed] or modulus_margin_max")
-        best = found
-    gains, (mc, wc, md, wd), status, _ = best
-    active = []
-    for tag, m, w in (("continuous", mc, wc), ("discrete", md, wd)):
-        if m >= bound * (1 - 1e-3):
-            why = "modulus_margin_max" if bound == ms_max else "check's specs (bisection)"
-            active.append(f"max|S| ({tag}) = {m:.4g} at {w:.4g} rad/s ({why})")
-    if gains.k >= k_max * (1 - 1e-6):
-        active.append(f"k·ω_step = {gains.k * spec.speed_step_rad_s:.4g} (control limit)")
-    return TuneResult(loop="speed", objective="integral_gain", ms_max=float(ms_max),
-                      start=start, gains=gains, objective_start=start.i,
-                      objective_value=gains.i, ms_continuous=mc, ms_discrete=md,
-                      active=tuple(active), status=status, iterations=iters, rounds=rounds,
-                      solve_time_s=float(secs))
+def tune_torque(model: DriveModel, speed: PIGains, *, spec: TorqueSpec = TorqueSpec(),
+                speed_spec: SpeedSpec = SpeedSpec(), ms_max: float = 2.0,
+                options: PlantOptions = DEFAULT_OPTIONS, start: PIGains | None = None,
+                n_grid: int = 300, max_rounds: int = 6, bisections: int = 8,
+                measured: Sequence[MeasuredLines] = (), scenarios: Sequence[DriveModel] = (),
+                verify: Callable[[PIGains], tuple[str, ...]] | None = None,
+                objective: str = "integral_gain",
+                gate: Callable[[PIGains], tuple[tuple[str, ...], tuple[DriveModel, ...]]]
+                | None = None) -> TuneResult:
+    """The torque PI (on the speed loop ``speed`` of ``speed_spec``, its filters inside) by
+    the same machinery as :func:`tune_speed`: ``objective`` under max|S| <= ``ms_max`` and the
+    margins on both loops, verified by :func:`design.drive.loops.evaluate_torque` (the
+    bandwidth range, overshoot, settling time and Routh rows included); started from the
+    Section 5.3.2 design (:func:`design.drive.loops.design_torque`). No control limit (the
+    torque PI commands a speed reference)."""
+    start = start or design_torque(model, speed, spec=spec, options=options,
+                                   speed_filters=speed_spec.filters)
+    return _tune(_torque_loop(spec, speed, speed_spec, options), model, ms_max=ms_max,
+                 start=start, objective=objective, n_grid=n_grid, max_rounds=max_rounds,
+                 bisections=bisections, measured=measured, scenarios=scenarios, verify=verify,
+                 gate=gate, measured_spec=spec)
