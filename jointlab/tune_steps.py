@@ -28,22 +28,30 @@ from design.drive.filters import FirmwareFilter, notch
 from design.drive.loops import design_speed
 from design.drive.measured import CONFIDENCE, _kappa
 from design.drive.plant import PIGains
-from design.drive.specs import SpeedSpec
-from design.drive.tune import MeasuredLines, TuneResult, tune_speed
+from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.tune import (
+    OBJECTIVES,
+    MeasuredLines,
+    TuneResult,
+    objective_of,
+    tune_speed,
+    tune_torque,
+)
 from jointlab import measured_steps
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import drive_model_for_design
 from jointlab.design_steps import check, loop_specs
 from sysid.errors import DataError, ProjectError
 
-__all__ = ["ARTIFACTS", "OBJECTIVES", "TuneOutcome", "tune", "tuned_toml", "notches_for"]
+__all__ = ["ARTIFACTS", "OBJECTIVES", "OBJECTIVE_UNITS", "TuneOutcome", "tune", "tuned_toml",
+           "notches_for", "worst_case_gate", "robust_draws"]
 
 #: what ``jointlab tune`` writes into ``--out``
 ARTIFACTS = ("tuned.toml", "tune.json")
-#: ``[design.<loop>.tune] objective`` values; the first is the default
-OBJECTIVES = ("integral_gain", "bandwidth", "iae")
-#: the loops ``tune`` tunes today
-LOOPS = ("speed",)
+#: the loops ``tune`` tunes
+LOOPS = ("speed", "torque")
+#: the unit of each objective's value in tune.json
+OBJECTIVE_UNITS = {"integral_gain": "1/s (the PI's i)", "bandwidth": "rad/s", "iae": "s"}
 #: a notch's depth at a measured resonance: its prominence, within these bounds (dB)
 NOTCH_DEPTH_DB = (6.0, 30.0)
 
@@ -63,14 +71,15 @@ class TuneOutcome:
     after: tuple[dict[str, Any], ...]
     table: str
     active: tuple[str, ...] = ()
+    #: the objective at the project's gains (its firmware gains, else the start)
+    objective_before: float | None = None
 
 
 def _objective(project, loop: str) -> str:
-    obj = project.design.get(loop, {}).get("tune", {}).get("objective", OBJECTIVES[0])
-    if obj != "integral_gain":
+    obj = project.design.get(loop, {}).get("tune", {}).get("objective", "integral_gain")
+    if obj not in OBJECTIVES:
         raise ProjectError(f"{project.path.name}: [design.{loop}.tune] objective = {obj!r} is "
-                           "not yet supported by jointlab tune; use objective = "
-                           "\"integral_gain\" (the default)")
+                           f"not one of {', '.join(repr(o) for o in OBJECTIVES)}")
     return obj
 
 
@@ -161,21 +170,94 @@ def _fmt_gains(g: dict | PIGains | None) -> str:
     return f"k = {k:.6g}, i = {i:.6g}"
 
 
+def _loop_setup(project, model, loop: str, spec_t):
+    """(speed spec, torque spec, speed gains, torque gains) of the project with ``loop``'s
+    spec replaced by ``spec_t`` (its filters placed): the gains check evaluates (firmware,
+    else designed)."""
+    from jointlab.design_steps import _check_gains
+
+    sspec, tspec, _ = loop_specs(project)
+    if loop == "speed":
+        sspec = spec_t
+    else:
+        tspec = spec_t
+    sp, tq = _check_gains(model, sspec, tspec, project.gains("speed"), project.gains("torque"))
+    return sspec, tspec, sp, tq
+
+
+def worst_case_gate(project, identified, loop: str, *, speed_spec: SpeedSpec,
+                    torque_spec: TorqueSpec, speed: PIGains, torque: PIGains):
+    """The robust gate of ``check --worst-case`` (docs/robust.md) on ``loop``'s rows, as the
+    tuner's ``gate``: a function of the loop's gains returning the names of the rows whose
+    worst value over the ±3σ box fails and the drives (the box points) where each is worst.
+    The box, its worst-value search and the row bounds are ``jointlab.robust_steps``'s."""
+    from design.drive.artifacts import CheckRow
+    from design.drive.loops import evaluate_speed, evaluate_torque
+    from design.drive.robust import linearised, worstcase
+    from design.drive.robust.loops import LoopSetup
+    from design.drive.robust.uncertainty import uncertain_model
+    from jointlab.robust_steps import BOX_SIGMA, _bound_passes, _row_key, _wc_bound
+
+    model, sources = drive_model_for_design(project, identified)
+    um = uncertain_model(model, sources, identified)
+    setup0 = LoopSetup(speed=speed, torque=torque, speed_spec=speed_spec,
+                       torque_spec=torque_spec)
+    box = worstcase.make_box(um, BOX_SIGMA, linearised.delta_method(um, setup0).sensitivity)
+
+    def gate(gains: PIGains):
+        setup = dataclasses.replace(setup0, **{loop: gains})
+        result = (evaluate_speed(model, gains, spec=speed_spec, with_report=False)
+                  if loop == "speed" else
+                  evaluate_torque(model, speed, gains, spec=torque_spec,
+                                  speed_spec=speed_spec, with_report=False))
+        rows = [CheckRow.of(loop, c, "tuned") for c in result.specs]
+        keys: list[tuple[str, str]] = [("speed.plant_dc_gain", "min")]
+        for r in rows:
+            k = _row_key(r)
+            kinds = (("min", "max") if r.kind == "range" else
+                     ("min",) if r.kind in ("min", "equal") else ("max",))
+            keys += [(k, kind) for kind in kinds if k is not None and (k, kind) not in keys]
+        wc = worstcase.worst_values(um, setup, box, keys)
+        ks = (worstcase.robust_stability_torque(um, setup, box) if loop == "torque"
+              else None)
+        failed, worst = [], []
+        for r in rows:
+            k = _row_key(r)
+            if k is None:
+                continue
+            bound, _ = _wc_bound(r, wc, ks, setup)
+            if _bound_passes(r, bound, 0.95):
+                continue
+            failed.append(f"{r.name} (worst case)")
+            for kind in ("min", "max"):
+                v = wc.get(f"{k}|{kind}")
+                if v is not None and (kind == "min") == (r.kind != "max"):
+                    row = box.theta0.copy()
+                    row[list(box.index)] = [v.at[n] for n in box.names]
+                    worst.append(row)
+        models = tuple(um.models(np.array(worst))) if worst else ()
+        return tuple(failed), models
+
+    return gate
+
+
 def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
          progress=lambda _: None) -> TuneOutcome:
     """Tune ``loop`` of ``project`` on its model, the measured FRFs in ``identified`` (an
     :class:`sysid.identified.IdentifiedArtifact` or None) and, with ``robust`` (a list of
-    drive models: the gate's draws), on those; the result passes every row of ``check`` for
-    the loop, else a one-line :class:`sysid.errors.DataError` names the binding one."""
+    drive models: the faces of the gate's box), on those and on the worst-case drives the
+    gate of ``check --worst-case`` finds; the result passes every row of ``check`` for the
+    loop, else a one-line :class:`sysid.errors.DataError` names the binding one."""
     if loop not in LOOPS:
         raise ProjectError(f"jointlab tune --loop {loop}: not yet supported; tune tunes the "
-                           f"{', '.join(LOOPS)} loop")
+                           f"{', '.join(LOOPS)} loops")
     if project.drive.model == "rigid":
         raise ProjectError(f"{project.path.name}: jointlab tune tunes the cascade of an elastic "
                            "drive; a rigid axis (model = \"rigid\") has none")
     objective = _objective(project, loop)
     model, _ = drive_model_for_design(project, identified)
-    spec, _, _ = loop_specs(project)
+    sspec, tspec, _ = loop_specs(project)
+    spec = sspec if loop == "speed" else tspec
     placed: tuple[FirmwareFilter, ...] = ()
     if filters:
         placed = notches_for(identified, loop, spec)
@@ -188,36 +270,49 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
     spec_t = dataclasses.replace(spec, filters=spec.filters + placed)
     measured = _measured_lines(identified, loop)
     all_filters = spec_t.filters
+    sspec_t, tspec_t, speed_gains, torque_gains = _loop_setup(project, model, loop, spec_t)
 
     def verify(gains: PIGains) -> tuple[str, ...]:
         p = _with_loop(project, loop, gains, all_filters)
-        verdicts = measured_steps.measured_verdicts(p, model, identified, speed_spec=spec_t,
-                                                    torque_spec=loop_specs(p)[1])
-        rows = measured_steps.measured_rows(verdicts, speed_spec=spec_t,
-                                            torque_spec=loop_specs(p)[1])
-        return tuple(f"{r.name} of {r.experiment!r}" for r in rows if not r.passed)
+        verdicts = measured_steps.measured_verdicts(p, model, identified, speed_spec=sspec_t,
+                                                    torque_spec=tspec_t)
+        rows = measured_steps.measured_rows(verdicts, speed_spec=sspec_t, torque_spec=tspec_t)
+        return tuple(f"{r.name} of {r.experiment!r}" for r in rows
+                     if not r.passed and r.loop == loop)
 
+    gate = None
+    if robust:
+        progress("tune: the robust gate (check --worst-case's box) on every candidate result")
+        gate = worst_case_gate(project, identified, loop, speed_spec=sspec_t,
+                               torque_spec=tspec_t, speed=speed_gains, torque=torque_gains)
     ms = spec.modulus_margin_max if spec.modulus_margin_max is not None else 2.0
     progress(f"tune: {loop} loop, objective {objective}, max|S| <= {ms:g} on the model"
              + (f" and {len(measured)} measured FRF(s)" if measured else "")
-             + (f" and {len(robust)} draws" if robust else ""))
+             + (f" and {len(robust)} drives of the box" if robust else ""))
     t0 = time.process_time()
-    start = design_speed(model, spec=spec_t)
-    result = tune_speed(model, spec=spec_t, ms_max=ms, start=start, measured=measured, bisections=6,
-                        scenarios=tuple(robust or ()), verify=verify if measured else None)
+    common = dict(ms_max=ms, measured=measured, scenarios=tuple(robust or ()),
+                  verify=verify if measured else None, objective=objective, gate=gate)
+    if loop == "speed":
+        result = tune_speed(model, spec=spec_t, start=design_speed(model, spec=spec_t),
+                            bisections=6, **common)
+    else:
+        result = tune_torque(model, speed_gains, spec=spec_t, speed_spec=sspec_t,
+                             bisections=6, **common)
     progress(f"tune: solved in {time.process_time() - t0:.1f} s CPU "
-             f"({result.iterations} IPOPT iterations)")
+             f"({result.iterations} IPOPT iterations"
+             + (f", {result.gate_rounds} rounds of the robust gate, "
+                f"{result.verdict_scenarios} worst-case drives" if gate else "") + ")")
     # the verdict of check itself, on the project with the tuned gains
-    gate = None
+    check_gate = None
     if robust:
         from jointlab.robust_steps import RobustOptions
 
-        gate = RobustOptions(confidence=None, worst_case=True, samples=200, seed=0,
-                             scheduler=None)
+        check_gate = RobustOptions(confidence=None, worst_case=True, samples=200, seed=0,
+                                   scheduler=None)
         progress("tune: verifying with check --worst-case")
-    before = _check_rows(project, identified, robust=gate)
+    before = _check_rows(project, identified, robust=check_gate)
     after = _check_rows(_with_loop(project, loop, result.gains, all_filters), identified,
-                        robust=gate)
+                        robust=check_gate)
     failing = [r for r in after if not r.passed and (
         r.loop == loop or any(b.loop == r.loop and b.name == r.name and b.experiment ==
                               r.experiment and b.passed for b in before))]
@@ -226,12 +321,15 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
                                                    else "") for r in failing)
         raise DataError(f"tune: the tuned {loop} gains ({_fmt_gains(result.gains)}) fail "
                         f"check on {names}; no gains reported (relax that spec)")
-    table = _table(project, loop, result, before, after)
     pg = project.gains(loop)
-    return TuneOutcome(loop=loop, project_gains=PIGains(pg["k"], pg["i"]) if pg else None,
-                       result=result, filters=all_filters,
+    pg = PIGains(pg["k"], pg["i"]) if pg else None
+    before_value = (result.objective_start if pg is None else objective_of(
+        objective, model, pg, spec=spec, speed=None if loop == "speed" else speed_gains,
+        speed_spec=sspec))
+    table = _table(project, loop, result, before, after, before_value)
+    return TuneOutcome(loop=loop, project_gains=pg, result=result, filters=all_filters,
                        before=_rows(before, loop), after=_rows(after, loop), table=table,
-                       active=_active(after, loop))
+                       active=_active(after, loop), objective_before=before_value)
 
 
 def _active(rows, loop: str) -> tuple[str, ...]:
@@ -248,7 +346,7 @@ def _active(rows, loop: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _table(project, loop, result: TuneResult, before, after) -> str:
+def _table(project, loop, result: TuneResult, before, after, objective_before: float) -> str:
     proj = project.gains(loop)
 
     def val(rows, name, exp=None):
@@ -261,8 +359,14 @@ def _table(project, loop, result: TuneResult, before, after) -> str:
     head = f"{'':<34} {'project':>22} {'tuned':>22}"
     lines = [head, "-" * len(head)]
     pg = PIGains(proj["k"], proj["i"]) if proj else result.start
-    for name, a, b in (("k", f"{pg.k:.6g}", f"{result.gains.k:.6g}"),
-                       ("i (objective)", f"{pg.i:.6g}", f"{result.gains.i:.6g}")):
+    obj = result.objective
+    rows = [("k", f"{pg.k:.6g}", f"{result.gains.k:.6g}"),
+            ("i" + (" (objective)" if obj == "integral_gain" else ""), f"{pg.i:.6g}",
+             f"{result.gains.i:.6g}")]
+    if obj != "integral_gain":
+        rows.append((f"{obj} (objective, {OBJECTIVE_UNITS[obj]})", f"{objective_before:.6g}",
+                     f"{result.objective_value:.6g}"))
+    for name, a, b in rows:
         lines.append(f"{name:<34} {a:>22} {b:>22}")
     names = [(r.name, r.experiment) for r in after if r.loop == loop
              and isinstance(r.achieved, float)]
@@ -302,8 +406,11 @@ def tune_json(outcome: TuneOutcome) -> dict[str, Any]:
     status, iterations and time (docs/interface.md)."""
     r = outcome.result
     pg = outcome.project_gains or r.start   # no firmware gains: the designed ones are checked
+    before = outcome.objective_before
     return {"kind": "tune", "loop": outcome.loop, "objective": r.objective,
-            "objective_before": pg.i, "objective_after": r.objective_value,
+            "objective_before": r.objective_start if before is None else before,
+            "objective_after": r.objective_value,
+            "objective_unit": OBJECTIVE_UNITS[r.objective],
             "project_gains": {"k": pg.k, "i": pg.i},
             "start": {"k": r.start.k, "i": r.start.i},
             "gains": {"k": r.gains.k, "i": r.gains.i},
@@ -312,15 +419,20 @@ def tune_json(outcome: TuneOutcome) -> dict[str, Any]:
             "constraints_before": list(outcome.before), "constraints_after": list(outcome.after),
             "active": list(r.active) + list(outcome.active),
             "solver": {"name": "ipopt", "status": r.status, "iterations": r.iterations,
-                       "rounds": r.rounds, "cpu_s": r.solve_time_s}}
+                       "rounds": r.rounds, "cpu_s": r.solve_time_s},
+            "robust": None if not r.gate_rounds else {
+                "gate": "worst_case", "gate_rounds": r.gate_rounds,
+                "worst_case_drives": r.verdict_scenarios}}
 
 
-def robust_draws(project, identified, *, samples: int = 100, seed: int = 0,
+def robust_draws(project, identified, *, samples: int = 0, seed: int = 0,
                  progress=lambda _: None) -> list:
     """The drive models of the robust gate's uncertainty (docs/robust.md) the tuner takes as
-    scenarios: ``samples`` Monte Carlo draws and, per uncertain parameter, the two faces of
-    the worst-case box (±3σ of the fits, the bounds of the unidentifiable parameters; what
-    ``check --worst-case`` searches) with the others nominal."""
+    scenarios from the start: per uncertain parameter, the two faces of the worst-case box
+    (±3σ of the fits, the bounds of the unidentifiable parameters; what ``check
+    --worst-case`` searches) with the others nominal, and ``samples`` Monte Carlo draws (none
+    by default: the worst-case drives the gate finds are added as the tuning goes,
+    docs/tuning.md)."""
     from design.drive.robust.uncertainty import uncertain_model
     from jointlab.robust_steps import BOX_SIGMA
 
@@ -337,10 +449,10 @@ def robust_draws(project, identified, *, samples: int = 100, seed: int = 0,
             row[j] = v
             faces.append(row)
     progress(f"tune: robust scenarios: {len(faces)} faces of the ±{BOX_SIGMA:g}σ box of "
-             f"{len(lo)} parameters and {samples} Monte Carlo draws (seed {seed})")
-    values = np.vstack([*faces, um.sample(samples, seed)]) if faces else um.sample(samples,
-                                                                                    seed)
-    return um.models(values)
+             f"{len(lo)} parameters" + (f" and {samples} Monte Carlo draws (seed {seed})"
+                                        if samples else ""))
+    rows = [*faces, *(um.sample(samples, seed) if samples else ())]
+    return um.models(np.array(rows)) if rows else []
 
 
 def write(outcome: TuneOutcome, folder: Path) -> None:

@@ -172,7 +172,8 @@ def step_iae(T: Any) -> float:
     ``T`` (continuous or discrete), on the same exact sampled response as
     :func:`step_metrics`: a discrete ``T`` holds each sample over its period (``dt Σ|e_k|``),
     a continuous one is integrated by the trapezoidal rule. The error is taken against the
-    steady state (1 for a loop with an integrator), so it is finite for any stable ``T``."""
+    steady state (1 for a loop with an integrator), so it is finite for any stable ``T``; the
+    horizon (10 time constants of the slowest pole) leaves out a tail of about e^-10 of it."""
     t, y, yss, dt = _settled_step(T, 0.05)
     e = np.abs(1.0 - y / yss)
     if dt is not None:

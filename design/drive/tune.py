@@ -17,10 +17,11 @@ closed-loop poles, never from the grid, and every spec; on the nominal model and
 space, as the grid's in frequency). Docs: ``docs/tuning.md``.
 
 Holds :class:`TuneResult`, :class:`MeasuredLines`, :data:`OBJECTIVES`, :func:`tune_speed`,
-:func:`tune_torque` and :func:`grid_sensitivity_peaks`. May import numpy, casadi,
-python-control, :mod:`design.drive.loops`, :mod:`design.drive.plant`,
+:func:`tune_torque`, :func:`objective_of` and :func:`grid_sensitivity_peaks`. May import
+numpy, casadi, python-control, :mod:`design.drive.loops`, :mod:`design.drive.plant`,
 :mod:`design.drive.responses`, :mod:`design.drive.sampled`, :mod:`design.drive.filters`,
-:mod:`design.drive.specs`, :mod:`design.drive.stepmetrics` and :mod:`sysid`.
+:mod:`design.drive.specs`, :mod:`design.drive.stepmetrics`, :mod:`design.drive.loopresult`
+and :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ from sysid.models import DriveModel
 from sysid.serial import Record
 
 __all__ = ["MeasuredLines", "OBJECTIVES", "TuneResult", "tune_speed", "tune_torque",
-           "grid_sensitivity_peaks"]
+           "objective_of", "grid_sensitivity_peaks"]
 
 #: the objectives (``[design.<loop>.tune] objective``) and what each maximises/minimises
 OBJECTIVES = {"integral_gain": "i (max)", "bandwidth": "first gain crossover of the discrete "
@@ -621,6 +622,22 @@ def _tune(loop: _Loop, model: DriveModel, *, ms_max: float, start: PIGains, obje
                       active=tuple(active), status=status, iterations=tally["iters"],
                       rounds=tally["rounds"], solve_time_s=float(tally["secs"]),
                       gate_rounds=gate_rounds, verdict_scenarios=len(cuts))
+
+
+def objective_of(objective: str, model: DriveModel, gains: PIGains, *,
+                 spec: SpeedSpec | TorqueSpec, speed: PIGains | None = None,
+                 speed_spec: SpeedSpec = SpeedSpec(),
+                 options: PlantOptions = DEFAULT_OPTIONS) -> float:
+    """The ``objective`` (:data:`OBJECTIVES`) of ``gains`` as the tuner verifies it: the speed
+    loop of ``spec`` (a :class:`SpeedSpec`), or the torque loop of ``spec`` (a
+    :class:`TorqueSpec`) on the speed loop ``speed`` of ``speed_spec``."""
+    if isinstance(spec, SpeedSpec):
+        loop = _speed_loop(spec, options, model)
+    else:
+        if speed is None:
+            raise DataError("objective_of: the torque loop needs the speed gains (speed=)")
+        loop = _torque_loop(spec, speed, speed_spec, options)
+    return _verified_objective(objective, loop, model, gains)
 
 
 def tune_speed(model: DriveModel, *, spec: SpeedSpec = SpeedSpec(), ms_max: float = 1.7,
