@@ -194,17 +194,19 @@ def test_specs_no_gains_meet_are_one_line_exit_2(tmp_path, capsys):
     assert not out.exists()     # nothing written, no best infeasible gains
 
 
-def test_objectives_not_yet_supported_and_typos(tmp_path, capsys):
+def test_unknown_objectives_typos_and_the_position_loop_are_one_line(tmp_path, capsys):
     path = _project_copy(tmp_path, **{"[design.torque]": "[design.speed.tune]\nobjective = "
-                                      "\"iae\"\n\n[design.torque]"})
+                                      "\"fast\"\n\n[design.torque]"})
     assert main(["tune", str(path), "--loop", "speed", "--out", str(tmp_path / "o")]) == 2
-    assert "objective = 'iae' is not yet supported" in capsys.readouterr().err
-    path.write_text(path.read_text().replace("objective = \"iae\"", "objectiv = \"iae\""))
+    err = capsys.readouterr().err
+    assert "tune.objective = 'fast' is not one of integral_gain, bandwidth, iae" in err
+    path.write_text(path.read_text().replace("objective = \"fast\"", "objectiv = \"iae\""))
     assert main(["tune", str(path), "--loop", "speed", "--out", str(tmp_path / "o")]) == 2
     assert "did you mean 'objective'" in capsys.readouterr().err
-    assert main(["tune", str(EXAMPLE / "project.toml"), "--loop", "torque", "--out",
+    assert main(["tune", str(EXAMPLE / "project.toml"), "--loop", "position", "--out",
                  str(tmp_path / "o")]) == 2
     assert "not yet supported" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_filter_entry_takes_its_own_b_a_and_refuses_others():
