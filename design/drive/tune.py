@@ -272,10 +272,12 @@ class _Objective(ca.Callback):
 def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: float,
            extra: tuple[_Block, ...] = (),
            margins: tuple[float | None, float | None] = (None, None),
-           objective: Callable[[np.ndarray], float] | None = None):
+           objective: Callable[[np.ndarray], float] | None = None,
+           band: tuple[tuple[_Block, float, float, float], ...] = ()):
     """One IPOPT solve on the grid of ``r`` and the ``extra`` scenario rows (other models,
     measured lines with their discs): gains scaled by ``start``. ``objective``: a function of
-    the scaled gains to minimise (None: ``-i/i0``, MIGO)."""
+    the scaled gains to minimise (None: ``-i/i0``, MIGO). ``band``: rows ``(block, ρ, lo, hi)``
+    at single frequencies, ``lo <= |L|² - ρ|1 + L|² <= hi`` (:attr:`_Loop.band`)."""
     # decision variables: x = (k/k0, i/i0)
     x = ca.MX.sym("x", 2)
     k0, i0 = start.k, start.i
@@ -320,9 +322,15 @@ def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: 
         for sr, st in lenses:
             g.append((lnr / sr) ** 2 + (th / st) ** 2)
             lbg.append(np.ones(re.shape[0]))
+    ubg = [np.full(v.size, np.inf) for v in lbg]
+    for blk, rho, lo, hi in band:
+        re, im = lin(blk.a, blk.b)
+        g.append(re ** 2 + im ** 2 - rho * ((1.0 + re) ** 2 + im ** 2))
+        lbg.append(np.full(re.shape[0], lo))
+        ubg.append(np.full(re.shape[0], hi))
     g = ca.vertcat(*g)
     lbg = np.concatenate(lbg)
-    ubg = np.full(g.shape[0], np.inf)
+    ubg = np.concatenate(ubg)
     # initial guess: the last gains (the start on the first round); bounds keep both gains > 0
     # and the initial control signal k ω_step within the actuator limit
     lbx = [1e-3, 1e-3]
@@ -358,6 +366,12 @@ class _Loop:
     verdict: Callable[[DriveModel, PIGains], LoopResult]
     discrete_loop: Callable[[DriveModel, PIGains], ct.StateSpace]
     control_step: float | None = None     # ω_step of the initial-value check (speed)
+    #: the frequency specs as rows at their bound, 1 % inside: (ω, ρ, lo, hi) for ``lo <=
+    #: |L(jω)|² - ρ |1 + L(jω)|² <= hi`` in both loops. Speed: |L| <= 1 at the crossover
+    #: limit (ρ = 0, hi = 1); torque: the -3 dB bandwidth window, |T| >= 1/√2 at its low end
+    #: (ρ = 1/2, lo = 0) and <= 1/√2 at its high end (hi = 0). Exact where |L| (|T|) falls
+    #: through the band once; check's verdict decides.
+    band: tuple[tuple[float, float, float, float], ...] = ()
 
 
 def _speed_loop(spec: SpeedSpec, options: PlantOptions, model: DriveModel) -> _Loop:
@@ -375,11 +389,14 @@ def _speed_loop(spec: SpeedSpec, options: PlantOptions, model: DriveModel) -> _L
                  responses=lambda m, wc, wd: _responses(m, spec, options, wc, wd),
                  verdict=lambda m, g: evaluate_speed(m, g, spec=spec, options=options,
                                                      with_report=False),
-                 discrete_loop=discrete_loop, control_step=spec.speed_step_rad_s)
+                 discrete_loop=discrete_loop, control_step=spec.speed_step_rad_s,
+                 band=((0.99 * spec.bandwidth_max_rad_s, 0.0, -np.inf, 1.0),))
 
 
 def _torque_loop(spec: TorqueSpec, speed: PIGains, speed_spec: SpeedSpec,
                  options: PlantOptions) -> _Loop:
+    bw, tol = spec.bandwidth_rad_s, spec.bandwidth_tolerance
+
     def discrete_loop(m: DriveModel, g: PIGains) -> ct.StateSpace:
         P = torque_plant_discrete(m, speed, spec=spec, speed_dt=speed_spec.sample_time_s,
                                   speed_delay=speed_spec.delay_samples, options=options,
@@ -392,7 +409,9 @@ def _torque_loop(spec: TorqueSpec, speed: PIGains, speed_spec: SpeedSpec,
                  verdict=lambda m, g: evaluate_torque(m, speed, g, spec=spec,
                                                       speed_spec=speed_spec, options=options,
                                                       with_report=False),
-                 discrete_loop=discrete_loop)
+                 discrete_loop=discrete_loop,
+                 band=((bw * (1 - tol) * 1.01, 0.5, 0.0, np.inf),
+                       (bw * (1 + tol) * 0.99, 0.5, -np.inf, 0.0)))
 
 
 def _margins(spec: SpeedSpec | TorqueSpec) -> tuple[float | None, float | None]:
@@ -457,11 +476,17 @@ def _tune_loop_at(loop: _Loop, model: DriveModel, start: PIGains, ms: float, n_g
     w_c, w_d = _grids(loop.T, n_grid)
     x0 = np.array([1.0, 1.0]) if x0 is None else x0
     iters, secs, rounds = 0, 0.0, 0
+    band = []
+    for w, rho, lo, hi in loop.band:
+        rb = loop.responses(model, np.array([w]), np.array([min(w, w_d[-1])]))
+        band.append((_Block(a=rb.a_c, b=rb.b_c), rho, lo, hi))
+        if w < w_d[-1]:     # above Nyquist the discrete loop has no such frequency
+            band.append((_Block(a=rb.a_d, b=rb.b_d), rho, lo, hi))
     while True:
         rounds += 1
         r = loop.responses(model, w_c, w_d)
         x, status, ok, it, dt = _solve(r, start, x0, ms, loop.k_max, extra, loop.margins,
-                                       objective)
+                                       objective, tuple(band))
         iters, secs = iters + it, secs + dt
         gains = PIGains(float(start.k * x[0]), float(start.i * x[1]))
         peaks = grid_sensitivity_peaks(dense, gains)
