@@ -77,3 +77,14 @@ def test_bandwidth_tuned_crossover_is_at_least_migos_and_passes_check(model, mig
     assert r.objective_value == pytest.approx(wc)
     assert wc >= wc_migo * (1 - 1e-12)
     assert math.isfinite(wc) and wc <= SPEC.bandwidth_max_rad_s
+
+
+@pytest.mark.slow
+def test_infeasible_specs_are_one_line_for_every_objective(model):
+    """3 ms settling is out of reach of any PI here (test_tune.py): the iae and bandwidth
+    objectives stop at the same one line naming the binding spec."""
+    spec = SpeedSpec(bandwidth_max_rad_s=220, settling_time_max_s=0.003)
+    for objective in ("iae", "bandwidth"):
+        with pytest.raises(DataError, match=r"no speed PI passes check.*settling_time") as exc:
+            tune_speed(model, spec=spec, ms_max=1.7, bisections=3, objective=objective)
+        assert "\n" not in str(exc.value)

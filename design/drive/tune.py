@@ -504,10 +504,11 @@ def _tune_at(model: DriveModel, spec: SpeedSpec, options: PlantOptions, start: P
              ms: float, k_max: float, n_grid: int, max_rounds: int, dense: _Responses,
              extra: tuple[_Block, ...] = (),
              margins: tuple[float | None, float | None] = (None, None)):
-    """The speed PI's MIGO NLP at the bound ``ms`` with grid exchange (bench/tune.py's entry):
-    (gains, peaks, status, ok, iterations, seconds, rounds)."""
+    """The speed PI's MIGO NLP at the bound ``ms`` with grid exchange (bench/tune.py's entry,
+    whose brute-force grid has the same constraints: max|S|, the ``margins``, ``k_max``; not
+    the crossover row): (gains, peaks, status, ok, iterations, seconds, rounds)."""
     loop = _speed_loop(spec, options, model)
-    loop = _Loop(**{**loop.__dict__, "k_max": k_max, "margins": margins})
+    loop = _Loop(**{**loop.__dict__, "k_max": k_max, "margins": margins, "band": ()})
     return _tune_loop_at(loop, model, start, ms, n_grid, max_rounds, dense, extra)
 
 
