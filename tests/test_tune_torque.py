@@ -48,3 +48,35 @@ def test_a_bandwidth_window_no_pi_meets_is_one_line(model):
         tune_torque(model, SPEED, spec=spec, speed_spec=SSPEC, bisections=2,
                     start=PIGains(10, 300))
     assert "\n" not in str(exc.value)
+
+
+def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(tmp_path,
+                                                                              capsys):
+    """``jointlab tune --loop torque`` on the default project (no identification: the thesis
+    model): tuned.toml's gains pasted into [design.torque] pass check; tune.json names the
+    loop, the objective and its unit."""
+    import json
+    import shutil
+
+    from conftest import REPO
+    from jointlab.cli import main
+
+    folder = tmp_path / "thesis"
+    shutil.copytree(REPO / "datasets" / "thesis_drive", folder)
+    project = folder / "project.toml"
+    out = tmp_path / "tuned"
+    assert main(["tune", str(project), "--loop", "torque", "--out", str(out)]) == 0
+    assert "i (objective)" in capsys.readouterr().out
+    data = json.loads((out / "tune.json").read_text())
+    assert data["loop"] == "torque" and data["objective"] == "integral_gain"
+    assert data["objective_before"] == 300 and data["objective_after"] > 300
+    assert data["objective_unit"] == "1/s (the PI's i)" and data["robust"] is None
+    tuned = (out / "tuned.toml").read_text()
+    assert "[design.torque]" in tuned
+    line = next(x for x in tuned.splitlines() if x.startswith("gains ="))
+    text = project.read_text()
+    project.write_text(text.replace("gains = { k = 10, i = 300 }          # Table 5.8", line))
+    checks = tmp_path / "checks.json"
+    assert main(["check", str(project), "--json", str(checks)]) == 0
+    rows = [r for r in json.loads(checks.read_text())["checks"] if r["loop"] == "torque"]
+    assert rows and all(r["pass"] for r in rows)
