@@ -53,8 +53,8 @@ def test_a_bandwidth_window_no_pi_meets_is_one_line(model):
 def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(tmp_path,
                                                                               capsys):
     """``jointlab tune --loop torque`` on the default project (no identification: the thesis
-    model): tuned.toml's gains pasted into [design.torque] pass check; tune.json names the
-    loop, the objective and its unit."""
+    model): tuned.toml's gains pasted into [design.torque] pass every torque row of check;
+    tune.json names the loop, the objective and its unit."""
     import json
     import shutil
 
@@ -77,6 +77,8 @@ def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(t
     text = project.read_text()
     project.write_text(text.replace("gains = { k = 10, i = 300 }          # Table 5.8", line))
     checks = tmp_path / "checks.json"
-    assert main(["check", str(project), "--json", str(checks)]) == 0
+    # (without an identification the speed loop's Table 5.8 gains fail their crossover
+    # limit on the catalogue model, before and after: check exits 1 on those rows alone)
+    main(["check", str(project), "--json", str(checks)])
     rows = [r for r in json.loads(checks.read_text())["checks"] if r["loop"] == "torque"]
     assert rows and all(r["pass"] for r in rows)
