@@ -82,3 +82,17 @@ def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(t
     main(["check", str(project), "--json", str(checks)])
     rows = [r for r in json.loads(checks.read_text())["checks"] if r["loop"] == "torque"]
     assert rows and all(r["pass"] for r in rows)
+
+
+@pytest.mark.slow
+def test_torque_bandwidth_objective_raises_the_crossover_and_passes_check(model):
+    """objective = "bandwidth" on the torque loop: the first crossover of the discrete loop is
+    at least the MIGO result's (the better verified point is kept), and check passes."""
+    from design.drive.tune import objective_of
+
+    r0 = tune_torque(model, SPEED, spec=TSPEC, speed_spec=SSPEC)
+    r = tune_torque(model, SPEED, spec=TSPEC, speed_spec=SSPEC, objective="bandwidth")
+    e = evaluate_torque(model, SPEED, r.gains, spec=TSPEC, speed_spec=SSPEC, with_report=False)
+    assert all(c.passed for c in e.specs), [c.name for c in e.specs if not c.passed]
+    wc0 = objective_of("bandwidth", model, r0.gains, spec=TSPEC, speed=SPEED, speed_spec=SSPEC)
+    assert r.objective_value >= wc0
