@@ -572,32 +572,34 @@ def _tune(loop: _Loop, model: DriveModel, *, ms_max: float, start: PIGains, obje
     def best_bound(blocks, fn=None, x0_of=None, n_bis=bisections, hi=ms_max, guess=None):
         """The candidate at the largest bound in (1, ``hi``] whose optimum passes (bisection
         when the one at ``hi`` fails; first at ``guess`` when given, the MIGO point's bound):
-        (candidate, bound), or (first failure, None)."""
+        (candidate, bound, (the failures at the tightest failing bound, that bound)), or (first
+        failure, None, ...)."""
         first = attempt(hi, blocks, fn, x0_of)
         if not first[3]:
-            return first, hi
+            return first, hi, ((), hi)
         if "Infeasible" in first[2]:
-            return first, None    # a smaller bound only adds to the constraints
-        lo_ms, hi_ms, found, bound = 1.0, hi, None, None
+            return first, None, (first[3], hi)   # a smaller bound only adds constraints
+        lo_ms, hi_ms, found, bound, above = 1.0, hi, None, None, first[3]
         if guess is not None and guess < hi:
             trial = attempt(guess, blocks, fn, x0_of)
             if trial[3]:
-                hi_ms = guess
+                hi_ms, above = guess, trial[3]
             else:
                 lo_ms, found, bound = guess, trial, guess
         for _ in range(n_bis):
             mid = 0.5 * (lo_ms + hi_ms)
             trial = attempt(mid, blocks, fn, x0_of)
             if trial[3]:
-                hi_ms = mid
+                hi_ms, above = mid, trial[3]
             else:
                 lo_ms, found, bound = mid, trial, mid
-        return (found, bound) if found is not None else (first, None)
+        return (found, bound, (above, hi_ms)) if found is not None else (first, None,
+                                                                         (above, hi_ms))
 
     gate_rounds = 0
     while True:
         blocks = extra + _scenario_blocks(loop, cuts)
-        best, bound = best_bound(blocks)
+        best, bound, above = best_bound(blocks)
         if bound is None:
             tail = "" if "Infeasible" in best[2] else " (bisection)"
             raise DataError(f"tune: no {loop.name} PI passes check with max|S| <= "
@@ -612,13 +614,14 @@ def _tune(loop: _Loop, model: DriveModel, *, ms_max: float, start: PIGains, obje
             pool = [best_bound(blocks, fn, x0, n_bis=min(bisections, 3), guess=bound)]
             peaks = grid_sensitivity_peaks(dense, start)
             if max(peaks[0], peaks[2]) <= ms_max and not failures(start):
-                pool.append(((start, peaks, "start (the thesis-style design)", ()), ms_max))
-            for cand, b2 in pool:
+                pool.append(((start, peaks, "start (the thesis-style design)", ()), ms_max,
+                             ((), ms_max)))
+            for cand, b2, ab2 in pool:
                 if b2 is None:
                     continue
                 v2 = _verified_objective(objective, loop, model, cand[0])
                 if _better(objective, v2, value):
-                    best, bound, value = cand, b2, v2
+                    best, bound, value, above = cand, b2, v2, ab2
         if gate is None:
             break
         gate_rounds += 1
@@ -639,6 +642,9 @@ def _tune(loop: _Loop, model: DriveModel, *, ms_max: float, start: PIGains, obje
             active.append(f"max|S| ({tag}) = {m:.4g} at {w:.4g} rad/s ({why})")
     if math.isfinite(loop.k_max) and gains.k >= loop.k_max * (1 - 1e-6):
         active.append(f"k·ω_step = {gains.k * loop.control_step:.4g} (control limit)")
+    if bound < ms_max and above[0]:   # what the bisection's next bound up fails on
+        active.append(f"{', '.join(above[0])} (fails at max|S| <= {above[1]:.4g}, just above "
+                      f"the bisection's {bound:.4g})")
     if cuts:
         active.append(f"{len(cuts)} worst-case drive(s) of the robust gate")
     return TuneResult(loop=loop.name, objective=objective, ms_max=float(ms_max),
