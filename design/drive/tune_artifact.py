@@ -36,7 +36,7 @@ from sysid.models import DriveModel
 from sysid.serial import Artifact, Record
 
 __all__ = ["LoopCurves", "MeasuredCurves", "ScenarioBand", "TuneCurves", "TuneRow",
-           "TuneSolver", "TuneArtifact", "tune_curves"]
+           "TuneRobust", "TuneSolver", "TuneArtifact", "tune_curves"]
 
 #: points of the frequency grid the curves are stored on (log-spaced, 1 rad/s to Nyquist)
 N_OMEGA = 500
@@ -130,6 +130,16 @@ class TuneSolver(Record):
 
 
 @dataclass(frozen=True)
+class TuneRobust(Record):
+    """``--robust``: the ``gate`` the result passed (``"worst_case"``: check --worst-case's
+    search), how often it ran (``gate_rounds``) and the worst-case drives it added."""
+
+    gate: str
+    gate_rounds: int
+    worst_case_drives: int
+
+
+@dataclass(frozen=True)
 class TuneArtifact(Artifact):
     """tune.json (docs/interface.md): the objective and the loop's check rows before and after,
     the gains (the project's, the start, the tuned), the filters of the tuned loop, the active
@@ -152,6 +162,9 @@ class TuneArtifact(Artifact):
     constraints_after: tuple[TuneRow, ...]
     active: tuple[str, ...]
     solver: TuneSolver
+    #: the unit of objective_before/after ("1/s (the PI's i)", "rad/s" or "s")
+    objective_unit: str = ""
+    robust: TuneRobust | None = None
     curves: TuneCurves | None = None
 
 

@@ -55,18 +55,29 @@ def _rows_table(data: TuneArtifact) -> dict:
                  "(measured rows: on the FRF of that experiment)")
 
 
+def _objective_text(data: TuneArtifact) -> str:
+    """The objective as the page names it, with its unit (tune.json's objective_unit)."""
+    sense = "minimised" if data.objective == "iae" else "maximised"
+    unit = f" [{data.objective_unit}]" if data.objective_unit else ""
+    return f"{data.objective} ({sense}){unit}"
+
+
 def _gains_table(data: TuneArtifact) -> dict:
     p, s, g = data.project_gains, data.start, data.gains
     change = (data.objective_after / data.objective_before - 1) if data.objective_before else None
-    return table(["", "project", "start (thesis-style design)", "tuned"], [
-        ["k", cell(fmt(p.k), "num"), cell(fmt(s.k), "num"), cell(fmt(g.k), "num")],
-        [f"i ({data.objective}, maximised)", cell(fmt(data.objective_before), "num"),
-         cell(fmt(s.i), "num"),
-         cell(fmt(data.objective_after) + ("" if change is None else f" ({change:+.1%})"),
-              "num")],
-        ["PI zero i/k [rad/s]", cell(fmt(p.zero_rad_s), "num"), cell(fmt(s.zero_rad_s), "num"),
-         cell(fmt(g.zero_rad_s), "num")]],
-        f"Gains of the {data.loop} PI (max|S| ≤ {fmt(data.modulus_margin_max)})")
+    after = fmt(data.objective_after) + ("" if change is None else f" ({change:+.1%})")
+    rows = [["k", cell(fmt(p.k), "num"), cell(fmt(s.k), "num"), cell(fmt(g.k), "num")]]
+    if data.objective == "integral_gain":   # the objective is the gain i itself
+        rows.append([f"i, {_objective_text(data)}", cell(fmt(data.objective_before), "num"),
+                     cell(fmt(s.i), "num"), cell(after, "num")])
+    else:
+        rows.append(["i", cell(fmt(p.i), "num"), cell(fmt(s.i), "num"), cell(fmt(g.i), "num")])
+        rows.append([_objective_text(data), cell(fmt(data.objective_before), "num"),
+                     cell("", "num"), cell(after, "num")])
+    rows.append(["PI zero i/k [rad/s]", cell(fmt(p.zero_rad_s), "num"),
+                 cell(fmt(s.zero_rad_s), "num"), cell(fmt(g.zero_rad_s), "num")])
+    return table(["", "project", "start (thesis-style design)", "tuned"], rows,
+                 f"Gains of the {data.loop} PI (max|S| ≤ {fmt(data.modulus_margin_max)})")
 
 
 def section(artifacts: dict, b) -> Section:
@@ -77,10 +88,14 @@ def section(artifacts: dict, b) -> Section:
         s.blocks.append(note(f"Not tuned: {HOW}."))
         return s
     s.blocks.append(note(
-        f"jointlab tune --loop {data.loop}: the integral gain i from {fmt(data.objective_before)} "
-        f"(the project's) to {fmt(data.objective_after)} under the loop's specs and max|S| ≤ "
-        f"{fmt(data.modulus_margin_max)}, verified with check's own verdicts; paste tuned.toml "
-        f"into [design.{data.loop}] to use it."))
+        f"jointlab tune --loop {data.loop}: {_objective_text(data)} from "
+        f"{fmt(data.objective_before)} (the project's gains) to {fmt(data.objective_after)} "
+        f"under the loop's specs and max|S| ≤ {fmt(data.modulus_margin_max)}, verified with "
+        f"check's own verdicts"
+        + ("" if data.robust is None else (
+            f", and with check --worst-case ({data.robust.gate_rounds} round(s) of its search, "
+            f"{data.robust.worst_case_drives} worst-case drive(s) added as scenarios)"))
+        + f"; paste tuned.toml into [design.{data.loop}] to use it."))
     s.blocks.append(_gains_table(data))
     s.blocks.append(items(data.active or ["none: no constraint is at its bound (the gains "
                                           "are limited by the bisection's step)"],
@@ -97,8 +112,11 @@ def section(artifacts: dict, b) -> Section:
         ["exchange rounds", str(sv.rounds)], ["CPU time [s]", fmt(sv.cpu_s, 3)]], "")]))
     c = data.curves
     if c is None:
-        s.blocks.append(note("This tune.json stores no curves (written by an older jointlab): "
-                             "run jointlab tune again to draw the loops.", "warning"))
+        s.blocks.append(note(
+            "The loop figures are drawn for the speed loop; this tune.json stores no curves."
+            if data.loop != "speed" else
+            "This tune.json stores no curves (written by an older jointlab): run jointlab "
+            "tune again to draw the loops.", "warning" if data.loop == "speed" else "info"))
         return s
     s.blocks.append(b.figure(draw_tune_bode, c, caption=(
         f"Open loop of the {data.loop} PI with the project's and the tuned gains, as check "
@@ -113,13 +131,12 @@ def section(artifacts: dict, b) -> Section:
             "Closed-loop speed step, discrete (held) and continuous (dashed), in the spec box"),
             size=(4.6, 4.0))]})
     if not c.scenarios:
-        s.blocks.append(note("Tuned without --robust: no Monte Carlo draws in the envelope "
-                             "(jointlab tune --robust adds the robust gate's scenarios)."))
+        s.blocks.append(note("Tuned without --robust: no scenarios in the envelope (jointlab "
+                             "tune --robust adds the box faces of the robust gate)."))
     band = next((x for x in c.scenarios if x.label == "tuned"), None)
     s.blocks.append(b.figure(draw_tune_envelope, c, caption=(
         "Scenario envelope of the tuned loop: |S| on the model"
-        + (f", its band over {band.count} --robust scenarios (box faces and Monte Carlo "
-           f"draws; their largest |S| {fmt(max(band.s_max))}, bound "
+        + (f", its band over {band.count} --robust scenarios (the box faces; their largest |S| {fmt(max(band.s_max))}, bound "
            f"{fmt(c.modulus_margin_max)})" if band is not None and band.s_max else "")
         + (", and the largest |S| over each measured line's disc" if c.measured else "")
         + "; right, the same on the Nyquist plane"), ncols=2, size=(8.4, 4.4)))
