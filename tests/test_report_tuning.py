@@ -136,7 +136,7 @@ def test_section_present_with_tune_json(case, tmp_path):
     assert "<b>sweep</b>" not in html and "&lt;b&gt;sweep&lt;/b&gt; &amp; co" in sec
     assert "notch 170 Hz" in sec and "0.346" in sec and "+8.1%" in sec
     worst = max(next(b for b in art.curves.scenarios if b.label == "tuned").s_max)
-    assert f"over 2 --robust scenarios (box faces and Monte Carlo draws; their largest |S| " \
+    assert f"over 2 --robust scenarios (drives of the robust box; their largest |S| " \
            f"{worst:.4g}, bound 1.7)" in sec
     assert "Tuning" not in _banner(html)
 

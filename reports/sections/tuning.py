@@ -136,8 +136,9 @@ def section(artifacts: dict, b) -> Section:
     band = next((x for x in c.scenarios if x.label == "tuned"), None)
     s.blocks.append(b.figure(draw_tune_envelope, c, caption=(
         "Scenario envelope of the tuned loop: |S| on the model"
-        + (f", its band over {band.count} --robust scenarios (the box faces; their largest |S| {fmt(max(band.s_max))}, bound "
-           f"{fmt(c.modulus_margin_max)})" if band is not None and band.s_max else "")
+        + (f", its band over {band.count} --robust scenarios (drives of the robust box; "
+           f"their largest |S| {fmt(max(band.s_max))}, bound {fmt(c.modulus_margin_max)})"
+           if band is not None and band.s_max else "")
         + (", and the largest |S| over each measured line's disc" if c.measured else "")
         + "; right, the same on the Nyquist plane"), ncols=2, size=(8.4, 4.4)))
     return s
