@@ -10,7 +10,7 @@ import pytest
 
 from design.drive.filters import lowpass
 from design.drive.loops import design_speed, evaluate_speed
-from design.drive.plant import DEFAULT_OPTIONS
+from design.drive.plant import DEFAULT_OPTIONS, PIGains
 from design.drive.specs import SpeedSpec
 from design.drive.tune import _responses, _tune_at, grid_sensitivity_peaks, tune_speed
 from sysid.errors import DataError
@@ -97,3 +97,55 @@ def test_infeasible_specs_are_one_line_errors(model):
         tune_speed(model, spec=spec, ms_max=1.7, start=design_speed(model, spec=SPEC),
                    bisections=3)
     assert "\n" not in str(exc.value)
+
+
+def test_scenario_row_exchange_equals_the_full_problem(model):
+    """The scenario rows by exchange (design.drive.tune._tune_loop_at): with 12 drives of
+    ±20 % load and motor inertia as extra rows, the answer satisfies every row of every drive
+    (dense check, 1e-4 relative like the grid's exchange) and equals the NLP that holds all
+    rows at once (_solve with the whole blocks) to IPOPT's tolerance; the exchange's NLP holds
+    far fewer rows than the blocks have."""
+    import dataclasses
+
+    from design.drive import tune as tn
+
+    spec = dataclasses.replace(SPEC, bandwidth_max_rad_s=math.inf)
+    start = design_speed(model, spec=spec)
+    T = spec.sample_time_s
+    w_c, w_d = tn._grids(T, 120)
+    drives = [dataclasses.replace(model, J_l=model.J_l * f, J_m=model.J_m * g)
+              for f in (0.8, 1.0, 1.2) for g in (0.8, 0.9, 1.1, 1.2)]
+    extra = []
+    for m in drives:
+        r = _responses(m, spec, DEFAULT_OPTIONS, w_c, w_d)
+        extra += [tn._Block(a=r.a_c, b=r.b_c), tn._Block(a=r.a_d, b=r.b_d)]
+    dense = _dense(model, spec)
+    k_max = 1.0 / spec.speed_step_rad_s
+    gains, peaks, status, ok, *_ = _tune_at(model, spec, DEFAULT_OPTIONS, start, 1.7, k_max,
+                                            300, 6, dense, tuple(extra))
+    assert ok, status
+    for blk in extra:
+        assert tn._slack(blk, gains, 1.7, []).min() >= -1e-4
+    # the whole problem in one NLP, on the grid the exchange ended with (dense enough: the
+    # nominal rows are those of a 300-point grid plus the exchange's, a superset check below)
+    r = _responses(model, spec, DEFAULT_OPTIONS, *tn._grids(T, 300))
+    x, st, ok_full, *_ = tn._solve(r, start, np.array([1.0, 1.0]), 1.7, k_max, tuple(extra))
+    assert ok_full, st
+    full = PIGains(start.k * x[0], start.i * x[1])
+    # the exchange's grid holds the 300 points and more: its optimum is at most the full one's
+    assert gains.i <= full.i * (1 + 1e-6)
+    assert gains.i == pytest.approx(full.i, rel=2e-3)
+    held = tn._watch(tn._slack(extra[0], start, 1.7, []))
+    assert held.size < extra[0].a.size / 4
+
+
+def test_an_unbounded_crossover_spec_adds_no_row(model):
+    """bandwidth_max_rad_s = inf (no crossover limit) tunes: no constraint row at ω = inf
+    (a bug: the row was evaluated there, IPOPT stopped with Invalid_Number_Detected)."""
+    import dataclasses
+
+    from design.drive.tune import _speed_loop
+
+    spec = dataclasses.replace(SPEC, bandwidth_max_rad_s=math.inf)
+    assert _speed_loop(spec, DEFAULT_OPTIONS, model).band == ()
+    assert _speed_loop(SPEC, DEFAULT_OPTIONS, model).band[0][0] == pytest.approx(0.99 * 220)

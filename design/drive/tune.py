@@ -71,6 +71,8 @@ _LENS = 0.1
 _PM_PAD = 0.1
 #: relative slack of the dense check against the bound (the exchange stops below it)
 _SLACK = 1e-4
+#: extra rounds the scenario-row exchange may take beyond the grid exchange's
+_ROW_ROUNDS = 20
 #: rounds of the parameter-space exchange (a robust gate's worst-case points)
 _GATE_ROUNDS = 4
 
@@ -269,6 +271,50 @@ class _Objective(ca.Callback):
         return [float(self._f(np.asarray(arg[0], float).ravel()))]
 
 
+def _lenses(margins: tuple[float | None, float | None], ms_max: float
+            ) -> list[tuple[float, float]]:
+    """The phase and gain margins as exclusion lenses ``(ln|L| / sr)² + (arg(-L) / st)² >= 1``
+    around the critical point: ``(sr, st)`` per margin (:func:`_solve`)."""
+    pm, gm = margins
+    out = []
+    if pm is not None and pm > 0:
+        out.append((_LENS, math.radians(pm)))
+    if gm is not None and ms_max > 1 and gm > 20 * math.log10(ms_max / (ms_max - 1)):
+        out.append((gm * math.log(10) / 20, _LENS))    # beyond what max|S| implies
+    return out
+
+
+def _slack(blk: _Block, gains: PIGains, ms_max: float,
+           lenses: list[tuple[float, float]]) -> np.ndarray:
+    """Each row of ``blk`` at ``gains``, as :func:`_solve` states it, relative to its bound
+    (``< 0``: violated): the scenario-row exchange's dense check."""
+    L = gains.k * blk.a + gains.i * blk.b
+    if blk.c is None:
+        s = np.abs(1.0 + L) ** 2 * ms_max ** 2 - 1.0
+    else:
+        s = (np.abs(1.0 + L) - np.abs(gains.k * blk.c + gains.i * blk.d)) * ms_max - 1.0
+    for sr, st in lenses:
+        s = np.minimum(s, (np.log(np.abs(L) + 1e-300) / sr) ** 2 + (np.angle(-L) / st) ** 2
+                       - 1.0)
+    return s
+
+
+def _rows(blk: _Block, idx: np.ndarray) -> _Block:
+    """The rows ``idx`` of ``blk``."""
+    return _Block(a=blk.a[idx], b=blk.b[idx], c=None if blk.c is None else blk.c[idx],
+                  d=None if blk.d is None else blk.d[idx])
+
+
+def _watch(s: np.ndarray) -> np.ndarray:
+    """The rows an exchange starts with: the local minima of a block's slack over frequency
+    (the resonances, the crossover region) and its three smallest."""
+    n = s.size
+    if n <= 8:
+        return np.arange(n)
+    interior = np.flatnonzero((s[1:-1] <= s[:-2]) & (s[1:-1] <= s[2:])) + 1
+    return np.unique(np.concatenate([interior, np.argsort(s)[:3]]))
+
+
 def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: float,
            extra: tuple[_Block, ...] = (),
            margins: tuple[float | None, float | None] = (None, None),
@@ -309,12 +355,7 @@ def _solve(r: _Responses, start: PIGains, x0: np.ndarray, ms_max: float, k_max: 
     # (ln|L|, arg(-L)): a lens on the unit circle |arg(-L)| < PM and a lens on the negative
     # real axis |ln|L|| < GM (smooth, a little larger than the arc and the segment they stand
     # for; check's verdict decides afterwards)
-    pm, gm = margins
-    lenses = []
-    if pm is not None and pm > 0:
-        lenses.append((_LENS, math.radians(pm)))
-    if gm is not None and ms_max > 1 and gm > 20 * math.log10(ms_max / (ms_max - 1)):
-        lenses.append((gm * math.log(10) / 20, _LENS))    # beyond what max|S| implies
+    lenses = _lenses(margins, ms_max)
     if lenses:
         re, im = lin(np.concatenate([b.a for b in blocks]), np.concatenate([b.b for b in blocks]))
         lnr = 0.5 * ca.log(re ** 2 + im ** 2 + 1e-30)
@@ -390,7 +431,9 @@ def _speed_loop(spec: SpeedSpec, options: PlantOptions, model: DriveModel) -> _L
                  verdict=lambda m, g: evaluate_speed(m, g, spec=spec, options=options,
                                                      with_report=False),
                  discrete_loop=discrete_loop, control_step=spec.speed_step_rad_s,
-                 band=((0.99 * spec.bandwidth_max_rad_s, 0.0, -np.inf, 1.0),))
+                 # no row for an unbounded crossover (a response at ω = inf is not a number)
+                 band=((0.99 * spec.bandwidth_max_rad_s, 0.0, -np.inf, 1.0),)
+                 if math.isfinite(spec.bandwidth_max_rad_s) else ())
 
 
 def _torque_loop(spec: TorqueSpec, speed: PIGains, speed_spec: SpeedSpec,
@@ -476,6 +519,14 @@ def _tune_loop_at(loop: _Loop, model: DriveModel, start: PIGains, ms: float, n_g
     w_c, w_d = _grids(loop.T, n_grid)
     x0 = np.array([1.0, 1.0]) if x0 is None else x0
     iters, secs, rounds = 0, 0.0, 0
+    # the scenario rows (other drives, measured lines: thousands) by exchange too: the NLP
+    # holds the rows near their bound, every row is checked densely after each solve and the
+    # violated ones join. An optimum of the subset that satisfies every row is a KKT point of
+    # the whole problem (the rows left out are inactive there), at a fraction of the
+    # NLP-building and IPOPT cost (docs/tuning.md).
+    lenses = _lenses(loop.margins, ms)
+    g0 = PIGains(float(start.k * x0[0]), float(start.i * x0[1]))
+    held = [_watch(_slack(blk, g0, ms, lenses)) for blk in extra]
     band = []
     for w, rho, lo, hi in loop.band:
         rb = loop.responses(model, np.array([w]), np.array([min(w, w_d[-1])]))
@@ -485,15 +536,28 @@ def _tune_loop_at(loop: _Loop, model: DriveModel, start: PIGains, ms: float, n_g
     while True:
         rounds += 1
         r = loop.responses(model, w_c, w_d)
-        x, status, ok, it, dt = _solve(r, start, x0, ms, loop.k_max, extra, loop.margins,
+        subset = tuple(_rows(blk, idx) for blk, idx in zip(extra, held, strict=True) if idx.size)
+        x, status, ok, it, dt = _solve(r, start, x0, ms, loop.k_max, subset, loop.margins,
                                        objective, tuple(band))
         iters, secs = iters + it, secs + dt
         gains = PIGains(float(start.k * x[0]), float(start.i * x[1]))
+        joined = False
+        for j, blk in enumerate(extra):
+            s = _slack(blk, gains, ms, lenses)
+            bad = np.setdiff1d(np.flatnonzero(s < -_SLACK), held[j])
+            if bad.size:
+                held[j] = np.union1d(held[j], np.concatenate([bad, _watch(s)]))
+                joined = True
         peaks = grid_sensitivity_peaks(dense, gains)
         short_c, short_d = _pm_shortfall(dense, gains, loop.margins[0])
-        if (max(peaks[0], peaks[2]) <= ms * (1 + _SLACK) and not short_c.size
-                and not short_d.size) or rounds >= max_rounds:
+        if not joined and ((max(peaks[0], peaks[2]) <= ms * (1 + _SLACK) and not short_c.size
+                            and not short_d.size) or rounds >= max_rounds):
             return gains, peaks, status, ok, iters, secs, rounds
+        if joined and rounds >= max_rounds + _ROW_ROUNDS:   # never return a violated row
+            return gains, peaks, "scenario rows not converged", False, iters, secs, rounds
+        if joined:
+            x0 = x
+            continue
         # exchange: add the dense grid's violating peaks and gain crossovers and solve again
         w_c = np.unique(np.concatenate([w_c, [peaks[1]], short_c]))
         w_d = np.unique(np.concatenate([w_d, [peaks[3]], short_d]))
