@@ -58,6 +58,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 from identify_peers import (  # noqa: E402
+    CLOCK,
     Problem,
     casadi_single_shooting,
     solve_ivp_fd,
@@ -116,9 +117,9 @@ def main(argv: list[str] | None = None) -> None:
     # ---- project: ``--repeats`` fits (the same answer each time), the median time counts
     times = []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         fit = GrayboxFit(start=start, outputs=["theta_m", "omega_m"]).fit(log)
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     t_ours = statistics.median(times)
     cost_ours = fit.cost(fit.lam_)
     free = [i for i, n in enumerate(PARAMS) if n not in fit.held_]

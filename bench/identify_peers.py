@@ -42,6 +42,11 @@ DIFF_STEP_IVP = 1e-3
 STOP = {"xtol": 1e-8, "ftol": 1e-7, "gtol": 1e-10}
 
 
+#: the clock of every contestant: CPU time of this process (BLAS on one thread, so one core;
+#: on a shared machine the wall clock measures the other jobs' load, the CPU time does not)
+CLOCK = time.process_time
+
+
 class Cap(Exception):
     """A peer ran out of its time cap."""
 
@@ -51,19 +56,19 @@ class Trace:
     """Improvements of a peer's own objective on its own clock, and the time cap."""
 
     cap_s: float
-    t0: float = field(default_factory=time.perf_counter)
+    t0: float = field(default_factory=CLOCK)
     points: list = field(default_factory=list)  # (seconds since t0, λ, own cost) per evaluation
     evaluations: int = 0
 
     def check(self) -> None:
-        if time.perf_counter() - self.t0 > self.cap_s:
+        if CLOCK() - self.t0 > self.cap_s:
             raise Cap
 
     def offer(self, lam: np.ndarray, cost: float) -> None:
         """Record an evaluated λ (every one: the peer's own objective changes between passes,
         so each is scored with the common criterion afterwards)."""
         self.evaluations += 1
-        self.points.append((time.perf_counter() - self.t0, np.array(lam), float(cost)))
+        self.points.append((CLOCK() - self.t0, np.array(lam), float(cost)))
 
     def time_to(self, score, target: float) -> float | None:
         """First time an evaluated λ scores at most ``target`` with ``score`` (the project's
@@ -203,7 +208,7 @@ def solve_ivp_fd(prob: Problem, cap_s: float) -> PeerResult:
     ok, msg, lam = _two_pass(prob, make, trace, diff_step=DIFF_STEP_IVP)
     return PeerResult("solve_ivp+fd", "solve_ivp RK45 rtol 1e-6 atol 1e-9 max_step dt, "
                       f"F_vs·tanh(ω/{SMOOTH_RAD_S}), least_squares TRF 2-point "
-                      f"diff_step {DIFF_STEP_IVP:g}", time.perf_counter() - trace.t0, lam, ok,
+                      f"diff_step {DIFF_STEP_IVP:g}", CLOCK() - trace.t0, lam, ok,
                       msg, trace, trace.evaluations)
 
 
@@ -227,7 +232,7 @@ def zoh_fd(prob: Problem, fit, cap_s: float) -> PeerResult:
 
     ok, msg, lam = _two_pass(prob, make, trace)
     return PeerResult("zoh+fd", "project's exact ZOH + stick-slip simulator, least_squares TRF "
-                      "2-point Jacobian (default step)", time.perf_counter() - trace.t0, lam,
+                      "2-point Jacobian (default step)", CLOCK() - trace.t0, lam,
                       ok, msg, trace, trace.evaluations)
 
 
@@ -331,7 +336,7 @@ def casadi_single_shooting(prob: Problem, fit, cap_s: float, *, jit: bool = Fals
             if jit else {})
     res_f = ca.Function("r", [zm, wm], [r], opts)
     jac_f = ca.Function("J", [zm, wm], [ca.jacobian(r, zm)], opts)
-    setup_s = time.perf_counter() - trace.t0
+    setup_s = CLOCK() - trace.t0
 
     def make(w):
         wv = [w["theta_m"], w["omega_m"]]
@@ -348,7 +353,7 @@ def casadi_single_shooting(prob: Problem, fit, cap_s: float, *, jit: bool = Fals
         return fun, jac
 
     ok, msg, lam_hat = _two_pass(prob, make, trace)
-    elapsed = time.perf_counter() - trace.t0
+    elapsed = CLOCK() - trace.t0
     # off the clock: the casadi map against the project's simulator at the start (the same
     # discrete-time map; they differ by the Taylor expm's round-off)
     sims = fit._evaluate(prob.lam0, [rec], prob.base)

@@ -15,7 +15,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.fft
 
 from sysid.results import inverse_normal_matrix
 
@@ -60,9 +59,12 @@ def hac_covariance(jac: np.ndarray, resid: np.ndarray, layout: Sequence[tuple[in
     ordered per record, per output, per sample. The score of a *time sample* is the sum over
     the outputs ``g_t = Σ_o J_{o,t} r_{o,t}`` (the outputs at one instant share the same
     error: treating them as separate observations drops their cross terms), and ``Ŝ`` is
-    ``Σ_{|l| ≤ L} (1 − |l|/(L + 1)) Σ_t g_{t+l} g_tᵀ`` per record, summed over records, with
-    the autocovariances for every lag from one FFT. ``lags`` (L) defaults to the record's
-    position window (see :class:`GrayboxFit`) or, without windows, ``⌈4 (n/100)^(2/9)⌉``.
+    ``Σ_{|l| ≤ L} (1 − |l|/(L + 1)) Σ_t g_{t+l} g_tᵀ`` per record, summed over records. The
+    Bartlett sum is ``Σ_t u_t u_tᵀ/(L + 1)`` of the moving sums ``u_t = Σ_{s=t}^{t+L} g_s``
+    (g zero outside the record; each pair ``g_s g_{s'}ᵀ`` lies in ``L + 1 − |s − s'|`` of the
+    windows): one cumulative sum and one product, O(n p²) for any L. ``lags`` (L) defaults to
+    the record's position window (see :class:`GrayboxFit`) or, without windows,
+    ``⌈4 (n/100)^(2/9)⌉``.
     A small-sample factor n/(n − p) is applied.
     """
     jac = np.asarray(jac, float)
@@ -77,12 +79,11 @@ def hac_covariance(jac: np.ndarray, resid: np.ndarray, layout: Sequence[tuple[in
         L = lags if lags is not None else int(math.ceil(4 * (n / 100.0) ** (2.0 / 9.0)))
         L = int(min(max(L, 0), n - 1))
         used = max(used, L)
-        nfft = scipy.fft.next_fast_len(2 * n, real=True)
-        F = np.fft.rfft(g, nfft, axis=0)
-        cross = np.fft.irfft(F[:, :, None] * np.conj(F[:, None, :]), nfft, axis=0)[:L + 1]
-        w = 1.0 - np.arange(1, L + 1) / (L + 1.0)
-        G = np.tensordot(w, cross[1:], axes=(0, 0)) if L else np.zeros((p, p))
-        S += cross[0] + G + G.T
+        c = np.zeros((n + 2 * L + 1, p))
+        np.cumsum(g, axis=0, out=c[L + 1:n + L + 1])
+        c[n + L + 1:] = c[n + L]
+        u = c[L + 1:] - c[:n + L]  # u_t for t = −L … n − 1
+        S += (u.T @ u) / (L + 1)
     S *= n_tot / max(n_tot - n_params, 1)
     bread = inverse_normal_matrix(jac)
     with np.errstate(invalid="ignore"):

@@ -159,6 +159,74 @@ def _record(log: Log, outputs: Sequence[str], window_s: float | None, N: float) 
                    source=log.source, x0=x0, windows=windows, omega=np.array(om))
 
 
+#: windows of the equation-error start (s): the motor equation is integrated over windows of
+#: EQUATION_ERROR_WINDOW_S (long against the elastomer resonance, ≈ 0.2 kHz, short against the
+#: mechanical time constant J/F_vd ≈ 0.13 s of the thesis drive, so that most windows keep one
+#: sign of the speed) and averaged over EQUATION_ERROR_SMOOTH_S (the window-end speeds become
+#: position differences over that span: an encoder's speed is too noisy sample by sample)
+EQUATION_ERROR_WINDOW_S = 0.05
+EQUATION_ERROR_SMOOTH_S = 0.01
+_MOTOR = [PARAMS.index(n) for n in ("J_m", "F_vd", "F_vs")]
+
+
+def _box(x: np.ndarray, h: int) -> np.ndarray:
+    """Mean of the last ``h`` samples at every sample from ``h − 1`` on (NaN before)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    out = np.full(x.size, np.nan)
+    out[h - 1:] = (c[h:] - c[:-h]) / h
+    return out
+
+
+def _equation_error_start(records: Sequence[_PreparedLog], lam0: np.ndarray, base: DriveModel,
+                          lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """J_m, F_vd, F_vs from the motor equation integrated over windows (an equation-error
+    estimate: linear least squares, no simulation), J_g and J_l at their start, clipped into
+    the bounds; None when the windows do not determine them.
+
+    Adding the load row of eq. (5.5) divided by N to the motor row cancels the elastomer
+    torque: ``J_eff θ̈_m + (J_l/N) θ̈_l = τ_m − F_vd ω_m − (d_l/N) ω_l − F_vs sign ω_m``. With
+    the elastomer rigid for the slow motion (``θ_l ≈ θ_m/N``) and integrated over a window
+    ``[a, b]`` in which the measured speed keeps one sign (the motor slides, ``F_vs sign ω_m``
+    throughout): ``(J_eff + J_l/N²)(ω_b − ω_a) + (F_vd + d_l/N²)(θ_b − θ_a) ± F_vs (t_b − t_a)
+    = ∫τ_m``, one linear equation per window. Each is averaged over a shift of the window by
+    0 … h − 1 samples (h: EQUATION_ERROR_SMOOTH_S), so the speeds are position differences
+    over h samples; the positions and the torque integral are averaged alike."""
+    rows, rhs = [], []
+    for rec in records:
+        m = max(2, int(round(EQUATION_ERROR_WINDOW_S / rec.dt)))
+        h = max(1, int(round(EQUATION_ERROR_SMOOTH_S / rec.dt)))
+        n = rec.tau.size
+        th = rec.y["theta_m"]
+        a = np.arange(h, n - m, m)
+        if a.size == 0:
+            continue
+        b = a + m
+        speed = np.full(n, np.nan)
+        speed[h:] = (th[h:] - th[:-h]) / (h * rec.dt)  # mean speed over the last h samples
+        c_tau = np.concatenate([[0.0], np.cumsum(rec.tau[:-1])]) * rec.dt  # ∫τ to sample k
+        th_s, c_s = _box(th, h), _box(c_tau, h)
+        sgn = np.sign(rec.omega)
+        flips = np.concatenate([[0], np.cumsum(sgn[1:] != sgn[:-1])])
+        keep = (flips[b] == flips[a - h]) & (sgn[a] != 0)  # one sign over every shift
+        rows.append(np.column_stack([speed[b] - speed[a], th_s[b] - th_s[a],
+                                     sgn[a] * m * rec.dt])[keep])
+        rhs.append((c_s[b] - c_s[a])[keep])
+    if not rows:
+        return None
+    X, y = np.concatenate(rows), np.concatenate(rhs)
+    scale = np.linalg.norm(X, axis=0)
+    if X.shape[0] < 4 * X.shape[1] or not np.all(scale > 0):
+        return None
+    sol = np.linalg.lstsq(X / scale, y, rcond=None)[0] / scale
+    N2 = base.N ** 2
+    est = np.array([sol[0] - (lam0[1] + lam0[2]) / N2, sol[1] - base.d_l / N2, sol[2]])
+    if not np.all(np.isfinite(est)):
+        return None
+    lam = lam0.copy()
+    lam[_MOTOR] = np.clip(est, lo[_MOTOR] * (1 + 1e-9), hi[_MOTOR] * (1 - 1e-9))
+    return lam
+
+
 class GrayboxFit(Estimator):
     """Output-error fit of λ = [J_m, J_g, J_l, F_vd, F_vs] (see the module docstring).
 
@@ -325,9 +393,20 @@ class GrayboxFit(Estimator):
             return math.sqrt(sum(float(np.sum((weights[o] * rec.y[o]) ** 2))
                                  for rec in records for o in outs))
 
-        # identifiability at the start values
+        # the iteration starts from the given start or, when its cost is lower, from the
+        # equation-error estimate of the motor parameters (fewer iterations to the optimum)
         sims0 = self._evaluate(lam0, records, base)
-        J0 = self._jacobian(sims0, records, outs, weights, range(5))
+        guesses = [s.f / lam0[_F_VS] for s in sims0]
+        lam_it, sims_it, start_from = lam0, sims0, "given start"
+        lam_ee = _equation_error_start(records, lam0, base, lo_b, hi_b)
+        if lam_ee is not None:
+            sims_ee = self._evaluate(lam_ee, records, base, guesses)
+            if (np.mean(self._residuals(sims_ee, records, outs, weights) ** 2)
+                    < np.mean(self._residuals(sims0, records, outs, weights) ** 2)):
+                lam_it, sims_it, start_from = lam_ee, sims_ee, "equation-error estimate"
+                guesses = [s.f / lam_ee[_F_VS] for s in sims_ee]
+        # identifiability where the iteration starts
+        J0 = self._jacobian(sims_it, records, outs, weights, range(5))
         sens0 = {n: float(np.linalg.norm(J0[:, i]) / y_norm(weights))
                  for i, n in enumerate(PARAMS)}
         free = [i for i, n in enumerate(PARAMS) if sens0[n] >= self.sensitivity_limit]
@@ -335,14 +414,14 @@ class GrayboxFit(Estimator):
         if not free:
             raise DataError(f"{sources}: no gray-box parameter is visible in the outputs "
                             f"{outs} (sensitivities {sens0})")
-        guesses = [s.f / lam0[_F_VS] for s in sims0]
 
         lam = lam0.copy()
+        lam[free] = lam_it[free]  # a held parameter stays at its given start
         status, success = "converged", True
         # what the next pass's first evaluation needs, computed already: the start's simulation
         # and Jacobian (identifiability), then the end of pass 1 (its Jacobian re-weighted)
-        carry = {"z": np.log(lam0[free]), "sims": sims0, "jac": J0[:, free],
-                 "weights": dict(weights)}
+        carry = ({"z": np.log(lam[free]), "sims": sims_it, "jac": J0[:, free],
+                  "weights": dict(weights)} if np.array_equal(lam, lam_it) else None)
         for _pass in range(2):
             cache: dict = {}
 
@@ -528,6 +607,8 @@ class GrayboxFit(Estimator):
             "weights": weights,
             "held": list(held),
             "sensitivity_start": sens0,
+            "iteration_start": dict(zip(PARAMS, lam_it.tolist(), strict=True)),
+            "iteration_start_from": start_from,
             "sensitivity": sens,
             "correlation": corr,
             "correlation_all_free": corr_all,
