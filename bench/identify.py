@@ -15,8 +15,9 @@ the peers the project's final weights and one pass instead (the previous benchma
 to the baseline).
 
 Project: :class:`sysid.graybox.GrayboxFit` (exact ZOH, modal filters, exact forward
-sensitivities, stick-slip friction); its time is the whole ``fit`` (identifiability, both
-passes, covariance, diagnostics). Peers (``bench/identify_peers.py``):
+sensitivities, stick-slip friction, equation-error start); its time is the whole ``fit``
+(equation-error start, identifiability, both passes, covariance, diagnostics): what a user
+waits for. Peers (``bench/identify_peers.py``):
 
 1. ``solve_ivp+fd``: ``solve_ivp`` RK45 with smoothed Coulomb friction inside ``least_squares``
    with a finite-difference Jacobian (the previous baseline), capped at ``--baseline-cap``;
@@ -32,8 +33,10 @@ time to reach a cost within 0.1 % of the project's is measured for every peer al
 ``peer NAME: time_s T cost C converged yes|no time_to_our_cost_s T2`` (``T2`` is ``never`` when
 the peer never got there). Last line ``speedup: X cost_ratio: Y``: X is the smallest over the
 peers of ``T2 / (project time)`` (a peer that never reaches the cost has T2 = ∞; the line before
-names it with its time to its own end), Y the project's cost over the best peer cost. BLAS runs on
-one thread, so these are one-core numbers for everyone.
+names it with its time to its own end), Y the project's cost over the best peer cost. Every time
+is CPU seconds of this process (``identify_peers.CLOCK``, ``time.process_time``): BLAS runs on
+one thread, so these are one-core numbers for everyone, and the other jobs of a shared machine
+do not enter them as they enter the wall clock.
 
     python bench/identify.py [--seconds 100] [--cap 900] [--baseline-cap 300] [--given-weights]
                              [--skip solve_ivp+fd,...] [--repeats 3] [--smoke]
@@ -106,7 +109,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.repeats < 1:
         raise SystemExit("error: --repeats must be at least 1")
     print(f"machine: {os.cpu_count()} cores, load average "
-          + " ".join(f"{v:.2f}" for v in os.getloadavg()) + " (1, 5, 15 min)")
+          + " ".join(f"{v:.2f}" for v in os.getloadavg()) + " (1, 5, 15 min); times are CPU "
+          "seconds of this process")
     t0 = time.perf_counter()
     log = record(args.seconds)
     print(f"record: {log.n_samples} samples ({time.perf_counter() - t0:.1f} s to generate)")

@@ -33,6 +33,13 @@ Method (:class:`GrayboxFit`):
   the window start. Speed is compared along the whole record (the speed dynamics forget their
   initial state within J/F_vd ≈ 0.13 s). The initial state is the measured one (first sample;
   the ECM deflections at rest).
+* **Start.** The iteration starts from the given start or, when its cost is lower, from an
+  equation-error estimate of J_m, F_vd, F_vs (:func:`_equation_error_start`: the motor and load
+  rows of eq. (5.5) summed cancel the elastomer torque; integrated over 50 ms windows in which
+  the measured speed keeps its sign they are linear in the three, solved by least squares in
+  O(n), no simulation), clipped into the bounds; J_g and J_l stay at the given start. On the
+  benchmark record (``bench/identify.py``) it starts within 2 % of the optimum instead of 15 %
+  (13 → 8 simulations per fit); the bounds stay around the given start.
 * **Weights.** Outputs have different units and noise; each is divided by its noise scale: pass
   1 uses the signal standard deviations, pass 2 (the reported fit) the residual RMS of pass 1
   per output (iteratively re-weighted least squares).
@@ -44,7 +51,8 @@ Method (:class:`GrayboxFit`):
   block-triangular matrix), ``∂f_k/∂ln F_vs = f_k`` on sliding steps and, on sticking steps,
   whatever keeps ``ω_{k+1} = 0``. One simulation and one sensitivity pass per iteration.
 * **Identifiability.** Before fitting, the normalised sensitivity ``‖∂ŷ/∂ln λ_i‖/‖ŷ‖`` of the
-  weighted outputs is computed at the starting values. A parameter below ``sensitivity_limit``
+  weighted outputs is computed where the iteration starts (its Jacobian is the first
+  iteration's). A parameter below ``sensitivity_limit``
   (1e-3) is held at its starting value: seen from the motor side through N = 100, ``J_g`` and
   ``J_l`` change the effective inertia by ``(J_g + J_l)/N²/J_m ≈ 5·10⁻⁵`` and the logs cannot
   determine them. They keep a :class:`~sysid.results.Param` with the standard error they

@@ -37,6 +37,9 @@ PARAMS = ("J_m", "J_g", "J_l", "F_vd", "F_vs")
 
 #: derivatives are taken with respect to ln λ_j (the solver's variables), j in PARAMS order
 _F_VS = PARAMS.index("F_vs")
+#: up to this many sticking steps the sensitivities superpose their friction impulses on one
+#: filter pass (O(n) each); more take a second pass over the record
+_SUPERPOSE_MAX = 32
 
 
 def drive_with(base: DriveModel, lam: Sequence[float]) -> DriveModel:
@@ -110,6 +113,7 @@ class TwoMassSimulator:
         self.friction = model.friction
         self.F_vs = float(model.friction.F_vs)
         self._h: np.ndarray | None = None
+        self._h_rows: list[int] = []
 
     # ------------------------------------------------------------------ linear recursion
     def run(self, drive: np.ndarray, rows: Sequence[int] | None = None) -> np.ndarray:
@@ -155,13 +159,22 @@ class TwoMassSimulator:
             d[:, 1:] += np.outer(self.Gam[:, 1], f[:-1])
         return d
 
-    def _impulse(self, n: int) -> np.ndarray:
-        """Speed response ω_{k+1+j} to a unit friction input at step k, j = 0 … n − 1."""
-        if self._h is None or self._h.size < n:
+    def _impulse(self, n: int, row: int | None = None) -> np.ndarray:
+        """Response of state ``row`` (default the speed) at sample k + 1 + j to a unit friction
+        input over step k, j = 0 … n − 1. The speed and the positions (the rows the fit
+        compares) are computed together, on first use."""
+        if self._h is None or self._h.shape[1] < n:
             d = np.zeros((len(self.states), n + 1))
             d[:, 1] = self.Gam[:, 1]
-            self._h = self.run(d, rows=[self.iw])[0, 1:]
-        return self._h[:n]
+            self._h_rows = [self.iw] + [i for i, s in enumerate(self.states)
+                                        if s in ("theta_m", "theta_l")]
+            self._h = self.run(d, rows=self._h_rows)[:, 1:]
+        if row is None:
+            row = self.iw
+        if row not in self._h_rows:
+            raise SolverError(f"TwoMassSimulator: no impulse response of state "
+                              f"{self.states[row]!r}")
+        return self._h[self._h_rows.index(row), :n]
 
     def _impulse_at(self, lags: np.ndarray) -> np.ndarray:
         """The speed impulse response of :meth:`_impulse` at the given lags (any shape; negative
@@ -260,7 +273,9 @@ class TwoMassSimulator:
         ``∂f_k/∂ln F_vs = f_k`` and 0 for the others; on a sticking step the friction is what
         stops the motor, ``ω_{k+1} = 0`` for every λ, so ``∂f_k`` is fixed by
         ``∂ω_{k+1} = 0``: these are solved in time order by superposition of the speed impulse
-        response (one small dot product per sticking step), then one more linear pass.
+        response (one small dot product per sticking step); their friction impulses are then
+        superposed on the requested rows of the same filter pass (up to ``_SUPERPOSE_MAX``
+        sticking steps) or added to the drive of one more linear pass.
         Needs the simulator built with ``sensitivities=True``.
         """
         if not hasattr(self, "dPhi"):
@@ -279,15 +294,28 @@ class TwoMassSimulator:
             if j == _F_VS:
                 W[:, a, 1:] += np.outer(self.Gam[:, 1], np.where(stick, 0.0, friction)[:-1])
         ks = np.flatnonzero(stick)
-        if ks.size:
-            # the sticking steps' ∂f from the speed row of the uncorrected recursion, then their
-            # friction impulses added to the drive: one more pass for the requested rows only
-            # (the recursion is linear in its drive)
-            H = self._impulse_at(ks[:, None] - ks[None, :])  # h at every pair's lag
+        if ks.size == 0:
+            return self.run(W, rows=rows)
+        # the sticking steps' ∂f from the speed row of the uncorrected recursion (solved in
+        # time order by superposition of the speed impulse response), then their friction
+        # impulses: the recursion is linear in its drive
+        H = self._impulse_at(ks[:, None] - ks[None, :])  # h at every pair's lag
+        few = ks.size <= _SUPERPOSE_MAX and all(r in self._h_rows or r == self.iw
+                                                for r in rows)
+        if few:  # one pass for the speed and the requested rows, the impulses superposed
+            out = self.run(W, rows=[self.iw] + rows)
+            sw, out = out[0], out[1:]
+        else:
             sw = self.run(W, rows=[self.iw])[0]
-            C = np.zeros((len(params), ks.size))
-            for i, k in enumerate(ks):
-                val = sw[:, k + 1] + C[:, :i] @ H[i, :i]
-                C[:, i] = -val / self.b
+        C = np.zeros((len(params), ks.size))
+        for i, k in enumerate(ks):
+            val = sw[:, k + 1] + C[:, :i] @ H[i, :i]
+            C[:, i] = -val / self.b
+        if not few:  # one more pass for the requested rows only
             W[:, :, ks + 1] += self.Gam[:, 1][:, None, None] * C[None]
-        return self.run(W, rows=rows)
+            return self.run(W, rows=rows)
+        for a, r in enumerate(rows):
+            h = self._impulse(n, r)
+            for i, k in enumerate(ks):
+                out[a, :, k + 1:] += C[:, i][:, None] * h[None, :n - k - 1]
+        return out

@@ -137,6 +137,33 @@ def test_sensitivities_equal_the_sequential_recursion_through_hundreds_of_sticks
             assert np.max(np.abs(S[a, j] - ref)) <= tol, (r, PARAMS[j])
 
 
+def test_sensitivities_with_few_sticks_superpose_on_one_pass(monkeypatch):
+    """With few sticking steps (here 18, at most twomass._SUPERPOSE_MAX) their friction
+    impulses are superposed on the rows of one filter pass instead of a second pass: the same
+    sensitivities as the sequential recursion (tolerances of the test above) and as the
+    two-pass route to rounding (1e-12 of each sensitivity's peak)."""
+    import sysid.twomass as twomass
+
+    m = DriveModel()
+    t = np.arange(3000) * 1e-3
+    tau = 0.02 * np.sin(2 * np.pi * 1.3 * t) + 0.004 * np.sin(2 * np.pi * 7.1 * t)
+    _, _, _, S_ref = _sequential_sensitivities(m, tau, 1e-3)
+    sim = TwoMassSimulator(m, 1e-3, sensitivities=True)
+    x, f, _ = sim.simulate(tau, np.zeros(6))
+    assert 0 < sim.stick_steps(x, f).sum() <= twomass._SUPERPOSE_MAX
+    rows = [0, 1, 4]
+    S = sim.sensitivities(tau, x, f, range(5), rows)
+    monkeypatch.setattr(twomass, "_SUPERPOSE_MAX", 0)
+    S2 = sim.sensitivities(tau, x, f, range(5), rows)
+    for a, r in enumerate(rows):
+        scale = np.max(np.abs(S_ref[:, r, :]))
+        for j in range(5):
+            ref = S_ref[:, r, j]
+            tol = 1e-8 * scale if PARAMS[j] == "J_l" else 1e-9 * np.max(np.abs(ref))
+            assert np.max(np.abs(S[a, j] - ref)) <= tol, (r, PARAMS[j])
+            assert np.max(np.abs(S[a, j] - S2[a, j])) <= 1e-12 * np.max(np.abs(S2[a, j])) + 1e-300
+
+
 def test_sensitivities_match_central_differences():
     """∂x/∂ln λ against central differences of the simulator for J_m, F_vd, F_vs (step 1e-5 with
     the stick pattern unchanged: truncation ~1e-10, rounding ~1e-7 of the peak; tolerance
@@ -271,6 +298,34 @@ def test_other_drive_identifiable_parameters_and_flags(other_drive):
     w = 10.0
     f_hat = res["F_vd"].value * w + res["F_vs"].value
     assert abs(f_hat / (truth.friction.F_vd * w + truth.friction.F_vs) - 1) < 0.02
+
+
+def test_iteration_starts_from_the_equation_error_estimate(other_drive):
+    """The motor equation integrated over 50 ms windows (no simulation) puts J_m, F_vd, F_vs
+    within 2 % of the other drive's truth from a start 10 % off, so the iteration starts there
+    (its cost is below the given start's); the held J_g, J_l stay at their start."""
+    truth, fit = other_drive
+    extra = fit.result_.extra
+    assert extra["iteration_start_from"] == "equation-error estimate"
+    it = extra["iteration_start"]
+    for name in ("J_m", "F_vd", "F_vs"):
+        assert abs(it[name] / _lam(truth)[PARAMS.index(name)] - 1) < 0.02, (name, it[name])
+        assert abs(extra["start"][name] / _lam(truth)[PARAMS.index(name)] - 1) > 0.05
+    for name in ("J_g", "J_l"):
+        assert it[name] == extra["start"][name]
+
+
+def test_iteration_keeps_a_given_start_better_than_the_equation_error_estimate(other_drive):
+    """Started at the optimum itself, the fit keeps its start (the estimate's cost is higher)
+    and ends where it started."""
+    _, fit = other_drive
+    again = GrayboxFit(start=dict(zip(PARAMS, fit.lam_.tolist(), strict=True)),
+                       drive=fit.base_).fit(Log.from_arrays(
+                           t=np.arange(fit.records_[0].tau.size) * fit.records_[0].dt,
+                           kind="graybox", signals={"tau_m": fit.records_[0].tau,
+                                                    **fit.records_[0].y}))
+    assert again.result_.extra["iteration_start_from"] == "given start"
+    np.testing.assert_allclose(again.lam_, fit.lam_, rtol=1e-4)
 
 
 def test_cost_is_the_fitted_criterion(other_drive):
