@@ -37,6 +37,7 @@ PARAMS = ("J_m", "J_g", "J_l", "F_vd", "F_vs")
 
 #: derivatives are taken with respect to ln λ_j (the solver's variables), j in PARAMS order
 _F_VS = PARAMS.index("F_vs")
+_J_M, _J_G = PARAMS.index("J_m"), PARAMS.index("J_g")
 #: up to this many sticking steps the sensitivities superpose their friction impulses on one
 #: filter pass (O(n) each); more take a second pass over the record
 _SUPERPOSE_MAX = 32
@@ -114,6 +115,7 @@ class TwoMassSimulator:
         self.F_vs = float(model.friction.F_vs)
         self._h: np.ndarray | None = None
         self._h_rows: list[int] = []
+        self._jg_per_jm = model.J_g / model.N ** 2 / model.J_m
 
     # ------------------------------------------------------------------ linear recursion
     def run(self, drive: np.ndarray, rows: Sequence[int] | None = None) -> np.ndarray:
@@ -281,12 +283,22 @@ class TwoMassSimulator:
         if not hasattr(self, "dPhi"):
             raise SolverError("TwoMassSimulator.sensitivities needs the simulator built with "
                               "sensitivities=True")
+        asked = list(params)
+        # J_g enters eq. (5.5) only through J_eff = J_m + J_g/N² (augmented_derivatives): its
+        # sensitivity is J_m's times J_g/N²/J_m, no pass of its own
+        own = list(dict.fromkeys(_J_M if j == _J_G else j for j in asked))
+        S = self._sensitivities(tau_m, x, friction, own, list(rows))
+        out = S[:, [own.index(_J_M if j == _J_G else j) for j in asked]]
+        g = [a for a, j in enumerate(asked) if j == _J_G]
+        out[:, g] *= self._jg_per_jm
+        return out
+
+    def _sensitivities(self, tau_m: np.ndarray, x: np.ndarray, friction: np.ndarray,
+                       params: list[int], rows: list[int]) -> np.ndarray:
         X = np.ascontiguousarray(x.T)
         tau_m = np.asarray(tau_m, dtype=float)
         n = tau_m.size
         stick = self.stick_steps(x, friction)
-        params = list(params)
-        rows = list(rows)
         W = np.zeros((X.shape[0], len(params), n))
         for a, j in enumerate(params):
             W[:, a, 1:] = (self.dPhi[j] @ X[:, :-1] + np.outer(self.dGam[j][:, 0], tau_m[:-1])
