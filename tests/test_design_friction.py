@@ -89,6 +89,7 @@ def _identified_params(ident, name):
     return exp.selected_fit.values
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 @pytest.mark.parametrize("select", list(TRUTH))
 def test_design_json_carries_the_selected_friction_model(designs, select):
     design, ident, _ = designs[select]
@@ -104,6 +105,7 @@ def test_design_json_carries_the_selected_friction_model(designs, select):
     assert {k: src[k] for k in params} == dict.fromkeys(params, "identified:fr")
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 @pytest.mark.parametrize("select", list(TRUTH))
 def test_the_linearisation_is_the_tangent_of_the_model_used(designs, select):
     design, _, _ = designs[select]
@@ -117,6 +119,7 @@ def test_the_linearisation_is_the_tangent_of_the_model_used(designs, select):
         assert line.offset + line.slope * w == pytest.approx(line.torque, rel=1e-12)
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 def test_the_selection_changes_the_design_model(designs):
     drives = {s: designs[s][0]["drive"] for s in TRUTH}
     kinds = {s: d["friction"]["type"] for s, d in drives.items()}
@@ -128,6 +131,7 @@ def test_the_selection_changes_the_design_model(designs):
         assert designs[s][0]["check_inputs"] != designs["coulomb_viscous"][0]["check_inputs"]
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 def test_asymmetric_linearisation_is_per_direction(designs):
     design, ident, _ = designs["coulomb_viscous_asym"]
     lin = FrictionLinearisation.from_dict(design["friction_linearisation"])
@@ -140,6 +144,7 @@ def test_asymmetric_linearisation_is_per_direction(designs):
     assert p["F_vs_neg"] == pytest.approx(2.6e-3, rel=0.02)
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 def test_asymmetric_slopes_are_the_identified_per_direction_viscous_terms(designs):
     design, ident, _ = designs["coulomb_viscous_asym"]
     lin = FrictionLinearisation.from_dict(design["friction_linearisation"])
@@ -148,6 +153,7 @@ def test_asymmetric_slopes_are_the_identified_per_direction_viscous_terms(design
     assert lin.negative.slope == pytest.approx(p["F_vd_neg"], rel=1e-9)
 
 
+@pytest.mark.slow  # fixture designs: three identify+design runs, ~24 s CPU (issue 23)
 @pytest.mark.parametrize("select", list(TRUTH))
 def test_the_report_shows_the_friction_the_design_used(designs, select):
     """The design section's linearisation table names the selected model and has the tangent

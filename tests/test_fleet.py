@@ -63,6 +63,7 @@ def test_fleet_fails_exactly_the_faulty_drives(fleet):
     assert fleet["json"]["n_failed"] == 2 and fleet["json"]["n_errors"] == 1
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_corrupt_log_is_an_error_with_its_file_and_line(fleet):
     (bad,) = _by_fault(fleet, "corrupt_log")
     truth = fleet["truths"][bad]["files"]["friction.csv"]
@@ -76,6 +77,7 @@ def test_corrupt_log_is_an_error_with_its_file_and_line(fleet):
     assert [s for s in fleet["table"]["status"] if s == "error"] == ["error"]
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_good_drives_are_within_three_sigma_of_their_truth(fleet):
     table = fleet["table"].set_index("drive")
     checked = 0
@@ -91,6 +93,7 @@ def test_good_drives_are_within_three_sigma_of_their_truth(fleet):
     assert checked >= 9 * 10
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_the_faulty_drives_are_the_outliers(fleet):
     out = fleet["json"]["outliers"]
     faulty = set(_by_fault(fleet, "friction_3x") + _by_fault(fleet, "soft_elastomer"))
@@ -99,6 +102,7 @@ def test_the_faulty_drives_are_the_outliers(fleet):
     assert max(out["d2"][d] for d in good) < out["threshold_d2"]
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_outputs_one_row_per_drive(fleet):
     table = fleet["table"]
     assert list(table["drive"]) == sorted(fleet["truths"])
@@ -124,6 +128,7 @@ def _dask() -> str:
     return str(exe) if exe.is_file() else shutil.which("dask")
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_real_dask_cluster_gives_identical_fleet_parquet(fleet, tmp_path):
     """A `dask scheduler` and a `dask worker` (2 processes) on 127.0.0.1, started here and
     torn down in the finally block."""
@@ -162,6 +167,7 @@ def test_real_dask_cluster_gives_identical_fleet_parquet(fleet, tmp_path):
                 p.wait(timeout=10)
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_changed_log_recomputes_exactly_that_drive(fleet, tmp_path):
     shutil.copytree(fleet["root"] / "fleet", tmp_path / "fleet")
     shutil.copytree(fleet["out"], tmp_path / "out")
@@ -188,6 +194,7 @@ def test_changed_log_recomputes_exactly_that_drive(fleet, tmp_path):
     assert again.computed == ()
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
     text = fleet["file"].read_text()
     cases = {
@@ -214,6 +221,7 @@ def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
         assert "Traceback" not in "\n".join(err)
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 @pytest.mark.browser
 def test_fleet_html_in_browser(fleet):
     """fleet.html in headless Chromium: no errors, figures with a size, the acceptance table

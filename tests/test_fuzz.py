@@ -17,6 +17,7 @@ import os
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_hostile_inputs import GOOD, tree
@@ -181,6 +182,7 @@ def projects(draw) -> str:
     return text
 
 
+@pytest.mark.slow  # 100 CLI runs, 15-30 s CPU (issue 23); test_fuzz_csv_logs stays fast
 @FUZZ
 @given(text=projects())
 def test_fuzz_project_files(text, capsys):
@@ -234,6 +236,7 @@ def make_out(root: Path, kind: str, text: str) -> str:
     return str(root / text)
 
 
+@pytest.mark.slow  # 100 CLI runs, 15-30 s CPU (issue 23); test_fuzz_csv_logs stays fast
 @FUZZ
 @given(out=out_paths(), junit=st.booleans())
 def test_fuzz_output_paths(out, junit, capsys):

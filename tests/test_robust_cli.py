@@ -46,6 +46,7 @@ def _assert_everywhere(out, data, xml):
     return rows
 
 
+@pytest.mark.slow  # identify + robust check of the default project, ~17 s CPU (issue 23)
 def test_confidence_gate(identified_path, tmp_path, capsys):
     rc, out, data, xml = _run(["--identified", str(identified_path), "--confidence", "0.95",
                                "--samples", "60", "--seed", "3"], tmp_path, capsys)
@@ -85,6 +86,7 @@ def test_confidence_gate(identified_path, tmp_path, capsys):
         RobustArtifact.from_dict({k: v for k, v in rob.items() if k != "artifact"})
 
 
+@pytest.mark.slow  # identify + robust check of the default project, ~17 s CPU (issue 23)
 def test_worst_case_gate(identified_path, tmp_path, capsys):
     rc, out, data, xml = _run(["--identified", str(identified_path), "--worst-case",
                                "--samples", "20"], tmp_path, capsys)
