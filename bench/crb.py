@@ -33,6 +33,7 @@ of √CRB. Last line ``crb_ratio_max: R bias_max_sigma: B`` for the maximum-like
 ``--smoke``: 3 seeds of a 2 s record (tests/test_bench_smoke.py).
 """
 
+# smoke: slow (its --smoke run took 3.7 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import os

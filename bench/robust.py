@@ -28,6 +28,7 @@ round-off. One core (BLAS threads 1). Last line:
 ``--smoke``: 20 draws (the same code path in a few seconds; tests/test_bench_smoke.py).
 """
 
+# smoke: slow (its --smoke run took 7.5 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import os

@@ -14,6 +14,7 @@ cost per step is constant); the project's method runs the full duration. Last li
 ``speedup: <baseline time / twin time>``.
 """
 
+# smoke: slow (its --smoke run took 4.9 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import argparse

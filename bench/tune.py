@@ -15,6 +15,7 @@ the NLP's 300-point grid (SLSQP takes every row as a dense constraint). Last lin
 ``--smoke``: a 20 × 20 grid and no SLSQP (the same code path in a few seconds).
 """
 
+# smoke: slow (its --smoke run took 4.1 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import argparse

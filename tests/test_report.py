@@ -241,12 +241,14 @@ def test_thesis_figure_numbers_label_the_reproduced_figures(html):
     assert 'class="missing"' not in html  # every fixture piece was drawable
 
 
+@pytest.mark.slow  # renders the whole report again, 15-30 s CPU (issue 23)
 def test_rendering_is_deterministic(artifacts, html):
     again = render_report(copy.deepcopy(artifacts), command="jointlab report project.toml "
                           "--out out", rendered_at="2026-01-02T03:04:05+00:00")
     assert again == html
 
 
+@pytest.mark.slow  # renders the whole report again, 15-30 s CPU (issue 23)
 def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
     """Figures drawn in forked worker processes (reports.sections.Builder.render) give the same
     HTML byte for byte as drawn in this process, and problems keep their order."""

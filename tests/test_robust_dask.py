@@ -76,6 +76,7 @@ def identified_path(tmp_path_factory):
     return pipeline.identify(pipeline.load(None), out=out)
 
 
+@pytest.mark.slow  # a dask scheduler + worker cluster, ~20-60 s CPU (issue 23)
 def test_same_numbers_serial_localcluster_and_remote(cluster, identified_path):
     ident = IdentifiedArtifact.from_dict(json.loads(identified_path.read_text()))
     project = pipeline.load(None)
@@ -97,6 +98,7 @@ def test_same_numbers_serial_localcluster_and_remote(cluster, identified_path):
     assert np.array_equal(q[0], q[1]) and np.array_equal(q[0], q[2])
 
 
+@pytest.mark.slow  # a dask scheduler + worker cluster, ~20-60 s CPU (issue 23)
 def test_gate_through_the_remote_cluster(cluster, identified_path, tmp_path):
     args = ["check", PROJECT, "--identified", str(identified_path), "--confidence", "0.95",
             "--samples", "40", "--seed", "5"]
