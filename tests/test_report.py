@@ -757,6 +757,7 @@ def test_malformed_design_json_is_one_clear_error_instead_of_a_crash(real):
         render_report({"design": newer}, command="c", rendered_at="x")
 
 
+@pytest.mark.slow  # figure workers under the signal handlers, ~44 s CPU (issue 23)
 def test_parallel_figure_workers_end_without_a_traceback(capfd, artifacts):
     """Under jointlab's signal handlers (every CLI command), the figure pool's workers end
     quietly: they used to inherit the SIGTERM handler and print ``Interrupted: 15`` with a

@@ -224,6 +224,7 @@ def check_report_in_browser(report: Path, screenshot: Path, *, evil_expected: bo
     return facts
 
 
+@pytest.mark.slow  # headless Chromium on a whole report, ~20 s CPU (issue 23)
 def test_fixture_report_in_browser(tmp_path):
     """The report of the fixture artifacts (all sections, evil names) in headless Chromium."""
     _chromium()
@@ -243,6 +244,7 @@ def test_fixture_report_in_browser(tmp_path):
                                                   ) - 1
 
 
+@pytest.mark.slow  # headless Chromium on a whole report, ~20 s CPU (issue 23)
 def test_real_artifacts_report_in_browser(tmp_path):
     """The report of the trimmed real artifacts (tests/data/report_artifacts.json: what
     ``jointlab run`` writes today) in headless Chromium: every figure has a size, nothing is
