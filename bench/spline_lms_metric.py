@@ -13,6 +13,7 @@ A reading reproduces the table when every row is inside its band. The last line 
 ``--smoke`` (tests/test_bench_smoke.py) evaluates the first three readings only.
 """
 
+# smoke: slow (its --smoke run took 2.7 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import os

@@ -28,6 +28,7 @@ def test_law_outputs_eq_5_13_and_feeds_gto():
     assert s.delta_alpha == pytest.approx(1.2 / s.k_des)
 
 
+@pytest.mark.slow  # every drive-twin claim, ~2.2 s CPU (issue 23)
 def test_every_reproduced_claim_holds(experiments):
     for run in experiments.runs:
         for c in run.claims:

@@ -135,6 +135,7 @@ def test_help_lists_every_verb(capsys):
     assert rc == 0 and "generate" in out
 
 
+@pytest.mark.slow  # a console-script subprocess, ~4 s CPU (issue 23)
 def test_console_script_has_no_traceback(tmp_path):
     """The installed entry point, as a user runs it."""
     proj, log = make_project(tmp_path, "log.csv.gz", gzip.compress(b"t,omega_m\n0,1\n0.001,1\n"))

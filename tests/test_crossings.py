@@ -147,6 +147,7 @@ def test_gain_margin_one_plus_minus_1e6(eps):
         assert v.gain_margin_upper == pytest.approx(1 / (1 + eps), rel=1e-12)
 
 
+@pytest.mark.slow  # dense evaluation of many loops, ~2.4 s CPU (issue 23)
 def test_dense_state_space_evaluation_finds_no_more_crossings():
     """Hold-out loops of assorted shapes: the number of sign changes of |L| - 1 on a dense
     200 000-point grid evaluated from the state space (batched LU solves of design.drive.loops.

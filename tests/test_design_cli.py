@@ -90,6 +90,7 @@ def _design_and_check(tmp_path, **kw):
     return project, d
 
 
+@pytest.mark.slow  # two or three design runs, 3-4 s CPU (issue 23)
 @pytest.mark.parametrize("kw", [{}, {"speed_bw": 200, "torque_ts": 0.5, "torque_os": 0.0}])
 def test_check_reusing_design_json_is_identical(tmp_path, kw):
     """jointlab run hands design.json to check: reused and recomputed checks give the same
@@ -207,6 +208,7 @@ def test_every_loop_in_design_json_is_reproduced_by_python_control(tmp_path):
             assert bool(np.all(e.real < 0)) == want, (k, i_up, f)
 
 
+@pytest.mark.slow  # two or three design runs, 3-4 s CPU (issue 23)
 def test_check_recomputes_when_design_json_is_of_another_version_or_refused(tmp_path):
     """design.json is read into its object (design.drive.artifacts.DesignArtifact): a file of
     another format version, or with a value a record refuses (an unknown actuation), is not reused;

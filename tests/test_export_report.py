@@ -46,6 +46,7 @@ def export(tmp_path_factory):
     return art, out
 
 
+@pytest.mark.slow  # export + compile + report, ~3 s CPU (issue 23)
 def test_export_json_round_trips(export):
     art, out = export
     assert ExportArtifact.from_dict(json.loads((out / "export.json").read_text())) == art

@@ -140,6 +140,7 @@ def test_coulomb_viscous_round_trip_table_5_6():
     json.dumps(fit.to_result().to_dict())
 
 
+@pytest.mark.slow  # a full viscous round trip, ~7 s CPU (issue 23)
 def test_viscous_round_trip_table_5_6():
     """Eq. (5.8) truth F_vl = 3.47e-4: within 3σ̂ and 2 %; the viscous model is usually selected.
 

@@ -65,6 +65,7 @@ def _set_value(d, model, name, value):
     return d
 
 
+@pytest.mark.slow  # identify + check runs, ~2 s CPU each (issue 23)
 def test_identified_values_are_used_and_their_source_recorded(identified, tmp_path, capsys):
     root, data = identified
     proj = project(tmp_path, extra="")

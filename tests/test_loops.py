@@ -88,6 +88,7 @@ def _recompute_from_artifact(d):
     return L, stable, np.atleast_1d(pms), np.atleast_1d(wgs)
 
 
+@pytest.mark.slow  # every loop's margins recomputed, ~12 s CPU (issue 23)
 def test_reported_margins_equal_recomputation_from_state_space(speed_result, torque_result):
     """Issue 11: every loop written to design.json is reproduced by python-control from its
     state space (not from num/den, whose roots near z = 1 move by 5e-3 and gave 38.97 deg

@@ -140,6 +140,7 @@ def test_lifted_quantities_are_the_exact_muscle_tables_as_eps_vanishes():
         assert np.all(gap >= -1e-12) and np.all(gap <= 0.005 + 1e-12)
 
 
+@pytest.mark.slow  # several NLP solves, 2-3 s CPU (issue 23)
 def test_warm_continuation_is_cheaper_than_a_cold_restart():
     """Continuation eps = 0.01 -> 0.003 from the converged primal-dual point (IPOPT warm start)
     needs far fewer iterations than a cold solve from the same primal point (19 against 117 on
@@ -175,6 +176,7 @@ def test_screening_ranks_by_exact_objective_and_reports_the_table_starts():
     assert e[0] < summary.exact_objective["table_3_4_start"]
 
 
+@pytest.mark.slow  # several NLP solves, 2-3 s CPU (issue 23)
 def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
     r = solve_optimal_setup(n_angles=3, n_random=1, continuation=(0.003,),
                             smoothing_study=(0.1,), unreachable_penalty=1.0)
@@ -192,6 +194,7 @@ def test_solve_optimal_setup_takes_the_best_exact_objective_over_every_solve():
 
 
 
+@pytest.mark.slow  # several NLP solves, 2-3 s CPU (issue 23)
 def test_coarse_first_solves_are_ranked_on_the_full_grid():
     """Grid continuation: every start solved on 2 angles (a subset of the 3), the coarse answers
     scored by their exact E on all 3 angles, the best one solved on 3 angles."""

@@ -69,6 +69,7 @@ def _rms(knots):
     return float(np.sqrt(np.mean((gaussian_x(x) - clamped_spline_values(xs, x)) ** 2)))
 
 
+@pytest.mark.slow  # exhaustive knot searches, 5-6 s CPU (issue 23)
 def test_m4_with_l0_kept_is_the_exhaustive_optimum_above_the_printed_value():
     """Table 2.5, m = 4: with L0 a knot only two knots are free, so a dense grid over both (and
     over the splits with both knots on one side) gives the global optimum of eq. (2.26). The
@@ -83,6 +84,7 @@ def test_m4_with_l0_kept_is_the_exhaustive_optimum_above_the_printed_value():
     assert fit.rms > TABLE_2_5[4][1]
 
 
+@pytest.mark.slow  # exhaustive knot searches, 5-6 s CPU (issue 23)
 def test_eq_2_26_with_every_knot_free_beats_the_printed_table_for_m4_and_m6():
     """Eq. (2.26) minimises over all m - 1 knots in (0.25, 1.75): with L0 free as well, m = 4
     reaches 0.03604 and beats the printed 0.040926 (m >= 6 beat it with L0 kept already)."""

@@ -547,6 +547,7 @@ def _row(table_html: str, label: str) -> list[str]:
     return re.findall(r"<td[^>]*>([^<]*)</td>", row.group(1))
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 @pytest.mark.parametrize("loop", ["speed", "torque"])
 def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real, real_html,
                                                                           loop):
@@ -575,6 +576,7 @@ def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real,
     assert _row(tab, "lower gain margin")[1] == "∞ (none)"
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_position_loop_shows_its_grid_verdict(real, real_html):
     pos = real["design"]["position"]
     n = sum(len(r) for r in pos["stable"])
@@ -582,6 +584,7 @@ def test_real_position_loop_shows_its_grid_verdict(real, real_html):
     assert "No verdict is stored for the position loop" not in real_html
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
     """Every figure the artifacts hold data for is drawn (the issue's list: ECM loops,
     step responses, Fig. 5.7 (the gray-box record now stores its validation time series),
@@ -618,6 +621,7 @@ def test_real_ecm_hysteresis_loops_are_the_stored_records(real):
     assert ax.get_title() == loops[0].file
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
     """pd_above_bio_until_rad_s / bio_controllable_until_rad_s next to the thesis's 60 and
     300 rad/s (Section 5.3.4), both envelopes and the elastomer bound drawn."""
@@ -632,6 +636,7 @@ def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
         assert text in svg
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real_html):
     bio = real["muscle"]["bio"]
     sec = real_html[real_html.index('<section id="muscle"'):]
@@ -654,6 +659,7 @@ def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real
     assert sec.index("<details", sec.index("Raw numbers")) < sec.index("table 2 6")
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_provenance_is_one_mapping_row_per_file(real, real_html):
     logs = real["provenance"]["logs"]
     tab = _table_after(real_html, "Column mapping and units")
@@ -709,6 +715,7 @@ def test_margin_marks_sit_on_the_drawn_phase_branch():
     assert cfig._on_curve(-122.5, 100.0, curve) == pytest.approx(-122.5)
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_inconsistent_stored_crossings_are_flagged(real, real_html):
     """The stored discrete torque verdict lists a gain crossover at 0.11 rad/s where its own
     stored Bode magnitude is ~80 dB (an inaccurate evaluation in the design step): the report

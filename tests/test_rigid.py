@@ -50,6 +50,7 @@ def test_speed_pi_on_first_order_plant_matches_closed_form(J, F, k, i):
                                rtol=1e-8)
 
 
+@pytest.mark.slow  # ~4 s CPU (issue 23)
 def test_position_p_on_ideal_speed_loop_is_an_integrator():
     """With a very fast speed loop, L_pos = k_p W(s) -> k_p/s: crossover k_p, PM 90°."""
     ax = RigidAxis(inertia=1.0, viscous=0.0)

@@ -41,6 +41,7 @@ def problem(identified):
     return model, sources, setup
 
 
+@pytest.mark.slow  # box searches and dense sampling, 2-3 s CPU (issue 23)
 def test_uncertain_model_records_every_parameter(problem, identified):
     model, sources, _ = problem
     um = uncertain_model(model, sources, identified)
@@ -136,6 +137,7 @@ def _pm_interval(problem, ident, n=120):
     return q, r.metrics[PM]
 
 
+@pytest.mark.slow  # box searches and dense sampling, 2-3 s CPU (issue 23)
 def test_stderr_scaling_widens_the_interval_and_zero_collapses_it(problem, identified):
     (lo1, hi1), _ = _pm_interval(problem, _scaled(identified, 1.0))
     (lo4, hi4), _ = _pm_interval(problem, _scaled(identified, 4.0))
@@ -158,6 +160,7 @@ def test_linearised_and_monte_carlo_agree_on_the_default_project(problem, identi
         assert np.std(r.metrics[key]) == pytest.approx(lin.stderr[key], rel=0.2)
 
 
+@pytest.mark.slow  # box searches and dense sampling, 2-3 s CPU (issue 23)
 def test_kharitonov_against_dense_eigenvalue_sampling(problem, identified):
     """Kharitonov's theorem on the coefficient hull of the continuous torque loop over the box,
     checked against the eigenvalues of 1500 random drives in the box and its vertices: the
@@ -177,6 +180,7 @@ def test_kharitonov_against_dense_eigenvalue_sampling(problem, identified):
     assert max(np.max(np.roots(p).real) for p in P) < 0
 
 
+@pytest.mark.slow  # box searches and dense sampling, 2-3 s CPU (issue 23)
 def test_edge_search_finds_an_unstable_box(problem, identified):
     """Integral gain on the nominal Routh bound: the bound moves by ~±0.3 % over the box, so
     parts of the box are unstable; the verdict must say so, as dense sampling does."""
@@ -196,6 +200,7 @@ def test_edge_search_finds_an_unstable_box(problem, identified):
     assert res["verdict"] == "unstable in the box"
 
 
+@pytest.mark.slow  # box searches and dense sampling, 2-3 s CPU (issue 23)
 def test_worst_case_search_bounds_dense_sampling_of_the_box(problem, identified):
     """The worst phase margin and crossover found over the box (vertices + L-BFGS-B) are not
     beaten by 200 random drives inside the box."""

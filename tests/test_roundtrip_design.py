@@ -134,7 +134,14 @@ def test_every_record_type_is_found():
             "RobustMetric", "BodeBand", "RouthBand", "MonteCarloRun", "Uncertainty"} <= names
 
 
-@pytest.mark.parametrize("cls", RECORDS, ids=lambda c: c.__name__)
+#: records whose generated instances take 1.5-10 s of CPU to build and round-trip (issue 23)
+SLOW_RECORDS = {"DesignArtifact", "LoopDesign", "LoopResult", "RigidDesign", "RobustArtifact",
+                "TorqueReport"}
+
+
+@pytest.mark.parametrize("cls", [pytest.param(c, marks=pytest.mark.slow)
+                                 if c.__name__ in SLOW_RECORDS else c for c in RECORDS],
+                         ids=lambda c: c.__name__)
 def test_round_trip_through_json(cls):
     @settings(max_examples=25, deadline=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
@@ -160,6 +167,7 @@ def default_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # fixture default_run: a whole jointlab run, ~70 s CPU (issue 23)
 @pytest.mark.parametrize(("name", "cls"), [("design.json", artifacts.DesignArtifact),
                                            ("checks.json", artifacts.ChecksArtifact)])
 def test_real_artifacts_read_back_and_write_identical_json(default_run, name, cls):
@@ -172,6 +180,7 @@ def test_real_artifacts_read_back_and_write_identical_json(default_run, name, cl
     assert cls.from_dict(json.loads(again.read_text())) == obj
 
 
+@pytest.mark.slow  # fixture default_run: a whole jointlab run, ~70 s CPU (issue 23)
 def test_a_run_names_the_identified_json_where_it_ends_up(default_run):
     """``jointlab run`` stages its artifacts in a temporary folder that becomes ``--out``;
     design.json and checks.json name the identified.json in ``--out`` (they named the staging

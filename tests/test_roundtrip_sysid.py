@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -173,6 +174,7 @@ def experiments(draw):
                           simulation=draw(st.none() | emps), **common)
 
 
+@pytest.mark.slow  # every experiment kind identified, ~4 s CPU (issue 23)
 @settings(max_examples=200, deadline=None)
 @given(st.dictionaries(NAMES, experiments(), max_size=3))
 def test_every_experiment_kind_reads_back_as_its_type(entries):

@@ -106,6 +106,7 @@ def _polynomials(draw):
     return [float(c) for c in coeffs]
 
 
+@pytest.mark.slow  # 3000 hypothesis polynomials, ~12 s CPU (issue 23)
 @settings(max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.filter_too_much,
                                                                    HealthCheck.too_slow])
 @given(_polynomials())
@@ -144,6 +145,7 @@ def test_epsilon_in_two_rows_does_not_miscount():
     assert routh_table([1, 1, 2, 2, 3]).rhp_roots == 2
 
 
+@pytest.mark.slow  # many Routh tables, ~3 s CPU (issue 23)
 @settings(max_examples=1000, deadline=None)
 @given(_polynomials())
 def test_fast_routh_verdict_equals_table(coeffs):

@@ -94,6 +94,7 @@ def test_exact_discretisation_with_motor_electrics():
     assert res.available.count("u") == 1 and "omega_m_ref" not in res.available
 
 
+@pytest.mark.slow  # long or fine-step simulations, 3-4 s CPU (issue 23)
 def test_cubic_gearbox_clamp_matches_nonlinear_ode():
     """Gearbox clamp (Section 5.2.1) with the cubic model of Table 5.5, viscous friction only
     (smooth ODE), torque ramp to 0.08 N·m (8 N·m at the output). The twin's tangent
@@ -377,6 +378,7 @@ def test_friction_steps_scenario_and_frame():
     assert d["tau_des"][0] is None and "tau_des" not in d["available"]
 
 
+@pytest.mark.slow  # long or fine-step simulations, 3-4 s CPU (issue 23)
 def test_hundred_seconds_at_1_khz_runs():
     """100 s at 1 kHz: full cascade with PD, lever, quantised sensors (timing in bench/)."""
     env = Environment.lever(mass=0.3, length=0.15)

@@ -27,6 +27,7 @@ def _run(name, tmp_path, capsys):
     return out, html, stages, cap
 
 
+@pytest.mark.slow  # identify + design runs, ~3 s CPU (issue 23)
 def test_emps_run_designs_rigid_loops(tmp_path, capsys):
     """EMPS (rigid linear axis): identify → rigid design → check → report; muscle skipped."""
     out, html, stages, _ = _run("emps", tmp_path, capsys)
@@ -84,6 +85,7 @@ def test_two_mass_project_without_graybox_says_catalogue_stands_in(tmp_path):
     assert "thesis catalogue values stand in" in p["design"].reason
 
 
+@pytest.mark.slow  # identify + design runs, ~3 s CPU (issue 23)
 def test_rigid_project_with_inertia_param_designs(tmp_path, capsys):
     """Inertia from [drive.params] and no experiment: the rigid loops at the stated 2 ms."""
     f = tmp_path / "p.toml"

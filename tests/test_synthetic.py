@@ -28,6 +28,7 @@ def regenerated(tmp_path_factory):
 WRITTEN_RELATIVE_STEP = 1e-7
 
 
+@pytest.mark.slow  # regenerates a bundled data set, up to ~7 s CPU (issue 23)
 @pytest.mark.parametrize("record", [r.name for r in RECORDS])
 def test_regenerated_log_equals_bundled_to_the_written_precision(regenerated, record):
     """The bundled data is what the generator writes today. Values are compared to what is
@@ -44,6 +45,7 @@ def test_regenerated_log_equals_bundled_to_the_written_precision(regenerated, re
                                    err_msg=f"{record}: column {col}")
 
 
+@pytest.mark.slow  # regenerates a bundled data set, up to ~7 s CPU (issue 23)
 @pytest.mark.parametrize("record", [r.name for r in RECORDS])
 def test_regenerated_sidecar_equals_bundled(regenerated, record):
     """Sidecars exactly (truth, settings, seed, format), except the hash of the bytes, which

@@ -148,6 +148,7 @@ def test_filters_place_a_notch_at_the_measured_resonance(margins_only, plain):
     assert "type = \"notch\"" in toml and "b = [" in toml and "a = [1.0, " in toml
 
 
+@pytest.mark.slow  # tune + check of the default project, ~12 s CPU (issue 23)
 def test_cli_writes_tuned_toml_that_passes_check(tmp_path, identified, capsys):
     """The example's own specs: tune exits 0 and prints the comparison table; tuned.toml pasted
     into the project (its [design.speed] gains replaced) passes check, where the project's
