@@ -295,16 +295,22 @@ class TwoMassSimulator:
 
     def _sensitivities(self, tau_m: np.ndarray, x: np.ndarray, friction: np.ndarray,
                        params: list[int], rows: list[int]) -> np.ndarray:
-        X = np.ascontiguousarray(x.T)
         tau_m = np.asarray(tau_m, dtype=float)
         n = tau_m.size
+        ns = x.shape[1]
         stick = self.stick_steps(x, friction)
-        W = np.zeros((X.shape[0], len(params), n))
-        for a, j in enumerate(params):
-            W[:, a, 1:] = (self.dPhi[j] @ X[:, :-1] + np.outer(self.dGam[j][:, 0], tau_m[:-1])
-                           + np.outer(self.dGam[j][:, 1], friction[:-1]))
-            if j == _F_VS:
-                W[:, a, 1:] += np.outer(self.Gam[:, 1], np.where(stick, 0.0, friction)[:-1])
+        # the drive ∂Φ x_k + ∂Γ_τ τ_k + ∂Γ_f f_k of every direction in one product
+        # [∂Φ ∂Γ] (p·ns × ns+2) @ [x; τ; f] (ns+2 × n−1)
+        Z = np.empty((ns + 2, n - 1))
+        Z[:ns] = x[:-1].T
+        Z[ns], Z[ns + 1] = tau_m[:-1], friction[:-1]
+        D = np.concatenate([self.dPhi[params], self.dGam[params]], axis=2)  # (p, ns, ns+2)
+        W = np.zeros((ns, len(params), n))
+        W[:, :, 1:] = (D.reshape(-1, ns + 2) @ Z).reshape(len(params), ns, n - 1).transpose(
+            1, 0, 2)
+        if _F_VS in params:
+            W[:, params.index(_F_VS), 1:] += np.outer(self.Gam[:, 1],
+                                                      np.where(stick, 0.0, friction)[:-1])
         ks = np.flatnonzero(stick)
         if ks.size == 0:
             return self.run(W, rows=rows)
