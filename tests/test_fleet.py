@@ -194,10 +194,9 @@ def test_changed_log_recomputes_exactly_that_drive(fleet, tmp_path):
     assert again.computed == ()
 
 
-@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
-def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
-    text = fleet["file"].read_text()
-    cases = {
+def _bad_fleet_files(text: str) -> dict[str, tuple[str, str]]:
+    """Broken variants of a fleet file and the message each must give."""
+    return {
         "typo": (text.replace("[drives]\nglob", "[drives]\nglobb"), "did you mean 'glob'"),
         "experiment": (text.replace('"friction.F_vd"', '"frction.F_vd"'),
                        "did you mean 'friction'"),
@@ -206,47 +205,44 @@ def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
         "nothing": (text.replace('glob = "drives/drive_*"', 'glob = "drives/nope_*"'),
                     "matches no folder"),
     }
+
+
+def _exits_2_with_one_line(path: Path, out: Path, name: str, message: str, capsys) -> None:
+    capsys.readouterr()
+    rc = main(["fleet", str(path), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2, name
+    assert err[-1].startswith("error: ") and message in err[-1], (name, err[-1])
+    assert "Traceback" not in "\n".join(err)
+
+
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
+def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
+    text = fleet["file"].read_text()
+    cases = _bad_fleet_files(text)
     shutil.copytree(fleet["out"], tmp_path / "out")
     for name, (body, message) in cases.items():
         path = fleet["file"].parent / f"bad_{name}.toml"
         path.write_text(body)
         try:
-            capsys.readouterr()
-            rc = main(["fleet", str(path), "--out", str(tmp_path / "out")])
-            err = capsys.readouterr().err.strip().splitlines()
+            _exits_2_with_one_line(path, tmp_path / "out", name, message, capsys)
         finally:
             path.unlink()
-        assert rc == 2, name
-        assert err[-1].startswith("error: ") and message in err[-1], (name, err[-1])
-        assert "Traceback" not in "\n".join(err)
 
 
 def test_bad_fleet_file_is_one_line_before_any_drive_runs(tmp_path, capsys):
-    """The fast set's ``jointlab fleet`` test (issue 23): a fleet file with an unknown key, an
-    unknown experiment or a glob that matches nothing exits 2 with one line, before any drive
-    is identified (one empty drive folder and the generator's template suffice)."""
+    """The fast set's ``jointlab fleet`` test (issue 23): the broken fleet files of the test
+    above exit 2 with one line before any drive is identified (one empty drive folder and the
+    generator's template suffice), and write nothing."""
     from jointlab.synthetic_fleet import FLEET, TEMPLATE
 
     (tmp_path / "template").mkdir()
     (tmp_path / "template" / "project.toml").write_text(TEMPLATE)
     (tmp_path / "drives" / "drive_01").mkdir(parents=True)
-    text = FLEET.format(n=1, seed=0, meta="")
-    cases = {
-        "typo": (text.replace("[drives]\nglob", "[drives]\nglobb"), "did you mean 'glob'"),
-        "experiment": (text.replace('"friction.F_vd"', '"frction.F_vd"'),
-                       "did you mean 'friction'"),
-        "nothing": (text.replace('glob = "drives/drive_*"', 'glob = "drives/nope_*"'),
-                    "matches no folder"),
-    }
-    for name, (body, message) in cases.items():
+    for name, (body, message) in _bad_fleet_files(FLEET.format(n=1, seed=0, meta="")).items():
         path = tmp_path / f"bad_{name}.toml"
         path.write_text(body)
-        capsys.readouterr()
-        rc = main(["fleet", str(path), "--out", str(tmp_path / "out")])
-        err = capsys.readouterr().err.strip().splitlines()
-        assert rc == 2, name
-        assert err[-1].startswith("error: ") and message in err[-1], (name, err[-1])
-        assert "Traceback" not in "\n".join(err)
+        _exits_2_with_one_line(path, tmp_path / "out", name, message, capsys)
     assert not (tmp_path / "out").exists()
 
 

@@ -115,6 +115,17 @@ def _sequential_sensitivities(model: DriveModel, tau, dt):
     return sim, x, f, S
 
 
+def _assert_sequential(S, S_ref, rows):
+    """S (rows, 5, n) equals the sequential reference: 1e-9 of each sensitivity's peak, J_l's
+    1e-8 of its row's largest sensitivity (see the test below)."""
+    for a, r in enumerate(rows):
+        scale = np.max(np.abs(S_ref[:, r, :]))
+        for j in range(5):
+            ref = S_ref[:, r, j]
+            tol = 1e-8 * scale if PARAMS[j] == "J_l" else 1e-9 * np.max(np.abs(ref))
+            assert np.max(np.abs(S[a, j] - ref)) <= tol, (r, PARAMS[j])
+
+
 def test_sensitivities_equal_the_sequential_recursion_through_hundreds_of_sticks():
     """Modal-filter sensitivities (block-triangular expm, stick steps by superposition) equal
     the sample-by-sample recursion for all five ln λ on θ_m, ω_m and θ_l. Both are exact; the
@@ -128,13 +139,7 @@ def test_sensitivities_equal_the_sequential_recursion_through_hundreds_of_sticks
     x2, f2, _ = sim.simulate(tau, np.zeros(6))
     assert sim.stick_steps(x2, f2).sum() > 300
     rows = [0, 1, 4]
-    S = sim.sensitivities(tau, x2, f2, range(5), rows)
-    for a, r in enumerate(rows):
-        scale = np.max(np.abs(S_ref[:, r, :]))
-        for j in range(5):
-            ref = S_ref[:, r, j]
-            tol = 1e-8 * scale if PARAMS[j] == "J_l" else 1e-9 * np.max(np.abs(ref))
-            assert np.max(np.abs(S[a, j] - ref)) <= tol, (r, PARAMS[j])
+    _assert_sequential(sim.sensitivities(tau, x2, f2, range(5), rows), S_ref, rows)
 
 
 def test_sensitivities_with_few_sticks_superpose_on_one_pass(monkeypatch):
@@ -155,13 +160,8 @@ def test_sensitivities_with_few_sticks_superpose_on_one_pass(monkeypatch):
     S = sim.sensitivities(tau, x, f, range(5), rows)
     monkeypatch.setattr(twomass, "_SUPERPOSE_MAX", 0)
     S2 = sim.sensitivities(tau, x, f, range(5), rows)
-    for a, r in enumerate(rows):
-        scale = np.max(np.abs(S_ref[:, r, :]))
-        for j in range(5):
-            ref = S_ref[:, r, j]
-            tol = 1e-8 * scale if PARAMS[j] == "J_l" else 1e-9 * np.max(np.abs(ref))
-            assert np.max(np.abs(S[a, j] - ref)) <= tol, (r, PARAMS[j])
-            assert np.max(np.abs(S[a, j] - S2[a, j])) <= 1e-12 * np.max(np.abs(S2[a, j])) + 1e-300
+    _assert_sequential(S, S_ref, rows)
+    assert np.all(np.max(np.abs(S - S2), axis=2) <= 1e-12 * np.max(np.abs(S2), axis=2))
 
 
 def test_sensitivities_match_central_differences():
