@@ -346,11 +346,9 @@ class GrayboxFit(Estimator):
         parts = []
         for s, rec in zip(sims, records, strict=True):
             for o in outs:
-                if self._windowed_output(o):
-                    e = (self._windowed(rec.y[o], rec.windows)
-                         - self._windowed(s.y[o], rec.windows))
-                else:
-                    e = rec.y[o] - s.y[o]
+                e = rec.y[o] - s.y[o]
+                if self._windowed_output(o):  # windowing is linear: window the difference
+                    e = self._windowed(e, rec.windows)
                 parts.append(weights[o] * e)
         return np.concatenate(parts)
 
