@@ -37,6 +37,7 @@ def test_every_reproduced_claim_holds(experiments):
         assert c.holds, c.to_dict()
 
 
+@pytest.mark.slow  # the adaptation run on the drive twin, ~2.4 s CPU (issue 23)
 def test_adaptation_on_the_drive(experiments):
     """Figs. 5.21/5.22: the fast disturbance and the impulses raise the stiffness above the
     reference 3 N·m/rad by more than 50 %; PD with k_p = 100 keeps the lever within 0.05 rad

@@ -300,6 +300,7 @@ def test_fleet_html_in_browser(fleet):
     assert shot.stat().st_size > 10_000
 
 
+@pytest.mark.slow  # generates a 4-drive fleet, ~7 s CPU (issue 23)
 def test_datasets_generate_fleet_cli(tmp_path, capsys):
     assert main(["datasets", "generate", "--fleet", "3", "--out", str(tmp_path / "x")]) == 2
     assert "--fleet" in capsys.readouterr().err

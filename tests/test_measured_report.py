@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import control as ct
+import pytest
 from test_measured_margins import coupling, frf_of, parts
 
 from design.drive.measured import measured_loop
@@ -19,6 +20,7 @@ def _design(verdict):
     return type("D", (), {"measured": {"sweep": verdict}})()
 
 
+@pytest.mark.slow  # a measured check and its report section, ~3 s CPU (issue 23)
 def test_section_shows_both_loops_the_margins_and_the_conditions():
     C, P = parts()
     v = measured_loop(frf_of(ct.series(P, coupling())), controller=C, plant_model=P,

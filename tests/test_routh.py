@@ -224,6 +224,7 @@ def test_torque_plant_region_includes_small_k_and_equals_eigenvalues():
     assert 200 < region.i_upper[0] < 300 and region.i_upper[2] < region.i_upper[3]
 
 
+@pytest.mark.slow  # ~2 s CPU (issue 23)
 def test_region_with_two_stable_intervals_is_found_whole():
     """A plant whose stable i form two separate intervals for some k (hold-out: a lightly
     damped resonance that the integral gain first destabilises, then re-stabilises) is
