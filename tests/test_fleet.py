@@ -63,6 +63,7 @@ def test_fleet_fails_exactly_the_faulty_drives(fleet):
     assert fleet["json"]["n_failed"] == 2 and fleet["json"]["n_errors"] == 1
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_corrupt_log_is_an_error_with_its_file_and_line(fleet):
     (bad,) = _by_fault(fleet, "corrupt_log")
     truth = fleet["truths"][bad]["files"]["friction.csv"]
@@ -76,6 +77,7 @@ def test_corrupt_log_is_an_error_with_its_file_and_line(fleet):
     assert [s for s in fleet["table"]["status"] if s == "error"] == ["error"]
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_good_drives_are_within_three_sigma_of_their_truth(fleet):
     table = fleet["table"].set_index("drive")
     checked = 0
@@ -91,6 +93,7 @@ def test_good_drives_are_within_three_sigma_of_their_truth(fleet):
     assert checked >= 9 * 10
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_the_faulty_drives_are_the_outliers(fleet):
     out = fleet["json"]["outliers"]
     faulty = set(_by_fault(fleet, "friction_3x") + _by_fault(fleet, "soft_elastomer"))
@@ -99,6 +102,7 @@ def test_the_faulty_drives_are_the_outliers(fleet):
     assert max(out["d2"][d] for d in good) < out["threshold_d2"]
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_outputs_one_row_per_drive(fleet):
     table = fleet["table"]
     assert list(table["drive"]) == sorted(fleet["truths"])
@@ -124,6 +128,7 @@ def _dask() -> str:
     return str(exe) if exe.is_file() else shutil.which("dask")
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_real_dask_cluster_gives_identical_fleet_parquet(fleet, tmp_path):
     """A `dask scheduler` and a `dask worker` (2 processes) on 127.0.0.1, started here and
     torn down in the finally block."""
@@ -162,6 +167,7 @@ def test_real_dask_cluster_gives_identical_fleet_parquet(fleet, tmp_path):
                 p.wait(timeout=10)
 
 
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 def test_changed_log_recomputes_exactly_that_drive(fleet, tmp_path):
     shutil.copytree(fleet["root"] / "fleet", tmp_path / "fleet")
     shutil.copytree(fleet["out"], tmp_path / "out")
@@ -188,9 +194,9 @@ def test_changed_log_recomputes_exactly_that_drive(fleet, tmp_path):
     assert again.computed == ()
 
 
-def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
-    text = fleet["file"].read_text()
-    cases = {
+def _bad_fleet_files(text: str) -> dict[str, tuple[str, str]]:
+    """Broken variants of a fleet file and the message each must give."""
+    return {
         "typo": (text.replace("[drives]\nglob", "[drives]\nglobb"), "did you mean 'glob'"),
         "experiment": (text.replace('"friction.F_vd"', '"frction.F_vd"'),
                        "did you mean 'friction'"),
@@ -199,21 +205,48 @@ def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
         "nothing": (text.replace('glob = "drives/drive_*"', 'glob = "drives/nope_*"'),
                     "matches no folder"),
     }
+
+
+def _exits_2_with_one_line(path: Path, out: Path, name: str, message: str, capsys) -> None:
+    capsys.readouterr()
+    rc = main(["fleet", str(path), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2, name
+    assert err[-1].startswith("error: ") and message in err[-1], (name, err[-1])
+    assert "Traceback" not in "\n".join(err)
+
+
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
+def test_bad_fleet_files_exit_2_with_one_line(fleet, tmp_path, capsys):
+    text = fleet["file"].read_text()
+    cases = _bad_fleet_files(text)
     shutil.copytree(fleet["out"], tmp_path / "out")
     for name, (body, message) in cases.items():
         path = fleet["file"].parent / f"bad_{name}.toml"
         path.write_text(body)
         try:
-            capsys.readouterr()
-            rc = main(["fleet", str(path), "--out", str(tmp_path / "out")])
-            err = capsys.readouterr().err.strip().splitlines()
+            _exits_2_with_one_line(path, tmp_path / "out", name, message, capsys)
         finally:
             path.unlink()
-        assert rc == 2, name
-        assert err[-1].startswith("error: ") and message in err[-1], (name, err[-1])
-        assert "Traceback" not in "\n".join(err)
 
 
+def test_bad_fleet_file_is_one_line_before_any_drive_runs(tmp_path, capsys):
+    """The fast set's ``jointlab fleet`` test (issue 23): the broken fleet files of the test
+    above exit 2 with one line before any drive is identified (one empty drive folder and the
+    generator's template suffice), and write nothing."""
+    from jointlab.synthetic_fleet import FLEET, TEMPLATE
+
+    (tmp_path / "template").mkdir()
+    (tmp_path / "template" / "project.toml").write_text(TEMPLATE)
+    (tmp_path / "drives" / "drive_01").mkdir(parents=True)
+    for name, (body, message) in _bad_fleet_files(FLEET.format(n=1, seed=0, meta="")).items():
+        path = tmp_path / f"bad_{name}.toml"
+        path.write_text(body)
+        _exits_2_with_one_line(path, tmp_path / "out", name, message, capsys)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow  # fixture fleet: 12 drives identified, ~70 s CPU (issue 23)
 @pytest.mark.browser
 def test_fleet_html_in_browser(fleet):
     """fleet.html in headless Chromium: no errors, figures with a size, the acceptance table
@@ -267,6 +300,7 @@ def test_fleet_html_in_browser(fleet):
     assert shot.stat().st_size > 10_000
 
 
+@pytest.mark.slow  # generates a 4-drive fleet, ~7 s CPU (issue 23)
 def test_datasets_generate_fleet_cli(tmp_path, capsys):
     assert main(["datasets", "generate", "--fleet", "3", "--out", str(tmp_path / "x")]) == 2
     assert "--fleet" in capsys.readouterr().err

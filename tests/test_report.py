@@ -241,12 +241,14 @@ def test_thesis_figure_numbers_label_the_reproduced_figures(html):
     assert 'class="missing"' not in html  # every fixture piece was drawable
 
 
+@pytest.mark.slow  # renders the whole report again, 15-30 s CPU (issue 23)
 def test_rendering_is_deterministic(artifacts, html):
     again = render_report(copy.deepcopy(artifacts), command="jointlab report project.toml "
                           "--out out", rendered_at="2026-01-02T03:04:05+00:00")
     assert again == html
 
 
+@pytest.mark.slow  # renders the whole report again, 15-30 s CPU (issue 23)
 def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
     """Figures drawn in forked worker processes (reports.sections.Builder.render) give the same
     HTML byte for byte as drawn in this process, and problems keep their order."""
@@ -600,6 +602,7 @@ def _row(table_html: str, label: str) -> list[str]:
     return re.findall(r"<td[^>]*>([^<]*)</td>", row.group(1))
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 @pytest.mark.parametrize("loop", ["speed", "torque"])
 def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real, real_html,
                                                                           loop):
@@ -628,6 +631,7 @@ def test_real_loop_verdict_table_is_filled_for_designed_and_firmware_gains(real,
     assert _row(tab, "lower gain margin")[1] == "∞ (none)"
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_position_loop_shows_its_grid_verdict(real, real_html):
     pos = real["design"]["position"]
     n = sum(len(r) for r in pos["stable"])
@@ -635,6 +639,7 @@ def test_real_position_loop_shows_its_grid_verdict(real, real_html):
     assert "No verdict is stored for the position loop" not in real_html
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_figures_are_drawn_with_their_thesis_numbers(real_html):
     """Every figure the artifacts hold data for is drawn (the issue's list: ECM loops,
     step responses, Fig. 5.7 (the gray-box record now stores its validation time series),
@@ -671,6 +676,7 @@ def test_real_ecm_hysteresis_loops_are_the_stored_records(real):
     assert ax.get_title() == loops[0].file
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
     """pd_above_bio_until_rad_s / bio_controllable_until_rad_s next to the thesis's 60 and
     300 rad/s (Section 5.3.4), both envelopes and the elastomer bound drawn."""
@@ -685,6 +691,7 @@ def test_real_fig_5_14_numbers_next_to_the_thesis(real, real_html):
         assert text in svg
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real_html):
     bio = real["muscle"]["bio"]
     sec = real_html[real_html.index('<section id="muscle"'):]
@@ -707,6 +714,7 @@ def test_real_muscle_section_is_acceptance_numbers_claims_and_figures(real, real
     assert sec.index("<details", sec.index("Raw numbers")) < sec.index("table 2 6")
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_real_provenance_is_one_mapping_row_per_file(real, real_html):
     logs = real["provenance"]["logs"]
     tab = _table_after(real_html, "Column mapping and units")
@@ -762,6 +770,7 @@ def test_margin_marks_sit_on_the_drawn_phase_branch():
     assert cfig._on_curve(-122.5, 100.0, curve) == pytest.approx(-122.5)
 
 
+@pytest.mark.slow  # fixture real_html: the real run's artifacts rendered, ~13 s CPU (issue 23)
 def test_inconsistent_stored_crossings_are_flagged(real, real_html):
     """The stored discrete torque verdict lists a gain crossover at 0.11 rad/s where its own
     stored Bode magnitude is ~80 dB (an inaccurate evaluation in the design step): the report
@@ -810,6 +819,7 @@ def test_malformed_design_json_is_one_clear_error_instead_of_a_crash(real):
         render_report({"design": newer}, command="c", rendered_at="x")
 
 
+@pytest.mark.slow  # figure workers under the signal handlers, ~44 s CPU (issue 23)
 def test_parallel_figure_workers_end_without_a_traceback(capfd, artifacts):
     """Under jointlab's signal handlers (every CLI command), the figure pool's workers end
     quietly: they used to inherit the SIGTERM handler and print ``Interrupted: 15`` with a
