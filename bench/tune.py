@@ -40,7 +40,6 @@ of CPU, so it runs with the slow tests).
 """
 # smoke: slow
 
-# smoke: slow (its --smoke run took 4.1 s of CPU, interpreter start included: issue 23's fast set)
 from __future__ import annotations
 
 import argparse
