@@ -141,14 +141,14 @@ def _software_in_the_loop(project, identified, spec, scaling, files, progress):
         return (), "gcc was not found: the export was not compiled (install gcc and re-export)"
     progress("export: compiling with gcc " + " ".join(sil.GCC_FLAGS))
     model, _ = drive_model_for_design(project, identified)
-    sspec, tspec, _ = loop_specs(project)
+    sspec, tspec, pspec = loop_specs(project)
     with tempfile.TemporaryDirectory(prefix="jointlab-export-") as tmp:
         for name, text in files.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
         lib = sil.compile_shared(Path(tmp), Path(tmp) / "libjointlab_ctrl.so")
         progress("export: the C steps against the Python reference and the verified loop")
         comparisons = closedloop.comparisons(lib, spec, scaling, model, speed_spec=sspec,
-                                             torque_spec=tspec,
+                                             torque_spec=tspec, position_spec=pspec,
                                              workdir=Path(tmp) / "checks_model")
     return comparisons, ""
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from design.drive.filters import filters_from_table
-from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from jointlab.validation import check_design_table, check_drive, check_name, check_options
 from sysid.config import check_keys, get_number, get_str, get_table, is_number, read_toml, suggest
 from sysid.data import KINDS, NAN_POLICIES, SIGNALS, Log, load_log
@@ -76,13 +76,14 @@ DESIGN_KEYS: dict[str, tuple[str, ...]] = {
     "torque": ("bandwidth_rad_s", "bandwidth_tolerance", "settling_time_max_s", "overshoot_max",
                "phase_margin_deg", "sample_time_s", "load", "gain_margin_min_db",
                "modulus_margin_max", "gains", "filters", "tune"),
-    "position": ("k_p_range", "d_p_range", "sample_time_s", "gains", "tune"),
+    "position": ("k_p_range", "d_p_range", "sample_time_s", "gains", "filters", "tune"),
     "impedance": ("omega_min_rad_s", "omega_max_rad_s", "n_points"),
     "robust": ("samples", "seed", "confidence"),   # the robust gate of `run` (docs/robust.md)
 }
 GAIN_KEYS = {"speed": ("k", "i"), "torque": ("k", "i"), "position": ("k_p", "d_p")}
 #: [design.<loop>.tune] (jointlab tune, docs/tuning.md): key -> its allowed strings
-TUNE_KEYS = {"objective": ("integral_gain", "bandwidth", "iae")}
+#: (``stiffness``, the PD's k_p, is the position loop's; ``integral_gain`` the PI loops')
+TUNE_KEYS = {"objective": ("integral_gain", "stiffness", "bandwidth", "iae")}
 #: [design.<loop>] keys that are not numbers: key -> its allowed strings
 DESIGN_CHOICES = {"load": ("free", "clamped")}
 # ---- end of the schema ---------------------------------------------------------------------
@@ -394,7 +395,7 @@ def _design(table: dict, file: Path) -> dict[str, dict[str, Any]]:
                                    "(6 dB)")
         check_design_table(loop, values, where=where, file=file)
         if "filters" in values:     # checked at the loop's sample time (one line per problem)
-            spec = {"speed": SpeedSpec, "torque": TorqueSpec}[loop]
+            spec = {"speed": SpeedSpec, "torque": TorqueSpec, "position": PositionSpec}[loop]
             filters_from_table(values["filters"], where=where, file=file,
                                sample_time_s=values.get("sample_time_s",
                                                         spec().sample_time_s))

@@ -80,11 +80,25 @@ def test_torque_filters_are_checked_at_the_torque_loops_sample_time(tmp_path):
         load_project(_write(tmp_path, torque_dt=0.02))
 
 
-def test_filters_are_not_a_position_key(tmp_path):
+def test_position_filters_are_checked_at_the_position_loops_sample_time(tmp_path):
+    """[design.position] filters (issue 21): the same strict table; a 20 Hz low-pass is fine
+    at the 6 ms position loop (Nyquist 83 Hz), a 100 Hz one is not."""
+    from design.drive.specs import PositionSpec
+
     p = tmp_path / "project.toml"
-    p.write_text('name = "t"\n[drive]\ngear_ratio = 100\n[design.position]\n'
-                 'filters = [{ type = "lowpass", f_hz = 20, order = 1 }]\n', encoding="utf-8")
-    with pytest.raises(ProjectError, match=r"unknown key 'filters' in \[design.position\]"):
+    head = 'name = "t"\n[drive]\ngear_ratio = 100\n[design.position]\nsample_time_s = 0.006\n'
+    p.write_text(head + 'filters = [{ type = "lowpass", f_hz = 20, order = 1 }]\n',
+                 encoding="utf-8")
+    spec = PositionSpec.from_table(load_project(p).design["position"])
+    assert [f.label for f in spec.filters] and spec.filters[0].sample_time_s == 0.006
+    assert "filters" in spec.to_dict() and "filters" not in PositionSpec().to_dict()
+    p.write_text(head + 'filters = [{ type = "lowpass", f_hz = 100, order = 1 }]\n',
+                 encoding="utf-8")
+    with pytest.raises(ProjectError, match=r"\[design.position\].filters\[0\].*Nyquist"):
+        load_project(p)
+    p.write_text(head + 'filters = [{ type = "lowpass", f_hz = 20, order = 1, q = 1 }]\n',
+                 encoding="utf-8")
+    with pytest.raises(ProjectError, match=r"\[design.position\].filters\[0\]"):
         load_project(p)
 
 

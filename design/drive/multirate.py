@@ -17,7 +17,8 @@ advances one period. Each controller's output passes its computation delay of
 position law is the PD of eq. (5.12) on the backward-difference load speed
 ``(theta_k - theta_{k-1})/T_p``, as in the twin. The speed and torque loops' firmware filters
 (``speed_filters``, ``torque_filters``) sit on their PI's output, before the delay, as in the
-loop verdicts (:func:`design.drive.filters.firmware_controller`).
+loop verdicts (:func:`design.drive.filters.firmware_controller`); the position loop's
+(``position_filters``) on the PD's output, before its delay, at the position rate.
 
 May import: control, numpy, :mod:`design.drive.plant`, :mod:`design.drive.sampled`,
 :mod:`design.drive.filters`,
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from design.drive.filters import FirmwareFilter, firmware_controller
+from design.drive.filters import FirmwareFilter, filter_system, firmware_controller
 from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, drive_block
 from design.drive.sampled import (
     close_discrete_speed_loop,
@@ -55,9 +56,13 @@ def _ratio(T: float, base: float, what: str) -> int:
     return n
 
 
-def _law_with_delay(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, d: int, T: float
-                    ) -> tuple[np.ndarray, ...]:
-    s = ct.series(ct.ss(A, B, C, D, T), delay(d, T))
+def _law_with_delay(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, d: int, T: float,
+                    filters: tuple[FirmwareFilter, ...] = ()) -> tuple[np.ndarray, ...]:
+    """The law ``(A, B, C, D)`` at ``T``, then its firmware ``filters``, then ``z^-d``."""
+    s = ct.ss(A, B, C, D, T)
+    if filters:
+        s = ct.series(s, filter_system(filters, dt=T))
+    s = ct.series(s, delay(d, T))
     return tuple(np.atleast_2d(np.asarray(M, float)) for M in (s.A, s.B, s.C, s.D))
 
 
@@ -129,8 +134,11 @@ def sampled_cascade(model: DriveModel, speed: PIGains, torque: PIGains, outer: P
                     position_delay: int = 1, load: str = "free",
                     options: PlantOptions = DEFAULT_OPTIONS,
                     speed_filters: tuple[FirmwareFilter, ...] = (),
-                    torque_filters: tuple[FirmwareFilter, ...] = ()) -> SampledCascade:
-    """The sampled speed/torque/position cascade (``outer`` None: the torque loop alone)."""
+                    torque_filters: tuple[FirmwareFilter, ...] = (),
+                    position_filters: tuple[FirmwareFilter, ...] = ()) -> SampledCascade:
+    """The sampled speed/torque/position cascade (``outer`` None: the torque loop alone);
+    ``position_filters``: the PD's firmware filters, their states sampled at ``position_dt``
+    (updated at the position ticks only)."""
     n_t = _ratio(torque_dt, speed_dt, "the torque loop's sample time")
     n_p = _ratio(position_dt, speed_dt, "[design.position].sample_time_s") if outer else 1
     H = math.lcm(n_t, n_p)
@@ -145,12 +153,12 @@ def sampled_cascade(model: DriveModel, speed: PIGains, torque: PIGains, outer: P
         g = outer.d_p / position_dt
         Ap, Bp, Cp, Dp = _law_with_delay(np.zeros((1, 1)), np.ones((1, 1)), np.array([[g]]),
                                          np.array([[-(outer.k_p + g)]]), position_delay,
-                                         position_dt)
+                                         position_dt, tuple(position_filters))
         # the reference input of the same law, k_p theta_ref (eq. 5.12: not differentiated)
         _, Bp2, _, Dp2 = _law_with_delay(np.zeros((1, 1)), np.array([[1.0, 0.0]]),
                                          np.array([[g]]),
                                          np.array([[-(outer.k_p + g), outer.k_p]]),
-                                         position_delay, position_dt)
+                                         position_delay, position_dt, tuple(position_filters))
     else:
         Ap = Bp = Cp = Dp = np.zeros((0, 0))
     # state blocks: speed loop s, ECM e, torque law f, held omega_ref uw, position law p,

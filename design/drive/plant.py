@@ -51,7 +51,7 @@ import control as ct
 import numpy as np
 import scipy.signal
 
-from design.drive.filters import FirmwareFilter, firmware_controller
+from design.drive.filters import FirmwareFilter, filter_system, firmware_controller
 from sysid.errors import DataError, ProjectError
 from sysid.friction_models import CoulombViscousFriction
 from sysid.models import DriveModel
@@ -413,15 +413,36 @@ def _cascade_free(model: DriveModel, speed: PIGains, torque: PIGains,
     return (*mats, tuple(W.state_labels))
 
 
+def _filtered_input(A, B, C, D, F: ct.StateSpace) -> tuple[np.ndarray, ...]:
+    """The open cascade ``(A, B, C, D)`` with the SISO ``F`` in series on its first input
+    (the position law's firmware filters on ``tau_des``): states ``[x; x_F]``."""
+    Af, Bf, Cf, Df = (np.atleast_2d(np.asarray(M, float)) for M in (F.A, F.B, F.C, F.D))
+    n, m = A.shape[0], Af.shape[0]
+    b_u = B[:, :1]
+    A2 = np.block([[A, b_u @ Cf], [np.zeros((m, n)), Af]])
+    B2 = np.block([[b_u * Df[0, 0], B[:, 1:]], [Bf, np.zeros((m, B.shape[1] - 1))]])
+    C2 = np.hstack([C, D[:, :1] @ Cf])
+    D2 = np.hstack([D[:, :1] * Df[0, 0], D[:, 1:]])
+    return A2, B2, C2, D2
+
+
 def _close_pd(model: DriveModel, speed: PIGains, torque: PIGains, outer: PDGains,
               options: PlantOptions, filters: tuple = ((), ())) -> ct.StateSpace:
     """Eq. (5.12) closed on the cached open cascade by plain state-space algebra:
     ``tau_des = k_p theta_ref - k_p theta_l - d_p omega_l`` (a static law, so the closed loop
-    has the open cascade's states in the same order as ``control.interconnect`` gives)."""
-    if _hashable(model, speed, torque, options, filters):
-        A, B, C, D, labels = _cascade_free(model, speed, torque, options, filters)
+    has the open cascade's states in the same order as ``control.interconnect`` gives).
+    ``filters``: the (speed, torque[, position]) loops' firmware filters; the position ones
+    (their continuous prototypes) sit between the law and the torque loop's reference, their
+    states last, and the ``tau_des`` output is then the law's output before them."""
+    inner = tuple(filters[:2])
+    if _hashable(model, speed, torque, options, inner):
+        A, B, C, D, labels = _cascade_free(model, speed, torque, options, inner)
     else:  # pragma: no cover - every DriveModel of the package is hashable
-        A, B, C, D, labels = _cascade_free.__wrapped__(model, speed, torque, options, filters)
+        A, B, C, D, labels = _cascade_free.__wrapped__(model, speed, torque, options, inner)
+    if len(filters) > 2 and filters[2]:
+        A, B, C, D = _filtered_input(A, B, C, D, filter_system(filters[2]))
+        labels = tuple(labels) + tuple(f"position_filter[{j}]"
+                                       for j in range(A.shape[0] - len(labels)))
     K = np.array([outer.k_p, outer.d_p])           # on (theta_l, omega_l), rows 0 and 1
     b_u, b_l = B[:, 0], B[:, 1]
     den = 1.0 + K @ D[:2, 0]
@@ -444,7 +465,8 @@ def outer_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains,
                       outer: PDGains | ct.TransferFunction | ct.StateSpace, *,
                       options: PlantOptions = DEFAULT_OPTIONS,
                       speed_filters: tuple[FirmwareFilter, ...] = (),
-                      torque_filters: tuple[FirmwareFilter, ...] = ()) -> ct.StateSpace:
+                      torque_filters: tuple[FirmwareFilter, ...] = (),
+                      position_filters: tuple[FirmwareFilter, ...] = ()) -> ct.StateSpace:
     """The whole cascade with an outer torque law on a free load. ``outer`` is
     :class:`PDGains` (eq. 5.12: ``tau_des = k_p (theta_ref - theta_l) - d_p omega_l``, the
     derivative on the measured speed only) or any proper continuous SISO LTI ``K(s)`` with
@@ -453,10 +475,14 @@ def outer_closed_loop(model: DriveModel, speed: PIGains, torque: PIGains,
 
     The PD law is closed on a cached open cascade (:func:`_close_pd`, equal to the
     ``control.interconnect`` result to round-off, tests/test_plant.py); a dynamic law is
-    interconnected. ``speed_filters``, ``torque_filters``: the loops' firmware filters."""
+    interconnected. ``speed_filters``, ``torque_filters``, ``position_filters`` (PD only):
+    the loops' firmware filters."""
     filters = (tuple(speed_filters), tuple(torque_filters))
     if isinstance(outer, PDGains):
-        return _close_pd(model, speed, torque, outer, options, filters)
+        return _close_pd(model, speed, torque, outer, options,
+                         filters + ((tuple(position_filters),) if position_filters else ()))
+    if position_filters:
+        raise DataError("position_filters are for the PD law; put them in a dynamic outer law")
     outs = ("omega_m", "tau_s", "theta_l", "omega_l")
     parts = _cascade_parts(model, speed, torque, "free", options, outs, filters)
     if not isinstance(outer, ct.TransferFunction | ct.StateSpace) or outer.ninputs != 1 \

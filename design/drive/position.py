@@ -2,7 +2,8 @@
 the PD over a log grid of its gain ranges, continuous and sampled, and the firmware gains'
 verdicts.
 
-Holds :class:`PositionResult` and :func:`evaluate_position`. May import :mod:`design.drive.plant`,
+Holds :class:`PositionResult`, :func:`evaluate_position`, :func:`position_checks` and
+:func:`position_cascade`. May import :mod:`design.drive.plant`,
 :mod:`design.drive.multirate`, :mod:`design.drive.specs`, :mod:`design.drive.speccheck` and
 :mod:`sysid`.
 """
@@ -23,7 +24,8 @@ from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from sysid.models import DriveModel
 from sysid.serial import Record
 
-__all__ = ["PositionResult", "evaluate_position"]
+__all__ = ["PositionResult", "evaluate_position", "position_checks",
+           "position_cascade"]
 
 
 @dataclass(frozen=True)
@@ -65,9 +67,46 @@ class PositionResult(Record):
 
 def _outer_max_re(model, speed, torque, g: PDGains, options, filters) -> tuple[float, int]:
     W = outer_closed_loop(model, speed, torque, g, options=options, speed_filters=filters[0],
-                          torque_filters=filters[1])
+                          torque_filters=filters[1], position_filters=filters[2])
     e = np.linalg.eigvals(W.A)
     return float(np.max(e.real)), int(W.nstates)
+
+
+def position_checks(model: DriveModel, speed: PIGains, torque: PIGains, gains: PDGains, *,
+                    spec: PositionSpec = PositionSpec(), speed_spec: SpeedSpec = SpeedSpec(),
+                    torque_spec: TorqueSpec = TorqueSpec(),
+                    options: PlantOptions = DEFAULT_OPTIONS) -> list[SpecCheck]:
+    """check's rows at the firmware gains ``gains``: continuous stability (the cascade's
+    right-most pole), discrete stability (the sampled cascade's monodromy, ρ < 1), and the
+    gains within the ranges of ``spec`` (also what ``jointlab tune --loop position`` is
+    verified by)."""
+    filters = (speed_spec.filters, torque_spec.filters, spec.filters)
+    m, _ = _outer_max_re(model, speed, torque, gains, options, filters)
+    checks = [check_spec("stable (continuous)", required=True, achieved=bool(m < -1e-9),
+                         kind="equal", note=f"right-most pole real part {m:.4g}")]
+    c = position_cascade(model, speed, torque, gains, spec, speed_spec, torque_spec, options)
+    checks.append(check_spec("stable (discrete)", required=True, achieved=c.stable,
+                             kind="equal", note=f"spectral radius {c.spectral_radius:.9g} "
+                             f"over {c.period_s:g} s"))
+    for name, v, rng_ in (("k_p_in_range", gains.k_p, spec.k_p_range),
+                          ("d_p_in_range", gains.d_p, spec.d_p_range)):
+        checks.append(check_spec(name, required=tuple(rng_), achieved=v, kind="range",
+                                 unit="N·m/rad" if name.startswith("k") else "N·m·s/rad"))
+    return checks
+
+
+def position_cascade(model: DriveModel, speed: PIGains, torque: PIGains, g: PDGains,
+                     spec: PositionSpec, speed_spec: SpeedSpec, torque_spec: TorqueSpec,
+                     options: PlantOptions = DEFAULT_OPTIONS):
+    """The sampled cascade at ``g`` with the three loops' rates, delays and filters."""
+    return sampled_cascade(model, speed, torque, g, speed_dt=speed_spec.sample_time_s,
+                           torque_dt=torque_spec.sample_time_s,
+                           position_dt=spec.sample_time_s,
+                           speed_delay=speed_spec.delay_samples,
+                           torque_delay=torque_spec.delay_samples,
+                           position_delay=spec.delay_samples, load="free",
+                           options=options, speed_filters=speed_spec.filters,
+                           torque_filters=torque_spec.filters, position_filters=spec.filters)
 
 
 def evaluate_position(model: DriveModel, speed: PIGains, torque: PIGains, *,
@@ -77,18 +116,12 @@ def evaluate_position(model: DriveModel, speed: PIGains, torque: PIGains, *,
                       torque_spec: TorqueSpec = TorqueSpec()) -> PositionResult:
     """Stable ``(k_p, d_p)`` over the ranges of ``spec`` (free load): the continuous cascade
     and the sampled one at ``spec.sample_time_s`` with ``spec.delay_samples`` (the speed and
-    torque loops at the rates, delays and firmware filters of ``speed_spec``/``torque_spec``),
-    gated alike."""
-    filters = (speed_spec.filters, torque_spec.filters)
+    torque loops at the rates, delays and firmware filters of ``speed_spec``/``torque_spec``,
+    the PD's own filters ``spec.filters`` on its output), gated alike."""
+    filters = (speed_spec.filters, torque_spec.filters, spec.filters)
+
     def sampled(g: PDGains):
-        return sampled_cascade(model, speed, torque, g, speed_dt=speed_spec.sample_time_s,
-                               torque_dt=torque_spec.sample_time_s,
-                               position_dt=spec.sample_time_s,
-                               speed_delay=speed_spec.delay_samples,
-                               torque_delay=torque_spec.delay_samples,
-                               position_delay=spec.delay_samples, load="free",
-                               options=options, speed_filters=filters[0],
-                               torque_filters=filters[1])
+        return position_cascade(model, speed, torque, g, spec, speed_spec, torque_spec, options)
 
     kp = np.logspace(math.log10(spec.k_p_range[0]), math.log10(spec.k_p_range[1]), n)
     dp = np.logspace(math.log10(spec.d_p_range[0]), math.log10(spec.d_p_range[1]), n)
@@ -121,17 +154,8 @@ def evaluate_position(model: DriveModel, speed: PIGains, torque: PIGains, *,
                                     f"{spec.delay_samples} sample(s) delay"
                                     if tag == "discrete" else "")))
     if gains is not None:
-        m, _ = _outer_max_re(model, speed, torque, gains, options, filters)
-        checks.append(check_spec("stable (continuous)", required=True, achieved=bool(m < -1e-9),
-                                 kind="equal", note=f"right-most pole real part {m:.4g}"))
-        c = sampled(gains)
-        checks.append(check_spec("stable (discrete)", required=True, achieved=c.stable,
-                                 kind="equal", note=f"spectral radius {c.spectral_radius:.9g} "
-                                 f"over {c.period_s:g} s"))
-        for name, v, rng_ in (("k_p_in_range", gains.k_p, spec.k_p_range),
-                              ("d_p_in_range", gains.d_p, spec.d_p_range)):
-            checks.append(check_spec(name, required=tuple(rng_), achieved=v, kind="range",
-                                     unit="N·m/rad" if name.startswith("k") else "N·m·s/rad"))
+        checks += position_checks(model, speed, torque, gains, spec=spec, options=options,
+                                  speed_spec=speed_spec, torque_spec=torque_spec)
     return PositionResult(source=source, gains=gains.to_dict() if gains else None,
                           k_p=tuple(float(x) for x in kp), d_p=tuple(float(x) for x in dp),
                           stable=tuple(stab), max_real_part=tuple(mre), order=order,

@@ -2,7 +2,7 @@
 (docs/interface.md; defaults: the thesis's Table 5.8 and Sections 5.3.1-5.3.3).
 
 Holds :class:`SpeedSpec`, :class:`TorqueSpec` and :class:`PositionSpec` (records: design.json
-stores them). The speed and torque specs carry the loop's firmware filters
+stores them). Each loop's spec carries its firmware filters
 (:class:`design.drive.filters.FirmwareFilter`, designed at the loop's sample time); a loop
 without filters writes no ``filters`` key, so its JSON is the one written before filters
 existed. May import :mod:`design.drive.filters` and :mod:`sysid.serial`.
@@ -116,19 +116,22 @@ class TorqueSpec(_Filtered, Record):
 
 
 @dataclass(frozen=True)
-class PositionSpec(Record):
+class PositionSpec(_Filtered, Record):
     """Position PD ranges of Table 5.8 (``k_p`` 0.001…200 N·m/rad, ``d_p`` 0.001…10
-    N·m·s/rad) that must be stable, the 6 ms sample time of Section 5.3.3 and the
-    computation delay of the sampled PD (samples of its own period)."""
+    N·m·s/rad) that must be stable, the 6 ms sample time of Section 5.3.3, the
+    computation delay of the sampled PD (samples of its own period) and the firmware
+    ``filters`` on the PD's output (the torque demand)."""
 
     k_p_range: tuple[float, float] = (0.001, 200.0)
     d_p_range: tuple[float, float] = (0.001, 10.0)
     sample_time_s: float = 6e-3
     delay_samples: int = 1
+    filters: tuple[FirmwareFilter, ...] = ()
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any]) -> PositionSpec:
         d = cls()
+        T = float(table.get("sample_time_s", d.sample_time_s))
         return cls(k_p_range=_range(table.get("k_p_range", d.k_p_range)),
                    d_p_range=_range(table.get("d_p_range", d.d_p_range)),
-                   sample_time_s=float(table.get("sample_time_s", d.sample_time_s)))
+                   sample_time_s=T, filters=_filters(table, T, "position"))

@@ -47,7 +47,7 @@ from design.drive.loops import (
     speed_plant_discrete,
     torque_plant_discrete,
 )
-from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions, speed_plant
+from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions, speed_plant
 from design.drive.responses import freqresp
 from design.drive.sampled import zoh_with_speed_estimate
 from design.drive.specs import SpeedSpec, TorqueSpec
@@ -89,8 +89,9 @@ class TuneResult(Record):
     loop: str
     objective: str
     ms_max: float
-    start: PIGains
-    gains: PIGains
+    #: PIGains; PDGains for the position loop (design.drive.tune_position)
+    start: PIGains | PDGains
+    gains: PIGains | PDGains
     objective_start: float
     objective_value: float
     ms_continuous: float

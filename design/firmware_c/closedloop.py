@@ -283,7 +283,8 @@ def verified_speed_step(model: DriveModel, spec: FirmwareSpec, speed_spec: Speed
 
 
 def verified_position_step(model: DriveModel, spec: FirmwareSpec, speed_spec: SpeedSpec,
-                           torque_spec: TorqueSpec, n: int) -> tuple[np.ndarray, bool]:
+                           torque_spec: TorqueSpec, n: int, position_spec=None
+                           ) -> tuple[np.ndarray, bool]:
     """The unit step of the verified sampled cascade with its position PD (speed, torque and
     position at their own rates with their delays and filters, free output;
     :func:`design.drive.multirate.sampled_cascade`, whose monodromy the position verdicts are
@@ -296,7 +297,8 @@ def verified_position_step(model: DriveModel, spec: FirmwareSpec, speed_spec: Sp
                         position_dt=spec.position_dt, speed_delay=spec.speed_delay,
                         torque_delay=spec.torque_delay, position_delay=spec.position_delay,
                         load="free", speed_filters=tuple(getattr(speed_spec, "filters", ())),
-                        torque_filters=tuple(getattr(torque_spec, "filters", ())))
+                        torque_filters=tuple(getattr(torque_spec, "filters", ())),
+                        position_filters=tuple(getattr(position_spec, "filters", ())))
     n_p = spec.every("position")
     return c.position_step(n * n_p)[::n_p], c.stable
 
@@ -335,7 +337,7 @@ def _equal(name: str, what: str, t, c, reference, bound: float) -> StepCompariso
 
 def comparisons(library: Path, spec: FirmwareSpec, scaling: Scaling | None,
                 model: DriveModel, *, speed_spec: SpeedSpec, torque_spec: TorqueSpec,
-                workdir: Path) -> tuple[StepComparison, ...]:
+                workdir: Path, position_spec=None) -> tuple[StepComparison, ...]:
     """Every open-loop case of :func:`input_cases` (C against the reference, sample by
     sample); the speed, torque and position steps of the C closed around the twin against the
     Python reference in the same twin; and the same steps of the C in the check's model
@@ -396,7 +398,8 @@ def comparisons(library: Path, spec: FirmwareSpec, scaling: Scaling | None,
     (ts, w), (tt, th), (tp, thl) = runs(m0, spec0, c_make(lib0, spec0))
     w_v = step * verified_speed_step(model, spec, speed_spec, ts.size)
     th_v = verified_torque_step(model, spec, speed_spec, torque_spec, tt.size)
-    thl_v, stable = verified_position_step(model, spec, speed_spec, torque_spec, tp.size)
+    thl_v, stable = verified_position_step(model, spec, speed_spec, torque_spec, tp.size,
+                                           position_spec)
     out.append(_compared("speed step, C in the check's model against the verified loop",
                          "C speed loop in the twin of the check's model (friction compensated)"
                          " against the verified discrete speed loop", ts, w, w_v, step,

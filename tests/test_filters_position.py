@@ -1,0 +1,107 @@
+"""``[design.position] filters`` (issue 21): the PD's firmware filters on its output, in the
+continuous cascade (their prototypes) and in the sampled one (their sections at the position
+rate). Checked against independent truth: the continuous closed loop's eigenvalues from a
+``control.interconnect`` of the open cascade, the filter and the static PD; the sampled
+cascade's monodromy with the PD open (the filter's poles raised to the ticks per
+hyper-period); no filters leave the verdicts and the spec's JSON as before."""
+
+import control as ct
+import numpy as np
+import pytest
+
+from design.drive.filters import filter_system, lowpass, notch
+from design.drive.multirate import sampled_cascade
+from design.drive.plant import (
+    DEFAULT_OPTIONS,
+    PDGains,
+    PIGains,
+    _cascade_parts,
+    _connect,
+    outer_closed_loop,
+)
+from design.drive.position import evaluate_position
+from design.drive.specs import PositionSpec
+from sysid.models import DriveModel
+
+SPEED, TORQUE = PIGains(0.00312, 0.312), PIGains(10.0, 300.0)   # Table 5.8
+TP = 6e-3
+
+
+@pytest.fixture(scope="module")
+def model():
+    return DriveModel.thesis()
+
+
+def _interconnected_poles(model, pd: PDGains, filters) -> np.ndarray:
+    """The closed loop's poles by control.interconnect: open cascade (input tau_des),
+    the filters' continuous prototypes u -> tau_des, tau_des = -(k_p theta_l + d_p omega_l)."""
+    outs = ("omega_m", "tau_s", "theta_l", "omega_l")
+    parts = _cascade_parts(model, SPEED, TORQUE, "free", DEFAULT_OPTIONS, outs)
+    W = _connect(parts, ["tau_des", "tau_l"], ["theta_l", "omega_l"], "W_open")
+    F = filter_system(filters)
+    Fs = ct.ss(F.A, F.B, F.C, F.D, inputs=["u"], outputs=["tau_des"], name="F")
+    law = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                [[-pd.k_p, -pd.d_p]], inputs=["theta_l", "omega_l"], outputs=["u"], name="PD")
+    sys = ct.interconnect([W, Fs, law], inplist=["tau_l"], outlist=["theta_l"])
+    return np.linalg.eigvals(sys.A)
+
+
+@pytest.mark.parametrize("filt", [
+    notch(15.0, depth_db=20.0, width_hz=10.0, sample_time_s=TP),
+    lowpass(8.0, order=2, sample_time_s=TP),
+])
+def test_continuous_poles_are_the_interconnected_filtered_loops(model, filt):
+    pd = PDGains(150.0, 2.0)
+    W = outer_closed_loop(model, SPEED, TORQUE, pd, position_filters=(filt,))
+    W0 = outer_closed_loop(model, SPEED, TORQUE, pd)
+    ours = np.linalg.eigvals(W.A)
+    ref = _interconnected_poles(model, pd, (filt,))
+    assert W.nstates == W0.nstates + len(filt.sections) * 2 == ref.size
+    # every pole matched to 1e-7 of its modulus (eigenvalues of two realizations)
+    for p in ref:
+        assert np.min(np.abs(ours - p)) <= 1e-7 * max(1.0, abs(p))
+
+
+def test_sampled_filter_states_run_at_the_position_rate(model):
+    """With the PD's gains zero the filter sees no input: the monodromy over the 12 ms
+    hyper-period (two 6 ms position ticks) has the filter-free cascade's eigenvalues and the
+    filter's discrete poles squared (its states advance at the position ticks only)."""
+    filt = notch(15.0, depth_db=20.0, width_hz=10.0, sample_time_s=TP)
+    zero = PDGains(0.0, 0.0)
+    c = sampled_cascade(model, SPEED, TORQUE, zero, position_filters=(filt,))
+    c0 = sampled_cascade(model, SPEED, TORQUE, zero)
+    poles_f = np.roots(filt.sections[0].a)
+    expected = np.concatenate([c0.eigenvalues, poles_f ** (c.period_s / TP)])
+    assert c.eigenvalues.size == expected.size
+    for p in expected:
+        assert np.min(np.abs(c.eigenvalues - p)) <= 1e-9
+
+
+def test_a_lowpass_in_the_position_loop_changes_the_verdicts_alike(model):
+    """A 2 Hz low-pass (order 2) under a stiff PD: the filtered loop is unstable, continuous
+    (the interconnected loop's poles say so) and sampled, while without it both are stable;
+    a notch's DC gain is 1, so a stable filtered loop still settles at the reference."""
+    pd = PDGains(150.0, 2.0)
+    slow = (lowpass(2.0, order=2, sample_time_s=TP),)
+    assert np.max(_interconnected_poles(model, pd, slow).real) > 0
+    assert np.max(np.linalg.eigvals(outer_closed_loop(
+        model, SPEED, TORQUE, pd, position_filters=slow).A).real) > 0
+    assert not sampled_cascade(model, SPEED, TORQUE, pd, position_filters=slow).stable
+    assert sampled_cascade(model, SPEED, TORQUE, pd).stable
+    spec = PositionSpec(k_p_range=(1.0, 200.0), d_p_range=(0.1, 3.0), filters=slow)
+    r = evaluate_position(model, SPEED, TORQUE, spec=spec, gains=pd, n=2)
+    verdicts = {s.name: s.passed for s in r.specs}
+    assert not verdicts["stable (continuous)"] and not verdicts["stable (discrete)"]
+    pd2 = PDGains(10.0, 0.5)
+    c = sampled_cascade(model, SPEED, TORQUE, pd2, position_filters=(
+        notch(15.0, depth_db=20.0, width_hz=10.0, sample_time_s=TP),))
+    assert c.stable and c.position_step(6000)[-1] == pytest.approx(1.0, abs=0.02)
+
+
+def test_no_filters_leave_the_position_verdicts_as_before(model):
+    spec = PositionSpec(k_p_range=(0.001, 200.0), d_p_range=(0.001, 3.0))
+    r = evaluate_position(model, SPEED, TORQUE, spec=spec, gains=PDGains(10.0, 0.5), n=3)
+    c = sampled_cascade(model, SPEED, TORQUE, PDGains(10.0, 0.5))
+    assert {s.name: s.note for s in r.specs}["stable (discrete)"].startswith(
+        f"spectral radius {c.spectral_radius:.9g}")
+    assert "filters" not in spec.to_dict()
