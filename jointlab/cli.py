@@ -174,7 +174,7 @@ def export(project: str, out: str, numeric: str, identified: str | None) -> None
 @cli.command()
 @click.argument("project", type=click.Path(dir_okay=False))
 @click.option("--loop", type=click.Choice(["speed", "torque", "position"]), required=True,
-              help="The loop to tune (speed or torque; position not yet).")
+              help="The loop to tune (the speed or torque PI, the position PD).")
 @click.option("--identified", type=click.Path(dir_okay=False),
               help="identified.json (the model and the measured FRFs) [default: "
                    "out/<name>/identified.json if any].")

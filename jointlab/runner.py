@@ -326,6 +326,7 @@ def tune(project: Project, *, out: Path, loop: str, identified: str | None, robu
     from jointlab import tune_steps
     from jointlab.pipeline import _read_identified, numerical_failures
 
+    tune_steps.check_options(loop, robust=robust)
     inputs = run_inputs(project) + ([Path(identified)] if identified else [])
     ident = _read_identified(identified, project)
     with OutputTransaction(out, inputs=inputs, artifacts=tune_steps.ARTIFACTS) as tx:

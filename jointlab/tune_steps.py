@@ -3,10 +3,12 @@ resonances) optimised on the project's model, the measured FRFs of that loop wit
 uncertainty discs and, with ``--robust``, the robust gate's Monte Carlo draws; verified with
 ``check``'s own verdicts before anything is written (docs/tuning.md, docs/interface.md).
 
-The NLP is :func:`design.drive.tune.tune_speed`; this module maps the project and
-identified.json onto it, verifies the result with :func:`jointlab.design_steps.check` on the
-project with the tuned gains (model and measured rows), and writes ``tuned.toml`` and
-``tune.json`` into ``--out`` together (:class:`jointlab.transaction.OutputTransaction`).
+The NLP is :func:`design.drive.tune.tune_speed` (``tune_torque``; the position PD's
+derivative-free search :func:`design.drive.tune_position.tune_position`); this module maps the
+project and identified.json onto it, verifies the result with
+:func:`jointlab.design_steps.check` on the project with the tuned gains (model and measured
+rows), and writes ``tuned.toml`` and ``tune.json`` into ``--out`` together
+(:class:`jointlab.transaction.OutputTransaction`).
 
 May import :mod:`design.drive`, :mod:`jointlab.artifacts`, :mod:`jointlab.design_model`,
 :mod:`jointlab.design_steps`, :mod:`jointlab.measured_steps`, :mod:`jointlab.robust_steps`,
@@ -27,8 +29,8 @@ import numpy as np
 from design.drive.filters import FirmwareFilter, notch
 from design.drive.loops import design_speed
 from design.drive.measured import CONFIDENCE, _kappa
-from design.drive.plant import PIGains
-from design.drive.specs import SpeedSpec, TorqueSpec
+from design.drive.plant import PDGains, PIGains
+from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
 from design.drive.tune import (
     OBJECTIVES,
     MeasuredLines,
@@ -38,11 +40,13 @@ from design.drive.tune import (
     tune_torque,
 )
 from design.drive.tune_artifact import TuneArtifact, TuneCurves, tune_curves
+from design.drive.tune_position import POSITION_OBJECTIVES, tune_position
 from jointlab import measured_steps
 from jointlab.artifacts import write_json, write_text
 from jointlab.design_model import drive_model_for_design
 from jointlab.design_steps import check, loop_specs
 from sysid.errors import DataError, ProjectError
+from sysid.firmware import Cascade
 
 __all__ = ["ARTIFACTS", "OBJECTIVES", "OBJECTIVE_UNITS", "TuneOutcome", "tune", "tuned_toml",
            "notches_for", "worst_case_gate", "robust_draws"]
@@ -50,9 +54,13 @@ __all__ = ["ARTIFACTS", "OBJECTIVES", "OBJECTIVE_UNITS", "TuneOutcome", "tune", 
 #: what ``jointlab tune`` writes into ``--out``
 ARTIFACTS = ("tuned.toml", "tune.json")
 #: the loops ``tune`` tunes
-LOOPS = ("speed", "torque")
+LOOPS = ("speed", "torque", "position")
 #: the unit of each objective's value in tune.json
-OBJECTIVE_UNITS = {"integral_gain": "1/s (the PI's i)", "bandwidth": "rad/s", "iae": "s"}
+OBJECTIVE_UNITS = {"integral_gain": "1/s (the PI's i)", "stiffness": "N·m/rad (the PD's k_p)",
+                   "bandwidth": "rad/s", "iae": "s"}
+#: each loop's default objective (the PI loops': MIGO's integral gain; the PD's: its k_p)
+DEFAULT_OBJECTIVE = {"speed": "integral_gain", "torque": "integral_gain",
+                     "position": "stiffness"}
 #: a notch's depth at a measured resonance: its prominence, within these bounds (dB)
 NOTCH_DEPTH_DB = (6.0, 30.0)
 
@@ -65,7 +73,7 @@ class TuneOutcome:
     ``table`` printed."""
 
     loop: str
-    project_gains: PIGains | None
+    project_gains: PIGains | PDGains | None
     result: TuneResult
     filters: tuple[FirmwareFilter, ...]
     before: tuple[dict[str, Any], ...]
@@ -79,17 +87,43 @@ class TuneOutcome:
 
 
 def _objective(project, loop: str) -> str:
-    obj = project.design.get(loop, {}).get("tune", {}).get("objective", "integral_gain")
-    if obj not in OBJECTIVES:
+    obj = project.design.get(loop, {}).get("tune", {}).get("objective", DEFAULT_OBJECTIVE[loop])
+    allowed = POSITION_OBJECTIVES if loop == "position" else OBJECTIVES
+    if obj not in allowed:
         raise ProjectError(f"{project.path.name}: [design.{loop}.tune] objective = {obj!r} is "
-                           f"not one of {', '.join(repr(o) for o in OBJECTIVES)}")
+                           f"not one of the {loop} loop's {', '.join(repr(o) for o in allowed)}")
     return obj
 
 
-def _with_loop(project, loop: str, gains: PIGains, filters: tuple[FirmwareFilter, ...]):
+def check_options(loop: str, *, robust: bool) -> None:
+    """The options ``tune`` takes for ``loop``, before any work: ``--robust`` gates the speed
+    and torque rows only (check --worst-case has no position row to gate)."""
+    if loop == "position" and robust:
+        raise ProjectError("jointlab tune --loop position --robust: check --worst-case gates "
+                           "no position row (its robust search covers the speed and torque "
+                           "loops); drop --robust")
+
+
+def _gains_table(loop: str, gains: PIGains | PDGains) -> dict[str, float]:
+    """``[design.<loop>].gains`` of ``gains`` (k, i of a PI; k_p, d_p of the PD)."""
+    return ({"k_p": gains.k_p, "d_p": gains.d_p} if isinstance(gains, PDGains)
+            else {"k": gains.k, "i": gains.i})
+
+
+def _project_gains(project, loop: str) -> PIGains | PDGains | None:
+    g = project.gains(loop)
+    if not g:
+        return None
+    if loop == "position":
+        return PDGains(float(g["k_p"]), float(g["d_p"])) if {"k_p", "d_p"} <= set(g) else None
+    return PIGains(g["k"], g["i"])
+
+
+def _with_loop(project, loop: str, gains: PIGains | PDGains,
+               filters: tuple[FirmwareFilter, ...]):
     """The project with ``loop``'s gains (and filters) replaced: what ``check`` then sees."""
     table = dict(project.design.get(loop, {}))
-    table["gains"] = {"k": gains.k, "i": gains.i}
+    table["gains"] = _gains_table(loop, gains)
     if filters:
         table["filters"] = [_filter_entry(f) for f in filters]
     return dataclasses.replace(project, design={**project.design, loop: table})
@@ -166,11 +200,12 @@ def _check_rows(project, identified, robust=None) -> list:
         return list(ChecksArtifact.from_dict(json.loads(path.read_text())).checks)
 
 
-def _fmt_gains(g: dict | PIGains | None) -> str:
+def _fmt_gains(g: dict | PIGains | PDGains | None) -> str:
     if g is None:
         return "(designed)"
-    k, i = (g.k, g.i) if isinstance(g, PIGains) else (g["k"], g["i"])
-    return f"k = {k:.6g}, i = {i:.6g}"
+    if not isinstance(g, dict):
+        g = _gains_table("position" if isinstance(g, PDGains) else "speed", g)
+    return ", ".join(f"{k} = {v:.6g}" for k, v in g.items())
 
 
 def _loop_setup(project, model, loop: str, spec_t):
@@ -182,7 +217,7 @@ def _loop_setup(project, model, loop: str, spec_t):
     sspec, tspec, _ = loop_specs(project)
     if loop == "speed":
         sspec = spec_t
-    else:
+    elif loop == "torque":
         tspec = spec_t
     sp, tq = _check_gains(model, sspec, tspec, project.gains("speed"), project.gains("torque"))
     return sspec, tspec, sp, tq
@@ -257,10 +292,11 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
     if project.drive.model == "rigid":
         raise ProjectError(f"{project.path.name}: jointlab tune tunes the cascade of an elastic "
                            "drive; a rigid axis (model = \"rigid\") has none")
+    check_options(loop, robust=bool(robust))
     objective = _objective(project, loop)
     model, _ = drive_model_for_design(project, identified)
-    sspec, tspec, _ = loop_specs(project)
-    spec = sspec if loop == "speed" else tspec
+    sspec, tspec, pspec = loop_specs(project)
+    spec = {"speed": sspec, "torque": tspec, "position": pspec}[loop]
     placed: tuple[FirmwareFilter, ...] = ()
     if filters:
         placed = notches_for(identified, loop, spec)
@@ -274,6 +310,9 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
     measured = _measured_lines(identified, loop)
     all_filters = spec_t.filters
     sspec_t, tspec_t, speed_gains, torque_gains = _loop_setup(project, model, loop, spec_t)
+    if loop == "position":
+        return _tune_position(project, identified, model, objective, spec, spec_t,
+                              sspec_t, tspec_t, speed_gains, torque_gains, progress)
 
     def verify(gains: PIGains) -> tuple[str, ...]:
         p = _with_loop(project, loop, gains, all_filters)
@@ -313,19 +352,9 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
         check_gate = RobustOptions(confidence=None, worst_case=True, samples=200, seed=0,
                                    scheduler=None)
         progress("tune: verifying with check --worst-case")
-    before = _check_rows(project, identified, robust=check_gate)
-    after = _check_rows(_with_loop(project, loop, result.gains, all_filters), identified,
-                        robust=check_gate)
-    failing = [r for r in after if not r.passed and (
-        r.loop == loop or any(b.loop == r.loop and b.name == r.name and b.experiment ==
-                              r.experiment and b.passed for b in before))]
-    if failing:
-        names = ", ".join(f"{r.loop}.{r.name}" + (f" of {r.experiment!r}" if r.experiment
-                                                   else "") for r in failing)
-        raise DataError(f"tune: the tuned {loop} gains ({_fmt_gains(result.gains)}) fail "
-                        f"check on {names}; no gains reported (relax that spec)")
-    pg = project.gains(loop)
-    pg = PIGains(pg["k"], pg["i"]) if pg else None
+    before, after = _verified(project, identified, loop, result.gains, all_filters,
+                              robust=check_gate)
+    pg = _project_gains(project, loop)
     before_value = (result.objective_start if pg is None else objective_of(
         objective, model, pg, spec=spec, speed=None if loop == "speed" else speed_gains,
         speed_spec=sspec))
@@ -339,6 +368,46 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
                        before=_rows(before, loop), after=_rows(after, loop), table=table,
                        active=_active(after, loop), objective_before=before_value,
                        curves=curves)
+
+
+def _verified(project, identified, loop: str, gains, filters, robust=None):
+    """check's rows of ``project`` before and with ``loop``'s ``gains``/``filters``; a one-line
+    DataError when a row of the loop, or one that passed before, fails after."""
+    before = _check_rows(project, identified, robust=robust)
+    after = _check_rows(_with_loop(project, loop, gains, filters), identified, robust=robust)
+    failing = [r for r in after if not r.passed and (
+        r.loop == loop or any(b.loop == r.loop and b.name == r.name and b.experiment ==
+                              r.experiment and b.passed for b in before))]
+    if failing:
+        names = ", ".join(f"{r.loop}.{r.name}" + (f" of {r.experiment!r}" if r.experiment
+                                                   else "") for r in failing)
+        raise DataError(f"tune: the tuned {loop} gains ({_fmt_gains(gains)}) fail "
+                        f"check on {names}; no gains reported (relax that spec)")
+    return before, after
+
+
+def _tune_position(project, identified, model, objective, spec: PositionSpec,
+                   spec_t: PositionSpec, sspec, tspec, speed_gains, torque_gains,
+                   progress) -> TuneOutcome:
+    """``tune --loop position``: the PD by :func:`design.drive.tune_position.tune_position`
+    on check's position verdicts (the inner loops as check evaluates them), verified by check
+    itself on the project with the tuned gains."""
+    pg = _project_gains(project, "position")
+    # without gains: the firmware's defaults (Section 5.4.1), what jointlab export writes
+    start = pg or PDGains(Cascade().k_p, Cascade().d_p)
+    progress(f"tune: position loop, objective {objective}, on check's position verdicts "
+             "(continuous poles, the sampled cascade's monodromy, the ranges)")
+    result = tune_position(model, speed_gains, torque_gains, spec=spec_t, speed_spec=sspec,
+                           torque_spec=tspec, objective=objective, start=start)
+    progress(f"tune: solved in {result.solve_time_s:.1f} s CPU ({result.iterations} "
+             f"verdicts; {result.status})")
+    before, after = _verified(project, identified, "position", result.gains, spec_t.filters)
+    before_value = result.objective_start
+    table = _table(project, "position", result, before, after, before_value)
+    return TuneOutcome(loop="position", project_gains=pg, result=result,
+                       filters=spec_t.filters, before=_rows(before, "position"),
+                       after=_rows(after, "position"), table=table,
+                       active=_active(after, "position"), objective_before=before_value)
 
 
 def _active(rows, loop: str) -> tuple[str, ...]:
@@ -356,8 +425,6 @@ def _active(rows, loop: str) -> tuple[str, ...]:
 
 
 def _table(project, loop, result: TuneResult, before, after, objective_before: float) -> str:
-    proj = project.gains(loop)
-
     def val(rows, name, exp=None):
         r = next((r for r in rows if r.loop == loop and r.name == name
                   and r.experiment == exp), None)
@@ -367,12 +434,14 @@ def _table(project, loop, result: TuneResult, before, after, objective_before: f
 
     head = f"{'':<34} {'project':>22} {'tuned':>22}"
     lines = [head, "-" * len(head)]
-    pg = PIGains(proj["k"], proj["i"]) if proj else result.start
+    pg = _project_gains(project, loop) or result.start
     obj = result.objective
-    rows = [("k", f"{pg.k:.6g}", f"{result.gains.k:.6g}"),
-            ("i" + (" (objective)" if obj == "integral_gain" else ""), f"{pg.i:.6g}",
-             f"{result.gains.i:.6g}")]
-    if obj != "integral_gain":
+    # the gain that is the objective itself (i of a PI under MIGO, k_p under stiffness)
+    own = {"integral_gain": "i", "stiffness": "k_p"}.get(obj)
+    ga, gb = _gains_table(loop, pg), _gains_table(loop, result.gains)
+    rows = [(k + (" (objective)" if k == own else ""), f"{ga[k]:.6g}", f"{gb[k]:.6g}")
+            for k in ga]
+    if own is None:
         rows.append((f"{obj} (objective, {OBJECTIVE_UNITS[obj]})", f"{objective_before:.6g}",
                      f"{result.objective_value:.6g}"))
     for name, a, b in rows:
@@ -392,7 +461,8 @@ def tuned_toml(outcome: TuneOutcome) -> str:
     lines = [f"# jointlab tune --loop {outcome.loop}: paste into [design.{outcome.loop}] of the "
              "project (docs/tuning.md)",
              f"[design.{outcome.loop}]",
-             f"gains = {{ k = {g.k!r}, i = {g.i!r} }}"]
+             "gains = { " + ", ".join(f"{k} = {v!r}" for k, v in
+                                      _gains_table(outcome.loop, g).items()) + " }"]
     if outcome.filters:
         lines.append("filters = [")
         for f in outcome.filters:
@@ -414,21 +484,24 @@ def tune_json(outcome: TuneOutcome) -> dict[str, Any]:
     """tune.json: objective and constraints before and after, active constraints, solver
     status, iterations and time (docs/interface.md)."""
     r = outcome.result
-    pg = outcome.project_gains or r.start   # no firmware gains: the designed ones are checked
+    # no firmware gains: the designed ones are checked (the position loop: the search's start)
+    pg = outcome.project_gains or r.start
     before = outcome.objective_before
     return {"artifact": TuneArtifact.ARTIFACT, "version": TuneArtifact.VERSION,
             "kind": "tune", "loop": outcome.loop, "objective": r.objective,
             "objective_before": r.objective_start if before is None else before,
             "objective_after": r.objective_value,
             "objective_unit": OBJECTIVE_UNITS[r.objective],
-            "project_gains": {"k": pg.k, "i": pg.i},
-            "start": {"k": r.start.k, "i": r.start.i},
-            "gains": {"k": r.gains.k, "i": r.gains.i},
+            "project_gains": _gains_table(outcome.loop, pg),
+            "start": _gains_table(outcome.loop, r.start),
+            "gains": _gains_table(outcome.loop, r.gains),
             "filters": [f.to_dict() for f in outcome.filters],
-            "modulus_margin_max": r.ms_max,
+            # (the position loop has no max|S| spec: null)
+            "modulus_margin_max": None if math.isnan(r.ms_max) else r.ms_max,
             "constraints_before": list(outcome.before), "constraints_after": list(outcome.after),
             "active": list(r.active) + list(outcome.active),
-            "solver": {"name": "ipopt", "status": r.status, "iterations": r.iterations,
+            "solver": {"name": "derivative-free" if outcome.loop == "position" else "ipopt",
+                       "status": r.status, "iterations": r.iterations,
                        "rounds": r.rounds, "cpu_s": r.solve_time_s},
             "robust": None if not r.gate_rounds else {
                 "gate": "worst_case", "gate_rounds": r.gate_rounds,

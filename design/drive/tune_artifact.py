@@ -27,7 +27,7 @@ import numpy as np
 
 from design.drive.filters import FirmwareFilter, firmware_controller
 from design.drive.loops import speed_loops, speed_plant_discrete
-from design.drive.plant import DEFAULT_OPTIONS, PIGains, PlantOptions
+from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions
 from design.drive.responses import StepCurve, freqresp, step_curve
 from design.drive.speccheck import SpecValue
 from design.drive.specs import SpeedSpec
@@ -153,11 +153,13 @@ class TuneArtifact(Artifact):
     objective: str
     objective_before: float
     objective_after: float
-    project_gains: PIGains
-    start: PIGains
-    gains: PIGains
+    #: PIGains (k, i); PDGains (k_p, d_p) for the position loop
+    project_gains: PIGains | PDGains
+    start: PIGains | PDGains
+    gains: PIGains | PDGains
     filters: tuple[FirmwareFilter, ...]
-    modulus_margin_max: float
+    #: None for the position loop (no max|S| spec)
+    modulus_margin_max: float | None
     constraints_before: tuple[TuneRow, ...]
     constraints_after: tuple[TuneRow, ...]
     active: tuple[str, ...]

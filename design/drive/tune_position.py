@@ -9,8 +9,8 @@ The sampled cascade is periodic (speed, torque and position at their own rates):
 single frequency response, so there is no frequency-grid NLP as for the PI loops; the search is
 derivative-free on check's verdict. ``stiffness``: for each ``d_p`` of a log grid over its
 range, a bisection (in log ``k_p``) for the largest stable ``k_p`` in range, then the same on a
-finer grid around the best ``d_p`` (ties, the whole range stable: the most damped point, the
-smallest spectral radius). ``bandwidth``, ``iae``: scipy's Nelder–Mead in log gains with the
+finer grid around the best ``d_p`` (ties, the range's end stable for several ``d_p``: the
+smallest IAE of the sampled step). ``bandwidth``, ``iae``: scipy's Nelder–Mead in log gains with the
 verdict as a barrier (a failing point is +inf), from the best point of a coarse grid. Docs:
 ``docs/tuning.md``.
 
@@ -118,13 +118,12 @@ def _bandwidth_3db(T) -> float:
     return float(scipy.optimize.brentq(f, w[j - 1], w[j], xtol=1e-10 * w[j]))
 
 
-def _largest_stable_kp(p: _Problem, d_p: float) -> tuple[PDGains, float] | None:
+def _largest_stable_kp(p: _Problem, d_p: float) -> PDGains | None:
     """The largest ``k_p`` in range that passes at ``d_p`` (log bisection between the range's
-    ends) and its discrete spectral radius; None when the range's low end fails."""
+    ends); None when the range's low end fails."""
     lo, hi = p.spec.k_p_range
     if not p.failed(PDGains(hi, d_p)):
-        g = PDGains(hi, d_p)
-        return g, p.cascade(g).spectral_radius
+        return PDGains(hi, d_p)
     if p.failed(PDGains(lo, d_p)):
         return None
     a, b = math.log(lo), math.log(hi)
@@ -134,8 +133,7 @@ def _largest_stable_kp(p: _Problem, d_p: float) -> tuple[PDGains, float] | None:
             b = mid
         else:
             a = mid
-    g = PDGains(math.exp(a), d_p)
-    return g, p.cascade(g).spectral_radius
+    return PDGains(math.exp(a), d_p)
 
 
 def _log_grid(lo: float, hi: float, n: int) -> np.ndarray:
@@ -148,7 +146,7 @@ def tune_position(model: DriveModel, speed: PIGains, torque: PIGains, *, spec: P
                   options: PlantOptions = DEFAULT_OPTIONS) -> TuneResult:
     """The PD gains optimising ``objective`` under check's position rows (continuous and
     sampled stability, the ranges), the speed and torque loops ``speed``, ``torque`` inside;
-    ``start`` (the project's gains, else the middle of the ranges in log) is where the
+    ``start`` (the project's gains; None: the middle of the ranges in log) is where the
     objective is reported before. No passing point: a one-line DataError naming the binding
     row."""
     if objective not in POSITION_OBJECTIVES:
@@ -163,17 +161,21 @@ def tune_position(model: DriveModel, speed: PIGains, torque: PIGains, *, spec: P
     if objective == "stiffness":
         best, d_grid = None, _log_grid(dlo, dhi, _N_GRID)
         for _ in range(2):          # coarse, then between the best point's neighbours
-            found = [(r, d) for d in d_grid if (r := _largest_stable_kp(p, float(d)))]
+            found = [g for d in d_grid if (g := _largest_stable_kp(p, float(d)))]
             if not found:
                 break
-            (g, rho), d = max(found, key=lambda x: (x[0][0].k_p, -x[0][1]))
-            if best is None or (g.k_p, -rho) > (best[0].k_p, -best[1]):
-                best = (g, rho)
-            j = int(np.argmin(np.abs(d_grid - d)))
+            top = max(g.k_p for g in found)
+            # equally stiff (the range's end): the best-damped step, the smallest IAE
+            ties = [g for g in found if g.k_p >= top * (1 - 1e-9)]
+            g = min(ties, key=lambda x: p.value("iae", x)) if len(ties) > 1 else ties[0]
+            if best is None or (g.k_p, -p.value("iae", g)) > (best.k_p,
+                                                               -p.value("iae", best)):
+                best = g
+            j = int(np.argmin(np.abs(d_grid - best.d_p)))
             d_grid = _log_grid(float(d_grid[max(j - 1, 0)]),
                                float(d_grid[min(j + 1, len(d_grid) - 1)]), _N_GRID)
             rounds += 1
-        gains = best[0] if best else None
+        gains = best
         status = "bisection along k_p per d_p, coarse to fine"
     else:
         sign = -1.0 if objective == "bandwidth" else 1.0
