@@ -62,7 +62,34 @@ def _objective_text(data: TuneArtifact) -> str:
     return f"{data.objective} ({sense}){unit}"
 
 
+def _bound(data: TuneArtifact) -> str:
+    """The max|S| bound as the page says it (the position loop has none)."""
+    ms = data.modulus_margin_max
+    return "" if ms is None else f"max|S| ≤ {fmt(ms)}"
+
+
+def _pd_table(data: TuneArtifact) -> dict:
+    """The position PD's gains: k_p (the stiffness objective) and d_p."""
+    p, s, g = data.project_gains, data.start, data.gains
+    change = (data.objective_after / data.objective_before - 1) if data.objective_before else None
+    after = fmt(data.objective_after) + ("" if change is None else f" ({change:+.1%})")
+    rows = [["d_p [N·m·s/rad]", cell(fmt(p.d_p), "num"), cell(fmt(s.d_p), "num"),
+             cell(fmt(g.d_p), "num")]]
+    if data.objective == "stiffness":
+        rows.insert(0, [f"k_p, {_objective_text(data)}", cell(fmt(data.objective_before), "num"),
+                        cell(fmt(s.k_p), "num"), cell(after, "num")])
+    else:
+        rows.insert(0, ["k_p [N·m/rad]", cell(fmt(p.k_p), "num"), cell(fmt(s.k_p), "num"),
+                        cell(fmt(g.k_p), "num")])
+        rows.append([_objective_text(data), cell(fmt(data.objective_before), "num"),
+                     cell("", "num"), cell(after, "num")])
+    return table(["", "project", "start", "tuned"], rows,
+                 "Gains of the position PD (eq. 5.12)")
+
+
 def _gains_table(data: TuneArtifact) -> dict:
+    if data.loop == "position":
+        return _pd_table(data)
     p, s, g = data.project_gains, data.start, data.gains
     change = (data.objective_after / data.objective_before - 1) if data.objective_before else None
     after = fmt(data.objective_after) + ("" if change is None else f" ({change:+.1%})")
@@ -77,7 +104,7 @@ def _gains_table(data: TuneArtifact) -> dict:
     rows.append(["PI zero i/k [rad/s]", cell(fmt(p.zero_rad_s), "num"),
                  cell(fmt(s.zero_rad_s), "num"), cell(fmt(g.zero_rad_s), "num")])
     return table(["", "project", "start (thesis-style design)", "tuned"], rows,
-                 f"Gains of the {data.loop} PI (max|S| ≤ {fmt(data.modulus_margin_max)})")
+                 f"Gains of the {data.loop} PI ({_bound(data)})")
 
 
 def section(artifacts: dict, b) -> Section:
@@ -90,7 +117,8 @@ def section(artifacts: dict, b) -> Section:
     s.blocks.append(note(
         f"jointlab tune --loop {data.loop}: {_objective_text(data)} from "
         f"{fmt(data.objective_before)} (the project's gains) to {fmt(data.objective_after)} "
-        f"under the loop's specs and max|S| ≤ {fmt(data.modulus_margin_max)}, verified with "
+        f"under the loop's specs" + (f" and {_bound(data)}" if _bound(data) else "")
+        + ", verified with "
         f"check's own verdicts"
         + ("" if data.robust is None else (
             f", and with check --worst-case ({data.robust.gate_rounds} round(s) of its search, "
