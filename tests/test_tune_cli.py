@@ -199,13 +199,22 @@ def test_unknown_objectives_typos_and_the_position_loop_are_one_line(tmp_path, c
                                       "\"fast\"\n\n[design.torque]"})
     assert main(["tune", str(path), "--loop", "speed", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "tune.objective = 'fast' is not one of integral_gain, bandwidth, iae" in err
-    path.write_text(path.read_text().replace("objective = \"fast\"", "objectiv = \"iae\""))
+    assert "tune.objective = 'fast' is not one of integral_gain, stiffness, bandwidth, iae" \
+        in err
+    text = path.read_text()
+    # a PD's objective on a PI loop (and a PI's on the PD) is one line naming the loop's own
+    path.write_text(text.replace("objective = \"fast\"", "objective = \"stiffness\""))
+    assert main(["tune", str(path), "--loop", "speed", "--out", str(tmp_path / "o")]) == 2
+    assert "'stiffness' is not one of the speed loop's 'integral_gain', 'bandwidth', 'iae'" \
+        in capsys.readouterr().err
+    path.write_text(text.replace("objective = \"fast\"", "objective = \"integral_gain\"")
+                    .replace("[design.speed.tune]", "[design.position.tune]"))
+    assert main(["tune", str(path), "--loop", "position", "--out", str(tmp_path / "o")]) == 2
+    assert "not one of the position loop's 'stiffness', 'bandwidth', 'iae'" \
+        in capsys.readouterr().err
+    path.write_text(text.replace("objective = \"fast\"", "objectiv = \"iae\""))
     assert main(["tune", str(path), "--loop", "speed", "--out", str(tmp_path / "o")]) == 2
     assert "did you mean 'objective'" in capsys.readouterr().err
-    assert main(["tune", str(EXAMPLE / "project.toml"), "--loop", "position", "--out",
-                 str(tmp_path / "o")]) == 2
-    assert "not yet supported" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

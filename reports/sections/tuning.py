@@ -118,8 +118,7 @@ def section(artifacts: dict, b) -> Section:
         f"jointlab tune --loop {data.loop}: {_objective_text(data)} from "
         f"{fmt(data.objective_before)} (the project's gains) to {fmt(data.objective_after)} "
         f"under the loop's specs" + (f" and {_bound(data)}" if _bound(data) else "")
-        + ", verified with "
-        f"check's own verdicts"
+        + ", verified with check's own verdicts"
         + ("" if data.robust is None else (
             f", and with check --worst-case ({data.robust.gate_rounds} round(s) of its search, "
             f"{data.robust.worst_case_drives} worst-case drive(s) added as scenarios)"))
