@@ -146,11 +146,12 @@ def design(project, *, identified, progress=_quiet, identified_from: str | None 
                              omega_min=float(imp_t.get("omega_min_rad_s", 0.1)),
                              omega_max=float(imp_t.get("omega_max_rad_s", 1e4)),
                              n_points=int(imp_t.get("n_points", 200)),
-                             speed_filters=sspec.filters, torque_filters=tspec.filters)
+                             speed_filters=sspec.filters, torque_filters=tspec.filters,
+                             position_filters=pspec.filters)
     measured = measured_steps.measured_verdicts(project, model, identified, speed_spec=sspec,
                                                 torque_spec=tspec)
     comparison = None
-    if sspec.filters or tspec.filters:
+    if sspec.filters or tspec.filters or pspec.filters:
         # the bio-inspired comparison closes the cascade without firmware filters: no numbers
         # rather than numbers of another loop
         progress("design: Fig. 5.14 comparison skipped: it does not model the loops' "

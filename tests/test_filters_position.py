@@ -105,3 +105,22 @@ def test_no_filters_leave_the_position_verdicts_as_before(model):
     assert {s.name: s.note for s in r.specs}["stable (discrete)"].startswith(
         f"spectral radius {c.spectral_radius:.9g}")
     assert "filters" not in spec.to_dict()
+
+
+def test_the_impedance_sees_the_position_filters(model):
+    """Z_L = -T_L/(s Θ_L) of the PD loop with a low-pass on its output: the denominator grows
+    by the filter's order and |Z| changes at the filter's frequency; without it Z is as
+    before."""
+    from design.drive.plant import closed_loop_impedance
+    from design.drive.responses import freqresp
+
+    pd = PDGains(100.0, 1.0)
+    lp = (lowpass(5.0, order=2, sample_time_s=TP),)
+    Z0 = closed_loop_impedance(model, SPEED, TORQUE, pd)
+    Z = closed_loop_impedance(model, SPEED, TORQUE, pd, position_filters=lp)
+    assert len(np.trim_zeros(Z.num[0][0], "f")) == len(np.trim_zeros(Z0.num[0][0], "f")) + 2
+    w = np.array([2 * np.pi * 5.0])
+    assert abs(freqresp(Z, w)[0]) != pytest.approx(abs(freqresp(Z0, w)[0]), rel=0.05)
+    Zs = closed_loop_impedance(model, SPEED, TORQUE, pd, position_filters=())
+    assert np.array_equal(Zs.num[0][0], Z0.num[0][0])
+

@@ -128,10 +128,14 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
                        n_gains: int = 5, outer: Any = None,
                        options: PlantOptions = DEFAULT_OPTIONS,
                        speed_filters: tuple[FirmwareFilter, ...] = (),
-                       torque_filters: tuple[FirmwareFilter, ...] = ()) -> ImpedanceResult:
+                       torque_filters: tuple[FirmwareFilter, ...] = (),
+                       position_filters: tuple[FirmwareFilter, ...] = ()) -> ImpedanceResult:
     """Intrinsic, elastomer and closed-loop (PD envelope, optional outer law) impedances; the
-    loops closed with their firmware filters (``speed_filters``, ``torque_filters``)."""
+    loops closed with their firmware filters (``speed_filters``, ``torque_filters``; the PD's
+    ``position_filters``, not the optional outer law's)."""
     filters = {"speed_filters": tuple(speed_filters), "torque_filters": tuple(torque_filters)}
+    # the PD's own filters (an outer law brings its own dynamics)
+    pd_filters = {**filters, "position_filters": tuple(position_filters)}
     if not (0 < omega_min < omega_max) or n_points < 2:
         raise DataError("impedance grid needs 0 < omega_min < omega_max and n_points >= 2")
     w = np.logspace(math.log10(omega_min), math.log10(omega_max), int(n_points))
@@ -143,7 +147,7 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
     for a in kp:
         for b in dp:
             Z = closed_loop_impedance(model, speed, torque, PDGains(float(a), float(b)),
-                                      options=options, **filters)
+                                      options=options, **pd_filters)
             ok = _stable_Z(Z)
             grid.append((float(a), float(b), ok))
             if ok:
@@ -163,7 +167,7 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
     worst: list[tuple[float, float, float]] = []      # (k_p, max ratio in band, where)
     for a in np.logspace(math.log10(k_p_range[0]), math.log10(k_p_range[1]), 25):
         Z = closed_loop_impedance(model, speed, torque, PDGains(float(a), d_mid),
-                                  options=options, **filters)
+                                  options=options, **pd_filters)
         if not _stable_Z(Z):
             continue
         ratio = impedance_magnitude(Z, w)[band] / ze[band]
@@ -173,7 +177,7 @@ def impedance_analysis(model: DriveModel, speed: PIGains, torque: PIGains, *,
             bound = float(a)
             passive = bool(_closed_loop_passivity(model, speed, torque,
                                                   PDGains(float(a), d_mid), options,
-                                                  filters).passive)
+                                                  pd_filters).passive)
     sens = _torque_sensitivity_peak(model, speed, torque, options, omega_min, omega_max,
                                     filters)
     note = ""

@@ -527,11 +527,13 @@ def closed_loop_impedance(model: DriveModel, speed: PIGains, torque: PIGains,
                           outer: PDGains | ct.TransferFunction | ct.StateSpace, *,
                           options: PlantOptions = DEFAULT_OPTIONS,
                           speed_filters: tuple[FirmwareFilter, ...] = (),
-                          torque_filters: tuple[FirmwareFilter, ...] = ()
+                          torque_filters: tuple[FirmwareFilter, ...] = (),
+                          position_filters: tuple[FirmwareFilter, ...] = ()
                           ) -> ct.TransferFunction:
     """``Z_L(s) = -T_L/(s Theta_L)`` (eq. 5.14) of the controlled joint with an outer law; for
     the PD law the denominator of ``Omega_L/T_L`` is the thesis's 8th order (plus the loops'
-    filter states)."""
+    filter states; ``position_filters``: the PD's)."""
     return impedance_from_loop(outer_closed_loop(model, speed, torque, outer, options=options,
                                                  speed_filters=speed_filters,
-                                                 torque_filters=torque_filters))
+                                                 torque_filters=torque_filters,
+                                                 position_filters=position_filters))
