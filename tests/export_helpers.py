@@ -70,9 +70,9 @@ def closed_loops(project, spec: FirmwareSpec, lib: Path, folder: Path, scaling=N
     from jointlab.design_steps import loop_specs
 
     model, _ = drive_model_for_design(project, None)
-    s, t, _ = loop_specs(project)
+    s, t, p = loop_specs(project)
     return {c.name: c for c in comparisons(lib, spec, scaling, model, speed_spec=s,
-                                           torque_spec=t, workdir=folder)}
+                                           torque_spec=t, workdir=folder, position_spec=p)}
 
 
 #: the names of the closed-loop comparisons (design.firmware_c.closedloop.comparisons)

@@ -3,7 +3,8 @@ continuous cascade (their prototypes) and in the sampled one (their sections at 
 rate). Checked against independent truth: the continuous closed loop's eigenvalues from a
 ``control.interconnect`` of the open cascade, the filter and the static PD; the sampled
 cascade's monodromy with the PD open (the filter's poles raised to the ticks per
-hyper-period); no filters leave the verdicts and the spec's JSON as before."""
+hyper-period) and the exported C (its own DF2T biquad) closed in the check's model against the
+verified sampled step; no filters leave the verdicts and the spec's JSON as before."""
 
 import control as ct
 import numpy as np
@@ -123,4 +124,40 @@ def test_the_impedance_sees_the_position_filters(model):
     assert abs(freqresp(Z, w)[0]) != pytest.approx(abs(freqresp(Z0, w)[0]), rel=0.05)
     Zs = closed_loop_impedance(model, SPEED, TORQUE, pd, position_filters=())
     assert np.array_equal(Zs.num[0][0], Z0.num[0][0])
+
+
+@pytest.mark.slow
+def test_the_export_runs_the_position_filters_the_verdict_models(tmp_path):
+    """jointlab export with a position notch: the C's position biquad is the project's
+    section, and the C cascade closed in the check's model equals the verified sampled
+    cascade with the notch (design.firmware_c.closedloop.verified_position_step) to float32
+    round-off -- the C runs its own DF2T code, so this is the sampled cascade's filter states
+    checked by an independent implementation; without the notch the verified step differs by
+    far more."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    from export_helpers import VERIFIED, build, closed_loops, project_text, write_project
+
+    from design.firmware_c.closedloop import FLOAT32_BOUND, verified_position_step
+    from jointlab import pipeline
+    from jointlab.design_model import drive_model_for_design
+    from jointlab.design_steps import loop_specs
+    from jointlab.export_steps import firmware_spec
+
+    text = project_text().replace(
+        "sample_time_s = 0.006\n", "sample_time_s = 0.006\nfilters = [{ type = \"notch\", "
+        "f_hz = 15, depth_db = 20, width_hz = 10 }]\n", 1)
+    project = pipeline.load(write_project(tmp_path, text))
+    spec, _ = firmware_spec(project, None, numeric="float32")
+    s, t, p = loop_specs(project)
+    assert spec.position_filters == p.filters[0].sections
+    lib, _ = build(spec, tmp_path / "out")
+    c = closed_loops(project, spec, lib, tmp_path / "cm")[VERIFIED["position"]]
+    assert c.passed and c.relative_error <= FLOAT32_BOUND, c.relative_error
+    model, _ = drive_model_for_design(project, None)
+    with_f, _ = verified_position_step(model, spec, s, t, 300, p)
+    without, _ = verified_position_step(model, spec, s, t, 300)
+    assert np.max(np.abs(with_f - without)) > 100 * FLOAT32_BOUND * np.max(np.abs(with_f))
 
