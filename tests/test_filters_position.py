@@ -126,7 +126,6 @@ def test_the_impedance_sees_the_position_filters(model):
     assert np.array_equal(Zs.num[0][0], Z0.num[0][0])
 
 
-@pytest.mark.slow
 def test_the_export_runs_the_position_filters_the_verdict_models(tmp_path):
     """jointlab export with a position notch: the C's position biquad is the project's
     section, and the C cascade closed in the check's model equals the verified sampled

@@ -94,11 +94,13 @@ def test_bandwidth_and_iae_beat_the_firmware_defaults_and_pass(model, objective)
     assert (v >= v0) if objective == "bandwidth" else (v <= v0)
 
 
+@pytest.mark.slow
 def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys):
     """``jointlab tune --loop position`` on the default project (thesis model, no position
     gains: the firmware's defaults are the 'project' column): the pasted table passes every
     position row of check; tune.json names the loop and objective, round-trips through
-    TuneArtifact and the report's Tuning section draws its PD table; --robust is one line."""
+    TuneArtifact and the report's Tuning section draws its PD table; --robust and --filters
+    (no measured position FRF) are one line each."""
     from conftest import REPO
     from jointlab.cli import main
     from jointlab.report_steps import read_artifacts
@@ -135,4 +137,9 @@ def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys):
                  str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "check --worst-case gates no position row" in err[0]
+    # --filters: no measured FRF of the position loop here, so no resonance: one line
+    assert main(["tune", str(project), "--loop", "position", "--filters", "--out",
+                 str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no measured FRF of the position loop" in err[0]
     assert not (tmp_path / "r").exists()
