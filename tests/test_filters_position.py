@@ -35,7 +35,12 @@ def model():
 
 def _interconnected_poles(model, pd: PDGains, filters) -> np.ndarray:
     """The closed loop's poles by control.interconnect: open cascade (input tau_des),
-    the filters' continuous prototypes u -> tau_des, tau_des = -(k_p theta_l + d_p omega_l)."""
+    the filters' continuous prototypes u -> tau_des, u = -(k_p theta_l + d_p omega_l)."""
+    return np.linalg.eigvals(_interconnected(model, pd, filters).A)
+
+
+def _interconnected(model, pd: PDGains, filters) -> ct.StateSpace:
+    """That loop from tau_l to (theta_l, tau_des), tau_des after the filters."""
     outs = ("omega_m", "tau_s", "theta_l", "omega_l")
     parts = _cascade_parts(model, SPEED, TORQUE, "free", DEFAULT_OPTIONS, outs)
     W = _connect(parts, ["tau_des", "tau_l"], ["theta_l", "omega_l"], "W_open")
@@ -43,8 +48,7 @@ def _interconnected_poles(model, pd: PDGains, filters) -> np.ndarray:
     Fs = ct.ss(F.A, F.B, F.C, F.D, inputs=["u"], outputs=["tau_des"], name="F")
     law = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
                 [[-pd.k_p, -pd.d_p]], inputs=["theta_l", "omega_l"], outputs=["u"], name="PD")
-    sys = ct.interconnect([W, Fs, law], inplist=["tau_l"], outlist=["theta_l"])
-    return np.linalg.eigvals(sys.A)
+    return ct.interconnect([W, Fs, law], inplist=["tau_l"], outlist=["theta_l", "tau_des"])
 
 
 @pytest.mark.parametrize("filt", [
@@ -61,6 +65,15 @@ def test_continuous_poles_are_the_interconnected_filtered_loops(model, filt):
     # every pole matched to 1e-7 of its modulus (eigenvalues of two realizations)
     for p in ref:
         assert np.min(np.abs(ours - p)) <= 1e-7 * max(1.0, abs(p))
+    # the outputs too: tau_l -> theta_l and tau_l -> tau_des (after the filter), 1e-6 relative
+    from design.drive.responses import freqresp
+
+    w = np.logspace(0, 3, 7)
+    ref_sys = _interconnected(model, pd, (filt,))
+    for j, name in enumerate(("theta_l", "tau_des")):    # the interconnect's outlist order
+        a = freqresp(W[W.output_labels.index(name), W.input_labels.index("tau_l")], w)
+        b = freqresp(ref_sys[j, 0], w)
+        assert np.max(np.abs(a - b) / np.abs(b)) <= 1e-6, name
 
 
 def test_sampled_filter_states_run_at_the_position_rate(model):

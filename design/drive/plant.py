@@ -433,14 +433,15 @@ def _close_pd(model: DriveModel, speed: PIGains, torque: PIGains, outer: PDGains
     has the open cascade's states in the same order as ``control.interconnect`` gives).
     ``filters``: the (speed, torque[, position]) loops' firmware filters; the position ones
     (their continuous prototypes) sit between the law and the torque loop's reference, their
-    states last, and the ``tau_des`` output is then the law's output before them."""
+    states last; the ``tau_des`` output is the demand after them."""
     inner = tuple(filters[:2])
     if _hashable(model, speed, torque, options, inner):
         A, B, C, D, labels = _cascade_free(model, speed, torque, options, inner)
     else:  # pragma: no cover - every DriveModel of the package is hashable
         A, B, C, D, labels = _cascade_free.__wrapped__(model, speed, torque, options, inner)
-    if len(filters) > 2 and filters[2]:
-        A, B, C, D = _filtered_input(A, B, C, D, filter_system(filters[2]))
+    F = filter_system(filters[2]) if len(filters) > 2 and filters[2] else None
+    if F is not None:
+        A, B, C, D = _filtered_input(A, B, C, D, F)
         labels = tuple(labels) + tuple(f"position_filter[{j}]"
                                        for j in range(A.shape[0] - len(labels)))
     K = np.array([outer.k_p, outer.d_p])           # on (theta_l, omega_l), rows 0 and 1
@@ -453,9 +454,15 @@ def _close_pd(model: DriveModel, speed: PIGains, torque: PIGains, outer: PDGains
     f_l = -(K @ D[:2, 1]) / den
     Acl = A + np.outer(b_u, f_x)
     Bcl = np.column_stack([b_u * f_r, b_l + b_u * f_l])
-    Ccl = np.vstack([C + np.outer(D[:, 0], f_x), f_x])
-    Dcl = np.vstack([np.column_stack([D[:, 0] * f_r, D[:, 1] + D[:, 0] * f_l]),
-                     [f_r, f_l]])
+    out_x, out_d = f_x, np.array([f_r, f_l])        # tau_des: the law's output ...
+    if F is not None:                               # ... through the position filters
+        n_f = int(F.nstates)
+        Cf = np.zeros(A.shape[0])
+        Cf[-n_f:] = np.asarray(F.C, float)[0]
+        Df = float(np.asarray(F.D, float)[0, 0])
+        out_x, out_d = Cf + Df * f_x, Df * out_d
+    Ccl = np.vstack([C + np.outer(D[:, 0], f_x), out_x])
+    Dcl = np.vstack([np.column_stack([D[:, 0] * f_r, D[:, 1] + D[:, 0] * f_l]), out_d])
     return ct.ss(Acl, Bcl, Ccl, Dcl, inputs=["theta_ref", "tau_l"],
                  outputs=["theta_l", "omega_l", "tau_hat", "tau_des"], states=list(labels),
                  name="W_p")
