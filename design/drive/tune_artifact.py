@@ -11,7 +11,8 @@ uncertainty discs.
 
 May import numpy, python-control, :mod:`design.drive.filters`, :mod:`design.drive.loops`,
 :mod:`design.drive.plant`, :mod:`design.drive.responses`, :mod:`design.drive.speccheck`,
-:mod:`design.drive.specs`, :mod:`design.drive.tune` (its :class:`MeasuredLines`) and
+:mod:`design.drive.specs`, :mod:`design.drive.stability` (the verdict), :mod:`design.drive.tune`
+(its :class:`MeasuredLines`) and
 :mod:`sysid`.
 """
 
@@ -22,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
-import control as ct
 import numpy as np
 
 from design.drive.filters import FirmwareFilter, firmware_controller
@@ -31,6 +31,7 @@ from design.drive.plant import DEFAULT_OPTIONS, PDGains, PIGains, PlantOptions
 from design.drive.responses import StepCurve, freqresp, step_curve
 from design.drive.speccheck import SpecValue
 from design.drive.specs import SpeedSpec
+from design.drive.stability import analyse_loop
 from design.drive.tune import MeasuredLines
 from sysid.models import DriveModel
 from sysid.serial import Artifact, Record
@@ -171,12 +172,9 @@ class TuneArtifact(Artifact):
 
 
 def _stable(L) -> bool:
-    """The unity-feedback closed loop of ``L`` is stable: its poles (left half plane, or inside
-    the unit circle)."""
-    p = np.asarray(ct.feedback(L, 1).poles(), complex)
-    if L.dt in (None, 0):
-        return bool(np.all(p.real < 0))
-    return bool(np.all(np.abs(p) < 1))
+    """The unity-feedback closed loop of ``L`` is stable: check's own verdict (its closed-loop
+    poles, never a cancelled unstable mode; design.drive.stability)."""
+    return analyse_loop(L, name="tuned loop").stable
 
 
 def _loop(model: DriveModel, label: str, gains: PIGains, spec: SpeedSpec,
