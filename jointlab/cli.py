@@ -178,8 +178,8 @@ def export(project: str, out: str, numeric: str, identified: str | None) -> None
 @click.option("--identified", type=click.Path(dir_okay=False),
               help="identified.json (the model and the measured FRFs) [default: "
                    "out/<name>/identified.json if any].")
-@click.option("--robust", is_flag=True, help="Also on the robust gate's Monte Carlo draws "
-              "of the identified uncertainty.")
+@click.option("--robust", is_flag=True, help="Also on the identified uncertainty: the "
+              "drives of the ±3σ box, and the result passes check --worst-case.")
 @click.option("--filters", "place_filters", is_flag=True, help="Place a notch at every "
               "resonance of the loop's measured FRFs.")
 @click.option("--out", type=click.Path(file_okay=False), required=True,
