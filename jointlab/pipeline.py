@@ -197,7 +197,7 @@ def _read_identified(path: str | Path | None, project: Project):
                                source=str(path))
 
 
-def report(project: Project, *, out: Path, progress: Progress = _quiet, drawn=None) -> Path:
+def report(project: Project, *, out: Path, progress: Progress = _quiet, drawn=()) -> Path:
     from jointlab import report_steps
 
     return report_steps.render(project, out=out, progress=progress, drawn=drawn)

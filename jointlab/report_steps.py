@@ -5,23 +5,27 @@ The report reads only the artifacts (``provenance.json``, ``identified.json``, `
 ``tune.json``), each once, into its typed
 object (:func:`reports.artifacts.typed`); it never recomputes. Absent artifacts are said plainly
 in the report; when none is there, :class:`sysid.errors.ArtifactError` tells the user what to
-run. ``jointlab run`` draws the drive's figures ahead, in the drive worker
-(:func:`draw_ahead`, :class:`DrawnFigures`), and :func:`render` takes them while their artifact
-files are unchanged. May import: :mod:`jointlab.artifacts`, :mod:`reports`, :mod:`sysid`.
+run. ``jointlab run`` draws each part's figures ahead, in the worker that made its artifact
+(:func:`draw_ahead`: the drive's; :func:`draw_analysis_ahead`: the muscle and bio-inspired
+chapters'; :class:`DrawnFigures`), and :func:`render` takes them while the artifact content they
+came from is unchanged. May import: :mod:`jointlab.artifacts`, :mod:`reports`, :mod:`sysid`.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import shlex
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 from jointlab.artifacts import read_json, write_text
 from reports.artifacts import ARTIFACTS, typed
-from reports.html import DRIVE_FIGURE_ARTIFACTS, draw_drive_figures, render_report
+from reports.html import DRIVE_FIGURE_ARTIFACTS, FIGURE_PARTS, draw_part_figures, render_report
 from sysid.errors import ArtifactError
+from sysid.serial import plain
 
 
 def read_json_artifacts(out: Path, names=ARTIFACTS) -> dict[str, dict]:
@@ -42,47 +46,73 @@ def read_json_artifacts(out: Path, names=ARTIFACTS) -> dict[str, dict]:
 def read_artifacts(out: Path, names=ARTIFACTS) -> dict:
     """The artifacts (of ``names``) present in ``out``, each read once into its typed object
     (name → object)."""
-    raw = read_json_artifacts(out, names)
-    try:
-        return typed(raw)
-    except ArtifactError as exc:
-        raise ArtifactError(f"{out}/{exc}") from None
+    return _typed(out, read_json_artifacts(out, names))
 
 
 @dataclass(frozen=True)
 class DrawnFigures:
-    """The drive's figures drawn ahead (:func:`draw_ahead`) and the digest of the artifact
-    files they were drawn from: :func:`render` uses them only while those files are the same."""
+    """One part's figures drawn ahead (:func:`draw_ahead`, :func:`draw_analysis_ahead`; the
+    parts: :data:`reports.html.FIGURE_PARTS`) and the digest of the artifact content they were
+    drawn from: :func:`render` uses them only while that content is the same."""
 
+    part: str
     digest: str
     figures: dict
 
 
-def _figure_inputs(out: Path) -> str:
-    """A digest of the bytes of the artifacts the drive's figures are drawn from."""
+def _canonical(value) -> bytes:
+    """JSON content without its layout (key order kept: it is the order things are drawn)."""
+    return json.dumps(value, allow_nan=False, separators=(",", ":")).encode()
+
+
+def _figure_inputs(part: str, raw: dict) -> str:
+    """A digest of the artifact content (parsed JSON, ``raw``: name -> object) that ``part``'s
+    figures are drawn from: the same however the file is laid out or who wrote it."""
     h = hashlib.sha256()
-    for name in DRIVE_FIGURE_ARTIFACTS:
-        path = out / f"{name}.json"
-        h.update(f"{name}:".encode())
-        h.update(path.read_bytes() if path.is_file() else b"(absent)")
+    for name, key in FIGURE_PARTS[part]:
+        piece = raw.get(name)
+        if key is not None and isinstance(piece, dict):
+            piece = piece.get(key)
+        h.update(f"{name}.{key}:".encode())
+        h.update(b"(absent)" if piece is None else _canonical(piece))
     return h.hexdigest()
 
 
 def draw_ahead(out) -> DrawnFigures:
     """The drive sections' figures from the artifacts in ``out``, drawn now (``jointlab run``:
     in the drive worker, while the muscle analyses still run), for :func:`render`."""
-    out = Path(out)
-    digest = _figure_inputs(out)
-    return DrawnFigures(digest, draw_drive_figures(read_artifacts(out, DRIVE_FIGURE_ARTIFACTS)))
+    raw = read_json_artifacts(Path(out), DRIVE_FIGURE_ARTIFACTS)
+    return DrawnFigures("drive", _figure_inputs("drive", raw), draw_part_figures("drive", raw))
 
 
-def render(project, *, out, progress, drawn: DrawnFigures | None = None) -> Path:
-    """Write ``out/report.html`` atomically from the artifacts in ``out`` (``drawn``: figures
-    :func:`draw_ahead` drew from the same files, else ignored)."""
+def draw_analysis_ahead(part: str, analysis) -> DrawnFigures:
+    """``part``'s figures (``muscle`` or ``bio``) from its half of muscle.json, drawn now in the
+    worker that computed ``analysis`` (a MuscleAnalysis or BioAnalysis), for :func:`render`.
+    They are drawn from the half as the report will read it back (its JSON form, read into
+    its type again), so the page is the same as drawn from the file."""
+    piece = json.loads(_canonical(plain(analysis)))
+    (name, key), = FIGURE_PARTS[part]
+    return DrawnFigures(part, _figure_inputs(part, {name: {key: piece}}),
+                        draw_part_figures(part, type(analysis).from_dict(piece)))
+
+
+def _typed(out: Path, raw: dict) -> dict:
+    try:
+        return typed(raw)
+    except ArtifactError as exc:
+        raise ArtifactError(f"{out}/{exc}") from None
+
+
+def render(project, *, out, progress, drawn: Iterable[DrawnFigures] = ()) -> Path:
+    """Write ``out/report.html`` atomically from the artifacts in ``out`` (``drawn``: parts'
+    figures drawn ahead, each taken only when drawn from the same content as is in ``out``)."""
     out = Path(out)
-    figures = drawn.figures if drawn is not None and drawn.digest == _figure_inputs(out) \
-        else None
-    artifacts = read_artifacts(out)
+    raw = read_json_artifacts(out)
+    figures = {}
+    for ahead in drawn:
+        if ahead.digest == _figure_inputs(ahead.part, raw):
+            figures.update(ahead.figures)
+    artifacts = _typed(out, raw)
     if not artifacts:
         raise ArtifactError(f"no artifacts in {out} (looked for "
                             f"{', '.join(n + '.json' for n in ARTIFACTS)}); run jointlab "

@@ -163,10 +163,28 @@ def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
     return MuscleArtifact(muscle=muscle, bio=bio)
 
 
-def muscle_tasks(config, muscle_file: Path) -> list[Task]:
-    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache."""
-    return [Task("muscle", muscle_task, (config, muscle_file.read_bytes())),
-            Task("bio", bio_task)]
+def drawing_ahead(task, args: tuple, part: str, t0: float):
+    """``task(*args)`` (:func:`muscle_task` or :func:`bio_task`), then its part of the report's
+    figures (:func:`jointlab.report_steps.draw_analysis_ahead`): in ``jointlab run`` the
+    worker that computed the analysis draws its chapter's figures while the others still run.
+    Returns the analysis, the two steps' times (``part`` and ``part_figures``, ``t0``: the
+    run's start) and the DrawnFigures."""
+    from jointlab import report_steps
+    from jointlab.stages import StageClock
+
+    clock = StageClock(t0, part)
+    analysis = clock(part, lambda: task(*args))
+    drawn = clock(f"{part}_figures", lambda: report_steps.draw_analysis_ahead(part, analysis))
+    return analysis, clock.times, drawn
+
+
+def muscle_tasks(config, muscle_file: Path, *, t0: float | None = None) -> list[Task]:
+    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache.
+    With ``t0`` (the run's start), each also draws its figures (:func:`drawing_ahead`)."""
+    tasks = [("muscle", muscle_task, (config, muscle_file.read_bytes())), ("bio", bio_task, ())]
+    if t0 is None:
+        return [Task(name, fn, args) for name, fn, args in tasks]
+    return [Task(name, drawing_ahead, (fn, args, name, t0)) for name, fn, args in tasks]
 
 
 # --------------------------------------------------------------------------------------------
@@ -186,8 +204,8 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
     config = preflight(project) if plan.runs("muscle") else None
     runs = {s.name: plan.runs(s.name) for s in plan.stages}
     preload(muscle=config is not None)
-    with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
-            Workers(muscle_tasks(config, project.muscle) if config is not None else []) as workers:
+    tasks = muscle_tasks(config, project.muscle, t0=t_run) if config is not None else []
+    with OutputTransaction(out, inputs=run_inputs(project)) as tx, Workers(tasks) as workers:
         clock.times.append(stages.StageTime(name="prepare", process="main", start_s=0.0,
                                             end_s=time.time() - t_run,
                                             cpu_s=time.process_time() - c_run))  # + preload
@@ -198,14 +216,17 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
         workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs, Path(out)),
                            {"t0": t_run, "draw_ahead": config is not None}))
         del loaded
-        status, drive_times, drawn = workers.result("drive")
+        status, drive_times, drive_drawn = workers.result("drive")
         clock.times += drive_times
+        drawn = [drive_drawn] if drive_drawn is not None else []
         if config is not None:
-            write_json(tx.path / "muscle.json",
-                       merge_muscle(workers.result("muscle"), workers.result("bio")))
-            for name in ("muscle", "bio"):
-                clock.span(name, *workers.spans[name])
+            (muscle_, muscle_times, muscle_drawn), (bio, bio_times, bio_drawn) = (
+                workers.result("muscle"), workers.result("bio"))
+            write_json(tx.path / "muscle.json", merge_muscle(muscle_, bio))
+            clock.times += muscle_times + bio_times
+            drawn += [muscle_drawn, bio_drawn]
         workers.reap()
+        # every part's figures were drawn ahead: the report only assembles the page
         clock("report", lambda: pipeline.report(project, out=tx.path, progress=progress,
                                                 drawn=drawn))
         timed = stages.timed(plan, clock.times)

@@ -37,7 +37,8 @@ from reports.sections import stages as stages_section
 from reports.sections import tuning as tuning_section
 from reports.sections import verdicts as verdicts_section
 
-__all__ = ["ARTIFACTS", "DRIVE_FIGURE_ARTIFACTS", "draw_drive_figures", "environment",
+__all__ = ["ARTIFACTS", "DRIVE_FIGURE_ARTIFACTS", "FIGURE_PARTS", "draw_part_figures",
+           "environment",
            "project_name", "render_report"]
 
 
@@ -62,29 +63,49 @@ def project_name(artifacts: dict) -> str:
     return "jointlab project"
 
 
-#: the artifacts that the drive's figures are drawn from (their sections come before the muscle
-#: section, the only other one with figures, so their figure numbers do not depend on it)
+#: the artifacts that the drive's figures are drawn from
 DRIVE_FIGURE_ARTIFACTS = ("identified", "design", "robust", "export")
+
+#: the parts of the page whose figures can be drawn ahead (:func:`draw_part_figures`), each
+#: from the pieces of the artifacts named here ((artifact, key in it or None for all of it)):
+#: the drive sections, the muscle chapter (Figs. 2.x, 3.11) and the bio-inspired one (Figs.
+#: 3.x-5.x), by the workers of ``jointlab run`` that computed them
+FIGURE_PARTS = {"drive": tuple((name, None) for name in DRIVE_FIGURE_ARTIFACTS),
+                "muscle": (("muscle", "muscle"),),
+                "bio": (("muscle", "bio"),)}
 
 
 def _drive_sections(artifacts: dict, b: Builder) -> list:
     """The sections with the drive's figures, in the page's order."""
-    return [identification_section.section(artifacts, b),
-            design_section.section(artifacts, b),
-            frequency_response_section.section(artifacts, b),
-            robust_section.section(artifacts, b),
-            firmware_section.section(artifacts, b)]
+    with b.part("drive"):
+        return [identification_section.section(artifacts, b),
+                design_section.section(artifacts, b),
+                frequency_response_section.section(artifacts, b),
+                robust_section.section(artifacts, b),
+                firmware_section.section(artifacts, b)]
 
 
-def draw_drive_figures(artifacts: dict, *, workers: int = 1) -> dict:
-    """The drive sections' figures, drawn now from ``artifacts`` (only
-    :data:`DRIVE_FIGURE_ARTIFACTS` are read): ``jointlab run`` draws them in the drive worker
-    while the muscle analyses still run, and hands them to :func:`render_report` (``drawn``),
-    which then draws only the rest. Opaque to the caller: figure number -> (what the figure
-    is, its SVG or why it is missing)."""
+def _drive_figures(artifacts: dict, b: Builder) -> None:
+    _drive_sections(typed({k: v for k, v in artifacts.items() if k in DRIVE_FIGURE_ARTIFACTS}),
+                    b)
+
+
+#: what each part's figures are made from: the typed artifacts (drive), the MuscleAnalysis
+#: (muscle), the BioAnalysis (bio)
+_PART_FIGURES = {"drive": _drive_figures, "muscle": muscle_section.muscle_figures,
+                 "bio": muscle_section.bio_figures}
+
+
+def draw_part_figures(part: str, data, *, workers: int = 1) -> dict:
+    """The figures of one part of the page (:data:`FIGURE_PARTS`), drawn now from ``data`` (the
+    artifacts for ``drive``, of which only :data:`DRIVE_FIGURE_ARTIFACTS` are read; the
+    MuscleAnalysis for ``muscle``, the BioAnalysis for ``bio``): ``jointlab run`` draws them
+    in the worker that computed them, while the others still run, and hands them to
+    :func:`render_report` (``drawn``), which then draws only the rest. Opaque to the caller:
+    the figure's key in its part -> (what the figure is, its SVG or why it is missing)."""
     b = Builder()
-    _drive_sections(typed({k: v for k, v in artifacts.items()
-                           if k in DRIVE_FIGURE_ARTIFACTS}), b)
+    with b.part(part):
+        _PART_FIGURES[part](data, b)
     return b.draw_pending(workers=workers)
 
 
@@ -97,9 +118,9 @@ def render_report(artifacts: dict, *, command: str, title: str | None = None,
     the project name found in the artifacts; ``rendered_at`` (ISO date) defaults to now — pass
     it to make the output byte-for-byte reproducible. ``workers``: processes drawing the
     figures (default :func:`reports.sections.report_workers`); the output does not depend on it.
-    ``drawn``: figures that :func:`draw_drive_figures` drew from the same artifacts (the
-    caller vouches for that: same files); a figure is taken from it only when its number,
-    caption, drawer and size match.
+    ``drawn``: figures that :func:`draw_part_figures` drew from the same artifacts (the
+    caller vouches for that: same content); a figure is taken from it only when its key in
+    its part, caption, drawer and size match.
     """
     artifacts = typed(artifacts)
     rendered_at = rendered_at or datetime.now(UTC).isoformat(timespec="seconds")

@@ -257,29 +257,47 @@ def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
     assert one == two == html
 
 
-def test_drive_figures_drawn_ahead_give_the_same_page(artifacts, html):
-    """jointlab run draws the drive's figures in the drive worker (draw_drive_figures); the
-    page made with them is the page drawn at once, byte for byte, and they are the drive
-    sections' figures only (the muscle section's are drawn by the report)."""
-    from reports.html import draw_drive_figures
+def test_figures_drawn_ahead_give_the_same_page(artifacts, html):
+    """jointlab run draws each part's figures in the worker that made its artifact (the drive
+    sections', the muscle chapter's, the bio-inspired chapter's); the page made with them is
+    the page drawn at once, byte for byte, though the muscle parts were drawn without knowing
+    their number on the page, and the report then draws none itself."""
+    from design.bio.artifact import MuscleArtifact
+    from jointlab.report_steps import draw_analysis_ahead
+    from reports import sections
+    from reports.html import draw_part_figures
 
-    drawn = draw_drive_figures(copy.deepcopy(artifacts))
-    page = render_report(copy.deepcopy(artifacts), drawn=drawn,
-                         command="jointlab report project.toml --out out",
-                         rendered_at="2026-01-02T03:04:05+00:00")
+    art = MuscleArtifact.from_dict(copy.deepcopy(artifacts["muscle"]))
+    parts = {"drive": draw_part_figures("drive", copy.deepcopy(artifacts)),
+             "muscle": draw_analysis_ahead("muscle", art.muscle).figures,
+             "bio": draw_analysis_ahead("bio", art.bio).figures}
+    drawn = {k: v for figures in parts.values() for k, v in figures.items()}
+    asked = []
+    real = sections._draw_all
+    sections._draw_all = lambda jobs, workers: asked.extend(jobs) or real(jobs, workers)
+    try:
+        page = render_report(copy.deepcopy(artifacts), drawn=drawn,
+                             command="jointlab report project.toml --out out",
+                             rendered_at="2026-01-02T03:04:05+00:00", workers=1)
+    finally:
+        sections._draw_all = real
     assert page == html
+    assert asked == []  # every figure of the page was one drawn ahead
+    assert all(parts.values())
+    assert all(key.startswith(f"{part}.") for part, figures in parts.items() for key in figures)
     n_figures = html.count("<svg") + html.count("not available (")
-    assert 0 < len(drawn) < n_figures
+    assert len(drawn) == n_figures
     assert all(kind in ("svg", "nodata") for _sig, (kind, _text) in drawn.values())
+    assert "ahead-" not in page
 
 
 def test_figures_drawn_ahead_are_taken_only_when_they_are_the_same_figure(artifacts):
-    """A figure drawn ahead is used only with the same number, caption, drawer and size; a
+    """A figure drawn ahead is used only with the same key, caption, drawer and size; a
     mismatched one is drawn again (never a figure in another figure's place)."""
-    from reports.html import draw_drive_figures
+    from reports.html import draw_part_figures
 
-    drawn = draw_drive_figures(copy.deepcopy(artifacts))
-    first, second = sorted(drawn, key=lambda k: int(k[1:]))[:2]
+    drawn = draw_part_figures("drive", copy.deepcopy(artifacts))
+    first, second = list(drawn)[:2]
     sig1, _ = drawn[first]
     sig2, _ = drawn[second]
     drawn[first] = (sig1, ("svg", "<svg>drawn-ahead-marker-1</svg>"))
@@ -290,26 +308,40 @@ def test_figures_drawn_ahead_are_taken_only_when_they_are_the_same_figure(artifa
     assert "drawn-ahead-marker-2" not in page
 
 
-def test_render_step_takes_figures_drawn_ahead_only_from_unchanged_files(tmp_path, artifacts):
-    """report_steps.draw_ahead keys the figures on the bytes of the artifacts they come from:
-    once design.json changes, render draws every figure again."""
-    from jointlab.report_steps import DrawnFigures, draw_ahead, render
+def test_render_step_takes_figures_drawn_ahead_only_from_unchanged_content(tmp_path, artifacts):
+    """report_steps keys the figures drawn ahead on the content of the artifacts they come
+    from (the drive's files, one half of muscle.json): laid out anew it is the same content;
+    once design.json or the bio half changes, render draws those figures again."""
+    from design.bio.artifact import MuscleArtifact
+    from jointlab.report_steps import DrawnFigures, draw_ahead, draw_analysis_ahead, render
 
     def plain(name):
         value = artifacts[name]
         return value.to_dict() if hasattr(value, "to_dict") else value
 
-    for name in ("identified", "design", "checks"):
+    def marked(ahead, text):
+        key = next(iter(ahead.figures))
+        sig, _ = ahead.figures[key]
+        return DrawnFigures(ahead.part, ahead.digest, {key: (sig, ("svg", f"<svg>{text}</svg>"))})
+
+    def page():
+        render(_Project(), out=tmp_path, progress=lambda _m: None, drawn=ahead)
+        return (tmp_path / "report.html").read_text(encoding="utf-8")
+
+    for name in ("identified", "design", "checks", "muscle"):
         (tmp_path / f"{name}.json").write_text(json.dumps(plain(name)))
-    ahead = draw_ahead(tmp_path)
-    prefix = min(ahead.figures, key=lambda k: int(k[1:]))
-    sig, _ = ahead.figures[prefix]
-    marked = DrawnFigures(ahead.digest, {prefix: (sig, ("svg", "<svg>ahead-marker</svg>"))})
-    render(_Project(), out=tmp_path, progress=lambda _m: None, drawn=marked)
-    assert "ahead-marker" in (tmp_path / "report.html").read_text(encoding="utf-8")
+    bio = MuscleArtifact.from_dict(copy.deepcopy(artifacts["muscle"])).bio
+    ahead = [marked(draw_ahead(tmp_path), "drive-marker"),
+             marked(draw_analysis_ahead("bio", bio), "bio-marker")]
+    assert "drive-marker" in page() and "bio-marker" in page()
     (tmp_path / "design.json").write_text(json.dumps(plain("design"), indent=1))
-    render(_Project(), out=tmp_path, progress=lambda _m: None, drawn=marked)
-    assert "ahead-marker" not in (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert "drive-marker" in page()
+    (tmp_path / "design.json").write_text(json.dumps({**plain("design"), "project": "other"}))
+    assert "drive-marker" not in page() and "bio-marker" in page()
+    muscle = copy.deepcopy(plain("muscle"))
+    muscle["bio"]["claims"] = muscle["bio"]["claims"][1:]
+    (tmp_path / "muscle.json").write_text(json.dumps(muscle))
+    assert "bio-marker" not in page()
 
 
 def test_routh_table_and_region_come_from_design_routh(html, artifacts):

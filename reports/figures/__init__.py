@@ -154,6 +154,12 @@ def _inline(svg: str, prefix: str) -> str:
     return svg.replace("<svg", '<svg role="img" preserveAspectRatio="xMidYMid meet"', 1)
 
 
+def reprefix(svg: str, old: str, new: str) -> str:
+    """``svg`` (from :func:`render_svg` with ``prefix=old``) as if drawn with ``prefix=new``."""
+    return re.sub(r'(id="|url\(#|href="#)' + re.escape(old) + "-", lambda m: f"{m[1]}{new}-",
+                  svg)
+
+
 # ---- helpers shared by the drawers ---------------------------------------------------------
 
 

@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from markupsafe import Markup
 
-from reports.figures import NoData, num, render_svg
+from reports.figures import NoData, num, render_svg, reprefix
 
 
 @dataclass
@@ -62,18 +63,33 @@ class Builder:
     def __init__(self, drawn: dict[str, tuple[tuple, tuple[str, str]]] | None = None):
         self.n_figures = 0
         self.problems: list[str] = []
-        self._pending: list[tuple[dict, Callable, dict]] = []
-        #: figures drawn earlier (:meth:`draw_pending`): prefix -> (signature, outcome)
+        self._pending: list[tuple[dict, dict]] = []
+        #: figures drawn earlier (:meth:`draw_pending`): key -> (signature, outcome)
         self._drawn = drawn or {}
+        #: the part of the page being built (:meth:`part`) and its figures so far
+        self._part, self._in_part = "page", 0
+
+    @contextmanager
+    def part(self, name: str) -> Iterator[None]:
+        """Figures made inside are keyed ``name.i`` (their order within the part), not by their
+        number on the page: a part's figures drawn ahead by whoever has its artifact (a worker
+        of ``jointlab run``) are found again whatever comes before them on the page."""
+        outer = self._part, self._in_part
+        self._part, self._in_part = name, 0
+        try:
+            yield
+        finally:
+            self._part, self._in_part = outer
 
     def figure(self, draw: Callable, data, *, caption: str, figure: str | None = None,
                nrows: int = 1, ncols: int = 1, size=(6.4, 3.4), sharex=False) -> dict:
         """A figure block, or a ``missing`` block saying why it is not available (filled in by
         :meth:`render`)."""
         self.n_figures += 1
+        self._in_part += 1
         block = {"type": "pending", "caption": caption, "figure": figure}
         job = dict(draw=draw, data=data, nrows=nrows, ncols=ncols, size=size, sharex=sharex,
-                   prefix=f"f{self.n_figures}")
+                   prefix=f"f{self.n_figures}", key=f"{self._part}.{self._in_part}")
         name = getattr(draw, "__qualname__", type(draw).__name__)
         job["signature"] = (caption, figure, f"{draw.__module__}.{name}", nrows, ncols,
                             tuple(size), sharex)
@@ -81,22 +97,25 @@ class Builder:
         return block
 
     def draw_pending(self, *, workers: int = 1) -> dict[str, tuple[tuple, tuple[str, str]]]:
-        """Draw the pending figures now and return them (prefix -> (signature, outcome)) for a
-        later Builder that makes the same figures from the same artifacts (``drawn``)."""
+        """Draw the pending figures now and return them (key -> (signature, outcome)) for a
+        later Builder that makes the same figures from the same artifacts (``drawn``). Their
+        element ids carry the key (the page number is not known yet); :meth:`render` gives them
+        the page's."""
         pending, self._pending = self._pending, []
-        outcomes = _draw_all([job for _block, job in pending], workers)
-        return {job["prefix"]: (job["signature"], out)
-                for (_block, job), out in zip(pending, outcomes, strict=True)}
+        jobs = [{**job, "prefix": _ahead_prefix(job["key"])} for _block, job in pending]
+        outcomes = _draw_all(jobs, workers)
+        return {job["key"]: (job["signature"], out)
+                for job, out in zip(jobs, outcomes, strict=True)}
 
     def render(self, *, workers: int = 1) -> None:
         """Draw every pending figure (``workers`` > 1: in that many forked processes); a figure
-        given as ``drawn`` with the same number and signature is taken as drawn."""
+        given as ``drawn`` with the same key and signature is taken as drawn."""
         pending, self._pending = self._pending, []
-        earlier = [self._drawn.get(job["prefix"], (None, None)) for _block, job in pending]
+        earlier = [self._drawn.get(job["key"], (None, None)) for _block, job in pending]
         todo = [job for (_block, job), (sig, _out) in zip(pending, earlier, strict=True)
                 if sig != job["signature"]]
         fresh = iter(_draw_all(todo, workers))
-        outcomes = [out if sig == job["signature"] else next(fresh)
+        outcomes = [_renumbered(out, job) if sig == job["signature"] else next(fresh)
                     for (_block, job), (sig, out) in zip(pending, earlier, strict=True)]
         for (block, _job), (kind, text) in zip(pending, outcomes, strict=True):
             caption, figure = block["caption"], block["figure"]
@@ -110,6 +129,18 @@ class Builder:
                 self.problems.append(f"{caption}: {text}")
                 block.update(missing(f"{label}{caption} — could not be drawn from the artifact "
                                      f"({text})."))
+
+
+def _ahead_prefix(key: str) -> str:
+    """The element-id prefix of a figure drawn ahead (:meth:`Builder.draw_pending`)."""
+    return "ahead-" + key.replace(".", "-")
+
+
+def _renumbered(outcome: tuple[str, str], job: dict) -> tuple[str, str]:
+    """A figure drawn ahead with the ids of its place on the page (as if drawn there)."""
+    kind, text = outcome
+    return (kind, reprefix(text, _ahead_prefix(job["key"]), job["prefix"])) if kind == "svg" \
+        else outcome
 
 
 #: the jobs of the render in progress, inherited by forked workers (nothing is pickled but the

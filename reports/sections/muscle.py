@@ -67,10 +67,10 @@ def muscle_report(art: MuscleArtifact, b: Builder) -> list[dict]:
         out.append(heading("Acceptance numbers next to the thesis"))
         out += acc
     out += claims_blocks(bio)
-    out += chapter_2_figures(m, b)
-    out += chapter_3_figures(m, bio, b)
-    out += chapter_4_figures(bio, b)
-    out += drive_figures(bio.drive, b)
+    with b.part("muscle"):
+        out += muscle_figures(m, b)
+    with b.part("bio"):
+        out += bio_figures(bio, b)
     raw = []
     # the muscle half only (the artifact's to_dict() would convert the bio half too, unused)
     for key, value in art.muscle.to_dict().items():
@@ -226,6 +226,18 @@ def acceptance_blocks(m: MuscleAnalysis, bio: BioAnalysis) -> list[dict]:
 # ---- figures ------------------------------------------------------------------------------
 
 
+def muscle_figures(m: MuscleAnalysis, b: Builder) -> list[dict]:
+    """The figures (and their headings) drawn from the muscle half of muscle.json: Figs.
+    2.6-2.10, 2.14 and 3.11."""
+    return chapter_2_figures(m, b) + chapter_3_muscle_figures(m, b)
+
+
+def bio_figures(bio: BioAnalysis, b: Builder) -> list[dict]:
+    """The figures (and their headings) drawn from the bio half: Figs. 3.x-5.x after 3.11."""
+    return chapter_3_bio_figures(bio, b) + chapter_4_figures(bio, b) + \
+        drive_figures(bio.drive, b)
+
+
 def _pair(blocks: list[dict]) -> dict:
     return {"type": "figures", "blocks": [b for b in blocks if b]}
 
@@ -270,7 +282,7 @@ def region_setups(m: MuscleAnalysis) -> tuple[RegionSetup, ...]:
     return tuple(out)
 
 
-def chapter_3_figures(m: MuscleAnalysis, bio: BioAnalysis, b: Builder) -> list[dict]:
+def chapter_3_muscle_figures(m: MuscleAnalysis, b: Builder) -> list[dict]:
     out = []
     ss = m.stiffness_surfaces
     found, t35 = ss.get("found"), ss.get("table_3_5")
@@ -290,6 +302,11 @@ def chapter_3_figures(m: MuscleAnalysis, bio: BioAnalysis, b: Builder) -> list[d
                                     "views, blank: torque not reachable) with the optimal "
                                     "activations, for the setup found by the NLP and for "
                                     "Table 3.5's"))
+    return out
+
+
+def chapter_3_bio_figures(bio: BioAnalysis, b: Builder) -> list[dict]:
+    out = []
     ch3 = bio.chapter_3
     if ch3 is None:
         return out
