@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 # The pipeline parallelises by process (the muscle branch runs on the second core); BLAS threads
 # on top of that only contend, and on the small matrices here they are slower than one thread.
@@ -21,6 +22,10 @@ from pathlib import Path
 import click
 
 from sysid.errors import WorkbenchError
+
+#: when the command started (after the interpreter's start-up and click's import, ≈ 0.1 s):
+#: the run's ``startup`` step is the imports and the project's loading before the run
+STARTED = time.time()
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -66,7 +71,7 @@ def run(project: str | None, out: str | None) -> None:
     from jointlab import runner
 
     proj = _project(project)
-    status = runner.run(proj, out=_out_dir(out, proj), progress=_progress)
+    status = runner.run(proj, out=_out_dir(out, proj), progress=_progress, started=STARTED)
     if not status.passed:
         raise CheckFailed(status.summary)
     click.echo(status.summary)

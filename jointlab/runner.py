@@ -190,14 +190,21 @@ def muscle_tasks(config, muscle_file: Path, *, t0: float | None = None) -> list[
 # --------------------------------------------------------------------------------------------
 
 
-def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStatus:
+def run(project: Project, *, out: Path, progress: Progress = quiet,
+        started: float | None = None) -> CheckStatus:
     """The whole pipeline as one transaction; returns the CheckStatus (report written even
-    when a check fails)."""
+    when a check fails). ``started`` (``time.time()`` when the command started): the times
+    count from then, and the imports and the project's loading before this call are the step
+    ``startup`` (its CPU: this process's until now)."""
     from jointlab import pipeline, stages
     from jointlab.artifacts import write_json
 
-    t0, t_run, c_run = time.perf_counter(), time.time(), time.process_time()
+    t0, now, c_run = time.perf_counter(), time.time(), time.process_time()
+    t_run = now if started is None else min(started, now)
     clock = stages.StageClock(t_run, "main")
+    if started is not None:
+        clock.times.append(stages.StageTime(name="startup", process="main", start_s=0.0,
+                                            end_s=now - t_run, cpu_s=c_run))
     plan = stages.plan(project)  # what the project's data supports (docs/stages.md)
     for stage in plan.skipped:
         progress(stage.line())
@@ -206,8 +213,8 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
     preload(muscle=config is not None)
     tasks = muscle_tasks(config, project.muscle, t0=t_run) if config is not None else []
     with OutputTransaction(out, inputs=run_inputs(project)) as tx, Workers(tasks) as workers:
-        clock.times.append(stages.StageTime(name="prepare", process="main", start_s=0.0,
-                                            end_s=time.time() - t_run,
+        clock.times.append(stages.StageTime(name="prepare", process="main",
+                                            start_s=now - t_run, end_s=time.time() - t_run,
                                             cpu_s=time.process_time() - c_run))  # + preload
         progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
         stages.write(plan, tx.path)

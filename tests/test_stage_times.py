@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from jointlab import pipeline
 from jointlab.stages import StageClock, plan, timed
 from sysid.run_artifacts import StagePlan, StageTime
@@ -52,3 +54,42 @@ def test_stage_clock_measures_wall_and_cpu():
     assert t.name == "busy" and t.process == "main"
     assert 0.0 <= t.start_s <= t.end_s and t.cpu_s > 0.0
     assert t.line().startswith("stage busy: ")
+
+
+def test_a_worker_draws_its_chapters_figures_as_a_step_of_its_own():
+    """runner.drawing_ahead: the bio worker's analysis, then its chapter's report figures (the
+    bio half of a real muscle.json), each a step of the ``bio`` process in order."""
+    import json
+    from pathlib import Path
+
+    from design.bio.artifact import MuscleArtifact
+    from jointlab.runner import drawing_ahead
+
+    data = Path(__file__).with_name("data") / "report_artifacts.json"
+    bio = MuscleArtifact.from_dict(json.loads(data.read_text(encoding="utf-8"))["muscle"]).bio
+    t0 = time.time()
+    value, times, drawn = drawing_ahead(lambda: bio, (), "bio", t0)
+    assert value is bio
+    assert [(t.name, t.process) for t in times] == [("bio", "bio"), ("bio_figures", "bio")]
+    assert 0.0 <= times[0].end_s <= times[1].start_s <= times[1].end_s <= time.time() - t0
+    assert drawn.part == "bio" and drawn.figures
+    assert all(key.startswith("bio.") for key in drawn.figures)
+
+
+@pytest.mark.slow
+def test_run_times_its_startup_from_the_command_start(tmp_path):
+    """The imports and the project's loading before the run are the step ``startup`` of the
+    main process, from the command's start (its CPU: the process's until the run began); the
+    other steps follow it."""
+    import json
+
+    from conftest import REAL
+    from jointlab.cli import main
+
+    out = tmp_path / "sea"
+    assert main(["run", str(REAL / "sea_spring" / "project.toml"), "--out", str(out)]) == 0
+    times = [StageTime.from_dict(t) for t in json.loads((out / "stages.json").read_text())["times"]]
+    first, prepare = times[0], next(t for t in times if t.name == "prepare")
+    assert (first.name, first.process, first.start_s) == ("startup", "main", 0.0)
+    assert 0.0 < first.end_s <= prepare.start_s and first.cpu_s > 0.0
+    assert all(t.start_s >= first.end_s for t in times[1:])
