@@ -8,7 +8,9 @@
    drive branch there are three tasks that balance on two cores.
 3. Meanwhile every log is loaded and validated (no fit has run yet); only then does the drive
    branch (identify → design → check) start, with the logs handed over.
-4. ``muscle.json`` and ``report.html`` are written when all three are back, into the
+4. Each worker draws its part of the report's figures as soon as its part of the artifacts
+   exists (:func:`drawing_ahead`, :func:`drive_task`), so the report stage only assembles.
+5. ``muscle.json`` and ``report.html`` are written when all three are back, into the
    transaction's temporary folder, which is then moved in place (:mod:`jointlab.transaction`).
 
 Any error, SIGINT or SIGTERM on the way stops every worker (:mod:`jointlab.workers`) and removes
