@@ -103,13 +103,13 @@ def _typed(out: Path, raw: dict) -> dict:
         raise ArtifactError(f"{out}/{exc}") from None
 
 
-def render(project, *, out, progress, drawn: Iterable[DrawnFigures] = ()) -> Path:
+def render(project, *, out, progress, drawn: Iterable[DrawnFigures] | None = ()) -> Path:
     """Write ``out/report.html`` atomically from the artifacts in ``out`` (``drawn``: parts'
     figures drawn ahead, each taken only when drawn from the same content as is in ``out``)."""
     out = Path(out)
     raw = read_json_artifacts(out)
     figures = {}
-    for ahead in drawn:
+    for ahead in drawn or ():
         if ahead.digest == _figure_inputs(ahead.part, raw):
             figures.update(ahead.figures)
     artifacts = _typed(out, raw)
