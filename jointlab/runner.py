@@ -8,7 +8,9 @@
    drive branch there are three tasks that balance on two cores.
 3. Meanwhile every log is loaded and validated (no fit has run yet); only then does the drive
    branch (identify → design → check) start, with the logs handed over.
-4. ``muscle.json`` and ``report.html`` are written when all three are back, into the
+4. Each worker draws its part of the report's figures as soon as its part of the artifacts
+   exists (:func:`drawing_ahead`, :func:`drive_task`), so the report stage only assembles.
+5. ``muscle.json`` and ``report.html`` are written when all three are back, into the
    transaction's temporary folder, which is then moved in place (:mod:`jointlab.transaction`).
 
 Any error, SIGINT or SIGTERM on the way stops every worker (:mod:`jointlab.workers`) and removes
@@ -163,33 +165,58 @@ def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
     return MuscleArtifact(muscle=muscle, bio=bio)
 
 
-def muscle_tasks(config, muscle_file: Path) -> list[Task]:
-    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache."""
-    return [Task("muscle", muscle_task, (config, muscle_file.read_bytes())),
-            Task("bio", bio_task)]
+def drawing_ahead(task, args: tuple, part: str, t0: float):
+    """``task(*args)`` (:func:`muscle_task` or :func:`bio_task`), then its part of the report's
+    figures (:func:`jointlab.report_steps.draw_analysis_ahead`): in ``jointlab run`` the
+    worker that computed the analysis draws its chapter's figures while the others still run.
+    Returns the analysis, the two steps' times (``part`` and ``part_figures``, ``t0``: the
+    run's start) and the DrawnFigures."""
+    from jointlab import report_steps
+    from jointlab.stages import StageClock
+
+    clock = StageClock(t0, part)
+    analysis = clock(part, lambda: task(*args))
+    drawn = clock(f"{part}_figures", lambda: report_steps.draw_analysis_ahead(part, analysis))
+    return analysis, clock.times, drawn
+
+
+def muscle_tasks(config, muscle_file: Path, *, t0: float | None = None) -> list[Task]:
+    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache.
+    With ``t0`` (the run's start), each also draws its figures (:func:`drawing_ahead`)."""
+    tasks = [("muscle", muscle_task, (config, muscle_file.read_bytes())), ("bio", bio_task, ())]
+    if t0 is None:
+        return [Task(name, fn, args) for name, fn, args in tasks]
+    return [Task(name, drawing_ahead, (fn, args, name, t0)) for name, fn, args in tasks]
 
 
 # --------------------------------------------------------------------------------------------
 
 
-def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStatus:
+def run(project: Project, *, out: Path, progress: Progress = quiet,
+        started: float | None = None) -> CheckStatus:
     """The whole pipeline as one transaction; returns the CheckStatus (report written even
-    when a check fails)."""
+    when a check fails). ``started`` (``time.time()`` when the command started): the times
+    count from then, and the imports and the project's loading before this call are the step
+    ``startup`` (its CPU: this process's until now)."""
     from jointlab import pipeline, stages
     from jointlab.artifacts import write_json
 
-    t0, t_run, c_run = time.perf_counter(), time.time(), time.process_time()
+    t0, now, c_run = time.perf_counter(), time.time(), time.process_time()
+    t_run = now if started is None else min(started, now)
     clock = stages.StageClock(t_run, "main")
+    if started is not None:
+        clock.times.append(stages.StageTime(name="startup", process="main", start_s=0.0,
+                                            end_s=now - t_run, cpu_s=c_run))
     plan = stages.plan(project)  # what the project's data supports (docs/stages.md)
     for stage in plan.skipped:
         progress(stage.line())
     config = preflight(project) if plan.runs("muscle") else None
     runs = {s.name: plan.runs(s.name) for s in plan.stages}
     preload(muscle=config is not None)
-    with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
-            Workers(muscle_tasks(config, project.muscle) if config is not None else []) as workers:
-        clock.times.append(stages.StageTime(name="prepare", process="main", start_s=0.0,
-                                            end_s=time.time() - t_run,
+    tasks = muscle_tasks(config, project.muscle, t0=t_run) if config is not None else []
+    with OutputTransaction(out, inputs=run_inputs(project)) as tx, Workers(tasks) as workers:
+        clock.times.append(stages.StageTime(name="prepare", process="main",
+                                            start_s=now - t_run, end_s=time.time() - t_run,
                                             cpu_s=time.process_time() - c_run))  # + preload
         progress(f"run: {project.name} into {out} (staged in {tx.path.name})")
         stages.write(plan, tx.path)
@@ -198,14 +225,17 @@ def run(project: Project, *, out: Path, progress: Progress = quiet) -> CheckStat
         workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs, Path(out)),
                            {"t0": t_run, "draw_ahead": config is not None}))
         del loaded
-        status, drive_times, drawn = workers.result("drive")
+        status, drive_times, drive_drawn = workers.result("drive")
         clock.times += drive_times
+        drawn = [drive_drawn] if drive_drawn is not None else []
         if config is not None:
-            write_json(tx.path / "muscle.json",
-                       merge_muscle(workers.result("muscle"), workers.result("bio")))
-            for name in ("muscle", "bio"):
-                clock.span(name, *workers.spans[name])
+            (muscle_, muscle_times, muscle_drawn), (bio, bio_times, bio_drawn) = (
+                workers.result("muscle"), workers.result("bio"))
+            write_json(tx.path / "muscle.json", merge_muscle(muscle_, bio))
+            clock.times += muscle_times + bio_times
+            drawn += [muscle_drawn, bio_drawn]
         workers.reap()
+        # every part's figures were drawn ahead: the report only assembles the page
         clock("report", lambda: pipeline.report(project, out=tx.path, progress=progress,
                                                 drawn=drawn))
         timed = stages.timed(plan, clock.times)
