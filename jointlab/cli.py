@@ -182,7 +182,7 @@ def export(project: str, out: str, numeric: str, identified: str | None) -> None
               help="The loop to tune (the speed or torque PI, the position PD).")
 @click.option("--identified", type=click.Path(dir_okay=False),
               help="identified.json (the model and the measured FRFs) [default: "
-                   "out/<name>/identified.json if any].")
+                   "OUT/identified.json, else out/<name>/identified.json, if any].")
 @click.option("--robust", is_flag=True, help="Also on the identified uncertainty: the "
               "drives of the ±3σ box, and the result passes check --worst-case.")
 @click.option("--filters", "place_filters", is_flag=True, help="Place a notch at every "
@@ -196,9 +196,19 @@ def tune(project: str, loop: str, identified: str | None, robust: bool, place_fi
     from jointlab import runner
 
     proj = _project(project)
-    earlier = _out_dir(None, proj) / "identified.json"
-    if identified is None and earlier.is_file():
-        identified = str(earlier)
+    if identified is None:
+        # the run this tune goes into (--out) first, then the project's default run folder:
+        # never a stale run's identification when --out holds the one the user means
+        for earlier in (Path(out) / "identified.json", _out_dir(None, proj) / "identified.json"):
+            if earlier.is_file():
+                identified = str(earlier)
+                break
+    if identified is None:
+        _progress(f"tune: no identified.json in {out} or {_out_dir(None, proj)}: the model "
+                  "of the project's datasheet, no measured FRF (run jointlab identify PROJECT "
+                  "or pass --identified FILE to tune on the identified drive)")
+    else:
+        _progress(f"tune: the drive identified in {identified}")
     outcome = runner.tune(proj, out=Path(out), loop=loop, identified=identified, robust=robust,
                           filters=place_filters, progress=_progress)
     click.echo(outcome.table)

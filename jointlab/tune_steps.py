@@ -299,6 +299,10 @@ def tune(project, *, loop: str, identified, filters: bool = False, robust=None,
     spec = {"speed": sspec, "torque": tspec, "position": pspec}[loop]
     placed: tuple[FirmwareFilter, ...] = ()
     if filters:
+        if identified is None:
+            raise DataError("tune --filters: no identified.json, so no measured FRF to place "
+                            "notches at; run jointlab identify PROJECT (or pass --identified "
+                            "FILE) first")
         placed = notches_for(identified, loop, spec)
         if not placed:
             raise DataError(f"tune --filters: no measured FRF of the {loop} loop in "

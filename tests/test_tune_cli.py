@@ -236,3 +236,36 @@ def test_a_filter_entry_takes_its_own_b_a_and_refuses_others():
     bad = dict(entry["e"], b=[x * 1.001 for x in f.b])
     with pytest.raises(ProjectError, match=r"filters\[0\]\.b = .* is not the notch's own"):
         filters_from_table([bad], sample_time_s=T, where="[design.speed]")
+
+
+def test_filters_without_an_identification_is_one_line(tmp_path, capsys, monkeypatch):
+    """No --identified, no OUT/identified.json, no out/<name>/identified.json: --filters has no
+    measured resonance to place a notch at and says so (and how to get one), exit 2, nothing
+    written (it named identified.json's FRFs, as if one had been read)."""
+    monkeypatch.chdir(tmp_path)
+    path = _project_copy(tmp_path)
+    assert main(["tune", str(path), "--loop", "speed", "--filters", "--out", "o"]) == 2
+    captured = capsys.readouterr()
+    assert "no identified.json in o or out/" in captured.err   # the progress line says so
+    err = captured.err.strip().splitlines()[-1]
+    assert err.startswith("error: tune --filters: no identified.json") and \
+        "jointlab identify" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow  # one tune of the example, ~12 s CPU
+def test_tune_reads_the_identification_of_its_out_folder_first(tmp_path, identified, capsys,
+                                                               monkeypatch):
+    """`jointlab run P --out X` then `jointlab tune P --out X`: tune reads X/identified.json,
+    not a stale out/<name>/identified.json of another run (it read the latter before)."""
+    monkeypatch.chdir(tmp_path)
+    path = _project_copy(tmp_path)
+    stale = tmp_path / "out" / pipeline.load(path).name / "identified.json"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("{\"not\": \"an identification\"}")
+    out = tmp_path / "run"
+    out.mkdir()
+    shutil.copy(identified, out / "identified.json")
+    assert main(["tune", str(path), "--loop", "speed", "--filters", "--out", str(out)]) == 0
+    assert f"the drive identified in {out / 'identified.json'}" in capsys.readouterr().err
+    assert "notch" in (out / "tuned.toml").read_text()
