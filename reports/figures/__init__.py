@@ -76,6 +76,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         draw([a for row in axs for a in row])
         for ax in fig.axes:
             _plain_log_labels(ax)
+        _log_minor_ticks(fig.axes)
         _layout(fig)
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
@@ -136,6 +137,49 @@ def _plain_log_labels(ax) -> None:
         if axis.get_scale() == "log":
             axis.set_major_formatter(FuncFormatter(_pow10))
             axis.set_minor_formatter(NullFormatter())
+
+
+#: the minor tick mark of a log axis by side and direction (what :class:`matplotlib.axis.Tick`
+#: draws for ``xtick``/``ytick.direction``)
+_TICK_MARKER = {("x", "out"): 3, ("x", "in"): 2, ("y", "out"): 0, ("y", "in"): 1,
+                ("x", "inout"): "|", ("y", "inout"): "_"}
+
+
+def _log_minor_ticks(axes) -> None:
+    """A log axis' minor tick marks as one marker line instead of a Tick object each.
+
+    A decade has eight minor ticks, and a Tick is two marker lines, a grid line and two
+    texts, created, laid out and drawn one by one (matplotlib's Tick machinery was about a
+    third of a Bode figure's drawing). The marks are the same: the minor locator's positions
+    within the final view limits, the rc size, width and colour, on the bottom/left spine.
+    Shared axes share their locators, so all positions are taken before any is replaced."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import NullLocator
+
+    marks = []
+    for ax in axes:
+        for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            if axis.get_scale() != "log" or isinstance(axis.get_minor_locator(), NullLocator):
+                continue
+            side = "bottom" if name == "x" else "left"
+            if not matplotlib.rcParams[f"{name}tick.minor.{side}"]:
+                continue
+            marks.append((ax, name, axis, axis.get_minorticklocs()))
+    for ax, name, axis, locs in marks:
+        axis.set_minor_locator(NullLocator())
+        if not len(locs):
+            continue
+        rc = matplotlib.rcParams
+        direction = rc[f"{name}tick.direction"]
+        zeros = [0.0] * len(locs)
+        xy, transform = ((locs, zeros), ax.get_xaxis_transform()) if name == "x" else \
+            ((zeros, locs), ax.get_yaxis_transform())
+        colour = rc[f"{name}tick.color"]
+        ax.add_artist(Line2D(*xy, transform=transform, ls="none",
+                             marker=_TICK_MARKER[(name, direction)],
+                             ms=rc[f"{name}tick.minor.size"],
+                             mew=rc[f"{name}tick.minor.width"], color=colour,
+                             clip_on=False, zorder=2.01, in_layout=False))
 
 
 def _inline(svg: str, prefix: str) -> str:
