@@ -20,6 +20,7 @@ May import: matplotlib and the standard library.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import re
@@ -79,7 +80,8 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         _log_minor_ticks(fig.axes)
         _layout(fig)
         buf = io.StringIO()
-        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+        with _ticks_once():
+            fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
 
 
@@ -101,7 +103,7 @@ def _layout(fig: Figure) -> None:
     axes = fig.axes
     specs = [ax.get_subplotspec() for ax in axes]
     if all(spec is not None for spec in specs):
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _ticks_once():
             warnings.simplefilter("error", UserWarning)
             try:
                 params = get_tight_layout_figure(fig, axes, specs, fig._get_renderer(),
@@ -112,6 +114,34 @@ def _layout(fig: Figure) -> None:
             fig.subplots_adjust(**params)
             return
     ConstrainedLayoutEngine().execute(fig)
+
+
+@contextlib.contextmanager
+def _ticks_once():
+    """Within one measuring pass or one draw (nothing moves): each axis' ticks updated once.
+
+    matplotlib updates an axis' ticks (locator, formatter, every Tick's position and label)
+    each time it measures or draws the axis *or a sibling* (label alignment looks at every
+    axis of the shared group), 4–8 times per axis and pass; the result is the same each time
+    while no limit, position or size changes, which holds within one pass (not across the
+    layout and the draw: the layout resizes the axes, and a locator's tick count depends on
+    the axes' size)."""
+    from matplotlib.axis import Axis
+
+    update = Axis._update_ticks
+    done: dict[int, tuple] = {}
+
+    def once(axis):
+        key = id(axis)
+        if key not in done:
+            done[key] = (axis, update(axis))  # the axis kept: its id is not reused meanwhile
+        return done[key][1]
+
+    Axis._update_ticks = once
+    try:
+        yield
+    finally:
+        Axis._update_ticks = update
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
