@@ -28,13 +28,14 @@ from reports.figures import NoData, text
 STYLES = {"dashed": "--", "dotted": ":", "line": "-"}
 
 
-def _labels(ax, *, ylabel: str | None = None, title: str | None = None) -> None:
+def _labels(ax, *, ylabel: str | None = None, title: str | None = None, **legend) -> None:
+    """Axis label, title and (when a line has a label) one legend, ``legend`` its options."""
     if ylabel:
         ax.set_ylabel(text(ylabel))
     if title:
         ax.set_title(text(title))
     if ax.get_legend_handles_labels()[1]:
-        ax.legend(loc="best", frameon=False)
+        ax.legend(**{"loc": "best", "frameon": False, **legend})
 
 
 def _nan(values) -> np.ndarray:
@@ -255,9 +256,7 @@ def draw_series_panels(axes, data: Panels) -> None:
                 drawn += 1
         if data.shade is not None:
             ax.axvspan(data.shade[0], data.shade[1], color="0.85", alpha=0.5, lw=0)
-        _labels(ax, ylabel=panel.ylabel, title=panel.title)
-        if ax.get_legend() is not None:
-            ax.legend(loc="best", frameon=False, fontsize=7, ncols=3)
+        _labels(ax, ylabel=panel.ylabel, title=panel.title, fontsize=7, ncols=3)
     if not drawn:
         raise NoData("no time series")
     for ax in axes[len(data.panels):]:
