@@ -98,22 +98,70 @@ def _layout(fig: Figure) -> None:
     report's drawing time. Here the tight layout's subplot parameters are computed from one
     measuring pass (``TightLayoutEngine`` measures twice, once more for its ``rect``, which
     is the whole figure here and changes nothing) and no engine is left on the figure, so
-    savefig draws once. A figure where some axes has no grid cell (a colorbar beside several
-    axes), or where the tight layout gives up, gets one constrained-layout computation."""
-    axes = fig.axes
-    specs = [ax.get_subplotspec() for ax in axes]
-    if all(spec is not None for spec in specs):
+    savefig draws once. A colorbar beside all the grid's axes (``colorbar(ax=axes)``, no grid
+    cell of its own) gets its room at the right, measured once, and is placed beside the laid
+    out grid as ``make_axes`` places it (constrained layout here took half of the stiffness
+    surfaces' drawing). Any other axes without a grid cell, or a tight layout that gives up,
+    gets one constrained-layout computation."""
+    renderer = fig._get_renderer()
+    grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
+    bars = [ax for ax in fig.axes if ax.get_subplotspec() is None]
+    cax = bars[0] if len(bars) == 1 and _beside_grid(bars[0], grid) else None
+    if grid and (not bars or cax is not None):
+        specs = [ax.get_subplotspec() for ax in grid]
         with warnings.catch_warnings(), _ticks_once():
             warnings.simplefilter("error", UserWarning)
             try:
-                params = get_tight_layout_figure(fig, axes, specs, fig._get_renderer(),
-                                                 pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD)
+                right = 1.0 if cax is None else 1.0 - _colorbar_room(fig, cax, renderer)
+                params = get_tight_layout_figure(fig, grid, specs, renderer, pad=PAD,
+                                                 h_pad=AXES_PAD, w_pad=AXES_PAD,
+                                                 rect=(0.0, 0.0, right, 1.0))
             except UserWarning:  # "tight layout not applied" (labels larger than the axes)
                 params = None
         if params:
             fig.subplots_adjust(**params)
+            if cax is not None:
+                _place_colorbar(cax, grid)
             return
     ConstrainedLayoutEngine().execute(fig)
+
+
+def _beside_grid(cax, grid) -> bool:
+    """Whether ``cax`` is a colorbar that ``make_axes`` put at the right of all of ``grid``."""
+    info = getattr(cax, "_colorbar_info", None)
+    return (info is not None and info.get("location") == "right"
+            and {id(a) for a in info.get("parents", ())} == {id(a) for a in grid})
+
+
+def _colorbar_room(fig, cax, renderer) -> float:
+    """The figure width (fraction) a right colorbar needs: its gap, its bar and what sticks
+    out of the bar (ticks, tick labels, the label), measured on the bar as it stands, plus
+    :data:`PAD`. The bar's width follows the grid's height (box aspect): 10 % slack."""
+    info = cax._colorbar_info
+    width = fig.bbox.width
+    cax.apply_aspect()
+    bar = cax.get_window_extent(renderer)
+    sticks_out = max(cax.get_tightbbox(renderer).x1 - bar.x1, 0.0)
+    pad = PAD * matplotlib.rcParams["font.size"] * fig.dpi / 72
+    return (info["pad"] * _union(info["parents"]).width
+            + (1.1 * bar.width + sticks_out + pad) / width)
+
+
+def _union(axes):
+    from matplotlib.transforms import Bbox
+
+    return Bbox.union([ax.get_position(original=True) for ax in axes])
+
+
+def _place_colorbar(cax, grid) -> None:
+    """The bar beside the laid-out grid, as ``make_axes`` places it: a gap of ``pad`` times the
+    grid's width, ``fraction`` of it wide (the box aspect narrows it, anchored left) and
+    ``shrink`` of its height, centred."""
+    info = cax._colorbar_info
+    box = _union(grid)
+    h = box.height * info["shrink"]
+    cax.set_position([box.x1 + info["pad"] * box.width, box.y0 + (box.height - h) / 2,
+                      info["fraction"] * box.width, h])
 
 
 @contextlib.contextmanager
