@@ -1,0 +1,91 @@
+"""render_svg's cheap paths draw what matplotlib's own machinery would: log minor ticks as one
+marker line, ticks updated once per pass, a colorbar beside the grid laid out without
+constrained layout (never clipped)."""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+import pytest
+
+import reports.figures as figures
+from reports.figures import render_svg
+
+
+def _bode(axes):
+    w = np.logspace(-1, 4, 200)
+    axes[0].loglog(w, 1 / (1 + w), label="a rather long legend label for the layout")
+    axes[1].semilogx(w, -np.degrees(np.arctan(w)))
+    axes[1].set_xlabel("ω [rad/s]")
+
+
+def _marks(ax):
+    """The minor tick marks :func:`reports.figures._log_minor_ticks` added (out of layout)."""
+    return [line for line in ax.lines if not line.get_in_layout()]
+
+
+def test_log_minor_ticks_are_the_locators_positions():
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import NullLocator
+
+    fig = Figure()
+    ax = fig.subplots()
+    ax.loglog([0.2, 3e3], [1e-2, 5.0])
+    want_x, want_y = ax.xaxis.get_minorticklocs(), ax.yaxis.get_minorticklocs()
+    assert len(want_x) > 20  # eight a decade
+    figures._log_minor_ticks([ax])
+    assert isinstance(ax.xaxis.get_minor_locator(), NullLocator)
+    assert len(ax.xaxis.get_minorticklocs()) == 0
+    marks = _marks(ax)
+    assert len(marks) == 2
+    got = {tuple(np.round(m.get_xdata(), 12)) if m.get_transform() == ax.get_xaxis_transform()
+           else tuple(np.round(m.get_ydata(), 12)) for m in marks}
+    assert got == {tuple(np.round(want_x, 12)), tuple(np.round(want_y, 12))}
+    assert all(not m.get_in_layout() and not m.get_clip_on() for m in marks)
+
+
+def test_shared_log_axes_keep_their_minor_ticks():
+    seen = {}
+
+    def draw(axes):
+        _bode(axes)
+        seen["axes"] = axes
+
+    svg = render_svg(draw, nrows=2, sharex=True)
+    top, bottom = seen["axes"]
+    assert len(_marks(top)) == 2 and len(_marks(bottom)) == 1  # x and y marks; x marks
+    assert np.array_equal(_marks(top)[0].get_xdata(), _marks(bottom)[0].get_xdata())
+    assert svg.startswith("<svg")
+
+
+def test_ticks_once_changes_nothing(monkeypatch):
+    once = render_svg(_bode, nrows=2, sharex=True, prefix="t")
+    monkeypatch.setattr(figures, "_ticks_once", contextlib.nullcontext)
+    assert render_svg(_bode, nrows=2, sharex=True, prefix="t") == once
+
+
+@pytest.mark.parametrize("label", ["k", "a very long colorbar label [N·m/rad], normalised"])
+def test_colorbar_beside_grid_is_not_clipped(label):
+    seen = {}
+
+    def draw(axes):
+        z = np.arange(12.0).reshape(3, 4)
+        im = None
+        for ax in axes:
+            im = ax.pcolormesh(z, vmin=0, vmax=11)
+            ax.set_xlabel("α [rad]")
+        cb = axes[0].figure.colorbar(im, ax=list(axes), shrink=0.85)
+        cb.set_label(label)
+        seen["axes"] = axes
+
+    render_svg(draw, nrows=2, ncols=3, size=(6.4, 3.4))
+    fig = seen["axes"][0].figure
+    assert fig.get_layout_engine() is None
+    renderer = fig._get_renderer()
+    cax = next(a for a in fig.axes if a.get_subplotspec() is None)
+    bar, whole = cax.get_window_extent(renderer), cax.get_tightbbox(renderer)
+    grid = max(ax.get_tightbbox(renderer).x1 for ax in seen["axes"])
+    assert grid < bar.x0  # beside the grid, labels included
+    assert 0 <= whole.x0 and whole.x1 <= fig.bbox.width  # nothing cut off at the edge
+    assert 0 <= whole.y0 and whole.y1 <= fig.bbox.height
