@@ -89,3 +89,23 @@ def test_colorbar_beside_grid_is_not_clipped(label):
     assert grid < bar.x0  # beside the grid, labels included
     assert 0 <= whole.x0 and whole.x1 <= fig.bbox.width  # nothing cut off at the edge
     assert 0 <= whole.y0 and whole.y1 <= fig.bbox.height
+
+
+def test_tick_memo_only_inside_a_pass():
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+
+    def locs():
+        return [t.get_loc() for t in ax.xaxis._update_ticks()]
+
+    ax.set_xlim(0, 1)
+    with figures._ticks_once():
+        inside = locs()
+        ax.set_xlim(0, 100)
+        assert locs() == inside  # memoised within the pass
+    assert locs() != inside  # outside: matplotlib's own update again
+    with pytest.raises(RuntimeError), figures._ticks_once():
+        raise RuntimeError("a pass that fails")
+    ax.set_xlim(0, 1)
+    assert locs() == inside

@@ -24,6 +24,7 @@ import contextlib
 import io
 import math
 import re
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 
@@ -173,23 +174,35 @@ def _ticks_once():
     axis of the shared group), 4–8 times per axis and pass; the result is the same each time
     while no limit, position or size changes, which holds within one pass (not across the
     layout and the draw: the layout resizes the axes, and a locator's tick count depends on
-    the axes' size)."""
+    the axes' size). The memo is the calling thread's own, and matplotlib's method is wrapped
+    once for good (a wrapper that calls it straight through outside a pass), so threads drawing
+    figures at once, or a pass that raises, never see another pass' ticks."""
     from matplotlib.axis import Axis
 
-    update = Axis._update_ticks
-    done: dict[int, tuple] = {}
+    if not getattr(Axis._update_ticks, "_jointlab_memo", False):
+        update = Axis._update_ticks
 
-    def once(axis):
-        key = id(axis)
-        if key not in done:
-            done[key] = (axis, update(axis))  # the axis kept: its id is not reused meanwhile
-        return done[key][1]
+        def memo_update_ticks(axis):
+            done = getattr(_PASS, "ticks", None)
+            if done is None:
+                return update(axis)
+            key = id(axis)
+            if key not in done:
+                done[key] = (axis, update(axis))  # the axis kept: its id is not reused
+            return done[key][1]
 
-    Axis._update_ticks = once
+        memo_update_ticks._jointlab_memo = True
+        Axis._update_ticks = memo_update_ticks
+    outer = getattr(_PASS, "ticks", None)
+    _PASS.ticks = {}
     try:
         yield
     finally:
-        Axis._update_ticks = update
+        _PASS.ticks = outer
+
+
+#: the tick memo of the pass in progress, per thread (:func:`_ticks_once`)
+_PASS = threading.local()
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
