@@ -20,9 +20,11 @@ May import: matplotlib and the standard library.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import re
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 
@@ -76,9 +78,11 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         draw([a for row in axs for a in row])
         for ax in fig.axes:
             _plain_log_labels(ax)
+        _log_minor_ticks(fig.axes)
         _layout(fig)
         buf = io.StringIO()
-        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+        with _ticks_once():
+            fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
 
 
@@ -95,22 +99,110 @@ def _layout(fig: Figure) -> None:
     report's drawing time. Here the tight layout's subplot parameters are computed from one
     measuring pass (``TightLayoutEngine`` measures twice, once more for its ``rect``, which
     is the whole figure here and changes nothing) and no engine is left on the figure, so
-    savefig draws once. A figure where some axes has no grid cell (a colorbar beside several
-    axes), or where the tight layout gives up, gets one constrained-layout computation."""
-    axes = fig.axes
-    specs = [ax.get_subplotspec() for ax in axes]
-    if all(spec is not None for spec in specs):
-        with warnings.catch_warnings():
+    savefig draws once. A colorbar beside all the grid's axes (``colorbar(ax=axes)``, no grid
+    cell of its own) gets its room at the right, measured once, and is placed beside the laid
+    out grid as ``make_axes`` places it (constrained layout here took half of the stiffness
+    surfaces' drawing). Any other axes without a grid cell, or a tight layout that gives up,
+    gets one constrained-layout computation."""
+    renderer = fig._get_renderer()
+    grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
+    bars = [ax for ax in fig.axes if ax.get_subplotspec() is None]
+    cax = bars[0] if len(bars) == 1 and _beside_grid(bars[0], grid) else None
+    if grid and (not bars or cax is not None):
+        specs = [ax.get_subplotspec() for ax in grid]
+        with warnings.catch_warnings(), _ticks_once():
             warnings.simplefilter("error", UserWarning)
             try:
-                params = get_tight_layout_figure(fig, axes, specs, fig._get_renderer(),
-                                                 pad=PAD, h_pad=AXES_PAD, w_pad=AXES_PAD)
+                right = 1.0 if cax is None else 1.0 - _colorbar_room(fig, cax, renderer)
+                params = get_tight_layout_figure(fig, grid, specs, renderer, pad=PAD,
+                                                 h_pad=AXES_PAD, w_pad=AXES_PAD,
+                                                 rect=(0.0, 0.0, right, 1.0))
             except UserWarning:  # "tight layout not applied" (labels larger than the axes)
                 params = None
         if params:
             fig.subplots_adjust(**params)
+            if cax is not None:
+                _place_colorbar(cax, grid)
             return
     ConstrainedLayoutEngine().execute(fig)
+
+
+def _beside_grid(cax, grid) -> bool:
+    """Whether ``cax`` is a colorbar that ``make_axes`` put at the right of all of ``grid``."""
+    info = getattr(cax, "_colorbar_info", None)
+    return (info is not None and info.get("location") == "right"
+            and {id(a) for a in info.get("parents", ())} == {id(a) for a in grid})
+
+
+def _colorbar_room(fig, cax, renderer) -> float:
+    """The figure width (fraction) a right colorbar needs: its gap, its bar and what sticks
+    out of the bar (ticks, tick labels, the label), measured on the bar as it stands, plus
+    :data:`PAD`. The bar's width follows the grid's height (box aspect): 10 % slack."""
+    info = cax._colorbar_info
+    width = fig.bbox.width
+    cax.apply_aspect()
+    bar = cax.get_window_extent(renderer)
+    sticks_out = max(cax.get_tightbbox(renderer).x1 - bar.x1, 0.0)
+    pad = PAD * matplotlib.rcParams["font.size"] * fig.dpi / 72
+    return (info["pad"] * _union(info["parents"]).width
+            + (1.1 * bar.width + sticks_out + pad) / width)
+
+
+def _union(axes):
+    from matplotlib.transforms import Bbox
+
+    return Bbox.union([ax.get_position(original=True) for ax in axes])
+
+
+def _place_colorbar(cax, grid) -> None:
+    """The bar beside the laid-out grid, as ``make_axes`` places it: a gap of ``pad`` times the
+    grid's width, ``fraction`` of it wide (the box aspect narrows it, anchored left) and
+    ``shrink`` of its height, centred."""
+    info = cax._colorbar_info
+    box = _union(grid)
+    h = box.height * info["shrink"]
+    cax.set_position([box.x1 + info["pad"] * box.width, box.y0 + (box.height - h) / 2,
+                      info["fraction"] * box.width, h])
+
+
+@contextlib.contextmanager
+def _ticks_once():
+    """Within one measuring pass or one draw (nothing moves): each axis' ticks updated once.
+
+    matplotlib updates an axis' ticks (locator, formatter, every Tick's position and label)
+    each time it measures or draws the axis *or a sibling* (label alignment looks at every
+    axis of the shared group), 4–8 times per axis and pass; the result is the same each time
+    while no limit, position or size changes, which holds within one pass (not across the
+    layout and the draw: the layout resizes the axes, and a locator's tick count depends on
+    the axes' size). The memo is the calling thread's own, and matplotlib's method is wrapped
+    once for good (a wrapper that calls it straight through outside a pass), so threads drawing
+    figures at once, or a pass that raises, never see another pass' ticks."""
+    from matplotlib.axis import Axis
+
+    if not getattr(Axis._update_ticks, "_jointlab_memo", False):
+        update = Axis._update_ticks
+
+        def memo_update_ticks(axis):
+            done = getattr(_PASS, "ticks", None)
+            if done is None:
+                return update(axis)
+            key = id(axis)
+            if key not in done:
+                done[key] = (axis, update(axis))  # the axis kept: its id is not reused
+            return done[key][1]
+
+        memo_update_ticks._jointlab_memo = True
+        Axis._update_ticks = memo_update_ticks
+    outer = getattr(_PASS, "ticks", None)
+    _PASS.ticks = {}
+    try:
+        yield
+    finally:
+        _PASS.ticks = outer
+
+
+#: the tick memo of the pass in progress, per thread (:func:`_ticks_once`)
+_PASS = threading.local()
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -136,6 +228,49 @@ def _plain_log_labels(ax) -> None:
         if axis.get_scale() == "log":
             axis.set_major_formatter(FuncFormatter(_pow10))
             axis.set_minor_formatter(NullFormatter())
+
+
+#: the minor tick mark of a log axis by side and direction (what :class:`matplotlib.axis.Tick`
+#: draws for ``xtick``/``ytick.direction``)
+_TICK_MARKER = {("x", "out"): 3, ("x", "in"): 2, ("y", "out"): 0, ("y", "in"): 1,
+                ("x", "inout"): "|", ("y", "inout"): "_"}
+
+
+def _log_minor_ticks(axes) -> None:
+    """A log axis' minor tick marks as one marker line instead of a Tick object each.
+
+    A decade has eight minor ticks, and a Tick is two marker lines, a grid line and two
+    texts, created, laid out and drawn one by one (matplotlib's Tick machinery was about a
+    third of a Bode figure's drawing). The marks are the same: the minor locator's positions
+    within the final view limits, the rc size, width and colour, on the bottom/left spine.
+    Shared axes share their locators, so all positions are taken before any is replaced."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import NullLocator
+
+    marks = []
+    for ax in axes:
+        for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            if axis.get_scale() != "log" or isinstance(axis.get_minor_locator(), NullLocator):
+                continue
+            side = "bottom" if name == "x" else "left"
+            if not matplotlib.rcParams[f"{name}tick.minor.{side}"]:
+                continue
+            marks.append((ax, name, axis, axis.get_minorticklocs()))
+    for ax, name, axis, locs in marks:
+        axis.set_minor_locator(NullLocator())
+        if not len(locs):
+            continue
+        rc = matplotlib.rcParams
+        direction = rc[f"{name}tick.direction"]
+        zeros = [0.0] * len(locs)
+        xy, transform = ((locs, zeros), ax.get_xaxis_transform()) if name == "x" else \
+            ((zeros, locs), ax.get_yaxis_transform())
+        colour = rc[f"{name}tick.color"]
+        ax.add_artist(Line2D(*xy, transform=transform, ls="none",
+                             marker=_TICK_MARKER[(name, direction)],
+                             ms=rc[f"{name}tick.minor.size"],
+                             mew=rc[f"{name}tick.minor.width"], color=colour,
+                             clip_on=False, zorder=2.01, in_layout=False))
 
 
 def _inline(svg: str, prefix: str) -> str:
