@@ -135,11 +135,12 @@ def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys):
     capsys.readouterr()
     assert main(["tune", str(project), "--loop", "position", "--robust", "--out",
                  str(tmp_path / "r")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = [e for e in capsys.readouterr().err.strip().splitlines() if e.startswith("error:")]
     assert len(err) == 1 and "check --worst-case gates no position row" in err[0]
     # --filters: no measured FRF of the position loop here, so no resonance: one line
     assert main(["tune", str(project), "--loop", "position", "--filters", "--out",
                  str(tmp_path / "r")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no measured FRF of the position loop" in err[0]
+    # (no identified.json here at all: the line says so and how to get one)
+    err = [e for e in capsys.readouterr().err.strip().splitlines() if e.startswith("error:")]
+    assert len(err) == 1 and "no identified.json, so no measured FRF" in err[0]
     assert not (tmp_path / "r").exists()
