@@ -125,9 +125,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"jointlab run, warm cache: {warm:.1f} s wall, {c_warm:.1f} s CPU; checks "
               f"{'passed' if ok_warm else 'FAILED'}")
         if project.muscle is not None:
-            same = ((tmp / "cold" / "muscle.json").read_bytes()
-                    == (tmp / "warm" / "muscle.json").read_bytes())
-            print(f"muscle.json of the cold and warm runs identical: {'yes' if same else 'NO'}")
+            # equal but for the run's own id (every artifact of a run carries it: issue 22)
+            cold_m, warm_m = (read_json(tmp / k / "muscle.json", what="muscle file")
+                              for k in ("cold", "warm"))
+            same = ({k: v for k, v in cold_m.items() if k != "run_id"}
+                    == {k: v for k, v in warm_m.items() if k != "run_id"})
+            print("muscle.json of the cold and warm runs identical (but for run_id): "
+                  + ("yes" if same else "NO"))
     print(f"cold_wall_s: {cold:.1f} warm_wall_s: {warm:.1f} speedup: {base / warm:.2f}")
 
 
