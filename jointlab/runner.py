@@ -244,7 +244,9 @@ def run(project: Project, *, out: Path, progress: Progress = quiet,
     for step in timed.times:
         progress(step.line())
     progress(f"critical path: {' -> '.join(timed.critical_path)}")
-    progress(f"done in {time.perf_counter() - t0:.1f} s: {out / 'report.html'}")
+    # from the command's start, like the stage times above (startup included)
+    done = (time.perf_counter() - t0) + (now - t_run)
+    progress(f"done in {done:.1f} s: {out / 'report.html'}")
     return status
 
 
