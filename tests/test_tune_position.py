@@ -95,7 +95,7 @@ def test_bandwidth_and_iae_beat_the_firmware_defaults_and_pass(model, objective)
 
 
 @pytest.mark.slow
-def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys):
+def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys, monkeypatch):
     """``jointlab tune --loop position`` on the default project (thesis model, no position
     gains: the firmware's defaults are the 'project' column): the pasted table passes every
     position row of check; tune.json names the loop and objective, round-trips through
@@ -106,6 +106,9 @@ def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys):
     from jointlab.report_steps import read_artifacts
     from reports.html import render_report
 
+    # in a folder of its own: tune reads out/<name>/identified.json of the working folder when
+    # there is one (a `jointlab run` in the checkout made one: the test then saw its FRFs)
+    monkeypatch.chdir(tmp_path)
     folder = tmp_path / "thesis"
     shutil.copytree(REPO / "datasets" / "thesis_drive", folder)
     project = folder / "project.toml"
