@@ -259,6 +259,7 @@ def test_parallel_figure_rendering_gives_the_same_page(artifacts, html):
     assert one == two == html
 
 
+@pytest.mark.slow  # draws every part's figures ahead once more: ~6 s CPU (issue 23's fast set)
 def test_figures_drawn_ahead_give_the_same_page(artifacts, html):
     """jointlab run draws each part's figures in the worker that made its artifact (the drive
     sections', the muscle chapter's, the bio-inspired chapter's); the page made with them is
@@ -293,6 +294,7 @@ def test_figures_drawn_ahead_give_the_same_page(artifacts, html):
     assert "ahead-" not in page
 
 
+@pytest.mark.slow  # draws the drive figures ahead: ~6 s CPU
 def test_figures_drawn_ahead_are_taken_only_when_they_are_the_same_figure(artifacts):
     """A figure drawn ahead is used only with the same key, caption, drawer and size; a
     mismatched one is drawn again (never a figure in another figure's place)."""
@@ -310,6 +312,7 @@ def test_figures_drawn_ahead_are_taken_only_when_they_are_the_same_figure(artifa
     assert "drawn-ahead-marker-2" not in page
 
 
+@pytest.mark.slow  # renders the report three times: ~30 s CPU
 def test_render_step_takes_figures_drawn_ahead_only_from_unchanged_content(tmp_path, artifacts):
     """report_steps keys the figures drawn ahead on the content of the artifacts they come
     from (the drive's files, one half of muscle.json): laid out anew it is the same content;

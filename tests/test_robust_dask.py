@@ -112,6 +112,7 @@ def test_gate_through_the_remote_cluster(cluster, identified_path, tmp_path):
     assert rob["monte_carlo"]["scheduler"] == cluster and rob["monte_carlo"]["workers"] == 2
 
 
+@pytest.mark.slow  # waits for the connect timeout to an unreachable scheduler: ~11 s
 def test_unreachable_scheduler_is_one_error_line(identified_path, capsys):
     port = _free_port()
     rc = main(["check", PROJECT, "--identified", str(identified_path), "--confidence", "0.9",

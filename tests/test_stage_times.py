@@ -56,6 +56,7 @@ def test_stage_clock_measures_wall_and_cpu():
     assert t.line().startswith("stage busy: ")
 
 
+@pytest.mark.slow  # a worker draws a chapter's figures: ~5 s CPU
 def test_a_worker_draws_its_chapters_figures_as_a_step_of_its_own():
     """runner.drawing_ahead: the bio worker's analysis, then its chapter's report figures (the
     bio half of a real muscle.json), each a step of the ``bio`` process in order."""
