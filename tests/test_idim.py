@@ -2,7 +2,7 @@
 
 Reference numbers: A. Janot, M. Gautier, M. Brunot, "Data Set and Reference Models of EMPS",
 2019 Workshop on Nonlinear System Identification Benchmarks (EMPS_Description.pdf §3.4–4.2),
-as listed in shared/datasets/emps/README.md. The published values are printed to 4–5 significant
+as listed in datasets/real/emps/README.md. The published values are printed to 4–5 significant
 digits (M 95.1089), so a faithful reimplementation agrees to the last printed digit; 0.1 %
 relative is the issue's tolerance and leaves room for BLAS/LAPACK differences, not for a different
 processing (scipy's default decimate/filtfilt already moves M by 0.009 % and the relative error by
