@@ -33,6 +33,19 @@ def real_dataset(name: str) -> Path:
 
 
 @pytest.fixture
+def default_project_copy(tmp_path, monkeypatch) -> Path:
+    """The bundled default project copied into ``tmp_path/thesis`` (its project.toml), with the
+    working folder at ``tmp_path``: commands that read ``out/<name>/`` of the working folder by
+    default (tune's identified.json) see no run the checkout happens to hold."""
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "thesis"
+    shutil.copytree(REPO / "datasets" / "thesis_drive", folder)
+    return folder / "project.toml"
+
+
+@pytest.fixture
 def rng():
     import numpy as np
 

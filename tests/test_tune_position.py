@@ -9,7 +9,6 @@ to end (the pasted table passes check; tune.json round-trips; the report draws i
 import json
 import math
 import re
-import shutil
 
 import pytest
 
@@ -95,23 +94,17 @@ def test_bandwidth_and_iae_beat_the_firmware_defaults_and_pass(model, objective)
 
 
 @pytest.mark.slow
-def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys, monkeypatch):
+def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys, default_project_copy):
     """``jointlab tune --loop position`` on the default project (thesis model, no position
     gains: the firmware's defaults are the 'project' column): the pasted table passes every
     position row of check; tune.json names the loop and objective, round-trips through
     TuneArtifact and the report's Tuning section draws its PD table; --robust and --filters
     (no measured position FRF) are one line each."""
-    from conftest import REPO
     from jointlab.cli import main
     from jointlab.report_steps import read_artifacts
     from reports.html import render_report
 
-    # in a folder of its own: tune reads out/<name>/identified.json of the working folder when
-    # there is one (a `jointlab run` in the checkout made one: the test then saw its FRFs)
-    monkeypatch.chdir(tmp_path)
-    folder = tmp_path / "thesis"
-    shutil.copytree(REPO / "datasets" / "thesis_drive", folder)
-    project = folder / "project.toml"
+    project = default_project_copy
     out = tmp_path / "tuned"
     assert main(["tune", str(project), "--loop", "position", "--out", str(out)]) == 0
     assert "k_p (objective)" in capsys.readouterr().out

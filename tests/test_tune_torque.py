@@ -50,20 +50,16 @@ def test_a_bandwidth_window_no_pi_meets_is_one_line(model):
     assert "\n" not in str(exc.value)
 
 
-def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(tmp_path,
-                                                                              capsys):
+def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(
+        tmp_path, capsys, default_project_copy):
     """``jointlab tune --loop torque`` on the default project (no identification: the thesis
     model): tuned.toml's gains pasted into [design.torque] pass every torque row of check;
     tune.json names the loop, the objective and its unit."""
     import json
-    import shutil
 
-    from conftest import REPO
     from jointlab.cli import main
 
-    folder = tmp_path / "thesis"
-    shutil.copytree(REPO / "datasets" / "thesis_drive", folder)
-    project = folder / "project.toml"
+    project = default_project_copy
     out = tmp_path / "tuned"
     assert main(["tune", str(project), "--loop", "torque", "--out", str(out)]) == 0
     assert "i (objective)" in capsys.readouterr().out
