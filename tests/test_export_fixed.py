@@ -24,14 +24,13 @@ from hypothesis import strategies as st
 
 from design.firmware_c.closedloop import closed_loop_bound, input_cases
 from design.firmware_c.scaling import WORD_BITS, error_bound, frac_bits, scaling_for
-from design.firmware_c.sil import run_position, run_speed, run_torque
+from design.firmware_c.sil import RUNNERS
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
 from jointlab.export_steps import firmware_spec
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
-RUNNERS = {"speed": run_speed, "torque": run_torque, "position": run_position}
 CASES = ["speed step", "speed multisine", "speed saturation", "speed wind-up", "torque step",
          "torque multisine", "torque wind-up", "position step", "position saturation"]
 

@@ -35,14 +35,13 @@ from design.firmware_c.scaling import (
     scaling_for,
     section_norms,
 )
-from design.firmware_c.sil import run_position, run_speed, run_torque
+from design.firmware_c.sil import RUNNERS, run_position
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
 from jointlab.export_steps import firmware_spec
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
-RUNNERS = {"speed": run_speed, "torque": run_torque, "position": run_position}
 
 
 def _project(folder, which: str):

@@ -24,7 +24,7 @@ from design.firmware_c.closedloop import (
     verified_torque_step,
 )
 from design.firmware_c.reference import PositionReference, SpeedReference, TorqueReference
-from design.firmware_c.sil import GCC_FLAGS, run_position, run_speed, run_torque
+from design.firmware_c.sil import GCC_FLAGS, RUNNERS, run_position
 from jointlab import pipeline
 from jointlab.design_model import drive_model_for_design
 from jointlab.design_steps import loop_specs
@@ -60,7 +60,6 @@ def test_constants_are_the_project_s_values(setup):
     assert spec.speed_u_max == 1.0 and spec.omega_ref_max == 700.0
 
 
-RUNNERS = {"speed": run_speed, "torque": run_torque, "position": run_position}
 REFS = {"speed": SpeedReference, "torque": TorqueReference, "position": PositionReference}
 
 

@@ -45,13 +45,7 @@ from design.firmware_c import ccode
 from design.firmware_c.artifact import StepComparison
 from design.firmware_c.reference import PositionReference, SpeedReference, TorqueReference
 from design.firmware_c.scaling import Scaling
-from design.firmware_c.sil import (
-    CController,
-    compile_shared,
-    run_position,
-    run_speed,
-    run_torque,
-)
+from design.firmware_c.sil import RUNNERS, CController, compile_shared
 from design.firmware_c.spec import FirmwareSpec, digest
 from sysid.friction_models import CoulombViscousFriction
 from sysid.models import DriveModel
@@ -343,11 +337,10 @@ def comparisons(library: Path, spec: FirmwareSpec, scaling: Scaling | None,
     Python reference in the same twin; and the same steps of the C in the check's model
     (:func:`checks_model`, compiled into ``workdir``) against the verified discrete loops,
     with the loops' specs judged on them."""
-    runners = {"speed": run_speed, "torque": run_torque, "position": run_position}
     dts = {"speed": spec.speed_dt, "torque": spec.torque_dt, "position": spec.position_dt}
     out = []
     for name, (loop, a, b) in input_cases(spec).items():
-        c, ref = runners[loop](CController(library, spec, scaling), a, b)
+        c, ref = RUNNERS[loop](CController(library, spec, scaling), a, b)
         bound = _bound(scaling, spec, loop, float(np.max(np.abs(ref))), a.size)
         out.append(_equal(name, "C step() against the Python reference",
                           np.arange(a.size) * dts[loop], c, ref, bound))

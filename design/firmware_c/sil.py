@@ -25,8 +25,8 @@ from design.firmware_c.scaling import Scaling
 from design.firmware_c.spec import FirmwareSpec
 from sysid.errors import WorkbenchError
 
-__all__ = ["GCC_FLAGS", "CompileError", "compile_shared", "CController", "run_speed",
-           "run_torque", "run_position", "gcc_available"]
+__all__ = ["GCC_FLAGS", "RUNNERS", "CompileError", "compile_shared", "CController",
+           "run_speed", "run_torque", "run_position", "gcc_available"]
 
 #: the flags the export must compile under (issue 24, "Done when")
 GCC_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2")
@@ -159,3 +159,7 @@ def run_position(ctrl: CController, theta_ref: np.ndarray, theta_l: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(C, reference) torque-demand sequences of the position loop on the same inputs."""
     return _run(ctrl, "position", PositionReference(ctrl.spec).step, theta_ref, theta_l)
+
+
+#: the run function of each loop (``RUNNERS[loop](ctrl, a, b)``: (C, reference) sequences)
+RUNNERS = {"speed": run_speed, "torque": run_torque, "position": run_position}
