@@ -68,10 +68,16 @@ def cli() -> None:
               "[default: out/<project name>].")
 def run(project: str | None, out: str | None) -> None:
     """Identify → design → check → report, on the default project when PROJECT is omitted."""
-    from jointlab import runner
+    from jointlab import head_start
 
-    proj = _project(project)
-    status = runner.run(proj, out=_out_dir(out, proj), progress=_progress, started=STARTED)
+    # the muscle analyses start now, before the drive's modules are imported (checked later)
+    head = head_start.begin(project, t0=STARTED)
+    with head.workers:
+        from jointlab import runner
+
+        proj = _project(project)
+        status = runner.run(proj, out=_out_dir(out, proj), progress=_progress, started=STARTED,
+                            head=head)
     if not status.passed:
         raise CheckFailed(status.summary)
     click.echo(status.summary)

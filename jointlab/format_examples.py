@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from jointlab.paths import REPO_ROOT
 from jointlab.synthetic import _csv_bytes
 from jointlab.synthetic_fleet import _friction
 from sysid.models import CubicGearbox, DriveModel
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO_ROOT / "datasets" / "formats"
 SEED = 2013_5_2
 RPM = 60.0 / (2.0 * np.pi)

@@ -2,7 +2,8 @@
 special file, and that does not overwrite or lie inside one of the run's inputs.
 
 A run that would only fail when it writes its first artifact, minutes in, fails here instead,
-with the path and the fix (issue 12).
+with the path and the fix (issue 12). Also where the checkout's bundled inputs are
+(:data:`REPO_ROOT`, :data:`DEFAULT_PROJECT`).
 
 May import: :mod:`sysid` (errors, files).
 """
@@ -18,6 +19,11 @@ from pathlib import Path
 
 from sysid.errors import ArtifactError
 from sysid.files import check_path_text, file_kind
+
+#: the checkout (or installed source tree) this package runs from
+REPO_ROOT = Path(__file__).resolve().parents[1]
+#: the bundled default project (`jointlab run` without PROJECT)
+DEFAULT_PROJECT = REPO_ROOT / "datasets" / "thesis_drive" / "project.toml"
 
 _NAME_MAX = 255
 _PATH_MAX = 4096

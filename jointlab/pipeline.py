@@ -18,15 +18,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from jointlab.artifacts import read_json, write_json
+from jointlab.paths import DEFAULT_PROJECT, REPO_ROOT  # noqa: F401 - REPO_ROOT re-exported
 from jointlab.project import Experiment, Project, load_project
 from jointlab.status import CheckStatus, Progress
 from sysid.data import Log
 from sysid.errors import ProjectError, WorkbenchError
 from sysid.run_artifacts import LogProvenance, ProvenanceArtifact
 from sysid.versions import versions
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_PROJECT = REPO_ROOT / "datasets" / "thesis_drive" / "project.toml"
 
 
 class NotAvailable(WorkbenchError):

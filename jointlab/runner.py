@@ -5,11 +5,15 @@
    (:func:`preflight`). The project file itself was validated when it was loaded.
 2. The muscle analyses (Chapters 2–3) and the bio-inspired analyses (Chapters 3–5) do not
    depend on the drive's identification: they start at once, as two tasks, so that with the
-   drive branch there are three tasks that balance on two cores.
+   drive branch there are three tasks that balance on two cores. The muscle worker may be
+   running already (:mod:`jointlab.head_start`: started by the command before the drive's
+   modules were imported); it is adopted only when it computes what this project asks for.
 3. Meanwhile every log is loaded and validated (no fit has run yet); only then does the drive
    branch (identify → design → check) start, with the logs handed over.
-4. Each worker draws its part of the report's figures as soon as its part of the artifacts
-   exists (:func:`drawing_ahead`, :func:`drive_task`), so the report stage only assembles.
+4. Each part of the report's figures is drawn as soon as its part of the artifacts exists:
+   the drive's and the bio chapters' in their workers (:func:`drive_task`,
+   :func:`jointlab.analysis_tasks.drawing_ahead`), the muscle chapter's by this process when
+   the muscle worker is back; the report stage only assembles.
 5. ``muscle.json`` and ``report.html`` are written when all three are back, into the
    transaction's temporary folder, which is then moved in place (:mod:`jointlab.transaction`).
 
@@ -23,11 +27,19 @@ muscle and bio analyses), :mod:`sysid`; never :mod:`jointlab.cli`.
 
 from __future__ import annotations
 
-import sys
+import contextlib
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from jointlab.analysis_tasks import (  # noqa: F401 - re-exported: the tasks of this module
+    bio_task,
+    drawing_ahead,
+    muscle_task,
+    stderr_progress,
+    timed_task,
+)
+from jointlab.head_start import MUSCLE, HeadStart
 from jointlab.project import Project
 from jointlab.status import CheckStatus, Progress, quiet
 from jointlab.transaction import RUN_ARTIFACTS, OutputTransaction
@@ -39,15 +51,10 @@ if TYPE_CHECKING:  # the analyses are imported in the worker processes only
     from design.bio.analysis import BioAnalysis
     from design.bio.artifact import MuscleArtifact
     from design.muscle.analysis import MuscleAnalysis
-    from design.muscle.config import MuscleConfig
 
 
 #: the artifacts that ``identify`` replaces: its own and those computed from identified.json
 DERIVED_FROM_IDENTIFY = tuple(a for a in RUN_ARTIFACTS if a != "muscle.json")
-
-
-def stderr_progress(message: str) -> None:
-    print(f"  {message}", file=sys.stderr, flush=True)
 
 
 def run_inputs(project: Project) -> list[Path]:
@@ -88,25 +95,6 @@ def preload(*, muscle: bool) -> None:
 
 # --------------------------------------------------------------------------------------------
 # the three tasks (module level: they run in forked processes)
-
-
-def muscle_task(config: MuscleConfig, key: bytes) -> MuscleAnalysis:
-    """The muscle analyses (a MuscleAnalysis), content-keyed on the muscle file's bytes
-    (:mod:`jointlab.cache`)."""
-    from design.muscle.analysis import MuscleAnalysis, run_muscle_analyses
-    from jointlab.cache import cached
-
-    return cached("muscle", key, lambda: run_muscle_analyses(config, progress=stderr_progress),
-                  MuscleAnalysis)
-
-
-def bio_task() -> BioAnalysis:
-    """The bio-inspired analyses (a BioAnalysis): they depend on the code only
-    (:mod:`jointlab.cache`)."""
-    from design.bio.analysis import BioAnalysis, run_bio_analyses
-    from jointlab.cache import cached
-
-    return cached("bio", b"", lambda: run_bio_analyses(progress=stderr_progress), BioAnalysis)
 
 
 def drive_task(project: Project, loaded: dict, out: Path, runs: dict[str, bool], final: Path,
@@ -165,40 +153,31 @@ def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
     return MuscleArtifact(muscle=muscle, bio=bio)
 
 
-def drawing_ahead(task, args: tuple, part: str, t0: float):
-    """``task(*args)`` (:func:`muscle_task` or :func:`bio_task`), then its part of the report's
-    figures (:func:`jointlab.report_steps.draw_analysis_ahead`): in ``jointlab run`` the
-    worker that computed the analysis draws its chapter's figures while the others still run.
-    Returns the analysis, the two steps' times (``part`` and ``part_figures``, ``t0``: the
-    run's start) and the DrawnFigures."""
-    from jointlab import report_steps
-    from jointlab.stages import StageClock
-
-    clock = StageClock(t0, part)
-    analysis = clock(part, lambda: task(*args))
-    drawn = clock(f"{part}_figures", lambda: report_steps.draw_analysis_ahead(part, analysis))
-    return analysis, clock.times, drawn
-
-
 def muscle_tasks(config, muscle_file: Path, *, t0: float | None = None) -> list[Task]:
     """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache.
-    With ``t0`` (the run's start), each also draws its figures (:func:`drawing_ahead`)."""
-    tasks = [("muscle", muscle_task, (config, muscle_file.read_bytes())), ("bio", bio_task, ())]
+    With ``t0`` (the run's start), each is timed as a step of the run and the bio worker also
+    draws its chapter's figures (:func:`jointlab.analysis_tasks.drawing_ahead`); the muscle
+    chapter's are drawn by the main process (:func:`run`), so that the muscle worker can start
+    before the report's modules are imported (:mod:`jointlab.head_start`)."""
+    tasks = [(MUSCLE, muscle_task, (config, muscle_file.read_bytes())), ("bio", bio_task, ())]
     if t0 is None:
         return [Task(name, fn, args) for name, fn, args in tasks]
-    return [Task(name, drawing_ahead, (fn, args, name, t0)) for name, fn, args in tasks]
+    return [Task(MUSCLE, timed_task, (muscle_task, tasks[0][2], MUSCLE, t0)),
+            Task("bio", drawing_ahead, (bio_task, (), "bio", t0))]
 
 
 # --------------------------------------------------------------------------------------------
 
 
 def run(project: Project, *, out: Path, progress: Progress = quiet,
-        started: float | None = None) -> CheckStatus:
+        started: float | None = None, head: HeadStart | None = None) -> CheckStatus:
     """The whole pipeline as one transaction; returns the CheckStatus (report written even
     when a check fails). ``started`` (``time.time()`` when the command started): the times
     count from then, and the imports and the project's loading before this call are the step
-    ``startup`` (its CPU: this process's until now)."""
-    from jointlab import pipeline, stages
+    ``startup`` (its CPU: this process's until now). ``head``: the command's workers, with the
+    muscle worker perhaps already running (:mod:`jointlab.head_start`; adopted only when it
+    computes what this project asks for); the caller's ``with`` stops them."""
+    from jointlab import pipeline, report_steps, stages
     from jointlab.artifacts import write_json
 
     t0, now, c_run = time.perf_counter(), time.time(), time.process_time()
@@ -214,7 +193,15 @@ def run(project: Project, *, out: Path, progress: Progress = quiet,
     runs = {s.name: plan.runs(s.name) for s in plan.stages}
     preload(muscle=config is not None)
     tasks = muscle_tasks(config, project.muscle, t0=t_run) if config is not None else []
-    with OutputTransaction(out, inputs=run_inputs(project)) as tx, Workers(tasks) as workers:
+    own = head is None
+    head = HeadStart(Workers([])) if own else head
+    adopted = head.adopt(config, project.muscle,
+                         project.muscle.read_bytes() if config is not None else None)
+    with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
+            (head.workers if own else contextlib.nullcontext(head.workers)) as workers:
+        for task in tasks:  # forked now: they inherit what preload imported
+            if not (adopted and task.name == MUSCLE):
+                workers.start(task)
         clock.times.append(stages.StageTime(name="prepare", process="main",
                                             start_s=now - t_run, end_s=time.time() - t_run,
                                             cpu_s=time.process_time() - c_run))  # + preload
@@ -225,15 +212,22 @@ def run(project: Project, *, out: Path, progress: Progress = quiet,
         workers.start(Task("drive", drive_task, (project, loaded, tx.path, runs, Path(out)),
                            {"t0": t_run, "draw_ahead": config is not None}))
         del loaded
+        drawn, muscle_ = [], None
+        while not all(workers.done(n) for n in ["drive"] + [t.name for t in tasks]):
+            workers.poll()
+            if config is not None and muscle_ is None and workers.done(MUSCLE):
+                # the muscle chapter's figures, drawn here while the other workers still run
+                muscle_, muscle_times = workers.result(MUSCLE)
+                drawn.append(clock("muscle_figures", lambda m=muscle_: (
+                    report_steps.draw_analysis_ahead(MUSCLE, m))))
         status, drive_times, drive_drawn = workers.result("drive")
         clock.times += drive_times
-        drawn = [drive_drawn] if drive_drawn is not None else []
+        drawn += [drive_drawn] if drive_drawn is not None else []
         if config is not None:
-            (muscle_, muscle_times, muscle_drawn), (bio, bio_times, bio_drawn) = (
-                workers.result("muscle"), workers.result("bio"))
+            bio, bio_times, bio_drawn = workers.result("bio")
             write_json(tx.path / "muscle.json", merge_muscle(muscle_, bio))
             clock.times += muscle_times + bio_times
-            drawn += [muscle_drawn, bio_drawn]
+            drawn.append(bio_drawn)
         workers.reap()
         # every part's figures were drawn ahead: the report only assembles the page
         clock("report", lambda: pipeline.report(project, out=tx.path, progress=progress,

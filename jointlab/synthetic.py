@@ -32,11 +32,11 @@ import numpy as np
 import pandas as pd
 
 from jointlab.artifacts import write_text
+from jointlab.paths import REPO_ROOT
 from sysid.firmware import Cascade
 from sysid.models import CubicGearbox, DriveModel
 from sysid.simulate import Environment, Sensors, simulate, simulate_cascade, step_sequence
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO_ROOT / "datasets" / "thesis_drive"
 FLOAT_FORMAT = "%.8g"  #: 8 significant digits: see the module docstring
 SEED = 5_2_2013  # Section 5.2, the drive of Paskarbeit et al. (2013)

@@ -114,6 +114,22 @@ class Workers:
     def __exit__(self, *exc) -> None:
         self.shutdown()
 
+    def running(self, name: str) -> bool:
+        """Task ``name`` was started (and not cancelled)."""
+        return name in self._procs
+
+    def cancel(self, name: str) -> None:
+        """Stop task ``name`` (SIGTERM, then SIGKILL) and forget it; its result, if one
+        arrived, is dropped. Nothing when no such task runs."""
+        proc, conn = self._procs.pop(name, None), self._conns.pop(name, None)
+        self._results.pop(name, None)
+        self.spans.pop(name, None)
+        if proc is not None:
+            _stop([proc])
+            proc.close() if proc.exitcode is not None else None
+        if conn is not None:
+            conn.close()
+
     def poll(self, timeout: float = _POLL_S) -> None:
         """Receive the messages that arrived within ``timeout``; re-raise a worker's error."""
         pending = {conn: name for name, conn in self._conns.items()
@@ -153,17 +169,22 @@ class Workers:
 
     def shutdown(self) -> None:
         """Stop every worker still running: SIGTERM, then SIGKILL after the grace time."""
-        alive = [p for p in self._procs.values() if p.is_alive()]
-        for proc in alive:
-            proc.terminate()
-        deadline = time.monotonic() + TERMINATE_GRACE_S
-        for proc in alive:
-            proc.join(max(deadline - time.monotonic(), 0.0))
-            if proc.is_alive():
-                proc.kill()
-                proc.join(1.0)
+        _stop(self._procs.values())
         for proc in self._procs.values():
             proc.join(0)
             proc.close() if proc.exitcode is not None else None
         for conn in self._conns.values():
             conn.close()
+
+
+def _stop(procs) -> None:
+    """SIGTERM to every process still alive, SIGKILL to those alive after the grace time."""
+    alive = [p for p in procs if p.is_alive()]
+    for proc in alive:
+        proc.terminate()
+    deadline = time.monotonic() + TERMINATE_GRACE_S
+    for proc in alive:
+        proc.join(max(deadline - time.monotonic(), 0.0))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
