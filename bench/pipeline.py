@@ -8,9 +8,11 @@ and write the same artifacts, in the same call:
    (``JOINTLAB_CACHE=off``) and the report's figures drawn in one process
    (``JOINTLAB_REPORT_WORKERS=1``): what a run cost before any of this work. Its stage times
    show where the time goes.
-2. ``jointlab run`` (:func:`jointlab.runner.run`) with an empty analysis cache (a first run:
-   the muscle branch computes and stores, jointlab/cache.py);
-3. ``jointlab run`` again with that cache warm (every later run on the same code and muscle
+2. ``jointlab run PROJECT --out OUT`` as a user types it (a fresh interpreter: its imports,
+   the project's loading and the command's head start count) with an empty analysis cache (a
+   first run: the muscle branch computes and stores, jointlab/cache.py), on a copy of the
+   default project's folder;
+3. the same command again with that cache warm (every later run on the same code and muscle
    file: the project-independent analyses are read, not recomputed).
 
 The cache lives in a temporary directory of this call (``JOINTLAB_CACHE_DIR``), so the user's
@@ -36,6 +38,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import re  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -83,10 +89,33 @@ def sequential(project, out: Path) -> dict[str, float]:
     return times
 
 
-def timed_run(project, out: Path) -> tuple[float, float, bool]:
+def timed_run(project_file: Path, out: Path) -> tuple[float, float, bool]:
+    """``jointlab run PROJECT --out OUT`` as a user types it: a fresh interpreter, so the
+    wall and CPU times include its imports and the project's loading (the step ``startup``)
+    and the command's head start (jointlab/head_start.py). CPU: the command and its workers
+    (all reaped children)."""
     t0, c0 = time.perf_counter(), cpu()
-    status = runner.run(project, out=out)
-    return time.perf_counter() - t0, cpu() - c0, status.passed
+    proc = subprocess.run([sys.executable, "-c", "import sys; from jointlab.cli import main; "
+                           "sys.exit(main())", "run", str(project_file), "--out", str(out)],
+                          capture_output=True, text=True)
+    wall, used = time.perf_counter() - t0, cpu() - c0
+    if proc.returncode not in (0, 1):
+        sys.exit(f"jointlab run failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+    return wall, used, proc.returncode == 0
+
+
+def project_copy(tmp: Path, *, muscle: bool) -> Path:
+    """The default project's folder copied into ``tmp`` (its logs are relative to it);
+    without ``muscle`` its ``[muscle]`` table is dropped (the plan then skips the stage)."""
+    folder = tmp / "project"
+    shutil.copytree(pipeline.DEFAULT_PROJECT.parent, folder)
+    path = folder / pipeline.DEFAULT_PROJECT.name
+    if not muscle:
+        text = path.read_text()
+        cut = re.sub(r"(?ms)^\[muscle\]\n.*?(?=^\[|\Z)", "", text)
+        assert cut != text and "[muscle]" not in cut, "no [muscle] table found to drop"
+        path.write_text(cut)
+    return path
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -114,14 +143,15 @@ def main(argv: list[str] | None = None) -> None:
               + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items())
               + f"; total {base:.1f} s wall, {c_base:.1f} s CPU")
         os.environ["JOINTLAB_CACHE"] = "on"
-        cold, c_cold, ok_cold = timed_run(project, tmp / "cold")
+        project_file = project_copy(tmp, muscle=not args.smoke)
+        cold, c_cold, ok_cold = timed_run(project_file, tmp / "cold")
         print(f"jointlab run, empty cache: {cold:.1f} s wall (speedup {base / cold:.2f}), "
               f"{c_cold:.1f} s CPU; checks {'passed' if ok_cold else 'FAILED'}")
         plan = StagePlan.from_dict(read_json(tmp / "cold" / "stages.json", what="stages file"))
         for step in plan.times:  # the cold run's own record of its steps (stages.json)
             print(f"    {step.line()}")
         print(f"    critical path: {' -> '.join(plan.critical_path)}")
-        warm, c_warm, ok_warm = timed_run(project, tmp / "warm")
+        warm, c_warm, ok_warm = timed_run(project_file, tmp / "warm")
         print(f"jointlab run, warm cache: {warm:.1f} s wall, {c_warm:.1f} s CPU; checks "
               f"{'passed' if ok_warm else 'FAILED'}")
         if project.muscle is not None:
