@@ -132,3 +132,33 @@ def test_flat_root_pairing_equals_the_pairwise_minimum(rows):
             same = g[gl == lab]
             want.append(float(np.min(np.abs(same - xv))) if same.size else np.inf)
     assert got.tolist() == want
+
+
+def test_spline_slope_gathered_by_piece_equals_the_masked_form():
+    """The numpy fast path of SplineCurve.slope_x (one gather) against the per-piece masked sum
+    it replaces (any ops object other than NP takes that form): equal bit for bit, also on the
+    breaks, next to them and outside the domain."""
+    from design.muscle.ops import NumpyOps
+
+    spline = SplineCurve.clamped(TABLE_2_5[10][0])
+    br = np.asarray(spline.breaks)
+    x = np.concatenate([np.random.default_rng(1).uniform(-0.5, 2.5, 20_000), br,
+                        np.nextafter(br, 9.0), np.nextafter(br, -9.0)])
+    fast = spline.slope_x(x)
+    masked = spline.slope_x(x, NumpyOps())
+    assert np.array_equal(fast, masked)
+    assert np.all(fast[(x < br[0]) | (x > br[-1])] == 0.0)
+
+
+def test_node_study_shared_scan_equals_the_per_row_scan(monkeypatch):
+    """The study evaluates the curve terms once for its n_c1 blocks of rows; without that
+    (every row's scan computed on its own) every number is the same."""
+    import design.muscle.nodes as nodes
+
+    spline = SplineCurve.clamped(TABLE_2_5[6][0])
+    kw = {"n_c1": 3, "n_w": 2, "n_loff": 4, "n_grid": 301}
+    shared = node_prediction_study(spline, **kw).to_dict()
+    plain = nodes.find_roots
+    monkeypatch.setattr(nodes, "find_roots",
+                        lambda fun, lo, hi, scan=None, **k: plain(fun, lo, hi, **k))
+    assert node_prediction_study(spline, **kw).to_dict() == shared

@@ -156,6 +156,8 @@ class SplineCurve(Record):
         return total
 
     def slope_x(self, x, ops=NP):
+        if ops is NP:
+            return self._slope_x_np(np.asarray(x, dtype=float))
         total = 0.0 * x
         last = self.m - 1
         for i, (_c0, c1, c2, c3) in enumerate(self.coefficients):
@@ -164,6 +166,18 @@ class SplineCurve(Record):
             t = x - lo
             total = total + ops.where(inside, c1 + t * (2.0 * c2 + 3.0 * c3 * t), 0.0 * x)
         return total
+
+    def _slope_x_np(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`slope_x` in numpy with each point's polynomial gathered by its piece (one pass
+        instead of one masked pass per piece; the same operations on each point, so the same
+        values bit for bit: the node study's root finder evaluates it on 4.4 M points)."""
+        br = np.asarray(self.breaks)
+        coef = np.asarray(self.coefficients)
+        i = np.clip(np.searchsorted(br, x, side="right") - 1, 0, self.m - 1)
+        inside = (x >= br[0]) & (x <= br[-1])
+        t = x - br[i]
+        c1, c2, c3 = coef[:, 1], 2.0 * coef[:, 2], 3.0 * coef[:, 3]
+        return np.where(inside, c1[i] + t * (c2[i] + c3[i] * t), 0.0 * x)
 
     def value(self, dl, w, ops=NP):
         """Eq. (2.28): ``x = (dl + 2 w) / (2 w)``."""

@@ -150,24 +150,38 @@ def _g_two(curve, alpha, c1, w1, w2, l1, l2):
     return c1 * curve.slope(alpha + l1, w1) + curve.slope(l2 - alpha, w2)
 
 
-def find_roots(fun, lo, hi, *, n_grid: int = 4001, n_bisect: int = 50, rel_tol: float = 1e-6):
+def find_roots(fun, lo, hi, *, n_grid: int = 4001, n_bisect: int = 50, rel_tol: float = 1e-6,
+               scan=None):
     """All sign changes of a vectorised ``fun(alpha)`` on ``[lo, hi]``, refined by bisection.
 
     ``lo``/``hi`` may be arrays (one problem per row); returns a list (per row) of root arrays.
     A sign change across a jump (the quadratic curve at a region border) is rejected when
     ``|fun|`` at the refined point exceeds ``rel_tol`` times the function's scale.
+    ``scan(t)``, if given, returns ``fun`` on the whole scan grid ``lo + (hi - lo) t`` (rows x
+    ``t``), the same values computed in a cheaper way (:func:`node_prediction_study`).
     """
     lo = np.atleast_1d(np.asarray(lo, dtype=float))
     hi = np.atleast_1d(np.asarray(hi, dtype=float))
     t = np.linspace(0.0, 1.0, n_grid)
-    grid = lo[:, None] + (hi - lo)[:, None] * t[None, :]
-    g = fun(grid, np.arange(lo.size)[:, None])
+    span = hi - lo
+
+    def at(rows, cols):          # grid points, the same values as the full grid's
+        return lo[rows] + span[rows] * t[cols]
+
+    if scan is None:
+        g = fun(lo[:, None] + span[:, None] * t[None, :], np.arange(lo.size)[:, None])
+    else:
+        g = scan(t)
     scale = np.max(np.abs(g), axis=1) + 1e-300
-    sg = np.sign(g)
-    rows, cols = np.nonzero(sg[:, :-1] * sg[:, 1:] < 0)
-    exact_r, exact_c = np.nonzero(sg[:, 1:-1] == 0)
-    a = grid[rows, cols]
-    b = grid[rows, cols + 1]
+    # strict sign changes between neighbours (sign(a) * sign(b) < 0; NaN and exact zeros not).
+    # A grid point where g is exactly 0 is not taken as a root: the check for one that stood
+    # here tested the left neighbour for 0 and so never held. (Admitting them would add the
+    # 220 Gaussian nodes of Table 2.7's study that fall exactly on a grid point, where both
+    # slopes vanish, and change its numbers: an open question for docs/muscles.md.)
+    neg, pos = g < 0, g > 0
+    rows, cols = np.nonzero((neg[:, :-1] & pos[:, 1:]) | (pos[:, :-1] & neg[:, 1:]))
+    a = at(rows, cols)
+    b = at(rows, cols + 1)
     ga = g[rows, cols]
     for _ in range(n_bisect):
         mid = 0.5 * (a + b)
@@ -181,10 +195,6 @@ def find_roots(fun, lo, hi, *, n_grid: int = 4001, n_bisect: int = 50, rel_tol: 
     out = [[] for _ in range(lo.size)]
     for rr, x in zip(rows[ok], root[ok], strict=True):
         out[rr].append(float(x))
-    for rr, cc in zip(exact_r, exact_c, strict=True):
-        # an exact zero on the grid (not the result of underflow in both terms)
-        if scale[rr] > 1e-200 and np.abs(g[rr, cc]) == 0 and sg[rr, cc] * sg[rr, cc + 2] < 0:
-            out[rr].append(float(grid[rr, cc + 1]))
     return [np.array(sorted(x)) for x in out]
 
 
@@ -333,11 +343,21 @@ def node_prediction_study(spline: SplineCurve, *, n_c1: int = 4, n_w: int = 3, n
     n = grid.shape[0]
     lo = np.minimum(-w1 - l1, l2 - w2)
     hi = np.maximum(w1 - l1, l2 + w2)
+    # c1 is the slowest axis and enters neither the interval nor the curve terms: the n_c1
+    # blocks of rows share their scan grid and both slopes, evaluated once (same values)
+    nb = n // n_c1
 
     def numeric(curve):
         def fun(alpha, rows):
             return _g_two(curve, alpha, c1[rows], w1[rows], w2[rows], l1[rows], l2[rows])
-        return find_roots(fun, lo, hi, n_grid=n_grid)
+
+        def scan(t):
+            r = slice(0, nb)
+            a = lo[r, None] + (hi - lo)[r, None] * t[None, :]
+            s1 = curve.slope(a + l1[r, None], w1[r, None])
+            s2 = curve.slope(l2[r, None] - a, w2[r, None])
+            return (c1v[:, None, None] * s1 + s2).reshape(n, t.size)
+        return find_roots(fun, lo, hi, n_grid=n_grid, scan=scan)
 
     gauss = numeric(GaussianCurve())
     spl = numeric(spline)
