@@ -159,8 +159,16 @@ def clamped_spline_batch(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     a[:, i, i - 1], a[:, i, i], a[:, i, i + 1] = h[:, :-1], 2 * (h[:, :-1] + h[:, 1:]), h[:, 1:]
     rhs[:, 1:-1] = 6 * (d[:, 1:] - d[:, :-1])
     mom = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
-    # per row the searchsorted(row, x, side="right") of the sorted knots, as one count
-    j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
+    # per row the searchsorted(row, x, side="right") - 1 of the sorted knots: with x sorted,
+    # knot i is <= x[p] exactly for p >= s_i = searchsorted(x, knot_i, side="left"), so the
+    # count of knots <= x[p] is a cumulative count of the s_i (the same integers, without a
+    # (k, n, x.size) comparison)
+    if x.size < 2 or np.all(x[1:] >= x[:-1]):
+        s = np.searchsorted(x, xs, side="left") + (x.size + 1) * np.arange(k)[:, None]
+        j = np.bincount(s.ravel(), minlength=k * (x.size + 1)).reshape(k, x.size + 1)
+        j = np.cumsum(j[:, :-1], axis=1) - 1
+    else:
+        j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
     np.clip(j, 0, n - 2, out=j)
     # flat indices into the (k, n) knot arrays and the (k, n - 1) segment arrays: np.take is
     # far cheaper than 2-D fancy indexing, and picks the same values
