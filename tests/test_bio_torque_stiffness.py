@@ -182,6 +182,44 @@ def test_cases_in_one_batch_equal_their_own_runs():
         assert got["residual"] == alone["residual"]
 
 
+def test_cases_with_their_own_steps_equal_their_own_runs():
+    """Cases with their own dt, duration and recording in one batch (Figs. 3.13 and 3.17 share
+    one loop): each gets bit for bit the numbers of its own call, also while one case's loops
+    are still off and the other's are on, and after a case has left the batch."""
+    from design.bio.clamped import (
+        ClampedCase,
+        TorqueStiffnessGains,
+        simulate_clamped,
+        simulate_clamped_cases,
+    )
+    from design.bio.strategies import STRATEGIES
+
+    setup = optimal_setup()
+    rng = np.random.default_rng(5)
+    own = [(0.01, 0.3, False), (0.005, 0.45, True), (0.02, 0.2, True)]
+    cases = []
+    for (dist, ff, gains), (dt, dur, rec) in zip(list(STRATEGIES.values())[1:], own,
+                                                 strict=True):
+        n = int(rng.integers(1, 4))
+        cases.append(ClampedCase(setup, rng.uniform(-1.2, 1.2, n), rng.uniform(-0.6, 0.6, n),
+                                 rng.uniform(0.05, 0.7, n), TorqueStiffnessGains.of(*gains),
+                                 dist, ff, dt=dt, duration=dur, record=rec))
+    kw = dict(t_torque_on=0.05, t_stiffness_on=0.1)
+    together = simulate_clamped_cases(cases, duration=1.0, dt=0.1, **kw)
+    for c, got in zip(cases, together, strict=True):
+        alone = simulate_clamped(c.setup, c.alpha, c.tau_des, c.k_des, gains=c.gains,
+                                 distribution=c.distribution, feedforward=c.feedforward,
+                                 duration=c.duration, dt=c.dt, record=c.record, **kw)
+        for key in ("tau", "k", "a"):
+            np.testing.assert_array_equal(got[key], alone[key])
+        assert ("series" in got) == c.record
+        if c.record:
+            assert got["series"]["t"].size == int(round(c.duration / c.dt)) + 1
+            for key in ("t", "tau", "k", "a"):
+                np.testing.assert_array_equal(got["series"][key], alone["series"][key])
+        assert got["residual"] == alone["residual"]
+
+
 def test_newton_groups_stop_each_on_its_own_residual():
     """Two groups, one already solved at the start: its rows are left as given (0 iterations),
     the other converges; the residual comes back per group."""

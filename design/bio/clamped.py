@@ -328,7 +328,9 @@ class ClampedCase:
     """One batch of clamped runs of :func:`simulate_clamped_cases`: a setup, the targets
     (broadcast to one run per element), the gains, the distribution ("pair", "dedicated" or
     "overflow") and the feed-forward ("none", "open_loop": inverse model only, no feedback,
-    "closed_loop": inverse model + PI)."""
+    "closed_loop": inverse model + PI). ``dt``, ``duration`` and ``record``: this case's own
+    step, length and recording (None: the call's), so that the runs of several figures share
+    one time loop (Figs. 3.13 and 3.17)."""
 
     setup: MuscleSet
     alpha: Any
@@ -337,6 +339,9 @@ class ClampedCase:
     gains: TorqueStiffnessGains
     distribution: str
     feedforward: str = "none"
+    dt: float | None = None
+    duration: float | None = None
+    record: bool | None = None
 
 
 def _rows(mask: np.ndarray) -> slice | np.ndarray:
@@ -372,38 +377,26 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     """Several :class:`ClampedCase` s (setups with the same number of muscles) stepped as one
     batch: one Python loop over the time steps for all of them, the algebraic loop solved per
     case (:func:`newton_solve` with ``groups``), so that each case's numbers are those of its
-    own :func:`simulate_clamped` call. Returns one result per case, in order."""
+    own :func:`simulate_clamped` call. A case with its own ``dt``/``duration`` runs its own
+    steps (time ``i·dt`` at step i) and leaves the batch after its last one. Returns one
+    result per case, in order."""
     per = []
     for c in cases:
         al, td, kd = (np.atleast_1d(v).astype(float) for v in
                       np.broadcast_arrays(c.alpha, c.tau_des, c.k_des))
         per.append((al, td, kd))
     sizes = [p[0].size for p in per]
-    grp = np.repeat(np.arange(len(cases)), sizes)
+    dts = [float(dt if c.dt is None else c.dt) for c in cases]
+    steps = [int(round((duration if c.duration is None else c.duration) / d))
+             for c, d in zip(cases, dts, strict=True)]
+    recording = [record if c.record is None else c.record for c in cases]
+    one_dt = len(set(dts)) == 1
 
     def cat(fn):
         return np.concatenate([fn(c, *p) for c, p in zip(cases, per, strict=True)])
 
-    tau_des = cat(lambda c, al, td, kd: td)
-    k_des = cat(lambda c, al, td, kd: kd)
     coef = [LinearisedJoint(c.setup).static_coefficients(p[0])
             for c, p in zip(cases, per, strict=True)]
-    T, K, tp, kp = (np.concatenate([cf[j] for cf in coef]) for j in range(4))
-    dists = [_DISTRIBUTIONS[c.distribution] for c in cases]
-    kinds = sorted(set(dists), key=dists.index)
-    is_kind = [np.repeat([d is kind for d in dists], sizes) for kind in kinds]
-
-    def distribution(rows_of):
-        def dist(ut, uk):
-            if len(kinds) == 1:
-                return kinds[0](ut, uk)
-            a_ = np.empty((ut.size, T.shape[1]))
-            for kind, rows in zip(kinds, rows_of, strict=True):   # each on its own rows
-                a_[rows] = kind(ut[rows], uk[rows])
-            return a_
-        return dist
-
-    dist = distribution([_rows(mk) for mk in is_kind])
 
     def ff(c, al, td, kd):
         if c.feedforward != "none":
@@ -412,91 +405,143 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
 
     ak_ff, at_ff = np.concatenate([ff(c, *p) for c, p in zip(cases, per, strict=True)],
                                   axis=1)
-    fb = np.repeat([0.0 if c.feedforward == "open_loop" else 1.0 for c in cases], sizes)
     gtk, gti, gkk, gki = (np.repeat([getattr(getattr(c.gains, loop), part) for c in cases],
                                     sizes).astype(float)
                           for loop, part in (("torque", "k"), ("torque", "i"),
                                              ("stiffness", "k"), ("stiffness", "i")))
     with np.errstate(divide="ignore"):
         lim_t, lim_k = integrator_limit / gti, integrator_limit / gki
-    n = int(round(duration / dt))
-    z_t = np.zeros_like(tau_des)
-    z_k = np.zeros_like(tau_des)
-    u = np.zeros((tau_des.size, 2))
+    T, K, tp, kp = (np.concatenate([cf[j] for cf in coef]) for j in range(4))
+    nm = T.shape[1]
+    # the per-row arrays of the batch; a case's rows leave it after its last step
+    P = {"tau_des": cat(lambda c, al, td, kd: td), "k_des": cat(lambda c, al, td, kd: kd),
+         "T": T, "K": K, "tp": tp, "kp": kp, "at_ff": at_ff, "ak_ff": ak_ff,
+         "fb": np.repeat([0.0 if c.feedforward == "open_loop" else 1.0 for c in cases], sizes),
+         "gtk": gtk, "gti": gti, "gkk": gkk, "gki": gki, "lim_t": lim_t, "lim_k": lim_k,
+         "dt": np.repeat(dts, sizes), "z_t": np.zeros(sum(sizes)),
+         "z_k": np.zeros(sum(sizes)), "u": np.zeros((sum(sizes), 2))}
+    live = list(range(len(cases)))   # the cases in the batch, in order
     worst = np.zeros(len(cases))
-    rec = {"t": [], "tau": [], "k": [], "a": []} if record else None
-    a = dist(u[:, 0], u[:, 1])
-    nb = tau_des.size
-    base = (T, K, tp, kp, tau_des, k_des, at_ff, ak_ff, fb, gtk, gkk)
-    views: dict[bytes, tuple] = {}   # per set of rows Newton still iterates: their parameters
+    rec = [{"t": [], "tau": [], "k": [], "a": []} if r else None for r in recording]
+    outs: list[dict[str, Any] | None] = [None] * len(cases)
+    first = 0   # the first step of the batch as it is now
+    while live:
+        n_seg = min(steps[c] for c in live)   # the batch as it is up to this step
+        lsz = [sizes[c] for c in live]
+        grp = np.repeat(np.arange(len(live)), lsz)
+        bounds = np.cumsum([0] + lsz)
+        sl = [slice(int(bounds[j]), int(bounds[j + 1])) for j in range(len(live))]
+        dists = [_DISTRIBUTIONS[cases[c].distribution] for c in live]
+        kinds = sorted(set(dists), key=dists.index)
+        is_kind = [np.repeat([d is kind for d in dists], lsz) for kind in kinds]
 
-    def view(rows):
-        key = b"" if rows is None else rows.tobytes()
-        if key not in views:
-            one = base if rows is None else tuple(v[rows] for v in base)
-            kind_rows = [mk if rows is None else mk[rows] for mk in is_kind]
-            views[key] = (one, tuple(np.concatenate([v, v]) for v in one),
-                          distribution([_rows(mk) for mk in kind_rows]),
-                          distribution([_rows(np.concatenate([mk, mk])) for mk in kind_rows]))
-        return views[key]
+        def distribution(rows_of, kinds=kinds):
+            def of_rows(ut, uk):
+                if len(kinds) == 1:
+                    return kinds[0](ut, uk)
+                a_ = np.empty((ut.size, nm))
+                for kind, rows in zip(kinds, rows_of, strict=True):   # each on its own rows
+                    a_[rows] = kind(ut[rows], uk[rows])
+                return a_
+            return of_rows
 
-    # the controller's last evaluation of every row (not of Newton's perturbed copies): once
-    # Newton is done it holds the activations, torque and stiffness of its answer
-    u_at, a_at, tau_at, k_at = (np.full((nb, 2), np.nan), np.empty((nb, T.shape[1])),
-                                np.empty(nb), np.empty(nb))
-    for i in range(n + 1):
-        t = i * dt
-        on_t = 1.0 if t >= t_torque_on else 0.0
-        on_k = 1.0 if t >= t_stiffness_on else 0.0
-        # the integral parts are constant over the step (the same products every evaluation)
-        izt, izk = gti * z_t, gki * z_k
+        dist = distribution([_rows(mk) for mk in is_kind])
+        (tau_des, k_des, T, K, tp, kp, at_ff, ak_ff, fb, gtk, gti, gkk, gki, lim_t, lim_k,
+         dt_rows, z_t, z_k, u) = P.values()
+        step_dt = dts[live[0]] if one_dt else dt_rows
+        nb = tau_des.size
+        base = (T, K, tp, kp, tau_des, k_des, at_ff, ak_ff, fb, gtk, gkk)
+        views: dict[bytes, tuple] = {}   # per set of rows Newton still iterates: their parameters
 
-        def controller(uu, rows, on_t=on_t, on_k=on_k, izt=izt, izk=izk):
-            one, two, dist1, dist2 = view(rows)
-            it_, ik_ = (izt, izk) if rows is None else (izt[rows], izk[rows])
-            single = uu.shape[0] == one[0].shape[0]
-            if not single:   # Newton's two perturbed copies, stacked
-                it_, ik_ = np.concatenate([it_, it_]), np.concatenate([ik_, ik_])
-            T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = one if single else two
-            a_ = (dist1 if single else dist2)(uu[:, 0], uu[:, 1])
-            tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
-            k_ = np.einsum("bi,bi->b", K_, a_) + kp_
-            if single:
-                sel = slice(None) if rows is None else rows
-                u_at[sel], a_at[sel], tau_at[sel], k_at[sel] = uu, a_, tau_, k_
-            ut = atf + fb_ * (gtk_ * (td_ - tau_) + it_)
-            uk = akf + fb_ * (gkk_ * (kd_ - k_) + ik_)
-            # 1.0 * x is x: the multiplication only where a loop is still off
-            return _columns(ut if on_t == 1.0 else on_t * ut, uk if on_k == 1.0 else on_k * uk)
+        def view(rows, base=base, is_kind=is_kind, distribution=distribution, views=views):
+            key = b"" if rows is None else rows.tobytes()
+            if key not in views:
+                one = base if rows is None else tuple(v[rows] for v in base)
+                kind_rows = [mk if rows is None else mk[rows] for mk in is_kind]
+                views[key] = (one, tuple(np.concatenate([v, v]) for v in one),
+                              distribution([_rows(mk) for mk in kind_rows]),
+                              distribution([_rows(np.concatenate([mk, mk]))
+                                            for mk in kind_rows]))
+            return views[key]
 
-        u, res = newton_solve(controller, u, groups=grp, stacked=True, subset=True)
-        worst = np.maximum(worst, res)
-        if np.array_equal(u_at, u):   # every row's last evaluation was at Newton's answer
-            a, tau, kk = a_at.copy(), tau_at.copy(), k_at.copy()
-        else:
-            a = dist(u[:, 0], u[:, 1])
-            tau = np.einsum("bi,bi->b", T, a) + tp
-            kk = np.einsum("bi,bi->b", K, a) + kp
-        if record:
-            rec["t"].append(t)
-            rec["tau"].append(tau.copy())
-            rec["k"].append(kk.copy())
-            rec["a"].append(a.copy())
-        z_t = z_t + (tau_des - tau if on_t == 1.0 else on_t * (tau_des - tau)) * dt
-        z_k = z_k + (k_des - kk if on_k == 1.0 else on_k * (k_des - kk)) * dt
-        z_t = np.where(gti > 0, np.clip(z_t, -lim_t, lim_t), z_t)
-        z_k = np.where(gki > 0, np.clip(z_k, -lim_k, lim_k), z_k)
+        # the controller's last evaluation of every row (not of Newton's perturbed copies):
+        # once Newton is done it holds the activations, torque and stiffness of its answer
+        u_at, a_at, tau_at, k_at = (np.full((nb, 2), np.nan), np.empty((nb, nm)),
+                                    np.empty(nb), np.empty(nb))
+        for i in range(first, n_seg + 1):
+            ts = [i * dts[c] for c in live]
+            on_t = _gate([1.0 if t >= t_torque_on else 0.0 for t in ts], lsz)
+            on_k = _gate([1.0 if t >= t_stiffness_on else 0.0 for t in ts], lsz)
+            # the integral parts are constant over the step (the same products every evaluation)
+            izt, izk = gti * z_t, gki * z_k
+
+            def controller(uu, rows, on_t=on_t, on_k=on_k, izt=izt, izk=izk, view=view,
+                           u_at=u_at, a_at=a_at, tau_at=tau_at, k_at=k_at):
+                one, two, dist1, dist2 = view(rows)
+                it_, ik_ = (izt, izk) if rows is None else (izt[rows], izk[rows])
+                gt_, gk_ = (g if isinstance(g, float) or rows is None else g[rows]
+                            for g in (on_t, on_k))
+                single = uu.shape[0] == one[0].shape[0]
+                if not single:   # Newton's two perturbed copies, stacked
+                    it_, ik_ = np.concatenate([it_, it_]), np.concatenate([ik_, ik_])
+                    gt_, gk_ = (g if isinstance(g, float) else np.concatenate([g, g])
+                                for g in (gt_, gk_))
+                T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = one if single else two
+                a_ = (dist1 if single else dist2)(uu[:, 0], uu[:, 1])
+                tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
+                k_ = np.einsum("bi,bi->b", K_, a_) + kp_
+                if single:
+                    sel = slice(None) if rows is None else rows
+                    u_at[sel], a_at[sel], tau_at[sel], k_at[sel] = uu, a_, tau_, k_
+                ut = atf + fb_ * (gtk_ * (td_ - tau_) + it_)
+                uk = akf + fb_ * (gkk_ * (kd_ - k_) + ik_)
+                return _columns(_gated(gt_, ut), _gated(gk_, uk))
+
+            u, res = newton_solve(controller, u, groups=grp, stacked=True, subset=True)
+            worst[live] = np.maximum(worst[live], res)
+            if np.array_equal(u_at, u):   # every row's last evaluation was at Newton's answer
+                a, tau, kk = a_at.copy(), tau_at.copy(), k_at.copy()
+            else:
+                a = dist(u[:, 0], u[:, 1])
+                tau = np.einsum("bi,bi->b", T, a) + tp
+                kk = np.einsum("bi,bi->b", K, a) + kp
+            for j, c in enumerate(live):
+                if rec[c] is not None:
+                    for key, v in (("t", ts[j]), ("tau", tau[sl[j]]), ("k", kk[sl[j]]),
+                                   ("a", a[sl[j]])):
+                        rec[c][key].append(v)
+            z_t = z_t + _gated(on_t, tau_des - tau) * step_dt
+            z_k = z_k + _gated(on_k, k_des - kk) * step_dt
+            z_t = np.where(gti > 0, np.clip(z_t, -lim_t, lim_t), z_t)
+            z_k = np.where(gki > 0, np.clip(z_k, -lim_k, lim_k), z_k)
+        first = n_seg + 1
+        P.update(z_t=z_t, z_k=z_k, u=u)
+        for j, c in enumerate(live):
+            if steps[c] == n_seg:
+                outs[c] = {"tau": tau[sl[j]], "k": kk[sl[j]], "a": a[sl[j]]}
+        keep = np.repeat([steps[c] > n_seg for c in live], lsz)
+        P = {key: v[keep] for key, v in P.items()}
+        live = [c for c in live if steps[c] > n_seg]
     if np.max(worst) > 1e-6:
         raise SolverError(f"algebraic loop not solved (max residual {np.max(worst):.3g}); "
                           "reduce dt or check the gains")
-    outs = []
-    for j, rows in enumerate(np.split(np.arange(tau_des.size), np.cumsum(sizes)[:-1])):
-        out = {"tau": tau[rows], "k": kk[rows], "a": a[rows], "residual": float(worst[j])}
-        if record:
-            out["series"] = {"t": np.array(rec["t"]),
-                             **{key: np.array(rec[key])[:, rows] for key in ("tau", "k", "a")}}
-        outs.append(out)
+    for c, out in enumerate(outs):
+        out["residual"] = float(worst[c])
+        if rec[c] is not None:
+            out["series"] = {"t": np.array(rec[c]["t"]),
+                             **{key: np.array(rec[c][key]) for key in ("tau", "k", "a")}}
     return outs
+
+
+def _gate(on: list[float], sizes: list[int]) -> float | np.ndarray:
+    """A loop's on/off factor per case (1.0: on, 0.0: off) as one number when the cases
+    agree, else per row."""
+    return on[0] if len(set(on)) == 1 else np.repeat(on, sizes)
+
+
+def _gated(on: float | np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``on * x``; 1.0 * x is x: the multiplication only where a loop is still off."""
+    return x if isinstance(on, float) and on == 1.0 else on * x
 
 
 # --- the run record ---------------------------------------------------------------------------

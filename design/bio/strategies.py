@@ -9,6 +9,7 @@ May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.clamped`,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,6 +75,25 @@ def strategy_surfaces(*, n_angles: int = 13, torque_limit: float = 1.0, duration
     """Fig. 3.13 over region 1 (``n_angles`` angles in [-π/2, π/2]) and the torque bins of
     width 0.1 within ±``torque_limit`` (the dash-dotted working range): every reachable optimal
     (S_max, S_min) with the bin centre as τ_des is a step target, run for ``duration``."""
+    cases, finish = _surface_runs(n_angles=n_angles, torque_limit=torque_limit,
+                                  duration=duration, dt=dt)
+    return finish(simulate_clamped_cases(cases, duration=duration, dt=dt))
+
+
+def strategy_studies(*, n_angles: int = 13) -> tuple[StrategySurfaces, ControlRun]:
+    """Fig. 3.13 (:func:`strategy_surfaces`) and Fig. 3.17 (:func:`response_time_comparison`)
+    with their defaults, their clamped runs in one time loop (each case with its own step and
+    length, :class:`ClampedCase`): the same numbers as the two calls."""
+    surf_cases, surf = _surface_runs(n_angles=n_angles)
+    rise_cases, rise = _response_runs()
+    outs = simulate_clamped_cases(surf_cases + rise_cases, duration=10.0, dt=0.01)
+    return surf(outs[:len(surf_cases)]), rise(outs[len(surf_cases):])
+
+
+def _surface_runs(*, n_angles: int = 13, torque_limit: float = 1.0, duration: float = 10.0,
+                  dt: float = 0.01) -> tuple[list[ClampedCase], Callable]:
+    """Fig. 3.13's clamped cases (each with ``dt`` and ``duration``) and the function that
+    makes :class:`StrategySurfaces` of their results."""
     setup = optimal_setup()
     angles = np.linspace(-math.pi / 2, math.pi / 2, n_angles)
     edges_all = torque_edges()
@@ -84,17 +104,22 @@ def strategy_surfaces(*, n_angles: int = 13, torque_limit: float = 1.0, duration
     smax = np.where(opt.reachable, opt.s_max, np.nan)[:, keep]
     smin = np.where(opt.reachable, opt.s_min, np.nan)[:, keep]
     A, C = np.meshgrid(angles, centres, indexing="ij")
-    surfaces, peaks, coverage = {}, {"optimal": float(np.nanmax(smax))}, {}
-    ok_opt = np.isfinite(smax)
     # the four strategies x (S_max, S_min) targets: one batch, one loop over the steps
     cases, keys = [], []
     for name, (dist, ff, gains) in STRATEGIES.items():
         g = TorqueStiffnessGains.of(*gains)
         for target in (smax, smin):
             m = np.isfinite(target)
-            cases.append(ClampedCase(setup, A[m], C[m], target[m], g, dist, ff))
+            cases.append(ClampedCase(setup, A[m], C[m], target[m], g, dist, ff, dt=dt,
+                                     duration=duration, record=False))
             keys.append((name, target))
-    outs = simulate_clamped_cases(cases, duration=duration, dt=dt)
+    return cases, lambda outs: _surfaces(outs, keys, angles, centres, C, smax, smin, dt)
+
+
+def _surfaces(outs, keys, angles, centres, C, smax, smin, dt) -> StrategySurfaces:
+    """Fig. 3.13's StrategySurfaces from the results of its cases (:func:`_surface_runs`)."""
+    surfaces, peaks, coverage = {}, {"optimal": float(np.nanmax(smax))}, {}
+    ok_opt = np.isfinite(smax)
     res_of: dict[str, list[np.ndarray]] = {}
     for (name, target), out in zip(keys, outs, strict=True):
         m = np.isfinite(target)
@@ -133,13 +158,25 @@ def strategy_surfaces(*, n_angles: int = 13, torque_limit: float = 1.0, duration
 def response_time_comparison(*, dt: float = 5e-3, duration: float = 6.0) -> ControlRun:
     """Fig. 3.17: τ_des = 0.5, K_des = 0.8 at α = 0, overflow against inverse model + overflow
     (closed loop), Table 3.6 gains. Rise time = first time within 10 % of the final value."""
+    cases, finish = _response_runs(dt=dt, duration=duration)
+    return finish(simulate_clamped_cases(cases, duration=duration, dt=dt))
+
+
+def _response_runs(*, dt: float = 5e-3, duration: float = 6.0
+                   ) -> tuple[list[ClampedCase], Callable]:
+    """Fig. 3.17's two recorded clamped cases (each with ``dt`` and ``duration``) and the
+    function that makes its :class:`ControlRun` of their results."""
     setup = optimal_setup()
     names = ("overflow", "inverse_closed_loop")
     cases = [ClampedCase(setup, 0.0, 0.5, 0.8, TorqueStiffnessGains.of(*STRATEGIES[n][2]),
-                         STRATEGIES[n][0], STRATEGIES[n][1]) for n in names]
-    out = {n: r["series"] for n, r in zip(names, simulate_clamped_cases(
-        cases, duration=duration, dt=dt, record=True), strict=True)}
+                         STRATEGIES[n][0], STRATEGIES[n][1], dt=dt, duration=duration,
+                         record=True) for n in names]
+    return cases, lambda outs: _response_run(
+        {n: r["series"] for n, r in zip(names, outs, strict=True)}, dt)
 
+
+def _response_run(out: dict, dt: float) -> ControlRun:
+    """Fig. 3.17's ControlRun from the series of its two cases (:func:`_response_runs`)."""
     def rise(t, y):
         yf = y[-1]
         idx = np.flatnonzero(np.abs(y - yf) <= 0.1 * abs(yf))

@@ -38,7 +38,7 @@ from design.bio.clamped import (
 )
 from design.bio.common import Claim, Series
 from design.bio.fastmuscle import LinearisedJoint
-from design.bio.strategies import StrategySurfaces, response_time_comparison, strategy_surfaces
+from design.bio.strategies import StrategySurfaces, strategy_studies
 from design.muscle.model import MuscleSet
 from sysid.errors import SolverError
 from sysid.serial import Record
@@ -291,8 +291,9 @@ class TorqueStiffnessStudy(Record):
 
 
 def torque_stiffness_study(*, surface_angles: int = 13) -> TorqueStiffnessStudy:
-    runs = two_muscle_runs() + node_control_runs() + (response_time_comparison(),)
-    return TorqueStiffnessStudy(runs=runs, surfaces=strategy_surfaces(n_angles=surface_angles))
+    surfaces, rise = strategy_studies(n_angles=surface_angles)   # Figs. 3.13, 3.17
+    runs = two_muscle_runs() + node_control_runs() + (rise,)
+    return TorqueStiffnessStudy(runs=runs, surfaces=surfaces)
 
 
 
