@@ -27,6 +27,8 @@ from design.bio.clamped import (
     ClampedCase,
     ControlRun,
     TorqueStiffnessGains,
+    _clip,
+    _columns,
     distribute_dedicated,
     euler_newton,
     four_muscle_node,
@@ -147,8 +149,13 @@ def select_node_muscle(grad: np.ndarray, a: np.ndarray, alpha: float, alpha_node
 
 
 def _dot_rows(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``a @ v`` for each row of ``a`` on its own (the sum in the order of a one-row product)."""
-    return np.array([(a[r:r + 1] @ v)[0] for r in range(a.shape[0])])
+    """``a @ v`` for each row of ``a`` on its own: the terms summed left to right, the order of
+    a one-row product (a two-row matmul, or einsum, sums in another order); one ufunc per
+    term instead of one product per row."""
+    out = a[:, 0] * v[0]
+    for j in range(1, a.shape[1]):
+        out = out + a[:, j] * v[j]
+    return out
 
 
 #: Targets of Figs. 3.8 / 3.9 (not printed in the thesis; docs/bio_control.md).
@@ -199,30 +206,32 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
             out = distribute_dedicated(uu[:, 0], uu[:, 1])
             if node_on and sel is not None:
                 j, eps = sel
-                r = uu[1:]
-                ak = np.clip(r[:, 1], 0.0, 1.0)
+                r = uu[1::2]   # row 1 (Fig. 3.9) of the batch and of each perturbed copy
+                ak = _clip(r[:, 1])
                 raw = [ak, ak, np.maximum(-r[:, 0], 0.0), np.maximum(r[:, 0], 0.0)]
                 raw[j] = raw[j] + eps * r[:, 2]
-                out[1:] = np.clip(np.stack(raw, axis=-1), 0.0, 1.0)
+                out[1::2] = _clip(_columns(*raw))
             return out
 
         def controller(uu, dist=dist, on_t=on_t, on_k=on_k, node_rows=node_rows, z=z):
+            reps = uu.shape[0] // 2   # the batch, or Newton's three perturbed copies stacked
+            z_ = z if reps == 1 else np.tile(z, (reps, 1))
             a_ = dist(uu)
-            # a_ @ T one row at a time (a two-row matmul sums in another order)
             e_t = tg["tau_des"] - (_dot_rows(a_, T) + tp)
             e_k = tg["k_des"] - (_dot_rows(a_, K) + kp)
-            ut = on_t * (gp["c_p_tau"] * e_t + gp["c_i_tau"] * z[:, 0])
-            uk = on_k * (gp["c_p_k"] * e_k + gp["c_i_k"] * z[:, 1])
-            un = node_rows * (gp["c_p_n"] * np.abs(e_k) + gp["c_i_n"] * z[:, 2])
-            return np.stack([ut, uk, un], axis=-1)
+            ut = on_t * (gp["c_p_tau"] * e_t + gp["c_i_tau"] * z_[:, 0])
+            uk = on_k * (gp["c_p_k"] * e_k + gp["c_i_k"] * z_[:, 1])
+            un = np.tile(node_rows, reps) * (gp["c_p_n"] * np.abs(e_k) + gp["c_i_n"] * z_[:, 2])
+            return _columns(ut, uk, un)
 
-        u, res = newton_solve(controller, u, groups=np.arange(2))
+        u, res = newton_solve(controller, u, groups=np.arange(2), stacked=True)
         worst = np.maximum(worst, res)
         a = dist(u)
         z = z.copy()
+        tau_rows, k_rows = _dot_rows(a, T) + tp, _dot_rows(a, K) + kp
         for r, (rec_t, rec_tau, rec_k, rec_a, rec_node, rec_an) in enumerate(recs):
-            tau = float(a[r] @ T + tp)
-            kk = float(a[r] @ K + kp)
+            tau = float(tau_rows[r])
+            kk = float(k_rows[r])
             z[r] = z[r] + dt * np.array([on_t * (tg["tau_des"] - tau),
                                          on_k * (tg["k_des"] - kk),
                                          node_rows[r] * abs(tg["k_des"] - kk)])
