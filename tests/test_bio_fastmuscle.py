@@ -74,3 +74,16 @@ def test_torque_is_the_coefficients_torque_exactly(setup):
         for ti, ai in zip(c.t[1:], a[1:], strict=True):
             total = total + ti * ai
         assert lin.torque(alpha, omega, a) == total + c.t_p
+
+
+@pytest.mark.parametrize("setup", [elbow(), four_muscle_node()], ids=["elbow", "four_node"])
+def test_torque_stiffness_is_the_coefficients_exactly(setup):
+    """LinearisedJoint.torque_stiffness (the bio controller's call at every sample) gives
+    coefficients()' torque and stiffness parts as the same floats, over the joint range, both
+    speed branches of F_V and outside the active range."""
+    rng = np.random.default_rng(7)
+    lin = LinearisedJoint(setup)
+    for _ in range(2000):
+        alpha, omega = rng.uniform(-2.0, 2.0), rng.normal(0, 3.0)
+        c = lin.coefficients(alpha, omega)
+        assert lin.torque_stiffness(alpha, omega) == (c.t, c.k, c.t_p, c.k_p)

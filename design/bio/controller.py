@@ -43,7 +43,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.model import MuscleSet, elbow
@@ -83,9 +83,9 @@ class BioGains(Record):
                                  f"{self.inhibition!r}")
 
 
-@dataclass(frozen=True, slots=True)
-class BioOutput:
-    """One controller sample."""
+class BioOutput(NamedTuple):
+    """One controller sample (a named tuple: its construction at every sample costs a fifth
+    of a frozen dataclass's)."""
 
     t: float
     a1: float
@@ -100,8 +100,12 @@ class BioOutput:
     alpha_des: float
 
 
-def _value(p: Profile, t: float) -> float:
-    return float(p(t)) if callable(p) else float(p)
+def _profile_fn(p: Profile) -> Callable[[float], float]:
+    """The profile as ``t -> float``: ``float(p(t))`` for a function, ``float(p)`` else."""
+    if callable(p):
+        return lambda t: float(p(t))
+    v = float(p)
+    return lambda t: v
 
 
 def _clip01(x: float) -> float:
@@ -148,6 +152,9 @@ class BioController:
         self.dt = float(dt)
         self.alpha_ref = alpha_ref
         self.k_ref = k_ref
+        # the profiles as functions of t, decided once (float(p(t)) or float(p))
+        self._alpha_of = _profile_fn(alpha_ref)
+        self._k_of = _profile_fn(k_ref)
         self.g = gains or BioGains()
         self.reset()
 
@@ -161,8 +168,8 @@ class BioController:
 
     def step(self, t: float, alpha: float, omega: float, tau_load: float) -> BioOutput:
         g = self.g
-        a_des = _value(self.alpha_ref, t)
-        k_cns = _value(self.k_ref, t)
+        a_des = self._alpha_of(t)
+        k_cns = self._k_of(t)
         if k_cns <= 0:
             raise WorkbenchError(f"BioController: K_CNS,des must be > 0, got {k_cns} at t={t}")
         # eq. (4.8): adaptive stiffness from the window of past |e_alpha|
@@ -180,23 +187,22 @@ class BioController:
         drive = abs(g.c_p_alpha * a_ms)
         p1 = ff + drive * inhibit                              # eq. (4.6)
         p2 = ff + drive * (1.0 - inhibit)
-        c = self.lin.coefficients(alpha, omega)
+        (t1, t2), (k1, k2), t_p, k_p = self.lin.torque_stiffness(alpha, omega)
         # Renshaw sum + saturation, stiffness PI (eqs. 4.9, 4.10) solved with its own output
-        a_k = solve_coactivation(p1, p2, c.k[0], c.k[1], c.k_p, c_p=g.c_p_k,
-                                 rhs=g.c_i_k * self._z, k_des=k_des)
+        a_k = solve_coactivation(p1, p2, k1, k2, k_p, c_p=g.c_p_k, rhs=g.c_i_k * self._z,
+                                 k_des=k_des)
         a1, a2 = _clip01(p1 + a_k), _clip01(p2 + a_k)
-        k_comp = c.k[0] * a1 + c.k[1] * a2 + c.k_p
+        k_comp = k1 * a1 + k2 * a2 + k_p
         if g.c_i_k > 0:
             lim = g.integrator_limit / g.c_i_k
             self._z = min(max(self._z + (k_des - k_comp) * self.dt, -lim), lim)
-        tau = c.t[0] * a1 + c.t[1] * a2 + c.t_p                # eq. (2.13) / (5.13)
+        tau = t1 * a1 + t2 * a2 + t_p                          # eq. (2.13) / (5.13)
         # window update after use: K_S at t integrates |e| up to the previous sample
         if len(self._win) == self._win.maxlen:
             self._win_sum -= self._win[0]
         self._win.append(abs(e))
         self._win_sum += abs(e)
-        out = BioOutput(t=float(t), a1=a1, a2=a2, a_k=a_k, tau_net=tau, k_comp=k_comp,
-                        k_des=k_des, k_s=k_s, e_alpha=e, delta_alpha=d_alpha, alpha_des=a_des)
+        out = BioOutput(float(t), a1, a2, a_k, tau, k_comp, k_des, k_s, e, d_alpha, a_des)
         self.last = out
         return out
 

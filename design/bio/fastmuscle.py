@@ -78,6 +78,18 @@ class LinearisedJoint:
                    for side, loff, w, fmax, kp, vm, nn, kv in self._p]
 
     def coefficients(self, alpha: float, omega: float) -> Coefficients:
+        return Coefficients(*self._affine(alpha, omega, True))
+
+    def torque_stiffness(self, alpha: float, omega: float
+                         ) -> tuple[list[float], list[float], float, float]:
+        """``(t, k, t_p, k_p)`` of :meth:`coefficients` without the viscosity part: the same
+        operations, so the same numbers bit for bit (the controller's call at every sample)."""
+        t, k, _, t_p, k_p = self._affine(alpha, omega, False)
+        return t, k, t_p, k_p
+
+    def _affine(self, alpha: float, omega: float, viscosity: bool
+                ) -> tuple[list, list, list, float, float]:
+        """``t, k, b`` (empty without ``viscosity``), ``t_p``, ``k_p`` at ``(alpha, omega)``."""
         t, k, b = [], [], []
         t_p = k_p = 0.0
         for sr, nsr, loff, w, c_t, c_k, c_b, c_tp, c_kp, vm, nn, nn1, kv, kv7 in self._s:
@@ -90,18 +102,21 @@ class LinearisedJoint:
                 fla = dfla = 0.0
             if v > 0.0:
                 fv = (vm - v) / (vm + kv * v)
-                dfv = -(vm + kv * v + kv * (vm - v)) / (vm + kv * v) ** 2
+                if viscosity:
+                    dfv = -(vm + kv * v + kv * (vm - v)) / (vm + kv * v) ** 2
             else:
                 d = kv7 * v - vm
                 fv = nn + nn1 * (vm + v) / d
-                dfv = nn1 * (d - kv7 * (vm + v)) / (d * d)
+                if viscosity:
+                    dfv = nn1 * (d - kv7 * (vm + v)) / (d * d)
             t.append(c_t * fla * fv)
             k.append(c_k * fv * dfla)
-            b.append(c_b * fla * dfv)
+            if viscosity:
+                b.append(c_b * fla * dfv)
             if dl >= 0.0:
                 t_p += c_tp * dl * dl
                 k_p += c_kp * dl
-        return Coefficients(t=t, k=k, b=b, t_p=t_p, k_p=k_p)
+        return t, k, b, t_p, k_p
 
     def torque(self, alpha: float, omega: float, a) -> float:
         """``coefficients(alpha, omega).torque(a)`` without the stiffness and viscosity parts:
