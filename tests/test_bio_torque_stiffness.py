@@ -220,6 +220,28 @@ def test_cases_with_their_own_steps_equal_their_own_runs():
         assert got["residual"] == alone["residual"]
 
 
+def test_open_loop_case_is_its_first_step():
+    """An open-loop case (inverse model only, Fig. 3.15) not recorded is computed from its
+    first step: the same activations, torque, stiffness and residual, bit for bit, as stepping
+    it all the way (a recorded run), and the recorded series is constant from the first step."""
+    from design.bio.clamped import TorqueStiffnessGains, simulate_clamped
+
+    setup = optimal_setup()
+    rng = np.random.default_rng(11)
+    n = 40
+    args = (setup, rng.uniform(-1.4, 1.4, n), rng.uniform(-0.8, 0.8, n),
+            rng.uniform(0.05, 0.8, n))
+    kw = dict(gains=TorqueStiffnessGains.of(0.5, 2.0, 1.0, 3.0), distribution="overflow",
+              feedforward="open_loop", duration=1.0, dt=0.01)
+    short = simulate_clamped(*args, **kw)
+    full = simulate_clamped(*args, record=True, **kw)
+    for key in ("tau", "k", "a"):
+        np.testing.assert_array_equal(short[key], full[key])
+        np.testing.assert_array_equal(full["series"][key],
+                                      np.broadcast_to(full[key], full["series"][key].shape))
+    assert short["residual"] == full["residual"]
+
+
 def test_newton_groups_stop_each_on_its_own_residual():
     """Two groups, one already solved at the start: its rows are left as given (0 iterations),
     the other converges; the residual comes back per group."""

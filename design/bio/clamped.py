@@ -390,6 +390,13 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     steps = [int(round((duration if c.duration is None else c.duration) / d))
              for c, d in zip(cases, dts, strict=True)]
     recording = [record if c.record is None else c.record for c in cases]
+    # an open-loop case has no feedback: its commands are the feed-forward (the PI part enters
+    # multiplied by 0, i.e. as ±0), so from the first step on its activations, torque,
+    # stiffness and residual are those of every later step bit for bit; with both loops on from
+    # t = 0 and no series asked, its first step is its result
+    if t_torque_on <= 0.0 and t_stiffness_on <= 0.0:
+        steps = [0 if c.feedforward == "open_loop" and not r else n
+                 for c, r, n in zip(cases, recording, steps, strict=True)]
     one_dt = len(set(dts)) == 1
 
     def cat(fn):
