@@ -88,3 +88,18 @@ def test_fig_5_19_position_claim_is_checked(experiments):
     assert both.claim.value > 0.3 and "full co-activation" in both.reason
     assert abs(run.metrics["theta_l_settled_mean_k25_rad"]) < 0.05
     assert f"{run.metrics['theta_l_settled_mean_k25_rad']:+.2f} rad" in both.reason
+
+
+def test_reference_over_the_samples_is_the_per_sample_reference():
+    """DriveExperimentConfig.reference (the reference of every drive run's report) is the
+    per-sample law's: steps() sample by sample without a disturbance, the hold with one,
+    bit for bit on the twin's grid (including the step instants k·1.25 s)."""
+    import numpy as np
+
+    from design.bio.drive import DriveExperimentConfig
+
+    cfg = DriveExperimentConfig()
+    t = np.arange(int(round(cfg.duration / 1e-3))) * 1e-3
+    np.testing.assert_array_equal(cfg.reference("none", t), [cfg.steps(v) for v in t])
+    for d in ("slow", "fast", "pulses"):
+        np.testing.assert_array_equal(cfg.reference(d, t), np.full(t.size, cfg.hold))

@@ -76,6 +76,15 @@ class DriveExperimentConfig(Record):
         k = int(math.floor(t / self.step_duration))
         return self.step_amplitude if k % 2 == 0 else -self.step_amplitude
 
+    def reference(self, disturbance: str, t: np.ndarray) -> np.ndarray:
+        """The position reference over the samples ``t``: :meth:`steps` without a
+        disturbance, else the hold; the same numbers as ``steps`` per sample (the same
+        division and floor)."""
+        if disturbance == "none":
+            even = np.floor(t / self.step_duration) % 2 == 0
+            return np.where(even, self.step_amplitude, -self.step_amplitude)
+        return np.full(t.shape, float(self.hold))
+
     def disturbance(self, kind: str) -> Callable[[np.ndarray], np.ndarray]:
         """Torque on the lever (positive direction) as a vectorised function of t."""
         if kind == "none":
@@ -203,7 +212,7 @@ def pd_experiment(model: DriveModel, disturbance: str, *,
     law = SwitchedPDLaw(kp_low=cfg.kp_low, kp_high=cfg.kp_high, d_p=cfg.d_p,
                         t_switch=cfg.t_switch, ref=ref_fn)
     r = _run(model, cfg, law, disturbance, cascade)
-    ref = np.array([ref_fn(t) for t in r.t])
+    ref = cfg.reference(disturbance, r.t)
     ts, T = cfg.t_switch, cfg.duration
     if disturbance == "none":
         before = _rise_time(r, ref, cfg, 0.0, ts)
@@ -258,7 +267,7 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
                          gains=g)
     law = BioDriveLaw(ctrl)
     r = _run(model, cfg, law, disturbance, casc)
-    ref = np.array([ref_fn(t) for t in r.t])
+    ref = cfg.reference(disturbance, r.t)
     ts_ = np.array([s.t for s in law.samples])
     kc = np.array([s.k_comp for s in law.samples])
     kd = np.array([s.k_des for s in law.samples])
