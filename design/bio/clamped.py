@@ -475,6 +475,9 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
         # once Newton is done it holds the activations, torque and stiffness of its answer
         u_at, a_at, tau_at, k_at = (np.full((nb, 2), np.nan), np.empty((nb, nm)),
                                     np.empty(nb), np.empty(nb))
+        # the previous step's answer with its activations, torque and stiffness: Newton's first
+        # evaluation of a step is at that answer (only the integral parts have changed)
+        prev = None
         for i in range(first, n_seg + 1):
             ts = [i * dts[c] for c in live]
             on_t = _gate([1.0 if t >= t_torque_on else 0.0 for t in ts], lsz)
@@ -483,7 +486,7 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
             izt, izk = gti * z_t, gki * z_k
 
             def controller(uu, rows, on_t=on_t, on_k=on_k, izt=izt, izk=izk, view=view,
-                           u_at=u_at, a_at=a_at, tau_at=tau_at, k_at=k_at):
+                           u_at=u_at, a_at=a_at, tau_at=tau_at, k_at=k_at, prev=prev):
                 one, two, dist1, dist2 = view(rows)
                 it_, ik_ = (izt, izk) if rows is None else (izt[rows], izk[rows])
                 gt_, gk_ = (g if isinstance(g, float) or rows is None else g[rows]
@@ -494,9 +497,13 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
                     gt_, gk_ = (g if isinstance(g, float) else np.concatenate([g, g])
                                 for g in (gt_, gk_))
                 T_, K_, tp_, kp_, td_, kd_, atf, akf, fb_, gtk_, gkk_ = one if single else two
-                a_ = (dist1 if single else dist2)(uu[:, 0], uu[:, 1])
-                tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
-                k_ = np.einsum("bi,bi->b", K_, a_) + kp_
+                if (rows is None and single and prev is not None
+                        and np.array_equal(uu, prev[0])):
+                    a_, tau_, k_ = prev[1:]   # what the lines below give, bit for bit
+                else:
+                    a_ = (dist1 if single else dist2)(uu[:, 0], uu[:, 1])
+                    tau_ = np.einsum("bi,bi->b", T_, a_) + tp_
+                    k_ = np.einsum("bi,bi->b", K_, a_) + kp_
                 if single:
                     sel = slice(None) if rows is None else rows
                     u_at[sel], a_at[sel], tau_at[sel], k_at[sel] = uu, a_, tau_, k_
@@ -512,6 +519,7 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
                 a = dist(u[:, 0], u[:, 1])
                 tau = np.einsum("bi,bi->b", T, a) + tp
                 kk = np.einsum("bi,bi->b", K, a) + kp
+            prev = (u, a, tau, kk)
             for j, c in enumerate(live):
                 if rec[c] is not None:
                     for key, v in (("t", ts[j]), ("tau", tau[sl[j]]), ("k", kk[sl[j]]),
