@@ -113,7 +113,7 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
     u = np.array(u0, dtype=float)
     nb, m = u.shape
     grp = np.zeros(nb, dtype=int) if groups is None else np.asarray(groups)
-    starts = np.flatnonzero(np.r_[True, grp[1:] != grp[:-1]])
+    starts = np.flatnonzero(np.concatenate(([True], grp[1:] != grp[:-1])))
     ng = starts.size
     eye = np.eye(m)
     res = np.full(ng, np.inf)
@@ -132,7 +132,7 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
             g = ur - f(ur, rows)
         else:
             g[rows] = ur - f(ur, rows)
-        return _group_max(np.max(np.abs(g), axis=1), starts)
+        return _group_max(_row_max_abs(g), starts)
 
     for it in range(max_iter):
         res_now = residual()
@@ -166,6 +166,14 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
             u[keep] = u[keep] - step[keep]
     res = np.where(todo, residual(), res)
     return u, _residual(res, groups)
+
+
+def _row_max_abs(g: np.ndarray) -> np.ndarray:
+    """``np.max(np.abs(g), axis=1)`` (the same numbers: max is exact), for two columns in one
+    ufunc call instead of a reduction."""
+    if g.shape[1] == 2:
+        return np.maximum(np.abs(g[:, 0]), np.abs(g[:, 1]))
+    return np.max(np.abs(g), axis=1)
 
 
 def _group_max(v: np.ndarray, starts: np.ndarray) -> np.ndarray:
