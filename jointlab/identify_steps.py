@@ -260,9 +260,9 @@ def _drive_seen_response(project: Project, earlier: dict, *, input_name: str, T:
     the logged command), ZOH with the backward-difference speed and the compute delay of
     [design.speed] (:func:`design.drive.loops.speed_loops` without the PI); the inertias and a
     common scale of the ECM's springs and dampers are fitted."""
-    from design.drive.plant import PlantOptions, speed_plant
-    from design.drive.responses import freqresp
-    from design.drive.sampled import zoh_with_speed_estimate
+    from design.drive.plant import PlantOptions, drive_block_matrices
+    from design.drive.responses import ss_freqresp
+    from design.drive.sampled import zoh_with_speed_estimate_matrices
     from design.drive.specs import SpeedSpec
     from jointlab.design_model import drive_model_for_design
     from sysid.identified import IdentifiedArtifact
@@ -282,8 +282,11 @@ def _drive_seen_response(project: Project, earlier: dict, *, input_name: str, T:
         ecm = ECM(**{k: getattr(ecm0, k) * p["ecm_scale_frf"]
                      for k in ("k1", "k2", "k3", "d1", "d2")})
         m = dataclasses.replace(base, J_m=p["J_m_frf"], J_l=p["J_l_frf"], ecm=ecm)
-        H = zoh_with_speed_estimate(speed_plant(m, options=options), T)
-        return freqresp(H, w) * np.exp(-1j * w * T * spec.delay_samples)
+        # speed_plant -> zoh_with_speed_estimate -> freqresp on the matrices: the same numbers
+        # without three StateSpace objects per call (the fit makes ~800 calls)
+        A, B, C, D = drive_block_matrices(m, options=options, outputs=("omega_m",))
+        H = zoh_with_speed_estimate_matrices(A, B, C, D, T)
+        return ss_freqresp(*H, w, dt=T) * np.exp(-1j * w * T * spec.delay_samples)
 
     start = {"J_m_frf": base.J_m, "J_l_frf": base.J_l, "ecm_scale_frf": 1.0}
     units = {"J_m_frf": "kg*m^2", "J_l_frf": "kg*m^2", "ecm_scale_frf": "1"}

@@ -19,7 +19,7 @@ import numpy as np
 from sysid.serial import Record
 
 __all__ = ["BodeCurve", "StepCurve", "StepBox", "BodePair", "StepPair", "bode_curve",
-           "step_curve", "freqresp", "tf_coefficients"]
+           "step_curve", "freqresp", "ss_freqresp", "tf_coefficients"]
 
 
 def _floats(x: Any) -> tuple[float, ...]:
@@ -45,16 +45,24 @@ def freqresp(sys: Any, w: np.ndarray) -> np.ndarray:
     """Complex SISO response at ``x = j w`` (continuous) or ``x = exp(j w dt)`` (discrete).
 
     A StateSpace is evaluated as ``C (xI - A)^-1 B + D`` with one batched LU solve over all
-    frequencies (the per-frequency loop of ``control.frequency_response`` costs ~50 ms for
-    1500 points); a TransferFunction by its polynomials. Same numbers to round-off.
+    frequencies (:func:`ss_freqresp`; the per-frequency loop of ``control.frequency_response``
+    costs ~50 ms for 1500 points); a TransferFunction by its polynomials. Same numbers to
+    round-off.
     """
-    w = np.asarray(w, dtype=float).reshape(-1)
-    dt = sys.dt
-    x = 1j * w if dt in (None, 0) else np.exp(1j * w * float(dt))
     if isinstance(sys, ct.TransferFunction):
+        w = np.asarray(w, dtype=float).reshape(-1)
+        x = 1j * w if sys.dt in (None, 0) else np.exp(1j * w * float(sys.dt))
         num, den = np.asarray(sys.num[0][0], float), np.asarray(sys.den[0][0], float)
         return np.polyval(num, x) / np.polyval(den, x)
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    return ss_freqresp(sys.A, sys.B, sys.C, sys.D, w, dt=sys.dt)
+
+
+def ss_freqresp(A, B, C, D, w: np.ndarray, *, dt: float | None) -> np.ndarray:
+    """:func:`freqresp` of the state space ``(A, B, C, D)`` (first input, first output; ``dt``
+    None or 0: continuous) from its matrices, without a StateSpace object."""
+    w = np.asarray(w, dtype=float).reshape(-1)
+    x = 1j * w if dt in (None, 0) else np.exp(1j * w * float(dt))
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (A, B, C, D))
     n = A.shape[0]
     if n == 0:
         return np.full(w.shape, complex(D[0, 0]))

@@ -33,7 +33,8 @@ from sysid.errors import DataError
 from sysid.firmware import DiscreteECM, DiscretePI
 from sysid.models import ECM
 
-__all__ = ["discrete_pi", "delay", "zoh_with_speed_estimate", "close_discrete_speed_loop",
+__all__ = ["discrete_pi", "delay", "zoh_with_speed_estimate",
+           "zoh_with_speed_estimate_matrices", "close_discrete_speed_loop",
            "lift", "discrete_ecm"]
 
 
@@ -64,8 +65,17 @@ def zoh_with_speed_estimate(sys: ct.StateSpace, dt: float, *, omega_row: int = 0
 
     Outputs: ``[omega_hat, *sampled]``. Exact at the samples.
     """
-    A, B, C, D = (np.asarray(sys.A), np.asarray(sys.B[:, :1]), np.asarray(sys.C),
-                  np.asarray(sys.D[:, :1]))
+    return ct.ss(*zoh_with_speed_estimate_matrices(
+        sys.A, sys.B, sys.C, sys.D, dt, omega_row=omega_row, sampled_rows=sampled_rows), dt)
+
+
+def zoh_with_speed_estimate_matrices(A, B, C, D, dt: float, *, omega_row: int = 0,
+                                     sampled_rows: tuple[int, ...] = ()
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ad, Bd, Cd, Dd)`` of :func:`zoh_with_speed_estimate` from the continuous plant's
+    matrices, without building StateSpace objects (the FRF cross-check evaluates it hundreds
+    of times, :mod:`jointlab.identify_steps`)."""
+    A, B, C, D = (np.asarray(A), np.asarray(B)[:, :1], np.asarray(C), np.asarray(D)[:, :1])
     n = A.shape[0]
     if np.any(D[omega_row] != 0):
         raise DataError("the averaged output must have no direct feed-through")
@@ -86,7 +96,7 @@ def zoh_with_speed_estimate(sys: ct.StateSpace, dt: float, *, omega_row: int = 0
     for j in sampled_rows:
         rows.append(np.r_[C[j], 0.0])
         drows.append(D[j])
-    return ct.ss(Ad, Bd, np.array(rows), np.array(drows).reshape(len(rows), 1), dt)
+    return Ad, Bd, np.array(rows), np.array(drows).reshape(len(rows), 1)
 
 
 def close_discrete_speed_loop(plant_d: ct.StateSpace, gains: PIGains, *, delay_samples: int,
