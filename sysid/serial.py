@@ -46,6 +46,13 @@ def plain(value: Any) -> Any:
 
     Objects with a ``to_dict()`` method are converted with it; other dataclasses field by field.
     """
+    # fast paths for the bulk of an artifact (finite floats, lists of them): the same values
+    # as the general branches below, without their chain of isinstance tests
+    kind = type(value)
+    if kind is float and math.isfinite(value):
+        return value
+    if kind is tuple or kind is list:
+        return [v if type(v) is float and math.isfinite(v) else plain(v) for v in value]
     if value is None or isinstance(value, str):
         return value
     if isinstance(value, bool | np.bool_):
@@ -96,6 +103,8 @@ def decode(tp: Any, data: Any, *, what: str = "value") -> Any:
     """``data`` (JSON-plain) read back as the type ``tp`` names (an annotation)."""
     if tp is Any or tp is object:
         return data
+    if tp is float:   # the bulk of an artifact: before the typing introspection below
+        return data if type(data) is float else number(data, what=what)
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin is typing.Union or origin is types.UnionType:
@@ -141,6 +150,9 @@ def decode(tp: Any, data: Any, *, what: str = "value") -> Any:
         if not isinstance(data, list):
             raise ArtifactError(f"{what}: expected a list, got {type(data).__name__}")
         if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            if args[0] is float:   # a curve: the element's name only for an error message
+                return tuple(v if type(v) is float else number(v, what=f"{what}[{i}]")
+                             for i, v in enumerate(data))
             return tuple(decode(args[0], v, what=f"{what}[{i}]") for i, v in enumerate(data))
         if origin is tuple and args:
             if len(args) != len(data):
