@@ -32,7 +32,7 @@ from design.drive.artifacts import CheckRow
 from design.drive.plant import DEFAULT_OPTIONS, PIGains
 from design.drive.robust import linearised, montecarlo, worstcase
 from design.drive.robust.artifact import RobustArtifact
-from design.drive.robust.loops import LoopSetup, evaluate
+from design.drive.robust.loops import LoopSetup, bode_responses
 from design.drive.robust.uncertainty import uncertain_model
 from sysid.serial import plain
 
@@ -220,9 +220,9 @@ def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
     data = _artifact(um, lin, mc, wc, ks, box, rows, setup, options)
     data["checks"] = [r.to_dict() for r in out_rows]
     data["routh_region"] = routh_band(um, setup, mc.values[:24])
-    nom = evaluate([um.nominal], setup, bode=_BODE)
+    nom = bode_responses([um.nominal], setup, _BODE)
     for key, entry in data["bode"].items():
-        H = nom[key + ".bode"][0]
+        H = nom[key][0]
         entry["nominal_mag"] = plain(20 * np.log10(np.abs(H)))
         entry["nominal_phase"] = plain(np.degrees(np.unwrap(np.angle(H))))
     progress(f"robust: done in {time.perf_counter() - t0:.1f} s ({mc.scheduler})")

@@ -94,6 +94,22 @@ def torque_loops(models: Sequence[DriveModel], setup: LoopSetup
     return Lc, Ld
 
 
+def _loops_of(loop: str, models: Sequence[DriveModel], setup: LoopSetup):
+    """(continuous factors, discrete factors, the discrete loop's period) of ``loop``."""
+    if loop == "speed":
+        Lc, Ld = speed_loops(models, setup)
+        return Lc, Ld, setup.speed_spec.sample_time_s
+    Lc, Ld = torque_loops(models, setup)
+    return Lc, Ld, setup.torque_spec.sample_time_s
+
+
+def _bode(L: list[lti.Batch], dt: float | None, w) -> np.ndarray:
+    w = np.asarray(w, float)
+    if dt is not None:
+        w = w[w < np.pi / dt]
+    return frequency_response(L, dt, w)
+
+
 def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
              loops: tuple[str, ...] = ("speed", "torque"),
              tags: tuple[str, ...] = ("continuous", "discrete"),
@@ -106,22 +122,27 @@ def evaluate(models: Sequence[DriveModel], setup: LoopSetup, *,
     ``"<loop>.<tag>.bode"``: the complex responses (n, m)."""
     out: dict[str, np.ndarray] = {}
     for loop in loops:
+        Lc, Ld, dts = _loops_of(loop, models, setup)
         if loop == "speed":
-            Lc, Ld = speed_loops(models, setup)
-            dts = setup.speed_spec.sample_time_s
             A, B, C, D = Lc[1]
             out["speed.plant_dc_gain"] = (D[:, 0, 0] - (C @ np.linalg.solve(A, B))[:, 0, 0])
-        else:
-            Lc, Ld = torque_loops(models, setup)
-            dts = setup.torque_spec.sample_time_s
         for tag, L, dt in (("continuous", Lc, None), ("discrete", Ld, dts)):
             if tag not in tags:
                 continue
             for k, v in loop_metrics(L, dt).items():
                 out[f"{loop}.{tag}.{k}"] = v
             if bode is not None and loop in bode:
-                w = np.asarray(bode[loop], float)
-                if dt is not None:
-                    w = w[w < np.pi / dt]
-                out[f"{loop}.{tag}.bode"] = frequency_response(L, dt, w)
+                out[f"{loop}.{tag}.bode"] = _bode(L, dt, bode[loop])
+    return out
+
+
+def bode_responses(models: Sequence[DriveModel], setup: LoopSetup,
+                   bode: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The ``"<loop>.<tag>.bode"`` responses of :func:`evaluate` alone, keyed ``"<loop>.<tag>"``
+    (the nominal curves of robust.json: no verdict numbers computed for them)."""
+    out: dict[str, np.ndarray] = {}
+    for loop, w in bode.items():
+        Lc, Ld, dts = _loops_of(loop, models, setup)
+        for tag, L, dt in (("continuous", Lc, None), ("discrete", Ld, dts)):
+            out[f"{loop}.{tag}"] = _bode(L, dt, w)
     return out

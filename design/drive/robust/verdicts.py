@@ -75,26 +75,38 @@ class _Loop:
         return out
 
 
-def _bisect(f, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Roots of ``f(rows, w)`` bracketed in [lo, hi] (sign change), geometric bisection."""
-    flo = f(rows, lo)
+def _brackets(g: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every sign change of ``g`` (b, m) along the grid ``w``: (row index, lower, upper)."""
+    s = np.sign(g)
+    rows, j = np.nonzero(s[:, :-1] * s[:, 1:] < 0)
+    return rows, w[j], w[j + 1]
+
+
+def _bisect_joint(loop: _Loop, searches: list[tuple]) -> list[np.ndarray]:
+    """The roots of several bracketed searches on one loop by geometric bisection, each
+    ``(g, rows, lo, hi)`` with ``g(rows, L)`` the function of ``L`` at ``rows`` whose sign
+    changes in ``[lo, hi]``. One evaluation of ``L`` per step serves them all (the same
+    numbers as one bisection per search: every operation is elementwise)."""
+    cuts = np.cumsum([len(r) for _, r, _, _ in searches])[:-1]
+    rows = np.concatenate([r for _, r, _, _ in searches])
+    if rows.size == 0:
+        return [np.zeros(0) for _ in searches]
+    lo = np.concatenate([a for _, _, a, _ in searches])
+    hi = np.concatenate([b for _, _, _, b in searches])
+
+    def f(om: np.ndarray) -> np.ndarray:
+        parts = np.split(_at(loop, rows, om), cuts)
+        return np.concatenate([g(r, L) for (g, r, _, _), L in zip(searches, parts,
+                                                                  strict=True)])
+
+    flo = f(lo)
     for _ in range(_BISECT):
         mid = np.sqrt(lo * hi)
-        fm = f(rows, mid)
+        fm = f(mid)
         left = np.sign(fm) == np.sign(flo)
         lo, flo = np.where(left, mid, lo), np.where(left, fm, flo)
         hi = np.where(left, hi, mid)
-    return np.sqrt(lo * hi)
-
-
-def _crossings(g: np.ndarray, w: np.ndarray, f) -> tuple[np.ndarray, np.ndarray]:
-    """All sign changes of ``g`` (b, m) along the grid, refined: (row index, omega)."""
-    s = np.sign(g)
-    rows, j = np.nonzero(s[:, :-1] * s[:, 1:] < 0)
-    if rows.size == 0:
-        return rows, np.zeros(0)
-    om = _bisect(f, w[j], w[j + 1], rows)
-    return rows, om
+    return np.split(np.sqrt(lo * hi), cuts)
 
 
 def _at(loop: _Loop, rows: np.ndarray, om: np.ndarray) -> np.ndarray:
@@ -138,50 +150,47 @@ def loop_metrics(factors: list[lti.Batch], dt: float | None) -> dict[str, np.nda
     H = loop(W)
     out: dict[str, np.ndarray] = {"stable": stable, "stability_degree": degree}
 
-    # gain crossovers
-    def f_gain(rows, om):
-        return np.log(np.abs(_at(loop, rows, om)))
-
-    rows, om = _crossings(np.log(np.abs(H)), w, f_gain)
-    ph = np.degrees(np.angle(_at(loop, rows, om)))
-    pm = ph + 180.0 - 360.0 * np.round((ph + 180.0) / 360.0)
-    dm = np.radians(np.mod(pm, 360.0)) / om
-    out["phase_margin_deg"] = _reduce(rows, pm, b, np.minimum, math.inf)
-    out["delay_margin_s"] = _reduce(rows, dm, b, np.minimum, math.inf)
-    first = _reduce(rows, om, b, np.minimum, math.inf)
-    out["crossover_first_rad_s"] = np.where(np.isfinite(first), first, math.nan)
-    last = _reduce(rows, om, b, np.maximum, -math.inf)
-    out["crossover_last_rad_s"] = np.where(np.isfinite(last), last, math.nan)
-
-    # phase crossovers (Im L = 0 with Re L < 0) and, discrete, z = -1
-    def f_im(rows, om):
-        return _at(loop, rows, om).imag
-
-    rows, om = _crossings(H.imag, w, f_im)
-    v = _at(loop, rows, om)
-    keep = (v.real < 0) & (np.abs(v) < 1.0)
-    gm = _reduce(rows[keep], 1.0 / np.abs(v[keep]), b, np.minimum, math.inf)
-    if dt is not None:
-        vn = _at(loop, np.arange(b), np.full(b, math.pi / dt))
-        gm = np.where((vn.real < 0) & (np.abs(vn) < 1.0), np.minimum(gm, 1.0 / np.abs(vn)), gm)
-    out["gain_margin_upper"] = gm
-
-    # -3 dB bandwidth of T: |T(0)| from the closed loop at x0
+    # the three bracketed searches, bisected together: gain crossovers (log |L| = 0), phase
+    # crossovers (Im L = 0, kept with Re L < 0) and the -3 dB bandwidth of T (|T(0)| from the
+    # closed loop at x0, the first grid point below it)
     x0 = np.full((b, 1), 0.0 if dt is None else 1.0, dtype=complex)
     with np.errstate(all="ignore"):
         t0 = np.abs(lti.response_solve(T, x0)[:, 0])
         tw = np.abs(H / (1.0 + H))
     target = t0 / math.sqrt(2.0)
     below = tw < target[:, None]
-    has = below.any(axis=1)
     j = np.argmax(below, axis=1)
+    idx = np.flatnonzero(below.any(axis=1) & (j > 0))
+
+    def f_bw(r, h):
+        return np.abs(h / (1.0 + h)) - target[r]
+
+    gain = (lambda r, h: np.log(np.abs(h)), *_brackets(np.log(np.abs(H)), w))
+    phase = (lambda r, h: h.imag, *_brackets(H.imag, w))
+    om_g, om_p, om_bw = _bisect_joint(loop, [gain, phase, (f_bw, idx, w[j[idx] - 1], w[j[idx]])])
+
+    rows = gain[1]
+    ph = np.degrees(np.angle(_at(loop, rows, om_g)))
+    pm = ph + 180.0 - 360.0 * np.round((ph + 180.0) / 360.0)
+    dm = np.radians(np.mod(pm, 360.0)) / om_g
+    out["phase_margin_deg"] = _reduce(rows, pm, b, np.minimum, math.inf)
+    out["delay_margin_s"] = _reduce(rows, dm, b, np.minimum, math.inf)
+    first = _reduce(rows, om_g, b, np.minimum, math.inf)
+    out["crossover_first_rad_s"] = np.where(np.isfinite(first), first, math.nan)
+    last = _reduce(rows, om_g, b, np.maximum, -math.inf)
+    out["crossover_last_rad_s"] = np.where(np.isfinite(last), last, math.nan)
+
+    # the upper gain margin from the phase crossovers with |L| < 1 and, discrete, z = -1
+    rows = phase[1]
+    v = _at(loop, rows, om_p)
+    keep = (v.real < 0) & (np.abs(v) < 1.0)
+    gm = _reduce(rows[keep], 1.0 / np.abs(v[keep]), b, np.minimum, math.inf)
+    if dt is not None:
+        vn = _at(loop, np.arange(b), np.full(b, math.pi / dt))
+        gm = np.where((vn.real < 0) & (np.abs(vn) < 1.0), np.minimum(gm, 1.0 / np.abs(vn)), gm)
+    out["gain_margin_upper"] = gm
     bw = np.full(b, math.inf)
-    idx = np.flatnonzero(has & (j > 0))
-    if idx.size:
-        def f_bw(r, om):
-            h = _at(loop, r, om)
-            return np.abs(h / (1.0 + h)) - target[r]
-        bw[idx] = _bisect(f_bw, w[j[idx] - 1], w[j[idx]], idx)
+    bw[idx] = om_bw
     out["bandwidth_rad_s"] = bw
 
     os_, ts = _step(T, cl, V, dt, stable)
