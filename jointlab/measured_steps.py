@@ -10,6 +10,7 @@ May import :mod:`design.drive.artifacts`, :mod:`design.drive.measured`,
 
 from __future__ import annotations
 
+import functools
 import math
 
 from design.drive.artifacts import CheckRow
@@ -29,15 +30,30 @@ def measured_verdicts(project, model: DriveModel, identified, *, speed_spec: Spe
     log without one identifies the plant only), by experiment name."""
     if identified is None:
         return {}
-    gains = {loop: project.gains(loop) for loop in ("speed", "torque", "position")}
+    gains = tuple((loop, None if g is None else tuple(sorted(g.items())))
+                  for loop, g in ((loop, project.gains(loop))
+                                  for loop in ("speed", "torque", "position")))
+    experiments = tuple((name, entry.loop, entry.frf)
+                        for name, entry in identified.of_kind(MEASURED_KIND).items()
+                        if getattr(entry, "loop", None) is not None)
+    key = (model, gains, speed_spec, torque_spec, experiments)
+    try:
+        # design and check of one run ask for the same verdicts (jointlab run's drive worker)
+        return dict(_verdicts(*key))
+    except TypeError:  # pragma: no cover - an unhashable part: compute without the cache
+        return dict(_verdicts.__wrapped__(*key))
+
+
+@functools.lru_cache(maxsize=4)
+def _verdicts(model: DriveModel, gains: tuple, speed_spec: SpeedSpec, torque_spec: TorqueSpec,
+              experiments: tuple) -> dict[str, MeasuredLoopVerdict]:
+    """:func:`measured_verdicts` of hashable inputs (a pure function of them: cached)."""
+    by_loop = {loop: None if g is None else dict(g) for loop, g in gains}
     out = {}
-    for name, entry in identified.of_kind(MEASURED_KIND).items():
-        loop = getattr(entry, "loop", None)
-        if loop is None:
-            continue
-        C, P = loop_parts(model, loop, gains=gains, speed_spec=speed_spec,
+    for name, loop, frf in experiments:
+        C, P = loop_parts(model, loop, gains=by_loop, speed_spec=speed_spec,
                           torque_spec=torque_spec, experiment=name)
-        out[name] = measured_loop(entry.frf, controller=C, plant_model=P, loop=loop,
+        out[name] = measured_loop(frf, controller=C, plant_model=P, loop=loop,
                                   experiment=name)
     return out
 
