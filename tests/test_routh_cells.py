@@ -66,3 +66,24 @@ def test_region_without_the_routh_cross_check_is_the_same_region():
     assert all(full.routh_agrees) and bare.routh_agrees is None
     assert bare.to_dict() == {**full.to_dict(), "routh_agrees": None}
 
+
+
+def test_plant_rows_are_cached_on_the_matrices_with_the_fresh_numbers():
+    """Two regions of one plant with k sets that share values (the designed and the firmware
+    torque gains of the design, Fig. 5.13) reuse the shared rows: the regions equal those of a
+    cold cache, and another plant's matrices are not mistaken for them."""
+    import control as ct
+
+    from design.drive import routh_region
+    from design.drive.routh_region import stability_region
+
+    G = ct.ss(ct.tf([2.0, 30.0], [1.0, 3.0, 40.0, 10.0]))
+    ks = [0.5, 1.0, 3.0]
+    routh_region._plant_row.cache_clear()
+    cold = [stability_region(G, ks + [x], i_max=1e4) for x in (2.0, 2.5)]
+    assert routh_region._plant_row.cache_info().hits == 3
+    routh_region._plant_row.cache_clear()
+    assert stability_region(G, ks + [2.5], i_max=1e4) == cold[1]
+    other = stability_region(ct.ss(ct.tf([2.0, 30.0], [1.0, 3.0, 20.0, 10.0])), ks,
+                             i_max=1e4)
+    assert other.i_upper != cold[0].i_upper[:3]

@@ -11,6 +11,7 @@ and :mod:`sysid`.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -88,10 +89,10 @@ def _affine_from_poly(fn: Callable[[float, float], Sequence[float]], k: float
     return A0, A1
 
 
-def _affine_from_plant(G: Any, k: float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed loop of ``C = k + i/s`` on the plant ``G``, state ``[x; integral of e]``:
-    ``A(i) = A0 + i A1`` with ``alpha = 1/(1 + k D)``."""
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (G.A, G.B, G.C, G.D))
+def _affine_from_plant(G: tuple[np.ndarray, ...], k: float) -> tuple[np.ndarray, np.ndarray]:
+    """Closed loop of ``C = k + i/s`` on the plant ``G = (A, B, C, D)``, state
+    ``[x; integral of e]``: ``A(i) = A0 + i A1`` with ``alpha = 1/(1 + k D)``."""
+    A, B, C, D = G
     d = float(D[0, 0])
     if abs(1.0 + k * d) <= 1e-12:
         raise DataError(f"the PI loop is ill-posed at k = {k:g} (1 + k D = 0)")
@@ -162,8 +163,6 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
         if system.ninputs != 1 or system.noutputs != 1 or system.dt not in (None, 0):
             raise DataError("stability_region needs a continuous SISO plant")
         G = system if isinstance(system, ct.StateSpace) else _tf_as_ss(system)
-    lo_scan = max(i_min, i_max * 1e-12)
-    scan = np.geomspace(lo_scan, i_max, n_scan)
     i_up = np.full(ks.size, np.nan)
     status: list[str] = []
     contiguous = np.ones(ks.size, dtype=bool)
@@ -171,74 +170,22 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
     max_re = np.full(ks.size, np.nan)
     agrees = np.ones(ks.size, dtype=bool)
     intervals: list[tuple[tuple[float, float], ...]] = []
+    # a plant's rows are cached on its matrices (design evaluates the designed and the firmware
+    # torque gains on one plant: the rows of every k but the gains' own are shared)
+    key = None if poly else tuple((M.shape, M.tobytes()) for M in (
+        np.asarray(X, dtype=float) for X in (G.A, G.B, G.C, G.D)))
     for j, k in enumerate(ks):
-        A0, A1 = _affine_from_poly(system, float(k)) if poly else _affine_from_plant(G, float(k))
-
-        def re_max(i: float, A0=A0, A1=A1) -> tuple[float, float]:
-            e = np.linalg.eigvals(A0 + i * A1)
-            m = int(np.argmax(e.real))
-            return float(e.real[m]), float(abs(e[m]))
-
-        def stable(i: float, A0=A0, A1=A1) -> bool:
-            # every eigenvalue left of the axis relative to itself (a pole at -1e-8 beside one
-            # at -1e8 is stable; an absolute -64 eps ||A|| would call it marginal), the small
-            # ones recomputed from the inverse, where they are the large ones
-            e = _eigvals_small_refined(A0 + i * A1)
-            return e is not None and classify_poles(e, dt=None, scale=0.0) == "stable"
-
-        cand = _crossing_candidates(A0, A1)
-        pts = np.unique(np.concatenate([[i_min], scan, cand[(cand > i_min) & (cand < i_max)],
-                                        [i_max]]))
-        pts = pts[np.concatenate([[True], np.diff(pts) > 1e-9 * pts[1:]])]
-        mids = np.where(pts[:-1] > 0, np.sqrt(pts[:-1] * pts[1:]), 0.5 * (pts[:-1] + pts[1:]))
-        cell = _stable_cells(A0, A1, mids)
-        if i_min == 0.0:
-            # the controller's integrator pole -> 0 as i -> 0+: leading cells whose right-most
-            # eigenvalue is that vanishing pole take the verdict of the first resolved cell
-            lead = 0
-            while lead < cell.size and not cell[lead] and abs(re_max(float(mids[lead]))[0]) \
-                    <= 1e-6 and mids[lead] <= 1e-6 * i_max:
-                lead += 1
-            if 0 < lead < cell.size and cell[lead]:
-                cell[:lead] = True
-        cell_top = np.append(cell[1:], False)
-        if poly and check_routh:   # Routh's test does not resolve i < 1e-6 i_max
-            agrees[j] = all(routh_stable(system(float(k), float(m))) == c
-                            for m, c in zip(mids, cell, strict=True) if m >= 1e-6 * i_max)
-        bounds: list[tuple[float, float]] = []
-        start = None
-        for c_idx, c in enumerate(cell):
-            if c and start is None:
-                start = float(pts[c_idx]) if c_idx == 0 else _polish_boundary(
-                    re_max, float(mids[c_idx - 1]), float(mids[c_idx]), rtol,
-                    edge=float(pts[c_idx]))
-            if c and not cell_top[c_idx]:
-                end = float(pts[-1]) if c_idx == len(cell) - 1 else _polish_boundary(
-                    re_max, float(mids[c_idx]), float(mids[c_idx + 1]), rtol,
-                    edge=float(pts[c_idx + 1]))
-                bounds.append((start, end))
-                start = None
-        intervals.append(tuple(bounds))
-        if not bounds:
+        args = (float(k), float(i_min), float(i_max), int(n_scan), float(rtol))
+        row = (_region_row(system, True, check_routh, *args) if key is None else
+               _plant_row(key, *args))
+        intervals.append(row.bounds)
+        agrees[j] = row.agrees
+        if not row.bounds:
             status.append("none")
             continue
-        contiguous[j] = len(bounds) == 1
-        top = bounds[-1][1]
-        i_up[j] = top
-        edges = [b for iv in bounds for b in iv if i_min < b < i_max]
-        ok = True
-        for b in edges:
-            re_b, mag_b = re_max(b)
-            inside = any(lo < b * (1 - 1e-4) < hi or lo < b * (1 + 1e-4) < hi
-                         for lo, hi in bounds)
-            below, above = stable(b * (1 - 1e-4)), stable(b * (1 + 1e-4))
-            ok &= bool(abs(re_b) <= 1e-6 * max(1.0, mag_b) and inside and below != above)
-        check[j] = ok
-        if top >= i_max:
-            status.append("at_i_max")
-        else:
-            status.append("bounded")
-            max_re[j] = re_max(top)[0]
+        contiguous[j], i_up[j], check[j], max_re[j] = (row.contiguous, row.i_upper, row.check,
+                                                       row.max_re)
+        status.append(row.status)
     return StabilityRegion(k=_floats(ks), i_upper=_floats(i_up), status=tuple(status),
                            contiguous=tuple(bool(x) for x in contiguous),
                            cross_check=tuple(bool(x) for x in check),
@@ -246,6 +193,97 @@ def stability_region(system: Any, k_values: Sequence[float], *, i_max: float,
                            i_min=float(i_min), i_max=float(i_max), intervals=tuple(intervals),
                            routh_agrees=(tuple(bool(x) for x in agrees)
                                          if poly and check_routh else None))
+
+
+@dataclass(frozen=True)
+class _Row:
+    """One ``k`` of :func:`stability_region`: its stable intervals and their verdicts."""
+
+    bounds: tuple[tuple[float, float], ...]
+    agrees: bool
+    contiguous: bool = True
+    i_upper: float = math.nan
+    check: bool = True
+    max_re: float = math.nan
+    status: str = "none"
+
+
+@functools.lru_cache(maxsize=256)
+def _plant_row(key: tuple, k: float, i_min: float, i_max: float, n_scan: int,
+               rtol: float) -> _Row:
+    """:func:`_region_row` of the plant whose ``(A, B, C, D)`` are ``key`` (shape and bytes
+    of each: the same floats, so the same row)."""
+    G = tuple(np.frombuffer(data, dtype=float).reshape(shape) for shape, data in key)
+    return _region_row(G, False, False, k, i_min, i_max, n_scan, rtol)
+
+
+def _region_row(system: Any, poly: bool, check_routh: bool, k: float, i_min: float,
+                i_max: float, n_scan: int, rtol: float) -> _Row:
+    """The stable intervals of ``i`` at ``k`` (:func:`stability_region`): ``system`` is the
+    characteristic polynomial ``char(k, i)`` (``poly``) or the plant's ``(A, B, C, D)``."""
+    scan = np.geomspace(max(i_min, i_max * 1e-12), i_max, n_scan)
+    A0, A1 = _affine_from_poly(system, k) if poly else _affine_from_plant(system, k)
+
+    def re_max(i: float) -> tuple[float, float]:
+        e = np.linalg.eigvals(A0 + i * A1)
+        m = int(np.argmax(e.real))
+        return float(e.real[m]), float(abs(e[m]))
+
+    def stable(i: float) -> bool:
+        # every eigenvalue left of the axis relative to itself (a pole at -1e-8 beside one
+        # at -1e8 is stable; an absolute -64 eps ||A|| would call it marginal), the small
+        # ones recomputed from the inverse, where they are the large ones
+        e = _eigvals_small_refined(A0 + i * A1)
+        return e is not None and classify_poles(e, dt=None, scale=0.0) == "stable"
+
+    cand = _crossing_candidates(A0, A1)
+    pts = np.unique(np.concatenate([[i_min], scan, cand[(cand > i_min) & (cand < i_max)],
+                                    [i_max]]))
+    pts = pts[np.concatenate([[True], np.diff(pts) > 1e-9 * pts[1:]])]
+    mids = np.where(pts[:-1] > 0, np.sqrt(pts[:-1] * pts[1:]), 0.5 * (pts[:-1] + pts[1:]))
+    cell = _stable_cells(A0, A1, mids)
+    if i_min == 0.0:
+        # the controller's integrator pole -> 0 as i -> 0+: leading cells whose right-most
+        # eigenvalue is that vanishing pole take the verdict of the first resolved cell
+        lead = 0
+        while lead < cell.size and not cell[lead] and abs(re_max(float(mids[lead]))[0]) \
+                <= 1e-6 and mids[lead] <= 1e-6 * i_max:
+            lead += 1
+        if 0 < lead < cell.size and cell[lead]:
+            cell[:lead] = True
+    cell_top = np.append(cell[1:], False)
+    agrees = True
+    if poly and check_routh:   # Routh's test does not resolve i < 1e-6 i_max
+        agrees = all(routh_stable(system(k, float(m))) == c
+                     for m, c in zip(mids, cell, strict=True) if m >= 1e-6 * i_max)
+    bounds: list[tuple[float, float]] = []
+    start = None
+    for c_idx, c in enumerate(cell):
+        if c and start is None:
+            start = float(pts[c_idx]) if c_idx == 0 else _polish_boundary(
+                re_max, float(mids[c_idx - 1]), float(mids[c_idx]), rtol,
+                edge=float(pts[c_idx]))
+        if c and not cell_top[c_idx]:
+            end = float(pts[-1]) if c_idx == len(cell) - 1 else _polish_boundary(
+                re_max, float(mids[c_idx]), float(mids[c_idx + 1]), rtol,
+                edge=float(pts[c_idx + 1]))
+            bounds.append((start, end))
+            start = None
+    if not bounds:
+        return _Row(bounds=(), agrees=agrees)
+    top = bounds[-1][1]
+    edges = [b for iv in bounds for b in iv if i_min < b < i_max]
+    ok = True
+    for b in edges:
+        re_b, mag_b = re_max(b)
+        inside = any(lo < b * (1 - 1e-4) < hi or lo < b * (1 + 1e-4) < hi
+                     for lo, hi in bounds)
+        below, above = stable(b * (1 - 1e-4)), stable(b * (1 + 1e-4))
+        ok &= bool(abs(re_b) <= 1e-6 * max(1.0, mag_b) and inside and below != above)
+    at_max = top >= i_max
+    return _Row(bounds=tuple(bounds), agrees=agrees, contiguous=len(bounds) == 1, i_upper=top,
+                check=ok, max_re=math.nan if at_max else re_max(top)[0],
+                status="at_i_max" if at_max else "bounded")
 
 
 def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarray:
