@@ -237,14 +237,15 @@ def _step(T: lti.Batch, lam: np.ndarray, V: np.ndarray, dt: float | None, stable
             loglam = np.log(lam.astype(complex))     # lam = 0: log = -inf, exp(-inf n) = 0
 
     def y(q, t):          # rows q (m,) at instants t (m, p), normalised by y_ss
-        e = lam[q][:, None, :] * t[:, :, None] if cont else None
+        # y = y_ss + sum c_k e^(lam_k t) (discrete: y_ss - sum c_k lam_k^n), by exp rather than
+        # expm1 of d + sum c_k (e^(lam_k t) - 1): complex expm1 costs 2.4 exp (five libm
+        # calls) and was most of the gate's time; y differs by ~1e-16 of y_ss
         if cont:
-            v = d[q][:, None] + np.einsum("qk,qmk->qm", coef[q], np.expm1(e))
+            v = np.einsum("qk,qmk->qm", coef[q], np.exp(lam[q][:, None, :] * t[:, :, None]))
         else:
             n = np.rint(t / dt)
-            v = d[q][:, None] + np.einsum("qk,qmk->qm", coef[q],
-                                          -np.expm1(loglam[q][:, None, :] * n[:, :, None]))
-        return v.real / yss[q][:, None]
+            v = -np.einsum("qk,qmk->qm", coef[q], np.exp(loglam[q][:, None, :] * n[:, :, None]))
+        return 1.0 + v.real / yss[q][:, None]
 
     q = np.arange(idx.size)
     for _ in range(6):
