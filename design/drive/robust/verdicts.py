@@ -62,16 +62,15 @@ class _Loop:
         """w (b, m) → L (b, m); ``rows`` selects the rows of the batch w belongs to."""
         x = _x(w, self.dt)
         out = np.ones(x.shape, complex)
+        sel = slice(None) if rows is None else rows
         for F, lam, r, ok in self.parts:
-            if rows is not None:
-                F = tuple(M[rows] for M in F)
+            # a static or modal factor needs only its rows of D (no copy of A, B, C per step)
             if F[0].shape[1] == 0:
-                out *= F[3][:, 0, 0][:, None]
+                out *= F[3][sel, 0, 0][:, None]
             elif ok:
-                sel = slice(None) if rows is None else rows
-                out *= lti.response(lam[sel], r[sel], F[3][:, 0, 0], x)
+                out *= lti.response(lam[sel], r[sel], F[3][sel, 0, 0], x)
             else:
-                out *= lti.response_solve(F, x)
+                out *= lti.response_solve(tuple(M[sel] for M in F), x)
         return out
 
 
