@@ -97,9 +97,9 @@ def _layout(fig: Figure) -> None:
     Constrained layout as the figure's engine measured every axes' tight bounding box twice
     and made savefig draw the figure twice (a layout draw, then the real one): most of the
     report's drawing time. Here the tight layout's subplot parameters are computed from one
-    measuring pass (``TightLayoutEngine`` measures twice, once more for its ``rect``, which
-    is the whole figure here and changes nothing) and no engine is left on the figure, so
-    savefig draws once. A colorbar beside all the grid's axes (``colorbar(ax=axes)``, no grid
+    measuring pass (``get_tight_layout_figure`` measures every axes again when given a
+    ``rect``, which the whole figure as rect does not change: only the colorbar case passes
+    one) and no engine is left on the figure, so savefig draws once. A colorbar beside all the grid's axes (``colorbar(ax=axes)``, no grid
     cell of its own) gets its room at the right, measured once, and is placed beside the laid
     out grid as ``make_axes`` places it (constrained layout here took half of the stiffness
     surfaces' drawing). Any other axes without a grid cell, or a tight layout that gives up,
@@ -113,10 +113,11 @@ def _layout(fig: Figure) -> None:
         with warnings.catch_warnings(), _ticks_once():
             warnings.simplefilter("error", UserWarning)
             try:
-                right = 1.0 if cax is None else 1.0 - _colorbar_room(fig, cax, renderer)
+                # a rect makes matplotlib measure every axes a second time: only for the bar
+                rect = None if cax is None else \
+                    (0.0, 0.0, 1.0 - _colorbar_room(fig, cax, renderer), 1.0)
                 params = get_tight_layout_figure(fig, grid, specs, renderer, pad=PAD,
-                                                 h_pad=AXES_PAD, w_pad=AXES_PAD,
-                                                 rect=(0.0, 0.0, right, 1.0))
+                                                 h_pad=AXES_PAD, w_pad=AXES_PAD, rect=rect)
             except UserWarning:  # "tight layout not applied" (labels larger than the axes)
                 params = None
         if params:
