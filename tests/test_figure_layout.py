@@ -1,6 +1,6 @@
 """render_svg's cheap paths draw what matplotlib's own machinery would: log minor ticks as one
-marker line, ticks updated once per pass, a colorbar beside the grid laid out without
-constrained layout (never clipped)."""
+marker line, ticks updated once per pass, text layouts computed once per figure, a colorbar
+beside the grid laid out without constrained layout (never clipped)."""
 
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ def test_shared_log_axes_keep_their_minor_ticks():
 
 def test_ticks_once_changes_nothing(monkeypatch):
     once = render_svg(_bode, nrows=2, sharex=True, prefix="t")
-    monkeypatch.setattr(figures, "_ticks_once", contextlib.nullcontext)
+    monkeypatch.setattr(figures, "ticks_once", contextlib.nullcontext)
     assert render_svg(_bode, nrows=2, sharex=True, prefix="t") == once
 
 
@@ -100,12 +100,50 @@ def test_tick_memo_only_inside_a_pass():
         return [t.get_loc() for t in ax.xaxis._update_ticks()]
 
     ax.set_xlim(0, 1)
-    with figures._ticks_once():
+    with figures.ticks_once():
         inside = locs()
         ax.set_xlim(0, 100)
         assert locs() == inside  # memoised within the pass
     assert locs() != inside  # outside: matplotlib's own update again
-    with pytest.raises(RuntimeError), figures._ticks_once():
+    with pytest.raises(RuntimeError), figures.ticks_once():
         raise RuntimeError("a pass that fails")
     ax.set_xlim(0, 1)
     assert locs() == inside
+
+
+def _texts(axes):
+    """Texts that differ in one layout property each: size, weight, rotation, alignment, lines."""
+    ax = axes[0]
+    ax.plot([0, 1], [0, 2], label="line")
+    ax.legend(loc="upper left")
+    ax.set_title("Title\nsecond line")
+    ax.set_ylabel("y [unit]")
+    for i, kw in enumerate([{}, {"size": 14}, {"weight": "bold"}, {"rotation": 30},
+                            {"ha": "right"}, {"va": "top", "rotation": 90},
+                            {"linespacing": 2.0}]):
+        ax.text(0.1 + 0.1 * i, 1.0, "same\ntext", **kw)
+    ax.tick_params(axis="x", labelrotation=45)
+
+
+def test_text_layouts_change_nothing(monkeypatch):
+    memo = render_svg(_texts, prefix="t")
+    monkeypatch.setattr(figures, "text_layouts", contextlib.nullcontext)
+    assert render_svg(_texts, prefix="t") == memo
+
+
+def test_text_layout_memo_keys_what_the_layout_depends_on():
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    ax = fig.subplots()
+    texts = [ax.text(0, 0, "abc", **kw) for kw in
+             ({}, {"size": 20}, {"rotation": 90}, {"ha": "right"}, {"family": "monospace"})]
+    renderer = fig._get_renderer()
+    outside = [t.get_window_extent(renderer).bounds for t in texts]
+    assert len(set(outside)) == len(texts)
+    with figures.text_layouts():
+        inside = [t.get_window_extent(renderer).bounds for t in texts]
+        texts[0].set_text("abcdef")  # a new string: a new layout
+        longer = texts[0].get_window_extent(renderer).width
+    assert inside == outside
+    assert longer > outside[0][2]

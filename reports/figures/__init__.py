@@ -13,18 +13,18 @@ not share ids.
 
 Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM, gray-box
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
-impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations).
+impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations);
+:mod:`reports.figures.memo` holds the memos of the work matplotlib repeats within one figure
+(ticks, text layouts).
 
 May import: matplotlib and the standard library.
 """
 
 from __future__ import annotations
 
-import contextlib
 import io
 import math
 import re
-import threading
 import warnings
 from collections.abc import Callable, Sequence
 
@@ -33,6 +33,8 @@ from matplotlib._tight_layout import get_tight_layout_figure  # stable since 3.6
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+from reports.figures.memo import text_layouts, ticks_once
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -71,7 +73,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
     (and to the references to it) so that ids stay unique within one HTML page.
     """
-    with matplotlib.rc_context(RC):
+    with matplotlib.rc_context(RC), text_layouts():
         fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
@@ -81,7 +83,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         _log_minor_ticks(fig.axes)
         _layout(fig)
         buf = io.StringIO()
-        with _ticks_once():
+        with ticks_once():
             fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
 
@@ -99,18 +101,19 @@ def _layout(fig: Figure) -> None:
     report's drawing time. Here the tight layout's subplot parameters are computed from one
     measuring pass (``get_tight_layout_figure`` measures every axes again when given a
     ``rect``, which the whole figure as rect does not change: only the colorbar case passes
-    one) and no engine is left on the figure, so savefig draws once. A colorbar beside all the grid's axes (``colorbar(ax=axes)``, no grid
-    cell of its own) gets its room at the right, measured once, and is placed beside the laid
-    out grid as ``make_axes`` places it (constrained layout here took half of the stiffness
-    surfaces' drawing). Any other axes without a grid cell, or a tight layout that gives up,
-    gets one constrained-layout computation."""
+    one) and no engine is left on the figure, so savefig draws once. A colorbar beside all
+    the grid's axes (``colorbar(ax=axes)``, no grid cell of its own) gets its room at the
+    right, measured once, and is placed beside the laid out grid as ``make_axes`` places it
+    (constrained layout here took half of the stiffness surfaces' drawing). Any other axes
+    without a grid cell, or a tight layout that gives up, gets one constrained-layout
+    computation."""
     renderer = fig._get_renderer()
     grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
     bars = [ax for ax in fig.axes if ax.get_subplotspec() is None]
     cax = bars[0] if len(bars) == 1 and _beside_grid(bars[0], grid) else None
     if grid and (not bars or cax is not None):
         specs = [ax.get_subplotspec() for ax in grid]
-        with warnings.catch_warnings(), _ticks_once():
+        with warnings.catch_warnings(), ticks_once():
             warnings.simplefilter("error", UserWarning)
             try:
                 # a rect makes matplotlib measure every axes a second time: only for the bar
@@ -164,46 +167,6 @@ def _place_colorbar(cax, grid) -> None:
     h = box.height * info["shrink"]
     cax.set_position([box.x1 + info["pad"] * box.width, box.y0 + (box.height - h) / 2,
                       info["fraction"] * box.width, h])
-
-
-@contextlib.contextmanager
-def _ticks_once():
-    """Within one measuring pass or one draw (nothing moves): each axis' ticks updated once.
-
-    matplotlib updates an axis' ticks (locator, formatter, every Tick's position and label)
-    each time it measures or draws the axis *or a sibling* (label alignment looks at every
-    axis of the shared group), 4–8 times per axis and pass; the result is the same each time
-    while no limit, position or size changes, which holds within one pass (not across the
-    layout and the draw: the layout resizes the axes, and a locator's tick count depends on
-    the axes' size). The memo is the calling thread's own, and matplotlib's method is wrapped
-    once for good (a wrapper that calls it straight through outside a pass), so threads drawing
-    figures at once, or a pass that raises, never see another pass' ticks."""
-    from matplotlib.axis import Axis
-
-    if not getattr(Axis._update_ticks, "_jointlab_memo", False):
-        update = Axis._update_ticks
-
-        def memo_update_ticks(axis):
-            done = getattr(_PASS, "ticks", None)
-            if done is None:
-                return update(axis)
-            key = id(axis)
-            if key not in done:
-                done[key] = (axis, update(axis))  # the axis kept: its id is not reused
-            return done[key][1]
-
-        memo_update_ticks._jointlab_memo = True
-        Axis._update_ticks = memo_update_ticks
-    outer = getattr(_PASS, "ticks", None)
-    _PASS.ticks = {}
-    try:
-        yield
-    finally:
-        _PASS.ticks = outer
-
-
-#: the tick memo of the pass in progress, per thread (:func:`_ticks_once`)
-_PASS = threading.local()
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
