@@ -1,6 +1,7 @@
 """render_svg's cheap paths draw what matplotlib's own machinery would: log minor ticks as one
-marker line, ticks updated once per pass, text layouts computed once per figure, a colorbar
-beside the grid laid out without constrained layout (never clipped)."""
+marker line, ticks updated once per pass, text layouts computed once per figure, markers
+copied without a deep copy, a colorbar beside the grid laid out without constrained layout
+(never clipped)."""
 
 from __future__ import annotations
 
@@ -147,3 +148,40 @@ def test_text_layout_memo_keys_what_the_layout_depends_on():
         longer = texts[0].get_window_extent(renderer).width
     assert inside == outside
     assert longer > outside[0][2]
+
+
+@pytest.mark.parametrize("spec", ["o", 3, "|", "$x$", (5, 0, 30), "none", "D"])
+@pytest.mark.parametrize("fillstyle", [None, "left"])
+def test_marker_copies_are_equal_and_independent(spec, fillstyle):
+    import copy
+
+    from matplotlib.markers import MarkerStyle
+    from matplotlib.transforms import Affine2D
+
+    source = MarkerStyle(spec, fillstyle=fillstyle, transform=Affine2D().rotate(0.3))
+    deep = MarkerStyle(source)
+    with figures.marker_copies():
+        cheap = MarkerStyle(source)
+    for m in (deep, cheap):
+        assert m.get_marker() == source.get_marker()
+        assert m.get_path() is not None
+        assert np.array_equal(m.get_path().vertices, deep.get_path().vertices)
+        assert np.array_equal(m.get_transform().get_matrix(),
+                              deep.get_transform().get_matrix())
+        assert (m.get_fillstyle(), m.is_filled(), m.get_joinstyle(), m.get_capstyle(),
+                m.get_snap_threshold()) == (deep.get_fillstyle(), deep.is_filled(),
+                                            deep.get_joinstyle(), deep.get_capstyle(),
+                                            deep.get_snap_threshold())
+    before = source.get_transform().get_matrix().copy()
+    turned = cheap.rotated(deg=40)  # changes a copy of the copy's transform, not the source's
+    if isinstance(cheap._transform, Affine2D):
+        cheap._transform.rotate(1.0)
+    assert np.array_equal(source.get_transform().get_matrix(), before)
+    assert not np.array_equal(turned.get_transform().get_matrix(), before)
+    assert copy.deepcopy(cheap).get_marker() == source.get_marker()
+
+
+def test_marker_copies_change_nothing(monkeypatch):
+    memo = render_svg(_texts, prefix="t")
+    monkeypatch.setattr(figures, "marker_copies", contextlib.nullcontext)
+    assert render_svg(_texts, prefix="t") == memo

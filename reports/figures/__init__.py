@@ -14,8 +14,8 @@ not share ids.
 Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM, gray-box
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
 impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations);
-:mod:`reports.figures.memo` holds the memos of the work matplotlib repeats within one figure
-(ticks, text layouts).
+:mod:`reports.figures.mplfast` holds what makes matplotlib's repeated work cheap within one
+figure (ticks and text layouts computed once, tick markers copied cheaply).
 
 May import: matplotlib and the standard library.
 """
@@ -34,7 +34,7 @@ from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from reports.figures.memo import text_layouts, ticks_once
+from reports.figures.mplfast import marker_copies, text_layouts, ticks_once
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -73,7 +73,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
     (and to the references to it) so that ids stay unique within one HTML page.
     """
-    with matplotlib.rc_context(RC), text_layouts():
+    with matplotlib.rc_context(RC), text_layouts(), marker_copies():
         fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)

@@ -1,11 +1,13 @@
-"""Memos of work matplotlib repeats while one report figure is laid out and drawn.
+"""Work matplotlib repeats while one report figure is laid out and drawn, done once or cheaply.
 
 matplotlib recomputes the same things many times per figure: an axis' ticks each time the axis
 *or a sibling* is measured or drawn (:func:`ticks_once`), a text's layout (its lines' extents
-and offsets) each time the text is measured or drawn (:func:`text_layouts`). Each memo is one
-lasting wrapper of the matplotlib method (:func:`_wrap_once`) that calls it straight through
-unless the calling thread is inside the memo's context, so threads drawing figures at once, a
-pass that raises, or matplotlib used anywhere else never see a result kept for another figure.
+and offsets) each time the text is measured or drawn (:func:`text_layouts`); and every new
+tick deep-copies the markers of the axis' first tick (:func:`marker_copies`). Each is one
+lasting wrapper of the matplotlib method (:func:`_wrap_once`, :func:`marker_copies`) that
+calls it straight through unless the calling thread is inside its context, so threads drawing
+figures at once, a pass that raises, or matplotlib used anywhere else never see a result kept
+for another figure.
 
 May import: matplotlib and the standard library.
 """
@@ -13,10 +15,14 @@ May import: matplotlib and the standard library.
 from __future__ import annotations
 
 import contextlib
+import copy
+import enum
 import threading
 from collections.abc import Callable, Iterator
+from types import MethodType
 
-#: the memos of the figure being drawn, per thread (``ticks``, ``layouts``: key -> result)
+#: the memos of the figure being drawn, per thread (``ticks``, ``layouts``: key -> result;
+#: ``markers``: True while markers are copied cheaply)
 _PASS = threading.local()
 
 
@@ -44,9 +50,10 @@ def _wrap_once(cls, name: str, slot: str, key: Callable) -> None:
 
 
 @contextlib.contextmanager
-def _memo(slot: str) -> Iterator[None]:
+def _scope(slot: str, value) -> Iterator[None]:
+    """``_PASS.<slot>`` is ``value`` inside (a fresh memo dict, or True), what it was after."""
     outer = getattr(_PASS, slot, None)
-    setattr(_PASS, slot, {})
+    setattr(_PASS, slot, value)
     try:
         yield
     finally:
@@ -65,7 +72,7 @@ def ticks_once():
     from matplotlib.axis import Axis
 
     _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis))
-    return _memo("ticks")
+    return _scope("ticks", {})
 
 
 def text_layouts():
@@ -82,7 +89,7 @@ def text_layouts():
     from matplotlib.text import Text
 
     _wrap_once(Text, "_get_layout", "layouts", _layout_key)
-    return _memo("layouts")
+    return _scope("layouts", {})
 
 
 def _layout_key(text, renderer) -> tuple | None:
@@ -94,3 +101,58 @@ def _layout_key(text, renderer) -> tuple | None:
             text.get_verticalalignment(), text._multialignment, text.get_linespacing(),
             text.get_parse_math(), text.get_figure(root=True).dpi, type(renderer),
             type(inner))
+
+
+def marker_copies():
+    """Within one figure: a marker copied (``MarkerStyle(other_marker)``) without a deep copy.
+
+    Each new Tick copies the first tick's properties (``Axis._copy_tick_props``), and each of
+    its three lines copies the marker with ``copy.deepcopy`` of the marker's state, which
+    reaches through the bound ``_marker_function`` into a deep copy of the whole source
+    marker again: about fifty ``deepcopy`` calls a line, a tenth of a report figure's Python
+    calls. The copy here is equal value for value: what cannot change is shared (strings,
+    numbers, enums, the identity transform, the marker's paths, which no marker or line ever
+    modifies: a marker's path is replaced, never written to), an ``Affine2D`` is copied (it is
+    mutable: ``rotated()`` changes the copy's own), the marker function is bound to the copy
+    (the deep copy bound it to a copy of the source: the same function of the same state),
+    anything else is deep-copied as before."""
+    from matplotlib.markers import MarkerStyle
+
+    method = MarkerStyle._set_marker
+    if not getattr(method, "_jointlab_memo", False):
+
+        def set_marker(self, marker):
+            if getattr(_PASS, "markers", False) and isinstance(marker, MarkerStyle):
+                self.__dict__ = _marker_state(marker.__dict__, self, MarkerStyle)
+            else:
+                method(self, marker)
+
+        set_marker._jointlab_memo = True
+        set_marker.__wrapped__ = method
+        MarkerStyle._set_marker = set_marker
+    return _scope("markers", True)
+
+
+def _marker_state(state: dict, new, marker_class) -> dict:
+    """A copy of a MarkerStyle's ``__dict__`` for the marker ``new`` (:func:`marker_copies`)."""
+    from matplotlib.path import Path
+    from matplotlib.transforms import Affine2D, IdentityTransform
+
+    out = {}
+    for key, value in state.items():
+        if isinstance(value, _SHARED) or (isinstance(value, Path)
+                                          and key in ("_path", "_alt_path")):
+            out[key] = value
+        elif type(value) is Affine2D:
+            out[key] = Affine2D(value.get_matrix())  # a copy of the matrix
+        elif type(value) is IdentityTransform:
+            out[key] = value
+        elif isinstance(value, MethodType) and isinstance(value.__self__, marker_class):
+            out[key] = MethodType(value.__func__, new)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+#: marker state shared by a copy: immutable values
+_SHARED = (str, int, float, bool, type(None), enum.Enum)
