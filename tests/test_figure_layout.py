@@ -60,10 +60,40 @@ def test_shared_log_axes_keep_their_minor_ticks():
     assert svg.startswith("<svg")
 
 
-def test_ticks_once_changes_nothing(monkeypatch):
-    once = render_svg(_bode, nrows=2, sharex=True, prefix="t")
+def _linear(axes):
+    """Linear axes: shared x, an offset text (a small range far from 0), a twin on the right,
+    rotated labels, a colorbar-free grid."""
+    t = np.linspace(0, 7.3, 50)
+    axes[0].plot(t, 1e5 + np.sin(t) * 1e-2)
+    axes[1].plot(t, np.cos(t))
+    twin = axes[1].twinx()
+    twin.plot(t, 40 * t, color="C1")
+    twin.set_ylabel("right")
+    axes[1].tick_params(axis="x", labelrotation=30)
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear])
+def test_ticks_once_changes_nothing(monkeypatch, draw):
+    once = render_svg(draw, nrows=2, sharex=True, prefix="t")
     monkeypatch.setattr(figures, "ticks_once", contextlib.nullcontext)
-    assert render_svg(_bode, nrows=2, sharex=True, prefix="t") == once
+    assert render_svg(draw, nrows=2, sharex=True, prefix="t") == once
+
+
+def test_ticks_made_only_in_view():
+    from matplotlib.figure import Figure
+
+    def count(inside):
+        ax = Figure().subplots()
+        ax.plot([0.05, 0.93], [0.1, 7.7])
+        with figures.ticks_once() if inside else contextlib.nullcontext():
+            drawn = ax.xaxis._update_ticks()
+        lo, hi = ax.get_xlim()
+        assert all(lo <= t.get_loc() <= hi for t in drawn)
+        return [t.get_loc() for t in drawn], len(ax.xaxis.majorTicks)
+
+    (mpl_locs, mpl_made), (locs, made) = count(False), count(True)
+    assert locs == mpl_locs  # the same ticks drawn
+    assert made == len(locs) < mpl_made  # and none made beyond the view
 
 
 @pytest.mark.parametrize("label", ["k", "a very long colorbar label [N·m/rad], normalised"])

@@ -26,10 +26,12 @@ from types import MethodType
 _PASS = threading.local()
 
 
-def _wrap_once(cls, name: str, slot: str, key: Callable) -> None:
+def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | None = None
+               ) -> None:
     """``cls.name`` memoised in ``_PASS.<slot>`` while that is a dict (else called through):
-    ``key(self, *args)`` is the memo's key, None for a call that is not kept. The memo holds
-    ``self`` with the result, so that a key made of ``id(self)`` is never reused."""
+    ``key(self, *args)`` is the memo's key, None for a call that is not kept; ``compute(method,
+    self, *args)``, when given, computes what is kept instead of the method itself. The memo
+    holds ``self`` with the result, so that a key made of ``id(self)`` is never reused."""
     method = getattr(cls, name)
     if getattr(method, "_jointlab_memo", False):
         return
@@ -41,7 +43,8 @@ def _wrap_once(cls, name: str, slot: str, key: Callable) -> None:
             return method(self, *args)
         kept = done.get(k)
         if kept is None:
-            kept = done[k] = (self, method(self, *args))
+            value = method(self, *args) if compute is None else compute(method, self, *args)
+            kept = done[k] = (self, value)
         return kept[1]
 
     memo._jointlab_memo = True
@@ -68,11 +71,60 @@ def ticks_once():
     axis of the shared group), 4–8 times per axis and pass; the result is the same each time
     while no limit, position or size changes, which holds within one pass (not across the
     layout and the draw: the layout resizes the axes, and a locator's tick count depends on
-    the axes' size)."""
+    the axes' size).
+
+    Within a pass only the ticks in view are made and updated (:func:`_ticks_in_view`)."""
     from matplotlib.axis import Axis
 
-    _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis))
+    _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis), _ticks_in_view)
     return _scope("ticks", {})
+
+
+def _ticks_in_view(update_ticks, axis) -> list:
+    """``Axis._update_ticks`` (the ticks to draw, their positions and labels set), making Tick
+    objects only for the locations in the view interval.
+
+    The locator gives a location beyond each end of the view (MaxNLocator rounds the range
+    out to whole steps), and matplotlib makes, places and labels a Tick for each of them only
+    to leave them out of the drawing: a fifth of the report's Tick objects, the costliest
+    objects of a figure. Here the labels are formatted from all the locations as before (a
+    ScalarFormatter's format and offset look at all of them), the in-view test is
+    matplotlib's own (the interval in display coordinates, with its tolerance) and the kept
+    locations go to the axis' first Ticks in order, which are drawn as before: all of an
+    axis' Ticks have the same properties (a new one copies the first one's). A 3-d axis
+    (its view has margins of its own) is left to ``update_ticks``."""
+    from matplotlib.ticker import NullLocator
+
+    if getattr(getattr(axis, "axes", None), "name", None) == "3d":
+        return update_ticks(axis)
+    transform = axis.get_transform()
+    interval = transform.transform(sorted(axis.get_view_interval()))
+    drawn = []
+    for ticker, kw, get_ticks, get_locs in (
+            (axis.major, axis._major_tick_kw, axis.get_major_ticks, axis.get_majorticklocs),
+            (axis.minor, axis._minor_tick_kw, axis.get_minor_ticks, axis.get_minorticklocs)):
+        if not axis._tick_group_visible(kw) or isinstance(ticker.locator, NullLocator):
+            continue
+        locs = get_locs()
+        labels = ticker.formatter.format_ticks(locs)
+        keep = [i for i, loc in enumerate(locs) if _in_view(transform, interval, loc)]
+        ticks = get_ticks(len(keep))
+        for tick, i in zip(ticks, keep, strict=True):
+            tick.update_position(locs[i])
+            tick.label1.set_text(labels[i])
+            tick.label2.set_text(labels[i])
+        drawn += ticks
+    return drawn
+
+
+def _in_view(transform, interval, loc) -> bool:
+    from matplotlib import transforms
+
+    try:
+        loc_t = transform.transform(loc)
+    except AssertionError:  # a masked value of some scales (as in matplotlib)
+        return False
+    return transforms._interval_contains_close(interval, loc_t)
 
 
 def text_layouts():
