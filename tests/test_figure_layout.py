@@ -215,3 +215,40 @@ def test_marker_copies_change_nothing(monkeypatch):
     memo = render_svg(_texts, prefix="t")
     monkeypatch.setattr(figures, "marker_copies", contextlib.nullcontext)
     assert render_svg(_texts, prefix="t") == memo
+
+
+def _picture(svg: str):
+    """What an SVG paints, without its grouping: each path's subpaths with their style and
+    clip, each marker placed (which marker, where, style), each text (place, style, string);
+    ids and the references to them left out, they differ with the grouping."""
+    import re
+    from collections import Counter
+
+    def attr(element, name):
+        m = re.search(rf'\b{name}="([^"]*)"', element)
+        return m[1] if m else None
+
+    painted = Counter()
+    for path in re.findall(r"<path\b[^>]*>", svg, re.S):
+        if attr(path, "id"):  # a definition (marker, clip), painted where it is used
+            continue
+        for sub in re.split(r"(?=M )", " ".join((attr(path, "d") or "").split())):
+            if sub.strip():
+                painted["path", sub.strip(), attr(path, "style"),
+                        attr(path, "clip-path") is not None] += 1
+    for use in re.findall(r"<use\b[^>]*>", svg):
+        painted["use", attr(use, "x"), attr(use, "y"), attr(use, "style")] += 1
+    for text in re.findall(r"<text\b[^>]*>[^<]*", svg):
+        painted["text", text] += 1
+    return painted
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear, _texts])
+def test_flat_ticks_paint_the_same(monkeypatch, draw):
+    n = 1 if draw is _texts else 2
+    flat = render_svg(draw, nrows=n, sharex=True, prefix="t")
+    monkeypatch.setattr(figures, "flat_ticks", contextlib.nullcontext)
+    by_tick = render_svg(draw, nrows=n, sharex=True, prefix="t")
+    assert flat != by_tick  # grouped otherwise,
+    assert _picture(flat) == _picture(by_tick)  # the same strokes, marks and texts
+    assert sum(k[0] == "use" for k in _picture(flat)) > 10

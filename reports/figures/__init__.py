@@ -34,7 +34,7 @@ from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from reports.figures.mplfast import marker_copies, text_layouts, ticks_once
+from reports.figures.mplfast import flat_ticks, marker_copies, text_layouts, ticks_once
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -83,7 +83,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         _log_minor_ticks(fig.axes)
         _layout(fig)
         buf = io.StringIO()
-        with ticks_once():
+        with ticks_once(), flat_ticks():
             fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     return _inline(buf.getvalue(), prefix)
 

@@ -208,3 +208,114 @@ def _marker_state(state: dict, new, marker_class) -> dict:
 
 #: marker state shared by a copy: immutable values
 _SHARED = (str, int, float, bool, type(None), enum.Enum)
+
+
+def flat_ticks():
+    """Within one draw: an axis' ticks drawn as one line per part instead of Tick by Tick.
+
+    matplotlib draws each Tick as its own group of five artists (grid line, two tick marks,
+    two labels; each line a full ``Line2D.draw``): a fifth of a report figure's drawing. Here
+    (``Axis.draw`` as matplotlib's, :func:`_draw_ticks`) the grid lines of an axis are one
+    line (the segments apart, as separate subpaths), each side's tick marks one marker line
+    at all locations, and the labels are drawn as before, when every Tick has the same
+    properties (a new Tick copies the first one's); else Tick by Tick. The picture is the
+    same: the same segments, marks and texts with the same styles; only their grouping in
+    the SVG differs (the grid lines of one axis are clipped to the axes and the labels lie
+    outside them, so drawing all grid lines before the labels hides nothing)."""
+    from matplotlib import artist
+    from matplotlib.axis import Axis
+
+    method = Axis.draw
+    if not getattr(method, "_jointlab_memo", False):
+
+        @artist.allow_rasterization
+        def draw(axis, renderer):
+            if not getattr(_PASS, "flat", False):
+                return method(axis, renderer)
+            return _draw_axis(axis, renderer)
+
+        draw._jointlab_memo = True
+        draw.__wrapped__ = method
+        Axis.draw = draw
+    return _scope("flat", True)
+
+
+def _draw_axis(axis, renderer) -> None:
+    """matplotlib's ``Axis.draw`` (3.8-3.11) with the ticks drawn by :func:`_draw_ticks`."""
+    import matplotlib.axis
+
+    if not axis.get_visible():
+        return
+    renderer.open_group(matplotlib.axis.__name__, gid=axis.get_gid())
+    ticks = axis._update_ticks()
+    tlb1, tlb2 = axis._get_ticklabel_bboxes(ticks, renderer)
+    _draw_ticks(ticks, renderer)
+    axis._update_label_position(renderer)
+    axis.label.draw(renderer)
+    axis._update_offset_text_position(tlb1, tlb2)
+    axis.offsetText.set_text(axis.major.formatter.get_offset())
+    axis.offsetText.draw(renderer)
+    renderer.close_group(matplotlib.axis.__name__)
+    axis.stale = False
+
+
+#: the most ticks of one axis drawn as one line (fewer than the 128 vertices from which
+#: matplotlib simplifies a path, so the segments stay exactly as drawn one by one)
+_FLAT_MAX = 40
+
+
+def _draw_ticks(ticks, renderer) -> None:
+    parts = ("gridline", "tick1line", "tick2line")
+    lines = {part: [getattr(t, part) for t in ticks] for part in parts}
+    if (not ticks or len(ticks) > _FLAT_MAX or not all(t.get_visible() for t in ticks)
+            or not all(_uniform(lines[p]) for p in parts)
+            or any(t.get_gid() or t.get_url() for t in ticks)):
+        for tick in ticks:
+            tick.draw(renderer)
+        return
+    for part in parts:
+        if lines[part][0].get_visible():
+            _joined(lines[part]).draw(renderer)
+    for tick in ticks:
+        tick.label1.draw(renderer)
+        tick.label2.draw(renderer)
+        tick.stale = False
+
+
+def _line_style(line) -> tuple:
+    m = line._marker
+    return (line.get_visible(), line._transform, line._clippath, line.clipbox, line._clipon,
+            line._alpha, line._color, line._linewidth, line._linestyle, line._dash_pattern,
+            line._gapcolor, m.get_marker(), m.get_fillstyle(), line._markersize,
+            line._markeredgewidth, line._markeredgecolor, line._markerfacecolor,
+            line._markerfacecoloralt, line._antialiased, line.get_gid(), line.get_url(),
+            line.get_snap(), tuple(line.get_path_effects()), line.get_sketch_params(),
+            line.get_rasterized(), line.get_agg_filter(), line._drawstyle,
+            line._dashcapstyle, line._dashjoinstyle, line._solidcapstyle,
+            line._solidjoinstyle, line.get_markevery(), type(line))
+
+
+def _uniform(lines) -> bool:
+    first = _line_style(lines[0])
+    try:
+        return all(_line_style(line) == first for line in lines[1:])
+    except (ValueError, TypeError):  # an array-valued property: not compared, not joined
+        return False
+
+
+def _joined(lines):
+    """One Line2D with the data of ``lines`` (all styled alike, :func:`_uniform`) one after the
+    other, a NaN row between them (a new subpath), styled as the first."""
+    import numpy as np
+    from matplotlib.lines import Line2D
+
+    first = lines[0]
+    gap = np.full((1, 2), np.nan)
+    xy = np.concatenate([part for line in lines for part in (line.get_xydata(), gap)][:-1])
+    joined = Line2D(xy[:, 0], xy[:, 1])
+    joined.update_from(first)
+    joined.set_figure(first.get_figure(root=False))
+    joined.set_antialiased(first.get_antialiased())
+    joined.set_snap(first.get_snap())
+    joined.set_markevery(first.get_markevery())
+    return joined
