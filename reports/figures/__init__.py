@@ -15,7 +15,8 @@ Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM,
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
 impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations);
 :mod:`reports.figures.mplfast` holds what makes matplotlib's repeated work cheap within one
-figure (ticks and text layouts computed once, tick markers copied cheaply).
+figure (ticks and text layouts computed once, tick markers copied cheaply, ticks drawn as one
+line per part).
 
 May import: matplotlib and the standard library.
 """

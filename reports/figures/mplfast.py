@@ -2,12 +2,12 @@
 
 matplotlib recomputes the same things many times per figure: an axis' ticks each time the axis
 *or a sibling* is measured or drawn (:func:`ticks_once`), a text's layout (its lines' extents
-and offsets) each time the text is measured or drawn (:func:`text_layouts`); and every new
-tick deep-copies the markers of the axis' first tick (:func:`marker_copies`). Each is one
-lasting wrapper of the matplotlib method (:func:`_wrap_once`, :func:`marker_copies`) that
-calls it straight through unless the calling thread is inside its context, so threads drawing
-figures at once, a pass that raises, or matplotlib used anywhere else never see a result kept
-for another figure.
+and offsets) each time the text is measured or drawn (:func:`text_layouts`); every new tick
+deep-copies the markers of the axis' first tick (:func:`marker_copies`), and each Tick is drawn
+as five artists of its own (:func:`flat_ticks`). Each is one lasting wrapper of the matplotlib
+method (:func:`_wrap_once`, :func:`marker_copies`, :func:`flat_ticks`) that calls it straight
+through unless the calling thread is inside its context, so threads drawing figures at once, a
+pass that raises, or matplotlib used anywhere else never see a result kept for another figure.
 
 May import: matplotlib and the standard library.
 """
