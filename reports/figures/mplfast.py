@@ -227,14 +227,15 @@ def flat_ticks():
 
     method = Axis.draw
     if not getattr(method, "_jointlab_memo", False):
+        flat = artist.allow_rasterization(_draw_axis)  # as matplotlib's own draw is
 
-        @artist.allow_rasterization
         def draw(axis, renderer):
             if not getattr(_PASS, "flat", False):
                 return method(axis, renderer)
-            return _draw_axis(axis, renderer)
+            return flat(axis, renderer)
 
         draw._jointlab_memo = True
+        draw._supports_rasterization = True
         draw.__wrapped__ = method
         Axis.draw = draw
     return _scope("flat", True)
