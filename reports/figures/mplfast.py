@@ -31,7 +31,8 @@ def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | Non
     """``cls.name`` memoised in ``_PASS.<slot>`` while that is a dict (else called through):
     ``key(self, *args)`` is the memo's key, None for a call that is not kept; ``compute(method,
     self, *args)``, when given, computes what is kept instead of the method itself. The memo
-    holds ``self`` with the result, so that a key made of ``id(self)`` is never reused."""
+    holds ``self`` and the arguments with the result, so that a key made of their ids is never
+    reused within the memo's life."""
     method = getattr(cls, name)
     if getattr(method, "_jointlab_memo", False):
         return
@@ -44,8 +45,8 @@ def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | Non
         kept = done.get(k)
         if kept is None:
             value = method(self, *args) if compute is None else compute(method, self, *args)
-            kept = done[k] = (self, value)
-        return kept[1]
+            kept = done[k] = (self, args, value)
+        return kept[2]
 
     memo._jointlab_memo = True
     memo.__wrapped__ = method
@@ -73,10 +74,14 @@ def ticks_once():
     layout and the draw: the layout resizes the axes, and a locator's tick count depends on
     the axes' size).
 
-    Within a pass only the ticks in view are made and updated (:func:`_ticks_in_view`)."""
+    Within a pass only the ticks in view are made and updated (:func:`_ticks_in_view`), and
+    their labels' extents are measured once (they are measured again for each sibling's label
+    position)."""
     from matplotlib.axis import Axis
 
     _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis), _ticks_in_view)
+    _wrap_once(Axis, "_get_ticklabel_bboxes", "ticks",
+               lambda axis, ticks, renderer: ("extents", id(axis), id(ticks), id(renderer)))
     return _scope("ticks", {})
 
 
