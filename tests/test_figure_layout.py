@@ -252,3 +252,15 @@ def test_flat_ticks_paint_the_same(monkeypatch, draw):
     assert flat != by_tick  # grouped otherwise,
     assert _picture(flat) == _picture(by_tick)  # the same strokes, marks and texts
     assert sum(k[0] == "use" for k in _picture(flat)) > 10
+
+
+def test_flat_ticks_leave_polar_axes_alone(monkeypatch):
+    def polar(axes):
+        fig = axes[0].figure
+        axes[0].remove()
+        ax = fig.add_subplot(projection="polar")
+        ax.plot(np.linspace(0, 6, 40), np.linspace(1, 2, 40))
+
+    flat = render_svg(polar, prefix="t")
+    monkeypatch.setattr(figures, "flat_ticks", contextlib.nullcontext)
+    assert render_svg(polar, prefix="t") == flat  # theta ticks turn one by one: not joined

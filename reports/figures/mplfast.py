@@ -235,8 +235,9 @@ def flat_ticks():
         flat = artist.allow_rasterization(_draw_axis)  # as matplotlib's own draw is
 
         def draw(axis, renderer):
-            if not getattr(_PASS, "flat", False):
-                return method(axis, renderer)
+            if not getattr(_PASS, "flat", False) or \
+                    getattr(getattr(axis, "axes", None), "name", None) != "rectilinear":
+                return method(axis, renderer)  # polar ticks turn one by one: left as they are
             return flat(axis, renderer)
 
         draw._jointlab_memo = True
@@ -291,6 +292,7 @@ def _draw_ticks(ticks, renderer) -> None:
 def _line_style(line) -> tuple:
     m = line._marker
     return (line.get_visible(), line._transform, line._clippath, line.clipbox, line._clipon,
+            tuple(m.get_transform().get_matrix().ravel()),
             line._alpha, line._color, line._linewidth, line._linestyle, line._dash_pattern,
             line._gapcolor, m.get_marker(), m.get_fillstyle(), line._markersize,
             line._markeredgewidth, line._markeredgecolor, line._markerfacecolor,
