@@ -1,6 +1,7 @@
 """render_svg's cheap paths draw what matplotlib's own machinery would: log minor ticks as one
-marker line, ticks updated once per pass, a colorbar beside the grid laid out without
-constrained layout (never clipped)."""
+marker line, ticks updated once per pass, text layouts computed once per figure, markers
+copied without a deep copy, a colorbar beside the grid laid out without constrained layout
+(never clipped)."""
 
 from __future__ import annotations
 
@@ -59,10 +60,40 @@ def test_shared_log_axes_keep_their_minor_ticks():
     assert svg.startswith("<svg")
 
 
-def test_ticks_once_changes_nothing(monkeypatch):
-    once = render_svg(_bode, nrows=2, sharex=True, prefix="t")
-    monkeypatch.setattr(figures, "_ticks_once", contextlib.nullcontext)
-    assert render_svg(_bode, nrows=2, sharex=True, prefix="t") == once
+def _linear(axes):
+    """Linear axes: shared x, an offset text (a small range far from 0), a twin on the right,
+    rotated labels, a colorbar-free grid."""
+    t = np.linspace(0, 7.3, 50)
+    axes[0].plot(t, 1e5 + np.sin(t) * 1e-2)
+    axes[1].plot(t, np.cos(t))
+    twin = axes[1].twinx()
+    twin.plot(t, 40 * t, color="C1")
+    twin.set_ylabel("right")
+    axes[1].tick_params(axis="x", labelrotation=30)
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear])
+def test_ticks_once_changes_nothing(monkeypatch, draw):
+    once = render_svg(draw, nrows=2, sharex=True, prefix="t")
+    monkeypatch.setattr(figures, "ticks_once", contextlib.nullcontext)
+    assert render_svg(draw, nrows=2, sharex=True, prefix="t") == once
+
+
+def test_ticks_made_only_in_view():
+    from matplotlib.figure import Figure
+
+    def count(inside):
+        ax = Figure().subplots()
+        ax.plot([0.05, 0.93], [0.1, 7.7])
+        with figures.ticks_once() if inside else contextlib.nullcontext():
+            drawn = ax.xaxis._update_ticks()
+        lo, hi = ax.get_xlim()
+        assert all(lo <= t.get_loc() <= hi for t in drawn)
+        return [t.get_loc() for t in drawn], len(ax.xaxis.majorTicks)
+
+    (mpl_locs, mpl_made), (locs, made) = count(False), count(True)
+    assert locs == mpl_locs  # the same ticks drawn
+    assert made == len(locs) < mpl_made  # and none made beyond the view
 
 
 @pytest.mark.parametrize("label", ["k", "a very long colorbar label [N·m/rad], normalised"])
@@ -100,12 +131,136 @@ def test_tick_memo_only_inside_a_pass():
         return [t.get_loc() for t in ax.xaxis._update_ticks()]
 
     ax.set_xlim(0, 1)
-    with figures._ticks_once():
+    with figures.ticks_once():
         inside = locs()
         ax.set_xlim(0, 100)
         assert locs() == inside  # memoised within the pass
     assert locs() != inside  # outside: matplotlib's own update again
-    with pytest.raises(RuntimeError), figures._ticks_once():
+    with pytest.raises(RuntimeError), figures.ticks_once():
         raise RuntimeError("a pass that fails")
     ax.set_xlim(0, 1)
     assert locs() == inside
+
+
+def _texts(axes):
+    """Texts that differ in one layout property each: size, weight, rotation, alignment, lines."""
+    ax = axes[0]
+    ax.plot([0, 1], [0, 2], label="line")
+    ax.legend(loc="upper left")
+    ax.set_title("Title\nsecond line")
+    ax.set_ylabel("y [unit]")
+    for i, kw in enumerate([{}, {"size": 14}, {"weight": "bold"}, {"rotation": 30},
+                            {"ha": "right"}, {"va": "top", "rotation": 90},
+                            {"linespacing": 2.0}]):
+        ax.text(0.1 + 0.1 * i, 1.0, "same\ntext", **kw)
+    ax.tick_params(axis="x", labelrotation=45)
+
+
+def test_text_layouts_change_nothing(monkeypatch):
+    memo = render_svg(_texts, prefix="t")
+    monkeypatch.setattr(figures, "text_layouts", contextlib.nullcontext)
+    assert render_svg(_texts, prefix="t") == memo
+
+
+def test_text_layout_memo_keys_what_the_layout_depends_on():
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    ax = fig.subplots()
+    texts = [ax.text(0, 0, "abc", **kw) for kw in
+             ({}, {"size": 20}, {"rotation": 90}, {"ha": "right"}, {"family": "monospace"})]
+    renderer = fig._get_renderer()
+    outside = [t.get_window_extent(renderer).bounds for t in texts]
+    assert len(set(outside)) == len(texts)
+    with figures.text_layouts():
+        inside = [t.get_window_extent(renderer).bounds for t in texts]
+        texts[0].set_text("abcdef")  # a new string: a new layout
+        longer = texts[0].get_window_extent(renderer).width
+    assert inside == outside
+    assert longer > outside[0][2]
+
+
+@pytest.mark.parametrize("spec", ["o", 3, "|", "$x$", (5, 0, 30), "none", "D"])
+@pytest.mark.parametrize("fillstyle", [None, "left"])
+def test_marker_copies_are_equal_and_independent(spec, fillstyle):
+    import copy
+
+    from matplotlib.markers import MarkerStyle
+    from matplotlib.transforms import Affine2D
+
+    source = MarkerStyle(spec, fillstyle=fillstyle, transform=Affine2D().rotate(0.3))
+    deep = MarkerStyle(source)
+    with figures.marker_copies():
+        cheap = MarkerStyle(source)
+    for m in (deep, cheap):
+        assert m.get_marker() == source.get_marker()
+        assert m.get_path() is not None
+        assert np.array_equal(m.get_path().vertices, deep.get_path().vertices)
+        assert np.array_equal(m.get_transform().get_matrix(),
+                              deep.get_transform().get_matrix())
+        assert (m.get_fillstyle(), m.is_filled(), m.get_joinstyle(), m.get_capstyle(),
+                m.get_snap_threshold()) == (deep.get_fillstyle(), deep.is_filled(),
+                                            deep.get_joinstyle(), deep.get_capstyle(),
+                                            deep.get_snap_threshold())
+    before = source.get_transform().get_matrix().copy()
+    turned = cheap.rotated(deg=40)  # changes a copy of the copy's transform, not the source's
+    if isinstance(cheap._transform, Affine2D):
+        cheap._transform.rotate(1.0)
+    assert np.array_equal(source.get_transform().get_matrix(), before)
+    assert not np.array_equal(turned.get_transform().get_matrix(), before)
+    assert copy.deepcopy(cheap).get_marker() == source.get_marker()
+
+
+def test_marker_copies_change_nothing(monkeypatch):
+    memo = render_svg(_texts, prefix="t")
+    monkeypatch.setattr(figures, "marker_copies", contextlib.nullcontext)
+    assert render_svg(_texts, prefix="t") == memo
+
+
+def _picture(svg: str):
+    """What an SVG paints, without its grouping: each path's subpaths with their style and
+    clip, each marker placed (which marker, where, style), each text (place, style, string);
+    ids and the references to them left out, they differ with the grouping."""
+    import re
+    from collections import Counter
+
+    def attr(element, name):
+        m = re.search(rf'\b{name}="([^"]*)"', element)
+        return m[1] if m else None
+
+    painted = Counter()
+    for path in re.findall(r"<path\b[^>]*>", svg, re.S):
+        if attr(path, "id"):  # a definition (marker, clip), painted where it is used
+            continue
+        for sub in re.split(r"(?=M )", " ".join((attr(path, "d") or "").split())):
+            if sub.strip():
+                painted["path", sub.strip(), attr(path, "style"),
+                        attr(path, "clip-path") is not None] += 1
+    for use in re.findall(r"<use\b[^>]*>", svg):
+        painted["use", attr(use, "x"), attr(use, "y"), attr(use, "style")] += 1
+    for text in re.findall(r"<text\b[^>]*>[^<]*", svg):
+        painted["text", text] += 1
+    return painted
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear, _texts])
+def test_flat_ticks_paint_the_same(monkeypatch, draw):
+    n = 1 if draw is _texts else 2
+    flat = render_svg(draw, nrows=n, sharex=True, prefix="t")
+    monkeypatch.setattr(figures, "flat_ticks", contextlib.nullcontext)
+    by_tick = render_svg(draw, nrows=n, sharex=True, prefix="t")
+    assert flat != by_tick  # grouped otherwise,
+    assert _picture(flat) == _picture(by_tick)  # the same strokes, marks and texts
+    assert sum(k[0] == "use" for k in _picture(flat)) > 10
+
+
+def test_flat_ticks_leave_polar_axes_alone(monkeypatch):
+    def polar(axes):
+        fig = axes[0].figure
+        axes[0].remove()
+        ax = fig.add_subplot(projection="polar")
+        ax.plot(np.linspace(0, 6, 40), np.linspace(1, 2, 40))
+
+    flat = render_svg(polar, prefix="t")
+    monkeypatch.setattr(figures, "flat_ticks", contextlib.nullcontext)
+    assert render_svg(polar, prefix="t") == flat  # theta ticks turn one by one: not joined

@@ -1,0 +1,329 @@
+"""Work matplotlib repeats while one report figure is laid out and drawn, done once or cheaply.
+
+matplotlib recomputes the same things many times per figure: an axis' ticks each time the axis
+*or a sibling* is measured or drawn (:func:`ticks_once`), a text's layout (its lines' extents
+and offsets) each time the text is measured or drawn (:func:`text_layouts`); every new tick
+deep-copies the markers of the axis' first tick (:func:`marker_copies`), and each Tick is drawn
+as five artists of its own (:func:`flat_ticks`). Each is one lasting wrapper of the matplotlib
+method (:func:`_wrap_once`, :func:`marker_copies`, :func:`flat_ticks`) that calls it straight
+through unless the calling thread is inside its context, so threads drawing figures at once, a
+pass that raises, or matplotlib used anywhere else never see a result kept for another figure.
+
+May import: matplotlib and the standard library.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import enum
+import threading
+from collections.abc import Callable, Iterator
+from types import MethodType
+
+#: the memos of the figure being drawn, per thread (``ticks``, ``layouts``: key -> result;
+#: ``markers``: True while markers are copied cheaply)
+_PASS = threading.local()
+
+
+def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | None = None
+               ) -> None:
+    """``cls.name`` memoised in ``_PASS.<slot>`` while that is a dict (else called through):
+    ``key(self, *args)`` is the memo's key, None for a call that is not kept; ``compute(method,
+    self, *args)``, when given, computes what is kept instead of the method itself. The memo
+    holds ``self`` and the arguments with the result, so that a key made of their ids is never
+    reused within the memo's life."""
+    method = getattr(cls, name)
+    if getattr(method, "_jointlab_memo", False):
+        return
+
+    def memo(self, *args):
+        done = getattr(_PASS, slot, None)
+        k = None if done is None else key(self, *args)
+        if k is None:
+            return method(self, *args)
+        kept = done.get(k)
+        if kept is None:
+            value = method(self, *args) if compute is None else compute(method, self, *args)
+            kept = done[k] = (self, args, value)
+        return kept[2]
+
+    memo._jointlab_memo = True
+    memo.__wrapped__ = method
+    setattr(cls, name, memo)
+
+
+@contextlib.contextmanager
+def _scope(slot: str, value) -> Iterator[None]:
+    """``_PASS.<slot>`` is ``value`` inside (a fresh memo dict, or True), what it was after."""
+    outer = getattr(_PASS, slot, None)
+    setattr(_PASS, slot, value)
+    try:
+        yield
+    finally:
+        setattr(_PASS, slot, outer)
+
+
+def ticks_once():
+    """Within one measuring pass or one draw (nothing moves): each axis' ticks updated once.
+
+    matplotlib updates an axis' ticks (locator, formatter, every Tick's position and label)
+    each time it measures or draws the axis *or a sibling* (label alignment looks at every
+    axis of the shared group), 4–8 times per axis and pass; the result is the same each time
+    while no limit, position or size changes, which holds within one pass (not across the
+    layout and the draw: the layout resizes the axes, and a locator's tick count depends on
+    the axes' size).
+
+    Within a pass only the ticks in view are made and updated (:func:`_ticks_in_view`), and
+    their labels' extents are measured once (they are measured again for each sibling's label
+    position)."""
+    from matplotlib.axis import Axis
+
+    _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis), _ticks_in_view)
+    _wrap_once(Axis, "_get_ticklabel_bboxes", "ticks",
+               lambda axis, ticks, renderer: ("extents", id(axis), id(ticks), id(renderer)))
+    return _scope("ticks", {})
+
+
+def _ticks_in_view(update_ticks, axis) -> list:
+    """``Axis._update_ticks`` (the ticks to draw, their positions and labels set), making Tick
+    objects only for the locations in the view interval.
+
+    The locator gives a location beyond each end of the view (MaxNLocator rounds the range
+    out to whole steps), and matplotlib makes, places and labels a Tick for each of them only
+    to leave them out of the drawing: a fifth of the report's Tick objects, the costliest
+    objects of a figure. Here the labels are formatted from all the locations as before (a
+    ScalarFormatter's format and offset look at all of them), the in-view test is
+    matplotlib's own (the interval in display coordinates, with its tolerance) and the kept
+    locations go to the axis' first Ticks in order, which are drawn as before: all of an
+    axis' Ticks have the same properties (a new one copies the first one's). A 3-d axis
+    (its view has margins of its own) is left to ``update_ticks``."""
+    from matplotlib.ticker import NullLocator
+
+    if getattr(getattr(axis, "axes", None), "name", None) == "3d":
+        return update_ticks(axis)
+    transform = axis.get_transform()
+    interval = transform.transform(sorted(axis.get_view_interval()))
+    drawn = []
+    for ticker, kw, get_ticks, get_locs in (
+            (axis.major, axis._major_tick_kw, axis.get_major_ticks, axis.get_majorticklocs),
+            (axis.minor, axis._minor_tick_kw, axis.get_minor_ticks, axis.get_minorticklocs)):
+        if not axis._tick_group_visible(kw) or isinstance(ticker.locator, NullLocator):
+            continue
+        locs = get_locs()
+        labels = ticker.formatter.format_ticks(locs)
+        keep = [i for i, loc in enumerate(locs) if _in_view(transform, interval, loc)]
+        ticks = get_ticks(len(keep))
+        for tick, i in zip(ticks, keep, strict=True):
+            tick.update_position(locs[i])
+            tick.label1.set_text(labels[i])
+            tick.label2.set_text(labels[i])
+        drawn += ticks
+    return drawn
+
+
+def _in_view(transform, interval, loc) -> bool:
+    from matplotlib import transforms
+
+    try:
+        loc_t = transform.transform(loc)
+    except AssertionError:  # a masked value of some scales (as in matplotlib)
+        return False
+    return transforms._interval_contains_close(interval, loc_t)
+
+
+def text_layouts():
+    """Within one figure: a text's layout computed once for all texts alike.
+
+    ``Text._get_layout`` (the extents and offsets of a text's lines, without its position) is
+    computed each time a text is measured (the layout's measuring pass: tick labels 2–4 times,
+    as siblings of a shared axis) and again when it is drawn, and the same tick label strings
+    come back on every axes of a figure; each time it looks the font up again and asks the
+    renderer for the metrics. Its result depends only on what the key holds: the string, the
+    font properties, rotation and alignments, line spacing, math parsing, the figure's dpi
+    and the renderer's kind (the layout pass and the SVG have renderers of the same kind at
+    the same dpi). Wrapped text (its lines depend on the text's place) and TeX are not kept."""
+    from matplotlib.text import Text
+
+    _wrap_once(Text, "_get_layout", "layouts", _layout_key)
+    return _scope("layouts", {})
+
+
+def _layout_key(text, renderer) -> tuple | None:
+    if text.get_wrap() or text.get_usetex():
+        return None
+    inner = getattr(renderer, "_renderer", None)  # a MixedModeRenderer's vector renderer
+    return (text.get_text(), tuple(text.get_fontproperties().__dict__.values()),
+            text.get_rotation(), text.get_rotation_mode(), text.get_horizontalalignment(),
+            text.get_verticalalignment(), text._multialignment, text.get_linespacing(),
+            text.get_parse_math(), text.get_figure(root=True).dpi, type(renderer),
+            type(inner))
+
+
+def marker_copies():
+    """Within one figure: a marker copied (``MarkerStyle(other_marker)``) without a deep copy.
+
+    Each new Tick copies the first tick's properties (``Axis._copy_tick_props``), and each of
+    its three lines copies the marker with ``copy.deepcopy`` of the marker's state, which
+    reaches through the bound ``_marker_function`` into a deep copy of the whole source
+    marker again: about fifty ``deepcopy`` calls a line, a tenth of a report figure's Python
+    calls. The copy here is equal value for value: what cannot change is shared (strings,
+    numbers, enums, the identity transform, the marker's paths, which no marker or line ever
+    modifies: a marker's path is replaced, never written to), an ``Affine2D`` is copied (it is
+    mutable: ``rotated()`` changes the copy's own), the marker function is bound to the copy
+    (the deep copy bound it to a copy of the source: the same function of the same state),
+    anything else is deep-copied as before."""
+    from matplotlib.markers import MarkerStyle
+
+    method = MarkerStyle._set_marker
+    if not getattr(method, "_jointlab_memo", False):
+
+        def set_marker(self, marker):
+            if getattr(_PASS, "markers", False) and isinstance(marker, MarkerStyle):
+                self.__dict__ = _marker_state(marker.__dict__, self, MarkerStyle)
+            else:
+                method(self, marker)
+
+        set_marker._jointlab_memo = True
+        set_marker.__wrapped__ = method
+        MarkerStyle._set_marker = set_marker
+    return _scope("markers", True)
+
+
+def _marker_state(state: dict, new, marker_class) -> dict:
+    """A copy of a MarkerStyle's ``__dict__`` for the marker ``new`` (:func:`marker_copies`)."""
+    from matplotlib.path import Path
+    from matplotlib.transforms import Affine2D, IdentityTransform
+
+    out = {}
+    for key, value in state.items():
+        if isinstance(value, _SHARED) or (isinstance(value, Path)
+                                          and key in ("_path", "_alt_path")):
+            out[key] = value
+        elif type(value) is Affine2D:
+            out[key] = Affine2D(value.get_matrix())  # a copy of the matrix
+        elif type(value) is IdentityTransform:
+            out[key] = value
+        elif isinstance(value, MethodType) and isinstance(value.__self__, marker_class):
+            out[key] = MethodType(value.__func__, new)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+#: marker state shared by a copy: immutable values
+_SHARED = (str, int, float, bool, type(None), enum.Enum)
+
+
+def flat_ticks():
+    """Within one draw: an axis' ticks drawn as one line per part instead of Tick by Tick.
+
+    matplotlib draws each Tick as its own group of five artists (grid line, two tick marks,
+    two labels; each line a full ``Line2D.draw``): a fifth of a report figure's drawing. Here
+    (``Axis.draw`` as matplotlib's, :func:`_draw_ticks`) the grid lines of an axis are one
+    line (the segments apart, as separate subpaths), each side's tick marks one marker line
+    at all locations, and the labels are drawn as before, when every Tick has the same
+    properties (a new Tick copies the first one's); else Tick by Tick. The picture is the
+    same: the same segments, marks and texts with the same styles; only their grouping in
+    the SVG differs (the grid lines of one axis are clipped to the axes and the labels lie
+    outside them, so drawing all grid lines before the labels hides nothing)."""
+    from matplotlib import artist
+    from matplotlib.axis import Axis
+
+    method = Axis.draw
+    if not getattr(method, "_jointlab_memo", False):
+        flat = artist.allow_rasterization(_draw_axis)  # as matplotlib's own draw is
+
+        def draw(axis, renderer):
+            if not getattr(_PASS, "flat", False) or \
+                    getattr(getattr(axis, "axes", None), "name", None) != "rectilinear":
+                return method(axis, renderer)  # polar ticks turn one by one: left as they are
+            return flat(axis, renderer)
+
+        draw._jointlab_memo = True
+        draw._supports_rasterization = True
+        draw.__wrapped__ = method
+        Axis.draw = draw
+    return _scope("flat", True)
+
+
+def _draw_axis(axis, renderer) -> None:
+    """matplotlib's ``Axis.draw`` (3.8-3.11) with the ticks drawn by :func:`_draw_ticks`."""
+    import matplotlib.axis
+
+    if not axis.get_visible():
+        return
+    renderer.open_group(matplotlib.axis.__name__, gid=axis.get_gid())
+    ticks = axis._update_ticks()
+    tlb1, tlb2 = axis._get_ticklabel_bboxes(ticks, renderer)
+    _draw_ticks(ticks, renderer)
+    axis._update_label_position(renderer)
+    axis.label.draw(renderer)
+    axis._update_offset_text_position(tlb1, tlb2)
+    axis.offsetText.set_text(axis.major.formatter.get_offset())
+    axis.offsetText.draw(renderer)
+    renderer.close_group(matplotlib.axis.__name__)
+    axis.stale = False
+
+
+#: the most ticks of one axis drawn as one line (fewer than the 128 vertices from which
+#: matplotlib simplifies a path, so the segments stay exactly as drawn one by one)
+_FLAT_MAX = 40
+
+
+def _draw_ticks(ticks, renderer) -> None:
+    parts = ("gridline", "tick1line", "tick2line")
+    lines = {part: [getattr(t, part) for t in ticks] for part in parts}
+    if (not ticks or len(ticks) > _FLAT_MAX or not all(t.get_visible() for t in ticks)
+            or not all(_uniform(lines[p]) for p in parts)
+            or any(t.get_gid() or t.get_url() for t in ticks)):
+        for tick in ticks:
+            tick.draw(renderer)
+        return
+    for part in parts:
+        if lines[part][0].get_visible():
+            _joined(lines[part]).draw(renderer)
+    for tick in ticks:
+        tick.label1.draw(renderer)
+        tick.label2.draw(renderer)
+        tick.stale = False
+
+
+def _line_style(line) -> tuple:
+    m = line._marker
+    return (line.get_visible(), line._transform, line._clippath, line.clipbox, line._clipon,
+            tuple(m.get_transform().get_matrix().ravel()),
+            line._alpha, line._color, line._linewidth, line._linestyle, line._dash_pattern,
+            line._gapcolor, m.get_marker(), m.get_fillstyle(), line._markersize,
+            line._markeredgewidth, line._markeredgecolor, line._markerfacecolor,
+            line._markerfacecoloralt, line._antialiased, line.get_gid(), line.get_url(),
+            line.get_snap(), tuple(line.get_path_effects()), line.get_sketch_params(),
+            line.get_rasterized(), line.get_agg_filter(), line._drawstyle,
+            line._dashcapstyle, line._dashjoinstyle, line._solidcapstyle,
+            line._solidjoinstyle, line.get_markevery(), type(line))
+
+
+def _uniform(lines) -> bool:
+    first = _line_style(lines[0])
+    try:
+        return all(_line_style(line) == first for line in lines[1:])
+    except (ValueError, TypeError):  # an array-valued property: not compared, not joined
+        return False
+
+
+def _joined(lines):
+    """One Line2D with the data of ``lines`` (all styled alike, :func:`_uniform`) one after the
+    other, a NaN row between them (a new subpath), styled as the first."""
+    import numpy as np
+    from matplotlib.lines import Line2D
+
+    first = lines[0]
+    gap = np.full((1, 2), np.nan)
+    xy = np.concatenate([part for line in lines for part in (line.get_xydata(), gap)][:-1])
+    joined = Line2D(xy[:, 0], xy[:, 1])
+    joined.update_from(first)
+    joined.set_figure(first.get_figure(root=False))
+    joined.set_antialiased(first.get_antialiased())
+    joined.set_snap(first.get_snap())
+    joined.set_markevery(first.get_markevery())
+    return joined
