@@ -95,7 +95,8 @@ def optimal_setup() -> MuscleSet:
 def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
                  tol: float = 1e-10, max_iter: int = 40, h: float = 1e-7,
                  groups: np.ndarray | None = None, stacked: bool = False,
-                 subset: bool = False) -> tuple[np.ndarray, float | np.ndarray]:
+                 subset: bool = False, reuse: dict | None = None
+                 ) -> tuple[np.ndarray, float | np.ndarray]:
     """Solve ``u = fun(u)`` for a batch (rows) of m unknowns by Newton's method on
     ``G(u) = u - fun(u)`` with a forward-difference Jacobian; returns (u, max |G|).
 
@@ -109,13 +110,21 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
     copy j in rows ``j·nb`` to ``(j+1)·nb``), so each Jacobian costs one call instead of m.
     ``subset``: ``fun(uu, rows)`` evaluates only the batch rows ``rows`` (an index array, or
     None for all; stacked copies of those rows); once a group is solved its rows are no longer
-    evaluated. Both give the same numbers (``fun`` acts row by row)."""
+    evaluated. Both give the same numbers (``fun`` acts row by row).
+
+    ``reuse``: a dict the caller keeps across the calls of one batch (the same rows, as the
+    time steps of a clamped run; stored under ``"jac"``): first one Newton step with the
+    Jacobian each row last had in an earlier call, kept by the groups whose max |G| is then
+    below ``tol``; the other groups go back to ``u0`` and iterate as without ``reuse`` (the
+    same numbers). The loops here are piecewise linear, so the Jacobian is constant on a
+    segment and a step's answer is mostly on the previous step's segment. A kept answer is a
+    root to ``tol`` like the fresh Jacobian's, and differs from it in the last digits
+    (docs/benchmarks.md, "bio4")."""
     u = np.array(u0, dtype=float)
     nb, m = u.shape
     grp = np.zeros(nb, dtype=int) if groups is None else np.asarray(groups)
     starts = np.flatnonzero(np.concatenate(([True], grp[1:] != grp[:-1])))
     ng = starts.size
-    eye = np.eye(m)
     res = np.full(ng, np.inf)
     todo = np.ones(ng, dtype=bool)
     g = np.empty_like(u)
@@ -134,6 +143,42 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
             g[rows] = ur - f(ur, rows)
         return _group_max(_row_max_abs(g), starts)
 
+    def advance(step: np.ndarray, ur: np.ndarray) -> None:
+        """``u -= step`` at the rows iterating (the groups already solved keep their u)."""
+        nonlocal u
+        if rows is not None:
+            u[rows] = ur - step
+        elif todo.all():
+            u = u - step
+        else:
+            keep = todo[grp]
+            u[keep] = u[keep] - step[keep]
+
+    lagged = None if reuse is None else reuse.get("jac")
+    if lagged is not None:   # one step with the previous call's Jacobian, kept where it solves
+        res_now = residual()
+        res = np.where(todo, res_now, res)
+        todo &= ~(res_now < tol)
+        if not todo.any():
+            return u, _residual(res, groups)
+        if subset and not todo.all():
+            rows = np.flatnonzero(todo[grp])
+        ur, gr = (u, g) if rows is None else (u[rows], g[rows])
+        start = u.copy()
+        advance(_newton_step(lagged if rows is None else lagged[rows], gr,
+                             grp if rows is None else grp[rows], todo), ur)
+        res_try = residual()
+        ok = todo & (res_try < tol)
+        res = np.where(ok, res_try, res)
+        todo &= ~ok
+        if not todo.any():
+            return u, _residual(res, groups)
+        # the groups it made worse start again from u0, as without ``reuse``; the others
+        # iterate on from where it took them
+        back = (todo & ~(res_try < res_now))[grp]
+        u[back] = start[back]
+        if subset:
+            rows = np.flatnonzero(todo[grp])
     for it in range(max_iter):
         res_now = residual()
         res = np.where(todo, res_now, res)
@@ -143,29 +188,41 @@ def newton_solve(fun: Callable[..., np.ndarray], u0: np.ndarray, *,
         if subset and not todo.all():   # from now on only the groups still iterating
             rows = np.flatnonzero(todo[grp])
         ur, gr = (u, g) if rows is None else (u[rows], g[rows])
-        nr = ur.shape[0]
-        jac = np.empty((nr, m, m))
-        if stacked:
-            du = np.concatenate([ur + h * eye[j] for j in range(m)])
-            fd = (du - f(du, rows)).reshape(m, nr, m)
-            for j in range(m):
-                jac[:, :, j] = (fd[j] - gr) / h
-        else:
-            for j in range(m):
-                du = ur + h * eye[j]
-                jac[:, :, j] = ((du - f(du, rows)) - gr) / h
+        jac = _difference_jacobian(f, ur, gr, rows, h=h, stacked=stacked)
+        if reuse is not None:
+            if rows is None:
+                reuse["jac"] = jac
+            else:   # the rows solved earlier keep the Jacobian they last had; rows without
+                # one yet get NaN, so that their group's reused step fails and starts again
+                full = reuse.get("jac")
+                full = np.full((nb, m, m), np.nan) if full is None else full.copy()
+                full[rows] = jac
+                reuse["jac"] = full
         step = _newton_step(jac, gr, grp if rows is None else grp[rows], todo)
         if it >= max_iter // 2:
             step = 0.5 * step
-        if rows is not None:
-            u[rows] = ur - step
-        elif todo.all():
-            u = u - step
-        else:   # the groups already solved keep their u
-            keep = todo[grp]
-            u[keep] = u[keep] - step[keep]
+        advance(step, ur)
     res = np.where(todo, residual(), res)
     return u, _residual(res, groups)
+
+
+def _difference_jacobian(f, ur: np.ndarray, gr: np.ndarray, rows, *, h: float,
+                         stacked: bool) -> np.ndarray:
+    """Forward-difference Jacobian of ``G(u) = u - f(u)`` at the rows ``ur`` (``gr = G(ur)``);
+    with ``stacked`` the m perturbed copies in one call of ``f``."""
+    nr, m = ur.shape
+    eye = np.eye(m)
+    jac = np.empty((nr, m, m))
+    if stacked:
+        du = np.concatenate([ur + h * eye[j] for j in range(m)])
+        fd = (du - f(du, rows)).reshape(m, nr, m)
+        for j in range(m):
+            jac[:, :, j] = (fd[j] - gr) / h
+    else:
+        for j in range(m):
+            du = ur + h * eye[j]
+            jac[:, :, j] = ((du - f(du, rows)) - gr) / h
+    return jac
 
 
 def _row_max_abs(g: np.ndarray) -> np.ndarray:
@@ -368,26 +425,30 @@ def simulate_clamped(setup: MuscleSet, alpha, tau_des, k_des, *, gains: TorqueSt
                      distribution: str, duration: float, dt: float,
                      t_torque_on: float = 0.0, t_stiffness_on: float = 0.0,
                      feedforward: str = "none", record: bool = False,
-                     integrator_limit: float = INTEGRATOR_LIMIT) -> dict[str, Any]:
+                     integrator_limit: float = INTEGRATOR_LIMIT, reuse_jacobian: bool = True
+                     ) -> dict[str, Any]:
     """Batch of clamped runs (one per element of the broadcast ``alpha``, ``tau_des``,
     ``k_des``); :class:`ClampedCase` for ``distribution`` and ``feedforward``.
     Returns final torque/stiffness/activations and, with ``record``, the time series."""
     case = ClampedCase(setup, alpha, tau_des, k_des, gains, distribution, feedforward)
     return simulate_clamped_cases([case], duration=duration, dt=dt, t_torque_on=t_torque_on,
                                   t_stiffness_on=t_stiffness_on, record=record,
-                                  integrator_limit=integrator_limit)[0]
+                                  integrator_limit=integrator_limit,
+                                  reuse_jacobian=reuse_jacobian)[0]
 
 
 def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: float,
                            t_torque_on: float = 0.0, t_stiffness_on: float = 0.0,
-                           record: bool = False, integrator_limit: float = INTEGRATOR_LIMIT
-                           ) -> list[dict[str, Any]]:
+                           record: bool = False, integrator_limit: float = INTEGRATOR_LIMIT,
+                           reuse_jacobian: bool = True) -> list[dict[str, Any]]:
     """Several :class:`ClampedCase` s (setups with the same number of muscles) stepped as one
     batch: one Python loop over the time steps for all of them, the algebraic loop solved per
     case (:func:`newton_solve` with ``groups``), so that each case's numbers are those of its
     own :func:`simulate_clamped` call. A case with its own ``dt``/``duration`` runs its own
-    steps (time ``i·dt`` at step i) and leaves the batch after its last one. Returns one
-    result per case, in order."""
+    steps (time ``i·dt`` at step i) and leaves the batch after its last one.
+    ``reuse_jacobian``: each step's Newton starts with the Jacobian the previous step ended
+    with (:func:`newton_solve`'s ``reuse``; False: a fresh difference at every step, the same
+    answers to the solver's tolerance). Returns one result per case, in order."""
     per = []
     for c in cases:
         al, td, kd = (np.atleast_1d(v).astype(float) for v in
@@ -440,6 +501,7 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
     rec = [{"t": [], "tau": [], "k": [], "a": []} if r else None for r in recording]
     outs: list[dict[str, Any] | None] = [None] * len(cases)
     first = 0   # the first step of the batch as it is now
+    reuse: dict | None = {} if reuse_jacobian else None   # Newton's last Jacobian per row
     while live:
         n_seg = min(steps[c] for c in live)   # the batch as it is up to this step
         lsz = [sizes[c] for c in live]
@@ -519,7 +581,8 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
                 uk = akf + fb_ * (gkk_ * (kd_ - k_) + ik_)
                 return _columns(_gated(gt_, ut), _gated(gk_, uk))
 
-            u, res = newton_solve(controller, u, groups=grp, stacked=True, subset=True)
+            u, res = newton_solve(controller, u, groups=grp, stacked=True, subset=True,
+                                  reuse=reuse)
             worst[live] = np.maximum(worst[live], res)
             if np.array_equal(u_at, u):   # every row's last evaluation was at Newton's answer
                 a, tau, kk = a_at.copy(), tau_at.copy(), k_at.copy()
@@ -544,6 +607,8 @@ def simulate_clamped_cases(cases: list[ClampedCase], *, duration: float, dt: flo
                 outs[c] = {"tau": tau[sl[j]], "k": kk[sl[j]], "a": a[sl[j]]}
         keep = np.repeat([steps[c] > n_seg for c in live], lsz)
         P = {key: v[keep] for key, v in P.items()}
+        if reuse and "jac" in reuse:   # the rows of the cases that stay keep theirs
+            reuse["jac"] = reuse["jac"][keep]
         live = [c for c in live if steps[c] > n_seg]
     if np.max(worst) > 1e-6:
         raise SolverError(f"algebraic loop not solved (max residual {np.max(worst):.3g}); "

@@ -49,9 +49,11 @@ from sysid.serial import Record
 FIG_3_2_TARGETS = {"alpha": 0.05, "tau_des": 0.2, "k_des": 1.5}
 
 
-def two_muscle_runs(*, dt: float = 5e-3, duration: float = 6.0) -> tuple[ControlRun, ControlRun]:
+def two_muscle_runs(*, dt: float = 5e-3, duration: float = 6.0, reuse_jacobian: bool = True
+                    ) -> tuple[ControlRun, ControlRun]:
     """Figs. 3.2 (no node) and 3.3 (node at α = 0.05): P torque control (c_τ = 30) from t = 1,
-    P stiffness control (c_k = 5) from t = 3 (Table 3.1)."""
+    P stiffness control (c_k = 5) from t = 3 (Table 3.1). ``reuse_jacobian``: as
+    :func:`~design.bio.clamped.simulate_clamped_cases`."""
     g = TorqueStiffnessGains.of(TABLE_3_1["c_tau"], 0.0, TABLE_3_1["c_k"], 0.0)
     tg = FIG_3_2_TARGETS
     runs = []
@@ -60,7 +62,7 @@ def two_muscle_runs(*, dt: float = 5e-3, duration: float = 6.0) -> tuple[Control
     outs = simulate_clamped_cases(
         [ClampedCase(setup, tg["alpha"], tg["tau_des"], tg["k_des"], g, "pair")
          for _, setup, _ in figs], duration=duration, dt=dt, t_torque_on=1.0,
-        t_stiffness_on=3.0, record=True)
+        t_stiffness_on=3.0, record=True, reuse_jacobian=reuse_jacobian)
     for (fig, _, label), out in zip(figs, outs, strict=True):
         s = out["series"]
         t, tau, k, a = s["t"], s["tau"][:, 0], s["k"][:, 0], s["a"][:, 0, :]
@@ -162,10 +164,12 @@ def _dot_rows(a: np.ndarray, v: np.ndarray) -> np.ndarray:
 FIG_3_8_TARGETS = {"alpha": 0.0, "tau_des": 0.2, "k_des": 0.1}
 
 
-def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
+def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0, reuse_jacobian: bool = True
                       ) -> tuple[ControlRun, ControlRun]:
     """Figs. 3.8 (node controller off) and 3.9 (on): Table 3.2 "Node occurrence", Table 3.3
-    gains, α = 0 (the node), torque PI from t = 1, stiffness PI (and node control) from t = 2."""
+    gains, α = 0 (the node), torque PI from t = 1, stiffness PI (and node control) from t = 2.
+    ``reuse_jacobian``: each step's Newton starts with the previous step's last Jacobian
+    (:func:`~design.bio.clamped.newton_solve`'s ``reuse``)."""
     setup = four_muscle_node()
     tg = FIG_3_8_TARGETS
     gp = TABLE_3_3
@@ -182,6 +186,7 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
     recs = [([], [], [], [], [], []) for _ in figs]
     a = np.zeros((2, 4))
     worst = np.zeros(2)
+    reuse: dict | None = {} if reuse_jacobian else None
     for i in range(n + 1):
         t = i * dt
         on_t = t >= 1.0
@@ -224,7 +229,7 @@ def node_control_runs(*, dt: float = 5e-3, duration: float = 6.0
             un = np.tile(node_rows, reps) * (gp["c_p_n"] * np.abs(e_k) + gp["c_i_n"] * z_[:, 2])
             return _columns(ut, uk, un)
 
-        u, res = newton_solve(controller, u, groups=np.arange(2), stacked=True)
+        u, res = newton_solve(controller, u, groups=np.arange(2), stacked=True, reuse=reuse)
         worst = np.maximum(worst, res)
         a = dist(u)
         z = z.copy()
