@@ -104,6 +104,16 @@ def timed_run(project_file: Path, out: Path) -> tuple[float, float, bool]:
     return wall, used, proc.returncode == 0
 
 
+def reference_loop_s() -> float:
+    """CPU seconds of a fixed pure-Python loop (8·10^6 multiply-adds): the speed of this machine
+    at this moment. On the shared 2-core machine it varied from 0.9 to 2.0 s within minutes, with
+    every stage's CPU time moving alike, so a figure is only comparable with its reference."""
+    c0, s = time.process_time(), 0
+    for i in range(8_000_000):
+        s += i * i
+    return time.process_time() - c0
+
+
 def project_copy(tmp: Path, *, muscle: bool) -> Path:
     """The default project's folder copied into ``tmp`` (its logs are relative to it);
     without ``muscle`` its ``[muscle]`` table is dropped (the plan then skips the stage)."""
@@ -128,7 +138,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.smoke:
         project = dataclasses.replace(project, muscle=None)
     print(f"machine: {os.cpu_count()} cores, load average "
-          + " ".join(f"{v:.2f}" for v in os.getloadavg()) + " (1, 5, 15 min)")
+          + " ".join(f"{v:.2f}" for v in os.getloadavg()) + " (1, 5, 15 min), reference loop "
+          f"{reference_loop_s():.2f} s CPU")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         os.environ["JOINTLAB_CACHE_DIR"] = str(tmp / "cache")
@@ -162,6 +173,7 @@ def main(argv: list[str] | None = None) -> None:
                     == {k: v for k, v in warm_m.items() if k != "run_id"})
             print("muscle.json of the cold and warm runs identical (but for run_id): "
                   + ("yes" if same else "NO"))
+    print(f"reference loop after the runs: {reference_loop_s():.2f} s CPU")
     print(f"cold_wall_s: {cold:.1f} warm_wall_s: {warm:.1f} speedup: {base / warm:.2f}")
 
 
