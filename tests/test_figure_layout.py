@@ -33,8 +33,13 @@ def test_log_minor_ticks_are_the_locators_positions():
     fig = Figure()
     ax = fig.subplots()
     ax.loglog([0.2, 3e3], [1e-2, 5.0])
-    want_x, want_y = ax.xaxis.get_minorticklocs(), ax.yaxis.get_minorticklocs()
+    # what matplotlib itself draws: the minor Tick objects it keeps for the view (the locator
+    # returns whole decades, beyond the limits, which it leaves out; drawn as marks they stood
+    # outside the axes: the default report's Fig. 5.14)
+    want_x, want_y = ([t.get_loc() for t in axis._update_ticks() if t in axis.minorTicks]
+                      for axis in (ax.xaxis, ax.yaxis))
     assert len(want_x) > 20  # eight a decade
+    assert len(want_x) < len(ax.xaxis.get_minorticklocs())  # some lie beyond the limits
     figures._log_minor_ticks([ax])
     assert isinstance(ax.xaxis.get_minor_locator(), NullLocator)
     assert len(ax.xaxis.get_minorticklocs()) == 0
