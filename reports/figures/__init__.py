@@ -30,13 +30,12 @@ import warnings
 from collections.abc import Callable, Sequence
 
 import matplotlib
-import numpy as np
 from matplotlib._tight_layout import get_tight_layout_figure  # stable since 3.6; <4 pinned
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from reports.figures.mplfast import flat_ticks, marker_copies, text_layouts, ticks_once
+from reports.figures.mplfast import flat_ticks, in_view, marker_copies, text_layouts, ticks_once
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -208,8 +207,8 @@ def _log_minor_ticks(axes) -> None:
     A decade has eight minor ticks, and a Tick is two marker lines, a grid line and two
     texts, created, laid out and drawn one by one (matplotlib's Tick machinery was about a
     third of a Bode figure's drawing). The marks are the same: the minor locator's positions
-    that matplotlib draws (those within the view limits: :func:`_in_view`), the rc size, width
-    and colour, on the bottom/left spine.
+    that matplotlib draws (those within the view limits: :func:`mplfast.in_view`), the rc
+    size, width and colour, on the bottom/left spine.
     Shared axes share their locators, so all positions are taken before any is replaced."""
     from matplotlib.lines import Line2D
     from matplotlib.ticker import NullLocator
@@ -222,7 +221,8 @@ def _log_minor_ticks(axes) -> None:
             side = "bottom" if name == "x" else "left"
             if not matplotlib.rcParams[f"{name}tick.minor.{side}"]:
                 continue
-            marks.append((ax, name, axis, _in_view(axis, axis.get_minorticklocs())))
+            locs = axis.get_minorticklocs()
+            marks.append((ax, name, axis, locs[in_view(axis, locs)]))
     for ax, name, axis, locs in marks:
         axis.set_minor_locator(NullLocator())
         if not len(locs):
@@ -238,21 +238,6 @@ def _log_minor_ticks(axes) -> None:
                              ms=rc[f"{name}tick.minor.size"],
                              mew=rc[f"{name}tick.minor.width"], color=colour,
                              clip_on=False, zorder=2.01, in_layout=False))
-
-
-def _in_view(axis, locs) -> np.ndarray:
-    """The tick positions ``locs`` that matplotlib draws on ``axis``: within the view interval
-    in the axis' scale, to 1e-10 of its length (``Axis._update_ticks``). A locator also returns
-    positions beyond the limits (a log locator whole decades), which would stand outside the
-    axes as marks of nothing."""
-    locs = np.asarray(locs, float)
-    if not locs.size:
-        return locs
-    scale = axis.get_transform()
-    lo, hi = sorted(scale.transform(np.asarray(axis.get_view_interval(), float)))
-    tol = 1e-10 * (hi - lo)
-    at = scale.transform(locs)
-    return locs[(at >= lo - tol) & (at <= hi + tol)]
 
 
 def _inline(svg: str, prefix: str) -> str:

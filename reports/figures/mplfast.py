@@ -102,8 +102,6 @@ def _ticks_in_view(update_ticks, axis) -> list:
 
     if getattr(getattr(axis, "axes", None), "name", None) == "3d":
         return update_ticks(axis)
-    transform = axis.get_transform()
-    interval = transform.transform(sorted(axis.get_view_interval()))
     drawn = []
     for ticker, kw, get_ticks, get_locs in (
             (axis.major, axis._major_tick_kw, axis.get_major_ticks, axis.get_majorticklocs),
@@ -112,7 +110,7 @@ def _ticks_in_view(update_ticks, axis) -> list:
             continue
         locs = get_locs()
         labels = ticker.formatter.format_ticks(locs)
-        keep = [i for i, loc in enumerate(locs) if _in_view(transform, interval, loc)]
+        keep = in_view(axis, locs)
         ticks = get_ticks(len(keep))
         for tick, i in zip(ticks, keep, strict=True):
             tick.update_position(locs[i])
@@ -120,6 +118,15 @@ def _ticks_in_view(update_ticks, axis) -> list:
             tick.label2.set_text(labels[i])
         drawn += ticks
     return drawn
+
+
+def in_view(axis, locs) -> list[int]:
+    """The indices of the tick locations ``locs`` that matplotlib draws on ``axis``: those in
+    its view interval, by matplotlib's own test (display coordinates, with its tolerance). A
+    locator also returns locations beyond each end (whole steps, a log locator's decades)."""
+    transform = axis.get_transform()
+    interval = transform.transform(sorted(axis.get_view_interval()))
+    return [i for i, loc in enumerate(locs) if _in_view(transform, interval, loc)]
 
 
 def _in_view(transform, interval, loc) -> bool:
