@@ -6,8 +6,9 @@ Light on purpose: importing this module (and running :func:`muscle_task`) import
 and casadi but neither python-control, pandas nor pint, so that :mod:`jointlab.head_start` can
 start the muscle analyses before the drive's modules are imported.
 
-May import: :mod:`jointlab.cache`, :mod:`jointlab.stages`, :mod:`jointlab.report_steps` (in the
-bio worker, for its figures), :mod:`design` (the muscle and bio analyses), :mod:`sysid`.
+May import: :mod:`jointlab.cache`, :mod:`jointlab.stages`, :mod:`jointlab.workers`,
+:mod:`jointlab.report_steps` (in the bio worker, for its figures), :mod:`design` (the muscle
+and bio analyses), :mod:`sysid`.
 """
 
 from __future__ import annotations
@@ -16,10 +17,16 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from jointlab.workers import Task
+
 if TYPE_CHECKING:  # the analyses are imported in the worker processes only
     from design.bio.analysis import BioAnalysis
     from design.muscle.analysis import MuscleAnalysis
     from design.muscle.config import MuscleConfig
+
+
+#: the task (and step) name of the muscle analyses
+MUSCLE = "muscle"
 
 
 def stderr_progress(message: str) -> None:
@@ -53,6 +60,12 @@ def timed_task(task: Callable[..., Any], args: tuple, part: str, t0: float):
 
     clock = StageClock(t0, part)
     return clock(part, lambda: task(*args)), clock.times
+
+
+def timed_muscle_task(config: MuscleConfig, key: bytes, t0: float) -> Task:
+    """The muscle analyses of ``config`` (``key``: the muscle file's bytes, the cache's key) as
+    the run's timed step (:func:`timed_task`; ``t0``: the run's start)."""
+    return Task(MUSCLE, timed_task, (muscle_task, (config, key), MUSCLE, t0))
 
 
 def drawing_ahead(task: Callable[..., Any], args: tuple, part: str, t0: float):

@@ -26,13 +26,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from jointlab.workers import Task, Workers
+from jointlab.analysis_tasks import MUSCLE, timed_muscle_task
+from jointlab.workers import Workers
 
 if TYPE_CHECKING:
     from design.muscle.config import MuscleConfig
-
-#: the task name of the muscle worker (shared with :func:`jointlab.runner.run`)
-MUSCLE = "muscle"
 
 
 @dataclass
@@ -85,13 +83,10 @@ def begin(project: str | Path | None, *, t0: float) -> HeadStart:
     """Start the muscle worker of ``jointlab run PROJECT`` (None: the default project) if the
     project names a muscle file that parses; ``t0``: the run's start (``time.time()``). Use the
     returned ``workers`` as a context manager around the rest of the command."""
-    from jointlab import analysis_tasks
-
     head = HeadStart(Workers([]))
     guess = _guess(project)
     if guess is None:
         return head
     head.config, head.muscle_file, head.key = guess
-    head.workers.start(Task(MUSCLE, analysis_tasks.timed_task,
-                            (analysis_tasks.muscle_task, (head.config, head.key), MUSCLE, t0)))
+    head.workers.start(timed_muscle_task(head.config, head.key, t0))
     return head

@@ -33,13 +33,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from jointlab.analysis_tasks import (  # noqa: F401 - re-exported: the tasks of this module
+    MUSCLE,
     bio_task,
     drawing_ahead,
     muscle_task,
     stderr_progress,
+    timed_muscle_task,
     timed_task,
 )
-from jointlab.head_start import MUSCLE, HeadStart
+from jointlab.head_start import HeadStart
 from jointlab.project import Project
 from jointlab.status import CheckStatus, Progress, quiet
 from jointlab.transaction import RUN_ARTIFACTS, OutputTransaction
@@ -153,16 +155,15 @@ def merge_muscle(muscle: MuscleAnalysis, bio: BioAnalysis) -> MuscleArtifact:
     return MuscleArtifact(muscle=muscle, bio=bio)
 
 
-def muscle_tasks(config, muscle_file: Path, *, t0: float | None = None) -> list[Task]:
-    """The muscle and bio tasks; ``muscle_file`` (already parsed into ``config``) keys the cache.
-    With ``t0`` (the run's start), each is timed as a step of the run and the bio worker also
-    draws its chapter's figures (:func:`jointlab.analysis_tasks.drawing_ahead`); the muscle
-    chapter's are drawn by the main process (:func:`run`), so that the muscle worker can start
-    before the report's modules are imported (:mod:`jointlab.head_start`)."""
-    tasks = [(MUSCLE, muscle_task, (config, muscle_file.read_bytes())), ("bio", bio_task, ())]
+def muscle_tasks(config, key: bytes, *, t0: float | None = None) -> list[Task]:
+    """The muscle and bio tasks; ``key`` (the muscle file's bytes, parsed into ``config``) keys
+    the cache. With ``t0`` (the run's start), each is timed as a step of the run and the bio
+    worker also draws its chapter's figures (:func:`jointlab.analysis_tasks.drawing_ahead`);
+    the muscle chapter's are drawn by the main process (:func:`run`), so that the muscle worker
+    can start before the report's modules are imported (:mod:`jointlab.head_start`)."""
     if t0 is None:
-        return [Task(name, fn, args) for name, fn, args in tasks]
-    return [Task(MUSCLE, timed_task, (muscle_task, tasks[0][2], MUSCLE, t0)),
+        return [Task(MUSCLE, muscle_task, (config, key)), Task("bio", bio_task)]
+    return [timed_muscle_task(config, key, t0),
             Task("bio", drawing_ahead, (bio_task, (), "bio", t0))]
 
 
@@ -192,11 +193,11 @@ def run(project: Project, *, out: Path, progress: Progress = quiet,
     config = preflight(project) if plan.runs("muscle") else None
     runs = {s.name: plan.runs(s.name) for s in plan.stages}
     preload(muscle=config is not None)
-    tasks = muscle_tasks(config, project.muscle, t0=t_run) if config is not None else []
+    key = project.muscle.read_bytes() if config is not None else None  # read once: one key
+    tasks = muscle_tasks(config, key, t0=t_run) if config is not None else []
     own = head is None
     head = HeadStart(Workers([])) if own else head
-    adopted = head.adopt(config, project.muscle,
-                         project.muscle.read_bytes() if config is not None else None)
+    adopted = head.adopt(config, project.muscle, key)
     with OutputTransaction(out, inputs=run_inputs(project)) as tx, \
             (head.workers if own else contextlib.nullcontext(head.workers)) as workers:
         for task in tasks:  # forked now: they inherit what preload imported
@@ -273,7 +274,7 @@ def muscle(muscle_file: str | Path | None, *, out: Path, progress: Progress = qu
     config = load_muscle_config(path)  # validated even when the result is cached
     check_output_dir(out, inputs=[Path(muscle_file)] if muscle_file else [],
                      artifacts=("muscle.json",))
-    with Workers(muscle_tasks(config, path)) as workers:
+    with Workers(muscle_tasks(config, path.read_bytes())) as workers:
         result = merge_muscle(workers.result("muscle"), workers.result("bio"))
     return write_json(out / "muscle.json", result)
 

@@ -133,11 +133,6 @@ class StageClock:
         self.t0, self.process = t0, process
         self.times: list[StageTime] = []
 
-    def span(self, name: str, start: float, end: float, cpu: float) -> None:
-        """A step measured elsewhere (a worker's task: ``Workers.spans``)."""
-        self.times.append(StageTime(name=name, process=name, start_s=start - self.t0,
-                                    end_s=end - self.t0, cpu_s=cpu))
-
     def __call__(self, name: str, fn: Callable[[], T]) -> T:
         start, c0 = time.time(), _cpu()
         try:

@@ -58,10 +58,9 @@ def _child(conn: Connection, task: Task, parent: int) -> None:
     # forked with both blocked (see Workers.start); a pending SIGTERM now ends us
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    t0, c0 = time.time(), time.process_time()
     try:
         value = task.fn(*task.args, **task.kwargs)
-        result = ("ok", value, (t0, time.time(), time.process_time() - c0))
+        result = ("ok", value)
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent
         tb = traceback.format_exc()
         try:
@@ -91,8 +90,6 @@ class Workers:
         self._procs: dict[str, Any] = {}
         self._conns: dict[str, Connection] = {}
         self._results: dict[str, Any] = {}
-        #: per finished task: (start, end) wall clock (``time.time``) and its CPU seconds
-        self.spans: dict[str, tuple[float, float, float]] = {}
 
     def __enter__(self) -> Workers:
         for task in self._tasks:
@@ -129,7 +126,6 @@ class Workers:
         arrived, is dropped. Nothing when no such task runs."""
         proc, conn = self._procs.pop(name, None), self._conns.pop(name, None)
         self._results.pop(name, None)
-        self.spans.pop(name, None)
         if proc is not None:
             _stop([proc])
             proc.close() if proc.exitcode is not None else None
@@ -155,7 +151,7 @@ class Workers:
                 if os.environ.get("JOINTLAB_DEBUG"):
                     print(tb, file=sys.stderr)
                 raise exc
-            self._results[name], self.spans[name] = msg[1], msg[2]
+            self._results[name] = msg[1]
 
     def done(self, name: str) -> bool:
         return name in self._results
