@@ -104,8 +104,7 @@ def draw_part_figures(part: str, data, *, workers: int = 1) -> dict:
     :func:`render_report` (``drawn``), which then draws only the rest. Opaque to the caller:
     the figure's key in its part -> (what the figure is, its SVG or why it is missing)."""
     b = Builder()
-    with b.part(part):
-        _PART_FIGURES[part](data, b)
+    _PART_FIGURES[part](data, b)  # each opens its part of the page (Builder.part)
     return b.draw_pending(workers=workers)
 
 

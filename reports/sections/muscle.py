@@ -67,10 +67,8 @@ def muscle_report(art: MuscleArtifact, b: Builder) -> list[dict]:
         out.append(heading("Acceptance numbers next to the thesis"))
         out += acc
     out += claims_blocks(bio)
-    with b.part("muscle"):
-        out += muscle_figures(m, b)
-    with b.part("bio"):
-        out += bio_figures(bio, b)
+    out += muscle_figures(m, b)
+    out += bio_figures(bio, b)
     raw = []
     # the muscle half only (the artifact's to_dict() would convert the bio half too, unused)
     for key, value in art.muscle.to_dict().items():
@@ -228,14 +226,17 @@ def acceptance_blocks(m: MuscleAnalysis, bio: BioAnalysis) -> list[dict]:
 
 def muscle_figures(m: MuscleAnalysis, b: Builder) -> list[dict]:
     """The figures (and their headings) drawn from the muscle half of muscle.json: Figs.
-    2.6-2.10, 2.14 and 3.11."""
-    return chapter_2_figures(m, b) + chapter_3_muscle_figures(m, b)
+    2.6-2.10, 2.14 and 3.11 (the page's part ``muscle``: :meth:`Builder.part`)."""
+    with b.part("muscle"):
+        return chapter_2_figures(m, b) + chapter_3_muscle_figures(m, b)
 
 
 def bio_figures(bio: BioAnalysis, b: Builder) -> list[dict]:
-    """The figures (and their headings) drawn from the bio half: Figs. 3.x-5.x after 3.11."""
-    return chapter_3_bio_figures(bio, b) + chapter_4_figures(bio, b) + \
-        drive_figures(bio.drive, b)
+    """The figures (and their headings) drawn from the bio half: Figs. 3.x-5.x after 3.11
+    (the page's part ``bio``)."""
+    with b.part("bio"):
+        return chapter_3_bio_figures(bio, b) + chapter_4_figures(bio, b) + \
+            drive_figures(bio.drive, b)
 
 
 def _pair(blocks: list[dict]) -> dict:
