@@ -32,6 +32,34 @@ def real_dataset(name: str) -> Path:
     return path
 
 
+def tune_cli(project: Path, loop: str, out: Path, capsys) -> tuple[str, dict]:
+    """``jointlab tune PROJECT --loop LOOP --out OUT``, which must exit 0: its stdout and the
+    tune.json it wrote."""
+    import json
+
+    from jointlab.cli import main
+
+    assert main(["tune", str(project), "--loop", loop, "--out", str(out)]) == 0
+    return capsys.readouterr().out, json.loads((out / "tune.json").read_text())
+
+
+def tuned_gains_line(out: Path) -> str:
+    """The ``gains = {...}`` line of OUT/tuned.toml: what the user pastes into the project."""
+    tuned = (out / "tuned.toml").read_text()
+    return next(x for x in tuned.splitlines() if x.startswith("gains ="))
+
+
+def loop_check_rows(project: Path, loop: str, path: Path) -> list[dict]:
+    """``jointlab check PROJECT --json PATH``'s rows of ``loop`` (its exit status is left to
+    the caller: a row of another loop may fail)."""
+    import json
+
+    from jointlab.cli import main
+
+    main(["check", str(project), "--json", str(path)])
+    return [r for r in json.loads(path.read_text())["checks"] if r["loop"] == loop]
+
+
 @pytest.fixture
 def default_project_copy(tmp_path, monkeypatch) -> Path:
     """The bundled default project copied into ``tmp_path/thesis`` (its project.toml), with the

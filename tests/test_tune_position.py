@@ -6,12 +6,12 @@ the range's end is not stable, the tuned k_p is the stability boundary (check fa
 it); infeasible ranges give one line naming the binding row; the CLI end
 to end (the pasted table passes check; tune.json round-trips; the report draws it)."""
 
-import json
 import math
 import re
 
 import pytest
 
+from conftest import loop_check_rows, tune_cli, tuned_gains_line
 from design.drive.plant import PDGains, PIGains
 from design.drive.position import evaluate_position, position_cascade, position_checks
 from design.drive.specs import PositionSpec, SpeedSpec, TorqueSpec
@@ -106,22 +106,17 @@ def test_cli_tunes_the_default_projects_position_loop(tmp_path, capsys, default_
 
     project = default_project_copy
     out = tmp_path / "tuned"
-    assert main(["tune", str(project), "--loop", "position", "--out", str(out)]) == 0
-    assert "k_p (objective)" in capsys.readouterr().out
-    data = json.loads((out / "tune.json").read_text())
+    stdout, data = tune_cli(project, "position", out, capsys)
+    assert "k_p (objective)" in stdout
     assert data["loop"] == "position" and data["objective"] == "stiffness"
     assert data["objective_before"] == 10.0 and data["objective_after"] == 200.0
     assert data["modulus_margin_max"] is None and data["curves"] is None
     assert TuneArtifact.from_dict(data).gains == PDGains(**data["gains"])
-    tuned = (out / "tuned.toml").read_text()
-    line = next(x for x in tuned.splitlines() if x.startswith("gains ="))
     text = project.read_text()
     anchor = "sample_time_s = 0.006\n"
     assert anchor in text
-    project.write_text(text.replace(anchor, anchor + line + "\n", 1))
-    checks = tmp_path / "checks.json"
-    main(["check", str(project), "--json", str(checks)])
-    rows = [r for r in json.loads(checks.read_text())["checks"] if r["loop"] == "position"]
+    project.write_text(text.replace(anchor, anchor + tuned_gains_line(out) + "\n", 1))
+    rows = loop_check_rows(project, "position", tmp_path / "checks.json")
     assert {"stable (discrete)", "k_p_in_range"} <= {r["name"] for r in rows}
     assert all(r["pass"] for r in rows)
     html = render_report(read_artifacts(out), command="jointlab report p.toml",

@@ -6,6 +6,7 @@ window (30 rad/s ± 20 %) as two rows at its ends, verified by check's evaluate_
 
 import pytest
 
+from conftest import loop_check_rows, tune_cli, tuned_gains_line
 from design.drive.loops import design_torque, evaluate_torque, torque_loops
 from design.drive.plant import PIGains
 from design.drive.specs import SpeedSpec, TorqueSpec
@@ -55,28 +56,20 @@ def test_cli_tunes_the_default_projects_torque_loop_and_the_paste_passes_check(
     """``jointlab tune --loop torque`` on the default project (no identification: the thesis
     model): tuned.toml's gains pasted into [design.torque] pass every torque row of check;
     tune.json names the loop, the objective and its unit."""
-    import json
-
-    from jointlab.cli import main
-
     project = default_project_copy
     out = tmp_path / "tuned"
-    assert main(["tune", str(project), "--loop", "torque", "--out", str(out)]) == 0
-    assert "i (objective)" in capsys.readouterr().out
-    data = json.loads((out / "tune.json").read_text())
+    stdout, data = tune_cli(project, "torque", out, capsys)
+    assert "i (objective)" in stdout
     assert data["loop"] == "torque" and data["objective"] == "integral_gain"
     assert data["objective_before"] == 300 and data["objective_after"] > 300
     assert data["objective_unit"] == "1/s (the PI's i)" and data["robust"] is None
-    tuned = (out / "tuned.toml").read_text()
-    assert "[design.torque]" in tuned
-    line = next(x for x in tuned.splitlines() if x.startswith("gains ="))
+    assert "[design.torque]" in (out / "tuned.toml").read_text()
     text = project.read_text()
-    project.write_text(text.replace("gains = { k = 10, i = 300 }          # Table 5.8", line))
-    checks = tmp_path / "checks.json"
+    project.write_text(text.replace("gains = { k = 10, i = 300 }          # Table 5.8",
+                                    tuned_gains_line(out)))
     # (without an identification the speed loop's Table 5.8 gains fail their crossover
     # limit on the catalogue model, before and after: check exits 1 on those rows alone)
-    main(["check", str(project), "--json", str(checks)])
-    rows = [r for r in json.loads(checks.read_text())["checks"] if r["loop"] == "torque"]
+    rows = loop_check_rows(project, "torque", tmp_path / "checks.json")
     assert rows and all(r["pass"] for r in rows)
 
 
