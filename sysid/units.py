@@ -21,10 +21,12 @@ import difflib
 import functools
 import math
 import re
-
-import pint
+from typing import TYPE_CHECKING
 
 from sysid.errors import UnitError
+
+if TYPE_CHECKING:
+    import pint
 
 #: one pint definition per line; names are case-sensitive as in pint (``nm`` is a nanometre)
 DEFINITIONS = """
@@ -45,9 +47,25 @@ _PREPROCESSORS = (
     lambda s: s.replace("⋅", "*").replace("²", "**2").replace("³", "**3"),
 )
 
-_UREG = pint.UnitRegistry(preprocessors=list(_PREPROCESSORS))
-for _line in DEFINITIONS.strip().splitlines():
-    _UREG.define(_line)
+
+
+@functools.cache
+def _registry():
+    """The unit registry (pint and its definitions: ≈ 0.45 s of CPU), built on the first unit
+    that is not already the SI unit asked for (:func:`scale_to_si`): a run whose logs are all in
+    SI does not pay for it."""
+    import pint
+
+    ureg = pint.UnitRegistry(preprocessors=list(_PREPROCESSORS))
+    for line in DEFINITIONS.strip().splitlines():
+        ureg.define(line)
+    return ureg
+
+
+def _errors():
+    import pint
+
+    return pint.errors
 
 #: (spelling, meaning, SI unit, factor to SI) — the unit table of docs/data.md. ``counts`` rows
 #: are given for counts_per_rev = 4096. Spellings a user may write; anything else pint parses
@@ -116,16 +134,17 @@ def quantity(unit: str) -> pint.Quantity:
     if not isinstance(unit, str):
         raise UnitError(f"unit {unit!r} must be a string such as 'rpm' or 'deg'")
     text = unit.strip()
+    ureg = _registry()
     if text in ("", "1", "-"):
-        return 1.0 * _UREG.dimensionless
+        return 1.0 * ureg.dimensionless
     try:
-        return 1.0 * _UREG.parse_units(text)
+        return 1.0 * ureg.parse_units(text)
     except ValueError as exc:
         if "scaling factor" not in str(exc):
             raise UnitError(f"unit {unit!r} is not a unit expression pint can read"
                             f"{_close(text) or '; ' + _EXAMPLES}") from None
         return _scaled(unit, text)
-    except pint.errors.UndefinedUnitError as exc:
+    except _errors().UndefinedUnitError as exc:
         raise UnitError(f"unit {unit!r} is not a known unit ({_undefined(exc)} is not defined)"
                         f"{_close(text) or '; ' + _EXAMPLES}") from None
     except Exception:  # noqa: BLE001 - pint's parser raises AssertionError, TokenError, ...
@@ -134,12 +153,14 @@ def quantity(unit: str) -> pint.Quantity:
 
 
 def _scaled(unit: str, text: str) -> pint.Quantity:
+    import pint
+
     try:
-        q = _UREG.parse_expression(text)
+        q = _registry().parse_expression(text)
     except Exception:  # noqa: BLE001 - as in quantity()
         raise UnitError(f"unit {unit!r} is not a unit expression pint can read; "
                         f"{_EXAMPLES}") from None
-    q = q if isinstance(q, pint.Quantity) else q * _UREG.dimensionless
+    q = q if isinstance(q, pint.Quantity) else q * _registry().dimensionless
     magnitude = float(q.magnitude)
     if not (math.isfinite(magnitude) and magnitude > 0.0):
         raise UnitError(f"unit {unit!r} has the factor {magnitude:g}; a scaled unit needs a "
@@ -173,6 +194,8 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value",
     Only multiplicative units are accepted (no offsets such as degC): every log signal here is a
     linear quantity. Encoder counts (``counts``, ``counts/s``) need ``counts_per_rev``.
     """
+    if isinstance(unit, str) and unit.strip() == si_unit:
+        return 1.0   # the SI unit itself (pint would say 1.0 too, after building its registry)
     src = quantity(unit)
     dst = parse(si_unit)
     power = src.dimensionality.get("[encoder]", 0)
@@ -181,7 +204,8 @@ def scale_to_si(unit: str, si_unit: str, *, what: str = "value",
             raise UnitError(f"{what}: unit {unit!r} is in encoder counts, which needs the "
                             "encoder's resolution: add counts_per_rev = <counts per revolution> "
                             "to the experiment")
-        src = src * (_UREG.turn / (counts_per_rev * _UREG.encoder_count)) ** power
+        ureg = _registry()
+        src = src * (ureg.turn / (counts_per_rev * ureg.encoder_count)) ** power
     try:
         return _factor(src, dst, unit, si_unit, what)
     except UnitError:
@@ -202,7 +226,7 @@ def _factor(src, dst, unit: str, si_unit: str, what: str) -> float:
         raise UnitError(mismatch)
     try:
         factor = src.to(dst).magnitude
-    except pint.errors.DimensionalityError:
+    except _errors().DimensionalityError:
         raise UnitError(mismatch) from None
     if not math.isfinite(factor) or factor == 0.0:
         raise UnitError(f"{what}: unit {unit!r} gives a conversion factor {factor}")

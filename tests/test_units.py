@@ -274,3 +274,25 @@ def test_index_brackets_are_not_unit_hints(column):
     from sysid.units import unit_hint
 
     assert unit_hint(column) is None
+
+
+def test_si_logs_do_not_build_the_unit_registry():
+    """pint and its registry cost ≈ 0.45 s of CPU at start-up: the default project's logs are
+    all in SI, so loading them must not import pint (a unit equal to the SI unit is factor 1);
+    the first other unit builds the registry."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from jointlab import pipeline\n"
+            "from jointlab.project import load_project\n"
+            "from jointlab.paths import DEFAULT_PROJECT\n"
+            "pipeline.load_logs(load_project(DEFAULT_PROJECT))\n"
+            "assert 'pint' not in sys.modules, 'pint imported for SI logs'\n"
+            "from sysid.units import scale_to_si\n"
+            "assert scale_to_si('rad/s', 'rad/s') == 1.0\n"
+            "assert 'pint' not in sys.modules\n"
+            "assert abs(scale_to_si('rpm', 'rad/s') - 3.141592653589793 / 30) < 1e-15\n"
+            "assert 'pint' in sys.modules\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
