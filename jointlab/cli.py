@@ -68,14 +68,24 @@ def cli() -> None:
               "[default: out/<project name>].")
 def run(project: str | None, out: str | None) -> None:
     """Identify → design → check → report, on the default project when PROJECT is omitted."""
+    import gc
+
     from jointlab import head_start
 
+    # No collections while the modules are imported: they make ~3·10^5 objects and almost no
+    # garbage, and the collector's passes over them cost ≈ 0.4 s of CPU (docs/benchmarks.md).
+    # Afterwards everything imported goes to the permanent generation (gc.freeze) and the
+    # collector runs as usual; forked workers turn it on for themselves (jointlab.workers).
+    gc.disable()
     # the muscle analyses start now, before the drive's modules are imported (checked later)
     head = head_start.begin(project, t0=STARTED)
     with head.workers:
         from jointlab import runner
 
         proj = _project(project)
+        runner.preload(muscle=proj.muscle is not None)
+        gc.freeze()
+        gc.enable()
         status = runner.run(proj, out=_out_dir(out, proj), progress=_progress, started=STARTED,
                             head=head)
     if not status.passed:

@@ -85,7 +85,8 @@ def preflight(project: Project):
 def preload(*, muscle: bool) -> None:
     """Import, once and before the workers fork, what the three tasks and the report use: each
     forked worker (and each report worker) inherits the modules instead of importing them again
-    (≈ 3 s of CPU each for python-control, scipy.signal, casadi and pint; docs/benchmarks.md)."""
+    (≈ 3 s of CPU each for python-control, scipy.signal, casadi and matplotlib;
+    docs/benchmarks.md)."""
     import design.drive.loops  # noqa: F401 - the drive branch's design and check
     import jointlab.design_steps  # noqa: F401
     import jointlab.identify_steps  # noqa: F401

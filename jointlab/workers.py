@@ -58,6 +58,7 @@ def _child(conn: Connection, task: Task, parent: int) -> None:
     # forked with both blocked (see Workers.start); a pending SIGTERM now ends us
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    gc.enable()  # the parent may be importing with the collector off (jointlab run)
     try:
         value = task.fn(*task.args, **task.kwargs)
         result = ("ok", value)

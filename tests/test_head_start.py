@@ -120,3 +120,46 @@ def test_cancel_stops_the_process():
         with pytest.raises(ProcessLookupError):  # stopped and reaped, not left as a zombie
             os.kill(pid, 0)
         workers.cancel("slow")  # nothing to stop: no error
+
+
+def _collector_on() -> bool:
+    import gc
+
+    return gc.isenabled()
+
+
+def test_a_worker_collects_garbage_although_the_parent_imports_without():
+    """`jointlab run` imports with the collector off (cli.run); a worker forked meanwhile (the
+    head start) must turn it on for its own work, and the parent's state is left as it was."""
+    import gc
+
+    gc.disable()
+    try:
+        with Workers([Task("gc", _collector_on)]) as workers:
+            assert workers.result("gc") is True
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_run_turns_the_collector_on_after_its_imports(tmp_path, monkeypatch):
+    """cli.run: off for the imports, on (with the imported objects frozen) before the run."""
+    import gc
+
+    from jointlab import cli, runner
+
+    seen = {}
+
+    def fake_run(project, **kw):
+        seen["enabled"] = gc.isenabled()
+        seen["frozen"] = gc.get_freeze_count()
+        raise cli.CheckFailed("stop here")
+
+    monkeypatch.setattr(runner, "run", fake_run)
+    gc.unfreeze()  # earlier forks in this process froze theirs
+    try:
+        assert cli.main(["run", "--out", str(tmp_path / "out")]) == cli.EXIT_CHECK_FAILED
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    assert seen["enabled"] is True and seen["frozen"] > 10_000
