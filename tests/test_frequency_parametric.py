@@ -76,3 +76,39 @@ def test_parameters_the_frf_does_not_determine_are_named():
                               np.array([4.0e-8, 7.1e-5]))
     assert "J_l_frf (158 %)" in text and "J_m_frf" not in text
     assert _unidentifiable(["J_m_frf"], np.array([1.9e-5]), np.array([4.0e-8])) == ()
+
+
+def test_a_parameter_the_response_ignores_is_held_and_the_rest_converges(frf):
+    """A parameter that does not enter the response (Cramér–Rao relative σ infinite at the
+    start) is held at its start value: the fit converges on the others to the same truth,
+    and the held one is named with the standard error it would have if freed."""
+    def response(p, w):
+        return _seen(mass_chain((J[0], J[1], p["J3"]), (K[0], p["k2"]), D, b_m=B_M), w)
+
+    out = fit_frf(frf, response, model="three_mass",
+                  start={"J3": 3e-4, "k2": 70.0, "unused": 2.5}, units={})
+    assert out.fit.success and out.fit.status == "converged"
+    assert out.fit.extra["held"] == ["unused"]
+    assert out.fit["unused"].value == 2.5 and out.fit["unused"].stderr is None  # σ infinite
+    for name, true in (("J3", J[2]), ("k2", K[1])):
+        p = out.fit[name]
+        assert abs(p.value - true) < 4 * p.stderr
+    assert any("unused held at its start value" in f for f in out.findings)
+
+
+def test_of_two_parameters_only_their_product_determines_one_is_held():
+    """Only the product a·b enters: one of the two is held at its start, the other fitted, and
+    the product comes back (an exact first-order lag, no noise but the FRF's own σ)."""
+    from sysid.frequency.response import MeasuredFRF
+
+    w = np.geomspace(1.0, 1e3, 60)
+    G = 1.0 / (1.0 + 1j * w / 40.0)  # pole at a·b = 40 rad/s
+    frf_ = MeasuredFRF(omega_rad_s=tuple(w), re=tuple(G.real), im=tuple(G.imag),
+                       std=tuple(np.full(w.size, 1e-3)), coherence=None, method="periodic",
+                       estimate="indirect", sample_time_s=1e-4)
+    out = fit_frf(frf_, lambda p, om: 1.0 / (1.0 + 1j * om / (p["a"] * p["b"])),
+                  model="lag", start={"a": 3.0, "b": 5.0}, units={})
+    assert out.fit.success and len(out.fit.extra["held"]) == 1
+    (held,) = out.fit.extra["held"]
+    assert out.fit[held].value == {"a": 3.0, "b": 5.0}[held]
+    assert out.fit["a"].value * out.fit["b"].value == pytest.approx(40.0, rel=1e-8)

@@ -114,3 +114,26 @@ def test_graybox_starts_from_the_friction_and_elastomer_fits_of_the_same_run(ide
     assert start["ecm_from"] == "elastomer experiment 'elastomer'"
     for name in ("F_vd", "F_vs"):
         assert start["values"][name] == friction[name]["value"]
+
+
+def test_sweep_cross_check_converges_and_holds_what_the_frf_cannot_determine(identified):
+    """docs/frequency_response.md, "Parametric cross-check": below the 1 kHz loop's Nyquist
+    frequency the sweep sees the motor inertia, not the load side behind the elastomer (its
+    mode ≈ 4.4e3 rad/s): J_l_frf and ecm_scale_frf are held at the design model's values
+    (the free fit stopped at the 200-evaluation limit), the fit converges, J_m_frf matches the
+    sweep's truth and the model explains the FRF to its noise."""
+    entry = identified["sweep"]
+    fit = entry["models"]["drive_seen"]
+    assert fit["success"] is True and fit["status"] == "converged"
+    assert fit["iterations"] < 50
+    assert fit["extra"]["held"] == ["J_l_frf", "ecm_scale_frf"]
+    params = fit["params"]
+    # fitted, not held at the start (the design model's J_m: the gray-box fit's)
+    assert params["J_m_frf"]["value"] != selected_params(identified["graybox"])["J_m"]["value"]
+    assert_close(params["J_m_frf"], truth("speed_sweep")["J_m"], "J_m_frf")
+    assert params["ecm_scale_frf"]["value"] == 1.0  # the elastomer fit's ECM, unscaled
+    for name in ("J_l_frf", "ecm_scale_frf"):  # their σ if they were freed: far above 50 %
+        assert params[name]["stderr"] > 100 * params[name]["value"]
+    assert 0.8 < entry["chi2_per_line"] < 1.6  # 4/3 expected for σ² from 5 periods
+    (held,) = [f for f in entry["findings"] if f.startswith("not determined")]
+    assert "J_l_frf, ecm_scale_frf held at their start values" in held
