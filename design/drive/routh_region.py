@@ -29,6 +29,34 @@ from sysid.serial import Record
 
 __all__ = ["StabilityRegion", "stability_region", "pi_characteristic_polynomial"]
 
+try:   # numpy's own LAPACK gufunc behind np.linalg.eigvals
+    from numpy.linalg import _umath_linalg
+    _GEEV = _umath_linalg.eigvals
+except (ImportError, AttributeError):   # pragma: no cover - another numpy layout
+    _GEEV = None
+
+
+def _eigvals(M: np.ndarray) -> np.ndarray:
+    """``np.linalg.eigvals`` of real matrices (a stack too), complex-typed: the same gufunc on
+    the same matrices, so the same numbers, without its per-call type and finiteness checks
+    (as much as the 8x8 QR itself; the region's rows make ~10^4 such calls). A NaN (a
+    non-finite matrix, QR not converged) goes to numpy's own call, which raises."""
+    if _GEEV is not None:
+        with np.errstate(all="ignore"):
+            w = _GEEV(M, signature="d->D")
+        if not np.isnan(w).any():
+            return w
+    return np.asarray(np.linalg.eigvals(M), dtype=complex)
+
+
+def _kron_sum(A: np.ndarray) -> np.ndarray:
+    """``kron(A, I) + kron(I, A)`` by the same products as ``np.kron`` (its broadcast outer
+    product), without its axis bookkeeping."""
+    n = A.shape[0]
+    eye = np.eye(n)
+    return ((A[:, None, :, None] * eye[None, :, None, :]).reshape(n * n, n * n)
+            + (eye[:, None, :, None] * A[None, :, None, :]).reshape(n * n, n * n))
+
 
 @dataclass(frozen=True)
 class StabilityRegion(Record):
@@ -111,10 +139,7 @@ def _crossing_candidates(A0: np.ndarray, A1: np.ndarray) -> np.ndarray:
     through 0 or a pair through the imaginary axis): the real finite eigenvalues of the pencil
     ``(A0 (+) A0, -(A1 (+) A1))`` of the Kronecker sums. Near-real ones are kept too (a spare
     candidate only splits a cell)."""
-    n = A0.shape[0]
-    eye = np.eye(n)
-    K0 = np.kron(A0, eye) + np.kron(eye, A0)
-    K1 = np.kron(A1, eye) + np.kron(eye, A1)
+    K0, K1 = _kron_sum(A0), _kron_sum(A1)
     with np.errstate(all="ignore"):
         try:
             lam = scipy.linalg.eigvals(K0, -K1)
@@ -225,7 +250,7 @@ def _region_row(system: Any, poly: bool, check_routh: bool, k: float, i_min: flo
     A0, A1 = _affine_from_poly(system, k) if poly else _affine_from_plant(system, k)
 
     def re_max(i: float) -> tuple[float, float]:
-        e = np.linalg.eigvals(A0 + i * A1)
+        e = _eigvals(A0 + i * A1)
         m = int(np.argmax(e.real))
         return float(e.real[m]), float(abs(e[m]))
 
@@ -295,7 +320,7 @@ def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarr
     if ivals.size == 0:
         return np.zeros(0, dtype=bool)
     M = A0 + ivals[:, None, None] * A1
-    e = np.linalg.eigvals(M)
+    e = _eigvals(M)
     mag = np.abs(e)
     small = mag < 1e-6 * np.max(mag, axis=1, initial=0.0)[:, None]
     out = np.all((pole_side(e, dt=None, scale=0.0) < 0) | small, axis=1)
