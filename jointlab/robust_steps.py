@@ -232,6 +232,13 @@ def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
     return out_rows, artifact
 
 
+#: scan points of the band's rows, one per decade of (1e-12, 1] i_max: the cells between the
+#: exact crossing candidates (design.drive.routh_region) are only split by them, and each
+#: boundary is polished by Brent's method to 1e-10; 48 points moved the band by < 1e-10
+#: relative (the Brent bracket), at 4x the cells' eigenvalue work (docs/benchmarks.md)
+_BAND_SCAN = 13
+
+
 def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
     """The (k, i) stability region of the continuous torque PI (Routh, Section 5.3.2) for the
     nominal drive and its band over ``draws`` (the parameter-induced boundary band)."""
@@ -250,7 +257,7 @@ def routh_band(um, setup: LoopSetup, draws: np.ndarray) -> dict[str, Any]:
         num, den = scipy.signal.ss2tf(A[j], B[j], C[j], D[j])
         char = pi_characteristic_polynomial(ct.tf(num[0], den))
         # only the region is read here: no per-cell Routh cross-check
-        region = stability_region(char, ks, i_max=1e5, n_scan=48, check_routh=False)
+        region = stability_region(char, ks, i_max=1e5, n_scan=_BAND_SCAN, check_routh=False)
         curves.append([np.nan if v is None else v for v in region.i_upper])  # None: no stable i
     curves = np.array(curves, float)
     with warnings.catch_warnings():
