@@ -235,15 +235,26 @@ def _step(T: lti.Batch, lam: np.ndarray, V: np.ndarray, dt: float | None, stable
         with np.errstate(divide="ignore"):
             loglam = np.log(lam.astype(complex))     # lam = 0: log = -inf, exp(-inf n) = 0
 
+    # only Re y is read: of each conjugate pair one mode, its coefficient doubled, gives the
+    # pair's real part (real modes count once), so half the complex exponentials; the modes a
+    # row keeps come first and the ragged tail is padded with zero coefficients
+    keep = lam.imag >= 0
+    order = np.argsort(~keep, axis=1, kind="stable")
+    n_keep = int(np.max(np.sum(keep, axis=1)))
+    order = order[:, :n_keep]
+    weight = np.where(lam.imag > 0, 2.0, 1.0) * keep
+    coef = np.take_along_axis(coef * weight, order, axis=1)
+    lam_k = np.take_along_axis(lam if cont else loglam, order, axis=1)
+
     def y(q, t):          # rows q (m,) at instants t (m, p), normalised by y_ss
         # y = y_ss + sum c_k e^(lam_k t) (discrete: y_ss - sum c_k lam_k^n), by exp rather than
         # expm1 of d + sum c_k (e^(lam_k t) - 1): complex expm1 costs 2.4 exp (five libm
         # calls) and was most of the gate's time; y differs by ~1e-16 of y_ss
         if cont:
-            v = np.einsum("qk,qmk->qm", coef[q], np.exp(lam[q][:, None, :] * t[:, :, None]))
+            v = np.einsum("qk,qmk->qm", coef[q], np.exp(lam_k[q][:, None, :] * t[:, :, None]))
         else:
             n = np.rint(t / dt)
-            v = -np.einsum("qk,qmk->qm", coef[q], np.exp(loglam[q][:, None, :] * n[:, :, None]))
+            v = -np.einsum("qk,qmk->qm", coef[q], np.exp(lam_k[q][:, None, :] * n[:, :, None]))
         return 1.0 + v.real / yss[q][:, None]
 
     q = np.arange(idx.size)
