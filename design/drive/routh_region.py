@@ -242,11 +242,19 @@ def _plant_row(key: tuple, k: float, i_min: float, i_max: float, n_scan: int,
     return _region_row(G, False, False, k, i_min, i_max, n_scan, rtol)
 
 
+@functools.lru_cache(maxsize=16)
+def _scan(i_min: float, i_max: float, n_scan: int) -> np.ndarray:
+    """The scan points of a row (the same for every row of a region; read-only)."""
+    scan = np.geomspace(max(i_min, i_max * 1e-12), i_max, n_scan)
+    scan.flags.writeable = False
+    return scan
+
+
 def _region_row(system: Any, poly: bool, check_routh: bool, k: float, i_min: float,
                 i_max: float, n_scan: int, rtol: float) -> _Row:
     """The stable intervals of ``i`` at ``k`` (:func:`stability_region`): ``system`` is the
     characteristic polynomial ``char(k, i)`` (``poly``) or the plant's ``(A, B, C, D)``."""
-    scan = np.geomspace(max(i_min, i_max * 1e-12), i_max, n_scan)
+    scan = _scan(i_min, i_max, n_scan)
     A0, A1 = _affine_from_poly(system, k) if poly else _affine_from_plant(system, k)
 
     def re_max(i: float) -> tuple[float, float]:
@@ -340,7 +348,7 @@ def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarr
     rows, inv = rows[finite], inv[finite]
     if rows.size == 0:
         return out
-    mu = np.linalg.eigvals(inv)
+    mu = _eigvals(inv)
     mu = np.take_along_axis(mu, np.argsort(-np.abs(mu), axis=1), axis=1)
     top = np.arange(mu.shape[1]) < np.sum(small[rows], axis=1)[:, None]   # the largest ones
     with np.errstate(divide="ignore", invalid="ignore"):   # 1/0: those rows fail on mu != 0
@@ -353,7 +361,7 @@ def _eigvals_small_refined(M: np.ndarray) -> np.ndarray | None:
     """Eigenvalues of ``M`` with those below 1e-6 of the largest recomputed as the reciprocals
     of the largest eigenvalues of ``M^-1`` (QR resolves an eigenvalue to ``eps ||M||``
     absolutely; the inverse puts the small ones on top). None when ``M`` is singular."""
-    e = np.linalg.eigvals(M)
+    e = _eigvals(M)
     big = float(np.max(np.abs(e), initial=0.0))
     small = np.abs(e) < 1e-6 * big
     if not np.any(small):
@@ -365,7 +373,7 @@ def _eigvals_small_refined(M: np.ndarray) -> np.ndarray | None:
         return None
     if not np.all(np.isfinite(inv)):
         return None
-    mu = np.linalg.eigvals(inv)
+    mu = _eigvals(inv)
     top = mu[np.argsort(-np.abs(mu))[: int(np.sum(small))]]
     if np.any(top == 0):
         return None
