@@ -234,7 +234,7 @@ def apply(rows: list[CheckRow], *, model, sources, identified, setup: LoopSetup,
 
 #: scan points of the band's rows, one per decade of (1e-12, 1] i_max: the cells between the
 #: exact crossing candidates (design.drive.routh_region) are only split by them, and each
-#: boundary is polished by Brent's method to 1e-10; 48 points moved the band by < 1e-10
+#: boundary is polished by Brent's method to 1e-10; 48 points moved the band by <= 1.01e-10
 #: relative (the Brent bracket), at 4x the cells' eigenvalue work (docs/benchmarks.md)
 _BAND_SCAN = 13
 
