@@ -22,7 +22,7 @@ from typing import Any
 
 from sysid.errors import ArtifactError
 from sysid.files import read_bytes
-from sysid.serial import plain
+from sysid.serial import dumps, plain
 
 
 def write_text(path: str | Path, text: str) -> Path:
@@ -75,7 +75,7 @@ def write_json(path: str | Path, data: Any) -> Path:
     data = plain(data)
     if _run_id is not None and isinstance(data, dict) and "artifact" in data:
         data = {**data, "run_id": _run_id}
-    return write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+    return write_text(path, dumps(data) + "\n")  # json.dumps(indent=2), faster
 
 
 def check_one_run(out: Path, names: Iterable[str]) -> str | None:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 import types
 import typing
@@ -36,7 +37,7 @@ import numpy as np
 
 from sysid.errors import ArtifactError
 
-__all__ = ["plain", "decode", "number", "Record", "Artifact"]
+__all__ = ["plain", "decode", "number", "dumps", "Record", "Artifact"]
 
 _INF = {"inf": math.inf, "-inf": -math.inf}
 
@@ -83,6 +84,77 @@ def plain(value: Any) -> Any:
     if isinstance(value, list | tuple | set | frozenset):
         return [plain(v) for v in value]
     raise TypeError(f"cannot convert {type(value).__name__} to JSON")
+
+
+def dumps(value: Any) -> str:
+    """``json.dumps(value, indent=2, allow_nan=False)``, the same characters, for what
+    :func:`plain` returns: the standard library writes an indented document in pure Python,
+    one generator step per number (the default run's identified.json and design.json hold
+    ~10^5 of them); here a list of finite floats is one join of their ``repr``. Anything else
+    (a non-finite float, a non-string key, a type JSON does not have) is left to
+    ``json.dumps``, which then writes it or raises as always."""
+    out: list[str] = []
+    try:
+        _dump(value, "\n", out)
+    except _NotPlain:
+        return json.dumps(value, indent=2, allow_nan=False)
+    return "".join(out)
+
+
+class _NotPlain(Exception):
+    """A value :func:`dumps` leaves to ``json.dumps``."""
+
+
+def _dump(v: Any, nl: str, out: list[str]) -> None:
+    """``v`` at the indentation ``nl`` (a newline and the current indent) into ``out``."""
+    t = type(v)
+    if t is str:
+        out.append(json.encoder.encode_basestring_ascii(v))
+    elif t is float:
+        if not math.isfinite(v):
+            raise _NotPlain
+        out.append(float.__repr__(v))
+    elif v is None:
+        out.append("null")
+    elif v is True:
+        out.append("true")
+    elif v is False:
+        out.append("false")
+    elif t is int:
+        out.append(int.__repr__(v))
+    elif t is list or t is tuple:
+        if not v:
+            out.append("[]")
+            return
+        inner = nl + "  "
+        kinds = set(map(type, v))
+        if kinds == {float} and all(map(math.isfinite, v)):
+            out.append("[" + inner + ("," + inner).join(map(float.__repr__, v)) + nl + "]")
+            return
+        if kinds <= {float, type(None)} and all(x is None or math.isfinite(x) for x in v):
+            out.append("[" + inner + ("," + inner).join(
+                "null" if x is None else float.__repr__(x) for x in v) + nl + "]")
+            return
+        out.append("[")
+        for i, x in enumerate(v):
+            out.append(inner if i == 0 else "," + inner)
+            _dump(x, inner, out)
+        out.append(nl + "]")
+    elif t is dict:
+        if not v:
+            out.append("{}")
+            return
+        inner = nl + "  "
+        out.append("{")
+        for i, (k, x) in enumerate(v.items()):
+            if type(k) is not str:
+                raise _NotPlain
+            out.append((inner if i == 0 else "," + inner)
+                       + json.encoder.encode_basestring_ascii(k) + ": ")
+            _dump(x, inner, out)
+        out.append(nl + "}")
+    else:
+        raise _NotPlain
 
 
 def number(value: Any, *, what: str = "value") -> float:
