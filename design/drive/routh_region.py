@@ -29,6 +29,34 @@ from sysid.serial import Record
 
 __all__ = ["StabilityRegion", "stability_region", "pi_characteristic_polynomial"]
 
+try:   # numpy's own LAPACK gufunc behind np.linalg.eigvals
+    from numpy.linalg import _umath_linalg
+    _GEEV = _umath_linalg.eigvals
+except (ImportError, AttributeError):   # pragma: no cover - another numpy layout
+    _GEEV = None
+
+
+def _eigvals(M: np.ndarray) -> np.ndarray:
+    """``np.linalg.eigvals`` of real matrices (a stack too), complex-typed: the same gufunc on
+    the same matrices, so the same numbers, without its per-call type and finiteness checks
+    (as much as the 8x8 QR itself; the region's rows make ~10^4 such calls). A NaN (a
+    non-finite matrix, QR not converged) goes to numpy's own call, which raises."""
+    if _GEEV is not None:
+        with np.errstate(all="ignore"):
+            w = _GEEV(M, signature="d->D")
+        if not np.isnan(w).any():
+            return w
+    return np.asarray(np.linalg.eigvals(M), dtype=complex)
+
+
+def _kron_sum(A: np.ndarray) -> np.ndarray:
+    """``kron(A, I) + kron(I, A)`` by the same products as ``np.kron`` (its broadcast outer
+    product), without its axis bookkeeping."""
+    n = A.shape[0]
+    eye = np.eye(n)
+    return ((A[:, None, :, None] * eye[None, :, None, :]).reshape(n * n, n * n)
+            + (eye[:, None, :, None] * A[None, :, None, :]).reshape(n * n, n * n))
+
 
 @dataclass(frozen=True)
 class StabilityRegion(Record):
@@ -111,10 +139,7 @@ def _crossing_candidates(A0: np.ndarray, A1: np.ndarray) -> np.ndarray:
     through 0 or a pair through the imaginary axis): the real finite eigenvalues of the pencil
     ``(A0 (+) A0, -(A1 (+) A1))`` of the Kronecker sums. Near-real ones are kept too (a spare
     candidate only splits a cell)."""
-    n = A0.shape[0]
-    eye = np.eye(n)
-    K0 = np.kron(A0, eye) + np.kron(eye, A0)
-    K1 = np.kron(A1, eye) + np.kron(eye, A1)
+    K0, K1 = _kron_sum(A0), _kron_sum(A1)
     with np.errstate(all="ignore"):
         try:
             lam = scipy.linalg.eigvals(K0, -K1)
@@ -217,15 +242,23 @@ def _plant_row(key: tuple, k: float, i_min: float, i_max: float, n_scan: int,
     return _region_row(G, False, False, k, i_min, i_max, n_scan, rtol)
 
 
+@functools.lru_cache(maxsize=16)
+def _scan(i_min: float, i_max: float, n_scan: int) -> np.ndarray:
+    """The scan points of a row (the same for every row of a region; read-only)."""
+    scan = np.geomspace(max(i_min, i_max * 1e-12), i_max, n_scan)
+    scan.flags.writeable = False
+    return scan
+
+
 def _region_row(system: Any, poly: bool, check_routh: bool, k: float, i_min: float,
                 i_max: float, n_scan: int, rtol: float) -> _Row:
     """The stable intervals of ``i`` at ``k`` (:func:`stability_region`): ``system`` is the
     characteristic polynomial ``char(k, i)`` (``poly``) or the plant's ``(A, B, C, D)``."""
-    scan = np.geomspace(max(i_min, i_max * 1e-12), i_max, n_scan)
+    scan = _scan(i_min, i_max, n_scan)
     A0, A1 = _affine_from_poly(system, k) if poly else _affine_from_plant(system, k)
 
     def re_max(i: float) -> tuple[float, float]:
-        e = np.linalg.eigvals(A0 + i * A1)
+        e = _eigvals(A0 + i * A1)
         m = int(np.argmax(e.real))
         return float(e.real[m]), float(abs(e[m]))
 
@@ -295,7 +328,7 @@ def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarr
     if ivals.size == 0:
         return np.zeros(0, dtype=bool)
     M = A0 + ivals[:, None, None] * A1
-    e = np.linalg.eigvals(M)
+    e = _eigvals(M)
     mag = np.abs(e)
     small = mag < 1e-6 * np.max(mag, axis=1, initial=0.0)[:, None]
     out = np.all((pole_side(e, dt=None, scale=0.0) < 0) | small, axis=1)
@@ -315,7 +348,7 @@ def _stable_cells(A0: np.ndarray, A1: np.ndarray, ivals: np.ndarray) -> np.ndarr
     rows, inv = rows[finite], inv[finite]
     if rows.size == 0:
         return out
-    mu = np.linalg.eigvals(inv)
+    mu = _eigvals(inv)
     mu = np.take_along_axis(mu, np.argsort(-np.abs(mu), axis=1), axis=1)
     top = np.arange(mu.shape[1]) < np.sum(small[rows], axis=1)[:, None]   # the largest ones
     with np.errstate(divide="ignore", invalid="ignore"):   # 1/0: those rows fail on mu != 0
@@ -328,7 +361,7 @@ def _eigvals_small_refined(M: np.ndarray) -> np.ndarray | None:
     """Eigenvalues of ``M`` with those below 1e-6 of the largest recomputed as the reciprocals
     of the largest eigenvalues of ``M^-1`` (QR resolves an eigenvalue to ``eps ||M||``
     absolutely; the inverse puts the small ones on top). None when ``M`` is singular."""
-    e = np.linalg.eigvals(M)
+    e = _eigvals(M)
     big = float(np.max(np.abs(e), initial=0.0))
     small = np.abs(e) < 1e-6 * big
     if not np.any(small):
@@ -340,7 +373,7 @@ def _eigvals_small_refined(M: np.ndarray) -> np.ndarray | None:
         return None
     if not np.all(np.isfinite(inv)):
         return None
-    mu = np.linalg.eigvals(inv)
+    mu = _eigvals(inv)
     top = mu[np.argsort(-np.abs(mu))[: int(np.sum(small))]]
     if np.any(top == 0):
         return None
