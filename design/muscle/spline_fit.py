@@ -247,8 +247,14 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         starts += 1
         try:
             # the default 2-point Jacobian, its n + 1 residuals in one batch (bit for bit the
-            # same Jacobian, so the same iterates and knots as without ``jac``)
-            sol = least_squares(resid, z0, method="lm", xtol=1e-12, ftol=1e-14,
+            # same Jacobian, so the same iterates and knots as without ``jac``).
+            # Tolerances: at the optimum the sum of squares is stationary, so a knot error δ
+            # moves the RMS by O(δ²): xtol 1e-8 (relative step) leaves the knots within ~1e-8
+            # and the RMS within ~1e-14 relative of the limit, ftol 1e-10 the sum of squares
+            # within 1e-10 relative, far below the reported 4 decimals of the knots and 4-6
+            # digits of the RMS (docs/muscles.md, "Spline knots"; 1e-12 / 1e-14 took a third
+            # more evaluations for changes at the run-to-run noise of ~1e-9 in the knots)
+            sol = least_squares(resid, z0, method="lm", xtol=1e-8, ftol=1e-10,
                                 max_nfev=max_nfev,
                                 jac=lambda z: _forward_difference_jacobian(resid_batch, z))
         except ValueError as exc:  # pragma: no cover - scipy input errors
