@@ -96,6 +96,23 @@ def test_eq_2_26_with_every_knot_free_beats_the_printed_table_for_m4_and_m6():
     assert fit_knots(4, n_random=3, keep_l0=False).rms == pytest.approx(0.0360440, abs=2e-7)
 
 
+@pytest.mark.parametrize(("n_left", "n_right"), [(0, 2), (2, 0), (1, 1), (0, 3), (3, 2)])
+def test_every_layout_places_its_knots_and_inverts(n_left, n_right):
+    """A layout with n_left knots left of L0 and n_right right of it maps its z to exactly that
+    many knots on each side (with n_left = 0 the right half once read z from its second number
+    and gave one knot too few) and z_of inverts it."""
+    from design.muscle.spline_fit import _Layout
+
+    lay = _Layout(n_left, n_right)
+    z = np.random.default_rng(n_left + 7 * n_right).normal(size=lay.size)
+    knots = lay.knots(z)
+    assert np.sum(knots < 1.0) == n_left and np.sum(knots > 1.0) == n_right
+    assert np.count_nonzero(knots == 1.0) == 1 and np.all(np.diff(knots) > 0)
+    assert np.allclose(lay.knots(lay.z_of(knots)), knots, rtol=0, atol=1e-14)
+    # the uniform start: equal gaps in each half
+    assert np.allclose(np.diff(lay.knots(np.zeros(lay.size))[n_left:]), 0.75 / (n_right + 1))
+
+
 def test_table_knots_are_among_the_starts():
     """A start at Table 2.5's own knots never ends worse than those knots (m = 8, whose table
     split 2 left / 4 right is inside the searched splits)."""

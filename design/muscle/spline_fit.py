@@ -113,7 +113,8 @@ class _Layout:
         nl, rows = self.n_left, z.shape[:-1]
         left = (_softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0) if nl
                 else np.empty((*rows, 0)))
-        right = (_softmax_points(z[..., nl + 1:], 1.0, SPLINE_XM) if self.n_right
+        # the right half's numbers follow the left's (which are none when nl = 0)
+        right = (_softmax_points(z[..., nl + 1 if nl else 0:], 1.0, SPLINE_XM) if self.n_right
                  else np.empty((*rows, 0)))
         return np.concatenate([left, np.ones((*rows, 1)), right], axis=-1)
 
