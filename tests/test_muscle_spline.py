@@ -42,6 +42,33 @@ def test_table_2_6_coefficients_from_table_2_5_knots():
     assert np.max(np.abs(diff)) < 0.03
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_spline_batch_rows_are_the_one_row_call_bit_for_bit(seed):
+    """The knot search's finite-difference Jacobian evaluates z and its perturbations in one
+    batch: each row must be the one-row call exactly (else the Jacobian is not the 2-point one),
+    and both are scipy's clamped CubicSpline to rounding: knots on grid points, points outside
+    the knots, unsorted points, 2 to 12 knots."""
+    from scipy.interpolate import CubicSpline
+
+    from design.muscle.spline_fit import clamped_spline_batch
+
+    rng = np.random.default_rng(seed)
+    grids = [np.linspace(0.25, 1.75, 1000), np.sort(rng.uniform(0.0, 2.0, 37)),
+             rng.uniform(0.0, 2.0, 29), np.array([1.0])]
+    for n in (2, 3, 5, 8, 12):
+        inner = np.sort(rng.uniform(0.3, 1.7, (6, n - 2)), axis=1)
+        inner[::2] = np.round(inner[::2], 3)  # on the 1000-point grid's spacing
+        xs = np.concatenate([np.full((6, 1), 0.25), inner, np.full((6, 1), 1.75)], axis=1)
+        xs = xs[np.all(np.diff(xs, axis=1) > 1e-3, axis=1)]
+        for x in grids:
+            batch = clamped_spline_batch(xs, x)
+            rows = np.array([clamped_spline_values(row, x) for row in xs])
+            assert batch.shape == (len(xs), x.size) and np.array_equal(batch, rows)
+            for row, values in zip(xs, batch, strict=True):
+                ref = CubicSpline(row, gaussian_x(row), bc_type="clamped")(x)
+                assert np.max(np.abs(values - ref)) < 1e-12
+
+
 @pytest.mark.parametrize("m", [4, 6, 8, 10])
 def test_knot_optimiser_matches_or_beats_table_2_5(m):
     fit = fit_knots(m, n_random=3, seed=[4, 6, 8, 10].index(m))

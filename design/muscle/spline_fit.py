@@ -20,6 +20,7 @@ May import: numpy, scipy, :mod:`design.muscle.curves`, :mod:`sysid.errors`, :mod
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,9 +77,9 @@ def _softmax_points(z, lo, hi):
     """k points strictly inside (lo, hi) from k + 1 free numbers (cumulative softmax gaps);
     ``z`` of shape ``(..., k + 1)`` gives one row of points per row (row by row the same
     operations as for one vector, so bit for bit the same points)."""
-    e = np.exp(z - np.max(z, axis=-1, keepdims=True))
+    e = np.exp(z - z.max(axis=-1, keepdims=True))
     gaps = e / e.sum(axis=-1, keepdims=True)
-    return lo + (hi - lo) * np.cumsum(gaps, axis=-1)[..., :-1]
+    return lo + (hi - lo) * gaps.cumsum(axis=-1)[..., :-1]
 
 
 def _inverse_softmax(points, lo, hi):
@@ -107,16 +108,24 @@ class _Layout:
 
     def knots(self, z) -> np.ndarray:
         """The interior knots of ``z``; a stack ``(k, size)`` gives ``(k, m - 1)``."""
+        return self.breaks(z)[..., 1:-1]
+
+    def breaks(self, z) -> np.ndarray:
+        """The spline's breaks of ``z``: 0.25, the interior knots, 1.75 (``(k, m + 1)`` for a
+        stack), written into one array (the knot search calls it thousands of times)."""
         z = np.asarray(z, dtype=float)
+        out = np.empty((*z.shape[:-1], self.n_left + self.n_right + 3))
+        out[..., 0], out[..., -1] = SPLINE_X0, SPLINE_XM
         if not self.keep_l0:
-            return _softmax_points(z, SPLINE_X0, SPLINE_XM)
-        nl, rows = self.n_left, z.shape[:-1]
-        left = (_softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0) if nl
-                else np.empty((*rows, 0)))
-        # the right half's numbers follow the left's (which are none when nl = 0)
-        right = (_softmax_points(z[..., nl + 1 if nl else 0:], 1.0, SPLINE_XM) if self.n_right
-                 else np.empty((*rows, 0)))
-        return np.concatenate([left, np.ones((*rows, 1)), right], axis=-1)
+            out[..., 1:-1] = _softmax_points(z, SPLINE_X0, SPLINE_XM)
+            return out
+        nl = self.n_left
+        out[..., nl + 1] = 1.0
+        if nl:
+            out[..., 1:nl + 1] = _softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0)
+        if self.n_right:  # the right half's numbers follow the left's (none when nl = 0)
+            out[..., nl + 2:-1] = _softmax_points(z[..., nl + 1 if nl else 0:], 1.0, SPLINE_XM)
+        return out
 
     def z_of(self, knots) -> np.ndarray | None:
         """The z of given knots, or None when they do not fit this layout."""
@@ -145,41 +154,66 @@ def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def clamped_spline_batch(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """:func:`clamped_spline_values` for a stack of knot vectors ``xs`` (shape ``(k, n)``) at
-    once: shape ``(k, x.size)``. Row by row the same operations, so every row equals the
-    one-vector call bit for bit (the knot search's finite-difference Jacobian relies on it)."""
+    """:func:`clamped_spline_values` for a stack of knot vectors ``xs`` (shape ``(k, n)``, each
+    row strictly increasing) at once: shape ``(k, x.size)``. Row by row the same operations, so
+    every row equals the one-vector call bit for bit (the knot search's finite-difference
+    Jacobian relies on it)."""
     ys = gaussian_x(xs)
-    h = np.diff(xs, axis=1)
+    h = xs[:, 1:] - xs[:, :-1]          # np.diff's numbers without its Python overhead
     k, n = xs.shape
-    d = np.diff(ys, axis=1) / h
-    a = np.zeros((k, n, n))
-    rhs = np.zeros((k, n))
-    a[:, 0, 0], a[:, 0, 1], rhs[:, 0] = 2 * h[:, 0], h[:, 0], 6 * d[:, 0]
-    a[:, -1, -2], a[:, -1, -1], rhs[:, -1] = h[:, -1], 2 * h[:, -1], -6 * d[:, -1]
-    i = np.arange(1, n - 1)
-    a[:, i, i - 1], a[:, i, i], a[:, i, i + 1] = h[:, :-1], 2 * (h[:, :-1] + h[:, 1:]), h[:, 1:]
-    rhs[:, 1:-1] = 6 * (d[:, 1:] - d[:, :-1])
-    mom = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
-    # per row the searchsorted(row, x, side="right") - 1 of the sorted knots: with x sorted,
-    # knot i is <= x[p] exactly for p >= s_i = searchsorted(x, knot_i, side="left"), so the
-    # count of knots <= x[p] is a cumulative count of the s_i (the same integers, without a
-    # (k, n, x.size) comparison)
-    if x.size < 2 or np.all(x[1:] >= x[:-1]):
-        s = np.searchsorted(x, xs, side="left") + (x.size + 1) * np.arange(k)[:, None]
-        j = np.bincount(s.ravel(), minlength=k * (x.size + 1)).reshape(k, x.size + 1)
-        j = np.cumsum(j[:, :-1], axis=1) - 1
-    else:
-        j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
+    d = (ys[:, 1:] - ys[:, :-1]) / h
+    mom = _clamped_moments(h, d)
+    seg = _segment_of_points(xs, x)
+    # each segment's cubic as the values the evaluation needs (knot, value, slope, half the
+    # left moment, the moment step and 6 h), gathered for every point in ONE take: the same
+    # numbers in the same order of operations as gathering each one separately
+    coef = np.empty((6, k, n - 1))
+    coef[0], coef[1] = xs[:, :-1], ys[:, :-1]
+    np.subtract(d, h * (2 * mom[:, :-1] + mom[:, 1:]) / 6, out=coef[2])
+    np.multiply(0.5, mom[:, :-1], out=coef[3])
+    np.subtract(mom[:, 1:], mom[:, :-1], out=coef[4])
+    np.multiply(6, h, out=coef[5])
+    x0, y0, b0, c2, dm, h6 = coef.reshape(6, k * (n - 1)).take(seg, axis=1).reshape(6, k, -1)
+    t = x - x0
+    return y0 + t * (b0 + t * (c2 + t * dm / h6))
+
+
+@functools.lru_cache(maxsize=16)
+def _tridiagonal_places(n: int) -> np.ndarray:
+    """Flat places in an ``(n, n)`` matrix of its main, lower and upper diagonal."""
+    i = np.arange(n)
+    return np.concatenate([i * (n + 1), i[1:] * (n + 1) - 1, i[:-1] * (n + 1) + 1])
+
+
+def _clamped_moments(h: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The second derivatives at the knots of the clamped spline (zero end slopes), row by row:
+    the tridiagonal moment equations (gaps ``h``, divided differences ``d``) solved by LAPACK."""
+    k, n = h.shape[0], h.shape[1] + 1
+    two_h = 2 * h
+    diagonals = np.concatenate([two_h[:, :1], 2 * (h[:, :-1] + h[:, 1:]), two_h[:, -1:], h, h],
+                               axis=1)
+    a = np.zeros((k, n * n))
+    a[:, _tridiagonal_places(n)] = diagonals
+    rhs = np.concatenate([6 * d[:, :1], 6 * (d[:, 1:] - d[:, :-1]), -6 * d[:, -1:]], axis=1)
+    return np.linalg.solve(a.reshape(k, n, n), rhs[:, :, None])[:, :, 0]
+
+
+def _segment_of_points(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """For every row of knots ``xs`` (k, n) and point of ``x``, the flat index ``row (n - 1) +
+    j`` of the point's segment, j = searchsorted(row, x, side="right") - 1 clipped to
+    [0, n - 2] (the end segments extend outwards), as a ``(k * x.size,)`` array."""
+    k, n = xs.shape
+    if x.size < 2 or (x[1:] >= x[:-1]).all():
+        # x sorted: segment j holds the points from s_j = searchsorted(x, knot_j, side="left")
+        # (x[p] >= knot_j exactly for p >= s_j) up to s_(j+1); the first segment starts at the
+        # first point and the last one ends at the last, so one repeat of the segment numbers
+        # by their point counts gives every point's segment
+        bounds = np.searchsorted(x, xs, side="left")
+        bounds[:, 0], bounds[:, -1] = 0, x.size
+        return np.repeat(np.arange(k * (n - 1)), (bounds[:, 1:] - bounds[:, :-1]).ravel())
+    j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
     np.clip(j, 0, n - 2, out=j)
-    # flat indices into the (k, n) knot arrays and the (k, n - 1) segment arrays: np.take is
-    # far cheaper than 2-D fancy indexing, and picks the same values
-    row = np.arange(k)[:, None]
-    at_knot, at_seg = j + n * row, j + (n - 1) * row
-    t = x[None, :] - np.take(xs, at_knot)
-    b = d - h * (2 * mom[:, :-1] + mom[:, 1:]) / 6
-    m0, m1 = np.take(mom, at_knot), np.take(mom, at_knot + 1)
-    return np.take(ys, at_knot) + t * (np.take(b, at_seg) + t * (
-        0.5 * m0 + t * (m1 - m0) / (6 * np.take(h, at_seg))))
+    return (j + (n - 1) * np.arange(k)[:, None]).ravel()
 
 
 def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
@@ -232,9 +266,11 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         nonlocal evaluations, starts
 
         def resid_batch(zs):
-            ends = np.ones((len(zs), 1))
-            xs = np.concatenate([SPLINE_X0 * ends, lay.knots(zs), SPLINE_XM * ends], axis=1)
-            bad = np.any(np.diff(xs, axis=1) <= 1e-6, axis=1)
+            xs = lay.breaks(zs)
+            # knots closer than 1e-6 (a degenerate spline): residual 1 at every point
+            bad = (xs[:, 1:] - xs[:, :-1] <= 1e-6).any(axis=1)
+            if not bad.any():
+                return y - clamped_spline_batch(xs, x)
             out = np.full((len(zs), n_points), 1.0)
             if not bad.all():
                 out[~bad] = y - clamped_spline_batch(xs[~bad], x)
