@@ -24,7 +24,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 from design.muscle.curves import (
     SPLINE_X0,
@@ -230,6 +230,26 @@ def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
     return ((f[1:] - f[0]) / dz[:, None]).T
 
 
+class _RepeatFirst:
+    """``f`` that answers its second call from memory when it asks for the first point again:
+    leastsq evaluates the residual and the Jacobian at the start to check their shapes, and
+    MINPACK then asks for both there once more."""
+
+    def __init__(self, f):
+        self.f, self.first, self.calls = f, None, 0
+
+    def __call__(self, z):
+        self.calls += 1
+        if self.calls == 2:
+            (point, value), self.first = self.first, None
+            if np.array_equal(point, z):
+                return value
+        value = self.f(z)
+        if self.calls == 1:
+            self.first = (np.copy(z), value)
+        return value
+
+
 def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: int = 1,
               seed: int = 0, max_nfev: int = 3000, keep_l0: bool = True, hops: int = 4
               ) -> KnotFit:
@@ -282,22 +302,25 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         if lay.size == 0:  # m = 2 with L0 kept: nothing to choose
             return float(np.sqrt(np.mean(resid(z0) ** 2))), z0
         starts += 1
-        try:
-            # the default 2-point Jacobian, its n + 1 residuals in one batch (bit for bit the
-            # same Jacobian, so the same iterates and knots as without ``jac``).
-            # Tolerances: at the optimum the sum of squares is stationary, so a knot error δ
-            # moves the RMS by O(δ²): xtol 1e-8 (relative step) leaves the knots within ~1e-8
-            # and the RMS within ~1e-14 relative of the limit, ftol 1e-10 the sum of squares
-            # within 1e-10 relative, far below the reported 4 decimals of the knots and 4-6
-            # digits of the RMS (docs/muscles.md, "Spline knots"; 1e-12 / 1e-14 took a third
-            # more evaluations for changes at the run-to-run noise of ~1e-9 in the knots)
-            sol = least_squares(resid, z0, method="lm", xtol=1e-8, ftol=1e-10,
-                                max_nfev=max_nfev,
-                                jac=lambda z: _forward_difference_jacobian(resid_batch, z))
-        except ValueError as exc:  # pragma: no cover - scipy input errors
-            raise SolverError(f"knot fit m = {m} failed: {exc}") from None
-        evaluations += sol.nfev
-        return float(np.sqrt(np.mean(resid(sol.x) ** 2))), sol.x
+        # MINPACK's Levenberg-Marquardt (scipy's leastsq: least_squares(method="lm") without
+        # its per-call wrappers, the same lmder with the same arguments; diag=None is the
+        # column-norm scaling least_squares also uses since scipy 1.16), with the default 2-point
+        # Jacobian computed from its n + 1 residuals in one batch (bit for bit the Jacobian
+        # scipy's own finite differences give, so the same iterates and knots).
+        # Tolerances: at the optimum the sum of squares is stationary, so a knot error δ
+        # moves the RMS by O(δ²): xtol 1e-8 (relative step) leaves the knots within ~1e-8
+        # and the RMS within ~1e-14 relative of the limit, ftol 1e-10 the sum of squares
+        # within 1e-10 relative, far below the reported 4 decimals of the knots and 4-6
+        # digits of the RMS (docs/muscles.md, "Spline knots"; 1e-12 / 1e-14 took a third
+        # more evaluations for changes at the run-to-run noise of ~1e-9 in the knots)
+        zs, _cov, info, message, status = leastsq(
+            _RepeatFirst(resid), z0, full_output=True, xtol=1e-8, ftol=1e-10, gtol=1e-8,
+            maxfev=max_nfev,
+            Dfun=_RepeatFirst(lambda z: _forward_difference_jacobian(resid_batch, z)))
+        if status == 0:  # pragma: no cover - improper input
+            raise SolverError(f"knot fit m = {m} failed: {message}")
+        evaluations += int(info["nfev"])
+        return float(np.sqrt(np.mean(info["fvec"] ** 2))), zs
 
     best = None
     for lay in layouts:
