@@ -16,6 +16,7 @@ from design.muscle.surfaces import (
     TABLE_3_5,
     UPPER,
     GridEvaluator,
+    exact_objectives,
     exact_surfaces,
     max_stiffness_at_torque,
     muscle_tables,
@@ -59,6 +60,44 @@ def test_exact_surfaces_equal_scipy_linprog():
         if hi.status == 0:
             assert s.s_max[j, b] == pytest.approx(-hi.fun + kp[j], abs=1e-9)
             assert s.s_min[j, b] == pytest.approx(lo.fun + kp[j], abs=1e-9)
+
+
+def test_exact_patterns_attain_the_surfaces():
+    """Each bin's max/min-stiffness pattern lies in [0, 1]^4, puts the torque in its bin and
+    has exactly the stiffness reported (the NLP's starts are these patterns)."""
+    ang, edges = region_angles(7), torque_edges()
+    for x in (TABLE_3_5, LOWER + (UPPER - LOWER) * np.random.default_rng(2).uniform(size=12)):
+        s = exact_surfaces(x, ang, edges, patterns=True)
+        t, k, tp, kp = muscle_tables(x, ang)
+        for a, target in ((s.a_max, s.s_max), (s.a_min, s.s_min)):
+            assert np.all((a >= 0) & (a <= 1))
+            tau = np.einsum("jbm,jm->jb", a, t) + tp[:, None]
+            stiff = np.einsum("jbm,jm->jb", a, k) + kp[:, None]
+            r = s.reachable
+            assert np.all(tau[r] >= edges[:-1][None, :].repeat(7, 0)[r] - 1e-12)
+            assert np.all(tau[r] <= edges[1:][None, :].repeat(7, 0)[r] + 1e-12)
+            assert np.allclose(stiff[r], target[r], rtol=0, atol=1e-12)
+
+
+def test_batched_exact_objectives_are_the_one_by_one_values_bit_for_bit():
+    """The screening ranks 400 draws by E computed in chunks: every E (and so the ranking and
+    the chosen starts) must equal the one-setup evaluation exactly, over chunk edges and for
+    degenerate setups (no passive part, every muscle alike, Tables 3.4 and 3.5)."""
+    rng = np.random.default_rng(11)
+    xs = LOWER + (UPPER - LOWER) * rng.uniform(size=(70, 12))
+    xs[:5, 8:] = 0.0
+    xs[5:10, :4] = -math.pi / 2
+    xs[10], xs[11] = TABLE_3_5, START_TABLE_3_4
+    for ang in (region_angles(7), region_angles(4), np.array([0.3])):
+        one = np.array([exact_surfaces(x, ang, torque_edges()).objective_with(1.0) for x in xs])
+        for chunk in (1, 32, 70):
+            batch = exact_objectives(xs, ang, torque_edges(), unreachable_penalty=1.0,
+                                     chunk=chunk)
+            assert np.array_equal(batch, one)
+        tables = muscle_tables(xs, ang)
+        for i in (0, 11, 69):
+            assert all(np.array_equal(a[i], b)
+                       for a, b in zip(tables, muscle_tables(xs[i], ang), strict=True))
 
 
 def test_brute_force_grid_is_inside_the_exact_envelope():

@@ -25,6 +25,7 @@ from design.muscle.surfaces import (
     TABLE_3_5,
     UPPER,
     SetupParams,
+    exact_objectives,
     exact_surfaces,
     muscle_tables,
     region_angles,
@@ -327,15 +328,14 @@ USABLE = ACCEPTABLE | {"Maximum_Iterations_Exceeded"}
 def screen_starts(angles, edges, *, n_screen: int, n_best: int, seed: int = 0,
                   unreachable_penalty: float = 0.0, extra=()) -> tuple[list, Screening]:
     """The ``n_best`` lowest-exact-E setups of ``n_screen`` seeded uniform draws inside Table
-    3.4's bounds (0.5 ms each), and each ``(label, params)`` of ``extra`` with its exact E (for
-    the report). Returns ``[(label, params, E), ...]`` best first and a summary."""
+    3.4's bounds (batched, 0.25 ms each), and each ``(label, params)`` of ``extra`` with its
+    exact E (for the report). Returns ``[(label, params, E), ...]`` best first and a summary."""
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     out, best, median = [], None, None
     if n_best > 0:
         cand = LOWER + (UPPER - LOWER) * rng.uniform(size=(max(n_screen, n_best), 12))
-        e = np.array([exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)
-                      for x in cand])
+        e = exact_objectives(cand, angles, edges, unreachable_penalty=unreachable_penalty)
         order = np.argsort(e, kind="stable")
         out = [(f"screened_{i}", cand[i], float(e[i])) for i in order[:n_best]]
         best, median = float(e[order[0]]), float(np.median(e))

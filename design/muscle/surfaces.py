@@ -104,17 +104,19 @@ class StiffnessGrid(Record):
 
 def muscle_tables(x, angles):
     """Per angle (rows) and muscle (columns) the full-activation active torque ``t`` and
-    stiffness ``k``, plus the passive torque ``tp`` and stiffness ``kp`` (r = 1, F_max = 1)."""
+    stiffness ``k``, plus the passive torque ``tp`` and stiffness ``kp`` (r = 1, F_max = 1).
+    A stack of setups ``x`` (N, 12) gives a stack of tables ((N, J, 4) and (N, J)), each the
+    one-setup call's bit for bit."""
     x = np.asarray(x, dtype=float)
-    loff, w, kp = x[0:4], x[4:8], x[8:12]
-    dl = SIDES[None, :] * np.asarray(angles)[:, None] + loff[None, :]
+    loff, w, kp = x[..., None, 0:4], x[..., None, 4:8], x[..., None, 8:12]
+    dl = SIDES * np.asarray(angles)[:, None] + loff
     u = dl / w
     inside = np.abs(u) < 1.0
     t = -SIDES * np.where(inside, 1.0 - u * u, 0.0)
     k = np.where(inside, -2.0 * u / w, 0.0)
     pos = np.maximum(dl, 0.0)
-    tp = np.sum(-SIDES * kp * pos**2, axis=1)
-    kpas = np.sum(2.0 * kp * pos, axis=1)
+    tp = np.sum(-SIDES * kp * pos**2, axis=-1)
+    kpas = np.sum(2.0 * kp * pos, axis=-1)
     return t, k, tp, kpas
 
 
@@ -163,53 +165,90 @@ def objective_value(s_max, s_min, reachable) -> float:
 
 def exact_surfaces(x, angles, edges, *, patterns: bool = False) -> Surfaces:
     """Exact S_max/S_min for continuous activations by LP-vertex enumeration."""
-    t, k, tp, kp = muscle_tables(x, angles)
-    nj, nb = len(angles), len(edges) - 1
-    lo_e, hi_e = edges[:-1], edges[1:]
-    # corners: (J, 16)
-    tau_c = t @ _CORNERS.T + tp[:, None]
-    k_c = k @ _CORNERS.T + kp[:, None]
-    cand_tau_ok = [(tau_c[:, :, None] >= lo_e[None, None, :])
-                   & (tau_c[:, :, None] <= hi_e[None, None, :])]       # (J, 16, B)
-    cand_k = [np.broadcast_to(k_c[:, :, None], (nj, 16, nb))]
-    cand_a = [np.broadcast_to(_CORNERS[None, :, None, :], (nj, 16, nb, 4))]
-    # edges of the box: coordinate i free, the others at a corner, torque at a bin edge
-    for i in range(4):
-        others = _CORNERS[_CORNERS[:, i] == 0]                               # (8, 4)
-        base_tau = others @ t.T + tp[None, :]                                 # (8, J)
-        base_k = others @ k.T + kp[None, :]
-        ti = t[:, i]                                                          # (J,)
-        for bound in (lo_e, hi_e):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ai = (bound[None, None, :] - base_tau[:, :, None]) / ti[None, :, None]
-            ok = (ai >= 0.0) & (ai <= 1.0) & (ti[None, :, None] != 0.0)       # (8, J, B)
-            ai = np.where(ok, ai, 0.0)
-            kk = base_k[:, :, None] + ai * k[None, :, i, None]
-            cand_tau_ok.append(np.transpose(ok, (1, 0, 2)))
-            cand_k.append(np.transpose(kk, (1, 0, 2)))
-            if patterns:
-                a = np.broadcast_to(others[:, None, None, :], (8, nj, nb, 4)).copy()
-                a[..., i] = ai
-                cand_a.append(np.transpose(a, (1, 0, 2, 3)))
-    ok = np.concatenate(cand_tau_ok, axis=1)                                  # (J, C, B)
-    kk = np.concatenate(cand_k, axis=1)
-    reach = ok.any(axis=1)
-    kmax = np.where(ok, kk, -np.inf)
-    kmin = np.where(ok, kk, np.inf)
-    s_max = kmax.max(axis=1)
-    s_min = kmin.min(axis=1)
-    a_max = a_min = None
-    if patterns:
-        aa = np.concatenate(cand_a, axis=1)                                   # (J, C, B, 4)
-        imax = kmax.argmax(axis=1)
-        imin = kmin.argmin(axis=1)
-        jj, bb = np.meshgrid(np.arange(nj), np.arange(nb), indexing="ij")
-        a_max = aa[jj, imax, bb]
-        a_min = aa[jj, imin, bb]
-    s_max = np.where(reach, s_max, 0.0)
-    s_min = np.where(reach, s_min, 0.0)
+    edges = np.asarray(edges, dtype=float)
+    s_max, s_min, reach, a_max, a_min = _vertex_surfaces(*muscle_tables(x, angles), edges,
+                                                          patterns=patterns)
     return Surfaces(angles=np.asarray(angles), edges=edges, s_max=s_max, s_min=s_min,
                     reachable=reach, a_max=a_max, a_min=a_min)
+
+
+def exact_objectives(xs, angles, edges, *, unreachable_penalty: float = 0.0,
+                     chunk: int = 32) -> np.ndarray:
+    """``exact_surfaces(x, angles, edges).objective_with(unreachable_penalty)`` of every setup
+    of the stack ``xs`` (N, 12), bit for bit, ``chunk`` setups per pass (the screening of the
+    NLP's starts: one setup at a time costs ≈ 4× more in numpy's per-call overhead)."""
+    xs = np.asarray(xs, dtype=float)
+    edges = np.asarray(edges, dtype=float)
+    out = np.empty(len(xs))
+    for i0 in range(0, len(xs), chunk):
+        s_max, s_min, reach, _, _ = _vertex_surfaces(*muscle_tables(xs[i0:i0 + chunk], angles),
+                                                     edges, patterns=False)
+        for i in range(len(reach)):
+            out[i0 + i] = (objective_value(s_max[i], s_min[i], reach[i])
+                           + unreachable_penalty * float(np.sum(~reach[i])))
+    return out
+
+
+def _vertex_surfaces(t, k, tp, kp, edges, *, patterns: bool):
+    """S_max, S_min, reachability (``(..., J, B)``) and, with ``patterns``, the attaining
+    activation patterns of stacked tables (:func:`muscle_tables`). The LP optimum of a bin is
+    a vertex of the box cut by the bin's two torque hyperplanes: the 16 corners inside the bin
+    and, per free coordinate i and bin edge, the 8 box edges (the others at a corner) where the
+    torque equals that edge. The candidates are taken group by group in that order, keeping the
+    running max/min and the first candidate attaining it: the same values and patterns as the
+    max/argmax over all candidates at once."""
+    lo_e, hi_e = edges[:-1], edges[1:]
+    lead = (*tp.shape, len(lo_e))                                             # (..., J, B)
+    s_max, s_min = np.full(lead, -np.inf), np.full(lead, np.inf)
+    reach = np.zeros(lead, dtype=bool)
+    a_max = np.zeros((*lead, 4)) if patterns else None
+    a_min = np.zeros((*lead, 4)) if patterns else None
+
+    def take(ok, kk, axis, pattern):
+        """One candidate group (its axis ``axis``); ``pattern(g)``: the patterns of the
+        group's candidates ``g`` (..., J, B) -> (..., J, B, 4)."""
+        hi, lo = np.where(ok, kk, -np.inf), np.where(ok, kk, np.inf)
+        reach[...] |= ok.any(axis=axis)
+        if not patterns:
+            np.maximum(s_max, hi.max(axis=axis), out=s_max)
+            np.minimum(s_min, lo.min(axis=axis), out=s_min)
+            return
+        for vals, best, found, arg, better in ((hi, s_max, a_max, np.argmax, np.greater),
+                                               (lo, s_min, a_min, np.argmin, np.less)):
+            g = np.expand_dims(arg(vals, axis=axis), axis)
+            v = np.take_along_axis(vals, g, axis=axis).squeeze(axis)
+            win = better(v, best)            # strictly: an earlier candidate keeps a tie
+            best[win] = v[win]
+            found[win] = pattern(g.squeeze(axis))[win]
+
+    # corners: (..., J, 16) torques and stiffnesses, (..., J, 16, B) inside a bin
+    tau_c = t @ _CORNERS.T + tp[..., None]
+    k_c = k @ _CORNERS.T + kp[..., None]
+    ok = (tau_c[..., None] >= lo_e) & (tau_c[..., None] <= hi_e)
+    take(ok, np.broadcast_to(k_c[..., None], ok.shape), -2, lambda g: _CORNERS[g])
+    # edges of the box: coordinate i free, the others at a corner, torque at a bin edge
+    swap = np.swapaxes
+    for i in range(4):
+        others = _CORNERS[_CORNERS[:, i] == 0]                               # (8, 4)
+        base_tau = (others @ swap(t, -1, -2) + tp[..., None, :])[..., None]  # (..., 8, J, 1)
+        base_k = (others @ swap(k, -1, -2) + kp[..., None, :])[..., None]
+        ti = t[..., None, :, i, None]                                        # (..., 1, J, 1)
+        for bound in (lo_e, hi_e):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ai = (bound - base_tau) / ti
+            ok = (ai >= 0.0) & (ai <= 1.0) & (ti != 0.0)                     # (..., 8, J, B)
+            ai = np.where(ok, ai, 0.0)
+            kk = base_k + ai * k[..., None, :, i, None]
+
+            def pattern(g, ai=ai, others=others, i=i):
+                a = others[g]
+                a[..., i] = np.take_along_axis(ai, g[..., None, :, :], axis=-3)[..., 0, :, :]
+                return a
+
+            take(ok, kk, -3, pattern)
+    s_max = np.where(reach, s_max, 0.0)
+    s_min = np.where(reach, s_min, 0.0)
+    return s_max, s_min, reach, a_max, a_min
 
 
 def max_stiffness_at_torque(x, alpha: float, torque: float) -> float:
