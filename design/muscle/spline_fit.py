@@ -308,13 +308,13 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         # Jacobian computed from its n + 1 residuals in one batch (bit for bit the Jacobian
         # scipy's own finite differences give, so the same iterates and knots).
         # Tolerances: at the optimum the sum of squares is stationary, so a knot error δ
-        # moves the RMS by O(δ²): xtol 1e-8 (relative step) leaves the knots within ~1e-8
-        # and the RMS within ~1e-14 relative of the limit, ftol 1e-10 the sum of squares
-        # within 1e-10 relative, far below the reported 4 decimals of the knots and 4-6
-        # digits of the RMS (docs/muscles.md, "Spline knots"; 1e-12 / 1e-14 took a third
-        # more evaluations for changes at the run-to-run noise of ~1e-9 in the knots)
+        # moves the RMS by O(δ²) only, and near it the steps shrink about quadratically (small
+        # residuals): xtol 1e-6 (relative step) and ftol 1e-8 (relative decrease of the sum of
+        # squares) leave the knots within 3e-8 and the RMS within 3e-13 relative of the
+        # 1e-12 / 1e-14 answers, far below the reported 4 decimals of the knots and 4-6 digits
+        # of the RMS, at 57 % of the evaluations (docs/muscles.md, "Spline knots")
         zs, _cov, info, message, status = leastsq(
-            _RepeatFirst(resid), z0, full_output=True, xtol=1e-8, ftol=1e-10, gtol=1e-8,
+            _RepeatFirst(resid), z0, full_output=True, xtol=1e-6, ftol=1e-8, gtol=1e-8,
             maxfev=max_nfev,
             Dfun=_RepeatFirst(lambda z: _forward_difference_jacobian(resid_batch, z)))
         if status == 0:  # pragma: no cover - improper input
