@@ -174,8 +174,16 @@ def clamped_spline_batch(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     np.subtract(mom[:, 1:], mom[:, :-1], out=coef[4])
     np.multiply(6, h, out=coef[5])
     x0, y0, b0, c2, dm, h6 = coef.reshape(6, k * (n - 1)).take(seg, axis=1).reshape(6, k, -1)
+    # y0 + t (b0 + t (c2 + t dm / h6)), t = x - x0, evaluated in place (the same operations)
     t = x - x0
-    return y0 + t * (b0 + t * (c2 + t * dm / h6))
+    v = t * dm
+    v /= h6
+    v += c2
+    v *= t
+    v += b0
+    v *= t
+    v += y0
+    return v
 
 
 @functools.lru_cache(maxsize=16)
@@ -216,17 +224,20 @@ def _segment_of_points(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     return (j + (n - 1) * np.arange(k)[:, None]).ravel()
 
 
+#: scipy's relative finite-difference step of the 2-point scheme, √eps
+_RSTEP = np.finfo(float).eps ** 0.5
+
+
 def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
     """The 2-point Jacobian ``least_squares`` computes by default (scipy's relative step
     √eps·max(1, |z|) with the sign of z, divided by the step as represented), from ONE call of
     ``batch`` on the stacked points (z and its n perturbations) instead of n + 1 calls."""
-    rstep = np.finfo(float).eps ** 0.5
-    step = rstep * ((z >= 0).astype(float) * 2 - 1) * np.maximum(1.0, np.abs(z))
+    step = _RSTEP * ((z >= 0).astype(float) * 2 - 1) * np.maximum(1.0, np.abs(z))
     zs = np.repeat(z[None, :], z.size + 1, axis=0)
     cols = np.arange(z.size)
-    zs[cols + 1, cols] = z + step
+    zs[cols + 1, cols] = z_step = z + step
     f = batch(zs)
-    dz = (z + step) - z
+    dz = z_step - z
     return ((f[1:] - f[0]) / dz[:, None]).T
 
 
@@ -290,7 +301,8 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
             # knots closer than 1e-6 (a degenerate spline): residual 1 at every point
             bad = (xs[:, 1:] - xs[:, :-1] <= 1e-6).any(axis=1)
             if not bad.any():
-                return y - clamped_spline_batch(xs, x)
+                s = clamped_spline_batch(xs, x)
+                return np.subtract(y, s, out=s)
             out = np.full((len(zs), n_points), 1.0)
             if not bad.all():
                 out[~bad] = y - clamped_spline_batch(xs[~bad], x)
