@@ -231,14 +231,16 @@ _RSTEP = np.finfo(float).eps ** 0.5
 def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
     """The 2-point Jacobian ``least_squares`` computes by default (scipy's relative step
     √eps·max(1, |z|) with the sign of z, divided by the step as represented), from ONE call of
-    ``batch`` on the stacked points (z and its n perturbations) instead of n + 1 calls."""
+    ``batch`` on the stacked points (z and its n perturbations) instead of n + 1 calls; the
+    transpose (n, residuals), as leastsq's ``col_deriv`` takes it."""
     step = _RSTEP * ((z >= 0).astype(float) * 2 - 1) * np.maximum(1.0, np.abs(z))
     zs = np.repeat(z[None, :], z.size + 1, axis=0)
     cols = np.arange(z.size)
     zs[cols + 1, cols] = z_step = z + step
     f = batch(zs)
     dz = z_step - z
-    return ((f[1:] - f[0]) / dz[:, None]).T
+    # one row per z (MINPACK's col_deriv layout: no transposed copy of the 1000 x n matrix)
+    return (f[1:] - f[0]) / dz[:, None]
 
 
 class _RepeatFirst:
@@ -327,7 +329,7 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         # of the RMS, at 57 % of the evaluations (docs/muscles.md, "Spline knots")
         zs, _cov, info, message, status = leastsq(
             _RepeatFirst(resid), z0, full_output=True, xtol=1e-6, ftol=1e-8, gtol=1e-8,
-            maxfev=max_nfev,
+            maxfev=max_nfev, col_deriv=True,
             Dfun=_RepeatFirst(lambda z: _forward_difference_jacobian(resid_batch, z)))
         if status == 0:  # pragma: no cover - improper input
             raise SolverError(f"knot fit m = {m} failed: {message}")
