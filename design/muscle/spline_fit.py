@@ -77,9 +77,13 @@ def _softmax_points(z, lo, hi):
     """k points strictly inside (lo, hi) from k + 1 free numbers (cumulative softmax gaps);
     ``z`` of shape ``(..., k + 1)`` gives one row of points per row (row by row the same
     operations as for one vector, so bit for bit the same points)."""
-    e = np.exp(z - z.max(axis=-1, keepdims=True))
-    gaps = e / e.sum(axis=-1, keepdims=True)
-    return lo + (hi - lo) * gaps.cumsum(axis=-1)[..., :-1]
+    e = z - z.max(axis=-1, keepdims=True)
+    np.exp(e, out=e)
+    e /= e.sum(axis=-1, keepdims=True)                      # the gaps
+    points = e.cumsum(axis=-1)[..., :-1]
+    points *= hi - lo                                       # lo + (hi - lo) * cumsum, in place
+    points += lo
+    return points
 
 
 def _inverse_softmax(points, lo, hi):
@@ -202,8 +206,12 @@ def _clamped_moments(h: np.ndarray, d: np.ndarray) -> np.ndarray:
                                axis=1)
     a = np.zeros((k, n * n))
     a[:, _tridiagonal_places(n)] = diagonals
-    rhs = np.concatenate([6 * d[:, :1], 6 * (d[:, 1:] - d[:, :-1]), -6 * d[:, -1:]], axis=1)
-    return np.linalg.solve(a.reshape(k, n, n), rhs[:, :, None])[:, :, 0]
+    # 6 d_0, 6 (d_i - d_(i-1)), -6 d_(n-2) (6 (-d) is -(6 d) exactly)
+    rhs = np.empty((k, n, 1))
+    rhs[:, 0, 0], rhs[:, -1, 0] = d[:, 0], -d[:, -1]
+    np.subtract(d[:, 1:], d[:, :-1], out=rhs[:, 1:-1, 0])
+    rhs *= 6
+    return np.linalg.solve(a.reshape(k, n, n), rhs)[:, :, 0]
 
 
 def _segment_of_points(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
