@@ -42,6 +42,33 @@ def test_table_2_6_coefficients_from_table_2_5_knots():
     assert np.max(np.abs(diff)) < 0.03
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_spline_batch_rows_are_the_one_row_call_bit_for_bit(seed):
+    """The knot search's finite-difference Jacobian evaluates z and its perturbations in one
+    batch: each row must be the one-row call exactly (else the Jacobian is not the 2-point one),
+    and both are scipy's clamped CubicSpline to rounding: knots on grid points, points outside
+    the knots, unsorted points, 2 to 12 knots."""
+    from scipy.interpolate import CubicSpline
+
+    from design.muscle.spline_fit import clamped_spline_batch
+
+    rng = np.random.default_rng(seed)
+    grids = [np.linspace(0.25, 1.75, 1000), np.sort(rng.uniform(0.0, 2.0, 37)),
+             rng.uniform(0.0, 2.0, 29), np.array([1.0])]
+    for n in (2, 3, 5, 8, 12):
+        inner = np.sort(rng.uniform(0.3, 1.7, (6, n - 2)), axis=1)
+        inner[::2] = np.round(inner[::2], 3)  # on the 1000-point grid's spacing
+        xs = np.concatenate([np.full((6, 1), 0.25), inner, np.full((6, 1), 1.75)], axis=1)
+        xs = xs[np.all(np.diff(xs, axis=1) > 1e-3, axis=1)]
+        for x in grids:
+            batch = clamped_spline_batch(xs, x)
+            rows = np.array([clamped_spline_values(row, x) for row in xs])
+            assert batch.shape == (len(xs), x.size) and np.array_equal(batch, rows)
+            for row, values in zip(xs, batch, strict=True):
+                ref = CubicSpline(row, gaussian_x(row), bc_type="clamped")(x)
+                assert np.max(np.abs(values - ref)) < 1e-12
+
+
 @pytest.mark.parametrize("m", [4, 6, 8, 10])
 def test_knot_optimiser_matches_or_beats_table_2_5(m):
     fit = fit_knots(m, n_random=3, seed=[4, 6, 8, 10].index(m))
@@ -94,6 +121,23 @@ def test_eq_2_26_with_every_knot_free_beats_the_printed_table_for_m4_and_m6():
         assert fit.rms <= TABLE_2_5[m][1]
         assert _rms(fit.knots) == pytest.approx(fit.rms, rel=1e-10)
     assert fit_knots(4, n_random=3, keep_l0=False).rms == pytest.approx(0.0360440, abs=2e-7)
+
+
+@pytest.mark.parametrize(("n_left", "n_right"), [(0, 2), (2, 0), (1, 1), (0, 3), (3, 2)])
+def test_every_layout_places_its_knots_and_inverts(n_left, n_right):
+    """A layout with n_left knots left of L0 and n_right right of it maps its z to exactly that
+    many knots on each side (with n_left = 0 the right half once read z from its second number
+    and gave one knot too few) and z_of inverts it."""
+    from design.muscle.spline_fit import _Layout
+
+    lay = _Layout(n_left, n_right)
+    z = np.random.default_rng(n_left + 7 * n_right).normal(size=lay.size)
+    knots = lay.knots(z)
+    assert np.sum(knots < 1.0) == n_left and np.sum(knots > 1.0) == n_right
+    assert np.count_nonzero(knots == 1.0) == 1 and np.all(np.diff(knots) > 0)
+    assert np.allclose(lay.knots(lay.z_of(knots)), knots, rtol=0, atol=1e-14)
+    # the uniform start: equal gaps in each half
+    assert np.allclose(np.diff(lay.knots(np.zeros(lay.size))[n_left:]), 0.75 / (n_right + 1))
 
 
 def test_table_knots_are_among_the_starts():

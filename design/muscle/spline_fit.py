@@ -20,10 +20,11 @@ May import: numpy, scipy, :mod:`design.muscle.curves`, :mod:`sysid.errors`, :mod
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 from design.muscle.curves import (
     SPLINE_X0,
@@ -76,9 +77,13 @@ def _softmax_points(z, lo, hi):
     """k points strictly inside (lo, hi) from k + 1 free numbers (cumulative softmax gaps);
     ``z`` of shape ``(..., k + 1)`` gives one row of points per row (row by row the same
     operations as for one vector, so bit for bit the same points)."""
-    e = np.exp(z - np.max(z, axis=-1, keepdims=True))
-    gaps = e / e.sum(axis=-1, keepdims=True)
-    return lo + (hi - lo) * np.cumsum(gaps, axis=-1)[..., :-1]
+    e = z - z.max(axis=-1, keepdims=True)
+    np.exp(e, out=e)
+    e /= e.sum(axis=-1, keepdims=True)                      # the gaps
+    points = e.cumsum(axis=-1)[..., :-1]
+    points *= hi - lo                                       # lo + (hi - lo) * cumsum, in place
+    points += lo
+    return points
 
 
 def _inverse_softmax(points, lo, hi):
@@ -107,15 +112,24 @@ class _Layout:
 
     def knots(self, z) -> np.ndarray:
         """The interior knots of ``z``; a stack ``(k, size)`` gives ``(k, m - 1)``."""
+        return self.breaks(z)[..., 1:-1]
+
+    def breaks(self, z) -> np.ndarray:
+        """The spline's breaks of ``z``: 0.25, the interior knots, 1.75 (``(k, m + 1)`` for a
+        stack), written into one array (the knot search calls it thousands of times)."""
         z = np.asarray(z, dtype=float)
+        out = np.empty((*z.shape[:-1], self.n_left + self.n_right + 3))
+        out[..., 0], out[..., -1] = SPLINE_X0, SPLINE_XM
         if not self.keep_l0:
-            return _softmax_points(z, SPLINE_X0, SPLINE_XM)
-        nl, rows = self.n_left, z.shape[:-1]
-        left = (_softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0) if nl
-                else np.empty((*rows, 0)))
-        right = (_softmax_points(z[..., nl + 1:], 1.0, SPLINE_XM) if self.n_right
-                 else np.empty((*rows, 0)))
-        return np.concatenate([left, np.ones((*rows, 1)), right], axis=-1)
+            out[..., 1:-1] = _softmax_points(z, SPLINE_X0, SPLINE_XM)
+            return out
+        nl = self.n_left
+        out[..., nl + 1] = 1.0
+        if nl:
+            out[..., 1:nl + 1] = _softmax_points(z[..., : nl + 1], SPLINE_X0, 1.0)
+        if self.n_right:  # the right half's numbers follow the left's (none when nl = 0)
+            out[..., nl + 2:-1] = _softmax_points(z[..., nl + 1 if nl else 0:], 1.0, SPLINE_XM)
+        return out
 
     def z_of(self, knots) -> np.ndarray | None:
         """The z of given knots, or None when they do not fit this layout."""
@@ -144,55 +158,117 @@ def clamped_spline_values(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def clamped_spline_batch(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """:func:`clamped_spline_values` for a stack of knot vectors ``xs`` (shape ``(k, n)``) at
-    once: shape ``(k, x.size)``. Row by row the same operations, so every row equals the
-    one-vector call bit for bit (the knot search's finite-difference Jacobian relies on it)."""
+    """:func:`clamped_spline_values` for a stack of knot vectors ``xs`` (shape ``(k, n)``, each
+    row strictly increasing) at once: shape ``(k, x.size)``. Row by row the same operations, so
+    every row equals the one-vector call bit for bit (the knot search's finite-difference
+    Jacobian relies on it)."""
     ys = gaussian_x(xs)
-    h = np.diff(xs, axis=1)
+    h = xs[:, 1:] - xs[:, :-1]          # np.diff's numbers without its Python overhead
     k, n = xs.shape
-    d = np.diff(ys, axis=1) / h
-    a = np.zeros((k, n, n))
-    rhs = np.zeros((k, n))
-    a[:, 0, 0], a[:, 0, 1], rhs[:, 0] = 2 * h[:, 0], h[:, 0], 6 * d[:, 0]
-    a[:, -1, -2], a[:, -1, -1], rhs[:, -1] = h[:, -1], 2 * h[:, -1], -6 * d[:, -1]
-    i = np.arange(1, n - 1)
-    a[:, i, i - 1], a[:, i, i], a[:, i, i + 1] = h[:, :-1], 2 * (h[:, :-1] + h[:, 1:]), h[:, 1:]
-    rhs[:, 1:-1] = 6 * (d[:, 1:] - d[:, :-1])
-    mom = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
-    # per row the searchsorted(row, x, side="right") - 1 of the sorted knots: with x sorted,
-    # knot i is <= x[p] exactly for p >= s_i = searchsorted(x, knot_i, side="left"), so the
-    # count of knots <= x[p] is a cumulative count of the s_i (the same integers, without a
-    # (k, n, x.size) comparison)
-    if x.size < 2 or np.all(x[1:] >= x[:-1]):
-        s = np.searchsorted(x, xs, side="left") + (x.size + 1) * np.arange(k)[:, None]
-        j = np.bincount(s.ravel(), minlength=k * (x.size + 1)).reshape(k, x.size + 1)
-        j = np.cumsum(j[:, :-1], axis=1) - 1
-    else:
-        j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
+    d = (ys[:, 1:] - ys[:, :-1]) / h
+    mom = _clamped_moments(h, d)
+    seg = _segment_of_points(xs, x)
+    # each segment's cubic as the values the evaluation needs (knot, value, slope, half the
+    # left moment, the moment step and 6 h), gathered for every point in ONE take: the same
+    # numbers in the same order of operations as gathering each one separately
+    coef = np.empty((6, k, n - 1))
+    coef[0], coef[1] = xs[:, :-1], ys[:, :-1]
+    np.subtract(d, h * (2 * mom[:, :-1] + mom[:, 1:]) / 6, out=coef[2])
+    np.multiply(0.5, mom[:, :-1], out=coef[3])
+    np.subtract(mom[:, 1:], mom[:, :-1], out=coef[4])
+    np.multiply(6, h, out=coef[5])
+    x0, y0, b0, c2, dm, h6 = coef.reshape(6, k * (n - 1)).take(seg, axis=1).reshape(6, k, -1)
+    # y0 + t (b0 + t (c2 + t dm / h6)), t = x - x0, evaluated in place (the same operations)
+    t = x - x0
+    v = t * dm
+    v /= h6
+    v += c2
+    v *= t
+    v += b0
+    v *= t
+    v += y0
+    return v
+
+
+@functools.lru_cache(maxsize=16)
+def _tridiagonal_places(n: int) -> np.ndarray:
+    """Flat places in an ``(n, n)`` matrix of its main, lower and upper diagonal."""
+    i = np.arange(n)
+    return np.concatenate([i * (n + 1), i[1:] * (n + 1) - 1, i[:-1] * (n + 1) + 1])
+
+
+def _clamped_moments(h: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The second derivatives at the knots of the clamped spline (zero end slopes), row by row:
+    the tridiagonal moment equations (gaps ``h``, divided differences ``d``) solved by LAPACK."""
+    k, n = h.shape[0], h.shape[1] + 1
+    two_h = 2 * h
+    diagonals = np.concatenate([two_h[:, :1], 2 * (h[:, :-1] + h[:, 1:]), two_h[:, -1:], h, h],
+                               axis=1)
+    a = np.zeros((k, n * n))
+    a[:, _tridiagonal_places(n)] = diagonals
+    # 6 d_0, 6 (d_i - d_(i-1)), -6 d_(n-2) (6 (-d) is -(6 d) exactly)
+    rhs = np.empty((k, n, 1))
+    rhs[:, 0, 0], rhs[:, -1, 0] = d[:, 0], -d[:, -1]
+    np.subtract(d[:, 1:], d[:, :-1], out=rhs[:, 1:-1, 0])
+    rhs *= 6
+    return np.linalg.solve(a.reshape(k, n, n), rhs)[:, :, 0]
+
+
+def _segment_of_points(xs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """For every row of knots ``xs`` (k, n) and point of ``x``, the flat index ``row (n - 1) +
+    j`` of the point's segment, j = searchsorted(row, x, side="right") - 1 clipped to
+    [0, n - 2] (the end segments extend outwards), as a ``(k * x.size,)`` array."""
+    k, n = xs.shape
+    if x.size < 2 or (x[1:] >= x[:-1]).all():
+        # x sorted: segment j holds the points from s_j = searchsorted(x, knot_j, side="left")
+        # (x[p] >= knot_j exactly for p >= s_j) up to s_(j+1); the first segment starts at the
+        # first point and the last one ends at the last, so one repeat of the segment numbers
+        # by their point counts gives every point's segment
+        bounds = np.searchsorted(x, xs, side="left")
+        bounds[:, 0], bounds[:, -1] = 0, x.size
+        return np.repeat(np.arange(k * (n - 1)), (bounds[:, 1:] - bounds[:, :-1]).ravel())
+    j = np.count_nonzero(xs[:, :, None] <= x[None, None, :], axis=1) - 1
     np.clip(j, 0, n - 2, out=j)
-    # flat indices into the (k, n) knot arrays and the (k, n - 1) segment arrays: np.take is
-    # far cheaper than 2-D fancy indexing, and picks the same values
-    row = np.arange(k)[:, None]
-    at_knot, at_seg = j + n * row, j + (n - 1) * row
-    t = x[None, :] - np.take(xs, at_knot)
-    b = d - h * (2 * mom[:, :-1] + mom[:, 1:]) / 6
-    m0, m1 = np.take(mom, at_knot), np.take(mom, at_knot + 1)
-    return np.take(ys, at_knot) + t * (np.take(b, at_seg) + t * (
-        0.5 * m0 + t * (m1 - m0) / (6 * np.take(h, at_seg))))
+    return (j + (n - 1) * np.arange(k)[:, None]).ravel()
+
+
+#: scipy's relative finite-difference step of the 2-point scheme, √eps
+_RSTEP = np.finfo(float).eps ** 0.5
 
 
 def _forward_difference_jacobian(batch, z: np.ndarray) -> np.ndarray:
     """The 2-point Jacobian ``least_squares`` computes by default (scipy's relative step
     √eps·max(1, |z|) with the sign of z, divided by the step as represented), from ONE call of
-    ``batch`` on the stacked points (z and its n perturbations) instead of n + 1 calls."""
-    rstep = np.finfo(float).eps ** 0.5
-    step = rstep * ((z >= 0).astype(float) * 2 - 1) * np.maximum(1.0, np.abs(z))
+    ``batch`` on the stacked points (z and its n perturbations) instead of n + 1 calls; the
+    transpose (n, residuals), as leastsq's ``col_deriv`` takes it."""
+    step = _RSTEP * ((z >= 0).astype(float) * 2 - 1) * np.maximum(1.0, np.abs(z))
     zs = np.repeat(z[None, :], z.size + 1, axis=0)
     cols = np.arange(z.size)
-    zs[cols + 1, cols] = z + step
+    zs[cols + 1, cols] = z_step = z + step
     f = batch(zs)
-    dz = (z + step) - z
-    return ((f[1:] - f[0]) / dz[:, None]).T
+    dz = z_step - z
+    # one row per z (MINPACK's col_deriv layout: no transposed copy of the 1000 x n matrix)
+    return (f[1:] - f[0]) / dz[:, None]
+
+
+class _RepeatFirst:
+    """``f`` that answers its second call from memory when it asks for the first point again:
+    leastsq evaluates the residual and the Jacobian at the start to check their shapes, and
+    MINPACK then asks for both there once more."""
+
+    def __init__(self, f):
+        self.f, self.first, self.calls = f, None, 0
+
+    def __call__(self, z):
+        self.calls += 1
+        if self.calls == 2:
+            (point, value), self.first = self.first, None
+            if np.array_equal(point, z):
+                return value
+        value = self.f(z)
+        if self.calls == 1:
+            self.first = (np.copy(z), value)
+        return value
 
 
 def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: int = 1,
@@ -231,9 +307,12 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         nonlocal evaluations, starts
 
         def resid_batch(zs):
-            ends = np.ones((len(zs), 1))
-            xs = np.concatenate([SPLINE_X0 * ends, lay.knots(zs), SPLINE_XM * ends], axis=1)
-            bad = np.any(np.diff(xs, axis=1) <= 1e-6, axis=1)
+            xs = lay.breaks(zs)
+            # knots closer than 1e-6 (a degenerate spline): residual 1 at every point
+            bad = (xs[:, 1:] - xs[:, :-1] <= 1e-6).any(axis=1)
+            if not bad.any():
+                s = clamped_spline_batch(xs, x)
+                return np.subtract(y, s, out=s)
             out = np.full((len(zs), n_points), 1.0)
             if not bad.all():
                 out[~bad] = y - clamped_spline_batch(xs[~bad], x)
@@ -245,16 +324,25 @@ def fit_knots(m: int, *, n_points: int = 1000, n_random: int = 8, split_spread: 
         if lay.size == 0:  # m = 2 with L0 kept: nothing to choose
             return float(np.sqrt(np.mean(resid(z0) ** 2))), z0
         starts += 1
-        try:
-            # the default 2-point Jacobian, its n + 1 residuals in one batch (bit for bit the
-            # same Jacobian, so the same iterates and knots as without ``jac``)
-            sol = least_squares(resid, z0, method="lm", xtol=1e-12, ftol=1e-14,
-                                max_nfev=max_nfev,
-                                jac=lambda z: _forward_difference_jacobian(resid_batch, z))
-        except ValueError as exc:  # pragma: no cover - scipy input errors
-            raise SolverError(f"knot fit m = {m} failed: {exc}") from None
-        evaluations += sol.nfev
-        return float(np.sqrt(np.mean(resid(sol.x) ** 2))), sol.x
+        # MINPACK's Levenberg-Marquardt (scipy's leastsq: least_squares(method="lm") without
+        # its per-call wrappers, the same lmder with the same arguments; diag=None is the
+        # column-norm scaling least_squares also uses since scipy 1.16), with the default 2-point
+        # Jacobian computed from its n + 1 residuals in one batch (bit for bit the Jacobian
+        # scipy's own finite differences give, so the same iterates and knots).
+        # Tolerances: at the optimum the sum of squares is stationary, so a knot error δ
+        # moves the RMS by O(δ²) only, and near it the steps shrink about quadratically (small
+        # residuals): xtol 1e-6 (relative step) and ftol 1e-8 (relative decrease of the sum of
+        # squares) leave the knots within 3e-8 and the RMS within 3e-13 relative of the
+        # 1e-12 / 1e-14 answers, far below the reported 4 decimals of the knots and 4-6 digits
+        # of the RMS, at 57 % of the evaluations (docs/muscles.md, "Spline knots")
+        zs, _cov, info, message, status = leastsq(
+            _RepeatFirst(resid), z0, full_output=True, xtol=1e-6, ftol=1e-8, gtol=1e-8,
+            maxfev=max_nfev, col_deriv=True,
+            Dfun=_RepeatFirst(lambda z: _forward_difference_jacobian(resid_batch, z)))
+        if status == 0:  # pragma: no cover - improper input
+            raise SolverError(f"knot fit m = {m} failed: {message}")
+        evaluations += int(info["nfev"])
+        return float(np.sqrt(np.mean(info["fvec"] ** 2))), zs
 
     best = None
     for lay in layouts:
