@@ -55,6 +55,7 @@ __all__ = [
     "DiscretePlant",
     "simulate",
     "simulate_cascade",
+    "simulate_cascade_runs",
     "step_sequence",
     "CANONICAL_SIGNALS",
 ]
@@ -343,117 +344,194 @@ def _time_grid(duration: float, dt: float) -> np.ndarray:
 
 #: the signals :func:`_run` records at every step, in its row order
 _STEP_SIGNALS = ("theta_m", "omega_m", "theta_s", "theta_l", "theta_g", "i_m", "tau_m",
-                 "i_m_true", "tau_m_true", "u", "tau_l", "tau_ext", "theta_m_true",
-                 "omega_m_true", "theta_s_true", "theta_l_true", "omega_l")
+                 "i_m_true", "tau_m_true", "u", "tau_ext", "theta_m_true", "omega_m_true",
+                 "theta_s_true", "theta_l_true", "omega_l")
 
 
 def _run(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environment,
          sensors: Sensors, rng: np.random.Generator | None, electrics: bool,
          controller: Callable, tau_user: np.ndarray | None, x0: Mapping[str, float] | None,
          mode: str) -> SimResult:
+    """One run of the twin's step loop: :func:`_run_stack` of one."""
+    return _run_stack(model, t, dt, environment=environment, sensors=sensors, rng=rng,
+                      electrics=electrics, runs=[(controller, tau_user)], x0=x0, mode=mode)[0]
+
+
+def _run_stack(model: DriveModel, t: np.ndarray, dt: float, *, environment: Environment,
+               sensors: Sensors, rng: np.random.Generator | None, electrics: bool,
+               runs: Sequence[tuple[Callable, np.ndarray | None]],
+               x0: Mapping[str, float] | None, mode: str) -> list[SimResult]:
+    """The twin's step loop for runs that share the plant, the sensors, the grid and the start,
+    each with its own ``(controller, external load)``, stepped together.
+
+    Several runs' states are one stack of shape (runs, n, 1): numpy's matmul of a matrix with
+    it makes one BLAS matrix-vector product per run, the very call a run alone makes (on its
+    state vector of shape (n,)), so every run equals its own loop bit for bit (a (runs, n) @
+    (n, n) product would be one matrix-matrix product, which sums in another order); the
+    scalar work (quantisers, the controller, the stick-slip rule, the records) stays per run,
+    on Python floats. With ``rng`` the runs draw their current noise in their order, as the
+    same runs one after the other would.
+    """
     if sensors.current_noise_std > 0 and rng is None:
         raise ProjectError("simulate: Sensors.current_noise_std > 0 needs a seeded rng, e.g. "
                            "rng=numpy.random.default_rng(1)")
     plant = DiscretePlant(model, dt=dt, environment=environment, electrics=electrics)
     lin = plant.lin
     states = lin.states
-    n = t.size
-    x = np.zeros(len(states))
+    n, ns, nr = t.size, len(states), len(runs)
+    one = nr == 1                 # a single run keeps plain vectors (fewer broadcasting costs)
+
+    def stack(m: int) -> tuple[int, ...]:
+        return (m,) if one else (nr, m, 1)
+
+    x_start = np.zeros(ns)
     for key, val in (x0 or {}).items():
         if key not in states:
             raise ProjectError(f"simulate: x0 key {key!r} is not a state of this model; "
                                f"states are {list(states)}")
-        x[states.index(key)] = float(val)
+        x_start[states.index(key)] = float(val)
     Phi, Gamma = plant.Phi, plant.Gamma
-    g_f = Gamma[:, 2].copy()
     iw = states.index("omega_m")
     # output rows (C has no feed-through into the angles)
     oi = {s: i for i, s in enumerate(lin.outputs)}
     C_ang = lin.C[[oi["theta_m"], oi["theta_s"], oi["theta_l"], oi["omega_l"]]]
-    c_tau, d_tau = plant.c_tau, plant.d_tau
+    g_f = Gamma[:, 2].copy() if one else Gamma[:, 2:3].copy()   # times each run's friction
+    g_fw = [float(Gamma[iw, 2])] * nr
     i_i = states.index("i_m") if electrics else None
     gear_row = None
     if plant.nonlinear_gear:
-        gear_row = np.zeros(len(states))
+        gear_row = np.zeros(ns)
         gear_row[states.index("theta_m")] = 1.0 / model.N
         if "theta_g" in states:
             gear_row[states.index("theta_g")] = -1.0
+        if not one:
+            gear_row = gear_row[None, :]
+        # the tau_s output row of every step and run (it follows the tangent stiffness)
+        CT, DT = np.empty((n, nr, 1, ns)), np.empty((n, nr, 1, 4))
     friction, motor, env = model.friction, model.motor, environment
     q = sensors.quantum
     free_load = "theta_l" in states
     lever = env.lever_mass > 0 and env.lever_length > 0
     k_env_theta0 = env.stiffness * env.theta0
-
-    rec = {name: np.full(n, np.nan) for name in CANONICAL_SIGNALS + EXTRA_SIGNALS
-           if name != "t"}
-    noise = (rng.standard_normal(n) * sensors.current_noise_std
-             if sensors.current_noise_std > 0 else np.zeros(n))
-    noise_l = noise.tolist()
-    tau_user_l = None if tau_user is None else tau_user.tolist()
-    w = np.zeros(4)
-    X = np.empty((n, len(states)))
-    # the signals every step writes, one row per step (one assignment instead of seventeen);
-    # rec holds views of its columns, so a controller's record of one of them still wins
-    R = np.empty((n, len(_STEP_SIGNALS)))
-    rec.update({name: R[:, j] for j, name in enumerate(_STEP_SIGNALS)})
     gearbox_clamp = env.clamp == "gearbox"
     rigid_free = model.model == "rigid" and env.clamp is None
     k_t = motor.k_t
 
-    th_m_prev = None
+    # the signals every step writes, one row per step and run (one assignment per step);
+    # each run's rec holds views of its columns, so a controller's record of one still wins
+    XS, WS = np.empty((n, nr, ns)), np.empty((n, nr, 4))
+    XSk, WSk = XS.reshape(n, *stack(ns)), WS.reshape(n, *stack(4))
+    RS = np.empty((n, nr, len(_STEP_SIGNALS)))
+    RSf = RS.reshape(n, -1)
+    recs, noises, users = [], [], []
+    for r, (_, tau_user) in enumerate(runs):
+        rec = {name: np.full(n, np.nan) for name in CANONICAL_SIGNALS + EXTRA_SIGNALS
+               if name != "t"}
+        rec.update({name: RS[:, r, j] for j, name in enumerate(_STEP_SIGNALS)})
+        recs.append(rec)
+        noise = (rng.standard_normal(n) * sensors.current_noise_std
+                 if sensors.current_noise_std > 0 else np.zeros(n))
+        noises.append(noise.tolist())
+        users.append(None if tau_user is None else tau_user.tolist())
+    controllers = [c for c, _ in runs]
+    x = np.empty(stack(ns))
+    xf = x.reshape(-1)
+    xf[:] = np.tile(x_start, nr)
+    rows_x = [xf[r * ns:(r + 1) * ns] for r in range(nr)]   # the state each controller sees
+    w = np.zeros(stack(4))
+    wf = w.reshape(-1)
+    wf2 = wf[2::4]                                          # the friction inputs
+    f_w = w[2:3] if one else w[:, 2:3]
+    fx = np.empty(stack(ns))
+    th_m_prev: list[float | None] = [None] * nr
+    rng_r = range(nr)
+    tl = t.tolist()
+
     for k in range(n):
-        # the angles as Python floats: the same values, and the per-step scalar arithmetic
-        # (quantiser, speed difference, records) costs a fraction of numpy scalars'
-        ang = (C_ang @ x).tolist()
-        a0, a1, a2, a3 = ang
-        if q > 0:
-            th_m, th_s, th_l = q * round(a0 / q), q * round(a1 / q), q * round(a2 / q)
-        else:
-            th_m, th_s, th_l = a0, a1, a2
-        if th_m_prev is None:
-            th_m_prev = th_m
-        om_m = (th_m - th_m_prev) / dt
-        th_m_prev = th_m
-        X[k] = x
-        meas = (th_m, om_m, th_s, th_l)
-        # controller: actuation (torque or voltage) and what it wants recorded
-        act, u, rec_k = controller(k, t[k], meas, x)
-        # external load torque held over the step
-        tau_ext = 0.0 if tau_user_l is None else tau_user_l[k]
-        if free_load or rigid_free:
-            if lever:
-                tau_ext += float(env.gravity_torque(a2))
-            w[1] = tau_ext - k_env_theta0
-            tau_ext_total = tau_ext + env.stiffness * a2 + env.damping * a3
-        else:
-            w[1] = 0.0
-            tau_ext_total = math.nan
-        w[0] = act
+        tk = tl[k]
+        # the angles and the states as Python floats: the same values, and the per-step
+        # scalar arithmetic (quantiser, speed difference, records) costs a fraction of numpy's
+        ang = (C_ang @ x).ravel().tolist()
+        xs = xf.tolist()
+        XSk[k] = x
+        wl, row, rec_ks = [], [], []
+        for r in rng_r:
+            a0, a1, a2, a3 = ang[4 * r:4 * r + 4]
+            if q > 0:
+                th_m, th_s, th_l = q * round(a0 / q), q * round(a1 / q), q * round(a2 / q)
+            else:
+                th_m, th_s, th_l = a0, a1, a2
+            prev = th_m_prev[r]
+            om_m = (th_m - (th_m if prev is None else prev)) / dt
+            th_m_prev[r] = th_m
+            # controller: actuation (torque or voltage) and what it wants recorded
+            act, u, rec_k = controllers[r](k, tk, (th_m, om_m, th_s, th_l), rows_x[r])
+            rec_ks.append(rec_k)
+            # external load torque held over the step
+            user = users[r]
+            tau_ext = 0.0 if user is None else user[k]
+            if free_load or rigid_free:
+                if lever:
+                    tau_ext += float(env.gravity_torque(a2))
+                w1 = tau_ext - k_env_theta0
+                tau_ext_total = tau_ext + env.stiffness * a2 + env.damping * a3
+            else:
+                w1 = 0.0
+                tau_ext_total = math.nan
+            wl += (act, w1, 0.0, 0.0)
+            # record (true values at t_k, inputs held over [t_k, t_k + dt)); tau_l after
+            # the loop
+            i_true = xs[r * ns + i_i] if electrics else act / k_t
+            i_meas = i_true + noises[r][k]
+            row += (th_m, om_m, th_s, th_l, 0.0 if gearbox_clamp else th_s + th_l, i_meas,
+                    k_t * i_meas, i_true, k_t * i_true, u, tau_ext_total, a0, xs[r * ns + iw],
+                    a1, a2, a3)
+        RSf[k] = row
+        for r in rng_r:
+            for key, val in rec_ks[r].items():
+                recs[r][key][k] = val
         if gear_row is not None:
-            Phi, Gamma, w[3], c_tau, d_tau = plant.matrices_for(float(gear_row @ x))
-            g_f = Gamma[:, 2]
-        w[2] = 0.0
+            mats = [plant.matrices_for(v) for v in np.ravel(gear_row @ x).tolist()]
+            wl[3::4] = [m[2] for m in mats]
+            if one:
+                Phi, Gamma = mats[0][:2]
+                g_f = Gamma[:, 2]
+            else:
+                Phi, Gamma = np.stack([m[0] for m in mats]), np.stack([m[1] for m in mats])
+                g_f = Gamma[..., 2:3]
+            for r, m in enumerate(mats):
+                CT[k, r, 0], DT[k, r, 0] = m[3], m[4]
+            g_fw = [float(m[1][iw, 2]) for m in mats]
+        wf[:] = wl
         x_pred = Phi @ x + Gamma @ w
-        om_now = float(x[iw])
-        f, stuck = held_friction(friction, om_now, float(x_pred[iw]), float(g_f[iw]))
-        w[2] = f
-        # record (true values at t_k, inputs held over [t_k, t_k + dt))
-        i_true = float(x[i_i]) if electrics else act / k_t
-        i_meas = i_true + noise_l[k]
-        R[k] = (th_m, om_m, th_s, th_l, 0.0 if gearbox_clamp else th_s + th_l, i_meas,
-                k_t * i_meas, i_true, k_t * i_true, u, float(c_tau @ x + d_tau @ w),
-                tau_ext_total, a0, om_now, a1, a2, a3)
-        for key, val in rec_k.items():
-            rec[key][k] = val
-        x = x_pred + g_f * f
-        if stuck:
-            x[iw] = 0.0
-    rec.update({name: R[:, j].copy() for j, name in enumerate(_STEP_SIGNALS)})
-    available = tuple(["t"] + [c for c in CANONICAL_SIGNALS[1:] + EXTRA_SIGNALS
-                               if np.all(np.isfinite(rec[c]))])
-    return SimResult(t=t.copy(), x=X, states=tuple(states), dt=float(dt), mode=mode,
-                     actuation="duty" if electrics else "torque", available=available,
-                     model=model.to_dict(), **rec)
+        xp = x_pred.ravel()[iw::ns].tolist()
+        fl, stuck = [], []
+        for r in rng_r:
+            f, s = held_friction(friction, xs[r * ns + iw], xp[r], g_fw[r])
+            fl.append(f)
+            if s:
+                stuck.append(r)
+        wf2[:] = fl
+        WSk[k] = w
+        np.add(x_pred, np.multiply(g_f, f_w, fx), x)
+        for r in stuck:
+            xf[r * ns + iw] = 0.0
+    # the transmitted torque C x + D w of every step: one dot product per step and run (the
+    # call a step would make)
+    X4, W4 = XS[..., None], WS[..., None]
+    TAU = (plant.c_tau[None, :] @ X4 + plant.d_tau[None, :] @ W4 if gear_row is None
+           else CT @ X4 + DT @ W4)
+    out = []
+    for r, rec in enumerate(recs):
+        rec.update({name: RS[:, r, j].copy() for j, name in enumerate(_STEP_SIGNALS)})
+        rec["tau_l"] = TAU[:, r, 0, 0].copy()
+        available = tuple(["t"] + [c for c in CANONICAL_SIGNALS[1:] + EXTRA_SIGNALS
+                                   if np.all(np.isfinite(rec[c]))])
+        out.append(SimResult(t=t.copy(), x=XS[:, r].copy(), states=tuple(states),
+                             dt=float(dt), mode=mode,
+                             actuation="duty" if electrics else "torque", available=available,
+                             model=model.to_dict(), **rec))
+    return out
 
 
 def simulate(model: DriveModel, *, duration: float, dt: float = 1e-3, tau_m: Profile = None,
@@ -526,6 +604,46 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
     if len(given) != 1:
         raise ProjectError(f"simulate_cascade: give exactly one of omega_ref, tau_des, "
                            f"theta_ref or law (got {given or 'none'})")
+    return _cascade_runs(model, duration=duration, mode=given[0],
+                         refs=[{"omega_ref": omega_ref, "tau_des": tau_des,
+                                "theta_ref": theta_ref, "law": law, "tau_l": tau_l}],
+                         cascade=cascade, dt=dt, actuation=actuation, environment=environment,
+                         sensors=sensors, rng=rng, x0=x0)[0]
+
+
+def simulate_cascade_runs(model: DriveModel, *, duration: float,
+                          laws: Sequence[Callable[[float, Measurements], float]],
+                          tau_l: Sequence[Profile] | None = None, cascade: Cascade | None = None,
+                          dt: float | None = None, actuation: str | None = None,
+                          environment: Environment | None = None,
+                          sensors: Sensors | None = None, rng: np.random.Generator | None = None,
+                          x0: Mapping[str, float] | None = None) -> list[SimResult]:
+    """Several closed-loop runs of :func:`simulate_cascade` with an outer law each
+    (``law=laws[i]``, ``tau_l=tau_l[i]``) that share everything else (model, cascade settings,
+    environment, sensors, start), stepped together: every :class:`SimResult` equals its own
+    :func:`simulate_cascade` call bit for bit (each law has its own cascade state), at a
+    fraction of the per-step cost of the runs one after the other. With ``rng`` the runs draw
+    their current noise in order, as those calls one after the other with the same generator
+    would."""
+    laws = list(laws)
+    loads = [None] * len(laws) if tau_l is None else list(tau_l)
+    if not laws or len(loads) != len(laws):
+        raise ProjectError(f"simulate_cascade_runs: give one or more laws and as many tau_l "
+                           f"profiles (got {len(laws)} laws, {len(loads)} tau_l)")
+    return _cascade_runs(model, duration=duration, mode="law",
+                         refs=[{"law": f, "tau_l": tl} for f, tl in zip(laws, loads, strict=True)],
+                         cascade=cascade, dt=dt, actuation=actuation, environment=environment,
+                         sensors=sensors, rng=rng, x0=x0)
+
+
+def _cascade_runs(model: DriveModel, *, duration: float, mode: str, refs: list[dict[str, Any]],
+                  cascade: Cascade | None, dt: float | None, actuation: str | None,
+                  environment: Environment | None, sensors: Sensors | None,
+                  rng: np.random.Generator | None, x0: Mapping[str, float] | None
+                  ) -> list[SimResult]:
+    """The cascade runs entered at ``mode``, one per entry of ``refs`` (its references by
+    name, absent or None for the others, and its ``tau_l``), stepped together
+    (:func:`_run_stack`)."""
     if actuation not in (None, "torque", "duty"):
         raise ProjectError(f"simulate_cascade: actuation must be 'torque' or 'duty', got "
                            f"{actuation!r}")
@@ -540,15 +658,19 @@ def simulate_cascade(model: DriveModel, *, duration: float, omega_ref: Profile =
         actuation = "duty" if duty_pi else "torque"
     environment = environment or Environment()
     sensors = sensors or Sensors()
-    _check_load(environment, tau_l)
+    for ref in refs:
+        _check_load(environment, ref["tau_l"])
     dt = cascade.dt_speed if dt is None else float(dt)
     t = _time_grid(duration, dt)
-    mode = given[0]
     electrics = actuation == "duty"
-    controller = CascadeFirmware(cascade, ecm=model.ecm, motor=model.motor, dt=dt, mode=mode,
-                                 electrics=electrics, w_ref=_profile(omega_ref, t, "omega_ref"),
-                                 tau_ref=_profile(tau_des, t, "tau_des"),
-                                 th_ref=_profile(theta_ref, t, "theta_ref"), law=law)
-    return _run(model, t, dt, environment=environment, sensors=sensors, rng=rng,
-                electrics=electrics, controller=controller,
-                tau_user=_profile(tau_l, t, "tau_l"), x0=x0, mode=mode)
+    runs = []
+    for ref in refs:
+        controller = CascadeFirmware(cascade, ecm=model.ecm, motor=model.motor, dt=dt, mode=mode,
+                                     electrics=electrics,
+                                     w_ref=_profile(ref.get("omega_ref"), t, "omega_ref"),
+                                     tau_ref=_profile(ref.get("tau_des"), t, "tau_des"),
+                                     th_ref=_profile(ref.get("theta_ref"), t, "theta_ref"),
+                                     law=ref.get("law"))
+        runs.append((controller, _profile(ref["tau_l"], t, "tau_l")))
+    return _run_stack(model, t, dt, environment=environment, sensors=sensors, rng=rng,
+                      electrics=electrics, runs=runs, x0=x0, mode=mode)

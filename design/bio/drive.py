@@ -43,7 +43,7 @@ from design.muscle.model import MuscleSet, elbow
 from sysid.firmware import Cascade, Measurements
 from sysid.models import DriveModel
 from sysid.serial import Record, plain
-from sysid.simulate import Environment, Sensors, simulate_cascade
+from sysid.simulate import Environment, Sensors, SimResult, simulate_cascade_runs
 
 #: A run's metrics: numbers, or numbers per joint angle (keys like "+0.4").
 Metrics = dict[str, float | dict[str, float]]
@@ -149,14 +149,17 @@ _INTEGRATOR = Integrator("exact ZOH discretisation of the drive twin (sysid.simu
                          "discrete cascade 1/4/6 ms", 1e-3, 6e-3)
 
 
-def _run(model: DriveModel, cfg: DriveExperimentConfig, law, disturbance: str,
-         cascade: Cascade | None):
-    dist = cfg.disturbance(disturbance)
-    return simulate_cascade(model, duration=cfg.duration, law=law,
-                            cascade=cascade or Cascade(),
-                            environment=Environment(inertia=cfg.lever_inertia),
-                            tau_l=lambda t: -dist(t),
-                            sensors=Sensors(encoder_bits=cfg.encoder_bits))
+def _runs(model: DriveModel, cfg: DriveExperimentConfig, plans, cascade: Cascade | None):
+    """The twin runs of ``plans`` (``(law, disturbance)`` each), stepped together
+    (:func:`sysid.simulate.simulate_cascade_runs`: every run the same as alone, bit for bit)."""
+    def load(kind):
+        dist = cfg.disturbance(kind)
+        return lambda t: -dist(t)
+    return simulate_cascade_runs(model, duration=cfg.duration, laws=[law for law, _ in plans],
+                                 tau_l=[load(kind) for _, kind in plans],
+                                 cascade=cascade or Cascade(),
+                                 environment=Environment(inertia=cfg.lever_inertia),
+                                 sensors=Sensors(encoder_bits=cfg.encoder_bits))
 
 
 def _deviation(r, ref, lo, hi):
@@ -197,21 +200,42 @@ def _cycles(t: np.ndarray, period: float, lo: float, hi: float) -> list[np.ndarr
             for k in range(k0, int(math.floor(hi / period + 1e-9)))]
 
 
+_FIGURES = {("PD", "none"): "Fig. 5.16", ("PD", "slow"): "Fig. 5.17",
+            ("PD", "fast"): "Fig. 5.18", ("bio", "none"): "Fig. 5.19",
+            ("bio", "slow"): "Fig. 5.20", ("bio", "fast"): "Fig. 5.21",
+            ("bio", "pulses"): "Fig. 5.22"}
+
+
 def pd_experiment(model: DriveModel, disturbance: str, *,
                   config: DriveExperimentConfig | None = None,
                   cascade: Cascade | None = None) -> DriveRun:
     """Figs. 5.16 (``"none"``: ±0.4 rad steps), 5.17 (``"slow"``) and 5.18 (``"fast"``)."""
     cfg = config or DriveExperimentConfig()
+    law = _pd_law(cfg, disturbance)
+    return _pd_run(cfg, disturbance, _runs(model, cfg, [(law, disturbance)], cascade)[0])
+
+
+def _figure(controller: str, disturbance: str) -> str:
+    fig = _FIGURES.get((controller, disturbance))
+    if fig is None:
+        raise ValueError(f"no {controller} experiment with the disturbance {disturbance!r}")
+    return fig
+
+
+def _pd_law(cfg: DriveExperimentConfig, disturbance: str) -> SwitchedPDLaw:
+    _figure("PD", disturbance)   # an unknown disturbance fails before the run
     if disturbance == "none":
         ref_fn = cfg.steps
-        fig = "Fig. 5.16"
     else:
         def ref_fn(t):
             return cfg.hold
-        fig = {"slow": "Fig. 5.17", "fast": "Fig. 5.18"}[disturbance]
-    law = SwitchedPDLaw(kp_low=cfg.kp_low, kp_high=cfg.kp_high, d_p=cfg.d_p,
-                        t_switch=cfg.t_switch, ref=ref_fn)
-    r = _run(model, cfg, law, disturbance, cascade)
+    return SwitchedPDLaw(kp_low=cfg.kp_low, kp_high=cfg.kp_high, d_p=cfg.d_p,
+                         t_switch=cfg.t_switch, ref=ref_fn)
+
+
+def _pd_run(cfg: DriveExperimentConfig, disturbance: str, r: SimResult) -> DriveRun:
+    """The PD experiment's series, metrics and claims from its twin run."""
+    fig = _figure("PD", disturbance)
     ref = cfg.reference(disturbance, r.t)
     ts, T = cfg.t_switch, cfg.duration
     if disturbance == "none":
@@ -249,24 +273,34 @@ def bio_experiment(model: DriveModel, disturbance: str, *,
     (``"fast"``) and 5.22 (``"pulses"``), K_CNS = 3 N·m/rad, hold at -0.3 rad."""
     cfg = config or DriveExperimentConfig()
     casc = cascade or Cascade()
+    law = _bio_law(cfg, disturbance, casc, setup=setup, gains=gains)
+    return _bio_run(cfg, disturbance, law, _runs(model, cfg, [(law, disturbance)], casc)[0])
+
+
+def _bio_law(cfg: DriveExperimentConfig, disturbance: str, casc: Cascade, *,
+             setup: MuscleSet | None = None, gains: BioGains | None = None) -> BioDriveLaw:
+    _figure("bio", disturbance)  # an unknown disturbance fails before the run
     g = gains or BioGains(tau_load_min=cfg.gto_threshold)
     if disturbance == "none":
         ref_fn = cfg.steps
 
         def k_ref(t):
             return cfg.k_low if t < cfg.t_switch else cfg.k_high
-        fig = "Fig. 5.19"
     else:
         def ref_fn(t):
             return cfg.hold
 
         def k_ref(t):
             return cfg.k_low
-        fig = {"slow": "Fig. 5.20", "fast": "Fig. 5.21", "pulses": "Fig. 5.22"}[disturbance]
-    ctrl = BioController(setup or elbow(), dt=casc.dt_position, alpha_ref=ref_fn, k_ref=k_ref,
-                         gains=g)
-    law = BioDriveLaw(ctrl)
-    r = _run(model, cfg, law, disturbance, casc)
+    return BioDriveLaw(BioController(setup or elbow(), dt=casc.dt_position, alpha_ref=ref_fn,
+                                     k_ref=k_ref, gains=g))
+
+
+def _bio_run(cfg: DriveExperimentConfig, disturbance: str, law: BioDriveLaw,
+             r: SimResult) -> DriveRun:
+    """The bio-inspired experiment's series, metrics and claims from its twin run."""
+    fig = _figure("bio", disturbance)
+    ctrl = law.controller
     ref = cfg.reference(disturbance, r.t)
     ts_ = np.array([s.t for s in law.samples])
     kc = np.array([s.k_comp for s in law.samples])
@@ -416,9 +450,15 @@ def drive_experiments(model: DriveModel | None = None, *,
     model = model or DriveModel.thesis()
     cfg = config or DriveExperimentConfig()
     casc = cascade or Cascade()
-    runs = [pd_experiment(model, d, config=cfg, cascade=casc) for d in ("none", "slow", "fast")]
-    bio = {d: bio_experiment(model, d, config=cfg, cascade=casc)
-           for d in ("none", "slow", "fast", "pulses")}
+    pd_kinds, bio_kinds = ("none", "slow", "fast"), ("none", "slow", "fast", "pulses")
+    pd_laws = [_pd_law(cfg, d) for d in pd_kinds]
+    bio_laws = [_bio_law(cfg, d, casc) for d in bio_kinds]
+    # the seven runs share the plant, the cascade settings and the sensors: one stack
+    sims = _runs(model, cfg, list(zip(pd_laws + bio_laws, pd_kinds + bio_kinds, strict=True)), casc)
+    runs = [_pd_run(cfg, d, r) for d, r in zip(pd_kinds, sims[:len(pd_kinds)], strict=True)]
+    bio = {d: _bio_run(cfg, d, law, r)
+           for d, law, r in zip(bio_kinds, bio_laws, sims[len(pd_kinds):],
+                                   strict=True)}
     runs += list(bio.values())
     ks = bio["slow"].metrics["stiffness_mean"]
     kf = bio["fast"].metrics["stiffness_mean"]
