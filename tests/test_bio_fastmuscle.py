@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from design.bio.clamped import four_muscle_node, optimal_setup
+from design.bio.clamped import four_muscle_node, optimal_setup, two_muscle_node
 from design.bio.controller import solve_coactivation
 from design.bio.fastmuscle import LinearisedJoint
 from design.muscle.curves import GaussianCurve
@@ -59,6 +59,37 @@ def test_solve_coactivation_is_a_fixed_point():
         assert x == pytest.approx(c_p * (kd - kk) + rhs, abs=1e-9)
 
 
+def _every_breakpoint_solve(p1, p2, k1, k2, k0, *, c_p, rhs, k_des):
+    """solve_coactivation as it was before it stopped at the answer's segment: h at every
+    breakpoint, then the first sign change from the left."""
+    pts = sorted({-p1, 1.0 - p1, -p2, 1.0 - p2})
+    hv = [x - c_p * (k_des - (k0 + k1 * min(max(p1 + x, 0.0), 1.0)
+                              + k2 * min(max(p2 + x, 0.0), 1.0))) - rhs for x in pts]
+    if hv[0] >= 0.0:
+        return pts[0] - hv[0]
+    for i in range(len(pts) - 1):
+        if hv[i] < 0.0 <= hv[i + 1]:
+            x0, x1, h0, h1 = pts[i], pts[i + 1], hv[i], hv[i + 1]
+            return x0 if h1 == h0 else x0 - h0 * (x1 - x0) / (h1 - h0)
+    return pts[-1] - hv[-1]
+
+
+def test_solve_coactivation_stops_at_the_answer_bit_for_bit():
+    """The solve that evaluates h only up to the segment of its answer gives the float of the
+    one that evaluates every breakpoint: slopes of both signs (h need not be monotone), equal
+    breakpoints, zero drives, both saturations."""
+    rng = np.random.default_rng(17)
+    for i in range(5000):
+        p1 = 0.0 if i % 11 == 0 else rng.uniform(0, 1.5)
+        p2 = p1 if i % 13 == 0 else (0.0 if i % 7 == 0 else rng.uniform(0, 1.5))
+        k1, k2 = rng.uniform(-30, 30, 2)
+        k0, c_p = rng.uniform(-2, 2), rng.choice([0.0, 0.05, rng.uniform(0, 2)])
+        rhs, kd = rng.uniform(-2, 2), rng.uniform(0, 40)
+        args = (p1, p2, k1, k2, k0)
+        kw = dict(c_p=c_p, rhs=rhs, k_des=kd)
+        assert repr(solve_coactivation(*args, **kw)) == repr(_every_breakpoint_solve(*args, **kw))
+
+
 @pytest.mark.parametrize("setup", [elbow(), four_muscle_node()], ids=["elbow", "four_node"])
 def test_torque_is_the_coefficients_torque_exactly(setup):
     """LinearisedJoint.torque (every RK4 stage of Fig. 4.9) and the controller's sum of
@@ -74,6 +105,42 @@ def test_torque_is_the_coefficients_torque_exactly(setup):
         for ti, ai in zip(c.t[1:], a[1:], strict=True):
             total = total + ti * ai
         assert lin.torque(alpha, omega, a) == total + c.t_p
+
+
+@pytest.mark.parametrize("setup", [elbow(), two_muscle_node()], ids=["elbow", "two_node"])
+def test_pair_torque_is_the_torque_bit_for_bit(setup):
+    """LinearisedJoint.pair_torque (the RK4 stages of Fig. 4.9) gives torque()'s float, signed
+    zeros included, over the joint range, both speed branches of F_V, muscles outside their
+    active range, at rest, with zero and saturated activations."""
+    rng = np.random.default_rng(11)
+    lin = LinearisedJoint(setup)
+    pair = lin.pair_torque()
+    offs = [float(-m.L_off / (m.side * setup.r)) for m in setup.muscles]   # dl = 0 there
+    for i in range(5000):
+        alpha = offs[i % 2] if i % 7 == 0 else rng.uniform(-2.0, 2.0)
+        omega = 0.0 if i % 5 == 0 else rng.normal(0, 3.0)
+        a = tuple(rng.choice([0.0, -0.0, 1.0, rng.uniform()]) for _ in range(2))
+        assert repr(pair(alpha, omega, a)) == repr(lin.torque(alpha, omega, a))
+    with pytest.raises(WorkbenchError, match="two muscles"):
+        LinearisedJoint(four_muscle_node()).pair_torque()
+
+
+@pytest.mark.parametrize("setup", [elbow(), two_muscle_node()], ids=["elbow", "two_node"])
+def test_pair_torque_stiffness_is_torque_stiffness_bit_for_bit(setup):
+    """LinearisedJoint.pair_torque_stiffness (the bio controller's call at every sample) gives
+    torque_stiffness()'s floats, signed zeros included, on the same family of states."""
+    rng = np.random.default_rng(13)
+    lin = LinearisedJoint(setup)
+    pair = lin.pair_torque_stiffness()
+    offs = [float(-m.L_off / (m.side * setup.r)) for m in setup.muscles]   # dl = 0 there
+    for i in range(5000):
+        alpha = offs[i % 2] if i % 7 == 0 else rng.uniform(-2.0, 2.0)
+        omega = 0.0 if i % 5 == 0 else rng.normal(0, 3.0)
+        (t1, t2), (k1, k2), t_p, k_p = pair(alpha, omega)
+        t, k, tp, kp = lin.torque_stiffness(alpha, omega)
+        assert repr((t1, t2, k1, k2, t_p, k_p)) == repr((*t, *k, tp, kp))
+    with pytest.raises(WorkbenchError, match="two muscles"):
+        LinearisedJoint(four_muscle_node()).pair_torque_stiffness()
 
 
 @pytest.mark.parametrize("setup", [elbow(), four_muscle_node()], ids=["elbow", "four_node"])

@@ -119,20 +119,21 @@ def solve_coactivation(p1: float, p2: float, k1: float, k2: float, k0: float, *,
     breakpoints at ``-p_i`` and ``1 - p_i``; ``h(x) = x - c_p (K_des - K(x)) - rhs`` is solved on
     the segment where it changes sign (h has slope 1 outside the breakpoints)."""
 
-    pts = sorted({-p1, 1.0 - p1, -p2, 1.0 - p2})
-    hv = []
-    for x in pts:   # h(x), with sat_[0,1] written out (this runs at every controller sample)
+    # h at the breakpoints from the left, up to the first segment where it changes sign (this
+    # runs at every controller sample: sat_[0,1] written out, no h beyond the answer's segment)
+    x0 = h0 = None
+    for x in sorted({-p1, 1.0 - p1, -p2, 1.0 - p2}):
         y1, y2 = p1 + x, p2 + x
         s1 = 0.0 if y1 < 0.0 else (1.0 if y1 > 1.0 else y1)
         s2 = 0.0 if y2 < 0.0 else (1.0 if y2 > 1.0 else y2)
-        hv.append(x - c_p * (k_des - (k0 + k1 * s1 + k2 * s2)) - rhs)
-    if hv[0] >= 0.0:  # root left of every breakpoint: both muscles at 0 there, slope 1
-        return pts[0] - hv[0]
-    for i in range(len(pts) - 1):
-        if hv[i] < 0.0 <= hv[i + 1]:
-            x0, x1, h0, h1 = pts[i], pts[i + 1], hv[i], hv[i + 1]
-            return x0 if h1 == h0 else x0 - h0 * (x1 - x0) / (h1 - h0)
-    return pts[-1] - hv[-1]  # right of every breakpoint: both saturated, slope 1
+        hx = x - c_p * (k_des - (k0 + k1 * s1 + k2 * s2)) - rhs
+        if x0 is None:
+            if hx >= 0.0:   # root left of every breakpoint: both muscles at 0 there, slope 1
+                return x - hx
+        elif h0 < 0.0 <= hx:
+            return x0 if hx == h0 else x0 - h0 * (x - x0) / (hx - h0)
+        x0, h0 = x, hx
+    return x0 - h0  # right of every breakpoint: both saturated, slope 1
 
 
 class BioController:
@@ -149,6 +150,7 @@ class BioController:
         if self.setup.n != 2:
             raise WorkbenchError("BioController drives an antagonistic pair (two muscles)")
         self.lin = LinearisedJoint(self.setup)
+        self._torque_stiffness = self.lin.pair_torque_stiffness()
         self.dt = float(dt)
         self.alpha_ref = alpha_ref
         self.k_ref = k_ref
@@ -187,7 +189,7 @@ class BioController:
         drive = abs(g.c_p_alpha * a_ms)
         p1 = ff + drive * inhibit                              # eq. (4.6)
         p2 = ff + drive * (1.0 - inhibit)
-        (t1, t2), (k1, k2), t_p, k_p = self.lin.torque_stiffness(alpha, omega)
+        (t1, t2), (k1, k2), t_p, k_p = self._torque_stiffness(alpha, omega)
         # Renshaw sum + saturation, stiffness PI (eqs. 4.9, 4.10) solved with its own output
         a_k = solve_coactivation(p1, p2, k1, k2, k_p, c_p=g.c_p_k, rhs=g.c_i_k * self._z,
                                  k_des=k_des)

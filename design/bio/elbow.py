@@ -143,7 +143,7 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     t_arr = np.arange(n) * h
     x, v = cfg.alpha0, 0.0
 
-    torque, load, obstacle = lin.torque, cfg.load, cfg.obstacle
+    torque, load, obstacle = lin.pair_torque(), cfg.load, cfg.obstacle
     rows = np.empty((n, len(names)))
     half = 0.5 * h
     for i in range(n):

@@ -21,6 +21,7 @@ May import: numpy, :mod:`design.muscle.curves`, :mod:`design.muscle.model`, :mod
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,6 +139,75 @@ class LinearisedJoint:
             if dl >= 0.0:
                 t_p += c_tp * dl * dl
         return tau + t_p
+
+    def pair_torque(self) -> Callable[[float, float, Sequence[float]], float]:
+        """:meth:`torque` of a two-muscle setup as a function with the constants bound and the
+        muscle loop written out: the same operations in the same order, so the same number bit
+        for bit, at about half the cost of the loop (the three later RK4 stages of every step
+        of Fig. 4.9 call it)."""
+        if self.n != 2:
+            raise WorkbenchError(f"pair_torque needs two muscles, the setup has {self.n}")
+        (sr1, nsr1, loff1, w1, ct1, _, _, ctp1, _, vm1, nn1, nm1, kv1, kw1), \
+            (sr2, nsr2, loff2, w2, ct2, _, _, ctp2, _, vm2, nn2, nm2, kv2, kw2) = self._s
+
+        def torque(alpha: float, omega: float, a: Sequence[float]) -> float:
+            a1, a2 = a
+            dl = sr1 * alpha + loff1
+            v = nsr1 * omega
+            u = dl / w1
+            fla = 1.0 - u * u if abs(u) < 1.0 else 0.0
+            fv = ((vm1 - v) / (vm1 + kv1 * v) if v > 0.0
+                  else nn1 + nm1 * (vm1 + v) / (kw1 * v - vm1))
+            tau = 0 + (ct1 * fla * fv) * a1           # as the loop's ``tau = tau + ...`` from 0
+            t_p = 0.0 + ctp1 * dl * dl if dl >= 0.0 else 0.0   # the loop's 0.0 += ...
+            dl = sr2 * alpha + loff2
+            v = nsr2 * omega
+            u = dl / w2
+            fla = 1.0 - u * u if abs(u) < 1.0 else 0.0
+            fv = ((vm2 - v) / (vm2 + kv2 * v) if v > 0.0
+                  else nn2 + nm2 * (vm2 + v) / (kw2 * v - vm2))
+            tau = tau + (ct2 * fla * fv) * a2
+            if dl >= 0.0:
+                t_p += ctp2 * dl * dl
+            return tau + t_p
+
+        return torque
+
+    def pair_torque_stiffness(self) -> Callable[[float, float], tuple]:
+        """:meth:`torque_stiffness` of a two-muscle setup, ``((t1, t2), (k1, k2), t_p, k_p)``,
+        as a function with the constants bound and the muscle loop written out: the same
+        operations, the same numbers bit for bit (the bio controller's call at every
+        sample)."""
+        if self.n != 2:
+            raise WorkbenchError(f"pair_torque_stiffness needs two muscles, the setup has "
+                                 f"{self.n}")
+        (sr1, nsr1, loff1, w1, ct1, ck1, _, ctp1, ckp1, vm1, nn1, nm1, kv1, kw1), \
+            (sr2, nsr2, loff2, w2, ct2, ck2, _, ctp2, ckp2, vm2, nn2, nm2, kv2, kw2) = self._s
+
+        def torque_stiffness(alpha: float, omega: float) -> tuple:
+            dl1 = sr1 * alpha + loff1
+            v = nsr1 * omega
+            u = dl1 / w1
+            fla, dfla = (1.0 - u * u, -2.0 * u / w1) if abs(u) < 1.0 else (0.0, 0.0)
+            fv = ((vm1 - v) / (vm1 + kv1 * v) if v > 0.0
+                  else nn1 + nm1 * (vm1 + v) / (kw1 * v - vm1))
+            t1, k1 = ct1 * fla * fv, ck1 * fv * dfla
+            dl2 = sr2 * alpha + loff2
+            v = nsr2 * omega
+            u = dl2 / w2
+            fla, dfla = (1.0 - u * u, -2.0 * u / w2) if abs(u) < 1.0 else (0.0, 0.0)
+            fv = ((vm2 - v) / (vm2 + kv2 * v) if v > 0.0
+                  else nn2 + nm2 * (vm2 + v) / (kw2 * v - vm2))
+            t_p = k_p = 0.0   # the loop's sums from 0.0, muscle 1 first
+            if dl1 >= 0.0:
+                t_p += ctp1 * dl1 * dl1
+                k_p += ckp1 * dl1
+            if dl2 >= 0.0:
+                t_p += ctp2 * dl2 * dl2
+                k_p += ckp2 * dl2
+            return (t1, ct2 * fla * fv), (k1, ck2 * fv * dfla), t_p, k_p
+
+        return torque_stiffness
 
     # batch (numpy, ω = 0: the clamped lever of Chapter 3) ------------------------------------
     def static_coefficients(self, alpha) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
