@@ -5,6 +5,7 @@ import json
 import pytest
 
 from design.bio.elbow import simulate_fig_4_9
+from sysid.errors import WorkbenchError
 
 
 @pytest.fixture(scope="module")
@@ -49,3 +50,39 @@ def test_window_unit_sensitivity_orders_the_readings():
     assert sec.stiffness_fast_load_mean < deg.stiffness_fast_load_mean \
         < ms.stiffness_fast_load_mean
     assert sec.stiffness_slow_load_mean == pytest.approx(3.0, rel=0.01)
+
+
+@pytest.mark.slow  # eight 20-s elbow runs, ~2 s CPU
+def test_readings_going_on_from_the_first_equal_their_own_runs(fig):
+    """fig_4_9_readings runs the other readings of eq. (4.8) from the default reading's state
+    at its first GTO step (2 s): each equals its own full run bit for bit (its JSON, every
+    series point and claim), the first is Fig. 4.9 itself, and ``done`` gives the same."""
+    from dataclasses import replace
+
+    from design.bio.controller import BioGains
+    from design.bio.elbow import WINDOW_READINGS, fig_4_9_readings, window_unit_sensitivity
+
+    runs = dict(fig_4_9_readings())
+    assert list(runs) == list(WINDOW_READINGS)
+    assert json.dumps(runs["milliseconds (default)"].to_dict()) == json.dumps(fig.to_dict())
+    own = simulate_fig_4_9(gains=replace(BioGains(), window_time_unit_s=1.0))
+    assert json.dumps(runs["seconds"].to_dict()) == json.dumps(own.to_dict())
+    # the readings differ after the branch (a copy of the first would pass above)
+    assert runs["seconds"].phase_means.fast_load.k_comp != fig.phase_means.fast_load.k_comp
+    assert window_unit_sensitivity(done=fig) == window_unit_sensitivity()
+
+
+def test_controller_branch_keeps_the_state_and_needs_the_window():
+    from design.bio.controller import BioController, BioGains
+    from design.muscle.model import elbow
+
+    a = BioController(elbow(), dt=1e-3, alpha_ref=-0.3, k_ref=3.0)
+    for i in range(700):   # more samples than the 500-sample window
+        a.step(i * 1e-3, -0.3 + 0.01 * (i % 7), 0.0, 0.0)
+    b = a.branch(BioGains(window_time_unit_s=1.0))
+    assert (b._win_sum, list(b._win), b._z, b._e_prev) == (a._win_sum, list(a._win), a._z,
+                                                          a._e_prev)
+    b.step(0.7, -0.2, 0.0, 1.0)
+    assert len(a._win) == 500 and list(a._win) != list(b._win)   # its own window
+    with pytest.raises(WorkbenchError, match="same window_s"):
+        a.branch(BioGains(window_s=0.25))

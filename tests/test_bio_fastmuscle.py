@@ -107,6 +107,15 @@ def test_torque_is_the_coefficients_torque_exactly(setup):
         assert lin.torque(alpha, omega, a) == total + c.t_p
 
 
+def _pair_states(setup, rng, n=5000):
+    """Joint states over (beyond) the range, at rest every fifth, every seventh at a muscle's
+    dl = 0 (the passive part's edge)."""
+    offs = [float(-m.L_off / (m.side * setup.r)) for m in setup.muscles]
+    for i in range(n):
+        yield (offs[i % 2] if i % 7 == 0 else rng.uniform(-2.0, 2.0),
+               0.0 if i % 5 == 0 else rng.normal(0, 3.0))
+
+
 @pytest.mark.parametrize("setup", [elbow(), two_muscle_node()], ids=["elbow", "two_node"])
 def test_pair_torque_is_the_torque_bit_for_bit(setup):
     """LinearisedJoint.pair_torque (the RK4 stages of Fig. 4.9) gives torque()'s float, signed
@@ -115,10 +124,7 @@ def test_pair_torque_is_the_torque_bit_for_bit(setup):
     rng = np.random.default_rng(11)
     lin = LinearisedJoint(setup)
     pair = lin.pair_torque()
-    offs = [float(-m.L_off / (m.side * setup.r)) for m in setup.muscles]   # dl = 0 there
-    for i in range(5000):
-        alpha = offs[i % 2] if i % 7 == 0 else rng.uniform(-2.0, 2.0)
-        omega = 0.0 if i % 5 == 0 else rng.normal(0, 3.0)
+    for alpha, omega in _pair_states(setup, rng):
         a = tuple(rng.choice([0.0, -0.0, 1.0, rng.uniform()]) for _ in range(2))
         assert repr(pair(alpha, omega, a)) == repr(lin.torque(alpha, omega, a))
     with pytest.raises(WorkbenchError, match="two muscles"):
@@ -129,13 +135,9 @@ def test_pair_torque_is_the_torque_bit_for_bit(setup):
 def test_pair_torque_stiffness_is_torque_stiffness_bit_for_bit(setup):
     """LinearisedJoint.pair_torque_stiffness (the bio controller's call at every sample) gives
     torque_stiffness()'s floats, signed zeros included, on the same family of states."""
-    rng = np.random.default_rng(13)
     lin = LinearisedJoint(setup)
     pair = lin.pair_torque_stiffness()
-    offs = [float(-m.L_off / (m.side * setup.r)) for m in setup.muscles]   # dl = 0 there
-    for i in range(5000):
-        alpha = offs[i % 2] if i % 7 == 0 else rng.uniform(-2.0, 2.0)
-        omega = 0.0 if i % 5 == 0 else rng.normal(0, 3.0)
+    for alpha, omega in _pair_states(setup, np.random.default_rng(13)):
         (t1, t2), (k1, k2), t_p, k_p = pair(alpha, omega)
         t, k, tp, kp = lin.torque_stiffness(alpha, omega)
         assert repr((t1, t2, k1, k2, t_p, k_p)) == repr((*t, *k, tp, kp))

@@ -25,8 +25,8 @@ from design.bio.elbow import (
     Fig49Config,
     Fig49Result,
     WindowReading,
-    simulate_fig_4_9,
-    window_unit_sensitivity,
+    fig_4_9_readings,
+    window_readings,
 )
 from design.bio.stability import StabilityAnalysis, StabilityConfig, stability_analysis
 from design.bio.torque_stiffness import TorqueStiffnessStudy, torque_stiffness_study
@@ -132,13 +132,15 @@ def run_bio_analyses(*, config: BioConfig | None = None, drive_model: DriveModel
     timings["stability"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     say("bio: bio-inspired controller on the elbow (Fig. 4.9)")
-    f49 = simulate_fig_4_9(config=cfg.fig_4_9)
+    readings = fig_4_9_readings(config=cfg.fig_4_9)   # Fig. 4.9 is its default reading
+    label, f49 = next(readings)
     timings["fig_4_9"] = time.perf_counter() - t0
     sens = None
     if cfg.include_sensitivity:
         t0 = time.perf_counter()
         say("bio: Fig. 4.9 under the readings of eq. (4.8)")
-        sens = window_unit_sensitivity(config=cfg.fig_4_9, done=f49)  # its default reading
+        # the other readings go on from Fig. 4.9's run where the window unit starts to matter
+        sens = window_readings([(label, f49), *readings])
         timings["fig_4_9_sensitivity"] = time.perf_counter() - t0
     ch3 = None
     if cfg.include_chapter_3:

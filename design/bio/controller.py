@@ -39,6 +39,7 @@ May import: :mod:`design.bio.fastmuscle`, :mod:`design.muscle.model`, :mod:`sysi
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
 from collections.abc import Callable
@@ -167,6 +168,16 @@ class BioController:
         self._e_prev: float | None = None
         self._z = 0.0
         self.last: BioOutput | None = None
+
+    def branch(self, gains: BioGains) -> BioController:
+        """A copy in this controller's state (the window of eq. 4.8, the last error, the
+        stiffness integrator) that goes on with ``gains`` (the same window length)."""
+        if max(1, int(round(gains.window_s / self.dt))) != self._win.maxlen:
+            raise WorkbenchError("BioController.branch: the gains need the same window_s")
+        other = copy.copy(self)
+        other.g = gains
+        other._win = deque(self._win, maxlen=self._win.maxlen)
+        return other
 
     def step(self, t: float, alpha: float, omega: float, tau_load: float) -> BioOutput:
         g = self.g

@@ -25,6 +25,7 @@ May import: numpy, :mod:`design.bio.common`, :mod:`design.bio.controller`,
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -132,46 +133,95 @@ def simulate_fig_4_9(*, config: Fig49Config | None = None, gains: BioGains | Non
     cfg = config or Fig49Config()
     setup = setup or elbow()
     g = gains or BioGains()
-    lin = LinearisedJoint(setup)
     ctrl = BioController(setup, dt=cfg.dt, alpha_ref=cfg.alpha_des, k_ref=cfg.k_ref, gains=g)
+    rows, _ = _fig_4_9_rows(cfg, setup, ctrl, _loads(cfg))
+    return _fig_4_9_result(cfg, g, rows)
+
+
+#: the recorded signals of a Fig. 4.9 run, the columns of its rows
+_NAMES = ("alpha", "omega", "alpha_des", "tau_ext", "k_comp", "k_des", "a1", "a2", "tau_net",
+          "e_alpha")
+
+
+def _loads(cfg: Fig49Config) -> list[tuple[float, float, float]]:
+    """The load at every step's t, t + h/2 and t + h (the RK4's instants), for every run of
+    ``cfg`` (the readings of eq. 4.8 share them)."""
+    h = cfg.dt
+    half = 0.5 * h
+    t_arr = np.arange(int(round(cfg.duration / h))) * h
+    return [(cfg.load(t), cfg.load(t + half), cfg.load(t + h)) for t in t_arr.tolist()]
+
+
+@dataclass(frozen=True)
+class _Branch:
+    """A Fig. 4.9 run before its first step whose GTO signal passes ``tau_load_min``: up to
+    there K_S = 0 (eq. 4.8), so every reading of the window unit has these numbers bit for
+    bit and may go on from here."""
+
+    i: int
+    x: float
+    v: float
+    controller: BioController
+    rows: np.ndarray
+
+
+def _fig_4_9_rows(cfg: Fig49Config, setup: MuscleSet, ctrl: BioController,
+                  loads: list[tuple[float, float, float]], *, start: _Branch | None = None,
+                  branch: bool = False, stop: bool = False) -> tuple[np.ndarray, _Branch | None]:
+    """The rows (one per step, columns ``_NAMES``) of the Fig. 4.9 run of ``ctrl`` (in its
+    start state, or from ``start`` on); with ``branch`` also the run's :class:`_Branch`
+    (``stop``: only up to it; no rows then)."""
+    lin = LinearisedJoint(setup)
     J, lever = setup.J, setup.l
     n = int(round(cfg.duration / cfg.dt))
     h = cfg.dt
-    names = ("alpha", "omega", "alpha_des", "tau_ext", "k_comp", "k_des", "a1", "a2",
-             "tau_net", "e_alpha")
-    rec = {k: np.empty(n) for k in names}
-    t_arr = np.arange(n) * h
-    x, v = cfg.alpha0, 0.0
-
-    torque, load, obstacle = lin.pair_torque(), cfg.load, cfg.obstacle
-    rows = np.empty((n, len(names)))
+    rows = np.empty((n, len(_NAMES)))
+    t_l = (np.arange(n) * h).tolist()
+    i0, x, v = 0, cfg.alpha0, 0.0
+    if start is not None:
+        i0, x, v = start.i, start.x, start.v
+        rows[:i0] = start.rows
+    at = None
+    threshold = ctrl.g.tau_load_min if branch else math.inf
+    torque, obstacle = lin.pair_torque(), cfg.obstacle
     half = 0.5 * h
-    for i in range(n):
-        t = float(t_arr[i])
-        load_t = load(t)
+    for i in range(i0, n):
+        t = t_l[i]
+        load_t, load_mid, load_end = loads[i]
         obst_t = obstacle(t, x, lever)
         tau_ext = load_t + obst_t                              # the GTO signal
+        if abs(tau_ext) > threshold:   # the window unit matters from this step on
+            at = _Branch(i, x, v, ctrl.branch(ctrl.g), rows[:i].copy())
+            threshold = math.inf
+            if stop:
+                return rows[:0], at
         out = ctrl.step(t, x, v, tau_ext)
         a = (out.a1, out.a2)
         rows[i] = (x, v, out.alpha_des, tau_ext, out.k_comp, out.k_des, out.a1, out.a2,
                    out.tau_net, out.e_alpha)
         # rk4_step on (alpha, omega)' = (omega, (tau_net + load + obstacle) / J), written out:
-        # the same operations in the same order, the load at t and t + h/2 evaluated once;
-        # the first stage's muscle torque is the controller's tau_net (the same sum of the
-        # same products: LinearisedJoint.torque at (alpha, omega) for these activations)
+        # the same operations in the same order, the load at t, t + h/2 and t + h evaluated
+        # once (per scenario); the first stage's muscle torque is the controller's tau_net
+        # (the same sum of the same products: LinearisedJoint.torque at (alpha, omega) for
+        # these activations)
         t_mid = t + half
-        load_mid = load(t_mid)
         k1x, k1v = v, (out.tau_net + load_t + obst_t) / J
         x2, v2 = x + half * k1x, v + half * k1v
         k2x, k2v = v2, (torque(x2, v2, a) + load_mid + obstacle(t_mid, x2, lever)) / J
         x3, v3 = x + half * k2x, v + half * k2v
         k3x, k3v = v3, (torque(x3, v3, a) + load_mid + obstacle(t_mid, x3, lever)) / J
         x4, v4 = x + h * k3x, v + h * k3v
-        k4x, k4v = v4, (torque(x4, v4, a) + load(t + h) + obstacle(t + h, x4, lever)) / J
+        k4x, k4v = v4, (torque(x4, v4, a) + load_end + obstacle(t + h, x4, lever)) / J
         x, v = (x + h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x),
                 v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
-    for j, key in enumerate(names):
-        rec[key] = rows[:, j]
+    return rows, at
+
+
+def _fig_4_9_result(cfg: Fig49Config, g: BioGains, rows: np.ndarray) -> Fig49Result:
+    """Fig. 4.9's phase means, claims and series from a run's rows."""
+    t_arr = np.arange(rows.shape[0]) * cfg.dt
+    rec = {key: rows[:, j] for j, key in enumerate(_NAMES)}
+    names = _NAMES
 
     def window(lo, hi):
         return (t_arr >= lo) & (t_arr < hi)
@@ -249,22 +299,47 @@ class WindowReading(Record):
     fast_load_position_offset_rad: float
 
 
-def window_unit_sensitivity(*, config: Fig49Config | None = None,
-                            gains: BioGains | None = None,
-                            done: Fig49Result | None = None) -> dict[str, WindowReading]:
-    """Fig. 4.9's phase stiffness under the three readings of eq. (4.8) (docs/bio_control.md).
-    ``done``: a run already made (the default reading of :func:`simulate_fig_4_9`); a reading
-    with its configuration and gains is taken from it instead of being simulated again."""
+def fig_4_9_readings(*, config: Fig49Config | None = None, gains: BioGains | None = None,
+                     done: Fig49Result | None = None) -> Iterator[tuple[str, Fig49Result]]:
+    """Fig. 4.9 under each reading of eq. (4.8)'s window integral (``WINDOW_READINGS``, in its
+    order: the default first), one ``(label, result)`` at a time. The readings agree bit for
+    bit up to the first step whose GTO signal passes ``tau_load_min`` (K_S = 0 in all of them
+    until then: 2 s of the 20), so each one after the first goes on from the first one's
+    state there; the load is evaluated once for all. ``done``: the first reading's run already
+    made (its configuration and gains), taken instead of running it again (only its part up
+    to that step is simulated, for the others)."""
     base = gains or BioGains()
     cfg = config or Fig49Config()
-    out = {}
+    setup = elbow()
+    loads = _loads(cfg)
+    first = None
     for label, unit in WINDOW_READINGS.items():
         g = replace(base, window_time_unit_s=unit)
-        r = (done if done is not None and done.config == cfg and done.gains == g
-             else simulate_fig_4_9(config=cfg, gains=g))
+        if first is None:   # the first reading, in full (or taken from ``done``)
+            first = g
+            ctrl = BioController(setup, dt=cfg.dt, alpha_ref=cfg.alpha_des, k_ref=cfg.k_ref,
+                                 gains=g)
+            reuse = done is not None and done.config == cfg and done.gains == g
+            rows, at = _fig_4_9_rows(cfg, setup, ctrl, loads, branch=True, stop=reuse)
+            yield label, done if reuse else _fig_4_9_result(cfg, g, rows)
+            continue
+        same_start = at is not None and replace(g, window_time_unit_s=unit) == replace(
+            first, window_time_unit_s=unit)
+        ctrl = (at.controller.branch(g) if same_start else
+                BioController(setup, dt=cfg.dt, alpha_ref=cfg.alpha_des, k_ref=cfg.k_ref,
+                              gains=g))
+        rows, _ = _fig_4_9_rows(cfg, setup, ctrl, loads, start=at if same_start else None)
+        yield label, _fig_4_9_result(cfg, g, rows)
+
+
+def window_readings(runs: Iterable[tuple[str, Fig49Result]]) -> dict[str, WindowReading]:
+    """Each run's phase stiffness as a :class:`WindowReading`, by label."""
+    out = {}
+    for label, r in runs:
         pm = r.phase_means
         out[label] = WindowReading(
-            window_time_unit_s=unit, stiffness_slow_load_mean=pm.slow_load.k_comp,
+            window_time_unit_s=r.gains.window_time_unit_s,
+            stiffness_slow_load_mean=pm.slow_load.k_comp,
             stiffness_fast_load_mean=pm.fast_load.k_comp,
             stiffness_collision_mean=pm.collision.k_comp,
             stiffness_pulses_max=pm.pulses.k_comp_max,
@@ -272,5 +347,13 @@ def window_unit_sensitivity(*, config: Fig49Config | None = None,
     return out
 
 
+def window_unit_sensitivity(*, config: Fig49Config | None = None,
+                            gains: BioGains | None = None,
+                            done: Fig49Result | None = None) -> dict[str, WindowReading]:
+    """Fig. 4.9's phase stiffness under the three readings of eq. (4.8) (docs/bio_control.md),
+    by :func:`fig_4_9_readings` (``done``: its default reading's run, already made)."""
+    return window_readings(fig_4_9_readings(config=config, gains=gains, done=done))
+
+
 __all__ = ["Fig49Config", "Fig49Result", "PhaseMean", "WindowReading", "simulate_fig_4_9",
-           "window_unit_sensitivity", "WINDOW_READINGS"]
+           "fig_4_9_readings", "window_readings", "window_unit_sensitivity", "WINDOW_READINGS"]
