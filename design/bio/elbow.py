@@ -143,13 +143,19 @@ _NAMES = ("alpha", "omega", "alpha_des", "tau_ext", "k_comp", "k_des", "a1", "a2
           "e_alpha")
 
 
-def _loads(cfg: Fig49Config) -> list[tuple[float, float, float]]:
-    """The load at every step's t, t + h/2 and t + h (the RK4's instants), for every run of
-    ``cfg`` (the readings of eq. 4.8 share them)."""
+def _loads(cfg: Fig49Config) -> list[tuple[float, float, float, bool, bool, bool]]:
+    """The load at every step's t, t + h/2 and t + h (the RK4's instants) and whether those
+    instants are in the obstacle's window (outside it the obstacle's torque is 0.0 whatever
+    the angle), for every run of ``cfg`` (the readings of eq. 4.8 share them)."""
     h = cfg.dt
     half = 0.5 * h
-    t_arr = np.arange(int(round(cfg.duration / h))) * h
-    return [(cfg.load(t), cfg.load(t + half), cfg.load(t + h)) for t in t_arr.tolist()]
+    lo, hi = cfg.obstacle_window
+    out = []
+    for t in (np.arange(int(round(cfg.duration / h))) * h).tolist():
+        t_mid, t_end = t + half, t + h
+        out.append((cfg.load(t), cfg.load(t_mid), cfg.load(t_end), lo <= t < hi,
+                    lo <= t_mid < hi, lo <= t_end < hi))
+    return out
 
 
 @dataclass(frozen=True)
@@ -187,8 +193,8 @@ def _fig_4_9_rows(cfg: Fig49Config, setup: MuscleSet, ctrl: BioController,
     half = 0.5 * h
     for i in range(i0, n):
         t = t_l[i]
-        load_t, load_mid, load_end = loads[i]
-        obst_t = obstacle(t, x, lever)
+        load_t, load_mid, load_end, on_t, on_mid, on_end = loads[i]
+        obst_t = obstacle(t, x, lever) if on_t else 0.0
         tau_ext = load_t + obst_t                              # the GTO signal
         if abs(tau_ext) > threshold:   # the window unit matters from this step on
             at = _Branch(i, x, v, ctrl.branch(ctrl.g), rows[:i].copy())
@@ -201,17 +207,21 @@ def _fig_4_9_rows(cfg: Fig49Config, setup: MuscleSet, ctrl: BioController,
                    out.tau_net, out.e_alpha)
         # rk4_step on (alpha, omega)' = (omega, (tau_net + load + obstacle) / J), written out:
         # the same operations in the same order, the load at t, t + h/2 and t + h evaluated
-        # once (per scenario); the first stage's muscle torque is the controller's tau_net
+        # once (per scenario), the obstacle only inside its window (0.0 outside, as it
+        # returns); the first stage's muscle torque is the controller's tau_net
         # (the same sum of the same products: LinearisedJoint.torque at (alpha, omega) for
         # these activations)
         t_mid = t + half
         k1x, k1v = v, (out.tau_net + load_t + obst_t) / J
         x2, v2 = x + half * k1x, v + half * k1v
-        k2x, k2v = v2, (torque(x2, v2, a) + load_mid + obstacle(t_mid, x2, lever)) / J
+        k2x, k2v = v2, (torque(x2, v2, a) + load_mid
+                        + (obstacle(t_mid, x2, lever) if on_mid else 0.0)) / J
         x3, v3 = x + half * k2x, v + half * k2v
-        k3x, k3v = v3, (torque(x3, v3, a) + load_mid + obstacle(t_mid, x3, lever)) / J
+        k3x, k3v = v3, (torque(x3, v3, a) + load_mid
+                        + (obstacle(t_mid, x3, lever) if on_mid else 0.0)) / J
         x4, v4 = x + h * k3x, v + h * k3v
-        k4x, k4v = v4, (torque(x4, v4, a) + load_end + obstacle(t + h, x4, lever)) / J
+        k4x, k4v = v4, (torque(x4, v4, a) + load_end
+                        + (obstacle(t + h, x4, lever) if on_end else 0.0)) / J
         x, v = (x + h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x),
                 v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
     return rows, at
