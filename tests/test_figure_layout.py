@@ -269,3 +269,84 @@ def test_flat_ticks_leave_polar_axes_alone(monkeypatch):
     flat = render_svg(polar, prefix="t")
     monkeypatch.setattr(figures, "flat_ticks", contextlib.nullcontext)
     assert render_svg(polar, prefix="t") == flat  # theta ticks turn one by one: not joined
+
+
+def _styled_ticks(axes):
+    """Ticks styled every way a Tick is made from: tick parameters before and after Ticks are
+    made, a moved spine (new tick transforms), a twin, a log axis, set_ticks with label kwargs."""
+    t = np.linspace(0.1, 9.0, 40)
+    axes[0].plot(t, np.sin(t))
+    axes[0].tick_params(axis="y", direction="in", length=6, width=1.5, colors="C1", pad=7,
+                        labelsize=6, grid_linestyle=":", grid_color="0.2")
+    axes[0].xaxis.get_major_ticks(3)  # Ticks made before the parameters change
+    axes[0].tick_params(axis="x", labelrotation=20, top=True, labeltop=True)
+    axes[0].spines["left"].set_position(("outward", 5))
+    axes[0].set_yticks([-1, 0, 1], ["low", "mid", "high"], fontsize=7, color="C2")
+    axes[1].semilogy(t, np.exp(t))
+    twin = axes[1].twinx()
+    twin.plot(t, t, color="C3")
+    twin.tick_params(axis="y", which="both", direction="inout", labelcolor="C3")
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear, _texts, _styled_ticks])
+def test_tick_clones_change_nothing(monkeypatch, draw):
+    n = 1 if draw is _texts else 2
+    cloned = render_svg(draw, nrows=n, prefix="t")
+    monkeypatch.setattr(figures, "tick_clones", contextlib.nullcontext)
+    assert render_svg(draw, nrows=n, prefix="t") == cloned
+
+
+def _tick_state(tick):
+    """What a Tick draws and is made of, part by part (matplotlib's own property getters)."""
+    def props(artist):
+        out = {}
+        for name, value in artist.properties().items():
+            if name in ("children", "figure", "axes", "path", "transformed_clip_path_and_affine",
+                        "window_extent", "tightbbox", "clip_box", "clip_path", "transform",
+                        "xydata", "data", "xdata", "ydata", "bbox_patch", "fontproperties",
+                        "font_properties", "marker"):
+                continue
+            out[name] = repr(value)
+        return out
+
+    return [props(tick)] + [props(getattr(tick, part)) for part in
+                            ("tick1line", "tick2line", "gridline", "label1", "label2")]
+
+
+def test_tick_clones_are_made_ticks():
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    ax.tick_params(axis="x", direction="in", colors="C1", labelsize=6, grid_alpha=0.8)
+    made = ax.xaxis._get_tick(True)  # outside the scope: made by matplotlib
+    with figures.tick_clones():
+        first, second = ax.xaxis._get_tick(True), ax.xaxis._get_tick(True)
+    assert first is not second
+    for tick in (first, second):
+        assert _tick_state(tick) == _tick_state(made)
+        assert tick.axes is ax and tick.tick1line.get_transform() is \
+            made.tick1line.get_transform()
+    # independent of each other: a change to one is not seen by the other
+    first.label1.set_fontsize(20)
+    first.tick1line.set_xdata([0.5])
+    first.gridline.set_color("C4")
+    assert second.label1.get_fontsize() == made.label1.get_fontsize()
+    assert list(second.tick1line.get_xdata()) == list(made.tick1line.get_xdata())
+    assert second.gridline.get_color() == made.gridline.get_color()
+
+
+def test_tick_clones_follow_what_ticks_are_made_from():
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    with figures.tick_clones():
+        before = ax.yaxis._get_tick(True)
+        ax.tick_params(axis="y", length=9, colors="C2")  # new parameters: a new prototype
+        after = ax.yaxis._get_tick(True)
+        ax.spines["left"].set_position(("outward", 12))  # a new tick transform
+        moved = ax.yaxis._get_tick(True)
+        minor = ax.yaxis._get_tick(False)
+    assert before.tick1line.get_markersize() != after.tick1line.get_markersize() == 9
+    assert after.tick1line.get_color() == "C2"
+    assert moved.tick1line.get_transform() is not after.tick1line.get_transform()
+    assert not minor._major

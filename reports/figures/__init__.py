@@ -15,8 +15,8 @@ Modules by topic: :mod:`reports.figures.identification` (friction, gearbox, ECM,
 validation), :mod:`reports.figures.control` (Bode, root locus, step, stability region,
 impedance) and :mod:`reports.figures.muscle` (curves, surfaces, node errors, simulations);
 :mod:`reports.figures.mplfast` holds what makes matplotlib's repeated work cheap within one
-figure (ticks and text layouts computed once, tick markers copied cheaply, ticks drawn as one
-line per part).
+figure (ticks and text layouts computed once, Ticks and tick markers copied cheaply, ticks drawn
+as one line per part).
 
 May import: matplotlib and the standard library.
 """
@@ -35,7 +35,14 @@ from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from reports.figures.mplfast import flat_ticks, in_view, marker_copies, text_layouts, ticks_once
+from reports.figures.mplfast import (
+    flat_ticks,
+    in_view,
+    marker_copies,
+    text_layouts,
+    tick_clones,
+    ticks_once,
+)
 
 #: rcParams applied while a report figure is drawn and saved
 RC = {
@@ -74,7 +81,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
     (and to the references to it) so that ids stay unique within one HTML page.
     """
-    with matplotlib.rc_context(RC), text_layouts(), marker_copies():
+    with matplotlib.rc_context(RC), text_layouts(), marker_copies(), tick_clones():
         fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)

@@ -3,11 +3,13 @@
 matplotlib recomputes the same things many times per figure: an axis' ticks each time the axis
 *or a sibling* is measured or drawn (:func:`ticks_once`), a text's layout (its lines' extents
 and offsets) each time the text is measured or drawn (:func:`text_layouts`); every new tick
-deep-copies the markers of the axis' first tick (:func:`marker_copies`), and each Tick is drawn
-as five artists of its own (:func:`flat_ticks`). Each is one lasting wrapper of the matplotlib
-method (:func:`_wrap_once`, :func:`marker_copies`, :func:`flat_ticks`) that calls it straight
-through unless the calling thread is inside its context, so threads drawing figures at once, a
-pass that raises, or matplotlib used anywhere else never see a result kept for another figure.
+is made through all its artists' property setters (:func:`tick_clones`) and deep-copies the
+markers of the axis' first tick (:func:`marker_copies`), and each Tick is drawn as five
+artists of its own (:func:`flat_ticks`). Each is one lasting wrapper of the matplotlib method
+(:func:`_wrap_once`, :func:`marker_copies`, :func:`tick_clones`, :func:`flat_ticks`) that
+calls it straight through unless the calling thread is inside its context, so threads drawing
+figures at once, a pass that raises, or matplotlib used anywhere else never see a result kept
+for another figure.
 
 May import: matplotlib and the standard library.
 """
@@ -220,6 +222,146 @@ def _marker_state(state: dict, new, marker_class) -> dict:
 
 #: marker state shared by a copy: immutable values
 _SHARED = (str, int, float, bool, type(None), enum.Enum)
+
+
+def tick_clones():
+    """Within one figure: an axis' new Ticks copied from one Tick made by matplotlib.
+
+    Every Tick of an axis is made alike (``Axis._get_tick``: the axis' tick parameters, the
+    rcParams, the axes' tick transforms) and then styled from the axis' first Tick; making
+    one (three Line2D and two Text objects, each through all its property setters) was the
+    costliest single item of a report figure. Here the first Tick made for an axis and kind
+    (major/minor) is kept untouched as a prototype, and every Tick asked for is a copy of it
+    (:func:`_cloned_tick`: the same state, its mutable parts copied) as long as what a Tick
+    is made from is the same: equal tick parameters, the very same rcParams values and tick
+    transforms (a spine moved elsewhere gives a new transform: a new prototype). Only plain
+    rectilinear x/y axes; anything the copy does not know makes the Tick the usual way."""
+    from matplotlib.axis import Axis
+
+    method = Axis._get_tick
+    if not getattr(method, "_jointlab_memo", False):
+
+        def get_tick(axis, major):
+            made = getattr(_PASS, "protos", None)
+            inputs = None if made is None else _tick_inputs(axis, major)
+            if inputs is None:
+                return method(axis, major)
+            kept = made.get((id(axis), major))
+            if kept is None or not _same_inputs(kept[1], inputs):
+                kept = made[(id(axis), major)] = (axis, inputs, method(axis, major))
+            return _cloned_tick(kept[2]) or method(axis, major)
+
+        get_tick._jointlab_memo = True
+        get_tick.__wrapped__ = method
+        Axis._get_tick = get_tick
+    return _scope("protos", {})
+
+
+def _tick_inputs(axis, major) -> tuple | None:
+    """What ``Axis._get_tick`` makes a Tick from (None: an axis whose Ticks are not copied):
+    the tick parameters, the rcParams' values, the axes' tick transforms and the figure's."""
+    import matplotlib
+    from matplotlib.axis import XAxis, XTick, YAxis, YTick
+
+    axes = getattr(axis, "axes", None)
+    kind = type(axis)
+    if kind not in (XAxis, YAxis) or axis._tick_class is not (XTick if kind is XAxis else
+                                                             YTick) \
+            or getattr(axes, "name", None) != "rectilinear":
+        return None
+    where = axes.get_xaxis_transform if kind is XAxis else axes.get_yaxis_transform
+    figure = axes.get_figure(root=False)
+    return (dict(axis._major_tick_kw if major else axis._minor_tick_kw),
+            list(dict.values(matplotlib.rcParams)),
+            (where("tick1"), where("tick2"), where("grid"), figure, figure.dpi_scale_trans))
+
+
+def _same_inputs(kept: tuple, now: tuple) -> bool:
+    import operator
+
+    try:
+        same_kw = bool(kept[0] == now[0])
+    except (ValueError, TypeError):  # an array-valued parameter: not compared
+        return False
+    return (same_kw and len(kept[1]) == len(now[1])
+            and all(map(operator.is_, kept[1], now[1]))
+            and all(map(operator.is_, kept[2], now[2])))
+
+
+#: a Tick's parts, each copied with it
+_TICK_PARTS = ("tick1line", "tick2line", "gridline", "label1", "label2")
+
+
+def _cloned_tick(proto):
+    """A new Tick equal to ``proto`` (made by matplotlib, never used), or None when some of
+    its state is of a kind :func:`_cloned_artist` does not copy."""
+    tick = _cloned_artist(proto, keep=_TICK_PARTS)
+    if tick is None:
+        return None
+    for name in _TICK_PARTS:
+        part = _cloned_artist(getattr(proto, name))
+        if part is None:
+            return None
+        tick.__dict__[name] = part
+    return tick
+
+
+def _cloned_artist(artist, keep=()):
+    """A copy of ``artist``'s state: values matplotlib replaces rather than changes shared
+    (numbers, strings, enums, tuples, transforms, markers, paths, functions, its axes and
+    figure, the Artists named in ``keep``), lists, dicts, arrays and font properties copied,
+    a new empty callback registry; None for anything else (a callback registered, a bbox
+    patch, sticky edges...). A line's data is marked stale, so that it recomputes its own
+    arrays and path from its data."""
+    state = {}
+    for key, value in artist.__dict__.items():
+        kind = _COPY.get(type(value)) or _copy_kind(type(value))
+        if kind == "artist" and (key in ("_axes", "_parent_figure") or key in keep):
+            pass
+        elif kind == "callbacks":
+            if value.callbacks or value._signals != ["pchanged"]:
+                return None
+            value = type(value)(signals=["pchanged"])
+        elif kind == "copy":
+            value = value.copy()
+        elif kind != "share":
+            return None
+        state[key] = value
+    new = object.__new__(type(artist))
+    new.__dict__ = state
+    if "_invalidx" in state:  # a Line2D
+        new._invalidx = new._invalidy = True
+    return new
+
+
+#: how :func:`_cloned_artist` copies a value, by its type (filled by :func:`_copy_kind`)
+_COPY: dict[type, str] = {}
+
+
+def _copy_kind(kind: type) -> str:
+    import types
+
+    import numpy as np
+    from matplotlib.artist import Artist
+    from matplotlib.cbook import CallbackRegistry
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.markers import MarkerStyle
+    from matplotlib.path import Path
+    from matplotlib.transforms import TransformNode
+
+    if issubclass(kind, _SHARED + (TransformNode, MarkerStyle, Path, types.FunctionType)) \
+            or kind is tuple:
+        how = "share"
+    elif kind in (list, dict, np.ndarray, FontProperties):
+        how = "copy"
+    elif kind is CallbackRegistry:
+        how = "callbacks"
+    elif issubclass(kind, Artist):
+        how = "artist"
+    else:
+        how = "other"
+    _COPY[kind] = how
+    return how
 
 
 def flat_ticks():
