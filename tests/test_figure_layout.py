@@ -185,6 +185,35 @@ def test_text_layout_memo_keys_what_the_layout_depends_on():
     assert longer > outside[0][2]
 
 
+def test_text_layouts_last_from_figure_to_figure(monkeypatch):
+    from reports.figures import mplfast
+
+    render_svg(_bode, nrows=2)  # the layouts of another figure kept: the same tick labels
+    render_svg(_linear, nrows=2)
+    assert len(mplfast._PASS.lasting_layouts) > 10
+    kept = render_svg(_texts, prefix="t")
+    monkeypatch.setattr(figures, "text_layouts", contextlib.nullcontext)
+    assert render_svg(_texts, prefix="t") == kept
+
+
+def test_lasting_text_layouts_follow_the_dpi():
+    from matplotlib.figure import Figure
+
+    def extents(dpi):
+        fig = Figure(dpi=dpi)
+        texts = [fig.subplots().text(0, 0, s, size=10) for s in ("abc", "0.5")]
+        renderer = fig._get_renderer()
+        return [t.get_window_extent(renderer).bounds for t in texts]
+
+    outside = extents(100), extents(200)
+    with figures.text_layouts():
+        inside = extents(100), extents(200)
+    with figures.text_layouts():  # a figure later: the kept layouts, at their own dpi
+        later = extents(200), extents(100)
+    assert outside == inside == later[::-1]
+    assert outside[0] != outside[1]
+
+
 @pytest.mark.parametrize("spec", ["o", 3, "|", "$x$", (5, 0, 30), "none", "D"])
 @pytest.mark.parametrize("fillstyle", [None, "left"])
 def test_marker_copies_are_equal_and_independent(spec, fillstyle):

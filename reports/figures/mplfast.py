@@ -28,13 +28,14 @@ from types import MethodType
 _PASS = threading.local()
 
 
-def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | None = None
-               ) -> None:
+def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | None = None,
+               *, hold: bool = True) -> None:
     """``cls.name`` memoised in ``_PASS.<slot>`` while that is a dict (else called through):
     ``key(self, *args)`` is the memo's key, None for a call that is not kept; ``compute(method,
-    self, *args)``, when given, computes what is kept instead of the method itself. The memo
-    holds ``self`` and the arguments with the result, so that a key made of their ids is never
-    reused within the memo's life."""
+    self, *args)``, when given, computes what is kept instead of the method itself. With
+    ``hold`` the memo holds ``self`` and the arguments with the result, so that a key made of
+    their ids is never reused within the memo's life (a key of values only needs not: the
+    memo may then outlive the figure without keeping it alive)."""
     method = getattr(cls, name)
     if getattr(method, "_jointlab_memo", False):
         return
@@ -47,7 +48,7 @@ def _wrap_once(cls, name: str, slot: str, key: Callable, compute: Callable | Non
         kept = done.get(k)
         if kept is None:
             value = method(self, *args) if compute is None else compute(method, self, *args)
-            kept = done[k] = (self, args, value)
+            kept = done[k] = (self, args, value) if hold else (None, None, value)
         return kept[2]
 
     memo._jointlab_memo = True
@@ -142,20 +143,31 @@ def _in_view(transform, interval, loc) -> bool:
 
 
 def text_layouts():
-    """Within one figure: a text's layout computed once for all texts alike.
+    """Within the figures a thread draws: a text's layout computed once for all texts alike.
 
     ``Text._get_layout`` (the extents and offsets of a text's lines, without its position) is
     computed each time a text is measured (the layout's measuring pass: tick labels 2–4 times,
     as siblings of a shared axis) and again when it is drawn, and the same tick label strings
-    come back on every axes of a figure; each time it looks the font up again and asks the
-    renderer for the metrics. Its result depends only on what the key holds: the string, the
-    font properties, rotation and alignments, line spacing, math parsing, the figure's dpi
-    and the renderer's kind (the layout pass and the SVG have renderers of the same kind at
-    the same dpi). Wrapped text (its lines depend on the text's place) and TeX are not kept."""
+    come back on every axes of a figure and in every figure; each time it looks the font up
+    again and asks the renderer for the metrics. Its result depends only on what the key
+    holds: the string, the font properties, rotation and alignments, line spacing, math
+    parsing, the figure's dpi and the renderer's kind (the layout pass and the SVG have
+    renderers of the same kind at the same dpi, and a renderer's text metrics depend on
+    nothing else: the SVG renderer's come from the font at 72 dpi), so the memo, a key of
+    values only, lasts from figure to figure (:data:`_LAYOUTS_KEPT` at most). Wrapped text
+    (its lines depend on the text's place) and TeX are not kept."""
     from matplotlib.text import Text
 
-    _wrap_once(Text, "_get_layout", "layouts", _layout_key)
-    return _scope("layouts", {})
+    _wrap_once(Text, "_get_layout", "layouts", _layout_key, hold=False)
+    kept = getattr(_PASS, "lasting_layouts", None)
+    if kept is None or len(kept) > _LAYOUTS_KEPT:
+        kept = _PASS.lasting_layouts = {}
+    return _scope("layouts", kept)
+
+
+#: the most text layouts :func:`text_layouts` keeps from figure to figure (the 47 figures of
+#: the default report have ≈ 500 different ones)
+_LAYOUTS_KEPT = 20_000
 
 
 def _layout_key(text, renderer) -> tuple | None:
