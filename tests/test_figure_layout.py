@@ -379,3 +379,25 @@ def test_tick_clones_follow_what_ticks_are_made_from():
     assert after.tick1line.get_color() == "C2"
     assert moved.tick1line.get_transform() is not after.tick1line.get_transform()
     assert not minor._major
+
+
+def test_tick_clones_moved_to_other_axes_are_made_there():
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    a, b = fig.subplots(1, 2)
+    b.set_xlim(10, 20)
+    b.spines["top"].set_position(("outward", 4))  # b's x ticks: a transform of their own
+    with figures.tick_clones():
+        a.yaxis._get_tick(True)  # the prototype, made on a
+        moved = b.yaxis._get_tick(True)
+        a.xaxis._get_tick(True)
+        own = b.xaxis._get_tick(True)
+    for tick, axis in ((moved, b.yaxis), (own, b.xaxis)):
+        made = axis._get_tick(True)  # outside the scope: made by matplotlib on b
+        assert tick.axes is b and _tick_state(tick) == _tick_state(made)
+        for part in ("tick1line", "tick2line", "gridline", "label1", "label2"):
+            mine, theirs = (getattr(t, part).get_transform() for t in (tick, made))
+            assert np.array_equal(mine.get_matrix(), theirs.get_matrix()), part
+    assert moved.gridline.get_transform() is b.get_yaxis_transform("grid")
+    assert own.tick2line.get_transform() is not b.get_xaxis_transform("grid")

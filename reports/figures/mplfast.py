@@ -237,7 +237,7 @@ _SHARED = (str, int, float, bool, type(None), enum.Enum)
 
 
 def tick_clones():
-    """Within one figure: an axis' new Ticks copied from one Tick made by matplotlib.
+    """Within one figure: Ticks copied from a Tick made by matplotlib.
 
     Every Tick of an axis is made alike (``Axis._get_tick``: the axis' tick parameters, the
     rcParams, the axes' tick transforms) and then styled from the axis' first Tick; making
@@ -246,8 +246,11 @@ def tick_clones():
     (major/minor) is kept untouched as a prototype, and every Tick asked for is a copy of it
     (:func:`_cloned_tick`: the same state, its mutable parts copied) as long as what a Tick
     is made from is the same: equal tick parameters, the very same rcParams values and tick
-    transforms (a spine moved elsewhere gives a new transform: a new prototype). Only plain
-    rectilinear x/y axes; anything the copy does not know makes the Tick the usual way."""
+    transforms (a spine moved elsewhere gives a new transform: a new prototype). The axes of
+    a figure whose spines stand where matplotlib puts them (their tick transforms are the
+    axes' own grid transform) share the prototype: a copy then gets the other axes and the
+    transforms a Tick made there gets (:func:`_moved_to`). Only plain rectilinear x/y axes;
+    anything the copy does not know makes the Tick the usual way."""
     from matplotlib.axis import Axis
 
     method = Axis._get_tick
@@ -258,9 +261,17 @@ def tick_clones():
             inputs = None if made is None else _tick_inputs(axis, major)
             if inputs is None:
                 return method(axis, major)
-            kept = made.get((id(axis), major))
-            if kept is None or not _same_inputs(kept[1], inputs):
-                kept = made[(id(axis), major)] = (axis, inputs, method(axis, major))
+            own = made.get((id(axis), major))
+            if own is not None and _same_inputs(own[1], inputs, own=True):
+                return _cloned_tick(own[2]) or method(axis, major)
+            plain = _plain_spines(inputs)
+            other = made.get((type(axis), major)) if plain else None
+            if other is not None and _same_inputs(other[1], inputs, own=False):
+                tick = _cloned_tick(other[2])
+                return method(axis, major) if tick is None else _moved_to(tick, axis, inputs)
+            kept = made[(id(axis), major)] = (axis, inputs, method(axis, major))
+            if plain:
+                made[(type(axis), major)] = kept
             return _cloned_tick(kept[2]) or method(axis, major)
 
         get_tick._jointlab_memo = True
@@ -271,7 +282,7 @@ def tick_clones():
 
 def _tick_inputs(axis, major) -> tuple | None:
     """What ``Axis._get_tick`` makes a Tick from (None: an axis whose Ticks are not copied):
-    the tick parameters, the rcParams' values, the axes' tick transforms and the figure's."""
+    the tick parameters, the rcParams' values, the figure, the axes' tick transforms."""
     import matplotlib
     from matplotlib.axis import XAxis, XTick, YAxis, YTick
 
@@ -284,11 +295,20 @@ def _tick_inputs(axis, major) -> tuple | None:
     where = axes.get_xaxis_transform if kind is XAxis else axes.get_yaxis_transform
     figure = axes.get_figure(root=False)
     return (dict(axis._major_tick_kw if major else axis._minor_tick_kw),
-            list(dict.values(matplotlib.rcParams)),
-            (where("tick1"), where("tick2"), where("grid"), figure, figure.dpi_scale_trans))
+            list(dict.values(matplotlib.rcParams)), (figure, figure.dpi_scale_trans),
+            (where("tick1"), where("tick2"), where("grid")))
 
 
-def _same_inputs(kept: tuple, now: tuple) -> bool:
+def _plain_spines(inputs) -> bool:
+    """Whether both spines of the axis stand where matplotlib puts them (its tick transforms
+    are then the axes' grid transform itself)."""
+    tick1, tick2, grid = inputs[3]
+    return tick1 is grid and tick2 is grid
+
+
+def _same_inputs(kept: tuple, now: tuple, *, own: bool) -> bool:
+    """Whether a Tick made from ``now`` is made as one from ``kept`` (``own``: on the same
+    axes, its tick transforms compared too)."""
     import operator
 
     try:
@@ -297,7 +317,28 @@ def _same_inputs(kept: tuple, now: tuple) -> bool:
         return False
     return (same_kw and len(kept[1]) == len(now[1])
             and all(map(operator.is_, kept[1], now[1]))
-            and all(map(operator.is_, kept[2], now[2])))
+            and all(map(operator.is_, kept[2], now[2]))
+            and (not own or all(map(operator.is_, kept[3], now[3]))))
+
+
+def _moved_to(tick, axis, inputs):
+    """``tick`` (a copy of a prototype made on other axes of the figure, :func:`_same_inputs`
+    but for the axes) as made on ``axis``: its axes, the lines' transform (the grid transform,
+    :func:`_plain_spines`) and its labels' (``XTick.__init__``: the axes' text transforms at
+    the tick's pad)."""
+    from matplotlib.axis import XAxis
+
+    axes = axis.axes
+    tick.__dict__["_axes"] = axes  # the Artist.axes setter refuses to move an artist
+    grid = inputs[3][2]
+    for line in (tick.tick1line, tick.tick2line, tick.gridline):
+        line._transform = grid
+    text1, text2 = ((axes.get_xaxis_text1_transform, axes.get_xaxis_text2_transform)
+                    if type(axis) is XAxis else
+                    (axes.get_yaxis_text1_transform, axes.get_yaxis_text2_transform))
+    tick.label1._transform = text1(tick._pad)[0]
+    tick.label2._transform = text2(tick._pad)[0]
+    return tick
 
 
 #: a Tick's parts, each copied with it
