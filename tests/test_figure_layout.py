@@ -401,3 +401,4 @@ def test_tick_clones_moved_to_other_axes_are_made_there():
             assert np.array_equal(mine.get_matrix(), theirs.get_matrix()), part
     assert moved.gridline.get_transform() is b.get_yaxis_transform("grid")
     assert own.tick2line.get_transform() is not b.get_xaxis_transform("grid")
+

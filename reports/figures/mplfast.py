@@ -515,13 +515,26 @@ def _uniform(lines) -> bool:
 
 def _joined(lines):
     """One Line2D with the data of ``lines`` (all styled alike, :func:`_uniform`) one after the
-    other, a NaN row between them (a new subpath), styled as the first."""
+    other, a NaN row between them (a new subpath), styled as the first: a copy of the first
+    (:func:`_cloned_artist`) with the joined data, neither id nor link of its own (a new
+    Line2D through all its setters, then styled from the first, was a fifth of the draw)."""
     import numpy as np
-    from matplotlib.lines import Line2D
 
     first = lines[0]
     gap = np.full((1, 2), np.nan)
     xy = np.concatenate([part for line in lines for part in (line.get_xydata(), gap)][:-1])
+    joined = _cloned_artist(first)
+    if joined is None:
+        return _new_joined(first, xy)
+    joined.set_data(xy[:, 0], xy[:, 1])
+    joined._gid = joined._url = None
+    return joined
+
+
+def _new_joined(first, xy):
+    """:func:`_joined` for a line whose state :func:`_cloned_artist` does not copy."""
+    from matplotlib.lines import Line2D
+
     joined = Line2D(xy[:, 0], xy[:, 1])
     joined.update_from(first)
     joined.set_figure(first.get_figure(root=False))
