@@ -402,3 +402,25 @@ def test_tick_clones_moved_to_other_axes_are_made_there():
     assert moved.gridline.get_transform() is b.get_yaxis_transform("grid")
     assert own.tick2line.get_transform() is not b.get_xaxis_transform("grid")
 
+
+def test_bbox_unions_are_matplotlibs():
+    from matplotlib.transforms import Affine2D, Bbox, TransformedBbox
+
+    rng = np.random.default_rng(7)
+    boxes = [Bbox(rng.normal(size=(2, 2)) * 50) for _ in range(6)]  # some inverted
+    boxes.append(TransformedBbox(Bbox([[0, 0], [1, 2]]), Affine2D().scale(3).translate(-9, 1)))
+    cases = [boxes, boxes[:1], [Bbox([[0, np.nan], [1, 2]]), boxes[0]],
+             [Bbox([[-np.inf, 0], [1, np.inf]]), boxes[1]]]
+    theirs = [Bbox.union(c).get_points() for c in cases]
+    with figures.bbox_unions():
+        mine = [Bbox.union(c).get_points() for c in cases]
+        with pytest.raises(ValueError):
+            Bbox.union([])
+    for a, b in zip(mine, theirs, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_bbox_unions_change_nothing(monkeypatch):
+    cheap = render_svg(_linear, nrows=2, sharex=True, prefix="t")
+    monkeypatch.setattr(figures, "bbox_unions", contextlib.nullcontext)
+    assert render_svg(_linear, nrows=2, sharex=True, prefix="t") == cheap

@@ -36,6 +36,7 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from reports.figures.mplfast import (
+    bbox_unions,
     flat_ticks,
     in_view,
     marker_copies,
@@ -81,7 +82,8 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
     (and to the references to it) so that ids stay unique within one HTML page.
     """
-    with matplotlib.rc_context(RC), text_layouts(), marker_copies(), tick_clones():
+    with matplotlib.rc_context(RC), text_layouts(), marker_copies(), tick_clones(), \
+            bbox_unions():
         fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)

@@ -417,6 +417,39 @@ def _copy_kind(kind: type) -> str:
     return how
 
 
+def bbox_unions():
+    """Within one figure: ``Bbox.union`` from one array of all the boxes' corners.
+
+    matplotlib's takes each box's ``xmin``, ``xmax``, ``ymin`` and ``ymax``, each a numpy
+    reduction over the box's points, then the reduction over those: ten small numpy calls a
+    box, a few percent of a report figure (the layout unites every axes' parts, every
+    spine's extent...). The result is the same floats: the least and greatest of the same
+    coordinates (a NaN as in numpy's own)."""
+    from matplotlib.transforms import BboxBase
+
+    method = BboxBase.__dict__["union"].__func__
+    if not getattr(method, "_jointlab_memo", False):
+
+        def union(bboxes):
+            if not getattr(_PASS, "unions", False) or not len(bboxes):
+                return method(bboxes)
+            return _union(bboxes)
+
+        union._jointlab_memo = True
+        union.__wrapped__ = method
+        BboxBase.union = staticmethod(union)
+    return _scope("unions", True)
+
+
+def _union(bboxes):
+    import numpy as np
+    from matplotlib.transforms import Bbox
+
+    corners = np.array([box.get_points() for box in bboxes], dtype=float)
+    xs, ys = corners[:, :, 0], corners[:, :, 1]
+    return Bbox([[xs.min(), ys.min()], [xs.max(), ys.max()]])
+
+
 def flat_ticks():
     """Within one draw: an axis' ticks drawn as one line per part instead of Tick by Tick.
 
