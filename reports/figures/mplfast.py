@@ -268,7 +268,8 @@ def tick_clones():
             other = made.get((type(axis), major)) if plain else None
             if other is not None and _same_inputs(other[1], inputs, own=False):
                 tick = _cloned_tick(other[2])
-                return method(axis, major) if tick is None else _moved_to(tick, axis, inputs)
+                return method(axis, major) if tick is None else \
+                    _moved_to(tick, axis, inputs, made)
             kept = made[(id(axis), major)] = (axis, inputs, method(axis, major))
             if plain:
                 made[(type(axis), major)] = kept
@@ -321,11 +322,12 @@ def _same_inputs(kept: tuple, now: tuple, *, own: bool) -> bool:
             and (not own or all(map(operator.is_, kept[3], now[3]))))
 
 
-def _moved_to(tick, axis, inputs):
+def _moved_to(tick, axis, inputs, made: dict):
     """``tick`` (a copy of a prototype made on other axes of the figure, :func:`_same_inputs`
     but for the axes) as made on ``axis``: its axes, the lines' transform (the grid transform,
     :func:`_plain_spines`) and its labels' (``XTick.__init__``: the axes' text transforms at
-    the tick's pad)."""
+    the tick's pad, made once per axis and pad in the figure's ``made``: the Ticks of an axis
+    share their labels' transforms anyway, each new one takes the first one's)."""
     from matplotlib.axis import XAxis
 
     axes = axis.axes
@@ -333,11 +335,14 @@ def _moved_to(tick, axis, inputs):
     grid = inputs[3][2]
     for line in (tick.tick1line, tick.tick2line, tick.gridline):
         line._transform = grid
-    text1, text2 = ((axes.get_xaxis_text1_transform, axes.get_xaxis_text2_transform)
-                    if type(axis) is XAxis else
-                    (axes.get_yaxis_text1_transform, axes.get_yaxis_text2_transform))
-    tick.label1._transform = text1(tick._pad)[0]
-    tick.label2._transform = text2(tick._pad)[0]
+    pad = tick._pad
+    kept = made.get(("labels", id(axis), pad))
+    if kept is None:
+        text1, text2 = ((axes.get_xaxis_text1_transform, axes.get_xaxis_text2_transform)
+                        if type(axis) is XAxis else
+                        (axes.get_yaxis_text1_transform, axes.get_yaxis_text2_transform))
+        kept = made[("labels", id(axis), pad)] = (axis, text1(pad)[0], text2(pad)[0])
+    tick.label1._transform, tick.label2._transform = kept[1], kept[2]
     return tick
 
 
