@@ -77,7 +77,21 @@ def _linear(axes):
     axes[1].tick_params(axis="x", labelrotation=30)
 
 
-@pytest.mark.parametrize("draw", [_bode, _linear])
+def _legends(axes):
+    """Legends placed every way: "best" among lines, expanded over the axes in columns, at a
+    fixed place with a title, outside the axes."""
+    t = np.linspace(0, 6, 80)
+    for ax in axes:
+        ax.plot(t, np.sin(t), label="sin")
+        ax.plot(t, np.cos(t), label="cos, a longer label")
+    axes[0].legend(loc="best")
+    axes[0].legend(loc="lower left", mode="expand", ncols=2, bbox_to_anchor=(0, 1.02, 1, 0.2))
+    axes[1].legend(loc="upper right", title="two lines")
+    axes[1].add_artist(axes[1].legend(loc="best", fontsize=6))
+    axes[1].legend(loc=(1.02, 0.1))
+
+
+@pytest.mark.parametrize("draw", [_bode, _linear, _legends])
 def test_ticks_once_changes_nothing(monkeypatch, draw):
     once = render_svg(draw, nrows=2, sharex=True, prefix="t")
     monkeypatch.setattr(figures, "ticks_once", contextlib.nullcontext)

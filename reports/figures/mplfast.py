@@ -85,7 +85,38 @@ def ticks_once():
     _wrap_once(Axis, "_update_ticks", "ticks", lambda axis: id(axis), _ticks_in_view)
     _wrap_once(Axis, "_get_ticklabel_bboxes", "ticks",
                lambda axis, ticks, renderer: ("extents", id(axis), id(ticks), id(renderer)))
+    _legends_once()
     return _scope("ticks", {})
+
+
+def _legends_once() -> None:
+    """Within a pass, a legend's boxes packed and its place found once (:func:`ticks_once`).
+
+    A legend draws its box from its packers' extents and offsets, which each packer computes
+    again for its parent's extent, for the legend's extent and for its own draw (depth
+    squared), and looks for its place (``loc="best"``: every candidate against every line of
+    the axes) once for its extent and again when drawn. Within a pass nothing they depend on
+    moves; the key holds what a packer's result depends on of its own (sizes, padding,
+    spacing, alignment, mode, the children shown: theirs are keyed alike) and the legend's
+    place its box' size and location setting."""
+    from matplotlib.legend import Legend
+    from matplotlib.offsetbox import HPacker, VPacker
+
+    for packer in (HPacker, VPacker):
+        _wrap_once(packer, "_get_bbox_and_child_offsets", "ticks", _packer_key)
+    _wrap_once(Legend, "_findoffset", "ticks", _place_key)
+
+
+def _packer_key(box, renderer) -> tuple:
+    return ("packed", id(box), id(renderer), box.width, box.height, box.pad, box.sep,
+            box.align, box.mode, tuple(map(id, box.get_visible_children())))
+
+
+def _place_key(legend, width, height, xdescent, ydescent, renderer) -> tuple | None:
+    loc = legend._loc
+    if not isinstance(loc, int | tuple):
+        return None
+    return ("place", id(legend), id(renderer), width, height, xdescent, ydescent, loc)
 
 
 def _ticks_in_view(update_ticks, axis) -> list:
