@@ -438,3 +438,35 @@ def test_bbox_unions_change_nothing(monkeypatch):
     cheap = render_svg(_linear, nrows=2, sharex=True, prefix="t")
     monkeypatch.setattr(figures, "bbox_unions", contextlib.nullcontext)
     assert render_svg(_linear, nrows=2, sharex=True, prefix="t") == cheap
+
+
+@pytest.mark.parametrize("draw", [_linear, _styled_ticks, _legends])
+def test_cheap_setters_change_nothing(monkeypatch, draw):
+    cheap = render_svg(draw, nrows=2, prefix="t")
+    monkeypatch.setattr(figures, "cheap_setters", contextlib.nullcontext)
+    assert render_svg(draw, nrows=2, prefix="t") == cheap
+
+
+def test_cheap_setters_clip_as_matplotlib():
+    import inspect
+
+    from matplotlib.artist import Artist
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    def clips(ax):
+        parts = [ax.xaxis, *(p for t in ax.xaxis.get_major_ticks(3) for p in (t, t.gridline))]
+        return [np.round(a.get_clip_box().get_points(), 9).tolist() for a in parts]
+
+    def made(inside):
+        ax = Figure().subplots()
+        ax.set_position([0.2, 0.1, 0.5, 0.6])
+        with figures.cheap_setters() if inside else contextlib.nullcontext():
+            ax.xaxis.set_clip_path(ax.patch)
+            line, = ax.plot([0, 1])
+            assert line.set() == []
+            line.set_clip_path(Circle((0.5, 0.5), 0.2, transform=ax.transAxes))
+        return clips(ax), line.get_clip_path() is not None
+
+    assert made(True) == made(False)
+    assert inspect.signature(Artist.set) == inspect.signature(Artist.set.__wrapped__)

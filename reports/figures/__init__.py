@@ -37,6 +37,7 @@ from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from reports.figures.mplfast import (
     bbox_unions,
+    cheap_setters,
     flat_ticks,
     in_view,
     marker_copies,
@@ -83,7 +84,7 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     (and to the references to it) so that ids stay unique within one HTML page.
     """
     with matplotlib.rc_context(RC), text_layouts(), marker_copies(), tick_clones(), \
-            bbox_unions():
+            bbox_unions(), cheap_setters():
         fig = Figure(figsize=size)
         FigureCanvasSVG(fig)
         axs = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)

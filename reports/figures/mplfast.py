@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import enum
+import functools
 import threading
 from collections.abc import Callable, Iterator
 from types import MethodType
@@ -451,6 +452,66 @@ def _copy_kind(kind: type) -> str:
         how = "other"
     _COPY[kind] = how
     return how
+
+
+def cheap_setters():
+    """Within one figure: an empty ``Artist.set()`` returned at once, and the clip box an axis
+    gives itself and its Ticks made once per call.
+
+    Every Tick's ``_apply_params`` (each ``set_tick_params``: every axes' ``grid()`` when it is
+    created) calls ``set()`` on its five parts, most often with nothing to set: matplotlib
+    then normalises the empty arguments and loops over none, which changes nothing and
+    returns ``[]``, as here. ``Axis.set_clip_path`` (each new axes and each reset of its
+    Ticks) clips itself, each Tick and each grid line to the axes' patch, and for a rectangle
+    each makes the same box (the unit box through the rectangle's transform as it stands) of
+    new transforms; here they share one, as Ticks copied from the first share its clip box
+    anyway (``Axis._copy_tick_props``)."""
+    from matplotlib.artist import Artist
+    from matplotlib.axis import Axis
+
+    method = Artist.set
+    if not getattr(method, "_jointlab_memo", False):
+
+        def set_(self, **kwargs):
+            if not kwargs and getattr(_PASS, "setters", False):
+                return []
+            return method(self, **kwargs)
+
+        functools.update_wrapper(set_, method)  # its signature and docstring, as matplotlib's
+        set_._jointlab_memo = True
+        Artist.set = set_
+    clip = Artist.set_clip_path
+    if not getattr(clip, "_jointlab_memo", False):
+        axis_clip = Axis.set_clip_path
+
+        def set_axis_clip(axis, path, transform=None):
+            if not getattr(_PASS, "setters", False):
+                return axis_clip(axis, path, transform)
+            with _scope("clips", {}):
+                return axis_clip(axis, path, transform)
+
+        def set_clip(artist, path, transform=None):
+            from matplotlib.patches import Rectangle
+            from matplotlib.transforms import Bbox, TransformedBbox
+
+            boxes = getattr(_PASS, "clips", None)
+            if boxes is None or transform is not None or type(path) is not Rectangle:
+                return clip(artist, path, transform)
+            kept = boxes.get(id(path))
+            if kept is None:  # what Artist.set_clip_path makes for a rectangle
+                kept = boxes[id(path)] = (path, TransformedBbox(Bbox.unit(),
+                                                                path.get_transform()))
+            artist.clipbox = kept[1]
+            artist._clippath = None
+            artist.pchanged()
+            artist.stale = True
+
+        for wrapper, wrapped in ((set_axis_clip, axis_clip), (set_clip, clip)):
+            wrapper._jointlab_memo = True
+            wrapper.__wrapped__ = wrapped
+        Axis.set_clip_path = set_axis_clip
+        Artist.set_clip_path = set_clip
+    return _scope("setters", True)
 
 
 def bbox_unions():
