@@ -470,3 +470,38 @@ def test_cheap_setters_clip_as_matplotlib():
 
     assert made(True) == made(False)
     assert inspect.signature(Artist.set) == inspect.signature(Artist.set.__wrapped__)
+
+
+def test_collector_paused_while_drawing_and_restored():
+    import gc
+
+    seen = []
+
+    def draw(axes):
+        seen.append(gc.isenabled())
+        axes[0].plot([0, 1])
+
+    def fails(axes):
+        raise RuntimeError("a drawer that fails")
+
+    assert gc.isenabled()
+    render_svg(draw)
+    with pytest.raises(RuntimeError):
+        render_svg(fails)
+    assert seen == [False] and gc.isenabled()
+    gc.disable()  # a caller that had it off: left off
+    try:
+        render_svg(draw)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_collector_frees_the_figure():
+    import gc
+    import weakref
+
+    kept = []
+    render_svg(lambda axes: kept.append(weakref.ref(axes[0].figure)))
+    assert kept[0]() is None  # collected when render_svg returned: no gc.collect() needed
+    assert gc.isenabled()

@@ -23,11 +23,14 @@ May import: matplotlib and the standard library.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
 import math
 import re
+import threading
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import matplotlib
 from matplotlib._tight_layout import get_tight_layout_figure  # stable since 3.6; <4 pinned
@@ -83,6 +86,12 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
     ``axes`` is a flat list of the figure's axes. ``prefix`` is prepended to every element id
     (and to the references to it) so that ids stay unique within one HTML page.
     """
+    with _collector_paused():
+        svg = _drawn_svg(draw, nrows=nrows, ncols=ncols, size=size, sharex=sharex)
+    return _inline(svg, prefix)
+
+
+def _drawn_svg(draw, *, nrows, ncols, size, sharex) -> str:
     with matplotlib.rc_context(RC), text_layouts(), marker_copies(), tick_clones(), \
             bbox_unions(), cheap_setters():
         fig = Figure(figsize=size)
@@ -96,7 +105,39 @@ def render_svg(draw: Callable[[Sequence], None], *, nrows: int = 1, ncols: int =
         buf = io.StringIO()
         with ticks_once(), flat_ticks():
             fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
-    return _inline(buf.getvalue(), prefix)
+    return buf.getvalue()
+
+
+#: figures being drawn with the cyclic garbage collector paused, and whether it was on before
+#: the first of them (:func:`_collector_paused`; threads may draw figures at once)
+_PAUSED = {"figures": 0, "was_on": False}
+_PAUSED_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """The cyclic garbage collector off while figures are drawn, their garbage collected after.
+
+    A figure makes ~10⁵ objects that live as long as it does, tied in reference cycles (each
+    artist and its figure, transforms and their parents): the collector ran ~8 times a figure
+    for nothing, moving them to older generations, whose collections then went through every
+    object of the process (the worker's analysis included): a tenth of the drawing. Off
+    while the figure lives, then one collection of the youngest generation frees it: the
+    figure's objects are all young, and no older object is traversed. The collector's state
+    is what it was after the last figure ends, also when one raises."""
+    with _PAUSED_LOCK:
+        if _PAUSED["figures"] == 0:
+            _PAUSED["was_on"] = gc.isenabled()
+            gc.disable()
+        _PAUSED["figures"] += 1
+    try:
+        yield
+    finally:
+        with _PAUSED_LOCK:
+            _PAUSED["figures"] -= 1
+            if _PAUSED["figures"] == 0 and _PAUSED["was_on"]:
+                gc.collect(0)
+                gc.enable()
 
 
 #: margins of :func:`_layout`, in font sizes (9 pt): at the figure's edge and between axes

@@ -1,15 +1,16 @@
 """Work matplotlib repeats while one report figure is laid out and drawn, done once or cheaply.
 
 matplotlib recomputes the same things many times per figure: an axis' ticks each time the axis
-*or a sibling* is measured or drawn (:func:`ticks_once`), a text's layout (its lines' extents
-and offsets) each time the text is measured or drawn (:func:`text_layouts`); every new tick
-is made through all its artists' property setters (:func:`tick_clones`) and deep-copies the
-markers of the axis' first tick (:func:`marker_copies`), and each Tick is drawn as five
-artists of its own (:func:`flat_ticks`). Each is one lasting wrapper of the matplotlib method
-(:func:`_wrap_once`, :func:`marker_copies`, :func:`tick_clones`, :func:`flat_ticks`) that
-calls it straight through unless the calling thread is inside its context, so threads drawing
-figures at once, a pass that raises, or matplotlib used anywhere else never see a result kept
-for another figure.
+*or a sibling* is measured or drawn (:func:`ticks_once`, with a legend's packing and place), a
+text's layout (its lines' extents and offsets) each time the text is measured or drawn, in
+every figure (:func:`text_layouts`); every new tick is made through all its artists' property
+setters (:func:`tick_clones`) and deep-copies the markers of the axis' first tick
+(:func:`marker_copies`), each Tick is drawn as five artists of its own (:func:`flat_ticks`),
+and a few small helpers cost more than they do (:func:`bbox_unions`, :func:`cheap_setters`).
+Each is one lasting wrapper of the matplotlib method that calls it straight through unless the
+calling thread is inside its context, so threads drawing figures at once, a pass that raises,
+or matplotlib used anywhere else never see a result kept for another figure (the text layouts,
+keyed by values only, are kept from figure to figure on purpose).
 
 May import: matplotlib and the standard library.
 """
