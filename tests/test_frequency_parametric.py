@@ -90,6 +90,9 @@ def test_a_parameter_the_response_ignores_is_held_and_the_rest_converges(frf):
     assert out.fit.success and out.fit.status == "converged"
     assert out.fit.extra["held"] == ["unused"]
     assert out.fit["unused"].value == 2.5 and out.fit["unused"].stderr is None  # σ infinite
+    # said as the gray-box fit says its held parameters (the report's identifiability warnings)
+    assert out.fit.diagnostics == ("unused: not determined by this FRF, relative standard error "
+                                   "if it were fitted infinite; held at its starting value 2.5",)
     for name, true in (("J3", J[2]), ("k2", K[1])):
         p = out.fit[name]
         assert abs(p.value - true) < 4 * p.stderr

@@ -166,6 +166,17 @@ def _relative_sigma(jac: np.ndarray) -> np.ndarray:
     return out
 
 
+def _held_line(name: str, value: float, sd: float, unit: str) -> str:
+    """The diagnostic line of a held parameter, worded as the gray-box fit's
+    (:mod:`sysid.graybox`): why it is held, the relative standard error it would have if it
+    were fitted, and the value it keeps."""
+    rel = sd / abs(value) if value else math.inf
+    rel_text = f"{100 * rel:.3g} %" if math.isfinite(rel) else "infinite"
+    return (f"{name}: not determined by this FRF, relative standard error if it were fitted "
+            f"{rel_text}; held at its starting value {value:.4g}"
+            f"{'' if unit in ('', '1') else ' ' + unit}")
+
+
 def undetermined_at_start(jac: np.ndarray) -> list[int]:
     """The columns of ``jac`` (weighted residuals by ``ln θ`` at the start) the FRF does not
     determine: the Cramér–Rao bound of the FRF's own noise (the weights are ``1/σ``) gives the
@@ -256,10 +267,14 @@ def fit_frf(frf: MeasuredFRF, response: Response, *, model: str, start: Mapping[
         sd[held] = np.sqrt(np.clip(np.diag(cov_all)[held], 0.0, None))
     lo, hi = np.exp(x0 - _SPAN), np.exp(x0 + _SPAN)
     at = (np.abs(np.log(theta) - x0) >= _SPAN * (1 - 1e-6)) & ~np.isin(everything, held)
+    # a held parameter has no standard error (it was not fitted), as in the gray-box fit: the
+    # one it would have if freed is said in its diagnostic line
     plist = tuple(Param(name=n, value=float(np.clip(v, a, b)), unit=units.get(n, "1"),
-                        stderr=float(s) if math.isfinite(s) and not bound else None,
+                        stderr=float(s) if math.isfinite(s) and not bound and i not in held
+                        else None,
                         lower=float(a), upper=float(b), at_bound=bool(bound))
-                  for n, v, s, a, b, bound in zip(names, theta, sd, lo, hi, at, strict=True))
+                  for i, (n, v, s, a, b, bound) in enumerate(
+                      zip(names, theta, sd, lo, hi, at, strict=True)))
     Gm = response(params(theta), frf.omega)
     chi2 = float(np.mean(np.abs(G - Gm[good]) ** 2 / std ** 2))
     held_names = tuple(names[i] for i in held)
@@ -267,7 +282,9 @@ def fit_frf(frf: MeasuredFRF, response: Response, *, model: str, start: Mapping[
                     n_samples=int(w.size),
                     covariance=tuple(tuple(map(float, row)) for row in cov),
                     status=status, success=success, iterations=nfev,
-                    solve_time_s=float(elapsed), extra={"held": list(held_names)})
+                    solve_time_s=float(elapsed), extra={"held": list(held_names)},
+                    diagnostics=tuple(_held_line(names[i], theta[i], sd[i], units.get(
+                        names[i], "1")) for i in held))
     findings = residual_findings(frf, Gm, response=lambda om: response(params(theta), om))
     findings += _unidentifiable(names, theta, sd, held=held_names)
     return ParametricFit(fit=fit, chi2_per_line=chi2, model_re=tuple(map(float, Gm.real)),
