@@ -48,7 +48,6 @@ _PREPROCESSORS = (
 )
 
 
-
 @functools.cache
 def _registry():
     """The unit registry (pint and its definitions: ≈ 0.45 s of CPU), built on the first unit

@@ -132,10 +132,10 @@ def test_sweep_cross_check_converges_and_holds_what_the_frf_cannot_determine(ide
     assert params["J_m_frf"]["value"] != selected_params(identified["graybox"])["J_m"]["value"]
     assert_close(params["J_m_frf"], truth("speed_sweep")["J_m"], "J_m_frf")
     assert params["ecm_scale_frf"]["value"] == 1.0  # the elastomer fit's ECM, unscaled
-    for name in ("J_l_frf", "ecm_scale_frf"):  # held: no σ, as the gray-box fit's held ones
-        assert params[name]["stderr"] is None
+    for name in ("J_l_frf", "ecm_scale_frf"):  # their σ if they were freed: far above 50 %
+        assert params[name]["stderr"] > 100 * params[name]["value"]
+        # and their diagnostic line says they were held (as the gray-box fit's held ones)
         (line,) = [d for d in fit["diagnostics"] if d.startswith(f"{name}: ")]
-        # the σ they would have if freed: far above 50 %
         rel = float(line.split("if it were fitted ")[1].split(" %")[0])
         assert rel > 1e4 and "held at its starting value" in line
     assert 0.8 < entry["chi2_per_line"] < 1.6  # 4/3 expected for σ² from 5 periods

@@ -267,14 +267,12 @@ def fit_frf(frf: MeasuredFRF, response: Response, *, model: str, start: Mapping[
         sd[held] = np.sqrt(np.clip(np.diag(cov_all)[held], 0.0, None))
     lo, hi = np.exp(x0 - _SPAN), np.exp(x0 + _SPAN)
     at = (np.abs(np.log(theta) - x0) >= _SPAN * (1 - 1e-6)) & ~np.isin(everything, held)
-    # a held parameter has no standard error (it was not fitted), as in the gray-box fit: the
-    # one it would have if freed is said in its diagnostic line
+    # a held parameter keeps the standard error it would have if freed, as in the gray-box fit
+    # (sysid.graybox), and its diagnostic line says that it was held
     plist = tuple(Param(name=n, value=float(np.clip(v, a, b)), unit=units.get(n, "1"),
-                        stderr=float(s) if math.isfinite(s) and not bound and i not in held
-                        else None,
+                        stderr=float(s) if math.isfinite(s) and not bound else None,
                         lower=float(a), upper=float(b), at_bound=bool(bound))
-                  for i, (n, v, s, a, b, bound) in enumerate(
-                      zip(names, theta, sd, lo, hi, at, strict=True)))
+                  for n, v, s, a, b, bound in zip(names, theta, sd, lo, hi, at, strict=True))
     Gm = response(params(theta), frf.omega)
     chi2 = float(np.mean(np.abs(G - Gm[good]) ** 2 / std ** 2))
     held_names = tuple(names[i] for i in held)
