@@ -178,14 +178,14 @@ def exact_objectives(xs, angles, edges, *, unreachable_penalty: float = 0.0,
     of the stack ``xs`` (N, 12), bit for bit, ``chunk`` setups per pass (the screening of the
     NLP's starts: one setup at a time costs ≈ 4× more in numpy's per-call overhead)."""
     xs = np.asarray(xs, dtype=float)
-    edges = np.asarray(edges, dtype=float)
+    angles, edges = np.asarray(angles), np.asarray(edges, dtype=float)
     out = np.empty(len(xs))
     for i0 in range(0, len(xs), chunk):
         s_max, s_min, reach, _, _ = _vertex_surfaces(*muscle_tables(xs[i0:i0 + chunk], angles),
                                                      edges, patterns=False)
-        for i in range(len(reach)):
-            out[i0 + i] = (objective_value(s_max[i], s_min[i], reach[i])
-                           + unreachable_penalty * float(np.sum(~reach[i])))
+        for i in range(len(reach)):  # each setup's E as its Surfaces states it
+            out[i0 + i] = Surfaces(angles=angles, edges=edges, s_max=s_max[i], s_min=s_min[i],
+                                   reachable=reach[i]).objective_with(unreachable_penalty)
     return out
 
 
