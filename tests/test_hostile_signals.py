@@ -71,8 +71,14 @@ def interrupt_run(tmp_path, marker: str, sig: int):
     try:
         proc.wait(timeout=END_BOUND_S)
     except subprocess.TimeoutExpired:
+        # what was still alive, and where it was, for the report of a hang (seen once under
+        # the whole suite's load, not reproduced alone)
+        group = subprocess.run(["ps", "-o", "pid,stat,wchan:24,etime,args", "-g",
+                                str(proc.pid)], capture_output=True, text=True).stdout
         os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail(f"jointlab run did not end within {END_BOUND_S} s of the signal (hang)")
+        pytest.fail(f"jointlab run did not end within {END_BOUND_S} s of the signal (hang); "
+                    f"its process group:\n{group}\nits last output:\n"
+                    f"{''.join(lines)[-2000:]}")
     took = time.monotonic() - t0
     thread.join(5)
     print(f"{marker!r}: ended {took:.2f} s after {signal.Signals(sig).name}")
